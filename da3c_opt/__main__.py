@@ -1,0 +1,2 @@
+from da3c_opt.cli import main
+raise SystemExit(main())

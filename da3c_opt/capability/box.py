@@ -1,0 +1,63 @@
+"""Largest axis-aligned box inside the force polytope: the per-axis limit F_kmax (Appendix A).
+
+The controller's µ-modification saturates each task axis separately, so it needs a vector
+F_kmax such that every force with |F_j| <= F_kmax_j is feasible. For a box {|F_j| <= t w_j} the
+worst torque of joint i is b_i ± t Σ_j |J_ji| w_j, hence the exact largest scale
+
+    t* = min_i  min(tau_hi_i − b_i, b_i − tau_lo_i) / Σ_j |J_ji| w_j,    F_kmax = t* w.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from da3c_opt._validate import FloatArray, as_positive_vector
+from da3c_opt.errors import UnboundedError
+from da3c_opt.geometry.polytopes import check_bias_feasible, check_jacobian, torque_bounds
+
+
+@dataclass(frozen=True)
+class BoxResult:
+    """Largest box of given aspect inside the force polytope.
+
+    Attributes:
+        half_widths: (m,) F_kmax [N] per task axis.
+        scale: t* (half_widths = t* · weights).
+        limiting_joint: the joint whose limit is reached at a box corner.
+    """
+
+    half_widths: FloatArray
+    scale: float
+    limiting_joint: int
+
+
+def max_box(
+    J: Any, tau_max: Any, bias: Any = None, weights: Any = None, tau_min: Any = None
+) -> BoxResult:
+    """Largest centred box {|F_j| <= t w_j} inside {tau_lo <= Jᵀ F + bias <= tau_hi}.
+
+    Args:
+        J: (m, n) task Jacobian.
+        tau_max: (n,) [N·m]; bias: (n,) [N·m]; tau_min: (n,) (default −tau_max).
+        weights: (m,) positive box aspect (default all ones: a cube).
+
+    Raises:
+        InfeasibleError: the bias already exceeds the limits.
+        UnboundedError: every torque is independent of F (J = 0).
+    """
+    Jm = check_jacobian(J)
+    m, n = Jm.shape
+    lo, hi, b = torque_bounds(n, tau_max, bias, tau_min)
+    check_bias_feasible(lo, hi, b)
+    w = np.ones(m) if weights is None else as_positive_vector(weights, "weights", m)
+    a = np.abs(Jm).T @ w  # (n,)
+    slack = np.minimum(hi - b, b - lo)
+    with np.errstate(divide="ignore"):
+        t = np.where(a > 1e-15, slack / np.where(a > 1e-15, a, 1.0), np.inf)
+    i = int(np.argmin(t))
+    if not np.isfinite(t[i]):
+        raise UnboundedError("J", "J = 0: no joint torque depends on the force, the box is unbounded")
+    return BoxResult(half_widths=t[i] * w, scale=float(t[i]), limiting_joint=i)

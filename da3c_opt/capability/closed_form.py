@@ -1,0 +1,121 @@
+"""Closed-form directional capability: the exact ratio test, O(n) (``eq:maximum_force``).
+
+For F = α d the joint torques are τ_i = α g_i + b_i with g = Jᵀ d. Each joint bounds α from above:
+
+    α <= (tau_hi_i − b_i) / g_i   if g_i > 0,      α <= (tau_lo_i − b_i) / g_i   if g_i < 0,
+
+and α* is the smallest such bound; its joint is the limiting one. Exact, no solver.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+
+from da3c_opt._validate import FloatArray, as_array
+from da3c_opt.capability.problem import DirectionalProblem, directional_problem
+from da3c_opt.capability.result import CapabilityResult
+from da3c_opt.errors import InfeasibleError, InvalidInputError, UnboundedError
+from da3c_opt.geometry.polytopes import check_jacobian
+
+
+def _ratio(g: FloatArray, lo: FloatArray, hi: FloatArray, b: FloatArray) -> tuple[float, int]:
+    with np.errstate(divide="ignore", invalid="ignore"):
+        bound = np.where(g > 0, (hi - b) / g, np.where(g < 0, (lo - b) / g, np.inf))
+    i = int(np.argmin(bound))
+    return float(bound[i]), i
+
+
+def solve_closed_form(p: DirectionalProblem, two_sided: bool = False) -> tuple[float, int]:
+    """(α*, limiting joint) of a validated problem; with ``two_sided`` α* may be negative."""
+    a_pos, j_pos = _ratio(p.g, p.lo, p.hi, p.bias)
+    if not two_sided:
+        return a_pos, j_pos
+    a_neg, j_neg = _ratio(-p.g, p.lo, p.hi, p.bias)
+    return (a_pos, j_pos) if a_pos >= a_neg else (-a_neg, j_neg)
+
+
+def max_force_closed_form(
+    J: Any,
+    tau_max: Any,
+    direction: Any,
+    bias: Any = None,
+    tau_min: Any = None,
+    two_sided: bool = False,
+) -> CapabilityResult:
+    """Maximum force along ``direction`` by the exact ratio test (see module doc)."""
+    p = directional_problem(J, tau_max, direction, bias, tau_min)
+    t0 = time.perf_counter()
+    alpha, j = solve_closed_form(p, two_sided)
+    dt = time.perf_counter() - t0
+    F = alpha * p.d
+    return CapabilityResult(
+        force=F,
+        magnitude=abs(alpha),
+        limiting_joint=j,
+        status="optimal",
+        backend="closed_form",
+        solver=None,
+        solve_time=dt,
+    )
+
+
+def max_force_along_batch(
+    J: Any, tau_max: Any, direction: Any, bias: Any = None
+) -> tuple[FloatArray, FloatArray]:
+    """Vectorised closed form over N problems (same-sense, τ_min = −τ_max).
+
+    Args:
+        J: (N, m, n) Jacobians.
+        tau_max: (n,) or (N, n) limits [N·m].
+        direction: (m,) or (N, m) directions (normalised here).
+        bias: (N, n) or (n,) dynamics bias [N·m], default 0.
+
+    Returns:
+        (magnitudes (N,) [N], limiting joints (N,) int).
+
+    Raises:
+        InvalidInputError / InfeasibleError / UnboundedError: as the scalar version, naming the
+        first offending problem index.
+    """
+    Jb = as_array(J, "J", ndim=3)
+    N, m, n = Jb.shape
+    check_jacobian(Jb[0])
+    tau = as_array(tau_max, "tau_max")
+    if tau.shape not in ((n,), (N, n)):
+        raise InvalidInputError("tau_max", f"shape ({n},) or ({N}, {n}), got {tau.shape}")
+    if np.any(tau <= 0):
+        raise InvalidInputError("tau_max", "strictly positive entries")
+    d = as_array(direction, "direction")
+    if d.shape not in ((m,), (N, m)):
+        raise InvalidInputError("direction", f"shape ({m},) or ({N}, {m}), got {d.shape}")
+    dn = np.linalg.norm(d, axis=-1, keepdims=True)
+    if np.any(dn <= 1e-12):
+        raise InvalidInputError("direction", "non-zero directions")
+    d = d / dn
+    b = np.zeros((N, n)) if bias is None else as_array(bias, "bias")
+    if b.shape not in ((n,), (N, n)):
+        raise InvalidInputError("bias", f"shape ({n},) or ({N}, {n}), got {b.shape}")
+    b = np.broadcast_to(b, (N, n))
+    hi = np.broadcast_to(tau, (N, n))
+    bad = np.any(np.abs(b) > hi, axis=1)
+    if np.any(bad):
+        k = int(np.flatnonzero(bad)[0])
+        raise InfeasibleError("bias", f"problem {k}: the bias already exceeds the torque limits")
+    if d.ndim == 1:
+        g = np.einsum("kmn,m->kn", Jb, d)
+    else:
+        g = np.einsum("kmn,km->kn", Jb, d)
+    # ratio test: g > 0 uses (hi - b)/g, g < 0 uses (-hi - b)/g = (hi + b)/|g|
+    num = np.where(g > 0, hi - b, hi + b)
+    ag = np.abs(g)
+    with np.errstate(divide="ignore"):
+        ratio = np.where(ag > 0, num / ag, np.inf)
+    j = np.argmin(ratio, axis=1)
+    alpha = np.take_along_axis(ratio, j[:, None], axis=1)[:, 0]
+    if not np.all(np.isfinite(alpha)):
+        k = int(np.flatnonzero(~np.isfinite(alpha))[0])
+        raise UnboundedError("J", f"problem {k}: Jᵀ d = 0, the capability is unbounded")
+    return alpha, j

@@ -1,0 +1,50 @@
+"""The one result type of every capability backend."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from da3c_opt._validate import FloatArray
+
+
+@dataclass(frozen=True)
+class CapabilityResult:
+    """Maximum force along a task direction (paper ``eq:maximum_force``).
+
+    Attributes:
+        force: (m,) the maximal force α·d [N] (α >= 0, or signed with ``two_sided``).
+        magnitude: ‖force‖ [N].
+        limiting_joint: index of the joint whose torque limit is active at the optimum
+            (``None`` when the backend cannot tell).
+        status: ``"optimal"`` on success (failures raise instead).
+        backend: ``"closed_form"``, ``"cvxpy"``, ``"casadi"`` ...
+        solver: the solver used within the backend (``None`` for the closed form).
+        solve_time: wall-clock time of the solve [s] (problem set-up excluded where the
+            backend caches its problem).
+    """
+
+    force: FloatArray
+    magnitude: float
+    limiting_joint: int | None
+    status: str
+    backend: str
+    solver: str | None
+    solve_time: float
+
+    def is_optimal(self) -> bool:
+        """True when the solver reported an optimal solution."""
+        return self.status == "optimal"
+
+    def to_dict(self) -> dict[str, object]:
+        """JSON-ready dictionary."""
+        return {
+            "force": np.asarray(self.force).tolist(),
+            "magnitude": self.magnitude,
+            "limiting_joint": self.limiting_joint,
+            "status": self.status,
+            "backend": self.backend,
+            "solver": self.solver,
+            "solve_time": self.solve_time,
+        }

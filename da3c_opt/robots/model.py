@@ -1,0 +1,305 @@
+"""`RobotModel`: one robot's kinematics, dynamics and limits, read from its URDF by pinocchio.
+
+The URDF is the single source of truth: pinocchio reads it for numbers here, the symbolic
+(CasADi) kinematics are built from the same file, and PyBullet loads the same file.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from da3c_opt._validate import FloatArray, as_positive_vector, as_vector
+from da3c_opt.errors import InvalidInputError, UnknownNameError
+
+#: Task-space row names of the 6xn world-aligned Jacobian.
+ROW_NAMES = ("x", "y", "z", "rx", "ry", "rz")
+
+
+def _frame_id(model: pin.Model, name: str) -> int:
+    if not model.existFrame(name):
+        raise UnknownNameError("ee_frame", name, [f.name for f in model.frames])
+    return int(model.getFrameId(name))
+
+
+@dataclass
+class RobotModel:
+    """A fixed-base (or holonomic-base) serial robot, evaluated by pinocchio.
+
+    All quantities are SI: joint positions [rad] or [m] (prismatic), torques [N·m] or [N].
+
+    Attributes:
+        name: robot name.
+        urdf_path: path of the URDF the model was read from (``None`` when built from text).
+        urdf_text: the URDF text itself (the single source of truth).
+        model: the pinocchio model.
+        ee_frame: name of the end-effector frame.
+        tau_max: (n,) joint torque limits [N·m] (symmetric, |tau_i| <= tau_max_i).
+        q_lower, q_upper: (n,) joint position limits [rad] / [m].
+        v_max: (n,) joint velocity limits [rad/s] / [m/s].
+        task_rows: default task-space rows of the 6xn Jacobian (x, y for planar arms,
+            x, y, z otherwise); the same default everywhere a task space is implied.
+        q_home: (n,) a sensible default configuration.
+    """
+
+    name: str
+    urdf_text: str
+    model: Any
+    ee_frame: str
+    tau_max: FloatArray
+    q_lower: FloatArray
+    q_upper: FloatArray
+    v_max: FloatArray
+    task_rows: tuple[int, ...]
+    q_home: FloatArray
+    urdf_path: Path | None = None
+    base_position: FloatArray = field(default_factory=lambda: np.zeros(3))
+    _data: Any = field(default=None, repr=False)
+    _fid: int = field(default=-1, repr=False)
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def from_urdf(
+        cls,
+        path: str | Path,
+        ee_frame: str,
+        tau_max: Sequence[float] | FloatArray | None = None,
+        *,
+        name: str | None = None,
+        task_rows: Sequence[int] = (0, 1, 2),
+        q_home: Sequence[float] | FloatArray | None = None,
+        v_max: Sequence[float] | FloatArray | None = None,
+    ) -> RobotModel:
+        """Read a robot from a URDF file.
+
+        Args:
+            path: URDF file.
+            ee_frame: end-effector frame (a link or joint name of the URDF).
+            tau_max: (n,) torque limits [N·m]; default: the URDF's ``effort`` limits.
+            name: robot name (default: the file stem).
+            task_rows: default task-space rows of the 6xn Jacobian.
+            q_home: (n,) default configuration (default: middle of the joint range, or 0).
+            v_max: (n,) velocity limits (default: the URDF's ``velocity`` limits).
+        """
+        p = Path(path)
+        if not p.is_file():
+            raise InvalidInputError("path", f"an existing URDF file, got {str(p)!r}", str(p))
+        text = p.read_text()
+        robot = cls.from_urdf_text(
+            text,
+            ee_frame,
+            tau_max,
+            name=name or p.stem,
+            task_rows=task_rows,
+            q_home=q_home,
+            v_max=v_max,
+        )
+        robot.urdf_path = p.resolve()
+        return robot
+
+    @classmethod
+    def from_urdf_text(
+        cls,
+        text: str,
+        ee_frame: str,
+        tau_max: Sequence[float] | FloatArray | None = None,
+        *,
+        name: str = "robot",
+        task_rows: Sequence[int] = (0, 1, 2),
+        q_home: Sequence[float] | FloatArray | None = None,
+        v_max: Sequence[float] | FloatArray | None = None,
+    ) -> RobotModel:
+        """Like :meth:`from_urdf` but from URDF text."""
+        try:
+            model = pin.buildModelFromXML(text)
+        except Exception as exc:  # pinocchio raises bare RuntimeError / ValueError
+            raise InvalidInputError("urdf", f"a URDF that pinocchio can load ({exc})") from None
+        if model.nq != model.nv:
+            raise InvalidInputError(
+                "urdf", "only revolute/prismatic joints (nq == nv); continuous joints unsupported"
+            )
+        n = int(model.nv)
+        fid = _frame_id(model, ee_frame)
+        if tau_max is None:
+            tau = np.asarray(model.effortLimit, dtype=float).copy()
+            tau = as_positive_vector(tau, "tau_max (URDF effort limits)", n)
+        else:
+            tau = as_positive_vector(tau_max, "tau_max", n)
+        lo = np.asarray(model.lowerPositionLimit, dtype=float).copy()
+        hi = np.asarray(model.upperPositionLimit, dtype=float).copy()
+        if v_max is None:
+            vm = np.asarray(model.velocityLimit, dtype=float).copy()
+            vm[~(vm > 0)] = np.inf
+        else:
+            vm = as_positive_vector(v_max, "v_max", n)
+        rows = tuple(int(r) for r in task_rows)
+        if not rows or len(set(rows)) != len(rows) or any(r < 0 or r > 5 for r in rows):
+            raise InvalidInputError("task_rows", "distinct row indices in 0..5", task_rows)
+        if q_home is None:
+            finite = np.isfinite(lo) & np.isfinite(hi) & (hi - lo < 1e3)
+            qh = np.where(finite, 0.5 * (lo + hi), 0.0)
+        else:
+            qh = as_vector(q_home, "q_home", n)
+        return cls(
+            name=name,
+            urdf_text=text,
+            model=model,
+            ee_frame=ee_frame,
+            tau_max=tau,
+            q_lower=lo,
+            q_upper=hi,
+            v_max=vm,
+            task_rows=rows,
+            q_home=qh,
+            _data=model.createData(),
+            _fid=fid,
+        )
+
+    def with_tau_max(self, tau_max: Sequence[float] | FloatArray) -> RobotModel:
+        """A copy of this robot with other torque limits [N·m]."""
+        tau = as_positive_vector(tau_max, "tau_max", self.n)
+        return RobotModel(
+            name=self.name,
+            urdf_text=self.urdf_text,
+            model=self.model,
+            ee_frame=self.ee_frame,
+            tau_max=tau,
+            q_lower=self.q_lower,
+            q_upper=self.q_upper,
+            v_max=self.v_max,
+            task_rows=self.task_rows,
+            q_home=self.q_home,
+            urdf_path=self.urdf_path,
+            base_position=self.base_position,
+            _data=self.model.createData(),
+            _fid=self._fid,
+        )
+
+    # ------------------------------------------------------------------ properties
+    @property
+    def n(self) -> int:
+        """Number of joints (degrees of freedom)."""
+        return int(self.model.nv)
+
+    @property
+    def m(self) -> int:
+        """Dimension of the default task space (``len(task_rows)``)."""
+        return len(self.task_rows)
+
+    @property
+    def joint_names(self) -> list[str]:
+        """Names of the n actuated joints, in order."""
+        return [str(nm) for nm in list(self.model.names)[1:]]
+
+    # ------------------------------------------------------------------ validation
+    def _q(self, q: Any, name: str = "q") -> FloatArray:
+        return as_vector(q, name, self.n)
+
+    def rows(self, rows: Sequence[int] | None = None) -> tuple[int, ...]:
+        """Validated task rows (default: :attr:`task_rows`)."""
+        if rows is None:
+            return self.task_rows
+        r = tuple(int(i) for i in rows)
+        if not r or len(set(r)) != len(r) or any(i < 0 or i > 5 for i in r):
+            raise InvalidInputError("rows", "distinct row indices in 0..5", rows)
+        return r
+
+    # ------------------------------------------------------------------ kinematics
+    def frame_pose(self, q: Any) -> tuple[FloatArray, FloatArray]:
+        """End-effector position (3,) [m] and rotation (3, 3) in the world frame."""
+        qv = self._q(q)
+        pin.framesForwardKinematics(self.model, self._data, qv)
+        oMf = self._data.oMf[self._fid]
+        return np.array(oMf.translation, dtype=float), np.array(oMf.rotation, dtype=float)
+
+    def ee_position(self, q: Any) -> FloatArray:
+        """End-effector position (3,) [m] in the world frame."""
+        return self.frame_pose(q)[0]
+
+    def jacobian(self, q: Any) -> FloatArray:
+        """End-effector Jacobian (6, n), world-aligned (``LOCAL_WORLD_ALIGNED``): rows
+        (vx, vy, vz, wx, wy, wz) of the end-effector frame's origin."""
+        qv = self._q(q)
+        pin.computeJointJacobians(self.model, self._data, qv)
+        pin.updateFramePlacements(self.model, self._data)
+        J = pin.getFrameJacobian(self.model, self._data, self._fid, pin.LOCAL_WORLD_ALIGNED)
+        return np.array(J, dtype=float)
+
+    def task_jacobian(self, q: Any, rows: Sequence[int] | None = None) -> FloatArray:
+        """Rows ``rows`` (default :attr:`task_rows`) of :meth:`jacobian`: shape (m, n)."""
+        return self.jacobian(q)[list(self.rows(rows)), :]
+
+    def jacobian_dot(self, q: Any, dq: Any) -> FloatArray:
+        """Time derivative dJ/dt (6, n) of the world-aligned Jacobian along the joint velocity dq."""
+        qv = self._q(q)
+        dqv = self._q(dq, "dq")
+        pin.computeJointJacobiansTimeVariation(self.model, self._data, qv, dqv)
+        pin.updateFramePlacements(self.model, self._data)
+        Jd = pin.getFrameJacobianTimeVariation(
+            self.model, self._data, self._fid, pin.LOCAL_WORLD_ALIGNED
+        )
+        return np.array(Jd, dtype=float)
+
+    def jacobian_derivatives(self, q: Any) -> FloatArray:
+        """Partial derivatives dJ/dq_j of the world-aligned Jacobian: shape (n, 6, n),
+        entry [j] = dJ/dq_j (computed exactly from pinocchio's kinematic Hessian)."""
+        qv = self._q(q)
+        n = self.n
+        out = np.empty((n, 6, n))
+        # dJ/dq_j = d/dt J along dq = e_j (J depends linearly on dq through dJ/dt = sum_j dJ/dq_j dq_j)
+        for j in range(n):
+            e = np.zeros(n)
+            e[j] = 1.0
+            pin.computeJointJacobiansTimeVariation(self.model, self._data, qv, e)
+            pin.updateFramePlacements(self.model, self._data)
+            out[j] = pin.getFrameJacobianTimeVariation(
+                self.model, self._data, self._fid, pin.LOCAL_WORLD_ALIGNED
+            )
+        return out
+
+    # ------------------------------------------------------------------ dynamics
+    def mass_matrix(self, q: Any) -> FloatArray:
+        """Joint-space inertia matrix H(q) (n, n) [kg·m²]."""
+        qv = self._q(q)
+        H = pin.crba(self.model, self._data, qv)
+        H = np.array(H, dtype=float)
+        return np.triu(H) + np.triu(H, 1).T
+
+    def bias_torque(self, q: Any, dq: Any, ddq: Any) -> FloatArray:
+        """H(q) q̈ + C(q, q̇) q̇ + G(q): shape (n,) [N·m] (recursive Newton–Euler).
+
+        This is the dynamics bias of the force polytope (``eqn:dynamics_constraint``).
+        """
+        qv = self._q(q)
+        dqv = self._q(dq, "dq")
+        ddqv = self._q(ddq, "ddq")
+        return np.array(pin.rnea(self.model, self._data, qv, dqv, ddqv), dtype=float)
+
+    def gravity_torque(self, q: Any) -> FloatArray:
+        """G(q): shape (n,) [N·m]."""
+        qv = self._q(q)
+        return np.array(pin.computeGeneralizedGravity(self.model, self._data, qv), dtype=float)
+
+    def nonlinear_effects(self, q: Any, dq: Any) -> FloatArray:
+        """C(q, q̇) q̇ + G(q): shape (n,) [N·m]."""
+        qv = self._q(q)
+        dqv = self._q(dq, "dq")
+        return np.array(pin.nle(self.model, self._data, qv, dqv), dtype=float)
+
+    def forward_dynamics(self, q: Any, dq: Any, tau: Any) -> FloatArray:
+        """q̈ = H⁻¹ (τ − C q̇ − G): shape (n,) [rad/s²] (ABA)."""
+        qv = self._q(q)
+        dqv = self._q(dq, "dq")
+        tv = self._q(tau, "tau")
+        return np.array(pin.aba(self.model, self._data, qv, dqv, tv), dtype=float)
+
+    def random_configuration(self, rng: np.random.Generator) -> FloatArray:
+        """A configuration drawn uniformly within the joint limits (clamped to ±π where wider)."""
+        lo = np.maximum(self.q_lower, -np.pi)
+        hi = np.minimum(self.q_upper, np.pi)
+        return rng.uniform(lo, hi)

@@ -1,0 +1,1 @@
+"""Symbolic (CasADi) kinematics and C code generation."""
