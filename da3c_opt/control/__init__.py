@@ -1,0 +1,1 @@
+"""The DA3C controller (paper Sec. IV)."""

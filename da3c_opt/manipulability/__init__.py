@@ -1,0 +1,1 @@
+"""Null-space force-manipulability tracking (paper Sec. III)."""

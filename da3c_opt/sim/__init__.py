@@ -1,0 +1,1 @@
+"""Simulation: numeric team simulator, paper scenarios, PyBullet team, metrics and plots."""
