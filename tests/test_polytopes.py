@@ -1,0 +1,118 @@
+"""Exact force-polytope vertices against qhull, H-rep, support and containment."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.spatial import ConvexHull, HalfspaceIntersection
+
+from conftest import random_problem
+from da3c_opt.errors import InfeasibleError, InvalidInputError, UnboundedError
+from da3c_opt.geometry import force_polytope, wfme, wfme_matrix
+from da3c_opt.robots import load
+
+
+def qhull_vertices(A: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Independent vertex set: halfspace intersection (qhull) around the interior point 0."""
+    hs = HalfspaceIntersection(np.hstack([A, -b[:, None]]), np.zeros(A.shape[1]))
+    pts = hs.intersections
+    hull = ConvexHull(pts)
+    return pts[hull.vertices]
+
+
+def same_point_sets(P: np.ndarray, Q: np.ndarray, tol: float) -> bool:
+    if P.shape != Q.shape:
+        return False
+    d = np.max(np.abs(P[:, None, :] - Q[None, :, :]), axis=2)
+    return bool(np.all(d.min(axis=1) <= tol) and np.all(d.min(axis=0) <= tol))
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    seed=st.integers(0, 2**31 - 1),
+    m=st.sampled_from([2, 3, 6]),
+    extra=st.integers(0, 3),
+)
+def test_vertices_equal_qhull(seed, m, extra):
+    rng = np.random.default_rng(seed)
+    n = m + extra if m < 6 else m + min(extra, 2)
+    J, tau, bias = random_problem(rng, m, n)
+    P = force_polytope(J, tau, bias)
+    V = P.vertices
+    W = qhull_vertices(P.A, P.b)
+    scale = max(1.0, np.abs(W).max())
+    assert same_point_sets(V, W, 1e-6 * scale), (V.shape, W.shape)
+    # every vertex satisfies the torque limits, and at least m of them are active
+    tau_v = V @ J + bias
+    assert np.all(tau_v <= tau + 1e-8) and np.all(tau_v >= -tau - 1e-8)
+    active = (np.abs(tau_v - tau) < 1e-7) | (np.abs(tau_v + tau) < 1e-7)
+    assert np.all(active.sum(axis=1) >= m)
+
+
+@pytest.mark.parametrize("name", ["panda", "iiwa14", "planar4_a", "mobile_manipulator"])
+def test_robot_polytope_with_gravity_and_motion(name):
+    r = load(name)
+    rng = np.random.default_rng(3)
+    q = r.q_home
+    dq = 0.3 * rng.normal(size=r.n)
+    ddq = 0.3 * rng.normal(size=r.n)
+    J = r.task_jacobian(q)
+    bias = r.bias_torque(q, dq, ddq)
+    P = force_polytope(J, r.tau_max, bias)
+    assert same_point_sets(P.vertices, qhull_vertices(P.A, P.b), 1e-6 * np.abs(P.vertices).max())
+
+
+def test_support_and_contains(rng):
+    J, tau, bias = random_problem(rng, 3, 7)
+    P = force_polytope(J, tau, bias)
+    d = rng.normal(size=3)
+    val, arg = P.support(d)
+    # support = LP optimum (scipy HiGHS, independent)
+    from scipy.optimize import linprog
+
+    res = linprog(-d / np.linalg.norm(d), A_ub=P.A, b_ub=P.b, bounds=[(None, None)] * 3)
+    assert val == pytest.approx(-res.fun, rel=1e-8)
+    assert P.contains(arg, tol=1e-8)
+    assert not P.contains(arg * 1.01, tol=1e-8)
+    assert P.contains(np.zeros(3))
+
+
+def test_wfme_inside_polytope_and_axes(rng):
+    J, tau, _ = random_problem(rng, 3, 7)
+    E = wfme(J, tau)
+    np.testing.assert_allclose(E.matrix, np.linalg.inv(J @ np.diag(tau**-2) @ J.T), rtol=1e-10)
+    P = force_polytope(J, tau)
+    # the WFME is inscribed in the bias-free polytope: every boundary point is feasible
+    assert all(P.contains(p, tol=1e-9) for p in E.boundary(24))
+    for k in range(3):
+        v = E.directions[:, k] * E.axes[k]
+        assert v @ np.linalg.solve(E.matrix, v) == pytest.approx(1.0)
+
+
+def test_bad_inputs(rng):
+    J, tau, bias = random_problem(rng, 3, 7)
+    with pytest.raises(InvalidInputError, match="J"):
+        force_polytope(J[:, :, None], tau)
+    with pytest.raises(InvalidInputError, match="tau_max"):
+        force_polytope(J, -tau)
+    with pytest.raises(InvalidInputError, match="tau_max"):
+        force_polytope(J, tau[:5])
+    with pytest.raises(InvalidInputError, match="bias"):
+        force_polytope(J, tau, np.full(7, np.nan))
+    with pytest.raises(InvalidInputError, match="tau_min"):
+        force_polytope(J, tau, tau_min=tau)
+    J2 = J.copy()
+    J2[2] = J2[0] + J2[1]
+    with pytest.raises(UnboundedError, match="rank"):
+        force_polytope(J2, tau)
+    with pytest.raises(UnboundedError):
+        wfme_matrix(J2, tau)
+    # bias beyond the limits on a joint whose torque cannot be changed by any force: empty
+    Jz = J.copy()
+    Jz[:, 0] = 0.0
+    b = np.zeros(7)
+    b[0] = 2 * tau[0]
+    with pytest.raises(InfeasibleError, match="bias"):
+        force_polytope(Jz, tau, b)
