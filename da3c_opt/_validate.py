@@ -69,7 +69,9 @@ def as_positive_scalar(value: Any, name: str, allow_zero: bool = False) -> float
     if not np.isfinite(x):
         raise InvalidInputError(name, "a finite number", value)
     if x < 0.0 or (x == 0.0 and not allow_zero):
-        raise InvalidInputError(name, "a non-negative number" if allow_zero else "a positive number", value)
+        raise InvalidInputError(
+            name, "a non-negative number" if allow_zero else "a positive number", value
+        )
     return x
 
 

@@ -68,7 +68,11 @@ class SolverError(Da3cError):
     """
 
     def __init__(
-        self, message: str, backend: str | None = None, solver: str | None = None, status: Any = None
+        self,
+        message: str,
+        backend: str | None = None,
+        solver: str | None = None,
+        status: Any = None,
     ) -> None:
         self.backend = backend
         self.solver = solver

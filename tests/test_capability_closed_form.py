@@ -8,7 +8,6 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial import ConvexHull
 
-from conftest import random_problem
 from da3c_opt.capability import (
     capability_from_robot,
     max_box,
@@ -18,6 +17,8 @@ from da3c_opt.capability import (
 from da3c_opt.errors import InfeasibleError, InvalidInputError, UnboundedError, UnknownNameError
 from da3c_opt.geometry import force_polytope
 from da3c_opt.robots import load
+
+from conftest import random_problem
 
 
 def ray_from_vertices(V: np.ndarray, d: np.ndarray) -> float:

@@ -8,10 +8,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial import ConvexHull, HalfspaceIntersection
 
-from conftest import random_problem
 from da3c_opt.errors import InfeasibleError, InvalidInputError, UnboundedError
 from da3c_opt.geometry import force_polytope, wfme, wfme_matrix
 from da3c_opt.robots import load
+
+from conftest import random_problem
 
 
 def qhull_vertices(A: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -59,5 +59,7 @@ def max_box(
         t = np.where(a > 1e-15, slack / np.where(a > 1e-15, a, 1.0), np.inf)
     i = int(np.argmin(t))
     if not np.isfinite(t[i]):
-        raise UnboundedError("J", "J = 0: no joint torque depends on the force, the box is unbounded")
+        raise UnboundedError(
+            "J", "J = 0: no joint torque depends on the force, the box is unbounded"
+        )
     return BoxResult(half_widths=t[i] * w, scale=float(t[i]), limiting_joint=i)

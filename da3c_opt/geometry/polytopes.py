@@ -1,4 +1,4 @@
-"""Force polytope (paper ``eqn:torque_limit`` with the dynamics bias of ``eqn:dynamics_constraint``).
+"""Force polytope (paper ``eqn:torque_limit``, with the bias of ``eqn:dynamics_constraint``).
 
 The set of end-effector forces F (m,) [N] (or wrenches [N, N·m]) a robot can exert with its joint
 torques inside their limits while it moves with (q, q̇, q̈):
@@ -96,7 +96,9 @@ def dedupe_rows(points: FloatArray, tol: float) -> FloatArray:
     return pts[keep]
 
 
-def enumerate_vertices(J: FloatArray, lo: FloatArray, hi: FloatArray, bias: FloatArray) -> FloatArray:
+def enumerate_vertices(
+    J: FloatArray, lo: FloatArray, hi: FloatArray, bias: FloatArray
+) -> FloatArray:
     """Exact vertices (k, m) of {F : lo <= Jᵀ F + bias <= hi} by active-set enumeration.
 
     Assumes validated inputs, rank(J) = m and a non-empty polytope.

@@ -1,11 +1,14 @@
 """Built-in robots: ``load(name)``.
 
-| name | source | torque limits [N·m] |
-|---|---|---|
-| ``planar4_a`` / ``_b`` / ``_c`` | :func:`da3c_opt.robots.planar.planar_arm` | 0.8 / 0.6 / 0.6 on every joint (paper Sec. V-A-1) |
-| ``iiwa14`` | pybullet_data ``kuka_iiwa/model.urdf`` | 320, 320, 176, 176, 110, 40, 40 (LBR iiwa 14 R820 datasheet; the file's 300 is a placeholder) |
-| ``panda`` | ``robots/urdf/panda_arm.urdf`` (example-robot-data inertias) | 87 ×4, 12 ×3 |
-| ``mobile_manipulator`` | ``robots/urdf/mobile_manipulator.urdf`` | 400, 400, 200 (base x, y, yaw), 150 ×3, 28 ×3 |
+- ``planar4_a`` / ``planar4_b`` / ``planar4_c``: 4-DOF planar arms
+  (:func:`da3c_opt.robots.planar.planar_arm`), τmax 0.8 / 0.6 / 0.6 N·m on every joint
+  (paper Sec. V-A-1).
+- ``iiwa14``: pybullet_data ``kuka_iiwa/model.urdf``; τmax 320, 320, 176, 176, 110, 40, 40 N·m
+  (LBR iiwa 14 R820 datasheet; the file's 300 N·m is a placeholder), datasheet velocity limits.
+- ``panda``: ``robots/urdf/panda_arm.urdf`` (example-robot-data inertias, no fingers);
+  τmax 87 ×4, 12 ×3 N·m.
+- ``mobile_manipulator``: ``robots/urdf/mobile_manipulator.urdf``; τmax 400, 400, 200 (base x, y
+  [N], yaw [N·m]), 150 ×3, 28 ×3 N·m.
 
 Planar arms (our choice, the paper gives no numbers): link lengths 0.3, 0.25, 0.2, 0.15 m,
 masses 0.4, 0.3, 0.2, 0.1 kg (uniform rods), joint range ±π, home configuration
@@ -59,7 +62,9 @@ def mobile_manipulator_urdf_path() -> Path:
 def _planar(name: str) -> Callable[[], RobotModel]:
     def build() -> RobotModel:
         tau = PLANAR4_TAU[name]
-        return planar_arm(PLANAR4_LENGTHS, PLANAR4_MASSES, [tau] * 4, name=name, q_home=PLANAR4_HOME)
+        return planar_arm(
+            PLANAR4_LENGTHS, PLANAR4_MASSES, [tau] * 4, name=name, q_home=PLANAR4_HOME
+        )
 
     return build
 

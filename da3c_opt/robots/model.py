@@ -235,7 +235,7 @@ class RobotModel:
         return self.jacobian(q)[list(self.rows(rows)), :]
 
     def jacobian_dot(self, q: Any, dq: Any) -> FloatArray:
-        """Time derivative dJ/dt (6, n) of the world-aligned Jacobian along the joint velocity dq."""
+        """Time derivative dJ/dt (6, n) of the world-aligned Jacobian along joint velocity dq."""
         qv = self._q(q)
         dqv = self._q(dq, "dq")
         pin.computeJointJacobiansTimeVariation(self.model, self._data, qv, dqv)
@@ -246,12 +246,14 @@ class RobotModel:
         return np.array(Jd, dtype=float)
 
     def jacobian_derivatives(self, q: Any) -> FloatArray:
-        """Partial derivatives dJ/dq_j of the world-aligned Jacobian: shape (n, 6, n),
-        entry [j] = dJ/dq_j (computed exactly from pinocchio's kinematic Hessian)."""
+        """Partial derivatives dJ/dq_j of the world-aligned Jacobian: shape (n, 6, n).
+
+        Entry [j] = dJ/dq_j, exact: since dJ/dt = Σ_j (dJ/dq_j) q̇_j, pinocchio's Jacobian time
+        variation evaluated at q̇ = e_j is dJ/dq_j.
+        """
         qv = self._q(q)
         n = self.n
         out = np.empty((n, 6, n))
-        # dJ/dq_j = d/dt J along dq = e_j (J depends linearly on dq through dJ/dt = sum_j dJ/dq_j dq_j)
         for j in range(n):
             e = np.zeros(n)
             e[j] = 1.0

@@ -71,9 +71,7 @@ def generate_source(functions: list[Any], name: str) -> str:
             os.chdir(cwd)
 
 
-def compile_source(
-    source: str, name: str, extra_flags: list[str] | None = None
-) -> Path:
+def compile_source(source: str, name: str, extra_flags: list[str] | None = None) -> Path:
     """Compile C source to a shared library in the cache (reused when the hash matches)."""
     cc = find_compiler()
     if cc is None:
