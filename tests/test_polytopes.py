@@ -117,3 +117,23 @@ def test_bad_inputs(rng):
     b[0] = 2 * tau[0]
     with pytest.raises(InfeasibleError, match="bias"):
         force_polytope(Jz, tau, b)
+
+
+def cdd_vertices(A: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Independent vertex set by the double-description method (cddlib, exact pivoting)."""
+    cdd = pytest.importorskip("cdd")
+    mat = cdd.Matrix(np.hstack([b[:, None], -A]).tolist(), number_type="float")
+    mat.rep_type = cdd.RepType.INEQUALITY
+    gen = np.array(cdd.Polyhedron(mat).get_generators(), dtype=float)
+    assert np.all(gen[:, 0] == 1.0)  # bounded: vertices only, no rays
+    return gen[:, 1:]
+
+
+@pytest.mark.parametrize("m, n", [(2, 4), (3, 7), (6, 7), (6, 9)])
+def test_vertices_equal_cdd(m, n):
+    rng = np.random.default_rng(100 + 10 * m + n)
+    for _ in range(5):
+        J, tau, bias = random_problem(rng, m, n)
+        P = force_polytope(J, tau, bias)
+        W = cdd_vertices(P.A, P.b)
+        assert same_point_sets(P.vertices, W, 1e-6 * max(1.0, np.abs(W).max()))
