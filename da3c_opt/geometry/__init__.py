@@ -2,5 +2,25 @@
 
 from da3c_opt.geometry.ellipsoids import Ellipsoid, wfme, wfme_matrix
 from da3c_opt.geometry.polytopes import ForcePolytope, force_polytope
+from da3c_opt.geometry.spd import distance, exp_map, log_map, mandel, unmandel
+from da3c_opt.geometry.task_ellipsoid import (
+    NominalTaskEllipsoid,
+    nominal_task_ellipsoid,
+    nominal_task_ellipsoid_full,
+)
 
-__all__ = ["Ellipsoid", "ForcePolytope", "force_polytope", "wfme", "wfme_matrix"]
+__all__ = [
+    "Ellipsoid",
+    "ForcePolytope",
+    "NominalTaskEllipsoid",
+    "distance",
+    "exp_map",
+    "force_polytope",
+    "log_map",
+    "mandel",
+    "nominal_task_ellipsoid",
+    "nominal_task_ellipsoid_full",
+    "unmandel",
+    "wfme",
+    "wfme_matrix",
+]
