@@ -1,0 +1,102 @@
+"""Robot–object coupling: a spring-damper between an end effector and its grasp point (E5).
+
+    F = k (x_ee − x_g) + c (v_ee − v_g)        (force the end effector exerts on the object)
+
+with k = 5000 N/m and c = 500 N·s/m (paper Sec. V-C). F is applied to the object at the grasp
+point and −F to the robot at its end-effector point, both with ``applyExternalForce`` in the
+world frame, so the force each robot exerts is *measured* (it is whatever the spring and damper
+transmit), never assumed equal to the command. The coupling is translational only (a ball joint:
+the object cannot transmit torque to the end effector), as in the paper's point-contact model.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from da3c_opt._validate import FloatArray, as_positive_scalar, as_vector
+from da3c_opt.errors import InvalidInputError
+from da3c_opt.sim.pybullet_robot import PyBulletRobot
+from da3c_opt.sim.pybullet_world import ObjectState, PyBulletWorld
+
+PAPER_STIFFNESS = 5000.0  # [N/m]
+PAPER_DAMPING = 500.0  # [N·s/m]
+
+
+@dataclass(frozen=True)
+class CouplingForce:
+    """One step of one coupling (world frame).
+
+    Attributes:
+        force: (3,) force the end effector exerts on the object [N].
+        grasp_position: (3,) grasp point in the world [m].
+        ee_position: (3,) end-effector point in the world [m].
+        stretch: (3,) x_ee − x_g [m].
+    """
+
+    force: FloatArray
+    grasp_position: FloatArray
+    ee_position: FloatArray
+    stretch: FloatArray
+
+
+class SpringDamperCoupling:
+    """Spring-damper between ``robot``'s end effector and the point ``grasp`` of the object.
+
+    Args:
+        world: the :class:`PyBulletWorld` holding the object.
+        robot: the :class:`PyBulletRobot`.
+        grasp: (3,) grasp point in the object's frame [m]; must lie inside or on the box.
+        stiffness: k [N/m]; damping: c [N·s/m].
+        enabled: a disabled coupling transmits nothing (a robot switched off lets go).
+
+    Raises:
+        InvalidInputError: ``grasp`` outside the object, non-positive stiffness.
+    """
+
+    def __init__(
+        self,
+        world: PyBulletWorld,
+        robot: PyBulletRobot,
+        grasp: Any,
+        stiffness: float = PAPER_STIFFNESS,
+        damping: float = PAPER_DAMPING,
+        enabled: bool = True,
+    ) -> None:
+        g = as_vector(grasp, "grasp", 3)
+        if not world.contains_local_point(g):
+            half = 0.5 * np.asarray(world.config.object_size)
+            raise InvalidInputError(
+                "grasp",
+                f"a point inside the object box |x| <= {half.tolist()} m (object frame)",
+                grasp,
+            )
+        self.world = world
+        self.robot = robot
+        self.grasp = g
+        self.stiffness = as_positive_scalar(stiffness, "stiffness")
+        self.damping = as_positive_scalar(damping, "damping", allow_zero=True)
+        self.enabled = bool(enabled)
+
+    def compute(self, obj: ObjectState) -> CouplingForce:
+        """The coupling force for the current object and robot states (nothing applied)."""
+        xg = obj.world_point(self.grasp)
+        vg = obj.point_velocity(self.grasp)
+        xe, ve = self.robot.ee_world()
+        d = xe - xg
+        if self.enabled:
+            F = self.stiffness * d + self.damping * (ve - vg)
+        else:
+            F = np.zeros(3)
+        return CouplingForce(force=F, grasp_position=xg, ee_position=xe, stretch=d)
+
+    def apply(self, obj: ObjectState) -> CouplingForce:
+        """Compute the coupling force and apply it (F on the object, −F on the robot) for the
+        next step."""
+        cf = self.compute(obj)
+        if self.enabled:
+            self.world.apply_object_force(cf.force, cf.grasp_position)
+            self.robot.apply_ee_force(-cf.force)
+        return cf
