@@ -1,0 +1,165 @@
+"""Planar arms holding the object (E3, E4): kinematics following the grasp points and capability.
+
+Each arm k has its base at b_k (world, [m]) and its end effector rigidly on the object's grasp
+point p_k = p_o + R(θ) r_k. Its motion is kinematic (the paper's arms are ideal torque sources
+under computed torque, ``eqn:manipulator dynamics``): every step
+
+    ẋ_k = v_o + ω × R r_k + K_p (p_k − x_ee)             (grasp-point velocity + drift feedback)
+    q̇ = J⁺ ẋ_k                                            without optimisation
+    q̇ = nullspace_tracking_velocity(robot, q, ẋ_k, M_t)   with optimisation
+                                 (``eqn:null_space_geometry_tracking``)
+    q̈ = (q̇ − q̇_prev) / dt,   bias = H q̈ + C q̇ + G       (``eqn:dynamics_constraint``)
+
+and the per-axis force limit F_kmax (Appendix A) is the largest box inside the arm's force polytope
+in its current configuration and motion (:func:`da3c_opt.capability.max_box` with the bias). The
+box's aspect: ``"polytope"`` (default) uses the polytope's own per-axis reach
+w_j = min(F_max along +e_j, along −e_j) (:func:`max_force_along_batch`), so an arm that is weak
+along y gets a smaller y limit; ``"cube"`` uses equal half-widths. Any force in the box is
+feasible: τ = bias + Jᵀ F stays within ±τ_max, which the simulator logs and the tests check.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from da3c_opt._validate import FloatArray
+from da3c_opt.capability import max_box
+from da3c_opt.capability.closed_form import max_force_along_batch
+from da3c_opt.errors import InvalidInputError
+from da3c_opt.robots import RobotModel, load
+from da3c_opt.sim.scenario import ArmsSpec
+
+_DIRS = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
+
+
+def _pinv(J: FloatArray, damping: float) -> FloatArray:
+    m = J.shape[0]
+    return J.T @ np.linalg.solve(J @ J.T + damping**2 * np.eye(m), np.eye(m))
+
+
+@dataclass(frozen=True)
+class ArmSample:
+    """One arm at one step: q, q̇, q̈ (n,) [rad, rad/s, rad/s²], bias (n,) [N m], task
+    Jacobian (2, n), F_kmax (2,) [N], end-effector position error (2,) [m]."""
+
+    q: FloatArray
+    dq: FloatArray
+    ddq: FloatArray
+    bias: FloatArray
+    J: FloatArray
+    F_kmax: FloatArray
+    ee_error: FloatArray
+
+
+class PlanarArmTeam:
+    """The arms of an E3/E4 scenario, following the object kinematically."""
+
+    def __init__(
+        self,
+        spec: ArmsSpec,
+        grasp_points: FloatArray,  # (K, 2) [m] object frame
+        pose0: FloatArray,  # (3,) object pose [m, m, rad]
+        optimise: bool,
+    ) -> None:
+        self.spec = spec
+        self.optimise = bool(optimise)
+        self.robots: list[RobotModel] = [load(m) for m in spec.models]
+        self.grasp = np.asarray(grasp_points, dtype=float)
+        self.bases = np.asarray(spec.bases, dtype=float)
+        for k, (r, q0) in enumerate(zip(self.robots, spec.q0, strict=True)):
+            if q0.shape != (r.n,):
+                raise InvalidInputError(f"arms.q0[{k}]", f"shape ({r.n},), got {q0.shape}")
+        self.q = [self._ik(k, q0.copy(), pose0) for k, q0 in enumerate(spec.q0)]
+        self.dq_prev: list[FloatArray | None] = [None] * len(self.robots)
+        self.M_target = np.eye(2)  # nominal task ellipsoid: a sphere (paper Sec. V-A-3)
+
+    @property
+    def tau_max(self) -> list[FloatArray]:
+        return [r.tau_max for r in self.robots]
+
+    def _targets(self, pose: FloatArray, xdot: FloatArray) -> tuple[FloatArray, FloatArray]:
+        c, s = np.cos(pose[2]), np.sin(pose[2])
+        g = self.grasp
+        r = np.stack([c * g[:, 0] - s * g[:, 1], s * g[:, 0] + c * g[:, 1]], axis=1)
+        p = pose[None, :2] + r
+        v = xdot[None, :2] + xdot[2] * np.stack([-r[:, 1], r[:, 0]], axis=1)
+        return p, v
+
+    def ee_world(self, k: int, q: FloatArray | None = None) -> FloatArray:
+        """(2,) [m] end effector of arm k in the world frame."""
+        qq = self.q[k] if q is None else q
+        return self.bases[k] + self.robots[k].ee_position(qq)[:2]
+
+    def _ik(self, k: int, q: FloatArray, pose: FloatArray) -> FloatArray:
+        p, _ = self._targets(pose, np.zeros(3))
+        robot = self.robots[k]
+        for _ in range(200):
+            err = p[k] - self.ee_world(k, q)
+            if np.linalg.norm(err) < 1e-12:
+                break
+            q = q + _pinv(robot.task_jacobian(q), 1e-3) @ err
+        err = p[k] - self.ee_world(k, q)
+        if np.linalg.norm(err) > 1e-8:
+            raise InvalidInputError(
+                f"arms.bases[{k}]", f"a base from which arm {k} reaches its grasp point", err
+            )
+        return q
+
+    def sample(self, pose: FloatArray, xdot: FloatArray, dt: float) -> list[ArmSample]:
+        """Arm motions and capabilities at the current object state (does not move the arms)."""
+        p, v = self._targets(pose, xdot)
+        out = []
+        for k, robot in enumerate(self.robots):
+            q = self.q[k]
+            J = robot.task_jacobian(q)
+            ee_err = p[k] - self.ee_world(k, q)
+            xt = v[k] + self.spec.position_gain * ee_err
+            if self.optimise and self.spec.manipulability_gain > 0.0:
+                dq = self._null_space(robot, q, xt)
+            else:
+                dq = _pinv(J, self.spec.damping) @ xt
+            prev = self.dq_prev[k]
+            ddq = np.zeros_like(dq) if prev is None else (dq - prev) / dt
+            bias = robot.bias_torque(q, dq, ddq)
+            out.append(
+                ArmSample(
+                    q=q.copy(),
+                    dq=dq,
+                    ddq=ddq,
+                    bias=bias,
+                    J=J,
+                    F_kmax=self._capability(J, robot.tau_max, bias),
+                    ee_error=ee_err,
+                )
+            )
+        return out
+
+    def advance(self, samples: list[ArmSample], dt: float) -> None:
+        """Integrate q ← q + q̇ dt for every arm (explicit Euler)."""
+        for k, s in enumerate(samples):
+            self.q[k] = s.q + s.dq * dt
+            self.dq_prev[k] = s.dq
+
+    def _null_space(self, robot: RobotModel, q: FloatArray, xt: FloatArray) -> FloatArray:
+        from da3c_opt.manipulability import nullspace_tracking_velocity
+
+        return np.asarray(
+            nullspace_tracking_velocity(
+                robot,
+                q,
+                xt,
+                self.M_target,
+                gain=self.spec.manipulability_gain,
+                damping=self.spec.damping,
+            ),
+            dtype=float,
+        )
+
+    def _capability(self, J: FloatArray, tau_max: FloatArray, bias: FloatArray) -> FloatArray:
+        if self.spec.capability_aspect == "cube":
+            return max_box(J, tau_max, bias).half_widths
+        mags, _ = max_force_along_batch(np.broadcast_to(J, (4, *J.shape)), tau_max, _DIRS, bias)
+        w = np.array([min(mags[0], mags[1]), min(mags[2], mags[3])])
+        return max_box(J, tau_max, bias, weights=np.maximum(w, 1e-9)).half_widths

@@ -1,0 +1,107 @@
+"""Metrics of a team run: tracking errors, deviations, force ratios, phase statistics, recovery.
+
+All errors are velocity errors [m/s] on the task axes (x, y) of the planar object.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from da3c_opt._validate import FloatArray
+from da3c_opt.errors import InvalidInputError
+
+
+def mean_abs(a: FloatArray, b: FloatArray, mask: FloatArray | None = None) -> FloatArray:
+    """Per-axis mean of |a − b| over the samples (rows) selected by ``mask``; (N, d) → (d,)."""
+    diff = np.abs(np.asarray(a) - np.asarray(b))
+    if mask is not None:
+        diff = diff[np.asarray(mask, dtype=bool)]
+    if diff.shape[0] == 0:
+        raise InvalidInputError("mask", "at least one selected sample")
+    return diff.mean(axis=0)
+
+
+def max_force_ratio(F_applied: FloatArray, F_max: FloatArray, active: FloatArray) -> float:
+    """Largest |F_applied_j| / F_max_j over time, robots and axes (only robots that are on).
+
+    Args:
+        F_applied: (N, K, 2) [N]; F_max: (N, K, 2) [N] the limit in force at each step;
+        active: (N, K) bool.
+    """
+    ratio = np.abs(F_applied) / F_max
+    ratio = np.where(np.asarray(active, dtype=bool)[:, :, None], ratio, 0.0)
+    return float(ratio.max())
+
+
+def rms(x: FloatArray, axis: int = 0) -> FloatArray:
+    """Root mean square along ``axis``."""
+    return np.sqrt(np.mean(np.square(x), axis=axis))
+
+
+def moving_mean(x: FloatArray, window: int) -> FloatArray:
+    """Trailing moving mean over ``window`` samples (shorter at the start); (N,) → (N,)."""
+    if window < 1:
+        raise InvalidInputError("window", "a positive number of samples", window)
+    c = np.cumsum(np.concatenate([[0.0], np.asarray(x, dtype=float)]))
+    idx = np.arange(1, len(x) + 1)
+    lo = np.maximum(idx - window, 0)
+    return (c[idx] - c[lo]) / (idx - lo)
+
+
+@dataclass(frozen=True)
+class Recovery:
+    """Recovery after one event.
+
+    Attributes:
+        t_event: [s] event time.
+        pre_level: [m/s] reference error level: the largest 1-s moving mean of ‖e‖ in the
+            ``pre_window`` seconds before the event.
+        peak: [m/s] largest moving-mean error between the event and the end of its window.
+        recovery_time: [s] from the event to the last time the moving-mean error is above
+            ``pre_level`` before the next event (0 when it never exceeds it); ``inf`` when it is
+            still above at the end of the window.
+    """
+
+    t_event: float
+    pre_level: float
+    peak: float
+    recovery_time: float
+
+
+def recovery_times(
+    t: FloatArray,
+    err_norm: FloatArray,  # (N,) ‖e‖ [m/s]
+    events: Sequence[float],
+    window_s: float = 1.0,
+    pre_window: float = 6.0,
+    end_times: Sequence[float] | None = None,
+) -> list[Recovery]:
+    """Recovery of the tracking error after each event time (see :class:`Recovery`).
+
+    ``end_times[i]`` bounds the search after event i (default: the next event or the end).
+    """
+    t = np.asarray(t, dtype=float)
+    dt = float(t[1] - t[0]) if t.size > 1 else 1.0
+    em = moving_mean(err_norm, max(1, int(round(window_s / dt))))
+    out = []
+    ev = sorted(float(e) for e in events)
+    for i, te in enumerate(ev):
+        end = end_times[i] if end_times is not None else (ev[i + 1] if i + 1 < len(ev) else t[-1])
+        pre = (t >= te - pre_window) & (t < te)
+        post = (t >= te) & (t <= end)
+        if not np.any(pre) or not np.any(post):
+            raise InvalidInputError("events", f"event times inside the run, got {te}", te)
+        level = float(em[pre].max())
+        tp, ep = t[post], em[post]
+        above = np.flatnonzero(ep > level)
+        if above.size == 0:
+            rt = 0.0
+        elif above[-1] == ep.size - 1:
+            rt = float("inf")
+        else:
+            rt = float(tp[above[-1] + 1] - te)
+        out.append(Recovery(t_event=te, pre_level=level, peak=float(ep.max()), recovery_time=rt))
+    return out

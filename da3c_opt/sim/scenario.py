@@ -1,0 +1,508 @@
+"""Scenario files (TOML) for the numeric team experiments E2, E3, E4 → frozen dataclasses.
+
+A scenario file holds every number of an experiment: the ones the paper gives and the ones it
+leaves out (gains, grasp points, RBF centres, base placements), so a run is reproducible from the
+file alone. Loading is strict: an unknown key, a missing value, a wrong type or a robot count that
+does not match the grasp points raises :class:`~da3c_opt.errors.ScenarioError` whose ``argument``
+is the dotted name of the field (e.g. ``"team.grasp_points"``).
+
+Layout (see ``da3c_opt/scenarios/e2.toml`` for a commented example)::
+
+    [simulation]  name, dt [s], duration [s]
+    [object]      mass [kg], inertia [kg m^2], mu_l [N s/m], mu_r [N m s/rad], xdot0 (3,)
+    [nominal]     fraction (controllers' nominal parameters = fraction × true)
+    [reference]   kind = "force" (F_t* = amplitude · sin(omega t + phase)) or
+                  kind = "circle" (desired velocity on a circle of radius [m], rate [rad/s])
+    [team]        names, grasp_points (K, 2) [m], F_max (K, 2) [N] (omit when [arms] gives the
+                  capability), delta_fraction (δ = fraction · F_max)
+    [controller]  gains Γx, Γr, Γn, Γφ, Γf, Q (3,), mu, saturation, rbf_centres, rbf_width ...
+    [bus]         drop, delay [s], seed
+    [arms]        models, bases (K, 2) [m], q0 (K, n) [rad], gains of the arm tracking (E3/E4)
+    [[events]]    t [s], kind, value, robot
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from da3c_opt._validate import FloatArray
+from da3c_opt.errors import ScenarioError, UnknownNameError
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+#: built-in scenario names (package data ``da3c_opt/scenarios/<name>.toml``)
+BUILTIN_SCENARIOS = ("e2", "e3", "e4")
+
+EVENT_KINDS = ("mass", "inertia", "mu_l", "mu_r", "force_scale", "robot_off")
+REFERENCE_KINDS = ("force", "circle")
+SATURATIONS = ("box", "polytope")
+
+
+# --------------------------------------------------------------------------- dataclasses
+@dataclass(frozen=True)
+class ObjectSpec:
+    """True planar object (x, y, θ): mass [kg], inertia [kg m^2] about z, viscous friction
+    mu_l [N s/m] and mu_r [N m s/rad] (``eqn:target_dynamic_equation``), initial velocity (3,)."""
+
+    mass: float
+    inertia: float
+    mu_l: float
+    mu_r: float
+    xdot0: FloatArray
+
+
+@dataclass(frozen=True)
+class ReferenceSpec:
+    """Desired reference.
+
+    ``kind == "force"``: F_t*(t) = amplitude · sin(omega t + phase), (3,) [N, N, N m]; the desired
+    velocity is the nominal reference model (``eqn:reference_model``) driven by it.
+    ``kind == "circle"``: desired velocity v = radius·rate·(−sin(rate t), cos(rate t)), ω = 0;
+    F_t* is computed from the nominal reference model.
+    """
+
+    kind: str
+    amplitude: FloatArray = field(default_factory=lambda: np.zeros(3))
+    omega: FloatArray = field(default_factory=lambda: np.zeros(3))
+    phase: FloatArray = field(default_factory=lambda: np.zeros(3))
+    radius: float = 0.0  # [m]
+    rate: float = 0.0  # [rad/s]
+
+
+@dataclass(frozen=True)
+class TeamSpec:
+    """Robots: names, grasp points r_k (K, 2) [m] in the object frame, fixed per-axis force
+    limits F_max (K, 2) [N] (``None`` when each arm's capability gives them) and
+    δ = delta_fraction · F_max."""
+
+    names: tuple[str, ...]
+    grasp_points: FloatArray
+    F_max: FloatArray | None
+    delta_fraction: float
+
+
+@dataclass(frozen=True)
+class ControllerSpec:
+    """Gains of every robot's adaptive controller (the paper gives none of them)."""
+
+    gamma_x: float
+    gamma_r: float
+    gamma_n: float
+    gamma_phi: float
+    gamma_f: float
+    Q: FloatArray  # (3,) diagonal of Q
+    mu: float
+    saturation: str
+    rbf_centres: FloatArray | None  # (c, 3) [m/s] centres in velocity space, or None: no RBF
+    rbf_width: float  # [m/s]
+
+
+@dataclass(frozen=True)
+class BusSpec:
+    """Communication bus: drop probability, delay [s], random seed."""
+
+    drop: float = 0.0
+    delay: float = 0.0
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class ArmsSpec:
+    """Planar arms holding the object (E3/E4): built-in model names, base positions (K, 2) [m],
+    initial configurations (K, n) [rad] (refined by IK onto the grasp points), gains of the arm
+    motion: position feedback [1/s], null-space manipulability gain K_M, damping of the
+    pseudo-inverses; capability_aspect = "polytope" (box with the polytope's per-axis aspect) or
+    "cube"."""
+
+    models: tuple[str, ...]
+    bases: FloatArray
+    q0: tuple[FloatArray, ...]
+    position_gain: float
+    manipulability_gain: float
+    damping: float
+    capability_aspect: str
+
+
+@dataclass(frozen=True)
+class EventSpec:
+    """A change during the run at time t [s]: ``mass``/``inertia``/``mu_l``/``mu_r`` set the true
+    object's parameter to ``value``; ``force_scale`` multiplies robot ``robot``'s force limit by
+    ``value``; ``robot_off`` switches robot ``robot`` off (it applies no force)."""
+
+    t: float
+    kind: str
+    value: float = 0.0
+    robot: str | None = None
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A complete experiment description (see the module docstring)."""
+
+    name: str
+    dt: float  # [s]
+    duration: float  # [s]
+    object: ObjectSpec
+    nominal_fraction: float
+    reference: ReferenceSpec
+    team: TeamSpec
+    controller: ControllerSpec
+    bus: BusSpec
+    arms: ArmsSpec | None
+    events: tuple[EventSpec, ...]
+    source: str = ""
+
+    @property
+    def n_robots(self) -> int:
+        return len(self.team.names)
+
+    @property
+    def nominal_object(self) -> ObjectSpec:
+        """The controllers' nominal object: every parameter scaled by ``nominal_fraction``."""
+        f = self.nominal_fraction
+        o = self.object
+        return ObjectSpec(o.mass * f, o.inertia * f, o.mu_l * f, o.mu_r * f, o.xdot0.copy())
+
+
+# --------------------------------------------------------------------------- field readers
+def _err(path: str, expected: str, value: Any = None) -> ScenarioError:
+    return ScenarioError(path, expected, value)
+
+
+def _take(table: Mapping[str, Any], key: str, path: str, default: Any = ...) -> Any:
+    if key in table:
+        return table[key]
+    if default is ...:
+        raise _err(f"{path}.{key}" if path else key, "a value (missing)")
+    return default
+
+
+def _check_keys(table: Any, allowed: set[str], path: str) -> Mapping[str, Any]:
+    if not isinstance(table, Mapping):
+        raise _err(path, "a table", table)
+    unknown = sorted(set(table) - allowed)
+    if unknown:
+        key = unknown[0]
+        raise _err(f"{path}.{key}" if path else key, f"a known key (one of {sorted(allowed)})", key)
+    return table
+
+
+def _num(value: Any, path: str, lo: float | None = None, strict: bool = True) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise _err(path, "a number", value)
+    x = float(value)
+    if not np.isfinite(x):
+        raise _err(path, "a finite number", value)
+    if lo is not None and (x <= lo if strict else x < lo):
+        raise _err(path, f"a number {'>' if strict else '>='} {lo}", value)
+    return x
+
+
+def _arr(
+    value: Any, path: str, shape: tuple[int | None, ...], positive: bool = False
+) -> FloatArray:
+    if isinstance(value, (str, bytes, bool)):
+        raise _err(path, "a numeric array", value)
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise _err(path, "a numeric array (rectangular, numbers only)", value) from None
+    if arr.ndim != len(shape) or any(
+        s is not None and s != a for s, a in zip(shape, arr.shape, strict=True)
+    ):
+        want = "(" + ", ".join("*" if s is None else str(s) for s in shape) + ")"
+        raise _err(path, f"an array of shape {want}, got {arr.shape}", value)
+    if arr.size == 0:
+        raise _err(path, "a non-empty array", value)
+    if not np.all(np.isfinite(arr)):
+        raise _err(path, "finite values", value)
+    if positive and np.any(arr <= 0):
+        raise _err(path, "strictly positive entries", value)
+    return arr
+
+
+def _str(value: Any, path: str, choices: tuple[str, ...] | None = None) -> str:
+    if not isinstance(value, str):
+        raise _err(path, "a string", value)
+    if choices is not None and value not in choices:
+        raise _err(path, f"one of {list(choices)}", value)
+    return value
+
+
+# --------------------------------------------------------------------------- sections
+def _simulation(t: Any) -> tuple[str, float, float]:
+    t = _check_keys(t, {"name", "dt", "duration"}, "simulation")
+    name = _str(_take(t, "name", "simulation"), "simulation.name")
+    dt = _num(_take(t, "dt", "simulation"), "simulation.dt", 0.0)
+    duration = _num(_take(t, "duration", "simulation"), "simulation.duration", 0.0)
+    if duration < dt:
+        raise _err("simulation.duration", f"at least one step (>= dt = {dt})", duration)
+    return name, dt, duration
+
+
+def _object(t: Any) -> ObjectSpec:
+    p = "object"
+    t = _check_keys(t, {"mass", "inertia", "mu_l", "mu_r", "xdot0"}, p)
+    return ObjectSpec(
+        mass=_num(_take(t, "mass", p), f"{p}.mass", 0.0),
+        inertia=_num(_take(t, "inertia", p), f"{p}.inertia", 0.0),
+        mu_l=_num(_take(t, "mu_l", p), f"{p}.mu_l", 0.0),
+        mu_r=_num(_take(t, "mu_r", p), f"{p}.mu_r", 0.0),
+        xdot0=_arr(_take(t, "xdot0", p, [0.0, 0.0, 0.0]), f"{p}.xdot0", (3,)),
+    )
+
+
+def _nominal(t: Any) -> float:
+    t = _check_keys(t, {"fraction"}, "nominal")
+    return _num(_take(t, "fraction", "nominal"), "nominal.fraction", 0.0)
+
+
+def _reference(t: Any) -> ReferenceSpec:
+    p = "reference"
+    t = _check_keys(t, {"kind", "amplitude", "omega", "phase", "radius", "rate"}, p)
+    kind = _str(_take(t, "kind", p), f"{p}.kind", REFERENCE_KINDS)
+    if kind == "force":
+        for bad in ("radius", "rate"):
+            if bad in t:
+                raise _err(f"{p}.{bad}", "no such key for kind = 'force'", t[bad])
+        return ReferenceSpec(
+            kind=kind,
+            amplitude=_arr(_take(t, "amplitude", p), f"{p}.amplitude", (3,)),
+            omega=_arr(_take(t, "omega", p), f"{p}.omega", (3,)),
+            phase=_arr(_take(t, "phase", p, [0.0, 0.0, 0.0]), f"{p}.phase", (3,)),
+        )
+    for bad in ("amplitude", "omega", "phase"):
+        if bad in t:
+            raise _err(f"{p}.{bad}", "no such key for kind = 'circle'", t[bad])
+    return ReferenceSpec(
+        kind=kind,
+        radius=_num(_take(t, "radius", p), f"{p}.radius", 0.0),
+        rate=_num(_take(t, "rate", p), f"{p}.rate", 0.0),
+    )
+
+
+def _team(t: Any, has_arms: bool) -> TeamSpec:
+    p = "team"
+    t = _check_keys(t, {"names", "grasp_points", "F_max", "delta_fraction"}, p)
+    names_raw = _take(t, "names", p)
+    if not isinstance(names_raw, list) or not names_raw:
+        raise _err(f"{p}.names", "a non-empty list of robot names", names_raw)
+    names = tuple(_str(n, f"{p}.names[{i}]") for i, n in enumerate(names_raw))
+    if len(set(names)) != len(names):
+        raise _err(f"{p}.names", "distinct names", names_raw)
+    K = len(names)
+    grasp = _arr(_take(t, "grasp_points", p), f"{p}.grasp_points", (None, 2))
+    if grasp.shape[0] != K:
+        raise _err(
+            f"{p}.grasp_points",
+            f"one grasp point per robot ({K} robots in team.names, got {grasp.shape[0]})",
+            grasp.tolist(),
+        )
+    F_max: FloatArray | None = None
+    if "F_max" in t:
+        F_max = _arr(t["F_max"], f"{p}.F_max", (None, 2), positive=True)
+        if F_max.shape[0] != K:
+            raise _err(f"{p}.F_max", f"one limit row per robot ({K} robots, got {F_max.shape[0]})")
+    elif not has_arms:
+        raise _err(f"{p}.F_max", "a value (missing; required when there is no [arms] table)")
+    frac = _num(_take(t, "delta_fraction", p), f"{p}.delta_fraction", 0.0)
+    if frac >= 1.0:
+        raise _err(f"{p}.delta_fraction", "a fraction in (0, 1) (δ < F_max)", frac)
+    return TeamSpec(names=names, grasp_points=grasp, F_max=F_max, delta_fraction=frac)
+
+
+def _controller(t: Any) -> ControllerSpec:
+    p = "controller"
+    keys = {"gamma_x", "gamma_r", "gamma_n", "gamma_phi", "gamma_f", "Q", "mu", "saturation"}
+    keys |= {"rbf_centres", "rbf_width"}
+    t = _check_keys(t, keys, p)
+    centres = None
+    if "rbf_centres" in t:
+        centres = _arr(t["rbf_centres"], f"{p}.rbf_centres", (None, 3))
+    return ControllerSpec(
+        gamma_x=_num(_take(t, "gamma_x", p), f"{p}.gamma_x", 0.0, strict=False),
+        gamma_r=_num(_take(t, "gamma_r", p), f"{p}.gamma_r", 0.0, strict=False),
+        gamma_n=_num(_take(t, "gamma_n", p), f"{p}.gamma_n", 0.0, strict=False),
+        gamma_phi=_num(_take(t, "gamma_phi", p), f"{p}.gamma_phi", 0.0, strict=False),
+        gamma_f=_num(_take(t, "gamma_f", p), f"{p}.gamma_f", 0.0, strict=False),
+        Q=_arr(_take(t, "Q", p), f"{p}.Q", (3,), positive=True),
+        mu=_num(_take(t, "mu", p), f"{p}.mu", 0.0),
+        saturation=_str(_take(t, "saturation", p, "box"), f"{p}.saturation", SATURATIONS),
+        rbf_centres=centres,
+        rbf_width=_num(_take(t, "rbf_width", p, 1.0), f"{p}.rbf_width", 0.0),
+    )
+
+
+def _bus(t: Any) -> BusSpec:
+    p = "bus"
+    t = _check_keys(t, {"drop", "delay", "seed"}, p)
+    drop = _num(_take(t, "drop", p, 0.0), f"{p}.drop", 0.0, strict=False)
+    if drop >= 1.0:
+        raise _err(f"{p}.drop", "a probability in [0, 1)", drop)
+    seed = _take(t, "seed", p, 0)
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise _err(f"{p}.seed", "a non-negative integer", seed)
+    return BusSpec(
+        drop=drop, delay=_num(_take(t, "delay", p, 0.0), f"{p}.delay", 0.0, strict=False), seed=seed
+    )
+
+
+def _arms(t: Any, K: int) -> ArmsSpec:
+    p = "arms"
+    keys = {"models", "bases", "q0", "position_gain", "manipulability_gain", "damping"}
+    keys |= {"capability_aspect"}
+    t = _check_keys(t, keys, p)
+    models_raw = _take(t, "models", p)
+    if not isinstance(models_raw, list):
+        raise _err(f"{p}.models", "a list of built-in robot names", models_raw)
+    models = tuple(_str(m, f"{p}.models[{i}]") for i, m in enumerate(models_raw))
+    if len(models) != K:
+        raise _err(
+            f"{p}.models", f"one model per robot ({K} robots, got {len(models)})", models_raw
+        )
+    bases = _arr(_take(t, "bases", p), f"{p}.bases", (None, 2))
+    if bases.shape[0] != K:
+        raise _err(f"{p}.bases", f"one base per robot ({K} robots, got {bases.shape[0]})")
+    q0_raw = _take(t, "q0", p)
+    if not isinstance(q0_raw, list) or len(q0_raw) != K:
+        raise _err(f"{p}.q0", f"a list of {K} initial configurations", q0_raw)
+    q0 = tuple(_arr(q, f"{p}.q0[{i}]", (None,)) for i, q in enumerate(q0_raw))
+    return ArmsSpec(
+        models=models,
+        bases=bases,
+        q0=q0,
+        position_gain=_num(_take(t, "position_gain", p), f"{p}.position_gain", 0.0, strict=False),
+        manipulability_gain=_num(
+            _take(t, "manipulability_gain", p), f"{p}.manipulability_gain", 0.0, strict=False
+        ),
+        damping=_num(_take(t, "damping", p), f"{p}.damping", 0.0),
+        capability_aspect=_str(
+            _take(t, "capability_aspect", p, "polytope"),
+            f"{p}.capability_aspect",
+            ("polytope", "cube"),
+        ),
+    )
+
+
+def _events(raw: Any, names: tuple[str, ...]) -> tuple[EventSpec, ...]:
+    if not isinstance(raw, list):
+        raise _err("events", "an array of tables ([[events]])", raw)
+    out = []
+    for i, ev in enumerate(raw):
+        p = f"events[{i}]"
+        ev = _check_keys(ev, {"t", "kind", "value", "robot"}, p)
+        kind = _str(_take(ev, "kind", p), f"{p}.kind", EVENT_KINDS)
+        t = _num(_take(ev, "t", p), f"{p}.t", 0.0, strict=False)
+        robot = None
+        if kind in ("force_scale", "robot_off"):
+            robot = _str(_take(ev, "robot", p), f"{p}.robot", names)
+        elif "robot" in ev:
+            raise _err(f"{p}.robot", f"no robot for kind = {kind!r}", ev["robot"])
+        value = 0.0
+        if kind != "robot_off":
+            value = _num(_take(ev, "value", p), f"{p}.value", 0.0)
+        elif "value" in ev:
+            raise _err(f"{p}.value", "no value for kind = 'robot_off'", ev["value"])
+        out.append(EventSpec(t=t, kind=kind, value=value, robot=robot))
+    return tuple(sorted(out, key=lambda e: e.t))
+
+
+_TOP = {"simulation", "object", "nominal", "reference", "team", "controller", "bus", "arms"}
+_TOP |= {"events"}
+
+
+def scenario_from_dict(data: Mapping[str, Any], source: str = "") -> Scenario:
+    """Build a :class:`Scenario` from a parsed TOML mapping (strict; see the module docstring)."""
+    data = _check_keys(data, _TOP, "")
+    for key in ("simulation", "object", "nominal", "reference", "team", "controller"):
+        _take(data, key, "")
+    name, dt, duration = _simulation(data["simulation"])
+    has_arms = "arms" in data
+    team = _team(data["team"], has_arms)
+    arms = _arms(data["arms"], len(team.names)) if has_arms else None
+    sc = Scenario(
+        name=name,
+        dt=dt,
+        duration=duration,
+        object=_object(data["object"]),
+        nominal_fraction=_nominal(data["nominal"]),
+        reference=_reference(data["reference"]),
+        team=team,
+        controller=_controller(data["controller"]),
+        bus=_bus(data.get("bus", {})),
+        arms=arms,
+        events=_events(data.get("events", []), team.names),
+        source=source,
+    )
+    return sc
+
+
+def load_scenario(path_or_name: str | Path) -> Scenario:
+    """Load a scenario from a TOML file path, or a built-in by name (``"e2"``, ``"e3"``, ``"e4"``).
+
+    Raises:
+        ScenarioError: malformed file (unknown key, missing value, wrong type or shape, robot count
+            not matching the grasp points ...), with ``argument`` = the dotted field name.
+        UnknownNameError: neither an existing file nor a built-in name.
+    """
+    text, source = _read(path_or_name)
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(source, f"valid TOML ({exc})") from None
+    return scenario_from_dict(data, source=source)
+
+
+def _read(path_or_name: str | Path) -> tuple[str, str]:
+    p = Path(path_or_name)
+    if p.suffix == ".toml" or p.exists():
+        if not p.is_file():
+            raise ScenarioError("path", "an existing scenario file", str(p))
+        return p.read_text(encoding="utf-8"), str(p)
+    name = str(path_or_name)
+    if name not in BUILTIN_SCENARIOS:
+        raise UnknownNameError("scenario", name, BUILTIN_SCENARIOS)
+    return builtin_scenario_text(name), f"builtin:{name}"
+
+
+def builtin_scenario_text(name: str) -> str:
+    """Text of the built-in scenario file ``da3c_opt/scenarios/<name>.toml``."""
+    if name not in BUILTIN_SCENARIOS:
+        raise UnknownNameError("scenario", name, BUILTIN_SCENARIOS)
+    return resources.files("da3c_opt").joinpath("scenarios", f"{name}.toml").read_text("utf-8")
+
+
+def with_overrides(sc: Scenario, **changes: Any) -> Scenario:
+    """A copy of ``sc`` with top-level fields replaced (e.g. ``duration=10.0``)."""
+    import dataclasses
+
+    return dataclasses.replace(sc, **changes)
+
+
+ValueFn = Callable[[float], FloatArray]
+
+__all__ = [
+    "BUILTIN_SCENARIOS",
+    "ArmsSpec",
+    "BusSpec",
+    "ControllerSpec",
+    "EventSpec",
+    "ObjectSpec",
+    "ReferenceSpec",
+    "Scenario",
+    "TeamSpec",
+    "builtin_scenario_text",
+    "load_scenario",
+    "scenario_from_dict",
+    "with_overrides",
+]

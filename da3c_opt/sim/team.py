@@ -1,0 +1,277 @@
+"""Fixed-step team simulator: true object + one adaptive controller per robot + bus + events.
+
+One step of length dt (500 Hz in the paper's experiments), at t_k = k dt:
+
+1. every robot that is on reads only what the paper allows — the measured object velocity
+   ẋ_o(t_k), the reference input F_t*(t_k), the messages the bus delivers to it at t_k and its own
+   current per-axis force limit F_kmax (fixed, or from its arm's capability in the current
+   configuration and motion, :mod:`da3c_opt.sim.arms`) — and its
+   :class:`~da3c_opt.control.AdaptiveController` returns F_applied = F_k + ΔF_k; a non-zero
+   deficiency is published on the bus;
+2. the true object (:class:`~da3c_opt.sim.plant.PlanarObjectPlant`) is integrated over
+   [t_k, t_k+1] under the applied forces (zero-order hold, RK4); the arms (if any) follow;
+3. events due at or before t_k+1 change the true object or a robot (mass, friction, force-limit
+   scale, robot off) — the controllers are never told.
+
+The controllers hold no reference to the plant, the true parameters or each other: the simulator
+passes values only (``eqn:actual_model`` stays unknown to them).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from da3c_opt._validate import FloatArray
+from da3c_opt.errors import InvalidInputError
+from da3c_opt.sim.plant import PlanarObjectPlant, PlantParams
+from da3c_opt.sim.references import DesiredReference, desired_reference
+from da3c_opt.sim.scenario import BusSpec, Scenario
+
+
+@dataclass(frozen=True)
+class TeamRun:
+    """Logs of one run (N samples at t_k = k dt, K robots, n joints per arm).
+
+    Attributes:
+        name: scenario name; variant: e.g. ``"aware"``, ``"agnostic"``, ``"with"``, ``"without"``.
+        robots: robot names (K,).
+        t: (N,) [s].
+        pose: (N, 3) [m, m, rad] true object pose; xdot: (N, 3) true object velocity.
+        xdot_des: (N, 3) desired velocity (unmodified reference); F_ref: (N, 3) F_t*.
+        xdot_ref: (N, K, 3) each robot's copy of its (modified) reference velocity.
+        F_nominal, F_bar, F_applied, deficiency: (N, K, 2) [N] controller outputs (F_applied = 0
+            for a robot that is off).
+        F_max: (N, K, 2) [N] the per-axis force limit each robot had at each step.
+        active: (N, K) bool, robot on.
+        messages, bytes: bus counters at the end of the run; sent: (N, K) bool, published.
+        q, tau, tau_max: arms only — (N, K, n) joint positions [rad], torques needed
+            τ = bias + Jᵀ F_applied [N m], (K, n) limits; ``None`` without arms.
+        events: ((t, kind, robot, value), ...).
+    """
+
+    name: str
+    variant: str
+    robots: tuple[str, ...]
+    t: FloatArray
+    pose: FloatArray
+    xdot: FloatArray
+    xdot_des: FloatArray
+    F_ref: FloatArray
+    xdot_ref: FloatArray
+    F_nominal: FloatArray
+    F_bar: FloatArray
+    F_applied: FloatArray
+    deficiency: FloatArray
+    F_max: FloatArray
+    active: FloatArray
+    sent: FloatArray
+    messages: int
+    bytes: int
+    q: FloatArray | None = None
+    tau: FloatArray | None = None
+    tau_max: FloatArray | None = None
+    events: tuple[tuple[float, str, str, float], ...] = ()
+
+    @property
+    def xdot_team_ref(self) -> FloatArray:
+        """(N, 3) the reference the team tracks: mean of the active robots' copies."""
+        w = self.active[:, :, None].astype(float)
+        return (self.xdot_ref * w).sum(axis=1) / np.maximum(w.sum(axis=1), 1.0)
+
+    @property
+    def dt(self) -> float:
+        return float(self.t[1] - self.t[0]) if self.t.size > 1 else 0.0
+
+
+def _controller_factory(sc: Scenario, aware: bool, saturation: str | None) -> Callable[..., object]:
+    from da3c_opt.sim.controllers import make_controller
+
+    def make(k: int, xdot0: FloatArray, delta: FloatArray) -> object:
+        return make_controller(sc, k, aware=aware, saturation=saturation, xdot0=xdot0, delta=delta)
+
+    return make
+
+
+def simulate(
+    sc: Scenario,
+    variant: str,
+    aware: bool = True,
+    optimise: bool = False,
+    saturation: str | None = None,
+    bus: BusSpec | None = None,
+    duration: float | None = None,
+    progress: bool = False,
+) -> TeamRun:
+    """Run one scenario variant.
+
+    Args:
+        sc: the scenario.
+        variant: label stored in the result.
+        aware: DA3C (True) or the ability-agnostic baseline (clipped, no deficiency feedback).
+        optimise: arms only — null-space manipulability optimisation on.
+        saturation: ``"box"`` / ``"polytope"`` (default: the scenario's).
+        bus: override the scenario's bus (drop, delay, seed).
+        duration: override the scenario's duration [s].
+        progress: show a tqdm bar on stderr.
+    """
+    from da3c_opt.control import CommunicationBus, Observation
+
+    dur = sc.duration if duration is None else float(duration)
+    if not np.isfinite(dur) or dur < sc.dt:
+        raise InvalidInputError("duration", f"a duration >= dt = {sc.dt} s", duration)
+    dt = sc.dt
+    N = int(round(dur / dt)) + 1
+    K = sc.n_robots
+    nominal = sc.nominal_object
+    ref: DesiredReference = desired_reference(sc.reference, nominal, dt, N, sc.object.xdot0)
+    xdot0 = sc.object.xdot0 if sc.reference.kind == "force" else ref.xdot_des[0]
+
+    o = sc.object
+    plant = PlanarObjectPlant(
+        PlantParams(o.mass, o.inertia, o.mu_l, o.mu_r), sc.team.grasp_points, xdot0=xdot0
+    )
+    arms = None
+    if sc.arms is not None:
+        from da3c_opt.sim.arms import PlanarArmTeam
+
+        arms = PlanarArmTeam(sc.arms, sc.team.grasp_points, plant.pose, optimise=optimise)
+        samples = arms.sample(plant.pose, plant.xdot, dt)
+        F_lim0 = np.array([s.F_kmax for s in samples])
+    else:
+        assert sc.team.F_max is not None
+        samples = None
+        F_lim0 = np.array(sc.team.F_max, dtype=float)
+    delta = sc.team.delta_fraction * F_lim0  # δ fixed from the initial limits (Appendix A)
+
+    make = _controller_factory(sc, aware, saturation)
+    ctrls = [make(k, xdot0, delta[k]) for k in range(K)]
+    bspec = sc.bus if bus is None else bus
+    the_bus = CommunicationBus(drop=bspec.drop, delay=bspec.delay, seed=bspec.seed)
+
+    # logs
+    pose_l = np.empty((N, 3))
+    xdot_l = np.empty((N, 3))
+    xref_l = np.empty((N, K, 3))
+    Fn_l = np.zeros((N, K, 2))
+    Fb_l = np.zeros((N, K, 2))
+    Fa_l = np.zeros((N, K, 2))
+    dF_l = np.zeros((N, K, 2))
+    Fm_l = np.empty((N, K, 2))
+    act_l = np.ones((N, K), dtype=bool)
+    sent_l = np.zeros((N, K), dtype=bool)
+    q_l = tau_l = None
+    if arms is not None:
+        n = arms.robots[0].n
+        q_l = np.empty((N, K, n))
+        tau_l = np.empty((N, K, n))
+
+    scale = np.ones(K)
+    on = np.ones(K, dtype=bool)
+    events = list(sc.events)
+    ev_i = 0
+    last_ref = np.tile(np.asarray(xdot0, dtype=float), (K, 1))
+    names = sc.team.names
+
+    it = range(N)
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=N, desc=f"{sc.name} {variant}", unit="step", leave=False, mininterval=0.5)
+    F_app = np.zeros((K, 2))
+    for k in it:
+        tk = k * dt
+        while ev_i < len(events) and events[ev_i].t <= tk + 1e-12:
+            ev = events[ev_i]
+            if ev.kind in ("mass", "inertia", "mu_l", "mu_r"):
+                plant.set_param(ev.kind, ev.value)
+            else:
+                j = names.index(str(ev.robot))
+                if ev.kind == "force_scale":
+                    scale[j] *= ev.value
+                else:
+                    on[j] = False
+            ev_i += 1
+        if samples is not None:
+            F_lim = np.array([s.F_kmax for s in samples])
+        else:
+            F_lim = F_lim0
+        F_lim = F_lim * scale[:, None]
+        xo = plant.xdot.copy()
+        F_app[:] = 0.0
+        for j in range(K):
+            if not on[j]:
+                the_bus.deliver(tk, names[j])  # a switched-off robot's inbox is discarded
+                xref_l[k, j] = last_ref[j]
+                continue
+            obs = Observation(
+                t=tk,
+                xdot_o=xo,
+                F_ref=ref.F_ref[k],
+                messages=the_bus.deliver(tk, names[j]),
+                F_max=F_lim[j],
+            )
+            out = ctrls[j].step(obs, dt)  # type: ignore[attr-defined]
+            if out.message is not None:
+                the_bus.publish(out.message)
+                sent_l[k, j] = True
+            F_app[j] = out.F_applied
+            Fn_l[k, j] = out.F_nominal
+            Fb_l[k, j] = out.F_bar
+            Fa_l[k, j] = out.F_applied
+            dF_l[k, j] = out.deficiency
+            xref_l[k, j] = out.xdot_ref
+            last_ref[j] = out.xdot_ref
+        pose_l[k] = plant.pose
+        xdot_l[k] = xo
+        Fm_l[k] = F_lim
+        act_l[k] = on
+        if arms is not None and samples is not None:
+            assert q_l is not None and tau_l is not None
+            for j, s in enumerate(samples):
+                q_l[k, j] = s.q
+                tau_l[k, j] = s.bias + s.J.T @ F_app[j]
+        plant.step(F_app, dt)
+        if arms is not None and samples is not None:
+            arms.advance(samples, dt)
+            if k + 1 < N:
+                samples = arms.sample(plant.pose, plant.xdot, dt)
+        if bar is not None and k % 250 == 0:
+            bar.update(min(250, N - bar.n))
+    if bar is not None:
+        bar.update(N - bar.n)
+        bar.close()
+
+    return TeamRun(
+        name=sc.name,
+        variant=variant,
+        robots=tuple(names),
+        t=ref.t,
+        pose=pose_l,
+        xdot=xdot_l,
+        xdot_des=ref.xdot_des,
+        F_ref=ref.F_ref,
+        xdot_ref=xref_l,
+        F_nominal=Fn_l,
+        F_bar=Fb_l,
+        F_applied=Fa_l,
+        deficiency=dF_l,
+        F_max=Fm_l,
+        active=act_l,
+        sent=sent_l,
+        messages=int(the_bus.messages),
+        bytes=int(the_bus.bytes),
+        q=q_l,
+        tau=tau_l,
+        tau_max=None if arms is None else np.array(arms.tau_max),
+        events=tuple((e.t, e.kind, e.robot or "", e.value) for e in sc.events),
+    )
+
+
+def with_bus(sc: Scenario, drop: float = 0.0, delay: float = 0.0, seed: int = 0) -> Scenario:
+    """A copy of ``sc`` with another bus."""
+    return dataclasses.replace(sc, bus=BusSpec(drop=drop, delay=delay, seed=seed))
