@@ -1,0 +1,341 @@
+"""Null-space force-manipulability tracking, velocity law (``eqn:null_space_geometry_tracking``).
+
+The paper (Sec. III-B) writes
+
+    q̇ = J⁺ ẋ + (I − J⁺ J) (𝒥^{f†})ᵀ K_M vec(Log_{M^f}(M_t))
+
+with 𝒥^f the (k, n) force-manipulability Jacobian (column j = mandel(∂M^f/∂q_j), k = m(m+1)/2).
+``(𝒥^†)ᵀ`` is (k, n) and cannot multiply the (k,) vector vec(Log): the dimensions require 𝒥^†
+(n, k), which is also what the descent direction asks for — to first order δM ≈ 𝒥 δq, so δq = 𝒥^† vec(Log)
+is the least-squares joint step that moves M^f toward M_t along the geodesic (Jaquier et al.'s code
+uses 𝒥^† as well). This module implements 𝒥^†.
+
+Choices where the paper is silent (see ``docs/manipulability.md``):
+
+* **Target scale** (``scale``). The nominal ellipsoid is unitless (l_x = 1) while M^f carries N².
+  Default ``"volume"``: the target is rescaled at every call to the current WFME's determinant,
+  M_t ← (det M^f / det M_t)^{1/m} M_t, so only the *shape* (orientation and aspect ratio) is
+  tracked and the null-space motion is not asked for volume it cannot deliver. The affine-invariant
+  distance to that rescaled target is then the shape distance min_s δ(M^f, s M_t) (the rescaling
+  minimises it over s), and the step descends it. A float ``scale`` demands a force instead: the
+  target's longest semi-axis is set to ``scale`` [N]. ``"none"`` uses M_t as given [N²].
+* **Metric** (``metric``). Default ``"affine"``: the error and the Jacobian are expressed in the
+  affine-invariant metric at M^f (whitened by M^{f −1/2}):
+  error = mandel(log(M^{-1/2} M_t M^{-1/2})) and column j = mandel(M^{-1/2} ∂M/∂q_j M^{-1/2}). Then vᵀ 𝒥 q̇ is exactly −½ d/dt δ²(M^f, M_t),
+  so the step is a descent direction of the affine-invariant distance, and the gain is unitless
+  per second for any robot (N² or kN² alike). ``"euclidean"`` is the paper's literal form (plain
+  Mandel vectors of Log and ∂M/∂q), whose gain carries 1/N².
+* **Null-space step** (``projection``). ``"projected"`` (default): q̇_N = N (𝒥 N)^† K v — the
+  least-squares step restricted to the null space, which guarantees vᵀ 𝒥 q̇_N >= 0 (no increase of
+  the distance to first order from the null-space term). ``"paper"``: q̇_N = N 𝒥^† K v, the literal
+  equation, which projects an unconstrained step and can lose the descent property.
+* **Damping**: every pseudo-inverse is damped (SVD, σ / (σ² + λ²)) so a singular J or 𝒥 gives a
+  finite step, never NaN. ``damping`` [m] applies to J; ``manip_damping`` (relative to σ_max of the
+  matrix being inverted) to 𝒥 and 𝒥 N.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from da3c_opt._validate import FloatArray, as_array, as_positive_scalar, as_spd, as_vector
+from da3c_opt.errors import InvalidInputError, UnknownNameError
+from da3c_opt.geometry.spd import distance, log_map, mandel, mandel_unchecked, unmandel
+from da3c_opt.manipulability.jacobian import force_manipulability
+from da3c_opt.robots.model import RobotModel
+
+METRICS = ("affine", "euclidean")
+PROJECTIONS = ("projected", "paper")
+
+
+def damped_pinv(A: FloatArray, damping: float) -> FloatArray:
+    """Damped pseudo-inverse V diag(σ / (σ² + λ²)) Uᵀ of A (p, r) → (r, p); finite for any A."""
+    U, s, Vt = np.linalg.svd(A, full_matrices=False)
+    inv = (
+        s / (s * s + damping * damping) if damping > 0 else np.where(s > 1e-12 * s.max(), 1 / s, 0)
+    )
+    return np.asarray((Vt.T * inv) @ U.T, dtype=float)
+
+
+def _check_robot(robot: Any) -> RobotModel:
+    if not isinstance(robot, RobotModel):
+        raise UnknownNameError("robot", type(robot).__name__, ["RobotModel"])
+    return robot
+
+
+def _sqrt_inv(M: FloatArray) -> FloatArray:
+    w, V = np.linalg.eigh(M)
+    return np.asarray((V / np.sqrt(w)) @ V.T, dtype=float)
+
+
+def scale_target(M_target: Any, M_current: Any, scale: str | float = "volume") -> FloatArray:
+    """The nominal task ellipsoid M_t (unitless) scaled to carry N² like the WFME.
+
+    Args:
+        M_target: (m, m) SPD nominal task ellipsoid (``eqn:nominal_task_ellipsoid``).
+        M_current: (m, m) SPD current WFME M^f [N²].
+        scale: ``"volume"`` — (det M^f / det M_t)^{1/m} M_t, same volume as the WFME, only the
+            shape is tracked; a positive float F [N] — the longest semi-axis becomes F
+            (M_t · F² / λ_max(M_t)); ``"none"`` — M_t unchanged (already in N²).
+
+    Returns:
+        (m, m) SPD scaled target [N²].
+    """
+    Mc = as_spd(M_current, "M_current")
+    Mt = as_spd(M_target, "M_target", Mc.shape[0])
+    if isinstance(scale, str):
+        if scale == "volume":
+            m = Mt.shape[0]
+            _, ld_c = np.linalg.slogdet(Mc)
+            _, ld_t = np.linalg.slogdet(Mt)
+            return np.asarray(Mt * np.exp((ld_c - ld_t) / m), dtype=float)
+        if scale == "none":
+            return Mt
+        raise UnknownNameError("scale", scale, ["volume", "none", "<force [N]>"])
+    F = as_positive_scalar(scale, "scale")
+    return np.asarray(Mt * (F * F / np.linalg.eigvalsh(Mt)[-1]), dtype=float)
+
+
+@dataclass(frozen=True)
+class TrackingTerms:
+    """Everything one tracking step needs, evaluated at one configuration.
+
+    Attributes:
+        J: (m, n) task Jacobian [m/rad].
+        J_pinv: (n, m) damped pseudo-inverse of J.
+        null_projector: (n, n) I − J⁺J.
+        M: (m, m) WFME M^f [N²].
+        M_target: (m, m) scaled target [N²] (see :func:`scale_target`).
+        manip_jacobian: (k, n) force-manipulability Jacobian in the chosen metric
+            (``"affine"``: unitless per rad; ``"euclidean"``: N²/rad).
+        error: (k,) Mandel vector of Log_{M^f}(M_t) in the chosen metric.
+        distance: affine-invariant distance δ(M^f, M_t) (unitless).
+        metric: ``"affine"`` or ``"euclidean"``.
+    """
+
+    J: FloatArray
+    J_pinv: FloatArray
+    null_projector: FloatArray
+    M: FloatArray
+    M_target: FloatArray
+    manip_jacobian: FloatArray
+    error: FloatArray
+    distance: float
+    metric: str
+
+
+def tracking_terms(
+    robot: RobotModel,
+    q: Any,
+    M_target: Any,
+    damping: float = 1e-3,
+    rows: Sequence[int] | None = None,
+    *,
+    scale: str | float = "volume",
+    metric: str = "affine",
+    jacobian_backend: str = "numeric",
+    wfme_damping: float = 1e-6,
+) -> TrackingTerms:
+    """Evaluate J, J⁺, I − J⁺J, M^f, the scaled target, 𝒥 and the error at q.
+
+    Args:
+        robot: the robot.
+        q: (n,) joint positions [rad].
+        M_target: (m, m) SPD nominal task ellipsoid (unitless unless ``scale="none"``).
+        damping: damping λ [m] of J⁺ = Jᵀ(J Jᵀ + λ² I)⁻¹ (>= 0).
+        rows: task rows of the 6×n Jacobian (default ``robot.task_rows``).
+        scale, metric: see the module docstring.
+        jacobian_backend: backend of :func:`force_manipulability`.
+        wfme_damping: λ_f [1/N] of M^f = (J W² Jᵀ + λ_f² I)⁻¹, so a singular J gives a large but
+            finite WFME (never NaN); 1e-6 is negligible next to J W of every built-in robot.
+    """
+    rb = _check_robot(robot)
+    qv = as_vector(q, "q", rb.n)
+    lam = as_positive_scalar(damping, "damping", allow_zero=True)
+    if metric not in METRICS:
+        raise UnknownNameError("metric", str(metric), list(METRICS))
+    r = rb.rows(rows)
+    m = len(r)
+    Mt0 = as_spd(M_target, "M_target", m)
+    lam_f = as_positive_scalar(wfme_damping, "wfme_damping", allow_zero=True)
+    fm = force_manipulability(rb, qv, rows=r, backend=jacobian_backend, damping=lam_f)
+    J = np.asarray(fm.task_jacobian, dtype=float)
+    Jp = damped_pinv(J, lam)
+    N = np.eye(rb.n) - Jp @ J
+    M = np.asarray(fm.matrix, dtype=float)
+    Mt = scale_target(Mt0, M, scale)
+    jac = np.asarray(fm.jacobian, dtype=float)
+    L = log_map(M, Mt)
+    if metric == "affine":
+        S = _sqrt_inv(M)
+        err = mandel(S @ L @ S)
+        dM = np.stack([unmandel(jac[:, j]) for j in range(rb.n)])  # (n, m, m)
+        jac = mandel_unchecked(S @ dM @ S).T
+    else:
+        err = mandel(L)
+    return TrackingTerms(
+        J=J,
+        J_pinv=Jp,
+        null_projector=N,
+        M=M,
+        M_target=Mt,
+        manip_jacobian=np.asarray(jac, dtype=float),
+        error=np.asarray(err, dtype=float),
+        distance=float(distance(M, Mt)),
+        metric=metric,
+    )
+
+
+def gain_vector(gain: Any, k: int) -> FloatArray:
+    """K_M as a (k,) diagonal: a scalar >= 0 or a (k,) vector of entries >= 0."""
+    g = as_array(gain, "gain")
+    if g.ndim == 0:
+        g = np.full(k, float(g))
+    elif g.shape != (k,):
+        raise InvalidInputError("gain", f"a scalar or shape ({k},), got {g.shape}", gain)
+    if np.any(g < 0):
+        raise InvalidInputError("gain", "non-negative entries", gain)
+    return np.asarray(g, dtype=float)
+
+
+@dataclass(frozen=True)
+class TrackingStep:
+    """One evaluation of the velocity law.
+
+    Attributes:
+        dq: (n,) joint velocity q̇ = q̇_task + q̇_null [rad/s].
+        dq_task: (n,) J⁺ ẋ [rad/s].
+        dq_null: (n,) null-space term [rad/s].
+        distance: affine-invariant distance δ(M^f, M_t) before the step (unitless).
+        M: (m, m) WFME [N²]; M_target: (m, m) scaled target [N²].
+        task_residual: ‖J q̇ − ẋ‖ [m/s] (non-zero only through damping).
+    """
+
+    dq: FloatArray
+    dq_task: FloatArray
+    dq_null: FloatArray
+    distance: float
+    M: FloatArray
+    M_target: FloatArray
+    task_residual: float
+
+
+def null_space_step(
+    terms: TrackingTerms, gain_k: FloatArray, projection: str, manip_damping: float
+) -> FloatArray:
+    """The null-space term q̇_N of ``eqn:null_space_geometry_tracking`` (see module docstring)."""
+    N = terms.null_projector
+    jac = terms.manip_jacobian
+    v = gain_k * terms.error
+    if projection == "projected":
+        A = jac @ N
+    elif projection == "paper":
+        A = jac
+    else:
+        raise UnknownNameError("projection", str(projection), list(PROJECTIONS))
+    smax = float(np.linalg.norm(A, 2)) if A.size else 0.0
+    if smax <= 1e-300:
+        return np.zeros(N.shape[0])
+    return np.asarray(N @ (damped_pinv(A, manip_damping * smax) @ v), dtype=float)
+
+
+def tracking_velocity_step(
+    robot: RobotModel,
+    q: Any,
+    xdot_task: Any,
+    M_target: Any,
+    gain: Any,
+    damping: float = 1e-3,
+    rows: Sequence[int] | None = None,
+    *,
+    scale: str | float = "volume",
+    metric: str = "affine",
+    projection: str = "projected",
+    manip_damping: float = 0.05,
+    jacobian_backend: str = "numeric",
+    wfme_damping: float = 1e-6,
+) -> TrackingStep:
+    """Velocity law ``eqn:null_space_geometry_tracking`` with its diagnostics.
+
+    q̇ = J⁺ ẋ + (I − J⁺J) 𝒥^† K_M vec(Log_{M^f}(M_t))   (𝒥^†, not (𝒥^†)ᵀ: module docstring).
+
+    Args:
+        robot: the robot.
+        q: (n,) joint positions [rad].
+        xdot_task: (m,) task velocity ẋ [m/s] (rows ``rows``).
+        M_target: (m, m) SPD nominal task ellipsoid (``eqn:nominal_task_ellipsoid``).
+        gain: K_M, scalar or (k,) diagonal, >= 0 [1/s with ``metric="affine"``].
+        damping: λ [m] of the damped J⁺ (>= 0).
+        rows: task rows (default ``robot.task_rows``).
+        scale: target scaling (:func:`scale_target`).
+        metric: ``"affine"`` (default) or ``"euclidean"`` (paper's literal vectors).
+        projection: ``"projected"`` (default, N (𝒥N)^†) or ``"paper"`` (N 𝒥^†).
+        manip_damping: relative damping of 𝒥's pseudo-inverse (>= 0).
+        jacobian_backend: backend of :func:`force_manipulability`.
+        wfme_damping: λ_f [1/N] of the WFME (see :func:`tracking_terms`).
+
+    Raises:
+        InvalidInputError: wrong shapes, non-finite values, non-SPD target, negative gain.
+    """
+    rb = _check_robot(robot)
+    terms = tracking_terms(
+        rb,
+        q,
+        M_target,
+        damping,
+        rows,
+        scale=scale,
+        metric=metric,
+        jacobian_backend=jacobian_backend,
+        wfme_damping=wfme_damping,
+    )
+    xd = as_vector(xdot_task, "xdot_task", terms.J.shape[0])
+    g = gain_vector(gain, terms.error.size)
+    md = as_positive_scalar(manip_damping, "manip_damping", allow_zero=True)
+    dq_task = terms.J_pinv @ xd
+    dq_null = null_space_step(terms, g, projection, md)
+    dq = dq_task + dq_null
+    return TrackingStep(
+        dq=dq,
+        dq_task=dq_task,
+        dq_null=dq_null,
+        distance=terms.distance,
+        M=terms.M,
+        M_target=terms.M_target,
+        task_residual=float(np.linalg.norm(terms.J @ dq - xd)),
+    )
+
+
+def nullspace_tracking_velocity(
+    robot: RobotModel,
+    q: Any,
+    xdot_task: Any,
+    M_target: Any,
+    gain: Any,
+    damping: float = 1e-3,
+    rows: Sequence[int] | None = None,
+    **options: Any,
+) -> FloatArray:
+    """Joint velocity q̇ (n,) [rad/s] of ``eqn:null_space_geometry_tracking``.
+
+    Same arguments as :func:`tracking_velocity_step` (``options``: ``scale``, ``metric``,
+    ``projection``, ``manip_damping``, ``jacobian_backend``, ``wfme_damping``); returns only q̇.
+    """
+    return tracking_velocity_step(robot, q, xdot_task, M_target, gain, damping, rows, **options).dq
+
+
+__all__ = [
+    "TrackingStep",
+    "TrackingTerms",
+    "damped_pinv",
+    "gain_vector",
+    "null_space_step",
+    "nullspace_tracking_velocity",
+    "scale_target",
+    "tracking_terms",
+    "tracking_velocity_step",
+]
