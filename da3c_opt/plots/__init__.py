@@ -1,0 +1,1 @@
+"""Figures (matplotlib is imported inside the plotting functions, never at package import)."""
