@@ -6,9 +6,9 @@ The paper (Sec. III-B) writes
 
 with 𝒥^f the (k, n) force-manipulability Jacobian (column j = mandel(∂M^f/∂q_j), k = m(m+1)/2).
 ``(𝒥^†)ᵀ`` is (k, n) and cannot multiply the (k,) vector vec(Log): the dimensions require 𝒥^†
-(n, k), which is also what the descent direction asks for — to first order δM ≈ 𝒥 δq, so δq = 𝒥^† vec(Log)
-is the least-squares joint step that moves M^f toward M_t along the geodesic (Jaquier et al.'s code
-uses 𝒥^† as well). This module implements 𝒥^†.
+(n, k), which is also what the descent direction asks for — to first order δM ≈ 𝒥 δq, so
+δq = 𝒥^† vec(Log) is the least-squares joint step that moves M^f toward M_t along the geodesic
+(Jaquier et al.'s code uses 𝒥^† as well). This module implements 𝒥^†.
 
 Choices where the paper is silent (see ``docs/manipulability.md``):
 
@@ -21,8 +21,9 @@ Choices where the paper is silent (see ``docs/manipulability.md``):
   target's longest semi-axis is set to ``scale`` [N]. ``"none"`` uses M_t as given [N²].
 * **Metric** (``metric``). Default ``"affine"``: the error and the Jacobian are expressed in the
   affine-invariant metric at M^f (whitened by M^{f −1/2}):
-  error = mandel(log(M^{-1/2} M_t M^{-1/2})) and column j = mandel(M^{-1/2} ∂M/∂q_j M^{-1/2}). Then vᵀ 𝒥 q̇ is exactly −½ d/dt δ²(M^f, M_t),
-  so the step is a descent direction of the affine-invariant distance, and the gain is unitless
+  error v = mandel(log(M^{-1/2} M_t M^{-1/2})), column j = mandel(M^{-1/2} ∂M/∂q_j M^{-1/2}).
+  Then vᵀ 𝒥 q̇ is exactly −½ d/dt δ²(M^f, M_t), so the step is a descent direction of the
+  affine-invariant distance, and the gain is unitless
   per second for any robot (N² or kN² alike). ``"euclidean"`` is the paper's literal form (plain
   Mandel vectors of Log and ∂M/∂q), whose gain carries 1/N².
 * **Null-space step** (``projection``). ``"projected"`` (default): q̇_N = N (𝒥 N)^† K v — the
