@@ -1,0 +1,621 @@
+"""The ability-aware adaptive controller of one robot (paper Sec. IV-B).
+
+Control law (after ``eqn:actual_model``)
+
+    F_k = K_xkᵀ ẋ_o + K_rkᵀ F_t* + K_nkᵀ N_cg + W_φkᵀ Φ_k,
+
+saturated by the µ-modification of Appendix A (:mod:`da3c_opt.control.saturation`), applied
+force F_k + ΔF_k (``eqn:constrained system dynamics``). Each robot integrates its own copy of
+the modified reference model (``eqn:modified reference model``)
+
+    ẍ_o* = A* ẋ_o* + B* (F_t* + Σ_j K_fjᵀ ΔF_j − N_cg),
+
+its own term K_fkᵀ ΔF_k plus the terms received from the bus, and the adaptive laws
+(``eqn:adaptive_law``) with e = ẋ_o − ẋ_o*:
+
+    K̇_xk = −Γ_xk ẋ_o eᵀ P B̂_k,  K̇_rk = −Γ_rk F_t* eᵀ P B̂_k,  K̇_nk = −Γ_nk N_cg eᵀ P B̂_k,
+    Ẇ_φk = −Γ_φk Φ_k eᵀ P B̂_k,   K̇_fk = Γ_fk ΔF_k eᵀ P B*.
+
+Departures from the paper, and choices where it is silent:
+
+* B_k in the adaptive laws is unknown (it contains the true mass and inertia); we use the nominal
+  B̂_k = M_o*⁻¹ G_k from the nominal parameters and the robot's own grasp point.
+* The adaptive laws and the reference model are integrated by explicit Euler with the step dt
+  given to :meth:`AdaptiveController.step`: the output at time t uses the state at t, then the
+  state moves to t + dt using the signals at t.
+* Initial gains, when not given: K_x = K_n = 0, W_φ = 0, K_rᵀ = S / K (each of the K robots
+  supplies 1/K of the linear part of F_t*; S selects the force rows), K_fᵀ = G_k (the ideal
+  K_fk* = B*⁻¹ B_k of Appendix B when the nominal parameters are the true ones).
+* :meth:`AdaptiveController.step` only receives an :class:`Observation`: the measured object
+  velocity, the reference input, the robot's own current limits and the bus messages. The
+  constructor only receives the nominal parameters, the robot's own grasp point and the public
+  team size. The true parameters and the other robots are never visible to it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+
+from da3c_opt._validate import FloatArray, as_array, as_positive_scalar, as_spd, as_vector
+from da3c_opt.control.bus import DeficiencyMessage
+from da3c_opt.control.lyapunov import solve_lyapunov, trace_term
+from da3c_opt.control.object_model import (
+    ObjectParams,
+    grasp_point,
+    grasp_wrench_map,
+    state_dim,
+)
+from da3c_opt.control.rbf import RBFConfig, RBFFeatures
+from da3c_opt.control.reference import ReferenceModel
+from da3c_opt.control.saturation import (
+    SaturationResult,
+    _clip_box,
+    _clip_polytope,
+    _erode,
+    _mu_box,
+    _mu_polytope,
+)
+from da3c_opt.errors import InvalidInputError
+
+SATURATIONS = ("box", "polytope")
+
+
+@dataclass(frozen=True)
+class Gains:
+    """Controller gains of one robot.
+
+    Attributes:
+        K_x: (d, f) state gain [N·s/m].
+        K_r: (d, f) reference-input gain [-].
+        K_n: (d, f) gravity / nonlinear-term gain [-].
+        W_phi: (p, f) RBF weights [N] (p = 0 without RBF).
+        K_f: (f, d) deficiency gain of the modified reference [-].
+    """
+
+    K_x: FloatArray
+    K_r: FloatArray
+    K_n: FloatArray
+    W_phi: FloatArray
+    K_f: FloatArray
+
+    def as_tuple(self) -> tuple[FloatArray, ...]:
+        """(K_x, K_r, K_n, W_phi, K_f)."""
+        return (self.K_x, self.K_r, self.K_n, self.W_phi, self.K_f)
+
+
+@dataclass(frozen=True)
+class AdaptiveConfig:
+    """Design parameters of the adaptive controller (shared by aware and agnostic variants).
+
+    Attributes:
+        gamma_x, gamma_r, gamma_n, gamma_phi, gamma_f: adaptation gains Γ, each a positive
+            scalar (Γ = γ E) or an SPD matrix of size d, d, d, p, f.
+        Q: SPD (d, d) of the Lyapunov equation, or a positive scalar (Q = q E); default E.
+        mu: µ > 0 of the µ-modification.
+        delta: (f,) safety margin δ [N]; when None, δ = delta_fraction · F_max at every step.
+        delta_fraction: δ as a fraction of the current F_max (in (0, 1)), used when delta is None.
+        saturation: "box" (Appendix A, per axis against F_max) or "polytope" (projection onto
+            the robot's force polytope given in the observation).
+        aware: True: DA3C (µ-modification, deficiency broadcast, modified reference); False:
+            the ability-agnostic baseline (output clipped to the limits, no feedback).
+        rbf: RBF features, or None for no W_φᵀ Φ term.
+        force_dim: f for a spatial problem (3 forces or 6 wrench components); planar is 2.
+        initial_gains: gains at t = 0 (default: see module docstring).
+        adapt: False freezes the gains (the reference model is still integrated).
+    """
+
+    gamma_x: Any = 1.0
+    gamma_r: Any = 1.0
+    gamma_n: Any = 1.0
+    gamma_phi: Any = 1.0
+    gamma_f: Any = 1.0
+    Q: Any = 1.0
+    mu: float = 1.0
+    delta: Any = None
+    delta_fraction: float = 0.1
+    saturation: str = "box"
+    aware: bool = True
+    rbf: RBFConfig | None = None
+    force_dim: int | None = None
+    initial_gains: Gains | None = None
+    adapt: bool = True
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "mu", as_positive_scalar(self.mu, "mu"))
+        if self.saturation not in SATURATIONS:
+            raise InvalidInputError("saturation", f"one of {SATURATIONS}", self.saturation)
+        if self.delta is not None:
+            d = as_vector(self.delta, "delta")
+            if np.any(d <= 0.0):
+                raise InvalidInputError("delta", "strictly positive margins [N]", self.delta)
+            object.__setattr__(self, "delta", d)
+        frac = as_positive_scalar(self.delta_fraction, "delta_fraction")
+        if frac >= 1.0:
+            raise InvalidInputError("delta_fraction", "a fraction in (0, 1)", frac)
+        object.__setattr__(self, "delta_fraction", frac)
+        if self.force_dim is not None and self.force_dim not in (2, 3, 6):
+            raise InvalidInputError("force_dim", "2 (planar), 3 or 6 (spatial)", self.force_dim)
+        if self.rbf is not None and not isinstance(self.rbf, RBFConfig):
+            raise InvalidInputError("rbf", "an RBFConfig or None", self.rbf)
+        if self.initial_gains is not None and not isinstance(self.initial_gains, Gains):
+            raise InvalidInputError("initial_gains", "a Gains or None", self.initial_gains)
+
+
+@dataclass(frozen=True)
+class Observation:
+    """Everything a robot's controller may use at time t.
+
+    Attributes:
+        t: time [s].
+        xdot_o: (d,) measured object velocity [m/s, rad/s].
+        F_ref: (d,) reference input F_t* [N, N·m].
+        messages: deficiency messages delivered by the bus since the last step.
+        F_max: (f,) this robot's current per-axis force limit F_kmax [N] (box variant; for
+            the polytope variant optional, used to scale delta_fraction).
+        polytope: (A (p, f), b (p,)) this robot's current force polytope {A F <= b}
+            (polytope variant).
+    """
+
+    t: float
+    xdot_o: Any
+    F_ref: Any
+    messages: tuple[DeficiencyMessage, ...] = ()
+    F_max: Any = None
+    polytope: tuple[Any, Any] | None = None
+
+
+@dataclass(frozen=True)
+class ControlOutput:
+    """What the controller of robot k produces at time t.
+
+    Attributes:
+        t: time [s].
+        F_nominal: (f,) F_k before saturation [N].
+        F_bar: (f,) µ-modified F̄_k [N] (F_k for the agnostic baseline).
+        F_applied: (f,) F_k + ΔF_k, the force the robot must apply [N]; within its limits.
+        deficiency: (f,) ΔF_k [N].
+        xdot_ref: (d,) this robot's copy of the (modified) reference state ẋ_o* at t.
+        error: (d,) e = ẋ_o − ẋ_o*.
+        deficiency_wrench: (d,) K_fkᵀ ΔF_k (zeros when not saturated or agnostic).
+        message: the broadcast (only when ΔF_k ≠ 0 and aware), else None.
+    """
+
+    t: float
+    F_nominal: FloatArray
+    F_bar: FloatArray
+    F_applied: FloatArray
+    deficiency: FloatArray
+    xdot_ref: FloatArray
+    error: FloatArray
+    deficiency_wrench: FloatArray
+    message: DeficiencyMessage | None = None
+
+    @property
+    def saturated(self) -> bool:
+        """True when ΔF_k ≠ 0."""
+        return bool(np.any(self.deficiency != 0.0))
+
+
+@dataclass(frozen=True)
+class ControllerState:
+    """Snapshot of a controller's internal state (copies)."""
+
+    xdot_ref: FloatArray
+    gains: Gains
+    steps: int
+
+
+@dataclass
+class _Pending:
+    output: ControlOutput
+    z: FloatArray
+    e: FloatArray
+    n_cg: FloatArray
+    F_ref: FloatArray
+    deficiency: FloatArray
+    own_wrench: FloatArray
+    saturated: bool = False
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+def _gamma(value: Any, size: int, name: str) -> tuple[FloatArray | None, float]:
+    """(matrix or None, scalar) representation of an adaptation gain."""
+    if np.ndim(value) == 0:
+        return None, as_positive_scalar(value, name)
+    return as_spd(value, name, size), 1.0
+
+
+class AdaptiveController:
+    """DA3C controller of one robot (ability-aware unless ``config.aware`` is False).
+
+    Args:
+        name: robot name (the sender of its bus messages).
+        grasp: r_k (2,) planar or (3,) spatial [m], from the object's centre of mass to this
+            robot's grasp point, world frame.
+        nominal: nominal object parameters (m_o*, I_o*, µ_l*, µ_r*); NOT the true ones.
+        config: design parameters.
+        n_robots: K, the (public) team size, used for the default initial gains.
+        xdot0: (d,) initial reference state ẋ_o*(0) (default zeros).
+    """
+
+    def __init__(
+        self,
+        name: str,
+        grasp: Any,
+        nominal: ObjectParams,
+        config: AdaptiveConfig,
+        n_robots: int,
+        xdot0: Any = None,
+    ) -> None:
+        if not isinstance(name, str) or not name:
+            raise InvalidInputError("name", "a non-empty robot name", name)
+        if not isinstance(config, AdaptiveConfig):
+            raise InvalidInputError("config", "an AdaptiveConfig", config)
+        if isinstance(n_robots, bool) or not isinstance(n_robots, (int, np.integer)):
+            raise InvalidInputError("n_robots", "a positive integer", n_robots)
+        if n_robots < 1:
+            raise InvalidInputError("n_robots", "a positive integer", n_robots)
+        r, planar = grasp_point(grasp, "grasp")
+        self.name = name
+        self.config = config
+        self.n_robots = int(n_robots)
+        self.planar = planar
+        self.grasp = r
+        d = state_dim(planar)
+        if planar:
+            if config.force_dim not in (None, 2):
+                raise InvalidInputError("force_dim", "2 for a planar problem", config.force_dim)
+            f = 2
+        else:
+            f = config.force_dim if config.force_dim is not None else 3
+            if f == 2:
+                raise InvalidInputError("force_dim", "3 or 6 for a spatial problem", f)
+        self.d, self.f = d, f
+        self.reference = ReferenceModel.from_params(nominal, planar)
+        self._A = self.reference.A_star
+        self._B = self.reference.B_star
+        self._nominal_mass = nominal.mass
+        self._nominal_inertia = nominal.inertia_matrix
+        self._g = np.array(nominal.gravity, dtype=float)
+        Q = config.Q
+        Qm = float(Q) * np.eye(d) if np.ndim(Q) == 0 else Q
+        if np.ndim(Q) == 0 and not (np.isfinite(float(Q)) and float(Q) > 0):
+            raise InvalidInputError("Q", "a positive scalar or an SPD (d, d) matrix", Q)
+        self.P = solve_lyapunov(self._A, Qm)
+        self.Q = as_spd(Qm, "Q", d)
+        self.G = grasp_wrench_map(r, planar, wrench=(f == 6))  # (d, f)
+        self.B_hat = self._B @ self.G  # nominal B_k (d, f)
+        self._PB = self.P @ self.B_hat  # (d, f)
+        self._PBs = self.P @ self._B  # (d, d)
+        self._rbf = RBFFeatures(config.rbf, d) if config.rbf is not None else None
+        p = self._rbf.n_features if self._rbf is not None else 0
+        self.n_features = p
+        self._nz = 3 * d + p
+        # adaptation gains: block structure over z = [ẋ_o, F_t*, N_cg, Φ]
+        blocks = [
+            _gamma(config.gamma_x, d, "gamma_x"),
+            _gamma(config.gamma_r, d, "gamma_r"),
+            _gamma(config.gamma_n, d, "gamma_n"),
+            _gamma(config.gamma_phi, p, "gamma_phi") if p else (None, 1.0),
+        ]
+        sizes = [d, d, d, p]
+        self._gamma_scalar = all(m is None for m, _ in blocks)
+        gvec = np.concatenate([np.full(s, g) for (_, g), s in zip(blocks, sizes, strict=True)])
+        self._gamma_vec = gvec
+        Gm = np.zeros((self._nz, self._nz))
+        o = 0
+        for (mat, g), s in zip(blocks, sizes, strict=True):
+            Gm[o : o + s, o : o + s] = mat if mat is not None else g * np.eye(s)
+            o += s
+        self._gamma_mat = Gm
+        gf_mat, gf = _gamma(config.gamma_f, f, "gamma_f")
+        self._gamma_f = gf_mat if gf_mat is not None else gf * np.eye(f)
+        self._gammas_for_v = (
+            Gm[:d, :d],
+            Gm[d : 2 * d, d : 2 * d],
+            Gm[2 * d : 3 * d, 2 * d : 3 * d],
+            Gm[3 * d :, 3 * d :],
+            self._gamma_f,
+        )
+        if config.delta is not None and config.delta.shape != (f,):
+            raise InvalidInputError(
+                "delta", f"shape ({f},), got {config.delta.shape}", config.delta
+            )
+        self._delta = None if config.delta is None else np.array(config.delta, dtype=float)
+        gains = config.initial_gains or self.default_gains()
+        self._theta = np.zeros((self._nz, f))
+        self._K_f = np.zeros((f, d))
+        self._set_gains(gains)
+        self._xref = np.zeros(d) if xdot0 is None else as_vector(xdot0, "xdot0", d).copy()
+        self._steps = 0
+        self._pending: _Pending | None = None
+        self._zero_d = np.zeros(d)
+
+    # ------------------------------------------------------------------ gains and state
+
+    def default_gains(self) -> Gains:
+        """Initial gains from nominal knowledge only (module docstring)."""
+        d, f, p = self.d, self.f, self.n_features
+        S = np.zeros((f, d))
+        S[np.arange(f), np.arange(f)] = 1.0
+        return Gains(
+            K_x=np.zeros((d, f)),
+            K_r=S.T / self.n_robots,
+            K_n=np.zeros((d, f)),
+            W_phi=np.zeros((p, f)),
+            K_f=self.G.T.copy(),
+        )
+
+    def _set_gains(self, gains: Gains) -> None:
+        d, f, p = self.d, self.f, self.n_features
+        shapes = {"K_x": (d, f), "K_r": (d, f), "K_n": (d, f), "W_phi": (p, f), "K_f": (f, d)}
+        values = {}
+        for key, shape in shapes.items():
+            values[key] = as_array(
+                getattr(gains, key), f"initial_gains.{key}", shape=shape, allow_empty=True
+            )
+        self._theta[:d] = values["K_x"]
+        self._theta[d : 2 * d] = values["K_r"]
+        self._theta[2 * d : 3 * d] = values["K_n"]
+        self._theta[3 * d :] = values["W_phi"]
+        self._K_f[:] = values["K_f"]
+
+    @property
+    def gains(self) -> Gains:
+        """Current gains (copies)."""
+        d = self.d
+        th = self._theta
+        return Gains(
+            K_x=th[:d].copy(),
+            K_r=th[d : 2 * d].copy(),
+            K_n=th[2 * d : 3 * d].copy(),
+            W_phi=th[3 * d :].copy(),
+            K_f=self._K_f.copy(),
+        )
+
+    @property
+    def K_x(self) -> FloatArray:
+        """(d, f) current K_x."""
+        return self._theta[: self.d].copy()
+
+    @property
+    def K_r(self) -> FloatArray:
+        """(d, f) current K_r."""
+        return self._theta[self.d : 2 * self.d].copy()
+
+    @property
+    def K_n(self) -> FloatArray:
+        """(d, f) current K_n."""
+        return self._theta[2 * self.d : 3 * self.d].copy()
+
+    @property
+    def W_phi(self) -> FloatArray:
+        """(p, f) current RBF weights."""
+        return self._theta[3 * self.d :].copy()
+
+    @property
+    def K_f(self) -> FloatArray:
+        """(f, d) current K_f."""
+        return self._K_f.copy()
+
+    @property
+    def xdot_ref(self) -> FloatArray:
+        """(d,) this robot's copy of the reference state ẋ_o*."""
+        return self._xref.copy()
+
+    @property
+    def state(self) -> ControllerState:
+        """Snapshot of the reference state and gains."""
+        return ControllerState(xdot_ref=self._xref.copy(), gains=self.gains, steps=self._steps)
+
+    @property
+    def gammas(self) -> tuple[FloatArray, ...]:
+        """(Γ_x, Γ_r, Γ_n, Γ_φ, Γ_f) as matrices."""
+        return tuple(g.copy() for g in self._gammas_for_v)
+
+    def lyapunov_gain_term(self, ideal: Gains) -> float:
+        """This robot's share Σ tr(K̃ᵀ Γ⁻¹ K̃) of the Lyapunov function V (Appendix B), with
+        K̃ = K − K* for the given ideal gains."""
+        total = 0.0
+        for K, Ks, g in zip(
+            self.gains.as_tuple(), ideal.as_tuple(), self._gammas_for_v, strict=True
+        ):
+            if K.size:
+                total += trace_term(K - Ks, g)
+        return total
+
+    def lyapunov_error_term(self, xdot_o: Any) -> float:
+        """eᵀ P e with e = ẋ_o − ẋ_o* (this robot's reference copy)."""
+        e = as_vector(xdot_o, "xdot_o", self.d) - self._xref
+        return float(e @ self.P @ e)
+
+    # --------------------------------------------------------------------------- stepping
+
+    def _check_obs(self, obs: Observation) -> tuple[FloatArray, FloatArray]:
+        if not isinstance(obs, Observation):
+            raise InvalidInputError("obs", "an Observation", obs)
+        d = self.d
+        x = np.asarray(obs.xdot_o, dtype=float)
+        F_ref = np.asarray(obs.F_ref, dtype=float)
+        if x.shape != (d,):
+            raise InvalidInputError("obs.xdot_o", f"shape ({d},), got {x.shape}", obs.xdot_o)
+        if F_ref.shape != (d,):
+            raise InvalidInputError("obs.F_ref", f"shape ({d},), got {F_ref.shape}", obs.F_ref)
+        if not (np.isfinite(x).all() and np.isfinite(F_ref).all()):
+            raise InvalidInputError("obs", "finite xdot_o and F_ref (no NaN or inf)", obs)
+        return x, F_ref
+
+    def _f_max(self, obs: Observation, required: bool) -> FloatArray | None:
+        if obs.F_max is None:
+            if required:
+                raise InvalidInputError("obs.F_max", f"the ({self.f},) per-axis force limit [N]")
+            return None
+        Fm = np.asarray(obs.F_max, dtype=float)
+        if Fm.shape != (self.f,) or not np.isfinite(Fm).all() or np.any(Fm <= 0.0):
+            raise InvalidInputError(
+                "obs.F_max", f"({self.f},) finite, strictly positive limits [N]", obs.F_max
+            )
+        return Fm
+
+    def _delta_for(self, F_max: FloatArray) -> FloatArray:
+        if self._delta is None:
+            return self.config.delta_fraction * F_max
+        if np.any(self._delta >= F_max):
+            raise InvalidInputError(
+                "delta", f"delta < F_max on every axis (F_max = {F_max.tolist()})", self._delta
+            )
+        return self._delta
+
+    def _saturate(self, F: FloatArray, obs: Observation) -> SaturationResult:
+        cfg = self.config
+        if cfg.saturation == "box":
+            F_max = self._f_max(obs, required=True)
+            assert F_max is not None
+            if not cfg.aware:
+                return _clip_box(F, F_max)
+            return _mu_box(F, F_max, F_max - self._delta_for(F_max), cfg.mu)
+        if obs.polytope is None:
+            raise InvalidInputError("obs.polytope", "(A, b) of the robot's force polytope")
+        A = np.asarray(obs.polytope[0], dtype=float)
+        b = np.asarray(obs.polytope[1], dtype=float)
+        if A.ndim != 2 or A.shape[1] != self.f or b.shape != (A.shape[0],):
+            raise InvalidInputError(
+                "obs.polytope", f"(A (p, {self.f}), b (p,)), got {A.shape}, {b.shape}"
+            )
+        if not (np.isfinite(A).all() and np.isfinite(b).all()) or np.any(b <= 0.0):
+            raise InvalidInputError(
+                "obs.polytope", "finite (A, b) with b > 0 (zero force strictly inside)"
+            )
+        if not cfg.aware:
+            return _clip_polytope(F, A, b)
+        F_max = self._f_max(obs, required=False)
+        if F_max is None:
+            # the largest centred cube inside the polytope scales delta_fraction
+            F_max = np.full(self.f, float(np.min(b / np.abs(A).sum(axis=1))))
+        delta = self._delta_for(F_max)
+        return _mu_polytope(F, A, b, _erode(A, b, delta), cfg.mu)
+
+    def _n_cg(self, x: FloatArray) -> FloatArray:
+        if self.planar:
+            return self._zero_d
+        om = x[3:]
+        return np.concatenate(
+            [-self._nominal_mass * self._g, np.cross(om, self._nominal_inertia @ om)]
+        )
+
+    def compute(self, obs: Observation) -> ControlOutput:
+        """The control output at obs.t from the current state; does not change the state.
+
+        Call :meth:`advance` with the same observation and the returned output to move the
+        state by dt (or use :meth:`step` for both).
+        """
+        x, F_ref = self._check_obs(obs)
+        d = self.d
+        n_cg = self._n_cg(x)
+        z = np.empty(self._nz)
+        z[:d] = x
+        z[d : 2 * d] = F_ref
+        z[2 * d : 3 * d] = n_cg
+        if self._rbf is not None:
+            z[3 * d :] = self._rbf(x)
+        F = z @ self._theta  # (f,)
+        sat = self._saturate(F, obs)
+        e = x - self._xref
+        message = None
+        if self.config.aware and sat.saturated:
+            own = sat.deficiency @ self._K_f  # K_fᵀ ΔF (d,)
+            message = DeficiencyMessage(
+                sender=self.name, t=float(obs.t), deficiency=sat.deficiency, wrench=own
+            )
+        else:
+            own = self._zero_d
+        out = ControlOutput(
+            t=float(obs.t),
+            F_nominal=F,
+            F_bar=sat.F_bar,
+            F_applied=sat.F_applied,
+            deficiency=sat.deficiency,
+            xdot_ref=self._xref.copy(),
+            error=e,
+            deficiency_wrench=own,
+            message=message,
+        )
+        self._pending = _Pending(
+            output=out,
+            z=z,
+            e=e,
+            n_cg=n_cg,
+            F_ref=F_ref,
+            deficiency=sat.deficiency,
+            own_wrench=own,
+            saturated=sat.saturated,
+        )
+        return out
+
+    def advance(
+        self, output: ControlOutput, messages: tuple[DeficiencyMessage, ...], dt: float
+    ) -> None:
+        """Integrate the modified reference model and the adaptive laws over dt [s] (explicit
+        Euler), using the signals of ``output`` (from :meth:`compute`) and the other robots'
+        deficiency messages delivered for this step."""
+        pend = self._pending
+        if pend is None or pend.output is not output:
+            raise InvalidInputError("output", "the ControlOutput of the last compute() call")
+        if not (isinstance(dt, (float, int)) and np.isfinite(dt) and dt > 0.0):
+            raise InvalidInputError("dt", "a positive finite time step [s]", dt)
+        self._pending = None
+        d = self.d
+        u = pend.F_ref - pend.n_cg
+        if self.config.aware:
+            u = u + pend.own_wrench
+            for msg in messages:
+                if msg.sender == self.name:
+                    continue
+                w = msg.wrench
+                if np.shape(w) != (d,):
+                    raise InvalidInputError(
+                        "messages", f"wrench of shape ({d},) from {msg.sender!r}", np.shape(w)
+                    )
+                u = u + w
+        e = pend.e
+        if self.config.adapt:
+            ePB = e @ self._PB  # (f,) = eᵀ P B̂_k
+            if self._gamma_scalar:
+                self._theta -= dt * np.outer(self._gamma_vec * pend.z, ePB)
+            else:
+                self._theta -= dt * np.outer(self._gamma_mat @ pend.z, ePB)
+            if self.config.aware and pend.saturated:
+                self._K_f += dt * np.outer(self._gamma_f @ pend.deficiency, e @ self._PBs)
+        self._xref = self._xref + dt * (self._A @ self._xref + self._B @ u)
+        self._steps += 1
+
+    def step(self, obs: Observation, dt: float) -> ControlOutput:
+        """One control period: :meth:`compute` at obs.t, then :meth:`advance` by dt with
+        obs.messages. Returns the output at obs.t."""
+        out = self.compute(obs)
+        self.advance(out, obs.messages, dt)
+        return out
+
+    def reset(self, xdot0: Any = None, gains: Gains | None = None) -> None:
+        """Reset the reference state (default zeros) and the gains (default initial gains)."""
+        self._xref = np.zeros(self.d) if xdot0 is None else as_vector(xdot0, "xdot0", self.d)
+        self._set_gains(gains or self.config.initial_gains or self.default_gains())
+        self._steps = 0
+        self._pending = None
+
+    def with_config(self, **changes: Any) -> AdaptiveConfig:
+        """A copy of this controller's config with ``changes`` applied."""
+        return replace(self.config, **changes)
+
+
+__all__ = [
+    "AdaptiveConfig",
+    "AdaptiveController",
+    "ControlOutput",
+    "ControllerState",
+    "Gains",
+    "Observation",
+]

@@ -1,0 +1,38 @@
+"""Ability-agnostic baseline (the paper's comparison, after Culbertson et al. 2018).
+
+The same adaptive controller as DA3C, but without any knowledge of its limits in the loop: no
+µ-modification, no deficiency feedback into the reference model, no messages. Its nominal output
+F_k is clipped to the limits (per axis to ±F_max, or projected onto the force polytope) because
+a real robot cannot apply more, and the gains keep adapting against the unmodified reference.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from typing import Any
+
+from da3c_opt.control.adaptive import AdaptiveConfig, AdaptiveController
+from da3c_opt.control.object_model import ObjectParams
+
+
+def agnostic_config(config: AdaptiveConfig) -> AdaptiveConfig:
+    """``config`` with ``aware=False``."""
+    return replace(config, aware=False)
+
+
+class AgnosticController(AdaptiveController):
+    """:class:`AdaptiveController` forced to ``aware=False`` (same arguments)."""
+
+    def __init__(
+        self,
+        name: str,
+        grasp: Any,
+        nominal: ObjectParams,
+        config: AdaptiveConfig,
+        n_robots: int,
+        xdot0: Any = None,
+    ) -> None:
+        super().__init__(name, grasp, nominal, agnostic_config(config), n_robots, xdot0)
+
+
+__all__ = ["AgnosticController", "agnostic_config"]

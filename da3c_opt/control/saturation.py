@@ -1,0 +1,316 @@
+"""Input saturation: positive µ-modification and control deficiency (Appendix A).
+
+Box variant (the paper's, ``sec:mu_modification``), per task axis with F_kmax^δ = F_kmax − δ:
+
+    F̄_k = (F_k + µ F_kmax^δ sat(F_k / F_kmax^δ)) / (1 + µ)
+         = F_k                               if |F_k| <= F_kmax^δ
+           (F_k + µ F_kmax^δ) / (1 + µ)      if F_k > F_kmax^δ
+           (F_k − µ F_kmax^δ) / (1 + µ)      if F_k < −F_kmax^δ
+    ΔF_k = F_kmax sat(F̄_k / F_kmax) − F_k,     applied force F_k + ΔF_k = clip(F̄_k, ±F_kmax).
+
+The piecewise form is what is evaluated, so that ΔF_k is *exactly* zero inside the limits.
+
+Polytope variant (ours): F_kmax sat(·/F_kmax) is the Euclidean projection onto the box
+{|F| <= F_kmax}. Replacing the box by the robot's force polytope P = {F : A F <= b} and the
+δ-box by the eroded polytope P_δ = {F : A F + |A| δ <= b} (the forces F for which the whole box
+F ± δ stays in P; for a box P this is exactly F_kmax − δ) gives
+
+    F̄_k = F_k                                  if F_k ∈ P_δ
+           (F_k + µ Π_{P_δ}(F_k)) / (1 + µ)     otherwise
+    applied = Π_P(F̄_k),   ΔF_k = applied − F_k.
+
+Π is the exact Euclidean projection: for task dimension m <= 3 by enumerating active sets of
+1..m constraints (the projection is the projection onto the affine hull of its active face, so it
+is the nearest feasible candidate), for larger m by a small QP solved with Clarabel.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cache
+from itertools import combinations
+from typing import Any
+
+import numpy as np
+
+from da3c_opt._validate import FloatArray, as_array, as_positive_scalar, as_vector
+from da3c_opt.errors import InvalidInputError, SolverError
+
+#: relative feasibility tolerance of the projection (scaled by 1 + max |b|)
+FEAS_TOL = 1e-10
+
+
+@dataclass(frozen=True)
+class SaturationResult:
+    """Result of saturating a nominal force F_k (f,) [N].
+
+    Attributes:
+        F_bar: (f,) µ-modified force F̄_k (equals F_k for the clipping baseline).
+        F_applied: (f,) F_k + ΔF_k, the force the robot applies (within its limits).
+        deficiency: (f,) ΔF_k, exactly zero when F_k is inside the δ-shrunk limits.
+        saturated: True when ΔF_k ≠ 0.
+    """
+
+    F_bar: FloatArray
+    F_applied: FloatArray
+    deficiency: FloatArray
+    saturated: bool
+
+
+# --------------------------------------------------------------------------- box variant
+
+
+def _mu_box(F: FloatArray, F_max: FloatArray, F_delta: FloatArray, mu: float) -> SaturationResult:
+    """Hot path of :func:`mu_modification_box` without validation."""
+    inside = np.abs(F) <= F_delta
+    if inside.all():
+        zero = np.zeros_like(F)
+        return SaturationResult(F, F, zero, False)
+    F_bar = np.where(inside, F, (F + mu * np.copysign(F_delta, F)) / (1.0 + mu))
+    applied = np.minimum(np.maximum(F_bar, -F_max), F_max)
+    deficiency = applied - F
+    return SaturationResult(F_bar, applied, deficiency, bool(np.any(deficiency != 0.0)))
+
+
+def _check_limits(F: Any, F_max: Any, delta: Any) -> tuple[FloatArray, FloatArray, FloatArray]:
+    Fv = as_vector(F, "F")
+    f = Fv.shape[0]
+    Fm = as_vector(F_max, "F_max", f)
+    if np.any(Fm <= 0.0):
+        raise InvalidInputError("F_max", "strictly positive per-axis limits [N]", F_max)
+    dv = as_vector(delta, "delta", f)
+    if np.any(dv <= 0.0) or np.any(dv >= Fm):
+        raise InvalidInputError(
+            "delta", f"0 < delta < F_max on every axis (F_max = {Fm.tolist()})", delta
+        )
+    return Fv, Fm, dv
+
+
+def mu_modification_box(F: Any, F_max: Any, delta: Any, mu: float) -> SaturationResult:
+    """µ-modification and control deficiency of Appendix A (``sec:mu_modification``), per axis.
+
+    Args:
+        F: (f,) nominal control input F_k [N].
+        F_max: (f,) per-axis force limit F_kmax [N] (e.g. ``capability.max_box``), > 0.
+        delta: (f,) safety margin δ [N], 0 < δ < F_max.
+        mu: µ > 0, the design constant.
+
+    Raises:
+        InvalidInputError: bad shapes, non-positive F_max, δ outside (0, F_max), µ <= 0.
+    """
+    Fv, Fm, dv = _check_limits(F, F_max, delta)
+    m = as_positive_scalar(mu, "mu")
+    return _mu_box(Fv, Fm, Fm - dv, m)
+
+
+def clip_box(F: Any, F_max: Any) -> SaturationResult:
+    """Ability-agnostic saturation: the nominal F_k clipped to ±F_max (F̄ = F_k)."""
+    Fv = as_vector(F, "F")
+    Fm = as_vector(F_max, "F_max", Fv.shape[0])
+    if np.any(Fm <= 0.0):
+        raise InvalidInputError("F_max", "strictly positive per-axis limits [N]", F_max)
+    return _clip_box(Fv, Fm)
+
+
+def _clip_box(F: FloatArray, F_max: FloatArray) -> SaturationResult:
+    applied = np.minimum(np.maximum(F, -F_max), F_max)
+    deficiency = applied - F
+    return SaturationResult(F, applied, deficiency, bool(np.any(deficiency != 0.0)))
+
+
+# ----------------------------------------------------------------------- polytope variant
+
+
+@cache
+def _active_subsets(p: int, m: int) -> tuple[np.ndarray, ...]:
+    """Index arrays (N_s, s) of all s-subsets of p constraints, s = 1..min(m, p)."""
+    return tuple(
+        np.array(list(combinations(range(p), s)), dtype=np.intp).reshape(-1, s)
+        for s in range(1, min(m, p) + 1)
+    )
+
+
+def _project_enum(A: FloatArray, b: FloatArray, x: FloatArray, tol: float) -> FloatArray:
+    """Exact projection onto {A y <= b} for small m by active-set enumeration (no checks)."""
+    p, m = A.shape
+    best: FloatArray | None = None
+    best_d = np.inf
+    for subsets in _active_subsets(p, m):
+        As = A[subsets]  # (N, s, m)
+        r = np.einsum("nsm,m->ns", As, x) - b[subsets]  # (N, s) residual A_S x − b_S
+        gram = np.einsum("nsm,ntm->nst", As, As)  # (N, s, s)
+        s = As.shape[1]
+        if s == 1:
+            g = gram[:, 0, 0]
+            ok = g > 1e-14
+            lam = np.where(ok, r[:, 0] / np.where(ok, g, 1.0), 0.0)[:, None]
+        else:
+            det = np.linalg.det(gram)
+            scale = np.einsum("nss->n", gram) ** s
+            ok = np.abs(det) > 1e-12 * np.maximum(scale, 1e-300)
+            if not ok.any():
+                continue
+            lam = np.zeros_like(r)
+            lam[ok] = np.linalg.solve(gram[ok], r[ok][..., None])[..., 0]
+        y = x[None, :] - np.einsum("nsm,ns->nm", As, lam)  # (N, m)
+        feas = ok & np.all(y @ A.T <= b + tol, axis=1)
+        if not feas.any():
+            continue
+        dist = np.where(feas, np.sum((y - x) ** 2, axis=1), np.inf)
+        i = int(np.argmin(dist))
+        if dist[i] < best_d:
+            best_d = float(dist[i])
+            best = y[i]
+    if best is None:
+        raise InvalidInputError("polytope", "a non-empty polytope {A F <= b}", None)
+    return best
+
+
+def _project_qp(A: FloatArray, b: FloatArray, x: FloatArray) -> FloatArray:
+    """Projection onto {A y <= b} by a QP solved with Clarabel (any dimension)."""
+    import clarabel
+    import scipy.sparse as sp
+
+    p, m = A.shape
+    P = sp.identity(m, format="csc")
+    q = -x
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    settings.tol_gap_abs = 1e-12
+    settings.tol_gap_rel = 1e-12
+    settings.tol_feas = 1e-12
+    solver = clarabel.DefaultSolver(
+        P, q, sp.csc_matrix(A), b, [clarabel.NonnegativeConeT(p)], settings
+    )
+    sol = solver.solve()
+    if str(sol.status) not in ("Solved", "AlmostSolved"):
+        raise SolverError(
+            f"polytope projection failed: {sol.status}", backend="clarabel", status=sol.status
+        )
+    y = np.asarray(sol.x, dtype=float)
+    # pull the tiny interior-point infeasibility back inside along the violated rows
+    viol = A @ y - b
+    if np.any(viol > 0.0):
+        y = _project_enum_small_fix(A, b, y)
+    return y
+
+
+def _project_enum_small_fix(A: FloatArray, b: FloatArray, y: FloatArray) -> FloatArray:
+    """Scale y towards the origin (assumed interior) until A y <= b holds exactly."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratios = np.where(A @ y > 0.0, b / (A @ y), np.inf)
+    t = min(1.0, float(np.min(ratios)))
+    return y * t
+
+
+def _project(A: FloatArray, b: FloatArray, x: FloatArray) -> FloatArray:
+    tol = FEAS_TOL * (1.0 + float(np.max(np.abs(b))))
+    if np.all(A @ x <= b):
+        return x
+    if A.shape[1] <= 3:
+        return _project_enum(A, b, x, tol)
+    return _project_qp(A, b, x)
+
+
+def check_polytope(A: Any, b: Any, f: int | None = None) -> tuple[FloatArray, FloatArray]:
+    """Validate an H-representation {F : A F <= b}: A (p, f), b (p,), the origin strictly inside."""
+    Am = as_array(A, "polytope.A", ndim=2)
+    if f is not None and Am.shape[1] != f:
+        raise InvalidInputError("polytope.A", f"shape (p, {f}), got {Am.shape}", A)
+    bv = as_vector(b, "polytope.b", Am.shape[0])
+    if np.any(bv <= 0.0):
+        raise InvalidInputError(
+            "polytope.b", "b > 0 (zero force strictly inside the force polytope)", b
+        )
+    return Am, bv
+
+
+def project_onto_polytope(A: Any, b: Any, x: Any) -> FloatArray:
+    """Euclidean projection of x (f,) onto {F : A F <= b} (exact for f <= 3, QP otherwise).
+
+    Args:
+        A: (p, f), b: (p,) H-representation, e.g. ``force_polytope(J, tau_max, bias)``.
+        x: (f,) point [N].
+    """
+    Am, bv = check_polytope(A, b)
+    xv = as_vector(x, "x", Am.shape[1])
+    return _project(Am, bv, xv)
+
+
+def erode_polytope(A: Any, b: Any, delta: Any) -> FloatArray:
+    """b_δ (p,) = b − |A| δ: {A F <= b_δ} = {F : F + [−δ, δ] ⊂ P} (Minkowski erosion by the δ-box).
+
+    Raises:
+        InvalidInputError (``delta``): the eroded polytope does not contain the origin strictly,
+            i.e. δ is too large for this polytope (the analogue of δ >= F_max).
+    """
+    Am, bv = check_polytope(A, b)
+    dv = as_vector(delta, "delta", Am.shape[1])
+    if np.any(dv <= 0.0):
+        raise InvalidInputError("delta", "delta > 0 on every axis", delta)
+    return _erode(Am, bv, dv)
+
+
+def _erode(A: FloatArray, b: FloatArray, delta: FloatArray) -> FloatArray:
+    bd = b - np.abs(A) @ delta
+    if np.any(bd <= 0.0):
+        raise InvalidInputError(
+            "delta",
+            "a margin small enough that the δ-eroded force polytope still contains the zero "
+            "force (the polytope analogue of delta < F_max)",
+            delta,
+        )
+    return bd
+
+
+def _mu_polytope(
+    F: FloatArray, A: FloatArray, b: FloatArray, b_delta: FloatArray, mu: float
+) -> SaturationResult:
+    if np.all(A @ F <= b_delta):
+        zero = np.zeros_like(F)
+        return SaturationResult(F, F, zero, False)
+    F_bar = (F + mu * _project(A, b_delta, F)) / (1.0 + mu)
+    applied = _project(A, b, F_bar)
+    deficiency = applied - F
+    return SaturationResult(F_bar, applied, deficiency, bool(np.any(deficiency != 0.0)))
+
+
+def mu_modification_polytope(F: Any, A: Any, b: Any, delta: Any, mu: float) -> SaturationResult:
+    """µ-modification against the robot's force polytope {A F <= b} (module docstring).
+
+    Args:
+        F: (f,) nominal control input F_k [N].
+        A, b: (p, f), (p,) force polytope H-representation (origin strictly inside).
+        delta: (f,) safety margin δ [N] (per axis, eroding the polytope by the δ-box).
+        mu: µ > 0.
+    """
+    Am, bv = check_polytope(A, b)
+    Fv = as_vector(F, "F", Am.shape[1])
+    m = as_positive_scalar(mu, "mu")
+    bd = erode_polytope(Am, bv, delta)
+    return _mu_polytope(Fv, Am, bv, bd, m)
+
+
+def clip_polytope(F: Any, A: Any, b: Any) -> SaturationResult:
+    """Ability-agnostic saturation against the polytope: applied = Π_P(F_k), F̄ = F_k."""
+    Am, bv = check_polytope(A, b)
+    Fv = as_vector(F, "F", Am.shape[1])
+    return _clip_polytope(Fv, Am, bv)
+
+
+def _clip_polytope(F: FloatArray, A: FloatArray, b: FloatArray) -> SaturationResult:
+    applied = _project(A, b, F)
+    deficiency = applied - F
+    return SaturationResult(F, applied, deficiency, bool(np.any(deficiency != 0.0)))
+
+
+__all__ = [
+    "SaturationResult",
+    "check_polytope",
+    "clip_box",
+    "clip_polytope",
+    "erode_polytope",
+    "mu_modification_box",
+    "mu_modification_polytope",
+    "project_onto_polytope",
+]
