@@ -305,13 +305,29 @@ def parse(
             raise ScenarioError(f"{where}: urdf", f"an existing URDF file, got {str(p)!r}", urdf_s)
         urdf = str(p.resolve())
 
-    q = _numbers(raw, "q", where)
-    n = len(q)
-    dq = _numbers(raw, "dq", where) if "dq" in raw else (0.0,) * n
-    ddq = _numbers(raw, "ddq", where) if "ddq" in raw else (0.0,) * n
-    for key, v in (("dq", dq), ("ddq", ddq)):
+    # the robot decides n: load it first, so that lengths are checked against it
+    try:
+        model = _robot_model(robot, urdf, ee_frame, None)
+    except UnknownNameError as exc:
+        raise UnknownNameError(f"{where}: {exc.argument}", str(exc.value), exc.known) from None
+    except Da3cError as exc:
+        field = "robot" if robot else "urdf"
+        raise ScenarioError(f"{where}: {field}", f"a loadable robot ({exc})") from None
+    n = int(model.n)
+    label = robot if robot is not None else str(urdf)
+
+    def check_length(key: str, v: tuple[float, ...]) -> None:
         if len(v) != n:
-            raise ScenarioError(f"{where}: {key}", f"{n} values (as many as q), got {len(v)}", v)
+            raise ScenarioError(
+                f"{where}: {key}", f"{n} values for robot {label!r} (n = {n}), got {len(v)}", v
+            )
+
+    q = _numbers(raw, "q", where)
+    check_length("q", q)
+    dq = _numbers(raw, "dq", where) if "dq" in raw else (0.0,) * n
+    check_length("dq", dq)
+    ddq = _numbers(raw, "ddq", where) if "ddq" in raw else (0.0,) * n
+    check_length("ddq", ddq)
     direction = _numbers(raw, "direction", where)
     if math.sqrt(sum(x * x for x in direction)) <= 1e-12:
         raise ScenarioError(f"{where}: direction", "a non-zero direction", list(direction))
@@ -338,10 +354,7 @@ def parse(
     tau_max: tuple[float, ...] | None = None
     if "tau_max" in raw:
         tau_max = _numbers(raw, "tau_max", where)
-        if len(tau_max) != n:
-            raise ScenarioError(
-                f"{where}: tau_max", f"{n} values (as many as q), got {len(tau_max)}"
-            )
+        check_length("tau_max", tau_max)
         if any(t <= 0 for t in tau_max):
             raise ScenarioError(f"{where}: tau_max", "strictly positive limits [N·m]", tau_max)
 
@@ -354,7 +367,14 @@ def parse(
     default_name = Path(where).stem if where.endswith(".toml") else where
     name = _string(raw, "name", where) if "name" in raw else default_name
 
-    problem = CapabilityProblem(
+    if rows is None and len(direction) != len(model.task_rows):
+        raise ScenarioError(
+            f"{where}: direction",
+            f"{len(model.task_rows)} values (the robot's task rows {list(model.task_rows)}), "
+            f"got {len(direction)}",
+            list(direction),
+        )
+    return CapabilityProblem(
         name=name,
         robot=robot,
         urdf=urdf,
@@ -369,32 +389,6 @@ def parse(
         description=description,
         source=where,
     )
-    # the robot decides n: check the vectors against it now, so that a bad file fails at load
-    try:
-        model = _robot_model(robot, urdf, ee_frame, None)
-    except ScenarioError:
-        raise
-    except UnknownNameError as exc:
-        raise UnknownNameError(f"{where}: {exc.argument}", str(exc.value), exc.known) from None
-    except Da3cError as exc:
-        field = "robot" if robot else "urdf"
-        raise ScenarioError(f"{where}: {field}", f"a loadable robot ({exc})") from None
-    checks: list[tuple[str, tuple[float, ...] | None]] = [("q", q), ("tau_max", tau_max)]
-    for key, v in checks:
-        if v is not None and len(v) != model.n:
-            raise ScenarioError(
-                f"{where}: {key}",
-                f"{model.n} values for robot {problem.robot_label!r} (n = {model.n}), got {len(v)}",
-                list(v),
-            )
-    if rows is None and len(direction) != len(model.task_rows):
-        raise ScenarioError(
-            f"{where}: direction",
-            f"{len(model.task_rows)} values (the robot's task rows {list(model.task_rows)}), "
-            f"got {len(direction)}",
-            list(direction),
-        )
-    return problem
 
 
 def load(source: str | Path) -> CapabilityProblem:
