@@ -1,0 +1,163 @@
+"""Ray executor: the runs of a sweep as Ray tasks, on a cluster or on a local Ray instance.
+
+- ``address=None``: a local Ray instance with ``num_cpus = workers`` (no dashboard, worker logs
+  not forwarded), shut down at the end.
+- ``address="HOST:PORT"`` (the GCS address printed by ``ray start --head``), ``"ray://HOST:PORT"``
+  (Ray client) or ``"auto"``: an existing cluster; the address is probed with a TCP connection
+  first, so an unreachable cluster fails with :class:`SweepBackendError` before any run.
+
+Every cluster node needs da3c_opt (and the modules of the spec's ``imports``) installed in the
+Python that Ray runs. Each task reserves one CPU; at most ``2 × workers`` tasks are in flight
+(``workers`` defaults to the cluster's CPU count), so results stream back and are written as they
+finish. A task whose worker dies is recorded as failed with Ray's message (Ray's own retry is
+disabled so that no run is done twice).
+
+Ray is an optional dependency: ``pip install da3c_opt[ray]``.
+"""
+
+from __future__ import annotations
+
+import socket
+from collections.abc import Callable, Sequence
+from typing import Any
+
+from da3c_opt.sweep.execute import RunRecord, RunTask, SweepBackendError, execute_run, failed_record
+
+#: seconds to wait for a TCP connection to a Ray address
+PROBE_TIMEOUT = 5.0
+
+
+def ray_available() -> bool:
+    """True when the ``ray`` package can be imported."""
+    try:
+        import ray  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def _import_ray() -> Any:
+    try:
+        import ray
+    except ImportError:
+        raise SweepBackendError(
+            "backend 'ray' needs the ray package: pip install 'da3c_opt[ray]'", "ray"
+        ) from None
+    return ray
+
+
+def parse_address(address: str) -> tuple[str, int] | None:
+    """(host, port) of ``HOST:PORT`` or ``ray://HOST:PORT``; ``None`` for ``"auto"``.
+
+    Raises:
+        SweepBackendError: not of one of these forms.
+    """
+    if address == "auto":
+        return None
+    text = address[len("ray://") :] if address.startswith("ray://") else address
+    host, sep, port = text.rpartition(":")
+    if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise SweepBackendError(
+            f"address: expected HOST:PORT, ray://HOST:PORT or auto, got {address!r}",
+            "ray",
+            address,
+        )
+    return host.strip("[]"), int(port)
+
+
+def probe_address(address: str, timeout: float = PROBE_TIMEOUT) -> None:
+    """Check that a TCP connection to the Ray address can be opened.
+
+    Raises:
+        SweepBackendError: the address is malformed or nothing answers there.
+    """
+    hp = parse_address(address)
+    if hp is None:
+        return
+    try:
+        with socket.create_connection(hp, timeout=timeout):
+            pass
+    except OSError as exc:
+        raise SweepBackendError(
+            f"cannot reach a Ray cluster at {address!r} ({exc}); start one with "
+            "'ray start --head' and pass the address it prints",
+            "ray",
+            address,
+        ) from None
+
+
+def connect(address: str | None, workers: int | None) -> bool:
+    """Initialise Ray (unless it already is); returns True when this call started it."""
+    ray = _import_ray()
+    if ray.is_initialized():
+        return False
+    kwargs: dict[str, Any] = {"log_to_driver": False, "configure_logging": True}
+    if address is None:
+        kwargs.update(num_cpus=workers, include_dashboard=False)
+    else:
+        probe_address(address)
+        kwargs["address"] = address
+    try:
+        ray.init(**kwargs)
+    except Exception as exc:
+        raise SweepBackendError(
+            f"ray.init failed{'' if address is None else f' for address {address!r}'}: "
+            f"{type(exc).__name__}: {exc}",
+            "ray",
+            address,
+        ) from None
+    return True
+
+
+def run_ray(
+    tasks: Sequence[RunTask],
+    on_record: Callable[[RunRecord], None],
+    workers: int | None = None,
+    address: str | None = None,
+    shutdown: bool = True,
+) -> None:
+    """Run ``tasks`` as Ray tasks, calling ``on_record`` as each finishes.
+
+    Args:
+        tasks: the runs to do.
+        on_record: called in this process with each finished run's record.
+        workers: CPUs of a local instance / tasks run at once (default: the cluster's CPUs).
+        address: Ray address (``None`` = start a local instance).
+        shutdown: shut Ray down at the end when this call started it.
+    """
+    if workers is not None and (
+        isinstance(workers, bool) or not isinstance(workers, int) or workers < 1
+    ):
+        raise SweepBackendError(f"workers: expected an integer >= 1, got {workers!r}", "ray")
+    ray = _import_ray()
+    started = connect(address, workers)
+    try:
+        if not tasks:
+            return
+        slots = workers or max(1, int(ray.cluster_resources().get("CPU", 1)))
+        remote = ray.remote(num_cpus=1, max_retries=0)(execute_run)
+        todo = list(tasks)[::-1]
+        in_flight: dict[Any, RunTask] = {}
+        try:
+            while todo or in_flight:
+                while todo and len(in_flight) < 2 * slots:
+                    task = todo.pop()
+                    in_flight[remote.remote(task)] = task
+                done, _ = ray.wait(list(in_flight), num_returns=1)
+                for ref in done:
+                    task = in_flight.pop(ref)
+                    try:
+                        record = ray.get(ref)
+                    except Exception as exc:  # worker died, task error outside execute_run
+                        record = failed_record(task, f"{type(exc).__name__}: {exc}")
+                    on_record(record)
+        except BaseException:
+            for ref in in_flight:
+                ray.cancel(ref, force=True)
+            raise
+    finally:
+        if started and shutdown:
+            ray.shutdown()
+
+
+__all__ = ["connect", "parse_address", "probe_address", "ray_available", "run_ray"]

@@ -1,0 +1,502 @@
+"""Sweep specs (TOML) → frozen :class:`SweepSpec`, and their deterministic expansion into runs.
+
+A spec names a registered target (:mod:`da3c_opt.sweep.targets`), overrides some of the target's
+defaults (``[base]``), and sweeps parameters over grids or distributions::
+
+    name = "capability_planar"        # optional (default: the file stem)
+    description = "..."               # optional
+    target = "capability"             # a registered target (da3c_opt.sweep.available_targets())
+    seed = 7                          # root seed of the sweep (integer >= 0)
+    samples = 40                      # runs per grid point (default 1 when a grid exists)
+    metrics = ["magnitude"]           # metrics to keep (default: all the target's metrics)
+    imports = ["my_pkg.my_targets"]   # optional modules that register extra targets
+
+    [base]                            # fixed overrides of the target's defaults
+    robot = "planar4_a"
+
+    [parameters.tau_scale]            # one table per swept parameter, exactly one of:
+    grid = [0.5, 1.0, 1.5]            #   grid: every value, Cartesian product over grid params
+    # dist = "uniform", low = 0.5, high = 1.5          # [low, high), low < high
+    # dist = "normal", mean = 1.0, std = 0.1           # optional low / high: truncated by
+    #                                                  #   rejection (never clipped)
+    # dist = "choice", values = [..], weights = [..]   # weights optional, >= 0, sum > 0
+
+Expansion (:func:`expand`): the grid parameters form a Cartesian product of G points (in the
+order the parameters are written, the last one varying fastest); each point is repeated
+``samples`` times, so there are G × samples runs. Run ``i`` (grid point ``i // samples``) owns
+the seed sequence ``SeedSequence(seed, spawn_key=(i,))`` — the i-th child of
+``SeedSequence(seed).spawn(...)`` — from which its distribution parameters are drawn and its own
+run seed is generated. Run i therefore gets the same parameters and seed whatever the backend,
+the worker count, the order runs finish in, or the number of runs in the sweep.
+
+Each run has a stable ``run_id``: the first 16 hex digits of the SHA-256 of the target name, the
+base overrides, the run's parameters and its run seed (JSON, sorted keys). Including the base
+overrides (the issue mentions target + parameters + seed) means that editing ``[base]`` never
+lets a resumed sweep skip runs that were done under other settings.
+
+Every check runs here, before any run starts: unknown keys, target, parameter and metric names,
+wrong types, empty grids and ranges, bad distributions, a non-positive sample count →
+:class:`~da3c_opt.errors.ScenarioError` / :class:`~da3c_opt.errors.UnknownNameError` naming the
+field (e.g. ``"parameters.tau_scale.low"``).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib
+import json
+import math
+import sys
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from da3c_opt.errors import Da3cError, ScenarioError, UnknownNameError
+from da3c_opt.sweep.targets import SweepTarget, get_target
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - Python 3.10
+    import tomli as tomllib
+
+#: directory of the example specs shipped with the package
+SPECS_DIR = Path(__file__).resolve().parent / "specs"
+
+DISTRIBUTIONS = ("uniform", "normal", "choice")
+_TOP_KEYS = {"name", "description", "target", "seed", "samples", "metrics", "imports", "base"}
+_TOP_KEYS |= {"parameters"}
+_DIST_KEYS = {
+    "uniform": ({"low", "high"}, set()),
+    "normal": ({"mean", "std"}, {"low", "high"}),
+    "choice": ({"values"}, {"weights"}),
+}
+#: attempts of the rejection sampler of a truncated normal before the spec is declared unusable
+_MAX_REJECTIONS = 10_000
+
+
+@dataclass(frozen=True)
+class ParameterSpec:
+    """How one parameter is swept.
+
+    Attributes:
+        name: the target's parameter name.
+        kind: ``"grid"``, ``"uniform"``, ``"normal"`` or ``"choice"``.
+        values: grid values or choice values (empty for uniform / normal).
+        weights: choice probabilities (normalised; ``None`` = equal).
+        low, high: uniform range, or optional truncation bounds of a normal.
+        mean, std: normal distribution.
+    """
+
+    name: str
+    kind: str
+    values: tuple[Any, ...] = ()
+    weights: tuple[float, ...] | None = None
+    low: float | None = None
+    high: float | None = None
+    mean: float | None = None
+    std: float | None = None
+
+    def draw(self, rng: np.random.Generator) -> Any:
+        """One value of a distribution parameter (grid parameters are not drawn)."""
+        if self.kind == "uniform":
+            assert self.low is not None and self.high is not None
+            return float(rng.uniform(self.low, self.high))
+        if self.kind == "normal":
+            assert self.mean is not None and self.std is not None
+            lo = -math.inf if self.low is None else self.low
+            hi = math.inf if self.high is None else self.high
+            for _ in range(_MAX_REJECTIONS):
+                x = float(rng.normal(self.mean, self.std))
+                if lo <= x <= hi:
+                    return x
+            raise ScenarioError(  # pragma: no cover - prevented by the acceptance check
+                f"parameters.{self.name}", "a normal whose [low, high] has non-negligible mass"
+            )
+        if self.kind == "choice":
+            k = int(rng.choice(len(self.values), p=self.weights))
+            return self.values[k]
+        raise AssertionError(f"grid parameter {self.name} is not drawn")  # pragma: no cover
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One run of a sweep.
+
+    Attributes:
+        index: position in the sweep (0 … n_runs − 1).
+        run_id: stable 16-hex-digit id (see the module docstring).
+        seed: the run's own seed (an integer in [0, 2**63)), for the target's randomness.
+        params: the swept parameters of this run (name → value), in spec order.
+    """
+
+    index: int
+    run_id: str
+    seed: int
+    params: dict[str, Any]
+
+
+@dataclass(frozen=True)
+class SweepSpec:
+    """A validated sweep spec.
+
+    Attributes:
+        name: sweep name (file stem by default).
+        target: registered target name.
+        seed: root seed (>= 0).
+        samples: runs per grid point (>= 1).
+        parameters: swept parameters, in file order.
+        base: fixed overrides of the target's defaults.
+        metrics: metrics kept in the table, in order.
+        imports: modules imported (in every worker too) before the target is looked up.
+        description: free text.
+        source: the file the spec was read from (``None`` when built from a dict).
+    """
+
+    name: str
+    target: str
+    seed: int
+    samples: int
+    parameters: tuple[ParameterSpec, ...]
+    base: dict[str, Any] = field(default_factory=dict)
+    metrics: tuple[str, ...] = ()
+    imports: tuple[str, ...] = ()
+    description: str = ""
+    source: Path | None = None
+
+    @property
+    def grid_size(self) -> int:
+        """Number of grid points G (1 without grid parameters)."""
+        return math.prod(len(p.values) for p in self.parameters if p.kind == "grid")
+
+    @property
+    def n_runs(self) -> int:
+        """Total number of runs, G × samples."""
+        return self.grid_size * self.samples
+
+    @property
+    def parameter_names(self) -> tuple[str, ...]:
+        return tuple(p.name for p in self.parameters)
+
+    def config(self, run: RunSpec) -> dict[str, Any]:
+        """The full configuration of a run: target defaults ← base ← run parameters."""
+        target = get_target(self.target)
+        cfg = dict(target.defaults)
+        cfg.update(self.base)
+        cfg.update(run.params)
+        return cfg
+
+
+# --------------------------------------------------------------------------- loading
+def _fail(argument: str, expected: str, value: Any = None) -> ScenarioError:
+    return ScenarioError(argument, expected, value)
+
+
+def _is_number(x: Any) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool)
+
+
+def _number(raw: Any, name: str) -> float:
+    if not _is_number(raw) or not math.isfinite(float(raw)):
+        raise _fail(name, f"a finite number, got {raw!r}", raw)
+    return float(raw)
+
+
+def _integer(raw: Any, name: str, minimum: int) -> int:
+    if isinstance(raw, bool) or not isinstance(raw, int) or raw < minimum:
+        raise _fail(name, f"an integer >= {minimum}, got {raw!r}", raw)
+    return raw
+
+
+def _check_keys(table: Mapping[str, Any], allowed: set[str], where: str) -> None:
+    unknown = sorted(set(table) - allowed)
+    if unknown:
+        prefix = f"{where}." if where else ""
+        raise _fail(f"{prefix}{unknown[0]}", f"one of the keys {sorted(allowed)}", unknown[0])
+
+
+def import_modules(modules: Sequence[str]) -> None:
+    """Import target plug-in modules (they register targets when imported)."""
+    for mod in modules:
+        try:
+            importlib.import_module(mod)
+        except ImportError as exc:
+            raise _fail("imports", f"importable modules; {mod!r} failed: {exc}", mod) from None
+
+
+def _parameter(name: str, raw: Any, target: SweepTarget) -> ParameterSpec:
+    where = f"parameters.{name}"
+    if name not in target.parameters:
+        raise UnknownNameError(where, name, sorted(target.parameters))
+    if not isinstance(raw, Mapping):
+        raise _fail(where, "a table with grid = [...] or dist = ...", raw)
+    if ("grid" in raw) == ("dist" in raw):
+        raise _fail(where, "exactly one of 'grid' or 'dist'", dict(raw))
+    if "grid" in raw:
+        _check_keys(raw, {"grid"}, where)
+        values = raw["grid"]
+        if not isinstance(values, list) or not values:
+            raise _fail(f"{where}.grid", "a non-empty list of values", values)
+        vals = tuple(
+            target.check_value(name, v, f"{where}.grid[{i}]") for i, v in enumerate(values)
+        )
+        return ParameterSpec(name, "grid", values=vals)
+    dist = raw["dist"]
+    if dist not in DISTRIBUTIONS:
+        raise UnknownNameError(f"{where}.dist", str(dist), list(DISTRIBUTIONS))
+    required, optional = _DIST_KEYS[dist]
+    _check_keys(raw, {"dist"} | required | optional, where)
+    missing = sorted(required - set(raw))
+    if missing:
+        raise _fail(f"{where}.{missing[0]}", f"a value ({dist} needs {sorted(required)})")
+    if dist == "choice":
+        values = raw["values"]
+        if not isinstance(values, list) or not values:
+            raise _fail(f"{where}.values", "a non-empty list of values", values)
+        vals = tuple(
+            target.check_value(name, v, f"{where}.values[{i}]") for i, v in enumerate(values)
+        )
+        weights = None
+        if "weights" in raw:
+            w = raw["weights"]
+            if not isinstance(w, list) or len(w) != len(vals):
+                raise _fail(f"{where}.weights", f"a list of {len(vals)} numbers", w)
+            wf = [_number(x, f"{where}.weights[{i}]") for i, x in enumerate(w)]
+            if min(wf) < 0.0 or sum(wf) <= 0.0:
+                raise _fail(f"{where}.weights", "non-negative numbers with a positive sum", w)
+            weights = tuple(x / sum(wf) for x in wf)
+        return ParameterSpec(name, "choice", values=vals, weights=weights)
+    if target.parameters[name].type is not float:
+        raise _fail(
+            f"{where}.dist",
+            f"grid or choice for a {target.parameters[name].type.__name__} parameter "
+            f"({dist} draws real numbers)",
+            dist,
+        )
+    if dist == "uniform":
+        low = _number(raw["low"], f"{where}.low")
+        high = _number(raw["high"], f"{where}.high")
+        if not low < high:
+            raise _fail(f"{where}.high", f"high > low (the range [{low}, {high}) is empty)", high)
+        target.check_value(name, low, f"{where}.low")
+        target.check_value(name, high, f"{where}.high")
+        return ParameterSpec(name, "uniform", low=low, high=high)
+    mean = _number(raw["mean"], f"{where}.mean")
+    std = _number(raw["std"], f"{where}.std")
+    if std <= 0.0:
+        raise _fail(f"{where}.std", f"a positive standard deviation, got {std}", std)
+    nlow = _number(raw["low"], f"{where}.low") if "low" in raw else None
+    nhigh = _number(raw["high"], f"{where}.high") if "high" in raw else None
+    return _normal(name, where, target, mean, std, nlow, nhigh)
+
+
+def _normal(
+    name: str,
+    where: str,
+    target: SweepTarget,
+    mean: float,
+    std: float,
+    low: float | None,
+    high: float | None,
+) -> ParameterSpec:
+    if low is not None and high is not None and not low < high:
+        raise _fail(f"{where}.high", f"high > low (the range [{low}, {high}] is empty)", high)
+    # the truncation must keep enough mass for the rejection sampler (>= 1e-3)
+    lo_z = -math.inf if low is None else (low - mean) / std
+    hi_z = math.inf if high is None else (high - mean) / std
+    mass = 0.5 * (math.erf(hi_z / math.sqrt(2)) - math.erf(lo_z / math.sqrt(2)))
+    if mass < 1e-3:
+        raise _fail(where, f"[low, high] to hold >= 0.1 % of the normal (holds {mass:.2e})")
+    if low is None or high is None:
+        # an untruncated side may draw any value: the target's bounds must then be explicit
+        target.check_value(name, mean, f"{where}.mean")
+        par = target.parameters[name]
+        if (low is None and par.low is not None) or (high is None and par.high is not None):
+            raise _fail(
+                where,
+                f"low/high truncation within the parameter's range {par.describe()} "
+                "(an untruncated normal would draw outside it)",
+            )
+    for key, v in (("low", low), ("high", high)):
+        if v is not None:
+            target.check_value(name, v, f"{where}.{key}")
+    return ParameterSpec(name, "normal", low=low, high=high, mean=mean, std=std)
+
+
+def spec_from_dict(
+    data: Mapping[str, Any], name: str = "sweep", source: Path | None = None
+) -> SweepSpec:
+    """Validate a spec given as a dictionary (the parsed TOML); see the module docstring."""
+    if not isinstance(data, Mapping):
+        raise _fail("spec", "a table", data)
+    _check_keys(data, _TOP_KEYS, "")
+    imports = data.get("imports", [])
+    if not isinstance(imports, list) or not all(isinstance(m, str) for m in imports):
+        raise _fail("imports", "a list of module names", imports)
+    import_modules(imports)
+    if "target" not in data:
+        raise _fail("target", "a target name (see da3c_opt.sweep.available_targets())")
+    target = get_target(data["target"])
+    sweep_name = data.get("name", name)
+    if not isinstance(sweep_name, str) or not sweep_name:
+        raise _fail("name", "a non-empty string", sweep_name)
+    description = data.get("description", "")
+    if not isinstance(description, str):
+        raise _fail("description", "a string", description)
+    seed = _integer(data.get("seed", 0), "seed", 0)
+
+    base_raw = data.get("base", {})
+    if not isinstance(base_raw, Mapping):
+        raise _fail("base", "a table of parameter overrides", base_raw)
+    base: dict[str, Any] = {}
+    for key, value in base_raw.items():
+        if key not in target.parameters:
+            raise UnknownNameError(f"base.{key}", key, sorted(target.parameters))
+        base[key] = target.check_value(key, value, f"base.{key}")
+
+    params_raw = data.get("parameters", {})
+    if not isinstance(params_raw, Mapping):
+        raise _fail("parameters", "a table of [parameters.NAME] tables", params_raw)
+    parameters = []
+    for key, raw in params_raw.items():
+        if key in base:
+            raise _fail(f"parameters.{key}", "a parameter not also fixed in [base]", key)
+        parameters.append(_parameter(key, raw, target))
+    has_grid = any(p.kind == "grid" for p in parameters)
+    has_dist = any(p.kind != "grid" for p in parameters)
+    if "samples" in data:
+        samples = _integer(data["samples"], "samples", 1)
+    elif has_dist or not has_grid:
+        raise _fail("samples", "the number of runs (an integer >= 1)")
+    else:
+        samples = 1
+
+    metrics_raw = data.get("metrics", list(target.metrics))
+    if not isinstance(metrics_raw, list) or not metrics_raw:
+        raise _fail("metrics", "a non-empty list of metric names", metrics_raw)
+    for m in metrics_raw:
+        if m not in target.metrics:
+            raise UnknownNameError("metrics", str(m), list(target.metrics))
+    if len(set(metrics_raw)) != len(metrics_raw):
+        raise _fail("metrics", "distinct metric names", metrics_raw)
+
+    spec = SweepSpec(
+        name=sweep_name,
+        target=target.name,
+        seed=seed,
+        samples=samples,
+        parameters=tuple(parameters),
+        base=base,
+        metrics=tuple(metrics_raw),
+        imports=tuple(imports),
+        description=description,
+        source=source,
+    )
+    # a target may check combinations (e.g. a parameter valid only for some robots) on the
+    # configurations of the grid points with the distributions' central values
+    target.check_config(spec.config(_probe_run(spec)))
+    return spec
+
+
+def _probe_run(spec: SweepSpec) -> RunSpec:
+    params: dict[str, Any] = {}
+    for p in spec.parameters:
+        if p.kind in ("grid", "choice"):
+            params[p.name] = p.values[0]
+        elif p.kind == "uniform":
+            assert p.low is not None and p.high is not None
+            params[p.name] = 0.5 * (p.low + p.high)
+        else:
+            params[p.name] = p.mean
+    return RunSpec(index=-1, run_id="", seed=0, params=params)
+
+
+def resolve_spec_path(spec: str | Path) -> Path:
+    """A spec path, or the name of a spec shipped with the package (``da3c_opt/sweep/specs``)."""
+    path = Path(spec)
+    if path.is_file():
+        return path
+    shipped = SPECS_DIR / f"{spec}.toml"
+    if not path.suffix and shipped.is_file():
+        return shipped
+    known = sorted(p.stem for p in SPECS_DIR.glob("*.toml"))
+    raise ScenarioError("spec", f"an existing TOML file or a shipped spec {known}", str(spec))
+
+
+def load_spec(spec: str | Path) -> SweepSpec:
+    """Read and validate a sweep spec file (or a shipped spec by name)."""
+    path = resolve_spec_path(spec)
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as exc:
+        raise _fail("spec", f"valid TOML in {path} ({exc})", str(path)) from None
+    return spec_from_dict(data, name=path.stem, source=path)
+
+
+# --------------------------------------------------------------------------- expansion
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, (np.floating, np.integer, np.bool_)):
+        return value.item()
+    return value
+
+
+def run_id_of(target: str, base: Mapping[str, Any], params: Mapping[str, Any], seed: int) -> str:
+    """Stable id of a run: SHA-256 of (target, base, params, seed) as sorted JSON, 16 hex digits."""
+    payload = json.dumps(
+        {
+            "target": target,
+            "base": {k: _jsonable(v) for k, v in base.items()},
+            "params": {k: _jsonable(v) for k, v in params.items()},
+            "seed": int(seed),
+        },
+        sort_keys=True,
+        separators=(",", ":"),
+    )
+    return hashlib.sha256(payload.encode("utf-8")).hexdigest()[:16]
+
+
+def make_run(spec: SweepSpec, index: int) -> RunSpec:
+    """Run ``index`` of the sweep (deterministic; independent of the other runs)."""
+    if isinstance(index, bool) or not isinstance(index, int) or not 0 <= index < spec.n_runs:
+        raise _fail("index", f"an integer in [0, {spec.n_runs})", index)
+    grid = [p for p in spec.parameters if p.kind == "grid"]
+    point = index // spec.samples
+    grid_values: dict[str, Any] = {}
+    for p in reversed(grid):  # last grid parameter varies fastest
+        point, k = divmod(point, len(p.values))
+        grid_values[p.name] = p.values[k]
+    ss = np.random.SeedSequence(spec.seed, spawn_key=(index,))
+    param_ss, run_ss = ss.spawn(2)
+    rng = np.random.default_rng(param_ss)
+    params: dict[str, Any] = {}
+    for p in spec.parameters:  # draws in spec order, one stream per run
+        params[p.name] = grid_values[p.name] if p.kind == "grid" else p.draw(rng)
+    seed = int(run_ss.generate_state(1, dtype=np.uint64)[0] >> np.uint64(1))
+    return RunSpec(index, run_id_of(spec.target, spec.base, params, seed), seed, params)
+
+
+def expand(spec: SweepSpec) -> list[RunSpec]:
+    """All runs of the sweep, in index order."""
+    runs = [make_run(spec, i) for i in range(spec.n_runs)]
+    ids = {r.run_id for r in runs}
+    if len(ids) != len(runs):  # pragma: no cover - a 64-bit hash collision
+        raise Da3cError("two runs of the sweep have the same run_id")
+    return runs
+
+
+__all__ = [
+    "DISTRIBUTIONS",
+    "SPECS_DIR",
+    "ParameterSpec",
+    "RunSpec",
+    "SweepSpec",
+    "expand",
+    "import_modules",
+    "load_spec",
+    "make_run",
+    "resolve_spec_path",
+    "run_id_of",
+    "spec_from_dict",
+]
