@@ -342,6 +342,7 @@ def test_cvxpy_problem_is_dpp_and_cached() -> None:
     assert lp.problem.is_dpp()
     assert cb.build_problem(6, False) is lp
     assert cb.build_problem(6, True) is not lp
+    assert cb.build_problem(6, False, "SCS") is not lp
     assert len(cb.build_problem(6, True).alphas) == 2
     # re-solving with new parameters changes the answer (the cache is not stale)
     J = np.array([[1.0, 0.0, 0.5, 0.1, 0.2, 0.3], [0.0, 1.0, 0.1, 0.2, 0.3, 0.4]])

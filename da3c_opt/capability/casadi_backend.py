@@ -265,6 +265,13 @@ def kkt_violation(
     return viol if np.isfinite(viol) else float("inf")
 
 
+def _dense(v: Any) -> FloatArray:
+    dm = ca.DM(v)
+    if dm.is_dense():
+        return np.asarray(dm.nonzeros(), dtype=float)
+    return np.asarray(dm.full(), dtype=float).reshape(-1)  # pragma: no cover
+
+
 def solve(p: DirectionalProblem, solver: str | None, two_sided: bool) -> CapabilityResult:
     """Solve a validated problem with CasADi's ``solver`` (default ``qrqp``).
 
@@ -282,7 +289,7 @@ def solve(p: DirectionalProblem, solver: str | None, two_sided: bool) -> Capabil
         msg = str(exc).strip().splitlines()[-1] if str(exc).strip() else type(exc).__name__
         raise SolverError(f"casadi/{name} failed: {msg}", BACKEND, name, "exception") from None
     dt = time.perf_counter() - t0
-    x, lam_a, lam_x = (np.asarray(ca.DM(v), dtype=float).reshape(-1) for v in out)
+    x, lam_a, lam_x = (_dense(v) for v in out)
     if not (np.all(np.isfinite(x)) and np.all(np.isfinite(lam_a)) and np.all(np.isfinite(lam_x))):
         raise SolverError(f"casadi/{name} returned a non-finite answer", BACKEND, name, "nan")
     viol = kkt_violation(qp, x, lam_a, lam_x, data.lba, data.uba)

@@ -5,7 +5,7 @@ The LP of ``eq:maximum_force`` (``eqn:dynamics_constraint`` with F = α d, see
 
     max α   s.t.   tau_lo − b <= α g <= tau_hi − b,   α >= 0,        g = Jᵀ d  (n,).
 
-It is built once per (n, two_sided) with :class:`cvxpy.Parameter` s for the data and cached;
+It is built once per (solver, n, two_sided) with :class:`cvxpy.Parameter` s for the data and cached;
 each query only assigns new parameter values and re-solves, so the canonicalisation cost is
 paid once (DPP). The Jacobian enters only through g = Jᵀ d, so the task dimension m does not
 change the problem's shape and is not part of the cache key.
@@ -92,10 +92,19 @@ DEFAULT_TOLERANCE = 1e-6
 _FEAS_TOL = 1e-6
 
 
+_INSTALLED: list[str | None] | None = None
+
+
 def installed_lp_solvers() -> list[str | None]:
-    """The LP-capable cvxpy solvers installed here, CLARABEL first when present."""
-    inst = set(cp.installed_solvers())
-    return [s for s in LP_SOLVERS if s in inst]
+    """The LP-capable cvxpy solvers installed here, CLARABEL first when present.
+
+    Computed once (``cp.installed_solvers()`` probes imports and costs ~2 ms).
+    """
+    global _INSTALLED
+    if _INSTALLED is None:
+        inst = set(cp.installed_solvers())
+        _INSTALLED = [s for s in LP_SOLVERS if s in inst]
+    return list(_INSTALLED)
 
 
 def tolerance(solver: str | None) -> float:
@@ -105,7 +114,7 @@ def tolerance(solver: str | None) -> float:
 
 @dataclass(frozen=True)
 class ParametricLP:
-    """The cached parameterized LP for one (n, two_sided).
+    """The cached parameterized LP for one (solver, n, two_sided).
 
     Attributes:
         problem: the :class:`cvxpy.Problem` (DPP).
@@ -124,12 +133,16 @@ class ParametricLP:
     lower: tuple[Any, ...]
 
 
-_CACHE: dict[tuple[int, bool], ParametricLP] = {}
+_CACHE: dict[tuple[str, int, bool], ParametricLP] = {}
 
 
-def build_problem(n: int, two_sided: bool) -> ParametricLP:
-    """The parameterized LP for n joints (cached; built on first use)."""
-    key = (int(n), bool(two_sided))
+def build_problem(n: int, two_sided: bool, solver: str = "CLARABEL") -> ParametricLP:
+    """The parameterized LP for n joints (cached; built on first use).
+
+    One problem per solver: cvxpy keeps one compiled solving chain per problem, so sharing a
+    problem between solvers would recompile the chain whenever the solver changes.
+    """
+    key = (str(solver), int(n), bool(two_sided))
     if key in _CACHE:
         return _CACHE[key]
     g = cp.Parameter(n, name="g")
@@ -172,7 +185,7 @@ def solve(p: DirectionalProblem, solver: str | None, two_sided: bool) -> Capabil
             "missing",
         )
     n = p.n
-    lp = build_problem(n, two_sided)
+    lp = build_problem(n, two_sided, name)
     lo = p.lo - p.bias  # (n,) <= 0
     hi = p.hi - p.bias  # (n,) >= 0
     gs = float(np.max(np.abs(p.g)))
