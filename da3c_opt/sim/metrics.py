@@ -105,3 +105,27 @@ def recovery_times(
             rt = float(tp[above[-1] + 1] - te)
         out.append(Recovery(t_event=te, pre_level=level, peak=float(ep.max()), recovery_time=rt))
     return out
+
+
+def run_summary(run: object, t_from: float = 0.0) -> dict[str, object]:
+    """The per-variant numbers of ``da3c sim e2|e3 --json`` for a team run.
+
+    ``mean_abs_error`` (x, y) [m/s] against the reference the team tracks (mean of the active
+    robots' copies of the modified reference; for the agnostic baseline its own, unmodified
+    reference), ``mean_abs_deviation`` (x, y) against the desired reference, ``max_force_ratio``
+    (largest |F_applied| / F_max over time, robots, axes), ``messages`` and ``bytes`` on the bus.
+    Samples with t >= ``t_from`` [s] are used.
+    """
+    from da3c_opt.sim.team import TeamRun
+
+    assert isinstance(run, TeamRun)
+    sel = run.t >= t_from - 1e-12
+    err = mean_abs(run.xdot[:, :2], run.xdot_team_ref[:, :2], sel)
+    dev = mean_abs(run.xdot[:, :2], run.xdot_des[:, :2], sel)
+    return {
+        "mean_abs_error": [float(v) for v in err],
+        "mean_abs_deviation": [float(v) for v in dev],
+        "max_force_ratio": max_force_ratio(run.F_applied, run.F_max, run.active),
+        "messages": int(run.messages),
+        "bytes": int(run.bytes),
+    }

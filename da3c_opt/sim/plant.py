@@ -12,21 +12,13 @@ with the robots' forces f_k (world frame) held constant over a step (zero-order 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import dataclasses
 
 import numpy as np
 
 from da3c_opt._validate import FloatArray, as_array, as_positive_scalar, as_vector
-
-
-@dataclass(frozen=True)
-class PlantParams:
-    """True object parameters: mass [kg], inertia [kg m^2], µ_l [N s/m], µ_r [N m s/rad]."""
-
-    mass: float
-    inertia: float
-    mu_l: float
-    mu_r: float
+from da3c_opt.errors import InvalidInputError
+from da3c_opt.sim.scenario import ObjectSpec, PhysicalParams
 
 
 class PlanarObjectPlant:
@@ -34,26 +26,25 @@ class PlanarObjectPlant:
 
     def __init__(
         self,
-        params: PlantParams,
+        obj: ObjectSpec,  # true object (mass, inertia, friction and its model)
         grasp_points: FloatArray,  # (K, 2) [m] in the object frame
         pose0: FloatArray | None = None,  # (3,) [m, m, rad]
         xdot0: FloatArray | None = None,  # (3,) [m/s, m/s, rad/s]
     ) -> None:
-        self.params = params
+        self.object = obj
+        self.params: PhysicalParams = obj.params
         self.grasp = as_array(grasp_points, "grasp_points", ndim=2, shape=(None, 2))
         self.pose = np.zeros(3) if pose0 is None else as_vector(pose0, "pose0", 3).copy()
         self.xdot = np.zeros(3) if xdot0 is None else as_vector(xdot0, "xdot0", 3).copy()
 
     def set_param(self, name: str, value: float) -> None:
-        """Change one true parameter (``mass``, ``inertia``, ``mu_l``, ``mu_r``)."""
-        v = as_positive_scalar(value, name, allow_zero=name in ("mu_l", "mu_r"))
-        p = self.params
-        self.params = PlantParams(
-            mass=v if name == "mass" else p.mass,
-            inertia=v if name == "inertia" else p.inertia,
-            mu_l=v if name == "mu_l" else p.mu_l,
-            mu_r=v if name == "mu_r" else p.mu_r,
-        )
+        """Change one true parameter (``mass``, ``inertia``, ``friction``); µ_l and µ_r are
+        re-derived (with the "load" friction model they follow the mass and inertia)."""
+        if name not in ("mass", "inertia", "friction"):
+            raise InvalidInputError("name", "'mass', 'inertia' or 'friction'", name)
+        v = as_positive_scalar(value, name)
+        self.object = dataclasses.replace(self.object, **{name: v})
+        self.params = self.object.params
 
     def grasp_world(self, theta: float | None = None) -> FloatArray:
         """(K, 2) [m] grasp offsets R(θ) r_k in the world frame."""
@@ -85,30 +76,48 @@ class PlanarObjectPlant:
         )
 
     def step(self, forces: FloatArray, dt: float) -> None:
-        """Advance pose and velocity by ``dt`` [s] under the forces (K, 2) [N] (RK4)."""
+        """Advance pose and velocity by ``dt`` [s] under the forces (K, 2) [N] (RK4).
+
+        The moment of world-fixed forces at grasp points rotating with θ is
+        τ(θ) = cos θ · Σ (r_x f_y − r_y f_x) − sin θ · Σ (r_x f_x + r_y f_y); the RK4 stages are
+        evaluated on scalars (this is the simulator's hot path).
+        """
         f = np.asarray(forces, dtype=float)
-        fsum0, fsum1 = float(f[:, 0].sum()), float(f[:, 1].sum())
         g = self.grasp
+        fx, fy = f[:, 0], f[:, 1]
+        fsx, fsy = float(fx.sum()), float(fy.sum())
+        a1 = float(np.dot(g[:, 0], fy) - np.dot(g[:, 1], fx))
+        a2 = float(np.dot(g[:, 0], fx) + np.dot(g[:, 1], fy))
         p = self.params
-
-        def deriv(pose: FloatArray, v: FloatArray) -> tuple[FloatArray, FloatArray]:
-            c, s = np.cos(pose[2]), np.sin(pose[2])
-            rx = c * g[:, 0] - s * g[:, 1]
-            ry = s * g[:, 0] + c * g[:, 1]
-            tau = float(np.sum(rx * f[:, 1] - ry * f[:, 0]))
-            a = np.array(
-                [
-                    (fsum0 - p.mu_l * v[0]) / p.mass,
-                    (fsum1 - p.mu_l * v[1]) / p.mass,
-                    (tau - p.mu_r * v[2]) / p.inertia,
-                ]
-            )
-            return v, a
-
-        x0, v0 = self.pose, self.xdot
-        k1x, k1v = deriv(x0, v0)
-        k2x, k2v = deriv(x0 + 0.5 * dt * k1x, v0 + 0.5 * dt * k1v)
-        k3x, k3v = deriv(x0 + 0.5 * dt * k2x, v0 + 0.5 * dt * k2v)
-        k4x, k4v = deriv(x0 + dt * k3x, v0 + dt * k3v)
-        self.pose = x0 + dt / 6.0 * (k1x + 2 * k2x + 2 * k3x + k4x)
-        self.xdot = v0 + dt / 6.0 * (k1v + 2 * k2v + 2 * k3v + k4v)
+        im, ii, ml, mr = 1.0 / p.mass, 1.0 / p.inertia, p.mu_l, p.mu_r
+        cos, sin = np.cos, np.sin
+        x, y, th = (float(v) for v in self.pose)
+        vx, vy, w = (float(v) for v in self.xdot)
+        h = 0.5 * dt
+        # stage derivatives: (ẋ, ẏ, θ̇) = (vx, vy, w); accelerations below
+        ax1, ay1 = (fsx - ml * vx) * im, (fsy - ml * vy) * im
+        aw1 = (cos(th) * a1 - sin(th) * a2 - mr * w) * ii
+        vx2, vy2, w2, th2 = vx + h * ax1, vy + h * ay1, w + h * aw1, th + h * w
+        ax2, ay2 = (fsx - ml * vx2) * im, (fsy - ml * vy2) * im
+        aw2 = (cos(th2) * a1 - sin(th2) * a2 - mr * w2) * ii
+        vx3, vy3, w3, th3 = vx + h * ax2, vy + h * ay2, w + h * aw2, th + h * w2
+        ax3, ay3 = (fsx - ml * vx3) * im, (fsy - ml * vy3) * im
+        aw3 = (cos(th3) * a1 - sin(th3) * a2 - mr * w3) * ii
+        vx4, vy4, w4, th4 = vx + dt * ax3, vy + dt * ay3, w + dt * aw3, th + dt * w3
+        ax4, ay4 = (fsx - ml * vx4) * im, (fsy - ml * vy4) * im
+        aw4 = (cos(th4) * a1 - sin(th4) * a2 - mr * w4) * ii
+        s6 = dt / 6.0
+        self.pose = np.array(
+            [
+                x + s6 * (vx + 2 * vx2 + 2 * vx3 + vx4),
+                y + s6 * (vy + 2 * vy2 + 2 * vy3 + vy4),
+                th + s6 * (w + 2 * w2 + 2 * w3 + w4),
+            ]
+        )
+        self.xdot = np.array(
+            [
+                vx + s6 * (ax1 + 2 * ax2 + 2 * ax3 + ax4),
+                vy + s6 * (ay1 + 2 * ay2 + 2 * ay3 + ay4),
+                w + s6 * (aw1 + 2 * aw2 + 2 * aw3 + aw4),
+            ]
+        )

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from da3c_opt._validate import FloatArray
-from da3c_opt.sim.scenario import ObjectSpec, ReferenceSpec
+from da3c_opt.sim.scenario import PhysicalParams, ReferenceSpec
 
 
 @dataclass(frozen=True)
@@ -40,7 +40,7 @@ class DesiredReference:
     pos_des: FloatArray
 
 
-def _nominal_mats(nominal: ObjectSpec) -> tuple[FloatArray, FloatArray]:
+def _nominal_mats(nominal: PhysicalParams) -> tuple[FloatArray, FloatArray]:
     M = np.array([nominal.mass, nominal.mass, nominal.inertia])
     D = np.array([nominal.mu_l, nominal.mu_l, nominal.mu_r])
     return M, D
@@ -70,7 +70,7 @@ def circle_velocity(
 
 
 def desired_reference(
-    spec: ReferenceSpec, nominal: ObjectSpec, dt: float, n_steps: int, xdot0: FloatArray
+    spec: ReferenceSpec, nominal: PhysicalParams, dt: float, n_steps: int, xdot0: FloatArray
 ) -> DesiredReference:
     """Sample the desired reference on t_k = k dt, k = 0 … n_steps − 1.
 

@@ -9,7 +9,7 @@ is the dotted name of the field (e.g. ``"team.grasp_points"``).
 Layout (see ``da3c_opt/scenarios/e2.toml`` for a commented example)::
 
     [simulation]  name, dt [s], duration [s]
-    [object]      mass [kg], inertia [kg m^2], mu_l [N s/m], mu_r [N m s/rad], xdot0 (3,)
+    [object]      mass [kg], inertia [kg m^2], friction (coefficient), friction_model, xdot0
     [nominal]     fraction (controllers' nominal parameters = fraction × true)
     [reference]   kind = "force" (F_t* = amplitude · sin(omega t + phase)) or
                   kind = "circle" (desired velocity on a circle of radius [m], rate [rad/s])
@@ -24,9 +24,8 @@ Layout (see ``da3c_opt/scenarios/e2.toml`` for a commented example)::
 from __future__ import annotations
 
 import sys
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -40,25 +39,69 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
+#: directory of the built-in scenario files (package data)
+SCENARIO_DIR = Path(__file__).resolve().parent.parent / "scenarios"
+
 #: built-in scenario names (package data ``da3c_opt/scenarios/<name>.toml``)
 BUILTIN_SCENARIOS = ("e2", "e3", "e4")
 
-EVENT_KINDS = ("mass", "inertia", "mu_l", "mu_r", "force_scale", "robot_off")
+EVENT_KINDS = ("mass", "inertia", "friction", "force_scale", "robot_off")
+FRICTION_MODELS = ("load", "viscous")
+GRAVITY = 9.81  # [m/s^2] normal load of the "load" friction model
 REFERENCE_KINDS = ("force", "circle")
 SATURATIONS = ("box", "polytope")
 
 
 # --------------------------------------------------------------------------- dataclasses
 @dataclass(frozen=True)
-class ObjectSpec:
-    """True planar object (x, y, θ): mass [kg], inertia [kg m^2] about z, viscous friction
-    mu_l [N s/m] and mu_r [N m s/rad] (``eqn:target_dynamic_equation``), initial velocity (3,)."""
+class PhysicalParams:
+    """Parameters of ``eqn:target_dynamic_equation`` (planar): mass [kg], inertia [kg m^2],
+    viscous friction µ_l [N s/m] and µ_r [N m s/rad]."""
 
     mass: float
     inertia: float
     mu_l: float
     mu_r: float
+
+    def scaled(self, factor: float) -> PhysicalParams:
+        """Every parameter multiplied by ``factor``."""
+        return PhysicalParams(
+            self.mass * factor, self.inertia * factor, self.mu_l * factor, self.mu_r * factor
+        )
+
+
+def friction_coefficients(
+    friction: float, model: str, mass: float, inertia: float
+) -> tuple[float, float]:
+    """(µ_l [N s/m], µ_r [N m s/rad]) of the paper's viscous friction F_f = [−µ_l v, −µ_r ω].
+
+    ``model = "load"``: the sliding-friction coefficient c scales with the normal load,
+    F_f = −c m_o g v / v₀ with v₀ = 1 m/s, so µ_l = c g m_o and µ_r = c g I_o (A = −c g E);
+    ``"viscous"``: µ_l = µ_r = c literally.
+    """
+    if model == "load":
+        return friction * GRAVITY * mass, friction * GRAVITY * inertia
+    return friction, friction
+
+
+@dataclass(frozen=True)
+class ObjectSpec:
+    """True planar object (x, y, θ): mass [kg], inertia [kg m^2] about z, friction coefficient c
+    and its model (:func:`friction_coefficients`), initial velocity xdot0 (3,)."""
+
+    mass: float
+    inertia: float
+    friction: float
+    friction_model: str
     xdot0: FloatArray
+
+    @property
+    def params(self) -> PhysicalParams:
+        """µ_l, µ_r resolved (``eqn:target_dynamic_equation``)."""
+        mu_l, mu_r = friction_coefficients(
+            self.friction, self.friction_model, self.mass, self.inertia
+        )
+        return PhysicalParams(self.mass, self.inertia, mu_l, mu_r)
 
 
 @dataclass(frozen=True)
@@ -135,9 +178,9 @@ class ArmsSpec:
 
 @dataclass(frozen=True)
 class EventSpec:
-    """A change during the run at time t [s]: ``mass``/``inertia``/``mu_l``/``mu_r`` set the true
-    object's parameter to ``value``; ``force_scale`` multiplies robot ``robot``'s force limit by
-    ``value``; ``robot_off`` switches robot ``robot`` off (it applies no force)."""
+    """A change during the run at time t [s]: ``mass``/``inertia``/``friction`` set the true
+    object's parameter to ``value`` (with the "load" friction model µ_l follows the mass);
+    ``force_scale`` multiplies robot ``robot``'s force limit by ``value``; ``robot_off`` switches robot ``robot`` off (it applies no force)."""
 
     t: float
     kind: str
@@ -167,11 +210,9 @@ class Scenario:
         return len(self.team.names)
 
     @property
-    def nominal_object(self) -> ObjectSpec:
-        """The controllers' nominal object: every parameter scaled by ``nominal_fraction``."""
-        f = self.nominal_fraction
-        o = self.object
-        return ObjectSpec(o.mass * f, o.inertia * f, o.mu_l * f, o.mu_r * f, o.xdot0.copy())
+    def nominal_object(self) -> PhysicalParams:
+        """The controllers' nominal object: m*, I*, µ_l*, µ_r* = ``nominal_fraction`` × true."""
+        return self.object.params.scaled(self.nominal_fraction)
 
 
 # --------------------------------------------------------------------------- field readers
@@ -252,12 +293,12 @@ def _simulation(t: Any) -> tuple[str, float, float]:
 
 def _object(t: Any) -> ObjectSpec:
     p = "object"
-    t = _check_keys(t, {"mass", "inertia", "mu_l", "mu_r", "xdot0"}, p)
+    t = _check_keys(t, {"mass", "inertia", "friction", "friction_model", "xdot0"}, p)
     return ObjectSpec(
         mass=_num(_take(t, "mass", p), f"{p}.mass", 0.0),
         inertia=_num(_take(t, "inertia", p), f"{p}.inertia", 0.0),
-        mu_l=_num(_take(t, "mu_l", p), f"{p}.mu_l", 0.0),
-        mu_r=_num(_take(t, "mu_r", p), f"{p}.mu_r", 0.0),
+        friction=_num(_take(t, "friction", p), f"{p}.friction", 0.0),
+        friction_model=_str(_take(t, "friction_model", p), f"{p}.friction_model", FRICTION_MODELS),
         xdot0=_arr(_take(t, "xdot0", p, [0.0, 0.0, 0.0]), f"{p}.xdot0", (3,)),
     )
 
@@ -330,11 +371,11 @@ def _controller(t: Any) -> ControllerSpec:
     if "rbf_centres" in t:
         centres = _arr(t["rbf_centres"], f"{p}.rbf_centres", (None, 3))
     return ControllerSpec(
-        gamma_x=_num(_take(t, "gamma_x", p), f"{p}.gamma_x", 0.0, strict=False),
-        gamma_r=_num(_take(t, "gamma_r", p), f"{p}.gamma_r", 0.0, strict=False),
-        gamma_n=_num(_take(t, "gamma_n", p), f"{p}.gamma_n", 0.0, strict=False),
-        gamma_phi=_num(_take(t, "gamma_phi", p), f"{p}.gamma_phi", 0.0, strict=False),
-        gamma_f=_num(_take(t, "gamma_f", p), f"{p}.gamma_f", 0.0, strict=False),
+        gamma_x=_num(_take(t, "gamma_x", p), f"{p}.gamma_x", 0.0),
+        gamma_r=_num(_take(t, "gamma_r", p), f"{p}.gamma_r", 0.0),
+        gamma_n=_num(_take(t, "gamma_n", p), f"{p}.gamma_n", 0.0),
+        gamma_phi=_num(_take(t, "gamma_phi", p), f"{p}.gamma_phi", 0.0),
+        gamma_f=_num(_take(t, "gamma_f", p), f"{p}.gamma_f", 0.0),
         Q=_arr(_take(t, "Q", p), f"{p}.Q", (3,), positive=True),
         mu=_num(_take(t, "mu", p), f"{p}.mu", 0.0),
         saturation=_str(_take(t, "saturation", p, "box"), f"{p}.saturation", SATURATIONS),
@@ -479,7 +520,7 @@ def builtin_scenario_text(name: str) -> str:
     """Text of the built-in scenario file ``da3c_opt/scenarios/<name>.toml``."""
     if name not in BUILTIN_SCENARIOS:
         raise UnknownNameError("scenario", name, BUILTIN_SCENARIOS)
-    return resources.files("da3c_opt").joinpath("scenarios", f"{name}.toml").read_text("utf-8")
+    return (SCENARIO_DIR / f"{name}.toml").read_text(encoding="utf-8")
 
 
 def with_overrides(sc: Scenario, **changes: Any) -> Scenario:
@@ -489,8 +530,6 @@ def with_overrides(sc: Scenario, **changes: Any) -> Scenario:
     return dataclasses.replace(sc, **changes)
 
 
-ValueFn = Callable[[float], FloatArray]
-
 __all__ = [
     "BUILTIN_SCENARIOS",
     "ArmsSpec",
@@ -498,6 +537,7 @@ __all__ = [
     "ControllerSpec",
     "EventSpec",
     "ObjectSpec",
+    "PhysicalParams",
     "ReferenceSpec",
     "Scenario",
     "TeamSpec",

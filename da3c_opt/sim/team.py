@@ -27,7 +27,7 @@ import numpy as np
 
 from da3c_opt._validate import FloatArray
 from da3c_opt.errors import InvalidInputError
-from da3c_opt.sim.plant import PlanarObjectPlant, PlantParams
+from da3c_opt.sim.plant import PlanarObjectPlant
 from da3c_opt.sim.references import DesiredReference, desired_reference
 from da3c_opt.sim.scenario import BusSpec, Scenario
 
@@ -90,7 +90,7 @@ class TeamRun:
 def _controller_factory(sc: Scenario, aware: bool, saturation: str | None) -> Callable[..., object]:
     from da3c_opt.sim.controllers import make_controller
 
-    def make(k: int, xdot0: FloatArray, delta: FloatArray) -> object:
+    def make(k: int, xdot0: FloatArray, delta: FloatArray | None) -> object:
         return make_controller(sc, k, aware=aware, saturation=saturation, xdot0=xdot0, delta=delta)
 
     return make
@@ -130,10 +130,7 @@ def simulate(
     ref: DesiredReference = desired_reference(sc.reference, nominal, dt, N, sc.object.xdot0)
     xdot0 = sc.object.xdot0 if sc.reference.kind == "force" else ref.xdot_des[0]
 
-    o = sc.object
-    plant = PlanarObjectPlant(
-        PlantParams(o.mass, o.inertia, o.mu_l, o.mu_r), sc.team.grasp_points, xdot0=xdot0
-    )
+    plant = PlanarObjectPlant(sc.object, sc.team.grasp_points, xdot0=xdot0)
     arms = None
     if sc.arms is not None:
         from da3c_opt.sim.arms import PlanarArmTeam
@@ -145,12 +142,16 @@ def simulate(
         assert sc.team.F_max is not None
         samples = None
         F_lim0 = np.array(sc.team.F_max, dtype=float)
-    delta = sc.team.delta_fraction * F_lim0  # δ fixed from the initial limits (Appendix A)
+    # δ: constant (Appendix A) = fraction × the initial fixed limits; with arms, whose capability
+    # changes with the configuration, δ = fraction × the current F_kmax (inside the controller)
+    delta = None if arms is not None else sc.team.delta_fraction * F_lim0
 
     make = _controller_factory(sc, aware, saturation)
-    ctrls = [make(k, xdot0, delta[k]) for k in range(K)]
+    ctrls = [make(k, xdot0, None if delta is None else delta[k]) for k in range(K)]
     bspec = sc.bus if bus is None else bus
-    the_bus = CommunicationBus(drop=bspec.drop, delay=bspec.delay, seed=bspec.seed)
+    the_bus = CommunicationBus(
+        drop_probability=bspec.drop, delay=bspec.delay, seed=bspec.seed, receivers=sc.team.names
+    )
 
     # logs
     pose_l = np.empty((N, 3))
@@ -187,7 +188,7 @@ def simulate(
         tk = k * dt
         while ev_i < len(events) and events[ev_i].t <= tk + 1e-12:
             ev = events[ev_i]
-            if ev.kind in ("mass", "inertia", "mu_l", "mu_r"):
+            if ev.kind in ("mass", "inertia", "friction"):
                 plant.set_param(ev.kind, ev.value)
             else:
                 j = names.index(str(ev.robot))

@@ -1,0 +1,99 @@
+"""Shared command-line plumbing of ``da3c sim e2|e3|e4``: options, outputs, tables, JSON."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from da3c_opt.errors import InvalidInputError
+from da3c_opt.sim.scenario import Scenario, load_scenario
+
+
+def add_common_arguments(parser: argparse.ArgumentParser, name: str) -> None:
+    """``--duration``, ``--scenario``, ``--saturation``, ``--drop``, ``--delay``, ``--no-plot``,
+    ``--no-progress`` (``--json`` and ``--out`` come from the dispatcher)."""
+    parser.add_argument("--duration", type=float, default=None, help="simulated time [s]")
+    parser.add_argument(
+        "--scenario", default=name, help=f"scenario TOML file or built-in name (default {name})"
+    )
+    parser.add_argument(
+        "--saturation", choices=("box", "polytope"), default=None, help="saturation variant"
+    )
+    parser.add_argument("--drop", type=float, default=None, help="bus drop probability")
+    parser.add_argument("--delay", type=float, default=None, help="bus delay [s]")
+    parser.add_argument("--no-plot", action="store_true", help="skip the PNG figures")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def scenario_from_args(args: argparse.Namespace, name: str) -> Scenario:
+    """Load the scenario and apply ``--drop`` / ``--delay``."""
+    import dataclasses
+
+    from da3c_opt.sim.scenario import BusSpec
+
+    sc = load_scenario(getattr(args, "scenario", None) or name)
+    drop = getattr(args, "drop", None)
+    delay = getattr(args, "delay", None)
+    if drop is not None or delay is not None:
+        b = sc.bus
+        if drop is not None and not 0.0 <= drop < 1.0:
+            raise InvalidInputError("--drop", "a probability in [0, 1)", drop)
+        if delay is not None and delay < 0.0:
+            raise InvalidInputError("--delay", "a non-negative delay [s]", delay)
+        sc = dataclasses.replace(
+            sc,
+            bus=BusSpec(
+                drop=b.drop if drop is None else float(drop),
+                delay=b.delay if delay is None else float(delay),
+                seed=b.seed,
+            ),
+        )
+    return sc
+
+
+def duration_from_args(args: argparse.Namespace, sc: Scenario) -> float:
+    d = getattr(args, "duration", None)
+    if d is None:
+        return sc.duration
+    if not d > 0.0:
+        raise InvalidInputError("--duration", "a positive duration [s]", d)
+    return float(d)
+
+
+def out_dir(args: argparse.Namespace, name: str) -> Path:
+    """``<--out>/<name>``, created."""
+    p = Path(getattr(args, "out", "da3c_out")) / name
+    p.mkdir(parents=True, exist_ok=True)
+    return p
+
+
+def show_progress(args: argparse.Namespace) -> bool:
+    return not getattr(args, "no_progress", False) and sys.stderr.isatty()
+
+
+def print_json(obj: Any) -> None:
+    """Exactly one JSON object on stdout."""
+    sys.stdout.write(json.dumps(obj, sort_keys=False) + "\n")
+
+
+def fmt(v: Any) -> str:
+    if isinstance(v, float):
+        return f"{v:.4f}"
+    if isinstance(v, (list, tuple)):
+        return "(" + ", ".join(fmt(x) for x in v) + ")"
+    return str(v)
+
+
+def print_table(title: str, header: Sequence[str], rows: Sequence[Sequence[Any]]) -> None:
+    """A plain aligned text table on stdout."""
+    cells = [list(header)] + [[fmt(c) for c in r] for r in rows]
+    widths = [max(len(r[i]) for r in cells) for i in range(len(header))]
+    print(title)
+    for i, r in enumerate(cells):
+        print("  " + "  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)))
+        if i == 0:
+            print("  " + "  ".join("-" * w for w in widths))
