@@ -24,6 +24,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+import pinocchio as pin
 
 from da3c_opt._validate import FloatArray, as_positive_scalar, as_positive_vector, as_vector
 from da3c_opt.errors import InvalidInputError
@@ -77,8 +78,9 @@ class AdmittanceCommand:
 
 def damped_pinv(J: FloatArray, damping: float) -> FloatArray:
     """Jᵀ (J Jᵀ + λ² I)⁻¹ for J (m, n): shape (n, m); finite even at singularities (λ > 0)."""
-    m = J.shape[0]
-    return np.asarray(J.T @ np.linalg.solve(J @ J.T + damping**2 * np.eye(m), np.eye(m)))
+    A = J @ J.T
+    A[np.diag_indices_from(A)] += damping**2
+    return np.asarray(J.T @ np.linalg.inv(A))
 
 
 class AdmittanceController:
@@ -115,6 +117,8 @@ class AdmittanceController:
         self.q_rest = self.q_cmd.copy() if q_rest is None else as_vector(q_rest, "q_rest", robot.n)
         self.x_cmd = robot.ee_position(self.q_cmd)[self.rows].copy()
         self.v_a = np.zeros(m)
+        self._data = robot.model.createData()
+        self._eye = np.eye(robot.n)
 
     def step(
         self, F_des: Any, F_meas: Any, v_ff: Any = None, dq_null: Any = None
@@ -137,15 +141,19 @@ class AdmittanceController:
         self.v_a = self.v_a + dt * (Fd - Fm - self._D * self.v_a) / self._M
         v_cmd = vff + self.v_a
         self.x_cmd = self.x_cmd + dt * v_cmd
-        J = r.jacobian(self.q_cmd)[self.rows, :]
-        x_now = r.ee_position(self.q_cmd)[self.rows]
+        pin.computeJointJacobians(r.model, self._data, self.q_cmd)
+        pin.updateFramePlacements(r.model, self._data)
+        J = np.asarray(
+            pin.getFrameJacobian(r.model, self._data, r._fid, pin.LOCAL_WORLD_ALIGNED)
+        )[self.rows, :]
+        x_now = np.asarray(self._data.oMf[r._fid].translation)[self.rows]
         Jp = damped_pinv(J, self.gains.ik_damping)
         xdot = v_cmd + self.gains.ik_gain * (self.x_cmd - x_now)
         if dq_null is None:
             sec = self.gains.rest_gain * (self.q_rest - self.q_cmd)
         else:
             sec = as_vector(dq_null, "dq_null", r.n)
-        dq = Jp @ xdot + (np.eye(r.n) - Jp @ J) @ sec
+        dq = Jp @ xdot + (self._eye - Jp @ J) @ sec
         self.q_cmd = self.q_cmd + dt * dq
         return AdmittanceCommand(
             q_cmd=self.q_cmd.copy(),

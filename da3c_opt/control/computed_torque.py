@@ -140,3 +140,23 @@ class ComputedTorqueController:
         tau = tau + tau_f
         ratio = float(np.max(np.abs(tau) / r.tau_max))
         return TorqueCommand(tau=tau, tau_force=tau_f, acceleration=a, limit_ratio=ratio)
+
+    def command_unchecked(
+        self,
+        q: FloatArray,
+        dq: FloatArray,
+        q_d: FloatArray,
+        dq_d: FloatArray,
+        ddq_d: FloatArray,
+        F_cmd: FloatArray,
+        J_rows: FloatArray,
+    ) -> TorqueCommand:
+        """:meth:`command` without input validation, with the task Jacobian J_rows (m, n) at q
+        given by the caller (for the 500 Hz loop of a simulator that already validated its
+        state; identical result)."""
+        r = self.robot
+        a = ddq_d + self.gains.kp * (q_d - q) + self.gains.kv * (dq_d - dq)
+        tau_f = J_rows.T @ F_cmd
+        tau = np.array(pin.rnea(r.model, self._data, q, dq, a), dtype=float) + tau_f
+        ratio = float(np.max(np.abs(tau) / r.tau_max))
+        return TorqueCommand(tau=tau, tau_force=tau_f, acceleration=a, limit_ratio=ratio)

@@ -98,5 +98,5 @@ class SpringDamperCoupling:
         cf = self.compute(obj)
         if self.enabled:
             self.world.apply_object_force(cf.force, cf.grasp_position)
-            self.robot.apply_ee_force(-cf.force)
+            self.robot.apply_ee_force(-cf.force, cf.ee_position)
         return cf

@@ -205,8 +205,15 @@ class PyBulletRobot:
             physicsClientId=self.client,
         )
         pos = np.array(ls[4], dtype=float)  # URDF link frame origin
-        com = np.array(ls[0], dtype=float)
-        v = np.array(ls[6], dtype=float) + np.cross(np.array(ls[7], dtype=float), pos - com)
+        d = pos - np.array(ls[0], dtype=float)  # COM -> origin
+        w = ls[7]
+        v = np.array(
+            [
+                ls[6][0] + w[1] * d[2] - w[2] * d[1],
+                ls[6][1] + w[2] * d[0] - w[0] * d[2],
+                ls[6][2] + w[0] * d[1] - w[1] * d[0],
+            ]
+        )
         return pos, v
 
     # ------------------------------------------------------------------ actuation
@@ -246,9 +253,10 @@ class PyBulletRobot:
             physicsClientId=self.client,
         )
 
-    def apply_ee_force(self, force: Any) -> None:
-        """Apply an external world force (3,) [N] at the end-effector point for one step."""
-        pos, _ = self.ee_world()
+    def apply_ee_force(self, force: Any, position: Any = None) -> None:
+        """Apply an external world force (3,) [N] at the end-effector point (its current world
+        position, or ``position`` when the caller has just read it) for one step."""
+        pos = self.ee_world()[0] if position is None else np.asarray(position, dtype=float)
         self._p.applyExternalForce(
             self.body,
             self.ee_link,

@@ -132,7 +132,14 @@ class ObjectState:
     def point_velocity(self, local: Any) -> FloatArray:
         """World velocity (3,) of a point given in the object's frame [m/s]."""
         r = self.rotation @ np.asarray(local, dtype=float)
-        return np.asarray(self.velocity + np.cross(self.omega, r))
+        w = self.omega
+        return np.array(
+            [
+                self.velocity[0] + w[1] * r[2] - w[2] * r[1],
+                self.velocity[1] + w[2] * r[0] - w[0] * r[2],
+                self.velocity[2] + w[0] * r[1] - w[1] * r[0],
+            ]
+        )
 
 
 @dataclass
