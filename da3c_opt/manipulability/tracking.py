@@ -139,7 +139,7 @@ def tracking_terms(
     scale: str | float = "volume",
     metric: str = "affine",
     jacobian_backend: str = "numeric",
-    wfme_damping: float = 1e-6,
+    wfme_damping: float = 1e-4,
 ) -> TrackingTerms:
     """Evaluate J, J⁺, I − J⁺J, M^f, the scaled target, 𝒥 and the error at q.
 
@@ -152,7 +152,7 @@ def tracking_terms(
         scale, metric: see the module docstring.
         jacobian_backend: backend of :func:`force_manipulability`.
         wfme_damping: λ_f [1/N] of M^f = (J W² Jᵀ + λ_f² I)⁻¹, so a singular J gives a large but
-            finite WFME (never NaN); 1e-6 is negligible next to J W of every built-in robot.
+            finite WFME (never NaN); 1e-4 changes M^f by < 0.5 % at the built-in robots' home poses.
     """
     rb = _check_robot(robot)
     qv = as_vector(q, "q", rb.n)
@@ -258,7 +258,7 @@ def tracking_velocity_step(
     projection: str = "projected",
     manip_damping: float = 0.05,
     jacobian_backend: str = "numeric",
-    wfme_damping: float = 1e-6,
+    wfme_damping: float = 1e-4,
 ) -> TrackingStep:
     """Velocity law ``eqn:null_space_geometry_tracking`` with its diagnostics.
 
