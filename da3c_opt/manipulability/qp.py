@@ -149,9 +149,9 @@ def _solve_osqp(d: QPData) -> QPSolution:
     t0 = time.perf_counter()
     prob = osqp.OSQP()
     prob.setup(
-        P, d.c, A, lo, hi, verbose=False, eps_abs=1e-9, eps_rel=1e-9, polish=True, max_iter=20000
+        P, d.c, A, lo, hi, verbose=False, eps_abs=1e-9, eps_rel=1e-9, polishing=True, max_iter=20000
     )
-    res = prob.solve()
+    res = prob.solve(raise_error=False)
     dt = time.perf_counter() - t0
     st = str(res.info.status)
     ok = st.lower().startswith("solved")
