@@ -154,7 +154,7 @@ def run_capability(args: argparse.Namespace) -> int:
     from da3c_opt.capability import max_force_along
     from da3c_opt.problems import load
 
-    with _quiet_stdout(args.json):
+    with _quiet_stdout(True):  # solver chatter (C-level printf) goes to stderr
         prob = load(args.problem)
         x = prob.build()
         two_sided = bool(x.two_sided or args.two_sided)
@@ -260,7 +260,7 @@ def run_compare(args: argparse.Namespace) -> int:
     specs = args.problems or builtin_problems()
     rows = []
     refs = {}
-    with _quiet_stdout(args.json):
+    with _quiet_stdout(True):  # solver chatter (C-level printf) goes to stderr
         problems = [load(s) for s in specs]  # fail early on a bad file, before any solving
         pairs = solver_pairs(args.backends)
         _info(
@@ -315,7 +315,7 @@ def run_polytope(args: argparse.Namespace) -> int:
     from da3c_opt.geometry import force_polytope, wfme
     from da3c_opt.problems import load
 
-    with _quiet_stdout(args.json):
+    with _quiet_stdout(True):  # solver chatter (C-level printf) goes to stderr
         prob = load(args.problem)
         x = prob.build()
         rows = prob.task_rows()
@@ -372,7 +372,7 @@ def run_polytope(args: argparse.Namespace) -> int:
     lines = [
         f"problem      {prob.name}   ({prob.robot_label}, rows {' '.join(_row_names(rows))})",
         f"polytope     {V.shape[0]} exact vertices, {poly.A.shape[0]} half-spaces",
-        f"  box        min {_fmt_vec(lo, 5)}  max {_fmt_vec(hi, 5)}",
+        f"  extent     min {_fmt_vec(lo, 5)}  max {_fmt_vec(hi, 5)} (vertex bounding box)",
         f"bias         {_fmt_vec(x.bias, 5)} N·m",
         "WFME axes    "
         + ("unbounded" if ell_out is None else _fmt_vec(np.asarray(ell_out["axes"]), 5)),
