@@ -5,24 +5,29 @@ OS); each imports da3c_opt once and runs many tasks, so the robot models and com
 caches are reused across the runs of a worker. Results come back in the order runs finish and
 are handed to ``on_record`` at once (the caller writes and flushes the table row).
 
-A worker that dies (a segfault in native code, an out-of-memory kill) breaks the pool: the pool
-is restarted and the unfinished tasks are submitted again; a task that was in flight during
-:data:`MAX_CRASHES` pool failures is recorded as failed ("worker process died") rather than
-retried forever.
+At most ``2 × workers`` tasks are in flight at a time, so results stream back and a huge sweep is
+not queued in memory at once.
+
+A worker that dies (a segfault in native code, an out-of-memory kill) breaks the pool and every
+task in flight with it. Those tasks are then run again one at a time in a one-worker pool: the
+one whose worker dies again is recorded as failed ("worker process died"), the others get their
+real results; then the sweep goes on with a fresh pool.
 """
 
 from __future__ import annotations
 
 import multiprocessing
 import os
+from collections import deque
 from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
+from typing import Any
 
 from da3c_opt.sweep.execute import RunRecord, RunTask, SweepBackendError, execute_run, failed_record
 
-#: pool failures a task may be caught in before it is recorded as failed
-MAX_CRASHES = 2
+#: tasks in flight per worker
+IN_FLIGHT_PER_WORKER = 2
 
 
 def default_workers() -> int:
@@ -39,6 +44,33 @@ def check_workers(workers: int | None) -> int:
     return workers
 
 
+def _result(fut: Future[RunRecord], task: RunTask) -> RunRecord:
+    """The record of a finished future (BrokenProcessPool propagates)."""
+    try:
+        return fut.result()
+    except BrokenProcessPool:
+        raise
+    except Exception as exc:  # e.g. a record that cannot be unpickled
+        return failed_record(task, f"{type(exc).__name__}: {exc}")
+
+
+def _isolate(ctx: Any, suspects: list[RunTask], on_record: Callable[[RunRecord], None]) -> None:
+    """Run each suspect alone; a task whose worker dies is recorded as failed."""
+    pool = ProcessPoolExecutor(max_workers=1, mp_context=ctx)
+    try:
+        for task in suspects:
+            fut = pool.submit(execute_run, task)
+            try:
+                record = _result(fut, task)
+            except BrokenProcessPool:
+                record = failed_record(task, "worker process died while running this run")
+                pool.shutdown(wait=True)
+                pool = ProcessPoolExecutor(max_workers=1, mp_context=ctx)
+            on_record(record)
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
 def run_local(
     tasks: Sequence[RunTask],
     on_record: Callable[[RunRecord], None],
@@ -52,43 +84,32 @@ def run_local(
         workers: number of worker processes (default ``os.cpu_count()``).
     """
     n_workers = min(check_workers(workers), max(1, len(tasks)))
-    if not tasks:
-        return
     ctx = multiprocessing.get_context("spawn")
-    crashes: dict[int, int] = {}
-    remaining = list(tasks)
-    while remaining:
+    queue = deque(tasks)
+    while queue:
         pool = ProcessPoolExecutor(max_workers=n_workers, mp_context=ctx)
-        futures: dict[Future[RunRecord], RunTask] = {}
-        broken: list[RunTask] = []
+        in_flight: dict[Future[RunRecord], RunTask] = {}
+        suspects: list[RunTask] = []
         try:
-            for task in remaining:
-                futures[pool.submit(execute_run, task)] = task
-            pending = set(futures)
-            while pending:
-                done, pending = wait(pending, return_when=FIRST_COMPLETED)
-                for fut in done:
-                    task = futures[fut]
-                    try:
-                        record = fut.result()
-                    except BrokenProcessPool:
-                        broken.append(task)
-                        continue
-                    except Exception as exc:  # e.g. a record that cannot be unpickled
-                        record = failed_record(task, f"{type(exc).__name__}: {exc}")
-                    on_record(record)
+            while queue or in_flight:
+                while queue and len(in_flight) < IN_FLIGHT_PER_WORKER * n_workers:
+                    task = queue.popleft()
+                    in_flight[pool.submit(execute_run, task)] = task
+                done, _ = wait(list(in_flight), return_when=FIRST_COMPLETED)
+                try:
+                    for fut in done:
+                        record = _result(fut, in_flight[fut])
+                        del in_flight[fut]
+                        on_record(record)
+                except BrokenProcessPool:
+                    suspects = sorted(in_flight.values(), key=lambda t: t.index)
+                    break
         except BaseException:
             pool.shutdown(wait=False, cancel_futures=True)
             raise
         pool.shutdown(wait=True)
-        remaining = []
-        for task in broken:
-            crashes[task.index] = crashes.get(task.index, 0) + 1
-            if crashes[task.index] >= MAX_CRASHES:
-                on_record(failed_record(task, "worker process died while running this run"))
-            else:
-                remaining.append(task)
-        remaining.sort(key=lambda t: t.index)
+        if suspects:
+            _isolate(ctx, suspects, on_record)
 
 
-__all__ = ["MAX_CRASHES", "check_workers", "default_workers", "run_local"]
+__all__ = ["IN_FLIGHT_PER_WORKER", "check_workers", "default_workers", "run_local"]
