@@ -143,6 +143,10 @@ class AdaptiveConfig:
         if self.initial_gains is not None and not isinstance(self.initial_gains, Gains):
             raise InvalidInputError("initial_gains", "a Gains or None", self.initial_gains)
 
+    def with_initial(self, gains: Gains | None) -> AdaptiveConfig:
+        """A copy with ``initial_gains`` replaced."""
+        return replace(self, initial_gains=gains)
+
 
 @dataclass(frozen=True)
 class Observation:

@@ -122,48 +122,68 @@ def _clip_box(F: FloatArray, F_max: FloatArray) -> SaturationResult:
 
 
 @cache
-def _active_subsets(p: int, m: int) -> tuple[np.ndarray, ...]:
-    """Index arrays (N_s, s) of all s-subsets of p constraints, s = 1..min(m, p)."""
-    return tuple(
-        np.array(list(combinations(range(p), s)), dtype=np.intp).reshape(-1, s)
-        for s in range(1, min(m, p) + 1)
-    )
+def _subsets(p: int, s: int) -> np.ndarray:
+    """Index array (C(p, s), s) of all s-subsets of p constraints."""
+    return np.array(list(combinations(range(p), s)), dtype=np.intp).reshape(-1, s)
+
+
+def _pick(Y: FloatArray, ok: np.ndarray, x: FloatArray) -> FloatArray | None:
+    if not ok.any():
+        return None
+    Yk = Y[ok]
+    return Yk[int(np.argmin(np.sum((Yk - x) ** 2, axis=1)))]
 
 
 def _project_enum(A: FloatArray, b: FloatArray, x: FloatArray, tol: float) -> FloatArray:
-    """Exact projection onto {A y <= b} for small m by active-set enumeration (no checks)."""
+    """Exact projection onto {A y <= b} for small m by active-set enumeration (no checks).
+
+    A candidate y = x − A_Sᵀ λ on the affine hull of the active set S (linearly independent
+    rows) that is primal feasible with λ >= 0 satisfies the KKT conditions of the (strictly
+    convex) projection QP, hence is the projection; by Carathéodory such an S exists with
+    |S| <= m. Sets are tried by increasing size, so most calls stop after the single
+    constraints (an edge of the polytope) or the pairs (a vertex in 2-D).
+    """
     p, m = A.shape
-    best: FloatArray | None = None
-    best_d = np.inf
-    for subsets in _active_subsets(p, m):
-        As = A[subsets]  # (N, s, m)
-        r = np.einsum("nsm,m->ns", As, x) - b[subsets]  # (N, s) residual A_S x − b_S
+    r = A @ x - b  # (p,)
+    g = np.einsum("ij,ij->i", A, A)  # (p,)
+    # |S| = 1: violated constraints only (λ = r / |a|² > 0)
+    lam = r / g
+    Y = x - lam[:, None] * A  # (p, m)
+    ok = (r > 0.0) & np.all(Y @ A.T <= b + tol, axis=1)
+    y = _pick(Y, ok, x)
+    if y is not None:
+        return y
+    if m >= 2 and p >= 2:
+        idx = _subsets(p, 2)
+        i, j = idx[:, 0], idx[:, 1]
+        gij = np.einsum("ij,ij->i", A[i], A[j])
+        det = g[i] * g[j] - gij * gij
+        good = det > 1e-12 * g[i] * g[j]
+        det = np.where(good, det, 1.0)
+        li = (g[j] * r[i] - gij * r[j]) / det
+        lj = (g[i] * r[j] - gij * r[i]) / det
+        Y = x - li[:, None] * A[i] - lj[:, None] * A[j]
+        ok = good & (li >= -tol) & (lj >= -tol) & np.all(Y @ A.T <= b + tol, axis=1)
+        y = _pick(Y, ok, x)
+        if y is not None:
+            return y
+    for s in range(3, min(m, p) + 1):
+        idx = _subsets(p, s)
+        As = A[idx]  # (N, s, m)
         gram = np.einsum("nsm,ntm->nst", As, As)  # (N, s, s)
-        s = As.shape[1]
-        if s == 1:
-            g = gram[:, 0, 0]
-            ok = g > 1e-14
-            lam = np.where(ok, r[:, 0] / np.where(ok, g, 1.0), 0.0)[:, None]
-        else:
-            det = np.linalg.det(gram)
-            scale = np.einsum("nss->n", gram) ** s
-            ok = np.abs(det) > 1e-12 * np.maximum(scale, 1e-300)
-            if not ok.any():
-                continue
-            lam = np.zeros_like(r)
-            lam[ok] = np.linalg.solve(gram[ok], r[ok][..., None])[..., 0]
-        y = x[None, :] - np.einsum("nsm,ns->nm", As, lam)  # (N, m)
-        feas = ok & np.all(y @ A.T <= b + tol, axis=1)
-        if not feas.any():
+        diag = np.einsum("nss->ns", gram)
+        det = np.linalg.det(gram)
+        good = np.abs(det) > 1e-12 * np.prod(diag, axis=1)
+        if not good.any():
             continue
-        dist = np.where(feas, np.sum((y - x) ** 2, axis=1), np.inf)
-        i = int(np.argmin(dist))
-        if dist[i] < best_d:
-            best_d = float(dist[i])
-            best = y[i]
-    if best is None:
-        raise InvalidInputError("polytope", "a non-empty polytope {A F <= b}", None)
-    return best
+        lam_s = np.zeros((idx.shape[0], s))
+        lam_s[good] = np.linalg.solve(gram[good], r[idx][good][..., None])[..., 0]
+        Y = x - np.einsum("nsm,ns->nm", As, lam_s)
+        ok = good & np.all(lam_s >= -tol, axis=1) & np.all(Y @ A.T <= b + tol, axis=1)
+        y = _pick(Y, ok, x)
+        if y is not None:
+            return y
+    raise InvalidInputError("polytope", "a non-empty polytope {A F <= b}", None)
 
 
 def _project_qp(A: FloatArray, b: FloatArray, x: FloatArray) -> FloatArray:
@@ -203,11 +223,71 @@ def _project_enum_small_fix(A: FloatArray, b: FloatArray, y: FloatArray) -> Floa
     return y * t
 
 
+def _project_2d(A: FloatArray, b: FloatArray, x: FloatArray, tol: float) -> FloatArray | None:
+    """Exact projection onto a polygon {A y <= b} in plain float arithmetic (the KKT
+    enumeration of :func:`_project_enum` specialised to m = 2; every active set contains a
+    violated constraint because Σ_S λ_s (a_s·x − b_s) = ‖x − y*‖² > 0). None if no candidate
+    passes (numerical corner case; the caller falls back to the vectorised enumeration)."""
+    rows = A.tolist()
+    bl = b.tolist()
+    x0, x1 = float(x[0]), float(x[1])
+    r = [a0 * x0 + a1 * x1 - bi for (a0, a1), bi in zip(rows, bl, strict=True)]
+    viol = [i for i, ri in enumerate(r) if ri > 0.0]
+
+    def feasible(y0: float, y1: float) -> bool:
+        for (a0, a1), bi in zip(rows, bl, strict=True):
+            if a0 * y0 + a1 * y1 > bi + tol:
+                return False
+        return True
+
+    best = None
+    best_d = np.inf
+    for i in viol:
+        a0, a1 = rows[i]
+        lam = r[i] / (a0 * a0 + a1 * a1)
+        y0, y1 = x0 - lam * a0, x1 - lam * a1
+        if feasible(y0, y1):
+            dd = (lam * a0) ** 2 + (lam * a1) ** 2
+            if dd < best_d:
+                best, best_d = (y0, y1), dd
+    if best is not None:
+        return np.array(best)
+    p = len(rows)
+    for i in viol:
+        a0, a1 = rows[i]
+        gi = a0 * a0 + a1 * a1
+        for j in range(p):
+            if j == i or (j in viol and j < i):
+                continue
+            c0, c1 = rows[j]
+            gj = c0 * c0 + c1 * c1
+            gij = a0 * c0 + a1 * c1
+            det = gi * gj - gij * gij
+            if det <= 1e-12 * gi * gj:
+                continue
+            li = (gj * r[i] - gij * r[j]) / det
+            lj = (gi * r[j] - gij * r[i]) / det
+            if li < -tol or lj < -tol:
+                continue
+            y0 = x0 - li * a0 - lj * c0
+            y1 = x1 - li * a1 - lj * c1
+            if feasible(y0, y1):
+                dd = (x0 - y0) ** 2 + (x1 - y1) ** 2
+                if dd < best_d:
+                    best, best_d = (y0, y1), dd
+    return None if best is None else np.array(best)
+
+
 def _project(A: FloatArray, b: FloatArray, x: FloatArray) -> FloatArray:
-    tol = FEAS_TOL * (1.0 + float(np.max(np.abs(b))))
-    if np.all(A @ x <= b):
+    if (A @ x <= b).all():
         return x
-    if A.shape[1] <= 3:
+    tol = FEAS_TOL * (1.0 + float(np.abs(b).max()))
+    m = A.shape[1]
+    if m == 2:
+        y = _project_2d(A, b, x, tol)
+        if y is not None:
+            return y
+    if m <= 3:
         return _project_enum(A, b, x, tol)
     return _project_qp(A, b, x)
 
