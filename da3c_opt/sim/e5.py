@@ -437,9 +437,7 @@ class _Member:
         self.pb.disable_collisions()
         self.R = self.pb.base_rotation
         self.grasp = np.array(spec.grasp, dtype=float)
-        self.coupling = SpringDamperCoupling(
-            world, self.pb, self.grasp, cfg.stiffness, cfg.damping
-        )
+        self.coupling = SpringDamperCoupling(world, self.pb, self.grasp, cfg.stiffness, cfg.damping)
         obj = world.object_state()
         target_b = self.pb.to_base(obj.world_point(self.grasp))
         self.q0 = solve_position_ik(self.model, target_b, self.model.q_home)
@@ -581,9 +579,7 @@ class _Member:
             ).dq_null
         dq_new = Jp @ xdot_task + (np.eye(n) - Jp @ J_d) @ self._dq_null
         self.ddq_d = (dq_new - self.dq_d) / self.dt
-        cmd = self.ct.command_unchecked(
-            st.q, st.dq, self.q_d, self.dq_d, self.ddq_d, F_b, J_b
-        )
+        cmd = self.ct.command_unchecked(st.q, st.dq, self.q_d, self.dq_d, self.ddq_d, F_b, J_b)
         self.pb.apply_torques(cmd.tau)
         self.q_d = self.q_d + self.dt * dq_new
         self.dq_d = dq_new
@@ -766,3 +762,247 @@ def run_e5(
         torque_violations=violations,
         notes=tuple(notes),
     )
+
+
+# ---------------------------------------------------------------------------------- scenario file
+#: TOML section -> {key: E5Config field}
+_SECTIONS: dict[str, dict[str, str]] = {
+    "simulation": {"duration": "duration"},
+    "task": {"circle_radius": "circle_radius", "circle_period": "circle_period"},
+    "nominal": {
+        "mass": "nominal_mass",
+        "inertia": "nominal_inertia",
+        "mu_l": "nominal_mu_l",
+        "mu_r": "nominal_mu_r",
+    },
+    "controller": {
+        "gamma_x": "gamma_x",
+        "gamma_r": "gamma_r",
+        "gamma_n": "gamma_n",
+        "gamma_phi": "gamma_phi",
+        "gamma_f": "gamma_f",
+        "Q": "Q",
+        "mu": "mu",
+    },
+    "arms": {
+        "kp": "kp",
+        "kv": "kv",
+        "ik_gain": "ik_gain",
+        "manipulability_gain": "manipulability_gain",
+        "manipulability_every": "manipulability_every",
+        "capability_every": "capability_every",
+    },
+    "admittance": {"mass": "admittance_mass", "damping": "admittance_damping"},
+    "coupling": {"stiffness": "stiffness", "damping": "damping"},
+    "bus": {"drop": "bus_drop", "delay": "bus_delay", "seed": "seed"},
+}
+_WORLD_KEYS = (
+    "dt",
+    "gravity",
+    "surface_size",
+    "surface_height",
+    "object_size",
+    "object_mass",
+    "object_start",
+    "lateral_friction",
+    "viscous_linear",
+    "viscous_angular",
+)
+_ROBOT_KEYS = ("label", "robot", "control", "base_position", "base_yaw", "grasp", "delta", "f_max")
+
+
+def _tuple(v: Any) -> Any:
+    return tuple(v) if isinstance(v, list) else v
+
+
+def config_from_dict(data: Mapping[str, Any]) -> E5Config:
+    """An :class:`E5Config` from the parsed TOML tables (strict: unknown keys are errors).
+
+    Raises:
+        ScenarioError: unknown section or key (names it).
+        InvalidInputError: a bad value (names the field).
+    """
+    from da3c_opt.sim.pybullet_world import WorldConfig
+
+    known = set(_SECTIONS) | {"world", "robots", "shutdown"}
+    for sec in data:
+        if sec not in known:
+            raise ScenarioError(sec, f"a section among {sorted(known)}", sec)
+    kw: dict[str, Any] = {}
+    for sec, keys in _SECTIONS.items():
+        table = data.get(sec, {})
+        if not isinstance(table, Mapping):
+            raise ScenarioError(sec, "a table", table)
+        for k, v in table.items():
+            if k not in keys:
+                raise ScenarioError(f"{sec}.{k}", f"a key among {sorted(keys)}", k)
+            kw[keys[k]] = _tuple(v)
+    if "world" in data:
+        wt = data["world"]
+        for k in wt:
+            if k not in _WORLD_KEYS:
+                raise ScenarioError(f"world.{k}", f"a key among {sorted(_WORLD_KEYS)}", k)
+        kw["world"] = WorldConfig(**{k: _tuple(v) for k, v in wt.items()})
+    if "robots" in data:
+        specs = []
+        for i, rt in enumerate(data["robots"]):
+            for k in rt:
+                if k not in _ROBOT_KEYS:
+                    raise ScenarioError(f"robots[{i}].{k}", f"a key among {list(_ROBOT_KEYS)}", k)
+            missing = [k for k in _ROBOT_KEYS if k not in rt and k != "f_max"]
+            if missing:
+                raise ScenarioError(f"robots[{i}].{missing[0]}", "a value (missing)")
+            specs.append(RobotSpec(**{k: _tuple(v) for k, v in rt.items()}))
+        kw["robots"] = tuple(specs)
+    if "shutdown" in data:
+        sd = data["shutdown"]
+        if set(sd) != {"robot", "time"}:
+            raise ScenarioError("shutdown", "a table with exactly 'robot' and 'time'", sd)
+        kw["shutdown"] = (str(sd["robot"]), float(sd["time"]))
+    return E5Config(**kw)
+
+
+def load_config(path: str | Path | None = None) -> E5Config:
+    """The E5 scenario from a TOML file (default: the built-in ``scenarios/e5.toml``)."""
+    if sys.version_info >= (3, 11):
+        import tomllib
+    else:  # pragma: no cover
+        import tomli as tomllib
+    if path is None:
+        from importlib import resources
+
+        text = resources.files("da3c_opt").joinpath("scenarios/e5.toml").read_text()
+    else:
+        p = Path(path)
+        if not p.is_file():
+            raise InvalidInputError("scenario", f"an existing TOML file, got {str(p)!r}", str(p))
+        text = p.read_text()
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError("scenario", f"valid TOML ({exc})") from None
+    return config_from_dict(data)
+
+
+# ---------------------------------------------------------------------------------- outputs
+def write_outputs(
+    result: E5Result, out_dir: str | Path, frames: list[Any] | None = None
+) -> dict[str, str]:
+    """Figure (``e5.png``), logs (``e5.npz``, ``e5.csv``), summary (``e5_summary.json``) and,
+    when frames are given, ``e5.gif`` in ``out_dir``. Returns {kind: path}."""
+    from da3c_opt.sim.plots_e5 import plot_e5, save_gif
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = {
+        "figure": str(plot_e5(result, out / "e5.png")),
+        "npz": str(result.save_npz(out / "e5.npz")),
+        "csv": str(result.save_csv(out / "e5.csv")),
+    }
+    summ = out / "e5_summary.json"
+    summ.write_text(json.dumps(result.summary(), indent=2))
+    paths["summary"] = str(summ)
+    if frames:
+        paths["gif"] = str(save_gif(frames, out / "e5.gif"))
+    return paths
+
+
+def format_summary(result: E5Result) -> str:
+    """A human-readable summary table."""
+    s = result.summary()
+    lines = [
+        f"E5 PyBullet team: {s['duration']:.1f} s simulated at 500 Hz, "
+        f"real-time factor {s['real_time_factor']:.2f}x (DIRECT mode)",
+        f"{'robot':<6}{'model':<20}{'control':<12}{'max |F| after 3 s [N]':>24}{'limit [N]':>11}"
+        f"{'delta [N]':>11}{'max tau/tau_max':>17}",
+    ]
+    for lab, r in s["robots"].items():
+        lines.append(
+            f"{lab:<6}{r['robot']:<20}{r['control']:<12}{r['max_force']:>24.3f}"
+            f"{r['force_limit']:>11.1f}{r['delta']:>11.1f}{r['max_torque_ratio']:>17.3f}"
+        )
+    e = s["mean_abs_error"]
+    dv = s["mean_abs_deviation"]
+    lines.append(f"mean |velocity error| vs modified reference: x {e[0]:.4f}, y {e[1]:.4f} m/s")
+    lines.append(f"mean |velocity deviation| vs desired:        x {dv[0]:.4f}, y {dv[1]:.4f} m/s")
+    lines.append(
+        f"deficiency messages: {s['messages']}; torque-limit excesses: {s['torque_violations']}; "
+        f"logs finite: {s['finite']}"
+    )
+    lines += [f"note: {n}" for n in result.notes[:10]]
+    return "\n".join(lines)
+
+
+def run_with_outputs(
+    config: E5Config,
+    out_dir: str | Path,
+    progress: bool = True,
+    gif: bool = False,
+    gif_fps: float = 10.0,
+) -> tuple[E5Result, dict[str, str]]:
+    """Run E5, render a GIF when asked (one frame per 1/gif_fps s of simulated time, headless
+    TinyRenderer; slows the run), and write every output to ``out_dir``."""
+    frames: list[Any] = []
+    callback = None
+    if gif:
+        every = max(1, int(round(1.0 / (gif_fps * config.world.dt))))
+
+        def callback(world: Any, i: int) -> None:
+            if i % every == 0:
+                frames.append(world.render(320, 240))
+
+    result = run_e5(config, progress=progress, frame_callback=callback)
+    return result, write_outputs(result, out_dir, frames or None)
+
+
+# ---------------------------------------------------------------------------------- CLI
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of ``da3c sim e5`` / ``da3c demo`` (besides ``--json`` and ``--out``)."""
+    parser.add_argument("--duration", type=float, default=None, help="simulated time [s]")
+    parser.add_argument("--scenario", default=None, help="E5 scenario TOML (default built-in)")
+    parser.add_argument(
+        "--gui", action="store_true", help="open the PyBullet GUI (needs a display)"
+    )
+    parser.add_argument("--gif", action="store_true", help="render a headless animation e5.gif")
+    parser.add_argument(
+        "--shutdown",
+        default=None,
+        metavar="LABEL@T",
+        help="switch robot LABEL off at time T [s], e.g. C@10",
+    )
+
+
+def config_from_args(args: argparse.Namespace, default_duration: float | None = None) -> E5Config:
+    """The scenario the CLI options describe."""
+    cfg = load_config(args.scenario) if getattr(args, "scenario", None) else E5Config()
+    changes: dict[str, Any] = {}
+    dur = args.duration if args.duration is not None else default_duration
+    if dur is not None:
+        if not (isinstance(dur, (int, float)) and np.isfinite(dur) and dur > 0):
+            raise InvalidInputError("duration", "a positive simulated time [s]", dur)
+        changes["duration"] = float(dur)
+    if getattr(args, "gui", False):
+        changes["world"] = replace(cfg.world, gui=True)
+    sd = getattr(args, "shutdown", None)
+    if sd:
+        lab, _, ts = str(sd).partition("@")
+        try:
+            changes["shutdown"] = (lab, float(ts))
+        except ValueError:
+            raise InvalidInputError("shutdown", "LABEL@TIME, e.g. C@10", sd) from None
+    return replace(cfg, **changes) if changes else cfg
+
+
+def run(args: argparse.Namespace) -> int:
+    """``da3c sim e5``: run, print the summary (or JSON), write outputs to ``--out``."""
+    cfg = config_from_args(args)
+    result, paths = run_with_outputs(
+        cfg, args.out, progress=not args.json, gif=bool(getattr(args, "gif", False))
+    )
+    if args.json:
+        print(json.dumps(result.summary()))
+    else:
+        print(format_summary(result))
+        for kind, p in paths.items():
+            print(f"{kind}: {p}")
+    return 0

@@ -30,7 +30,7 @@ import numpy as np
 from da3c_opt._validate import FloatArray, as_vector
 from da3c_opt.errors import InvalidInputError, UnknownNameError
 from da3c_opt.robots.model import RobotModel
-from da3c_opt.sim.pybullet_world import import_pybullet
+from da3c_opt.sim.pybullet_world import import_pybullet, stdout_to_stderr
 
 
 @dataclass(frozen=True)
@@ -93,8 +93,8 @@ class PyBulletRobot:
         self.base_rotation = _yaw_rotation(self.base_yaw)
         quat = p.getQuaternionFromEuler([0.0, 0.0, self.base_yaw])
         try:
-            self.body = int(
-                p.loadURDF(
+            with stdout_to_stderr():
+                body = p.loadURDF(
                     str(robot.urdf_path),
                     basePosition=self.base_position.tolist(),
                     baseOrientation=quat,
@@ -102,7 +102,7 @@ class PyBulletRobot:
                     flags=p.URDF_USE_INERTIA_FROM_FILE,
                     physicsClientId=self.client,
                 )
-            )
+            self.body = int(body)
         except Exception as exc:  # pybullet raises bare pybullet.error
             raise InvalidInputError(
                 "urdf", f"a URDF PyBullet can load, {str(robot.urdf_path)!r} failed ({exc})"

@@ -13,7 +13,10 @@ term ``−µ_l v, −µ_r ω`` as an external force/torque at the object's centr
 
 from __future__ import annotations
 
+import contextlib
 import os
+import sys
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from types import ModuleType
 from typing import Any
@@ -37,11 +40,38 @@ class PyBulletMissingError(Da3cError, ImportError):
         )
 
 
+@contextlib.contextmanager
+def stdout_to_stderr() -> Iterator[None]:
+    """Send what C code prints on file descriptor 1 to stderr for the duration of the block.
+
+    PyBullet prints its build banner and URDF warnings with C ``printf`` on stdout; the CLI's
+    ``--json`` promises one JSON object on stdout and nothing else."""
+    try:
+        fd = sys.stdout.fileno()
+        err = sys.stderr.fileno()
+    except (AttributeError, OSError, ValueError):  # no real file descriptors (e.g. captured)
+        yield
+        return
+    sys.stdout.flush()
+    saved = os.dup(fd)
+    try:
+        os.dup2(err, fd)
+        yield
+    finally:
+        try:
+            sys.stdout.flush()
+        except (OSError, ValueError):
+            pass
+        os.dup2(saved, fd)
+        os.close(saved)
+
+
 def import_pybullet() -> ModuleType:
     """Import and return :mod:`pybullet`, or raise :class:`PyBulletMissingError` saying how to
     install it."""
     try:
-        import pybullet
+        with stdout_to_stderr():
+            import pybullet
     except ImportError as exc:  # pragma: no cover - depends on the environment
         raise PyBulletMissingError(str(exc)) from None
     return pybullet
@@ -166,7 +196,8 @@ class PyBulletWorld:
         cfg = self.config
         if cfg.gui and not display_available():
             raise InvalidInputError("gui", "a display (DISPLAY / WAYLAND_DISPLAY is not set)", True)
-        self.client = int(p.connect(p.GUI if cfg.gui else p.DIRECT))
+        with stdout_to_stderr():
+            self.client = int(p.connect(p.GUI if cfg.gui else p.DIRECT))
         c = self.client
         p.resetSimulation(physicsClientId=c)
         p.setGravity(*cfg.gravity, physicsClientId=c)
