@@ -321,3 +321,23 @@ def test_compare_bad_arguments():
         compare_solvers(["planar4_a"], repeat=1, backends=["nope"])
     with pytest.raises(UnknownNameError):
         compare_solvers(["nope"], repeat=1)
+
+
+@pytest.mark.parametrize(("m", "n"), [(2, 4), (3, 7), (6, 7)])
+def test_vertex_reference_random_problems(rng, m, n):
+    from conftest import random_problem
+
+    for k in range(15):
+        J, tau, bias = random_problem(rng, m, n)
+        d = rng.normal(size=m)
+        two_sided = bool(k % 2)
+        dp = directional_problem(J, tau, d, bias)
+        ref = vertex_reference(dp, two_sided)  # raises if the closed form disagrees
+        poly = force_polytope(J, tau, bias)
+        Ad = poly.A @ dp.d
+        lp = linprog([-1.0], A_ub=Ad[:, None], b_ub=poly.b, bounds=[(0, None)], method="highs")
+        assert ref.alpha_with == pytest.approx(lp.x[0], rel=1e-9)
+        assert ref.n_vertices == poly.vertices.shape[0]
+        if two_sided:
+            lp2 = linprog([1.0], A_ub=Ad[:, None], b_ub=poly.b, bounds=[(None, 0)], method="highs")
+            assert abs(ref.alpha) == pytest.approx(max(lp.x[0], -lp2.x[0]), rel=1e-9)

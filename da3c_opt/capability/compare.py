@@ -96,8 +96,8 @@ class ComparisonRow:
         backend: backend name.
         solver: solver name (``None`` for the closed form).
         median_time: median wall-clock time of one solve [s] over ``repeats`` solves, measured
-            around the backend's solve of the already validated problem (``nan``-free:
-            ``None`` when the solver failed).
+            around the backend's solve of the already validated problem, after one untimed
+            warm-up solve (``None`` when the solver failed).
         reported_time: median of the backends' own ``solve_time`` [s] (``None`` on failure).
         magnitude: the backend's |F| [N] (``None`` on failure).
         reference: the exact |F| [N] (vertex-based).

@@ -354,7 +354,8 @@ def plot_problem(problem: Any, path: str | Path | None = None, dpi: int = 150) -
 
     p = problem if isinstance(problem, CapabilityProblem) else load(problem)
     x = p.build()
-    title = f"{p.name}: {p.robot_label}"
+    robot = Path(p.robot_label).name if p.urdf else p.robot_label
+    title = p.name if robot == p.name else f"{p.name} (robot {robot})"
     fig, info = plot_force_polytope(
         x.J,
         x.tau_max,
