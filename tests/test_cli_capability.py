@@ -190,3 +190,22 @@ def test_help_lists_commands(capsys):
     out = capsys.readouterr().out
     for cmd in ("capability", "compare-solvers", "polytope"):
         assert cmd in out
+
+
+def test_compare_solvers_strict_exit_code(capsys, monkeypatch):
+    from da3c_opt.capability.registry import _BACKENDS, Backend
+
+    def solve(p, solver, two_sided):
+        raise RuntimeError("plugin crashed")
+
+    fake = Backend("fake", lambda: ["s"], "s", solve, lambda s: 1e-6)
+    monkeypatch.setitem(_BACKENDS, "fake", fake)
+    argv = ["compare-solvers", "planar4_a", "--repeat", "1", "--backend", "closed_form"]
+    out = _json(capsys, [*argv, "--backend", "fake", "--json"])  # not strict: still exit 0
+    row = {r["backend"]: r for r in out["rows"]}["fake"]
+    assert row["status"] == "RuntimeError: plugin crashed" and not row["ok"]
+    assert out["n_failed"] == 1
+    assert main([*argv, "--backend", "fake", "--strict"]) == 1
+    text = capsys.readouterr().out
+    assert "RuntimeError: plugin crashed" in text and "1 of 2 entries" in text
+    assert main([*argv, "--strict"]) == 0
