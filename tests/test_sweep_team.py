@@ -1,0 +1,61 @@
+"""Sweep target ``e2``: rows equal direct runs of the team simulator with the same settings."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+
+from da3c_opt.errors import ScenarioError, UnknownNameError
+from da3c_opt.sweep import expand, get_target, read_table, run_sweep, spec_from_dict
+
+pytest.importorskip("da3c_opt.sim.team")
+
+
+def test_e2_rows_equal_direct_simulations(tmp_path):
+    from da3c_opt.sim.metrics import run_summary
+    from da3c_opt.sim.scenario import load_scenario
+    from da3c_opt.sim.team import simulate
+
+    spec = spec_from_dict(
+        {
+            "target": "e2",
+            "seed": 8,
+            "base": {"duration": 0.6, "drop": 0.3},
+            "parameters": {
+                "variant": {"grid": ["aware", "agnostic"]},
+                "mass": {"grid": [12.0, 30.0]},
+                "F_max_scale": {"grid": [0.7]},
+            },
+        }
+    )
+    s = run_sweep(spec, tmp_path, workers=2, progress=False, plot=False)
+    assert s.n_ok == 4, s.failures
+    base = load_scenario("e2")
+    for row, run in zip(read_table(tmp_path / "results.csv"), expand(spec), strict=True):
+        p = run.params
+        sc = dataclasses.replace(
+            base,
+            duration=0.6,
+            object=dataclasses.replace(base.object, mass=p["mass"]),
+            team=dataclasses.replace(base.team, F_max=base.team.F_max * 0.7),
+            bus=dataclasses.replace(base.bus, drop=0.3, seed=run.seed % 2**31),
+        )
+        direct = run_summary(simulate(sc, p["variant"], aware=p["variant"] == "aware"))
+        assert row.metric("mean_abs_error_x") == direct["mean_abs_error"][0]
+        assert row.metric("mean_abs_error_y") == direct["mean_abs_error"][1]
+        assert row.metric("mean_abs_deviation_y") == direct["mean_abs_deviation"][1]
+        assert row.metric("max_force_ratio") == direct["max_force_ratio"]
+        assert row.metric("messages") == direct["messages"]
+        if p["variant"] == "agnostic":
+            assert row.metric("messages") == 0  # no deficiency feedback
+
+
+def test_team_target_parameters_come_from_the_scenario_file():
+    t = get_target("e2")
+    assert t.defaults["mass"] == 20.0 and t.defaults["variant"] == "aware"
+    assert set(t.parameters["variant"].choices or ()) == {"aware", "agnostic"}
+    with pytest.raises(ScenarioError, match="drop"):
+        spec_from_dict({"target": "e2", "base": {"drop": 1.0}})
+    with pytest.raises(UnknownNameError, match="aware"):
+        spec_from_dict({"target": "e2", "parameters": {"variant": {"grid": ["with"]}}})
