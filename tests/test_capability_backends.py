@@ -378,3 +378,22 @@ def test_cvxpy_missing_solver() -> None:
         cb.solve(p, "NOT_A_SOLVER", False)
     with pytest.raises(InvalidInputError):
         max_force_along(np.eye(2), np.ones(2), [1.0, 0.0], backend="cvxpy", solver="NOPE")
+
+
+@pytest.mark.parametrize(("backend", "solver"), PAIRS)
+def test_two_sided_exact_tie_goes_along_d(backend: str, solver: str) -> None:
+    # no bias and symmetric limits: both senses give the same magnitude; like the closed form,
+    # every backend must then return the force along d (not a solver-dependent sense)
+    rng = np.random.default_rng(8)
+    for _ in range(5):
+        J = rng.normal(size=(3, 7))
+        d = rng.normal(size=3)
+        ref = max_force_closed_form(J, np.full(7, 10.0), d, two_sided=True)
+        res = max_force_along(
+            J, np.full(7, 10.0), d, backend=backend, solver=solver, two_sided=True
+        )
+        assert float(res.force @ d) > 0
+        assert (
+            np.linalg.norm(res.force - ref.force)
+            <= get_backend(backend).tolerance(solver) * ref.magnitude + 1e-12
+        )

@@ -21,7 +21,9 @@ The reformulation:
 2. **Row equilibration.** Row i of the constraint is divided by |g_i| U (rows with g_i = 0 are
    always satisfied because the bias is feasible, and get infinite bounds). Every row of A is
    then 1 (signs moved into the bounds) — the standard unit-row-norm preconditioning, which
-   makes qrqp's most-violated-constraint rule pick the binding joint directly.
+   makes qrqp's most-violated-constraint rule pick the binding joint directly. Rows whose
+   bound exceeds ``ROW_CUTOFF`` = 4 in magnitude cannot be active (β* <= 1) and are dropped
+   (infinite bounds), which keeps the data O(1) for osqp.
 3. **Regularising Hessian, with zero error.** The objective is  −β + ½ ε β²  with ε = ½.
    On the feasible interval [0, β*] ⊂ [0, 1] this is strictly decreasing (its unconstrained
    minimiser is 1/ε = 2 > 1 >= β*), so the QP optimum is exactly the LP optimum β*: the
@@ -58,6 +60,9 @@ BACKEND = "casadi"
 #: regularising Hessian weight ε; exact as long as 1/ε >= 1 >= β* (see module doc)
 EPSILON = 0.5
 
+#: scaled row bounds beyond ±ROW_CUTOFF are inactive (β* <= 1) and replaced by ±inf
+ROW_CUTOFF = 4.0
+
 #: candidate CasADi conic plugins, in order of preference
 PLUGINS: tuple[str, ...] = ("qrqp", "highs", "osqp", "daqp")
 
@@ -92,14 +97,15 @@ KKT_TOL: dict[str, float] = {
     "daqp": 1e-8,
 }
 
-#: worst relative force error against the closed form measured over 400 random problems
-#: (m in {2, 3, 6}, n in m..9, half two-sided; docs/solvers.md), times ~10, rounded up
+#: worst relative force error against the closed form measured over 2200 problems (100 Panda
+#: problems with gravity bias, 1000 random ones, each one- and two-sided; docs/solvers.md),
+#: times ~10, rounded up
 _TOLERANCE: dict[str, float] = {
-    "qrqp": 1e-12,
-    "qrqp_codegen": 1e-12,
-    "highs": 1e-12,
-    "osqp": 1e-8,
-    "daqp": 1e-12,
+    "qrqp": 1e-11,  # measured 2.1e-13
+    "qrqp_codegen": 1e-11,  # 2.1e-13 (bit-identical to qrqp)
+    "highs": 1e-12,  # 3.2e-16
+    "osqp": 1e-8,  # 3.2e-16 with polishing; 1/2200 failed (caught by the KKT check)
+    "daqp": 1e-11,  # 8.1e-14
 }
 
 
@@ -236,8 +242,11 @@ def scaled_data(p: DirectionalProblem, two_sided: bool) -> ScaledData:
         den = np.where(zero, 1.0, ag * U)
         lb = np.where(gs > 0, lo, -hi) / den
         ub = np.where(gs > 0, hi, -lo) / den
-        lbs.append(np.where(zero, -np.inf, lb))
-        ubs.append(np.where(zero, np.inf, ub))
+        # β is confined to [0, β*] ⊂ [0, 1]: rows with ub > ROW_CUTOFF (or lb < −ROW_CUTOFF)
+        # can never be active and are dropped (infinite bounds). Exact, and it keeps the data
+        # O(1) for the first-order osqp (joints with tiny |g_i| otherwise give huge bounds).
+        lbs.append(np.where(zero | (lb < -ROW_CUTOFF), -np.inf, lb))
+        ubs.append(np.where(zero | (ub > ROW_CUTOFF), np.inf, ub))
         scales.append(U)
     return ScaledData(np.concatenate(lbs), np.concatenate(ubs), np.array(scales))
 
@@ -301,7 +310,9 @@ def solve(p: DirectionalProblem, solver: str | None, two_sided: bool) -> Capabil
             "kkt_violation",
         )
     alphas = np.maximum(x, 0.0) * data.scales  # (k,) [N] per sense
-    s = int(np.argmax(alphas))
+    # a tie of the two senses within the solver's tolerance goes to "along d", as in the
+    # closed form (both answers are then correct; this keeps them reproducible)
+    s = 1 if alphas.size == 2 and alphas[1] > alphas[0] * (1.0 + tolerance(name)) else 0
     n = p.n
     mult = np.abs(lam_a[s * n : (s + 1) * n])
     if np.any(mult > 0):

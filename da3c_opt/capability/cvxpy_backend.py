@@ -67,23 +67,23 @@ SOLVER_OPTIONS: dict[str, dict[str, Any]] = {
     "OSQP": {"eps_abs": 1e-10, "eps_rel": 1e-10, "max_iter": 200_000, "polishing": True},
     "SCS": {"eps_abs": 1e-11, "eps_rel": 1e-11, "max_iters": 200_000},
     "CLARABEL": {"tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10, "tol_feas": 1e-10},
-    "CVXOPT": {"abstol": 1e-10, "reltol": 1e-10, "feastol": 1e-10},
-    "ECOS": {"abstol": 1e-10, "reltol": 1e-10, "feastol": 1e-10},
+    "CVXOPT": {"abstol": 1e-9, "reltol": 1e-9, "feastol": 1e-9},
+    "ECOS": {"abstol": 1e-9, "reltol": 1e-9, "feastol": 1e-9},  # 1e-10: "optimal_inaccurate"
 }
 
-#: worst relative force error against the closed form measured over 400 random problems
-#: (m in {2, 3, 6}, n in m..9, random limits and biases, half of them two-sided; see
-#: docs/solvers.md), times a safety factor of about 10, rounded up.
+#: worst relative force error against the closed form measured over 2200 problems (100 Panda
+#: problems with gravity bias and 1000 random ones, m in {2, 3, 6}, n in m..9, each one- and
+#: two-sided; see docs/solvers.md), times a safety factor of about 10, rounded up.
 _TOLERANCE: dict[str, float] = {
-    "CLARABEL": 1e-8,  # measured 2.1e-9
-    "HIGHS": 1e-12,  # 4.7e-16 (simplex: exact vertex)
+    "CLARABEL": 1e-7,  # measured 7.2e-9
+    "HIGHS": 1e-12,  # 4.6e-16 (simplex: an exact vertex)
     "OSQP": 1e-8,  # 1.0e-15 with solution polishing; 1e-8 in case polishing fails
-    "SCS": 1e-8,  # 5.7e-10
-    "GLPK": 1e-12,  # 3.3e-16
-    "CVXOPT": 1e-7,  # 5.1e-9
-    "ECOS": 1e-8,  # 1.9e-9
-    "SCIPY": 1e-12,  # 3.3e-16 (HiGHS through scipy.optimize.linprog)
-    "DAQP": 1e-7,  # 4.8e-9
+    "SCS": 1e-8,  # 7.1e-10
+    "GLPK": 1e-12,  # 3.9e-16
+    "CVXOPT": 1e-6,  # 1.4e-7
+    "ECOS": 1e-6,  # 5.6e-8
+    "SCIPY": 1e-12,  # 3.9e-16 (HiGHS through scipy.optimize.linprog)
+    "DAQP": 2e-7,  # 1.7e-8
 }
 #: for installed solvers whose agreement has not been measured here
 DEFAULT_TOLERANCE = 1e-6
@@ -210,7 +210,9 @@ def solve(p: DirectionalProblem, solver: str | None, two_sided: bool) -> Capabil
     if not np.all(np.isfinite(vals)):
         raise SolverError(f"cvxpy/{name} returned no finite solution", BACKEND, name, status)
     vals = np.maximum(vals, 0.0)  # α' >= 0 up to solver round-off
-    k = int(np.argmax(vals))  # sense: 0 along d, 1 against d
+    # sense: 0 along d, 1 against d; a tie within the solver's tolerance goes to "along d",
+    # as in the closed form (both answers are then correct, this keeps them reproducible)
+    k = 1 if vals.size == 2 and vals[1] > vals[0] * (1.0 + tolerance(name)) else 0
     sign = 1.0 if k == 0 else -1.0
     tau_s = sign * vals[k] * (p.g / gs)
     viol = float(max(np.max(tau_s - hi / c), np.max(lo / c - tau_s), 0.0))
