@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import Any
 
@@ -24,12 +25,15 @@ def as_array(
 
     ``shape`` entries that are ``None`` match any length.
     """
-    if isinstance(value, (str, bytes)):
-        raise InvalidInputError(name, "a numeric array", value)
-    try:
-        arr = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise InvalidInputError(name, f"a numeric array ({exc})", value) from None
+    if type(value) is np.ndarray and value.dtype == np.float64:
+        arr = value  # fast path: already a float array
+    else:
+        if isinstance(value, (str, bytes)):
+            raise InvalidInputError(name, "a numeric array", value)
+        try:
+            arr = np.asarray(value, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise InvalidInputError(name, f"a numeric array ({exc})", value) from None
     if ndim is not None and arr.ndim != ndim:
         raise InvalidInputError(name, f"a {ndim}-D array, got shape {arr.shape}", value)
     if shape is not None:
@@ -40,7 +44,9 @@ def as_array(
             raise InvalidInputError(name, f"shape {want}, got {arr.shape}", value)
     if arr.size == 0 and not allow_empty:
         raise InvalidInputError(name, "a non-empty array", value)
-    if not np.all(np.isfinite(arr)):
+    # one reduction instead of isfinite + all: any NaN/inf makes the sum non-finite
+    # (finite values above ~1e308 that overflow the sum are rejected too)
+    if not math.isfinite(float(np.add.reduce(arr, axis=None))):
         raise InvalidInputError(name, "finite values (no NaN or inf)", value)
     return arr
 
@@ -53,7 +59,7 @@ def as_vector(value: Any, name: str, size: int | None = None) -> FloatArray:
 def as_positive_vector(value: Any, name: str, size: int | None = None) -> FloatArray:
     """A finite 1-D float vector with every entry strictly positive."""
     arr = as_vector(value, name, size)
-    if np.any(arr <= 0.0):
+    if arr.min() <= 0.0:
         raise InvalidInputError(name, "strictly positive entries", value)
     return arr
 
@@ -78,7 +84,7 @@ def as_positive_scalar(value: Any, name: str, allow_zero: bool = False) -> float
 def as_direction(value: Any, name: str, size: int | None = None, tol: float = 1e-12) -> FloatArray:
     """A finite non-zero vector, returned normalised to unit length."""
     arr = as_vector(value, name, size)
-    norm = float(np.linalg.norm(arr))
+    norm = math.sqrt(float(arr @ arr))
     if norm <= tol:
         raise InvalidInputError(name, "a non-zero direction", value)
     return arr / norm

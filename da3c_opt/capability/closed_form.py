@@ -22,9 +22,10 @@ from da3c_opt.geometry.polytopes import check_jacobian
 
 
 def _ratio(g: FloatArray, lo: FloatArray, hi: FloatArray, b: FloatArray) -> tuple[float, int]:
-    with np.errstate(divide="ignore", invalid="ignore"):
-        bound = np.where(g > 0, (hi - b) / g, np.where(g < 0, (lo - b) / g, np.inf))
-    i = int(np.argmin(bound))
+    num = np.where(g > 0, hi - b, lo - b)
+    bound = np.full(g.shape, np.inf)
+    np.divide(num, g, out=bound, where=g != 0)
+    i = int(bound.argmin())
     return float(bound[i]), i
 
 

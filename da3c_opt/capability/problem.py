@@ -56,7 +56,7 @@ def directional_problem(
     lo, hi, b = torque_bounds(n, tau_max, bias, tau_min)
     check_bias_feasible(lo, hi, b)
     g = Jm.T @ d
-    if float(np.max(np.abs(g))) <= 1e-12 * max(1.0, float(np.max(np.abs(Jm)))):
+    if max(g.max(), -g.min()) <= 1e-12 * max(1.0, Jm.max(), -Jm.min()):
         raise UnboundedError(
             "J",
             "Jᵀ d = 0: the force along this direction costs no joint torque (rank-deficient J), "

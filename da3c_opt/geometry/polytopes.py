@@ -60,6 +60,8 @@ def check_bias_feasible(lo: FloatArray, hi: FloatArray, bias: FloatArray) -> Non
     With the bias outside the limits the robot cannot even perform the motion with zero
     end-effector force; the directional capability measured from F = 0 is then undefined.
     """
+    if not ((bias > hi).any() or (bias < lo).any()):
+        return
     bad = np.flatnonzero((bias > hi) | (bias < lo))
     if bad.size:
         raise InfeasibleError(
