@@ -5,8 +5,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-import numpy as np
-
 from da3c_opt._validate import FloatArray, as_direction
 from da3c_opt.errors import UnboundedError
 from da3c_opt.geometry.polytopes import check_bias_feasible, check_jacobian, torque_bounds
