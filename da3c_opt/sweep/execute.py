@@ -8,8 +8,12 @@ that is missing or not finite also fails the run (a table never holds NaN).
 
 from __future__ import annotations
 
+import contextlib
 import math
+import os
+import sys
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -81,6 +85,40 @@ class RunRecord:
         return self.status == "ok"
 
 
+def worker_stdout_to_stderr() -> None:
+    """Send this process's stdout (fd 1, native libraries included) to stderr for good.
+
+    Pool workers call it at start, so that nothing a target prints (PyBullet's banner, solver
+    logs) can end up in the driver's stdout, which ``--json`` keeps for one JSON object.
+    """
+    with contextlib.suppress(OSError, ValueError, AttributeError):
+        sys.stdout.flush()
+        os.dup2(sys.stderr.fileno(), sys.stdout.fileno())
+    sys.stdout = sys.stderr
+
+
+@contextlib.contextmanager
+def stdout_to_stderr() -> Iterator[None]:
+    """Within the block, fd 1 (and ``sys.stdout``) write to stderr; restored afterwards."""
+    try:
+        sys.stdout.flush()
+        fd = sys.stdout.fileno()
+        saved = os.dup(fd)
+    except (OSError, ValueError, AttributeError):  # no real stdout (e.g. captured): Python only
+        with contextlib.redirect_stdout(sys.stderr):
+            yield
+        return
+    try:
+        os.dup2(sys.stderr.fileno(), fd)
+        with contextlib.redirect_stdout(sys.stderr):
+            yield
+    finally:
+        with contextlib.suppress(OSError, ValueError):
+            sys.stdout.flush()
+        os.dup2(saved, fd)
+        os.close(saved)
+
+
 def one_line(message: str) -> str:
     """A message on one line, at most :data:`MAX_ERROR_CHARS` characters."""
     text = " | ".join(part.strip() for part in str(message).splitlines() if part.strip())
@@ -141,4 +179,6 @@ __all__ = [
     "execute_run",
     "failed_record",
     "one_line",
+    "stdout_to_stderr",
+    "worker_stdout_to_stderr",
 ]

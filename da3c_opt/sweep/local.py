@@ -24,7 +24,14 @@ from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wai
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
-from da3c_opt.sweep.execute import RunRecord, RunTask, SweepBackendError, execute_run, failed_record
+from da3c_opt.sweep.execute import (
+    RunRecord,
+    RunTask,
+    SweepBackendError,
+    execute_run,
+    failed_record,
+    worker_stdout_to_stderr,
+)
 
 #: tasks in flight per worker
 IN_FLIGHT_PER_WORKER = 2
@@ -56,7 +63,7 @@ def _result(fut: Future[RunRecord], task: RunTask) -> RunRecord:
 
 def _isolate(ctx: Any, suspects: list[RunTask], on_record: Callable[[RunRecord], None]) -> None:
     """Run each suspect alone; a task whose worker dies is recorded as failed."""
-    pool = ProcessPoolExecutor(max_workers=1, mp_context=ctx)
+    pool = ProcessPoolExecutor(max_workers=1, mp_context=ctx, initializer=worker_stdout_to_stderr)
     try:
         for task in suspects:
             fut = pool.submit(execute_run, task)
@@ -65,7 +72,9 @@ def _isolate(ctx: Any, suspects: list[RunTask], on_record: Callable[[RunRecord],
             except BrokenProcessPool:
                 record = failed_record(task, "worker process died while running this run")
                 pool.shutdown(wait=True)
-                pool = ProcessPoolExecutor(max_workers=1, mp_context=ctx)
+                pool = ProcessPoolExecutor(
+                    max_workers=1, mp_context=ctx, initializer=worker_stdout_to_stderr
+                )
             on_record(record)
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
@@ -87,7 +96,9 @@ def run_local(
     ctx = multiprocessing.get_context("spawn")
     queue = deque(tasks)
     while queue:
-        pool = ProcessPoolExecutor(max_workers=n_workers, mp_context=ctx)
+        pool = ProcessPoolExecutor(
+            max_workers=n_workers, mp_context=ctx, initializer=worker_stdout_to_stderr
+        )
         in_flight: dict[Future[RunRecord], RunTask] = {}
         suspects: list[RunTask] = []
         try:

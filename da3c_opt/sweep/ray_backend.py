@@ -21,7 +21,14 @@ import socket
 from collections.abc import Callable, Sequence
 from typing import Any
 
-from da3c_opt.sweep.execute import RunRecord, RunTask, SweepBackendError, execute_run, failed_record
+from da3c_opt.sweep.execute import (
+    RunRecord,
+    RunTask,
+    SweepBackendError,
+    execute_run,
+    failed_record,
+    worker_stdout_to_stderr,
+)
 
 #: seconds to wait for a TCP connection to a Ray address
 PROBE_TIMEOUT = 5.0
@@ -109,6 +116,12 @@ def connect(address: str | None, workers: int | None) -> bool:
     return True
 
 
+def _ray_task(task: RunTask) -> RunRecord:
+    """:func:`execute_run` in a Ray worker, its stdout sent to stderr (Ray worker log)."""
+    worker_stdout_to_stderr()
+    return execute_run(task)
+
+
 def run_ray(
     tasks: Sequence[RunTask],
     on_record: Callable[[RunRecord], None],
@@ -135,7 +148,7 @@ def run_ray(
         if not tasks:
             return
         slots = workers or max(1, int(ray.cluster_resources().get("CPU", 1)))
-        remote = ray.remote(num_cpus=1, max_retries=0)(execute_run)
+        remote = ray.remote(num_cpus=1, max_retries=0)(_ray_task)
         todo = list(tasks)[::-1]
         in_flight: dict[Any, RunTask] = {}
         try:

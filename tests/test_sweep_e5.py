@@ -1,0 +1,67 @@
+"""Sweep target ``e5`` (PyBullet team): ``--json`` stays one JSON object although PyBullet
+prints on fd 1 in the workers, and a row equals a direct run of the E5 library."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import subprocess
+import sys
+
+import pytest
+
+from da3c_opt.sweep import expand, read_table, spec_from_dict
+
+pytest.importorskip("pybullet")
+pytest.importorskip("da3c_opt.sim.e5")
+
+SPEC = """
+target = "e5"
+seed = 21
+samples = 1
+[base]
+duration = 0.3
+drop = 0.5
+[parameters.object_mass]
+grid = [5.0]
+[parameters.delta_scale]
+grid = [1.5]
+"""
+
+
+def test_e5_row_equals_direct_run_and_json_is_clean(tmp_path):
+    from da3c_opt.sim.e5 import config_from_dict, run_e5
+    from da3c_opt.sweep.target_pybullet import scenario_dict
+
+    path = tmp_path / "e5.toml"
+    path.write_text(SPEC)
+    out = tmp_path / "out"
+    proc = subprocess.run(
+        [sys.executable, "-m", "da3c_opt", "sweep", str(path), "--workers", "1"]
+        + ["--out", str(out), "--json", "--no-progress", "--no-plot"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=False,
+    )
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    summary = json.loads(proc.stdout)  # the whole stdout is one JSON object
+    assert summary["n_ok"] == 1, summary
+    (row,) = read_table(out / "results.csv")
+    (run,) = expand(spec_from_dict(__import__("tomllib").loads(SPEC)))
+    cfg = config_from_dict(scenario_dict())
+    cfg = dataclasses.replace(
+        cfg,
+        duration=0.3,
+        bus_drop=0.5,
+        seed=run.seed % 2**31,
+        world=dataclasses.replace(cfg.world, object_mass=5.0),
+        robots=tuple(dataclasses.replace(r, delta=r.delta * 1.5) for r in cfg.robots),
+    )
+    res = run_e5(cfg)
+    err, dev = res.mean_abs_error(), res.mean_abs_deviation()
+    assert row.metric("mean_abs_error_x") == float(err[0])
+    assert row.metric("mean_abs_error_y") == float(err[1])
+    assert row.metric("mean_abs_deviation_y") == float(dev[1])
+    assert row.metric("messages") == float(res.messages)
+    assert row.metric("torque_violations") == float(res.torque_violations)
