@@ -7,6 +7,8 @@ try block by :mod:`da3c_opt.capability`, so a missing package only removes its b
 
 from __future__ import annotations
 
+import importlib
+import importlib.util
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -39,6 +41,8 @@ class Backend:
 
 
 _BACKENDS: dict[str, Backend] = {}
+#: optional backends imported on first use: name -> (module, required package)
+_LAZY: dict[str, tuple[str, str]] = {}
 
 
 def register_backend(backend: Backend) -> None:
@@ -46,13 +50,33 @@ def register_backend(backend: Backend) -> None:
     _BACKENDS[backend.name] = backend
 
 
+def register_lazy_backend(name: str, module: str, requires: str) -> None:
+    """Declare an optional backend whose ``module`` registers it on import.
+
+    It is listed by :func:`available_backends` when package ``requires`` is installed and imported
+    only when first used, so ``import da3c_opt`` stays fast (cvxpy and casadi take ~1 s to import).
+    """
+    if importlib.util.find_spec(requires) is not None:
+        _LAZY[name] = (module, requires)
+
+
+def _load_lazy(name: str) -> None:
+    module, _ = _LAZY.pop(name)
+    try:
+        importlib.import_module(module)
+    except ImportError:  # pragma: no cover - a broken install of the optional package
+        return
+
+
 def available_backends() -> list[str]:
     """Names of the backends whose packages are installed."""
-    return list(_BACKENDS)
+    return list(_BACKENDS) + [n for n in _LAZY if n not in _BACKENDS]
 
 
 def get_backend(name: str) -> Backend:
     """The backend ``name``; raises :class:`UnknownNameError` listing the available ones."""
+    if name not in _BACKENDS and name in _LAZY:
+        _load_lazy(name)
     if name not in _BACKENDS:
         raise UnknownNameError("backend", str(name), available_backends())
     return _BACKENDS[name]
