@@ -37,7 +37,6 @@ from __future__ import annotations
 
 import hashlib
 import threading
-import weakref
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -74,16 +73,32 @@ class ForceManipulability:
 
 
 # ----------------------------------------------------------------------------- helpers
-def _check_singular(A: FloatArray, lam: float) -> None:
-    eig = np.linalg.eigvalsh(A)
-    if not (eig[0] > SINGULAR_TOL * max(1.0, float(eig[-1]))) and lam == 0.0:
+def _frob(X: FloatArray) -> float:
+    return float(np.sqrt(np.sum(X * X)))
+
+
+def _check_singular(A: FloatArray, M: FloatArray, lam: float) -> None:
+    """Raise :class:`UnboundedError` unless A = J W² Jᵀ + λ² I is safely positive definite.
+
+    Fast certificate: cond₂(A) <= ‖A‖_F ‖A⁻¹‖_F < 1/SINGULAR_TOL accepts; otherwise the smallest
+    eigenvalue decides (relative to the largest).
+    """
+    with np.errstate(all="ignore"):
+        cert = _frob(A) * _frob(M)
+    if np.isfinite(cert) and cert * SINGULAR_TOL < 1.0 and np.all(np.diag(A) > 0.0):
+        return
+    eig = np.linalg.eigvalsh(0.5 * (A + A.T))
+    if not np.isfinite(eig).all():
+        raise UnboundedError("q", "J W² Jᵀ is not finite at this configuration")
+    if eig[0] <= SINGULAR_TOL * max(float(eig[-1]), 0.0):
+        what = "J W² Jᵀ + damping² I" if lam > 0.0 else "J W² Jᵀ"
         raise UnboundedError(
             "q",
-            "J W² Jᵀ is singular at this configuration: M^f is undefined "
+            f"{what} is singular at this configuration: M^f is undefined "
             "(pass damping > 0 to regularise)",
         )
-    if not np.isfinite(eig).all() or eig[0] <= 0.0:
-        raise UnboundedError("q", "J W² Jᵀ + damping² I is not positive definite")
+    if not (np.isfinite(M).all()):  # pragma: no cover - eigenvalues fine but inverse failed
+        raise UnboundedError("q", "M^f is not finite at this configuration")
 
 
 def _from_dJ(
@@ -96,8 +111,11 @@ def _from_dJ(
     if lam > 0.0:
         A = A + lam * lam * np.eye(m)
     A = 0.5 * (A + A.T)
-    _check_singular(A, lam)
-    M = np.linalg.inv(A)
+    try:
+        M = np.linalg.inv(A)
+    except np.linalg.LinAlgError:
+        M = np.full(A.shape, np.inf)
+    _check_singular(A, M, lam)
     M = 0.5 * (M + M.T)
     dA = dJ @ JW2.T  # (n, m, m): ∂J/∂q_j W² Jᵀ
     dA = dA + np.swapaxes(dA, 1, 2)
@@ -105,50 +123,48 @@ def _from_dJ(
     return M, mandel_unchecked(dM).T
 
 
-_SERIAL: weakref.WeakKeyDictionary[Any, bool] = weakref.WeakKeyDictionary()
+_SERIAL: dict[int, tuple[Any, bool]] = {}
 
 
 def _is_serial(robot: Any) -> bool:
     """True if joint i's parent is joint i-1 for every joint and all joints are 1-DoF R/P."""
-    try:
-        return _SERIAL[robot]
-    except (KeyError, TypeError):
-        pass
     model = robot.model
+    hit = _SERIAL.get(id(model))
+    if hit is not None and hit[0] is model:
+        return hit[1]
     parents = list(model.parents)
     ok = all(parents[i] == i - 1 for i in range(1, model.njoints))
+    kinds = ("RX", "RY", "RZ", "PX", "PY", "PZ", "RevoluteUnaligned", "PrismaticUnaligned")
     for i in range(1, model.njoints):
-        nm = model.joints[i].shortname()
-        if not (
-            nm in ("JointModelRX", "JointModelRY", "JointModelRZ")
-            or nm in ("JointModelPX", "JointModelPY", "JointModelPZ")
-            or nm in ("JointModelRevoluteUnaligned", "JointModelPrismaticUnaligned")
-        ):
+        if model.joints[i].shortname() not in {"JointModel" + k for k in kinds}:
             ok = False
-    try:
-        _SERIAL[robot] = ok
-    except TypeError:  # pragma: no cover - unhashable robot object
-        pass
+    _SERIAL[id(model)] = (model, ok)  # the reference keeps id(model) from being reused
     return ok
 
 
-def jacobian_derivatives_serial(J6: FloatArray) -> FloatArray:
+_C1 = np.array([1, 2, 0])
+_C2 = np.array([2, 0, 1])
+
+
+def jacobian_derivatives_serial(J6: FloatArray, angular: bool = True) -> FloatArray:
     """∂J/∂q_j (n, 6, n) of a serial chain's world-aligned point Jacobian J6 (6, n).
 
     Columns J_i = [v_i; ω_i] (ω_i = 0 for prismatic joints). For j <= i:
     ∂v_i/∂q_j = ω_j × v_i, ∂ω_i/∂q_j = ω_j × ω_i; for j > i: ∂v_i/∂q_j = ω_i × v_j, ∂ω_i/∂q_j = 0.
+    With ``angular=False`` the angular rows [:, 3:, :] are left zero (not needed for force rows).
     """
     n = J6.shape[1]
-    v = J6[:3].T  # (n, 3)
-    w = J6[3:].T
-    cvv = np.cross(w[:, None, :], v[None, :, :])  # [j, i] = ω_j × v_i     (n, n, 3)
-    cww = np.cross(w[:, None, :], w[None, :, :])  # [j, i] = ω_j × ω_i
-    lower = np.tri(n, dtype=bool).T[:, :, None]  # [j, i] True where j <= i
-    dv = np.where(lower, cvv, np.swapaxes(cvv, 0, 1))  # j > i: ω_i × v_j = cvv[i, j]
-    dw = np.where(lower, cww, 0.0)
-    out = np.empty((n, 6, n))
-    out[:, :3, :] = np.swapaxes(dv, 1, 2)  # [j, comp, i]
-    out[:, 3:, :] = np.swapaxes(dw, 1, 2)
+    v = J6[:3]
+    w = J6[3:]
+    up = np.triu(np.ones((n, n)))  # [j, i] = 1 where j <= i
+    # cvv[c, j, i] = (ω_j × v_i)_c
+    cvv = w[_C1][:, :, None] * v[_C2][:, None, :] - w[_C2][:, :, None] * v[_C1][:, None, :]
+    dv = cvv * up + np.swapaxes(cvv, 1, 2) * (1.0 - up)  # j > i: ω_i × v_j = cvv[c, i, j]
+    out = np.zeros((n, 6, n))
+    out[:, :3, :] = dv.transpose(1, 0, 2)
+    if angular:
+        cww = w[_C1][:, :, None] * w[_C2][:, None, :] - w[_C2][:, :, None] * w[_C1][:, None, :]
+        out[:, 3:, :] = (cww * up).transpose(1, 0, 2)
     return out
 
 
@@ -164,7 +180,7 @@ def _numeric(
     if not _is_serial(robot):
         return _pinocchio(robot, q, rows, lam)
     J6 = robot.jacobian(q)
-    dJ6 = jacobian_derivatives_serial(J6)
+    dJ6 = jacobian_derivatives_serial(J6, angular=max(rows) >= 3)
     r = list(rows)
     J = J6[r]
     M, Jm = _from_dJ(J, dJ6[:, r, :], robot.tau_max, lam)
@@ -182,8 +198,9 @@ def _pinocchio(
 
 
 # symbolic backends: built lazily (casadi import and the chain build happen on first use)
-_FUNCS: dict[tuple[str, str, tuple[int, ...], bool], Any] = {}
-_FUNCS_LOCK = threading.Lock()
+_FUNCS: dict[tuple[str, tuple[int, ...], bool], Any] = {}
+_EVALS: dict[tuple[int, str, tuple[int, ...], bool], tuple[str, _Evaluator]] = {}
+_FUNCS_LOCK = threading.RLock()
 
 
 def symbolic_key(robot: Any, rows: tuple[int, ...]) -> str:
@@ -199,48 +216,91 @@ def symbolic_key(robot: Any, rows: tuple[int, ...]) -> str:
     return h.hexdigest()[:16]
 
 
-def force_manipulability_function(robot: Any, rows: Sequence[int] | None = None) -> Any:
+def force_manipulability_function(
+    robot: Any, rows: Sequence[int] | None = None, generated: bool = False
+) -> Any:
     """The CasADi function ``(q (n), tau_max (n), damping (1)) -> (J (m,n), A (m,m), M (m,m),
     Jm (k,n))`` with A = J W² Jᵀ + λ² I, M = A⁻¹ and Jm the force-manipulability Jacobian,
-    built symbolically (SX) from the robot's URDF. Cached per :func:`symbolic_key`."""
+    built symbolically (SX) from the robot's URDF; with ``generated`` its compiled C copy.
+    Cached per :func:`symbolic_key`."""
     r = robot.rows(rows)
-    return _function(robot, r, generated=False)
+    return _function(symbolic_key(robot, r), robot, r, generated)
 
 
-def _function(robot: Any, rows: tuple[int, ...], generated: bool) -> Any:
-    key = (symbolic_key(robot, rows), robot.ee_frame, rows, generated)
-    f = _FUNCS.get(key)
+def _function(key: str, robot: Any, rows: tuple[int, ...], generated: bool) -> Any:
+    fkey = (key, rows, generated)
+    f = _FUNCS.get(fkey)
     if f is not None:
         return f
     with _FUNCS_LOCK:
-        f = _FUNCS.get(key)
+        f = _FUNCS.get(fkey)
         if f is not None:
             return f
         if generated:
             from da3c_opt.symbolic.codegen import compile_function
 
-            f = compile_function(_function(robot, rows, False))
+            f = compile_function(_function(key, robot, rows, False))
         else:
             from da3c_opt.symbolic.kinematics import build_force_manipulability_function
 
-            f = build_force_manipulability_function(robot, rows, name=f"da3c_fmj_{key[0]}")
-        _FUNCS[key] = f
+            f = build_force_manipulability_function(robot, rows, name=f"da3c_fmj_{key}")
+        _FUNCS[fkey] = f
     return f
+
+
+class _Evaluator:
+    """Low-overhead evaluation of a CasADi function through ``Function.buffer()``: inputs are
+    copied into preallocated arrays, outputs written into preallocated arrays (one set per
+    thread), avoiding the DM conversions of ``f(...)`` (tens of µs)."""
+
+    def __init__(self, f: Any) -> None:
+        self.f = f
+        self.shapes = [tuple(f.size_out(i)) for i in range(f.n_out())]
+        self.local = threading.local()
+
+    def _slots(self) -> Any:
+        slots = getattr(self.local, "slots", None)
+        if slots is None:
+            f = self.f
+            ins = [np.zeros(f.nnz_in(i)) for i in range(f.n_in())]
+            outs = [np.zeros(f.nnz_out(i)) for i in range(f.n_out())]
+            buf, trigger = f.buffer()
+            for i, a in enumerate(ins):
+                buf.set_arg(i, a.data)
+            for i, a in enumerate(outs):
+                buf.set_res(i, a.data)
+            slots = (buf, trigger, ins, outs)
+            self.local.slots = slots
+        return slots
+
+    def __call__(self, *args: Any) -> list[FloatArray]:
+        _buf, trigger, ins, outs = self._slots()
+        for a, x in zip(ins, args, strict=True):
+            a[:] = x
+        trigger()
+        return [o.reshape(s, order="F").copy() for o, s in zip(outs, self.shapes, strict=True)]
+
+
+def _evaluator(robot: Any, rows: tuple[int, ...], generated: bool) -> _Evaluator:
+    text = robot.urdf_text
+    ekey = (id(text), robot.ee_frame, rows, generated)
+    hit = _EVALS.get(ekey)
+    if hit is not None and hit[0] is text:
+        return hit[1]
+    ev = _Evaluator(_function(symbolic_key(robot, rows), robot, rows, generated))
+    _EVALS[ekey] = (text, ev)  # holding the text keeps its id from being reused
+    return ev
 
 
 def _symbolic(generated: bool) -> BackendFn:
     def run(
         robot: Any, q: FloatArray, rows: tuple[int, ...], lam: float
     ) -> tuple[FloatArray, FloatArray, FloatArray]:
-        f = _function(robot, rows, generated)
-        J, A, M, Jm = f(q, robot.tau_max, lam)
-        A = np.array(A, dtype=float)
-        _check_singular(0.5 * (A + A.T), lam)
-        M = np.array(M, dtype=float)
-        Jm = np.array(Jm, dtype=float)
-        if not (np.isfinite(M).all() and np.isfinite(Jm).all()):  # pragma: no cover
-            raise UnboundedError("q", "M^f is not finite at this configuration")
-        return 0.5 * (M + M.T), Jm, np.array(J, dtype=float)
+        J, A, M, Jm = _evaluator(robot, rows, generated)(q, robot.tau_max, lam)
+        _check_singular(A, M, lam)
+        if not np.isfinite(Jm).all():  # pragma: no cover - M finite implies Jm finite
+            raise UnboundedError("q", "the force-manipulability Jacobian is not finite here")
+        return 0.5 * (M + M.T), Jm, J
 
     return run
 
