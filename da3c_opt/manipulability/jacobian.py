@@ -111,6 +111,7 @@ def _from_dJ(
     if lam > 0.0:
         A = A + lam * lam * np.eye(m)
     A = 0.5 * (A + A.T)
+    M: FloatArray
     try:
         M = np.linalg.inv(A)
     except np.linalg.LinAlgError:
