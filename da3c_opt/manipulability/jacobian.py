@@ -113,7 +113,7 @@ def _from_dJ(
     A = 0.5 * (A + A.T)
     M: FloatArray
     try:
-        M = np.linalg.inv(A)
+        M = np.asarray(np.linalg.inv(A), dtype=np.float64)
     except np.linalg.LinAlgError:
         M = np.full(A.shape, np.inf)
     _check_singular(A, M, lam)
