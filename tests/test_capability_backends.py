@@ -221,7 +221,8 @@ def test_generated_qrqp_equals_interpreted_qrqp() -> None:
         assert a.limiting_joint == b.limiting_joint
     # it is really a compiled library from the cache, not the interpreted function
     qp = cb.build_qp("qrqp_codegen", 4, False)
-    assert type(qp.function).__name__ == "Function"
+    assert qp.function.class_name() == "External"
+    assert cb.build_qp("qrqp", 4, False).function.class_name() == "MXFunction"
     assert any(cache_dir().glob("da3c_cap_qrqp_n4_one*.so"))
     # and the raw outputs (x, λ) agree to round-off
     p = directional_problem(np.eye(2, 4) + 0.1, np.ones(4), [1.0, 2.0], 0.1 * np.ones(4))
