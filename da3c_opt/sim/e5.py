@@ -105,7 +105,7 @@ class E5Config:
     Attributes:
         duration: simulated time [s].
         world: :class:`~da3c_opt.sim.pybullet_world.WorldConfig` (true object: 8 kg, Coulomb
-            0.02 + viscous 150 N·s/m, 1.5 N·m·s/rad).
+            0.02 + viscous 400 N·s/m, 6 N·m·s/rad).
         robots: the team.
         circle_radius, circle_period: desired circle [m], [s]
             (v_x = −r ω sin ωt, v_y = r ω cos ωt, ω_z = 0; ω = 2π / period).
@@ -135,8 +135,8 @@ class E5Config:
     nominal_inertia: float = 0.15
     nominal_mu_l: float = 200.0
     nominal_mu_r: float = 4.0
-    gamma_x: float = 2000.0
-    gamma_r: float = 5.0
+    gamma_x: float = 6000.0
+    gamma_r: float = 15.0
     gamma_n: float = 1.0
     gamma_phi: float = 1.0
     gamma_f: float = 1.0
@@ -200,7 +200,7 @@ def default_world() -> Any:
     from da3c_opt.sim.pybullet_world import WorldConfig
 
     return WorldConfig(
-        object_mass=8.0, lateral_friction=0.02, viscous_linear=300.0, viscous_angular=6.0
+        object_mass=8.0, lateral_friction=0.02, viscous_linear=400.0, viscous_angular=6.0
     )
 
 
@@ -494,6 +494,7 @@ class _Member:
         self._data_cap = self.model.model.createData()
         self._F_kmax: FloatArray | None = None
         self._dq_null = np.zeros(n)
+        self._dq_null_target = np.zeros(n)
 
     # ---------------------------------------------------------------- kinematics (fast)
     def _kin(self, data: Any, q: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -568,7 +569,7 @@ class _Member:
         if cfg.manipulability_gain > 0 and i % cfg.manipulability_every == 0:
             from da3c_opt.manipulability.tracking import tracking_velocity_step
 
-            self._dq_null = tracking_velocity_step(
+            self._dq_null_target = tracking_velocity_step(
                 self.model,
                 self.q_d,
                 xdot_task,
@@ -577,6 +578,9 @@ class _Member:
                 1e-3,
                 (0, 1, 2),
             ).dq_null
+        # blend towards the latest null-space velocity over one update period (a jump would
+        # put a spike into q̈_d and hence into the computed torque)
+        self._dq_null += (self._dq_null_target - self._dq_null) / cfg.manipulability_every
         dq_new = Jp @ xdot_task + (np.eye(n) - Jp @ J_d) @ self._dq_null
         self.ddq_d = (dq_new - self.dq_d) / self.dt
         cmd = self.ct.command_unchecked(st.q, st.dq, self.q_d, self.dq_d, self.ddq_d, F_b, J_b)

@@ -72,7 +72,9 @@ def plot_e5(result: Any, path: str | Path, title: str | None = None) -> Path:
             ax.set_xlabel("t [s]")
             ax.set_ylabel(f"F_{axis_name} [N]")
             if j == 0:
-                ax.set_title(f"robot {rb.label}: {rb.robot} ({rb.control}), δ = {rb.delta:g} N")
+                ax.set_title(
+                    f"{rb.label}: {rb.robot} ({rb.control}), δ = {rb.delta:g} N", fontsize=9
+                )
                 ax.legend(fontsize=6, loc="lower right")
     fig.suptitle(title or "E5: heterogeneous team in PyBullet (DA3C)")
     fig.tight_layout()

@@ -46,14 +46,13 @@ def stdout_to_stderr() -> Iterator[None]:
 
     PyBullet prints its build banner and URDF warnings with C ``printf`` on stdout; the CLI's
     ``--json`` promises one JSON object on stdout and nothing else."""
+    fd, err = 1, 2  # the C library's stdout / stderr, whatever Python's sys.stdout is
     try:
-        fd = sys.stdout.fileno()
-        err = sys.stderr.fileno()
-    except (AttributeError, OSError, ValueError):  # no real file descriptors (e.g. captured)
+        sys.stdout.flush()
+        saved = os.dup(fd)
+    except (OSError, ValueError):  # no file descriptor 1 at all
         yield
         return
-    sys.stdout.flush()
-    saved = os.dup(fd)
     try:
         os.dup2(err, fd)
         yield
