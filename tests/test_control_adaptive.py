@@ -45,7 +45,7 @@ def e2_input(t: float) -> np.ndarray:
 def team_step(ctrls, bus, t, x, F_ref, dt, limits):
     """Two-phase step: every controller computes, publishes, then advances with the messages
     delivered at the same t (zero-delay bus)."""
-    outs = [c.compute(Observation(t, x, F_ref, F_max=limits(c.name))) for c in ctrls]
+    outs = [c.compute(Observation(t, x, F_ref, F_max=limits(c.name)), dt) for c in ctrls]
     for o in outs:
         if o.message is not None:
             bus.publish(o.message)
@@ -116,14 +116,17 @@ def test_spatial_fixed_point_with_gravity():
     assert np.linalg.norm(x[3:]) > 0.05  # the object did rotate (gyroscopic term exercised)
 
 
-def lyapunov_run(sabotage: bool = False, steps: int = 2000, dt: float = 5e-4):
+def lyapunov_run(integration: str, sabotage: bool = False, steps: int = 2000, dt: float = 5e-4):
     """Unsaturated closed loop with plant = model and B̂_k = B_k (nominal = true).
 
     Returns V_i (Appendix B) and, per step, the two terms of the exact increment of a
-    quadratic V along an explicit Euler step y⁺ = y + dt ẏ:
-    V⁺ − V = dt·V̇ + dt²·ẏᵀ W ẏ, where the adaptive laws make V̇ = −eᵀ Q e."""
+    quadratic V along an Euler step y⁺ = y + dt ẏ: V⁺ − V = dt·V̇ + dt²·(ėᵀPė ± Σ K̇ᵀΓ⁻¹K̇),
+    with + for explicit and − for semi-implicit Euler (adaptive.py docstring), where the
+    adaptive laws make V̇ = −eᵀ Q e. Returns V, dt·eᵀQe, dt²·ėᵀPė, dt²·Σ tr(K̇ᵀΓ⁻¹K̇)."""
     ideal = ideal_gains_for_team(TRUE, TRUE, list(GRASPS.values()), True, RBF.n_features)
-    cfg = AdaptiveConfig(rbf=RBF, gamma_x=2.0, gamma_r=0.2, gamma_n=1.0, gamma_phi=2.0)
+    cfg = AdaptiveConfig(
+        rbf=RBF, gamma_x=2.0, gamma_r=0.2, gamma_n=1.0, gamma_phi=2.0, integration=integration
+    )
     ctrls = [AdaptiveController(k, r, TRUE, cfg, 3) for k, r in GRASPS.items()]
     if sabotage:
         ctrls[0]._PB = -ctrls[0]._PB  # wrong sign of the adaptive law of robot A
@@ -149,34 +152,38 @@ def lyapunov_run(sabotage: bool = False, steps: int = 2000, dt: float = 5e-4):
         x = x + dt * planar_object_accel(TRUE, x, wrench)
     assert bus.messages == 0
     gammas = [c.gammas for c in ctrls]
-    second = []  # dt² ẏᵀ W ẏ from consecutive states
+    e_term, k_term = [], []
     for i in range(steps - 1):
         de = (e_hist[i + 1] - e_hist[i]) / dt
-        term = float(de @ P @ de)
+        e_term.append(dt * dt * float(de @ P @ de))
+        term = 0.0
         for k in range(3):
             for K1, K0, G in zip(K_hist[i + 1][k], K_hist[i][k], gammas[k], strict=True):
                 if K1.size:
                     dK = (K1 - K0) / dt
                     term += float(np.trace(dK.T @ np.linalg.solve(G, dK)))
-        second.append(dt * dt * term)
-    return np.array(V), dt * np.array(eQe[:-1]), np.array(second)
+        k_term.append(dt * dt * term)
+    return np.array(V), dt * np.array(eQe[:-1]), np.array(e_term), np.array(k_term)
 
 
-def test_lyapunov_function_non_increasing_unsaturated():
-    V, first, second = lyapunov_run()
+@pytest.mark.parametrize("integration, sign", [("explicit", 1.0), ("semi_implicit", -1.0)])
+def test_lyapunov_function_non_increasing_unsaturated(integration, sign):
+    V, first, e_term, k_term = lyapunov_run(integration)
     dV = np.diff(V)
-    # the adaptive laws make V̇ = −eᵀ Q e exactly: the increment is −dt eᵀQe + Euler's dt² term
+    second = e_term + sign * k_term
+    # the adaptive laws make V̇ = −eᵀ Q e exactly: the increment is −dt eᵀQe + Euler's dt² terms
     np.testing.assert_allclose(dV, -first + second, atol=1e-10 * V[0])
     # non-increasing within the integration error, which is small against the decrease
-    assert np.all(dV <= second + 1e-10 * V[0])
-    assert np.sum(second) < 0.05 * np.sum(first)
+    assert np.all(dV <= np.abs(second) + 1e-10 * V[0])
+    assert np.sum(np.abs(second)) < 0.05 * np.sum(first)
     assert V[-1] < V[0] - 0.9 * np.sum(first)
 
 
 def test_lyapunov_detects_a_wrong_adaptive_law():
     """Negative control: a wrong-sign adaptive law breaks V̇ = −eᵀ Q e, so the test can fail."""
-    V, first, second = lyapunov_run(sabotage=True, steps=600)
+    V, first, e_term, k_term = lyapunov_run("explicit", sabotage=True, steps=600)
     dV = np.diff(V)
+    second = e_term + k_term
     assert np.max(np.abs(dV - (-first + second))) > 1e-3 * np.max(first)
     assert np.max(dV - second) > 0.0
 
@@ -231,8 +238,8 @@ def test_output_is_a_pure_function_of_inputs_and_state():
     obs = Observation(
         0.1, np.array([0.05, -0.02, 0.01]), np.array([3.0, -2.0, 0.0]), F_max=[1.0, 1.0]
     )
-    first = c.compute(obs)
-    again = c.compute(obs)
+    first = c.compute(obs, 0.002)
+    again = c.compute(obs, 0.002)
     for a, b in zip(first.__dict__.values(), again.__dict__.values(), strict=True):
         if isinstance(a, np.ndarray):
             np.testing.assert_array_equal(a, b)

@@ -20,9 +20,18 @@ Departures from the paper, and choices where it is silent:
 
 * B_k in the adaptive laws is unknown (it contains the true mass and inertia); we use the nominal
   B̂_k = M_o*⁻¹ G_k from the nominal parameters and the robot's own grasp point.
-* The adaptive laws and the reference model are integrated by explicit Euler with the step dt
-  given to :meth:`AdaptiveController.step`: the output at time t uses the state at t, then the
-  state moves to t + dt using the signals at t.
+* Integration over the control period dt given to :meth:`AdaptiveController.step`. The
+  reference model uses explicit (forward) Euler with the signals at t. The gains use, by
+  default, *semi-implicit* Euler: K(t+dt) = K(t) + dt·K̇(e(t)) is computed first and the
+  output at t (and the broadcast K_fᵀ ΔF_k) already uses K(t+dt) (no extra cost, still
+  explicit).
+  With plain forward Euler (``integration="explicit"``: the output uses K(t)) the loop
+  "e → K → F → e" is an undamped oscillator discretised by forward Euler, which grows by
+  √(1 + ω²dt²) per step; it diverges quickly for stiff channels (e.g. a light object driven
+  through a full wrench, or saturated runs, see ``docs/controller.md``). The semi-implicit
+  ordering is the symplectic Euler of that oscillator: stable for ω dt < 2, and its
+  Lyapunov increment is V⁺ − V = −dt eᵀQe + dt²(ėᵀPė − Σ tr(K̇ᵀΓ⁻¹K̇)) instead of
+  −dt eᵀQe + dt²(ėᵀPė + Σ tr(K̇ᵀΓ⁻¹K̇)) (both checked exactly in the tests).
 * Initial gains, when not given: K_x = K_n = 0, W_φ = 0, K_rᵀ = S / K (each of the K robots
   supplies 1/K of the linear part of F_t*; S selects the force rows), K_fᵀ = G_k (the ideal
   K_fk* = B*⁻¹ B_k of Appendix B when the nominal parameters are the true ones).
@@ -34,7 +43,7 @@ Departures from the paper, and choices where it is silent:
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -44,6 +53,7 @@ from da3c_opt.control.bus import DeficiencyMessage
 from da3c_opt.control.lyapunov import solve_lyapunov, trace_term
 from da3c_opt.control.object_model import (
     ObjectParams,
+    cross3,
     grasp_point,
     grasp_wrench_map,
     state_dim,
@@ -58,9 +68,10 @@ from da3c_opt.control.saturation import (
     _mu_box,
     _mu_polytope,
 )
-from da3c_opt.errors import InvalidInputError
+from da3c_opt.errors import Da3cError, InvalidInputError
 
 SATURATIONS = ("box", "polytope")
+INTEGRATIONS = ("semi_implicit", "explicit")
 
 
 @dataclass(frozen=True)
@@ -105,6 +116,8 @@ class AdaptiveConfig:
         force_dim: f for a spatial problem (3 forces or 6 wrench components); planar is 2.
         initial_gains: gains at t = 0 (default: see module docstring).
         adapt: False freezes the gains (the reference model is still integrated).
+        integration: "semi_implicit" (default) or "explicit" Euler for the adaptive laws
+            (module docstring).
     """
 
     gamma_x: Any = 1.0
@@ -122,9 +135,12 @@ class AdaptiveConfig:
     force_dim: int | None = None
     initial_gains: Gains | None = None
     adapt: bool = True
+    integration: str = "semi_implicit"
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "mu", as_positive_scalar(self.mu, "mu"))
+        if self.integration not in INTEGRATIONS:
+            raise InvalidInputError("integration", f"one of {INTEGRATIONS}", self.integration)
         if self.saturation not in SATURATIONS:
             raise InvalidInputError("saturation", f"one of {SATURATIONS}", self.saturation)
         if self.delta is not None:
@@ -200,7 +216,7 @@ class ControlOutput:
     @property
     def saturated(self) -> bool:
         """True when ΔF_k ≠ 0."""
-        return bool(np.any(self.deficiency != 0.0))
+        return bool((self.deficiency != 0.0).any())
 
 
 @dataclass(frozen=True)
@@ -222,7 +238,9 @@ class _Pending:
     deficiency: FloatArray
     own_wrench: FloatArray
     saturated: bool = False
-    extra: dict[str, Any] = field(default_factory=dict)
+    theta: FloatArray | None = None
+    K_f: FloatArray | None = None
+    dt: float | None = None
 
 
 def _gamma(value: Any, size: int, name: str) -> tuple[FloatArray | None, float]:
@@ -284,6 +302,7 @@ class AdaptiveController:
         self._nominal_mass = nominal.mass
         self._nominal_inertia = nominal.inertia_matrix
         self._g = np.array(nominal.gravity, dtype=float)
+        self._mg_neg = -nominal.mass * self._g  # linear part of N_cg
         Q = config.Q
         Qm = float(Q) * np.eye(d) if np.ndim(Q) == 0 else Q
         if np.ndim(Q) == 0 and not (np.isfinite(float(Q)) and float(Q) > 0):
@@ -458,7 +477,7 @@ class AdaptiveController:
                 raise InvalidInputError("obs.F_max", f"the ({self.f},) per-axis force limit [N]")
             return None
         Fm = np.asarray(obs.F_max, dtype=float)
-        if Fm.shape != (self.f,) or not np.isfinite(Fm).all() or np.any(Fm <= 0.0):
+        if Fm.shape != (self.f,) or not (Fm.min() > 0.0 and Fm.max() < np.inf):
             raise InvalidInputError(
                 "obs.F_max", f"({self.f},) finite, strictly positive limits [N]", obs.F_max
             )
@@ -467,7 +486,7 @@ class AdaptiveController:
     def _delta_for(self, F_max: FloatArray) -> FloatArray:
         if self._delta is None:
             return self.config.delta_fraction * F_max
-        if np.any(self._delta >= F_max):
+        if (self._delta >= F_max).any():
             raise InvalidInputError(
                 "delta", f"delta < F_max on every axis (F_max = {F_max.tolist()})", self._delta
             )
@@ -493,12 +512,16 @@ class AdaptiveController:
             raise InvalidInputError(
                 "obs.polytope", "finite (A, b) with b > 0 (zero force strictly inside)"
             )
+        row = np.abs(A).sum(axis=1)
+        if not (row > 0.0).all():  # 0·F <= b > 0: rows that never bind (e.g. a joint with Jᵀ = 0)
+            keep = row > 0.0
+            A, b, row = A[keep], b[keep], row[keep]
         if not cfg.aware:
             return _clip_polytope(F, A, b)
         F_max = self._f_max(obs, required=False)
         if F_max is None:
             # the largest centred cube inside the polytope scales delta_fraction
-            F_max = np.full(self.f, float(np.min(b / np.abs(A).sum(axis=1))))
+            F_max = np.full(self.f, float(np.min(b / row)))
         delta = self._delta_for(F_max)
         return _mu_polytope(F, A, b, _erode(A, b, delta), cfg.mu)
 
@@ -506,15 +529,26 @@ class AdaptiveController:
         if self.planar:
             return self._zero_d
         om = x[3:]
-        return np.concatenate(
-            [-self._nominal_mass * self._g, np.cross(om, self._nominal_inertia @ om)]
-        )
+        out = np.empty(6)
+        out[:3] = self._mg_neg
+        out[3:] = cross3(om, self._nominal_inertia @ om)
+        return out
 
-    def compute(self, obs: Observation) -> ControlOutput:
+    @staticmethod
+    def _check_dt(dt: Any) -> float:
+        if isinstance(dt, bool) or not isinstance(dt, (float, int, np.floating)):
+            raise InvalidInputError("dt", "a positive finite time step [s]", dt)
+        if not (np.isfinite(dt) and dt > 0.0):
+            raise InvalidInputError("dt", "a positive finite time step [s]", dt)
+        return float(dt)
+
+    def compute(self, obs: Observation, dt: float | None = None) -> ControlOutput:
         """The control output at obs.t from the current state; does not change the state.
 
-        Call :meth:`advance` with the same observation and the returned output to move the
-        state by dt (or use :meth:`step` for both).
+        With ``integration="semi_implicit"`` (default) the output uses the gains already
+        updated with e(t) over the coming step, so ``dt`` [s] is required (unless
+        ``adapt=False``). Call :meth:`advance` with the returned output to move the state by the
+        same dt, or use :meth:`step` for both.
         """
         x, F_ref = self._check_obs(obs)
         d = self.d
@@ -525,12 +559,31 @@ class AdaptiveController:
         z[2 * d : 3 * d] = n_cg
         if self._rbf is not None:
             z[3 * d :] = self._rbf(x)
-        F = z @ self._theta  # (f,)
-        sat = self._saturate(F, obs)
         e = x - self._xref
+        theta = self._theta
+        step_dt = None
+        if self.config.adapt and self.config.integration == "semi_implicit":
+            if dt is None:
+                raise InvalidInputError(
+                    "dt", "the step [s] (compute() with integration='semi_implicit')"
+                )
+            step_dt = self._check_dt(dt)
+            theta = theta - step_dt * self._theta_rate(z, e)
+        F = z @ theta  # (f,)
+        if not np.abs(F).max() < 1e100:  # also catches NaN
+            raise Da3cError(
+                f"{self.name}: the control law produced a non-finite or absurd force {F} "
+                "(the adaptive gains diverged; lower the adaptation gains or the time step)"
+            )
+        sat = self._saturate(F, obs)
         message = None
+        K_f_new = None
         if self.config.aware and sat.saturated:
-            own = sat.deficiency @ self._K_f  # K_fᵀ ΔF (d,)
+            K_f = self._K_f
+            if step_dt is not None:  # semi-implicit: K_f(t + dt) first (``eqn:adaptive_law``)
+                K_f = K_f + step_dt * np.outer(self._gamma_f @ sat.deficiency, e @ self._PBs)
+                K_f_new = K_f
+            own = sat.deficiency @ K_f  # K_fᵀ ΔF (d,)
             message = DeficiencyMessage(
                 sender=self.name, t=float(obs.t), deficiency=sat.deficiency, wrench=own
             )
@@ -556,20 +609,31 @@ class AdaptiveController:
             deficiency=sat.deficiency,
             own_wrench=own,
             saturated=sat.saturated,
+            theta=theta if step_dt is not None else None,
+            K_f=K_f_new,
+            dt=step_dt,
         )
         return out
+
+    def _theta_rate(self, z: FloatArray, e: FloatArray) -> FloatArray:
+        """d/dt [K_x; K_r; K_n; W_φ] = −Γ z eᵀ P B̂_k  (``eqn:adaptive_law``), (nz, f)."""
+        ePB = e @ self._PB  # (f,) = eᵀ P B̂_k
+        if self._gamma_scalar:
+            return np.outer(self._gamma_vec * z, ePB)
+        return np.outer(self._gamma_mat @ z, ePB)
 
     def advance(
         self, output: ControlOutput, messages: tuple[DeficiencyMessage, ...], dt: float
     ) -> None:
-        """Integrate the modified reference model and the adaptive laws over dt [s] (explicit
-        Euler), using the signals of ``output`` (from :meth:`compute`) and the other robots'
-        deficiency messages delivered for this step."""
+        """Integrate the modified reference model and the adaptive laws over dt [s], using the
+        signals of ``output`` (from the last :meth:`compute`) and the other robots' deficiency
+        messages delivered for this step (module docstring: integration)."""
         pend = self._pending
         if pend is None or pend.output is not output:
             raise InvalidInputError("output", "the ControlOutput of the last compute() call")
-        if not (isinstance(dt, (float, int)) and np.isfinite(dt) and dt > 0.0):
-            raise InvalidInputError("dt", "a positive finite time step [s]", dt)
+        dt = self._check_dt(dt)
+        if pend.dt is not None and abs(pend.dt - dt) > 1e-12 * dt:
+            raise InvalidInputError("dt", f"the dt given to compute() ({pend.dt})", dt)
         self._pending = None
         d = self.d
         u = pend.F_ref - pend.n_cg
@@ -586,12 +650,13 @@ class AdaptiveController:
                 u = u + w
         e = pend.e
         if self.config.adapt:
-            ePB = e @ self._PB  # (f,) = eᵀ P B̂_k
-            if self._gamma_scalar:
-                self._theta -= dt * np.outer(self._gamma_vec * pend.z, ePB)
+            if pend.theta is not None:
+                self._theta = pend.theta
             else:
-                self._theta -= dt * np.outer(self._gamma_mat @ pend.z, ePB)
-            if self.config.aware and pend.saturated:
+                self._theta -= dt * self._theta_rate(pend.z, e)
+            if pend.K_f is not None:
+                self._K_f = pend.K_f
+            elif self.config.aware and pend.saturated and pend.dt is None:
                 self._K_f += dt * np.outer(self._gamma_f @ pend.deficiency, e @ self._PBs)
         self._xref = self._xref + dt * (self._A @ self._xref + self._B @ u)
         self._steps += 1
@@ -599,7 +664,7 @@ class AdaptiveController:
     def step(self, obs: Observation, dt: float) -> ControlOutput:
         """One control period: :meth:`compute` at obs.t, then :meth:`advance` by dt with
         obs.messages. Returns the output at obs.t."""
-        out = self.compute(obs)
+        out = self.compute(obs, dt)
         self.advance(out, obs.messages, dt)
         return out
 

@@ -32,6 +32,13 @@ def skew(r: Any) -> FloatArray:
     return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
 
 
+def cross3(a: Any, b: Any) -> FloatArray:
+    """a × b for two (3,) vectors (plain float arithmetic; np.cross is ~20× slower here)."""
+    a0, a1, a2 = float(a[0]), float(a[1]), float(a[2])
+    b0, b1, b2 = float(b[0]), float(b[1]), float(b[2])
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+
+
 @dataclass(frozen=True)
 class ObjectParams:
     """Inertial and friction parameters of the carried object (true or nominal).
@@ -144,7 +151,7 @@ def spatial_object_accel(params: ObjectParams, xdot: Any, wrench: Any) -> FloatA
     v, om = x[:3], x[3:]
     inertia = params.inertia_matrix
     lin = (w[:3] - params.mu_l * v) / params.mass + params.gravity
-    ang = np.linalg.solve(inertia, w[3:] - params.mu_r * om - np.cross(om, inertia @ om))
+    ang = np.linalg.solve(inertia, w[3:] - params.mu_r * om - cross3(om, inertia @ om))
     return np.concatenate([lin, ang])
 
 
@@ -208,11 +215,12 @@ def nonlinear_term(params: ObjectParams, xdot: Any, planar: bool) -> FloatArray:
     x = as_vector(xdot, "xdot", 6)
     om = x[3:]
     inertia = params.inertia_matrix
-    return np.concatenate([-params.mass * params.gravity, np.cross(om, inertia @ om)])
+    return np.concatenate([-params.mass * params.gravity, cross3(om, inertia @ om)])
 
 
 __all__ = [
     "ObjectParams",
+    "cross3",
     "friction_matrix",
     "generalized_mass",
     "grasp_point",

@@ -69,7 +69,7 @@ def _mu_box(F: FloatArray, F_max: FloatArray, F_delta: FloatArray, mu: float) ->
     F_bar = np.where(inside, F, (F + mu * np.copysign(F_delta, F)) / (1.0 + mu))
     applied = np.minimum(np.maximum(F_bar, -F_max), F_max)
     deficiency = applied - F
-    return SaturationResult(F_bar, applied, deficiency, bool(np.any(deficiency != 0.0)))
+    return SaturationResult(F_bar, applied, deficiency, bool((deficiency != 0.0).any()))
 
 
 def _check_limits(F: Any, F_max: Any, delta: Any) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -115,7 +115,7 @@ def clip_box(F: Any, F_max: Any) -> SaturationResult:
 def _clip_box(F: FloatArray, F_max: FloatArray) -> SaturationResult:
     applied = np.minimum(np.maximum(F, -F_max), F_max)
     deficiency = applied - F
-    return SaturationResult(F, applied, deficiency, bool(np.any(deficiency != 0.0)))
+    return SaturationResult(F, applied, deficiency, bool((deficiency != 0.0).any()))
 
 
 # ----------------------------------------------------------------------- polytope variant
@@ -153,8 +153,10 @@ def _project_enum(A: FloatArray, b: FloatArray, x: FloatArray, tol: float) -> Fl
     y = _pick(Y, ok, x)
     if y is not None:
         return y
+    viol = r > 0.0
     if m >= 2 and p >= 2:
         idx = _subsets(p, 2)
+        idx = idx[viol[idx].any(axis=1)]  # every KKT active set holds a violated row
         i, j = idx[:, 0], idx[:, 1]
         gij = np.einsum("ij,ij->i", A[i], A[j])
         det = g[i] * g[j] - gij * gij
@@ -169,6 +171,7 @@ def _project_enum(A: FloatArray, b: FloatArray, x: FloatArray, tol: float) -> Fl
             return y
     for s in range(3, min(m, p) + 1):
         idx = _subsets(p, s)
+        idx = idx[viol[idx].any(axis=1)]
         As = A[idx]  # (N, s, m)
         gram = np.einsum("nsm,ntm->nst", As, As)  # (N, s, s)
         diag = np.einsum("nss->ns", gram)
@@ -279,17 +282,24 @@ def _project_2d(A: FloatArray, b: FloatArray, x: FloatArray, tol: float) -> Floa
 
 
 def _project(A: FloatArray, b: FloatArray, x: FloatArray) -> FloatArray:
-    if (A @ x <= b).all():
+    """Projection onto {A y <= b} (origin strictly inside), returned exactly feasible: the
+    rounding error of the active-set solve (~1e-16 |A| |x|) is removed by pulling y towards
+    the origin by a factor 1 − O(1e-16)."""
+    Ax = A @ x
+    if (Ax <= b).all():
         return x
-    tol = FEAS_TOL * (1.0 + float(np.abs(b).max()))
+    scale = float(np.abs(A).max()) * float(np.abs(x).max())
+    tol = FEAS_TOL * (1.0 + float(np.abs(b).max())) + 1e-12 * scale
     m = A.shape[1]
+    y: FloatArray | None = None
     if m == 2:
         y = _project_2d(A, b, x, tol)
-        if y is not None:
-            return y
-    if m <= 3:
-        return _project_enum(A, b, x, tol)
-    return _project_qp(A, b, x)
+    if y is None:
+        y = _project_enum(A, b, x, tol) if m <= 3 else _project_qp(A, b, x)
+    Ay = A @ y
+    if (Ay > b).any():
+        y = y * float(np.min(np.where(Ay > b, b / np.where(Ay > b, Ay, 1.0), 1.0)))
+    return y
 
 
 def check_polytope(A: Any, b: Any, f: int | None = None) -> tuple[FloatArray, FloatArray]:
@@ -302,6 +312,9 @@ def check_polytope(A: Any, b: Any, f: int | None = None) -> tuple[FloatArray, Fl
         raise InvalidInputError(
             "polytope.b", "b > 0 (zero force strictly inside the force polytope)", b
         )
+    keep = np.abs(Am).sum(axis=1) > 0.0  # 0·F <= b > 0 never binds: drop such rows
+    if not keep.all():
+        Am, bv = Am[keep], bv[keep]
     return Am, bv
 
 
@@ -333,7 +346,7 @@ def erode_polytope(A: Any, b: Any, delta: Any) -> FloatArray:
 
 def _erode(A: FloatArray, b: FloatArray, delta: FloatArray) -> FloatArray:
     bd = b - np.abs(A) @ delta
-    if np.any(bd <= 0.0):
+    if (bd <= 0.0).any():
         raise InvalidInputError(
             "delta",
             "a margin small enough that the δ-eroded force polytope still contains the zero "
@@ -346,13 +359,13 @@ def _erode(A: FloatArray, b: FloatArray, delta: FloatArray) -> FloatArray:
 def _mu_polytope(
     F: FloatArray, A: FloatArray, b: FloatArray, b_delta: FloatArray, mu: float
 ) -> SaturationResult:
-    if np.all(A @ F <= b_delta):
+    if (A @ F <= b_delta).all():
         zero = np.zeros_like(F)
         return SaturationResult(F, F, zero, False)
     F_bar = (F + mu * _project(A, b_delta, F)) / (1.0 + mu)
     applied = _project(A, b, F_bar)
     deficiency = applied - F
-    return SaturationResult(F_bar, applied, deficiency, bool(np.any(deficiency != 0.0)))
+    return SaturationResult(F_bar, applied, deficiency, bool((deficiency != 0.0).any()))
 
 
 def mu_modification_polytope(F: Any, A: Any, b: Any, delta: Any, mu: float) -> SaturationResult:
@@ -381,7 +394,7 @@ def clip_polytope(F: Any, A: Any, b: Any) -> SaturationResult:
 def _clip_polytope(F: FloatArray, A: FloatArray, b: FloatArray) -> SaturationResult:
     applied = _project(A, b, F)
     deficiency = applied - F
-    return SaturationResult(F, applied, deficiency, bool(np.any(deficiency != 0.0)))
+    return SaturationResult(F, applied, deficiency, bool((deficiency != 0.0).any()))
 
 
 __all__ = [

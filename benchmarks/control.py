@@ -1,0 +1,225 @@
+"""Controller benchmark: time of one full DA3C controller step per robot, and real-time factors.
+
+    python benchmarks/control.py [--quick] [--json] [--repeat N]
+
+One "step" is :meth:`AdaptiveController.step` (control law, µ-modification / projection,
+deficiency message, explicit-Euler update of the modified reference and of every adaptive law)
+on a fresh :class:`Observation` each call, as a simulator would call it. Cases:
+
+* planar box (the paper's E2 setting), inside the limits and saturated; agnostic (clipped);
+* planar box with 9 RBF centres + bias;
+* planar polytope: the force polytope of the 4-DOF arm ``planar4_a`` (8 half-planes), saturated;
+* spatial (d = 6, f = 3) box, and polytope of the iiwa14 force polytope (14 half-spaces).
+
+Then the real-time factor of a minimal 3-robot E2 loop written here (controllers + bus + Euler
+plant, no logging), and of the project's simulator ``da3c_opt.sim.e2.run_e2`` when importable.
+Timings are wall-clock medians on a shared machine: noisy. Target: < 100 µs per step.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import statistics
+import sys
+import time
+from typing import Any
+
+import numpy as np
+
+from da3c_opt.control import (
+    AdaptiveConfig,
+    AdaptiveController,
+    CommunicationBus,
+    ObjectParams,
+    Observation,
+    RBFConfig,
+    grasp_wrench_map,
+    object_accel,
+    planar_object_accel,
+)
+from da3c_opt.geometry.polytopes import force_polytope
+from da3c_opt.robots import load
+
+TRUE = ObjectParams(20.0, 20.0, 0.2, 0.2)
+NOMINAL = TRUE.scaled(0.8)
+
+
+def record_and_time(
+    make: Any, grasp: Any, obj: ObjectParams, F_ref: Any, n: int, repeat: int, **obs_kw: Any
+) -> dict[str, float]:
+    """Record n observations of a closed loop (one robot pushing ``obj``, Euler plant) so that
+    the state stays physical, then time a fresh controller replaying them: median over
+    ``repeat`` blocks of the per-step time [µs]."""
+    planar = len(grasp) == 2
+    G = make().G  # (d, f) the controller's own grasp map
+    ctrl = make()
+    x = np.zeros(3 if planar else 6)
+    obs = []
+    for i in range(n):
+        t = i * 0.002
+        o = Observation(t, x.copy(), F_ref(t), **obs_kw)
+        out = ctrl.step(o, 0.002)
+        obs.append(o)
+        acc = object_accel(obj, x, G @ out.F_applied, planar)
+        x = x + 0.002 * acc
+    blocks = []
+    for _ in range(repeat):
+        ctrl = make()
+        t0 = time.perf_counter()
+        for o in obs:
+            ctrl.step(o, 0.002)
+        blocks.append((time.perf_counter() - t0) / n * 1e6)
+    return {"median_us": statistics.median(blocks), "min_us": min(blocks)}
+
+
+def e2_ref(t: float) -> np.ndarray:
+    return np.array([4 * np.sin(0.4 * t), 4 * np.sin(0.3 * t), 0.0])
+
+
+def planar_cases(n: int, repeat: int) -> dict[str, dict[str, float]]:
+    out = {}
+    g = [0.5, 0.0]
+
+    def ctrl(**kw: Any) -> Any:
+        return lambda: AdaptiveController("A", g, NOMINAL, AdaptiveConfig(**kw), 1)
+
+    box = {"F_max": np.full(2, 1.0)}
+    out["planar box, inside limits"] = record_and_time(
+        ctrl(), g, TRUE, e2_ref, n, repeat, F_max=np.full(2, 100.0)
+    )
+    out["planar box, saturated"] = record_and_time(ctrl(), g, TRUE, e2_ref, n, repeat, **box)
+    out["planar box, agnostic (clipped)"] = record_and_time(
+        ctrl(aware=False), g, TRUE, e2_ref, n, repeat, **box
+    )
+    rbf = RBFConfig.grid([-0.1, -0.1], [0.1, 0.1], [3, 3], input_indices=(0, 1))
+    out["planar box + 9 RBF, saturated"] = record_and_time(
+        ctrl(rbf=rbf), g, TRUE, e2_ref, n, repeat, **box
+    )
+    arm = load("planar4_a")
+    poly = force_polytope(arm.task_jacobian(arm.q_home), arm.tau_max)
+    out["planar polytope (8 half-planes), saturated"] = record_and_time(
+        ctrl(saturation="polytope"), g, TRUE, e2_ref, n, repeat, polytope=(poly.A, poly.b)
+    )
+    return out
+
+
+def spatial_cases(n: int, repeat: int) -> dict[str, dict[str, float]]:
+    out = {}
+    # gravity off (the object floats / a table carries it); N_cg is still evaluated each step
+    obj = ObjectParams(3.0, np.diag([0.2, 0.3, 0.4]), 0.5, 0.05, gravity=(0.0, 0.0, 0.0))
+    centre = [0.0, 0.0, 0.0]  # a lone force-only robot can only be stable pushing at the CoM
+    off = [0.2, 0.0, 0.0]
+    iiwa = load("iiwa14")
+    q = iiwa.q_home
+    poly = force_polytope(iiwa.task_jacobian(q), iiwa.tau_max, iiwa.gravity_torque(q))
+
+    def F_ref(t: float) -> np.ndarray:
+        return np.array([30 * np.sin(t), 20 * np.cos(t), 0.0, 1.0 * np.sin(t), 0.0, 0.0])
+
+    def ctrl(g: Any, **kw: Any) -> Any:
+        return lambda: AdaptiveController("A", g, obj, AdaptiveConfig(**kw), 1)
+
+    out["spatial box (d=6, f=3), saturated"] = record_and_time(
+        ctrl(centre), centre, obj, F_ref, n, repeat, F_max=np.full(3, 5.0)
+    )
+    out["spatial box (d=6, f=6 wrench), saturated"] = record_and_time(
+        ctrl(off, force_dim=6), off, obj, F_ref, n, repeat, F_max=np.full(6, 5.0)
+    )
+    out["spatial polytope iiwa14 (14 half-spaces), saturated"] = record_and_time(
+        ctrl(centre, saturation="polytope"),
+        centre,
+        obj,
+        F_ref,
+        n,
+        repeat,
+        polytope=(poly.A, 0.05 * poly.b),
+    )
+    return out
+
+
+def minimal_e2_loop(duration: float, saturation: str = "box") -> dict[str, float]:
+    """Real-time factor of a bare 3-robot E2 loop (500 Hz): controllers, bus, Euler plant."""
+    dt = 0.002
+    grasps = {"A": [0.5, 0.0], "B": [-0.25, 0.4], "C": [-0.25, -0.4]}
+    ctrls = [
+        AdaptiveController(k, r, NOMINAL, AdaptiveConfig(saturation=saturation), 3)
+        for k, r in grasps.items()
+    ]
+    G = {k: grasp_wrench_map(r, True) for k, r in grasps.items()}
+    box = (np.vstack([np.eye(2), -np.eye(2)]), np.ones(4))
+    bus = CommunicationBus(receivers=grasps)
+    x = np.zeros(3)
+    F_max = np.ones(2)
+    steps = int(round(duration / dt))
+    t0 = time.perf_counter()
+    for i in range(steps):
+        t = i * dt
+        F_ref = np.array([4 * np.sin(0.4 * t), 4 * np.sin(0.3 * t), 0.0])
+        wrench = np.zeros(3)
+        for c in ctrls:
+            out = c.step(Observation(t, x, F_ref, bus.deliver(t, c.name), F_max, box), dt)
+            if out.message is not None:
+                bus.publish(out.message)
+            wrench += G[c.name] @ out.F_applied
+        x = x + dt * planar_object_accel(TRUE, x, wrench)
+    wall = time.perf_counter() - t0
+    return {"simulated_s": duration, "wall_s": wall, "real_time_factor": duration / wall}
+
+
+def project_sim_e2(duration: float) -> dict[str, Any] | None:
+    try:
+        from da3c_opt.sim.e2 import run_e2
+    except ImportError:
+        return None
+    try:
+        t0 = time.perf_counter()
+        run_e2(duration=duration)  # both variants (aware and agnostic)
+        wall = time.perf_counter() - t0
+    except Exception as exc:  # the simulator belongs to another module; report, don't fail
+        return {"error": f"{type(exc).__name__}: {exc}"}
+    return {"simulated_s": 2 * duration, "wall_s": wall, "real_time_factor": 2 * duration / wall}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="fewer steps (CI smoke run)")
+    ap.add_argument("--json", action="store_true", help="print one JSON object")
+    ap.add_argument("--repeat", type=int, default=5)
+    args = ap.parse_args(argv)
+    n = 500 if args.quick else 4000
+    duration = 5.0 if args.quick else 30.0
+    steps = {**planar_cases(n, args.repeat), **spatial_cases(n, args.repeat)}
+    result = {
+        "machine": f"{platform.processor() or platform.machine()}, {platform.python_version()}",
+        "step_us": steps,
+        "minimal_e2_loop_box": minimal_e2_loop(duration, "box"),
+        "minimal_e2_loop_polytope": minimal_e2_loop(duration, "polytope"),
+        "project_sim_e2": project_sim_e2(duration),
+        "target_step_us": 100.0,
+    }
+    if args.json:
+        json.dump(result, sys.stdout)
+        print()
+        return 0
+    print(f"controller step per robot ({result['machine']}; shared machine, noisy)")
+    for name, r in steps.items():
+        flag = "ok" if r["median_us"] < 100.0 else "MISSED"
+        print(f"  {name:<52s} {r['median_us']:7.1f} µs (min {r['min_us']:6.1f})  {flag}")
+    for key in ("minimal_e2_loop_box", "minimal_e2_loop_polytope", "project_sim_e2"):
+        r = result[key]
+        if r is None:
+            print(f"  {key}: not available")
+        elif "error" in r:
+            print(f"  {key}: {r['error']}")
+        else:
+            print(
+                f"  {key:<27s} real-time factor {r['real_time_factor']:7.1f}x "
+                f"({r['simulated_s']:.0f} s simulated in {r['wall_s']:.2f} s)"
+            )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
