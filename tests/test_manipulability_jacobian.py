@@ -1,4 +1,4 @@
-"""Force-manipulability Jacobian (numeric, pinocchio, CasADi, generated C) and symbolic kinematics."""
+"""Force-manipulability Jacobian (numeric, pinocchio, CasADi, generated C), symbolic FK."""
 
 from __future__ import annotations
 
