@@ -81,21 +81,16 @@ def _active_sets(n: int, m: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def dedupe_rows(points: FloatArray, tol: float) -> FloatArray:
-    """Remove rows closer than ``tol`` (inf-norm) to an earlier row; keeps the first of each."""
-    if points.shape[0] <= 1:
-        return points
-    q = np.round(points / tol)
-    _, idx = np.unique(q, axis=0, return_index=True)
-    pts = points[np.sort(idx)]
-    # quantisation can split two near points across a cell edge: a final exact pass
-    keep = np.ones(pts.shape[0], dtype=bool)
-    if pts.shape[0] <= 4000:
-        d = np.max(np.abs(pts[:, None, :] - pts[None, :, :]), axis=2)
-        for i in range(pts.shape[0]):
-            if keep[i]:
-                dup = np.flatnonzero(d[i, i + 1 :] <= tol) + i + 1
-                keep[dup] = False
-    return pts[keep]
+    """Remove rows within ``tol`` (inf-norm) of an earlier row; keeps the first of each cluster."""
+    pts = points
+    if pts.shape[0] <= 1:
+        return pts
+    if pts.shape[0] > 2000:  # coarse pass first to bound the pairwise matrix
+        _, idx = np.unique(np.round(pts / tol), axis=0, return_index=True)
+        pts = pts[np.sort(idx)]
+    d = np.max(np.abs(pts[:, None, :] - pts[None, :, :]), axis=2)
+    dup = np.triu(d <= tol, 1).any(axis=0)
+    return pts[~dup]
 
 
 def enumerate_vertices(
@@ -109,19 +104,19 @@ def enumerate_vertices(
     combos, patterns = _active_sets(n, m)
     JT = J.T  # (n, m)
     M = JT[combos]  # (C, m, m): rows of Jᵀ of the chosen joints
-    scale = max(1.0, float(np.max(np.abs(J))))
-    # reject (near-)singular choices by their smallest singular value
-    sv = np.linalg.svd(M, compute_uv=False)  # (C, m)
-    ok = (sv[:, -1] > 1e-10 * sv[:, 0]) & (sv[:, -1] > 1e-13 * scale)
-    M = M[ok]
+    # reject (near-)singular choices by the Hadamard ratio |det M| / prod(row norms) in [0, 1],
+    # a scale-invariant measure of the rows' linear independence (cheaper than an SVD)
+    rown = np.sqrt(np.einsum("cij,cij->ci", M, M)).prod(axis=1)
+    det = np.linalg.det(M)
+    ok = np.abs(det) > 1e-10 * rown
     combos = combos[ok]
-    if M.shape[0] == 0:
+    if combos.shape[0] == 0:
         return np.zeros((0, m))
     rhs_lo = (lo - bias)[combos]  # (C, m)
     rhs_hi = (hi - bias)[combos]
     # B[c, :, p] = bound pattern p for combo c
     B = np.where(patterns.T[None, :, :] == 1, rhs_hi[:, :, None], rhs_lo[:, :, None])  # (C, m, P)
-    F = np.linalg.solve(M, B)  # (C, m, P)
+    F = np.linalg.solve(M[ok], B)  # (C, m, P)
     F = np.transpose(F, (0, 2, 1)).reshape(-1, m)  # (C*P, m)
     tau = F @ J + bias  # (K, n)
     tscale = max(1.0, float(np.max(np.abs(hi))), float(np.max(np.abs(lo))))
