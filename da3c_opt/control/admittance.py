@@ -79,7 +79,7 @@ class AdmittanceCommand:
 def damped_pinv(J: FloatArray, damping: float) -> FloatArray:
     """Jᵀ (J Jᵀ + λ² I)⁻¹ for J (m, n): shape (n, m); finite even at singularities (λ > 0)."""
     A = J @ J.T
-    A[np.diag_indices_from(A)] += damping**2
+    A.flat[:: A.shape[0] + 1] += damping * damping
     return np.asarray(J.T @ np.linalg.inv(A))
 
 
@@ -143,9 +143,9 @@ class AdmittanceController:
         self.x_cmd = self.x_cmd + dt * v_cmd
         pin.computeJointJacobians(r.model, self._data, self.q_cmd)
         pin.updateFramePlacements(r.model, self._data)
-        J = np.asarray(
-            pin.getFrameJacobian(r.model, self._data, r._fid, pin.LOCAL_WORLD_ALIGNED)
-        )[self.rows, :]
+        J = np.asarray(pin.getFrameJacobian(r.model, self._data, r._fid, pin.LOCAL_WORLD_ALIGNED))[
+            self.rows, :
+        ]
         x_now = np.asarray(self._data.oMf[r._fid].translation)[self.rows]
         Jp = damped_pinv(J, self.gains.ik_damping)
         xdot = v_cmd + self.gains.ik_gain * (self.x_cmd - x_now)

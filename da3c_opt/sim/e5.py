@@ -220,6 +220,8 @@ class RobotLog:
         torque_ratio: (T,) max_i |τ_i| / τmax_i of the command (admittance: of PyBullet's
             applied motor torques).
         xdot_ref: (T, 3) this robot's copy of the modified reference.
+        joint_error: (T,) max_i |q_d,i − q_i| of the joint tracking (arms: desired joint
+            trajectory of the computed torque; admittance: PyBullet servo command) [rad] / [m].
         active: (T,) whether the robot was on.
     """
 
@@ -235,6 +237,7 @@ class RobotLog:
     deficiency: FloatArray
     torque_ratio: FloatArray
     xdot_ref: FloatArray
+    joint_error: FloatArray
     active: FloatArray
 
 
@@ -327,6 +330,7 @@ class E5Result:
                     "force_limit": r.f_max,
                     "delta": r.delta,
                     "max_torque_ratio": float(np.max(r.torque_ratio)),
+                    "max_joint_error": float(np.max(r.joint_error[self.t >= 3.0], initial=0.0)),
                 }
                 for r in self.robots
             },
@@ -545,10 +549,13 @@ class _Member:
         v_ref = np.array([out.xdot_ref[0] - wz * r_w[1], out.xdot_ref[1] + wz * r_w[0], 0.0])
         p_g = obj.world_point(self.grasp)
         if self.ct is not None:
+            q_target = self.q_d
             ratio = self._torque_step(i, st, J_b, p_g, v_ref, F_b)
         else:
+            q_target = self.adm.q_cmd
             ratio = self._admittance_step(st, obj, F_b)
-        return {"out": out, "F_kmax": F_kmax, "ratio": ratio}
+        jerr = float(np.max(np.abs(q_target - st.q)))
+        return {"out": out, "F_kmax": F_kmax, "ratio": ratio, "joint_error": jerr}
 
     def _torque_step(
         self,
@@ -669,6 +676,7 @@ def run_e5(
             "deficiency": np.zeros((T, 2)),
             "torque_ratio": np.zeros(T),
             "xdot_ref": np.zeros((T, 3)),
+            "joint_error": np.zeros(T),
             "active": np.zeros(T),
         }
         for s in cfg.robots
@@ -711,6 +719,7 @@ def run_e5(
                 L["deficiency"][i] = out.deficiency
                 L["torque_ratio"][i] = res["ratio"]
                 L["xdot_ref"][i] = out.xdot_ref
+                L["joint_error"][i] = res["joint_error"]
                 L["active"][i] = 1.0
                 refs.append(out.xdot_ref)
                 if res["ratio"] > 1.0 and m.ct is not None:
