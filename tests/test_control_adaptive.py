@@ -24,9 +24,10 @@ from da3c_opt.control import (
     ideal_gains_for_team,
     planar_object_accel,
     spatial_object_accel,
+    step_team,
 )
 from da3c_opt.control.adaptive import ControlOutput
-from da3c_opt.errors import InvalidInputError
+from da3c_opt.errors import Da3cError, InvalidInputError
 from da3c_opt.geometry.polytopes import force_polytope
 from da3c_opt.robots import load
 
@@ -43,15 +44,10 @@ def e2_input(t: float) -> np.ndarray:
 
 
 def team_step(ctrls, bus, t, x, F_ref, dt, limits):
-    """Two-phase step: every controller computes, publishes, then advances with the messages
-    delivered at the same t (zero-delay bus)."""
-    outs = [c.compute(Observation(t, x, F_ref, F_max=limits(c.name)), dt) for c in ctrls]
-    for o in outs:
-        if o.message is not None:
-            bus.publish(o.message)
-    for c, o in zip(ctrls, outs, strict=True):
-        c.advance(o, bus.deliver(t, c.name), dt)
-    return outs
+    """Two-phase team step (``step_team``): everyone computes, publishes, then advances with
+    the messages delivered at the same t."""
+    observations = [Observation(t, x, F_ref, F_max=limits(c.name)) for c in ctrls]
+    return step_team(ctrls, observations, bus, dt)
 
 
 @pytest.mark.parametrize("f_max", [100.0, 1.0])
@@ -392,3 +388,52 @@ def test_gains_properties_and_reset():
     c.reset()
     np.testing.assert_array_equal(c.K_x, g0.K_x)
     np.testing.assert_array_equal(c.xdot_ref, np.zeros(3))
+
+
+def stiff_single_robot(integration: str, steps: int = 1500) -> float:
+    """A light object driven through a full wrench (f = 6) by one saturated robot: a stiff
+    adaptive loop. Returns the largest |e| (inf if the gains diverged)."""
+    obj = ObjectParams(3.0, np.diag([0.2, 0.3, 0.4]), 0.5, 0.05, gravity=(0.0, 0.0, 0.0))
+    cfg = AdaptiveConfig(force_dim=6, integration=integration)
+    c = AdaptiveController("A", [0.2, 0.0, 0.0], obj, cfg, 1)
+    x, dt, worst = np.zeros(6), 0.002, 0.0
+    for i in range(steps):
+        t = i * dt
+        F_ref = np.array([30 * np.sin(t), 20 * np.cos(t), 0.0, np.sin(t), 0.0, 0.0])
+        try:
+            out = c.step(Observation(t, x, F_ref, F_max=np.full(6, 5.0)), dt)
+        except Da3cError:
+            return np.inf
+        assert np.all(np.abs(out.F_applied) <= 5.0)
+        worst = max(worst, float(np.max(np.abs(out.error))))
+        x = x + dt * spatial_object_accel(obj, x, c.G @ out.F_applied)
+    return worst
+
+
+def test_semi_implicit_integration_is_stable_where_forward_euler_diverges():
+    assert stiff_single_robot("explicit") == np.inf
+    assert stiff_single_robot("semi_implicit") < 0.2
+
+
+def test_delayed_bus_keeps_reference_copies_close():
+    """With a 50 ms delay the robots' copies of the modified reference differ (each adds its
+    own term at once, the others' 25 steps later) but stay close and bounded."""
+    ctrls = [AdaptiveController(k, r, NOMINAL, AdaptiveConfig(), 3) for k, r in GRASPS.items()]
+    bus = CommunicationBus(delay=0.05, receivers=GRASPS)
+    x, dt, spread, err = np.zeros(3), 0.002, [], []
+    for i in range(5000):
+        t = i * dt
+        outs = team_step(ctrls, bus, t, x, e2_input(t), dt, lambda _: np.full(2, 1.0))
+        refs = np.array([o.xdot_ref for o in outs])
+        spread.append(float(np.max(np.ptp(refs, axis=0))))
+        err.append(float(np.max(np.abs(outs[0].error))))
+        wrench = sum(
+            grasp_wrench_map(GRASPS[c.name], True) @ o.F_applied
+            for c, o in zip(ctrls, outs, strict=True)
+        )
+        x = x + dt * planar_object_accel(TRUE, x, wrench)
+    assert bus.messages > 0
+    assert 0.0 < max(spread) < 0.02
+    assert (
+        np.mean(err) < 0.03 and max(err) < 0.1
+    )  # measured 0.020 / 0.042 (0.008 / 0.02 with no delay)

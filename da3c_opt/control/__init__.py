@@ -12,6 +12,7 @@ from da3c_opt.control.adaptive import (
 )
 from da3c_opt.control.baseline import AgnosticController, agnostic_config
 from da3c_opt.control.bus import CommunicationBus, DeficiencyMessage
+from da3c_opt.control.exchange import step_team
 from da3c_opt.control.ideal_gains import ideal_gains, ideal_gains_for_team, team_matrices
 from da3c_opt.control.lyapunov import lyapunov_function, solve_lyapunov
 from da3c_opt.control.object_model import (
@@ -68,5 +69,6 @@ __all__ = [
     "rbf_features",
     "solve_lyapunov",
     "spatial_object_accel",
+    "step_team",
     "team_matrices",
 ]
