@@ -55,7 +55,9 @@ def mandel_indices(m: int) -> tuple[tuple[int, int], ...]:
 
 
 @cache
-def _index_arrays(m: int) -> tuple[Any, Any, FloatArray]:
+def mandel_index_arrays(m: int) -> tuple[Any, Any, FloatArray]:
+    """(rows, cols, weights) arrays of :func:`mandel_indices`: ``mandel(E) = E[rows, cols] * w``
+    with w = 1 on the diagonal and √2 off it."""
     pairs = mandel_indices(m)
     rows = np.array([p[0] for p in pairs], dtype=np.intp)
     cols = np.array([p[1] for p in pairs], dtype=np.intp)
@@ -100,7 +102,7 @@ def mandel(M: Any) -> FloatArray:
 
 def mandel_unchecked(M: FloatArray) -> FloatArray:
     """:func:`mandel` without validation (upper triangle read), for inner loops. (..., m, m)."""
-    rows, cols, w = _index_arrays(M.shape[-1])
+    rows, cols, w = mandel_index_arrays(M.shape[-1])
     return M[..., rows, cols] * w
 
 
@@ -112,7 +114,7 @@ def unmandel(v: Any) -> FloatArray:
     """
     vec = as_vector(v, "v")
     m = mandel_dim(vec.size)
-    rows, cols, w = _index_arrays(m)
+    rows, cols, w = mandel_index_arrays(m)
     out = np.zeros((m, m))
     vals = vec / w
     out[rows, cols] = vals
@@ -225,6 +227,7 @@ __all__ = [
     "log_map",
     "mandel",
     "mandel_dim",
+    "mandel_index_arrays",
     "mandel_indices",
     "mandel_size",
     "mandel_unchecked",

@@ -36,16 +36,18 @@ given, in which case M^f = (J W² Jᵀ + λ² I)⁻¹ (the same damping as
 from __future__ import annotations
 
 import hashlib
+import math
 import threading
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from functools import cache
 from typing import Any
 
 import numpy as np
 
 from da3c_opt._validate import FloatArray, as_positive_scalar
 from da3c_opt.errors import UnboundedError, UnknownNameError
-from da3c_opt.geometry.spd import mandel_unchecked
+from da3c_opt.geometry.spd import mandel_index_arrays
 
 #: Relative eigenvalue threshold below which J W² Jᵀ counts as singular (as in ``wfme_matrix``).
 SINGULAR_TOL = 1e-14
@@ -73,19 +75,21 @@ class ForceManipulability:
 
 
 # ----------------------------------------------------------------------------- helpers
-def _frob(X: FloatArray) -> float:
-    return float(np.sqrt(np.sum(X * X)))
+def _sqnorm(X: FloatArray) -> float:
+    x = X.ravel()
+    return float(x @ x)
 
 
 def _check_singular(A: FloatArray, M: FloatArray, lam: float) -> None:
-    """Raise :class:`UnboundedError` unless A = J W² Jᵀ + λ² I is safely positive definite.
+    """Raise :class:`UnboundedError` unless A = J W² Jᵀ + λ² I (PSD by construction) is safely
+    positive definite.
 
     Fast certificate: cond₂(A) <= ‖A‖_F ‖A⁻¹‖_F < 1/SINGULAR_TOL accepts; otherwise the smallest
     eigenvalue decides (relative to the largest).
     """
     with np.errstate(all="ignore"):
-        cert = _frob(A) * _frob(M)
-    if np.isfinite(cert) and cert * SINGULAR_TOL < 1.0 and np.all(np.diag(A) > 0.0):
+        cert = _sqnorm(A) * _sqnorm(M) * SINGULAR_TOL * SINGULAR_TOL
+    if math.isfinite(cert) and cert < 1.0:
         return
     eig = np.linalg.eigvalsh(0.5 * (A + A.T))
     if not np.isfinite(eig).all():
@@ -104,7 +108,11 @@ def _check_singular(A: FloatArray, M: FloatArray, lam: float) -> None:
 def _from_dJ(
     J: FloatArray, dJ: FloatArray, tau: FloatArray, lam: float
 ) -> tuple[FloatArray, FloatArray]:
-    """M^f (m, m) and 𝒥 (k, n) from the task Jacobian J (m, n) and ∂J/∂q (n, m, n)."""
+    """M^f (m, m) and 𝒥 (k, n) from the task Jacobian J (m, n) and ∂J/∂q (n, m, n).
+
+    With B = M^f J W² (m, n): M^f (∂J/∂q_j W² Jᵀ) M^f = (M^f ∂J/∂q_j) Bᵀ =: P_j, and
+    ∂M^f/∂q_j = −(P_j + P_jᵀ); 𝒥[:, j] = mandel of that, read straight from P.
+    """
     m = J.shape[0]
     JW2 = J / (tau * tau)  # J W²   (m, n)
     A = J @ JW2.T
@@ -118,10 +126,11 @@ def _from_dJ(
         M = np.full(A.shape, np.inf)
     _check_singular(A, M, lam)
     M = 0.5 * (M + M.T)
-    dA = dJ @ JW2.T  # (n, m, m): ∂J/∂q_j W² Jᵀ
-    dA = dA + np.swapaxes(dA, 1, 2)
-    dM = -(M @ dA @ M)
-    return M, mandel_unchecked(dM).T
+    B = M @ JW2  # (m, n)
+    P = (M @ dJ) @ B.T  # (n, m, m)
+    r, c, w = mandel_index_arrays(m)
+    Jm = (P[:, r, c] + P[:, c, r]) * (-w)  # (n, k)
+    return M, Jm.T
 
 
 _SERIAL: dict[int, tuple[Any, bool]] = {}
@@ -147,26 +156,41 @@ _C1 = np.array([1, 2, 0])
 _C2 = np.array([2, 0, 1])
 
 
-def jacobian_derivatives_serial(J6: FloatArray, angular: bool = True) -> FloatArray:
-    """∂J/∂q_j (n, 6, n) of a serial chain's world-aligned point Jacobian J6 (6, n).
+@cache
+def _row_plan(n: int, rows: tuple[int, ...]) -> tuple[Any, Any, Any, Any, Any]:
+    r = np.array(rows)
+    lin_pos = np.flatnonzero(r < 3)
+    ang_pos = np.flatnonzero(r >= 3)
+    up = np.triu(np.ones((n, n), dtype=bool))  # [j, i] True where j <= i
+    return r[lin_pos], r[ang_pos] - 3, lin_pos, ang_pos, up
 
-    Columns J_i = [v_i; ω_i] (ω_i = 0 for prismatic joints). For j <= i:
-    ∂v_i/∂q_j = ω_j × v_i, ∂ω_i/∂q_j = ω_j × ω_i; for j > i: ∂v_i/∂q_j = ω_i × v_j, ∂ω_i/∂q_j = 0.
-    With ``angular=False`` the angular rows [:, 3:, :] are left zero (not needed for force rows).
+
+def task_jacobian_derivatives_serial(J6: FloatArray, rows: tuple[int, ...]) -> FloatArray:
+    """∂J/∂q_j for rows ``rows`` of a serial chain's world-aligned Jacobian: (n, len(rows), n).
+
+    J6 (6, n) has columns J_i = [v_i; ω_i] (ω_i = 0 for prismatic joints). For j <= i:
+    ∂v_i/∂q_j = ω_j × v_i, ∂ω_i/∂q_j = ω_j × ω_i; for j > i: ∂v_i/∂q_j = ω_i × v_j,
+    ∂ω_i/∂q_j = 0 (joint j lies beyond joint i and moves only the point, not axis i).
     """
     n = J6.shape[1]
+    lin, ang, lin_pos, ang_pos, up = _row_plan(n, rows)
     v = J6[:3]
     w = J6[3:]
-    up = np.triu(np.ones((n, n)))  # [j, i] = 1 where j <= i
-    # cvv[c, j, i] = (ω_j × v_i)_c
-    cvv = w[_C1][:, :, None] * v[_C2][:, None, :] - w[_C2][:, :, None] * v[_C1][:, None, :]
-    dv = cvv * up + np.swapaxes(cvv, 1, 2) * (1.0 - up)  # j > i: ω_i × v_j = cvv[c, i, j]
-    out = np.zeros((n, 6, n))
-    out[:, :3, :] = dv.transpose(1, 0, 2)
-    if angular:
-        cww = w[_C1][:, :, None] * w[_C2][:, None, :] - w[_C2][:, :, None] * w[_C1][:, None, :]
-        out[:, 3:, :] = (cww * up).transpose(1, 0, 2)
-    return out
+    out = np.empty((len(rows), n, n))  # [row, j, i]
+    if lin.size:
+        X = w[_C1[lin]][:, :, None] * v[_C2[lin]][:, None, :]
+        X -= w[_C2[lin]][:, :, None] * v[_C1[lin]][:, None, :]  # (ω_j × v_i)_row
+        out[lin_pos] = np.where(up, X, X.transpose(0, 2, 1))  # j > i: (ω_i × v_j) = X[i, j]
+    if ang.size:
+        Y = w[_C1[ang]][:, :, None] * w[_C2[ang]][:, None, :]
+        Y -= w[_C2[ang]][:, :, None] * w[_C1[ang]][:, None, :]  # (ω_j × ω_i)_row
+        out[ang_pos] = np.where(up, Y, 0.0)
+    return out.transpose(1, 0, 2)
+
+
+def jacobian_derivatives_serial(J6: FloatArray) -> FloatArray:
+    """All six rows of :func:`task_jacobian_derivatives_serial`: ∂J/∂q_j, shape (n, 6, n)."""
+    return task_jacobian_derivatives_serial(J6, (0, 1, 2, 3, 4, 5))
 
 
 # ----------------------------------------------------------------------------- backends
@@ -181,10 +205,8 @@ def _numeric(
     if not _is_serial(robot):
         return _pinocchio(robot, q, rows, lam)
     J6 = robot.jacobian(q)
-    dJ6 = jacobian_derivatives_serial(J6, angular=max(rows) >= 3)
-    r = list(rows)
-    J = J6[r]
-    M, Jm = _from_dJ(J, dJ6[:, r, :], robot.tau_max, lam)
+    J = J6[list(rows)]
+    M, Jm = _from_dJ(J, task_jacobian_derivatives_serial(J6, rows), robot.tau_max, lam)
     return M, Jm, J
 
 
@@ -375,5 +397,6 @@ __all__ = [
     "force_manipulability_function",
     "force_manipulability_jacobian",
     "jacobian_derivatives_serial",
+    "task_jacobian_derivatives_serial",
     "symbolic_key",
 ]
