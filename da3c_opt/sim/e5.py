@@ -690,6 +690,7 @@ def run_e5(
         bar = tqdm(total=T, desc="E5 PyBullet", unit="step", file=sys.stderr, mininterval=0.5)
     with PyBulletWorld(cfg.world) as world:
         members = [_Member(s, cfg, world, bus, K) for s in cfg.robots]
+        world.robots = [m.pb for m in members]
         t0 = time.perf_counter()
         for i in range(T):
             t = i * dt
@@ -959,10 +960,19 @@ def run_with_outputs(
     callback = None
     if gif:
         every = max(1, int(round(1.0 / (gif_fps * config.world.dt))))
+        robots: list[Any] = []
 
         def callback(world: Any, i: int) -> None:
-            if i % every == 0:
-                frames.append(world.render(320, 240))
+            if i % every:
+                return
+            if not robots:  # the robots of this world, drawn with proxies where needed
+                robots.extend(world.robots)
+                for r in robots:
+                    if not r.has_visuals():
+                        r.add_proxy_visuals()
+            for r in robots:
+                r.update_proxy_visuals()
+            frames.append(world.render(320, 240))
 
     result = run_e5(config, progress=progress, frame_callback=callback)
     return result, write_outputs(result, out_dir, frames or None)

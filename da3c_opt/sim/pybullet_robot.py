@@ -272,6 +272,76 @@ class PyBulletRobot:
         for link in range(-1, self._p.getNumJoints(self.body, physicsClientId=self.client)):
             self._p.setCollisionFilterGroupMask(self.body, link, 0, 0, physicsClientId=self.client)
 
+    # ------------------------------------------------------------------ rendering proxies
+    def has_visuals(self) -> bool:
+        """True when the URDF gives this robot visual geometry (the package's Panda has none)."""
+        return bool(self._p.getVisualShapeData(self.body, physicsClientId=self.client))
+
+    def _frame_points(self) -> list[FloatArray]:
+        pts = [
+            np.array(
+                self._p.getBasePositionAndOrientation(self.body, physicsClientId=self.client)[0]
+            )
+        ]
+        for j in range(self._p.getNumJoints(self.body, physicsClientId=self.client)):
+            ls = self._p.getLinkState(
+                self.body, j, computeForwardKinematics=1, physicsClientId=self.client
+            )
+            pts.append(np.array(ls[4], dtype=float))
+        return pts
+
+    def add_proxy_visuals(self, radius: float = 0.04) -> None:
+        """For rendering only: separate massless, collision-free capsule bodies drawn between
+        consecutive link frames (the robot's own bodies, kinematics and inertias are untouched).
+        Call :meth:`update_proxy_visuals` before each rendered frame."""
+        p, c = self._p, self.client
+        pts = self._frame_points()
+        self._proxies: list[tuple[int, int, int]] = []
+        for a in range(len(pts) - 1):
+            length = float(np.linalg.norm(pts[a + 1] - pts[a]))
+            if length < 1e-3:
+                continue
+            vis = p.createVisualShape(
+                p.GEOM_CAPSULE,
+                radius=radius,
+                length=length,
+                rgbaColor=(0.92, 0.92, 0.95, 1.0),
+                physicsClientId=c,
+            )
+            body = p.createMultiBody(
+                baseMass=0.0,
+                baseCollisionShapeIndex=-1,
+                baseVisualShapeIndex=vis,
+                basePosition=pts[a].tolist(),
+                physicsClientId=c,
+            )
+            self._proxies.append((int(body), a, a + 1))
+        self.update_proxy_visuals()
+
+    def update_proxy_visuals(self) -> None:
+        """Move the rendering proxies onto the current link frames."""
+        proxies = getattr(self, "_proxies", [])
+        if not proxies:
+            return
+        p, c = self._p, self.client
+        pts = self._frame_points()
+        for body, a, b in proxies:
+            d = pts[b] - pts[a]
+            z = d / max(float(np.linalg.norm(d)), 1e-12)
+            axis = np.cross([0.0, 0.0, 1.0], z)
+            s = float(np.linalg.norm(axis))
+            angle = float(np.arctan2(s, z[2]))
+            if s < 1e-12:
+                axis = np.array([1.0, 0.0, 0.0])
+            quat = (
+                p.getQuaternionFromAxisAngle((axis / max(s, 1e-12)).tolist(), angle)
+                if s > 1e-12
+                else (p.getQuaternionFromEuler([np.pi if z[2] < 0 else 0.0, 0.0, 0.0]))
+            )
+            p.resetBasePositionAndOrientation(
+                body, (0.5 * (pts[a] + pts[b])).tolist(), quat, physicsClientId=c
+            )
+
     # ------------------------------------------------------------------ PyBullet's own dynamics
     def pybullet_mass_matrix(self, q: Any) -> FloatArray:
         """PyBullet's joint-space inertia matrix (n, n) at q (``calculateMassMatrix``)."""

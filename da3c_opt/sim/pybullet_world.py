@@ -187,6 +187,8 @@ class PyBulletWorld:
     plane_id: int = -1
     surface_id: int = -1
     object_id: int = -1
+    #: the PyBulletRobot instances placed in this world (set by the scenario runner)
+    robots: list[Any] = field(default_factory=list)
     _p: Any = field(default=None, repr=False)
 
     def __post_init__(self) -> None:
