@@ -59,65 +59,67 @@ def bench_tracking_step(robots: list[str], count: int = 100, seed: int = 0) -> N
     """Time one tracking step (velocity law, QP) and compare the QP solvers (module doc)."""
     rng = np.random.default_rng(seed)
     solvers = available_qp_solvers()
-    dt = 0.002
     for name in robots:
-        robot = load(name)
-        Mt = nominal_task_ellipsoid([1.0, 0.0, 0.0], 0.5, 3)
-        qs = _configs(robot, count, rng)
-        xds = [rng.normal(scale=0.05, size=3) for _ in qs]
-        q0, xd0 = qs[0], xds[0]
-        print(f"\n== {name} (n = {robot.n}), {count} tracking QPs, dt = {dt} s ==")
-        t_law = _median_time(lambda: tracking_velocity_step(robot, q0, xd0, Mt, 1.0), 50)
-        print(f"velocity law step (numeric 𝒥)   : {1e6 * t_law:9.1f} µs")
-        try:
+        _bench_robot(name, count, rng, solvers)
+
+
+def _bench_robot(name: str, count: int, rng: np.random.Generator, solvers: list[str]) -> None:
+    dt = 0.002
+    robot = load(name)
+    Mt = nominal_task_ellipsoid([1.0, 0.0, 0.0], 0.5, 3)
+    qs = _configs(robot, count, rng)
+    xds = [rng.normal(scale=0.05, size=3) for _ in qs]
+    q0, xd0 = qs[0], xds[0]
+    print(f"\n== {name} (n = {robot.n}), {count} tracking QPs, dt = {dt} s ==")
+    t_law = _median_time(lambda: tracking_velocity_step(robot, q0, xd0, Mt, 1.0), 50)
+    print(f"velocity law step (numeric 𝒥)   : {1e6 * t_law:9.1f} µs")
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            t_gen = _median_time(
+                lambda: tracking_velocity_step(
+                    robot, q0, xd0, Mt, 1.0, jacobian_backend="generated"
+                ),
+                50,
+            )
+        print(f"velocity law step (generated 𝒥) : {1e6 * t_gen:9.1f} µs")
+    except Exception as exc:  # generated backend unavailable here
+        print(f"velocity law step (generated 𝒥) : unavailable ({exc})")
+    t_build = _median_time(lambda: build_tracking_qp(robot, q0, xd0, Mt, dt, 1.0), 50)
+    print(f"QP build (terms + bounds)        : {1e6 * t_build:9.1f} µs")
+    problems = [build_tracking_qp(robot, q, xd, Mt, dt, 1.0) for q, xd in zip(qs, xds, strict=True)]
+    n_active = 0
+    times: dict[str, list[float]] = {s: [] for s in solvers}
+    fails: dict[str, int] = {s: 0 for s in solvers}
+    dev: dict[str, float] = {s: 0.0 for s in solvers}
+    for p in problems:
+        sols = {}
+        for s in solvers:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
-                t_gen = _median_time(
-                    lambda: tracking_velocity_step(
-                        robot, q0, xd0, Mt, 1.0, jacobian_backend="generated"
-                    ),
-                    50,
-                )
-            print(f"velocity law step (generated 𝒥) : {1e6 * t_gen:9.1f} µs")
-        except Exception as exc:  # generated backend unavailable here
-            print(f"velocity law step (generated 𝒥) : unavailable ({exc})")
-        t_build = _median_time(lambda: build_tracking_qp(robot, q0, xd0, Mt, dt, 1.0), 50)
-        print(f"QP build (terms + bounds)        : {1e6 * t_build:9.1f} µs")
-        problems = [build_tracking_qp(robot, q, xd, Mt, dt, 1.0) for q, xd in zip(qs, xds)]
-        n_active = 0
-        times: dict[str, list[float]] = {s: [] for s in solvers}
-        fails: dict[str, int] = {s: 0 for s in solvers}
-        dev: dict[str, float] = {s: 0.0 for s in solvers}
-        for p in problems:
-            sols = {}
-            for s in solvers:
-                with warnings.catch_warnings():
-                    warnings.simplefilter("ignore")
-                    sol = solve_qp(p.data, s)
-                times[s].append(sol.solve_time)
-                if sol.x is None:
-                    fails[s] += 1
-                else:
-                    sols[s] = sol.x
-            if not sols:
-                continue
-            ref = sols.get("daqp", next(iter(sols.values())))
-            n_active += int(np.any((ref - p.data.lb < 1e-7) | (p.data.ub - ref < 1e-7)))
-            for s, x in sols.items():
-                dev[s] = max(dev[s], float(np.max(np.abs(x - ref))))
-        med = {s: statistics.median(times[s]) for s in solvers}
-        best = min(med.values())
-        print(f"QPs with an active bound at the optimum: {n_active}/{count}")
+                sol = solve_qp(p.data, s)
+            times[s].append(sol.solve_time)
+            if sol.x is None:
+                fails[s] += 1
+            else:
+                sols[s] = sol.x
+        if not sols:
+            continue
+        ref = sols.get("daqp", next(iter(sols.values())))
+        n_active += int(np.any((ref - p.data.lb < 1e-7) | (p.data.ub - ref < 1e-7)))
+        for s, x in sols.items():
+            dev[s] = max(dev[s], float(np.max(np.abs(x - ref))))
+    med = {s: statistics.median(times[s]) for s in solvers}
+    best = min(med.values())
+    print(f"QPs with an active bound at the optimum: {n_active}/{count}")
+    print(f"{'solver':>13} {'median µs':>10} {'× fastest':>10} {'failures':>9} {'max |Δx|':>10}")
+    for s in sorted(solvers, key=med.__getitem__):
         print(
-            f"{'solver':>13} {'median µs':>10} {'× fastest':>10} {'failures':>9} {'max |Δx|':>10}"
+            f"{s:>13} {1e6 * med[s]:10.1f} {med[s] / best:10.1f} {fails[s]:>5}/{count:<3} "
+            f"{dev[s]:10.2e}"
         )
-        for s in sorted(solvers, key=med.__getitem__):
-            print(
-                f"{s:>13} {1e6 * med[s]:10.1f} {med[s] / best:10.1f} {fails[s]:>5}/{count:<3} "
-                f"{dev[s]:10.2e}"
-            )
-        t_step = _median_time(lambda: nullspace_tracking_qp(robot, q0, xd0, Mt, dt, 1.0), 50)
-        print(f"full QP step (build + daqp)      : {1e6 * t_step:9.1f} µs")
+    t_step = _median_time(lambda: nullspace_tracking_qp(robot, q0, xd0, Mt, dt, 1.0), 50)
+    print(f"full QP step (build + daqp)      : {1e6 * t_step:9.1f} µs")
 
 
 def main() -> None:
