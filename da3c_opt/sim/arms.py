@@ -4,13 +4,20 @@ Each arm k has its base at b_k (world, [m]) and its end effector rigidly on the 
 point p_k = p_o + R(θ) r_k. Its motion is kinematic (the paper's arms are ideal torque sources
 under computed torque, ``eqn:manipulator dynamics``): every step
 
-    ẋ_k = v_o + ω × R r_k + K_p (p_k − x_ee)             (grasp-point velocity + drift feedback)
+    ẋ_k = v_o + ω × R r_k + K_p (p_k − x_ee)            (grasp-point velocity + drift feedback)
     q̇ = J⁺ ẋ_k                                            without optimisation
     q̇ = nullspace_tracking_velocity(robot, q, ẋ_k, M_t)   with optimisation
                                  (``eqn:null_space_geometry_tracking``)
     q̈ = (q̇ − q̇_prev) / dt,   bias = H q̈ + C q̇ + G       (``eqn:dynamics_constraint``)
 
-and the per-axis force limit F_kmax (Appendix A) is the largest box inside the arm's force polytope
+The null-space term (the second term of ``eqn:null_space_geometry_tracking``, from
+:func:`~da3c_opt.manipulability.tracking.nullspace_tracking_velocity` with zero task velocity) is
+recomputed every ``null_space_period`` steps and interpolated linearly between the last two
+evaluations (a first-order hold one period late, so q̈ has no jumps), re-projected onto the
+current null space (I − J⁺J) at every step, and ramped in over the first second: the ellipsoid changes slowly (K_M ≈ 0.1 1/s) while one evaluation
+costs ≈ 0.6 ms, so this multi-rate scheme keeps the task exact at every step and the run fast.
+
+The per-axis force limit F_kmax (Appendix A) is the largest box inside the arm's force polytope
 in its current configuration and motion (:func:`da3c_opt.capability.max_box` with the bias). The
 box's aspect: ``"polytope"`` (default) uses the polytope's own per-axis reach
 w_j = min(F_max along +e_j, along −e_j) (:func:`max_force_along_batch`), so an arm that is weak
@@ -56,6 +63,9 @@ class ArmSample:
 class PlanarArmTeam:
     """The arms of an E3/E4 scenario, following the object kinematically."""
 
+    #: [s] the null-space term is ramped in linearly over this time (no torque jump at t = 0)
+    RAMP = 1.0
+
     def __init__(
         self,
         spec: ArmsSpec,
@@ -74,6 +84,9 @@ class PlanarArmTeam:
         self.q = [self._ik(k, q0.copy(), pose0) for k, q0 in enumerate(spec.q0)]
         self.dq_prev: list[FloatArray | None] = [None] * len(self.robots)
         self.M_target = np.eye(2)  # nominal task ellipsoid: a sphere (paper Sec. V-A-3)
+        self._z_from = [np.zeros(r.n) for r in self.robots]
+        self._z_to = [np.zeros(r.n) for r in self.robots]
+        self._steps = 0
 
     @property
     def tau_max(self) -> list[FloatArray]:
@@ -116,10 +129,18 @@ class PlanarArmTeam:
             J = robot.task_jacobian(q)
             ee_err = p[k] - self.ee_world(k, q)
             xt = v[k] + self.spec.position_gain * ee_err
+            Jp = _pinv(J, self.spec.damping)
+            dq = Jp @ xt
             if self.optimise and self.spec.manipulability_gain > 0.0:
-                dq = self._null_space(robot, q, xt)
-            else:
-                dq = _pinv(J, self.spec.damping) @ xt
+                P = self.spec.null_space_period
+                i = self._steps % P
+                if i == 0:
+                    # the null-space term of eqn:null_space_geometry_tracking (zero task velocity)
+                    self._z_from[k] = self._z_to[k]
+                    self._z_to[k] = self._null_space(robot, q, np.zeros(2))
+                ramp = min(1.0, self._steps * dt / self.RAMP)  # soft start of the optimisation
+                z = ramp * (self._z_from[k] + (i + 1) / P * (self._z_to[k] - self._z_from[k]))
+                dq = dq + z - Jp @ (J @ z)  # re-projected on the current null space
             prev = self.dq_prev[k]
             ddq = np.zeros_like(dq) if prev is None else (dq - prev) / dt
             bias = robot.bias_torque(q, dq, ddq)
@@ -141,9 +162,10 @@ class PlanarArmTeam:
         for k, s in enumerate(samples):
             self.q[k] = s.q + s.dq * dt
             self.dq_prev[k] = s.dq
+        self._steps += 1
 
     def _null_space(self, robot: RobotModel, q: FloatArray, xt: FloatArray) -> FloatArray:
-        from da3c_opt.manipulability import nullspace_tracking_velocity
+        from da3c_opt.manipulability.tracking import nullspace_tracking_velocity
 
         return np.asarray(
             nullspace_tracking_velocity(

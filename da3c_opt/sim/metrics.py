@@ -7,6 +7,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -14,7 +15,7 @@ from da3c_opt._validate import FloatArray
 from da3c_opt.errors import InvalidInputError
 
 
-def mean_abs(a: FloatArray, b: FloatArray, mask: FloatArray | None = None) -> FloatArray:
+def mean_abs(a: FloatArray, b: FloatArray, mask: Any = None) -> FloatArray:
     """Per-axis mean of |a − b| over the samples (rows) selected by ``mask``; (N, d) → (d,)."""
     diff = np.abs(np.asarray(a) - np.asarray(b))
     if mask is not None:
@@ -53,21 +54,23 @@ def moving_mean(x: FloatArray, window: int) -> FloatArray:
 
 @dataclass(frozen=True)
 class Recovery:
-    """Recovery after one event.
+    """Recovery of the tracking error after one event.
 
     Attributes:
         t_event: [s] event time.
-        pre_level: [m/s] reference error level: the largest 1-s moving mean of ‖e‖ in the
-            ``pre_window`` seconds before the event.
-        peak: [m/s] largest moving-mean error between the event and the end of its window.
-        recovery_time: [s] from the event to the last time the moving-mean error is above
-            ``pre_level`` before the next event (0 when it never exceeds it); ``inf`` when it is
-            still above at the end of the window.
+        pre_level: [m/s] the error level before the event: mean of ‖e‖ over the region before
+            it (from the previous event, or the start, to the event).
+        peak: [m/s] largest 1-s moving mean of ‖e‖ between the event and the end of its region.
+        t_peak: [s] when that peak occurs.
+        recovery_time: [s] from the event to the first time after the peak at which the 1-s
+            moving mean of ‖e‖ is back at or below ``pre_level`` (0 when it never exceeds it;
+            ``inf`` when it does not return before the end of the region).
     """
 
     t_event: float
     pre_level: float
     peak: float
+    t_peak: float
     recovery_time: float
 
 
@@ -76,34 +79,41 @@ def recovery_times(
     err_norm: FloatArray,  # (N,) ‖e‖ [m/s]
     events: Sequence[float],
     window_s: float = 1.0,
-    pre_window: float = 6.0,
-    end_times: Sequence[float] | None = None,
 ) -> list[Recovery]:
     """Recovery of the tracking error after each event time (see :class:`Recovery`).
 
-    ``end_times[i]`` bounds the search after event i (default: the next event or the end).
+    The region of event i runs from it to the next event (or the end of the run); the region
+    before it from the previous event (or the start).
     """
     t = np.asarray(t, dtype=float)
     dt = float(t[1] - t[0]) if t.size > 1 else 1.0
     em = moving_mean(err_norm, max(1, int(round(window_s / dt))))
     out = []
-    ev = sorted(float(e) for e in events)
+    ev = sorted({float(e) for e in events})
     for i, te in enumerate(ev):
-        end = end_times[i] if end_times is not None else (ev[i + 1] if i + 1 < len(ev) else t[-1])
-        pre = (t >= te - pre_window) & (t < te)
-        post = (t >= te) & (t <= end)
+        start = ev[i - 1] if i > 0 else float(t[0])
+        end = ev[i + 1] if i + 1 < len(ev) else float(t[-1]) + dt
+        pre = (t >= start) & (t < te)
+        post = (t >= te) & (t < end)
         if not np.any(pre) or not np.any(post):
             raise InvalidInputError("events", f"event times inside the run, got {te}", te)
-        level = float(em[pre].max())
+        level = float(np.mean(np.asarray(err_norm)[pre]))
         tp, ep = t[post], em[post]
-        above = np.flatnonzero(ep > level)
-        if above.size == 0:
+        ip = int(np.argmax(ep))
+        if ep[ip] <= level:
             rt = 0.0
-        elif above[-1] == ep.size - 1:
-            rt = float("inf")
         else:
-            rt = float(tp[above[-1] + 1] - te)
-        out.append(Recovery(t_event=te, pre_level=level, peak=float(ep.max()), recovery_time=rt))
+            back = np.flatnonzero(ep[ip:] <= level)
+            rt = float(tp[ip + back[0]] - te) if back.size else float("inf")
+        out.append(
+            Recovery(
+                t_event=te,
+                pre_level=level,
+                peak=float(ep[ip]),
+                t_peak=float(tp[ip]),
+                recovery_time=rt,
+            )
+        )
     return out
 
 

@@ -43,7 +43,7 @@ class PlanarObjectPlant:
         if name not in ("mass", "inertia", "friction"):
             raise InvalidInputError("name", "'mass', 'inertia' or 'friction'", name)
         v = as_positive_scalar(value, name)
-        self.object = dataclasses.replace(self.object, **{name: v})
+        self.object = dataclasses.replace(self.object, **{name: v})  # type: ignore[arg-type]
         self.params = self.object.params
 
     def grasp_world(self, theta: float | None = None) -> FloatArray:

@@ -165,7 +165,7 @@ class ArmsSpec:
     initial configurations (K, n) [rad] (refined by IK onto the grasp points), gains of the arm
     motion: position feedback [1/s], null-space manipulability gain K_M, damping of the
     pseudo-inverses; capability_aspect = "polytope" (box with the polytope's per-axis aspect) or
-    "cube"."""
+    "cube"; null_space_period: steps between evaluations of the null-space term."""
 
     models: tuple[str, ...]
     bases: FloatArray
@@ -174,13 +174,15 @@ class ArmsSpec:
     manipulability_gain: float
     damping: float
     capability_aspect: str
+    null_space_period: int = 1
 
 
 @dataclass(frozen=True)
 class EventSpec:
     """A change during the run at time t [s]: ``mass``/``inertia``/``friction`` set the true
     object's parameter to ``value`` (with the "load" friction model µ_l follows the mass);
-    ``force_scale`` multiplies robot ``robot``'s force limit by ``value``; ``robot_off`` switches robot ``robot`` off (it applies no force)."""
+    ``force_scale`` multiplies robot ``robot``'s force limit by ``value``; ``robot_off``
+    switches robot ``robot`` off (it applies no force)."""
 
     t: float
     kind: str
@@ -401,7 +403,7 @@ def _bus(t: Any) -> BusSpec:
 def _arms(t: Any, K: int) -> ArmsSpec:
     p = "arms"
     keys = {"models", "bases", "q0", "position_gain", "manipulability_gain", "damping"}
-    keys |= {"capability_aspect"}
+    keys |= {"capability_aspect", "null_space_period"}
     t = _check_keys(t, keys, p)
     models_raw = _take(t, "models", p)
     if not isinstance(models_raw, list):
@@ -432,7 +434,14 @@ def _arms(t: Any, K: int) -> ArmsSpec:
             f"{p}.capability_aspect",
             ("polytope", "cube"),
         ),
+        null_space_period=_int(_take(t, "null_space_period", p, 1), f"{p}.null_space_period"),
     )
+
+
+def _int(value: Any, path: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise _err(path, "a positive integer", value)
+    return int(value)
 
 
 def _events(raw: Any, names: tuple[str, ...]) -> tuple[EventSpec, ...]:
