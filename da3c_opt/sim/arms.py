@@ -14,8 +14,9 @@ The null-space term (the second term of ``eqn:null_space_geometry_tracking``, fr
 :func:`~da3c_opt.manipulability.tracking.nullspace_tracking_velocity` with zero task velocity) is
 recomputed every ``null_space_period`` steps and interpolated linearly between the last two
 evaluations (a first-order hold one period late, so q̈ has no jumps), re-projected onto the
-current null space (I − J⁺J) at every step, and ramped in over the first second: the ellipsoid changes slowly (K_M ≈ 0.1 1/s) while one evaluation
-costs ≈ 0.6 ms, so this multi-rate scheme keeps the task exact at every step and the run fast.
+current null space (I − J⁺J) at every step, and ramped in over the first second. The ellipsoid
+changes slowly (K_M ≈ 0.1 1/s) while one evaluation costs ≈ 0.6 ms, so this multi-rate scheme
+keeps the task exact at every step and the run fast.
 
 The per-axis force limit F_kmax (Appendix A) is the largest box inside the arm's force polytope
 in its current configuration and motion (:func:`da3c_opt.capability.max_box` with the bias). The
