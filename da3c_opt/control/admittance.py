@@ -76,10 +76,23 @@ class AdmittanceCommand:
     v_admittance: FloatArray
 
 
+def _inv3(A: FloatArray) -> FloatArray:
+    """Inverse of a 3×3 matrix by the adjugate (rows of the inverse's transpose are cross
+    products of A's rows); ~10x faster than ``np.linalg.inv`` on one small matrix."""
+    a, b, c = A[0], A[1], A[2]
+    bc = np.array([b[1] * c[2] - b[2] * c[1], b[2] * c[0] - b[0] * c[2], b[0] * c[1] - b[1] * c[0]])
+    ca = np.array([c[1] * a[2] - c[2] * a[1], c[2] * a[0] - c[0] * a[2], c[0] * a[1] - c[1] * a[0]])
+    ab = np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+    det = a[0] * bc[0] + a[1] * bc[1] + a[2] * bc[2]
+    return np.column_stack((bc, ca, ab)) / det
+
+
 def damped_pinv(J: FloatArray, damping: float) -> FloatArray:
     """Jᵀ (J Jᵀ + λ² I)⁻¹ for J (m, n): shape (n, m); finite even at singularities (λ > 0)."""
     A = J @ J.T
     A.flat[:: A.shape[0] + 1] += damping * damping
+    if A.shape == (3, 3) and damping > 0:  # SPD, well conditioned by the damping
+        return np.asarray(J.T @ _inv3(A))
     return np.asarray(J.T @ np.linalg.inv(A))
 
 
@@ -133,10 +146,23 @@ class AdmittanceController:
                 pull towards ``q_rest``).
         """
         m = len(self.rows)
-        r = self.robot
         Fd = as_vector(F_des, "F_des", m)
         Fm = as_vector(F_meas, "F_meas", m)
         vff = np.zeros(m) if v_ff is None else as_vector(v_ff, "v_ff", m)
+        sec = None if dq_null is None else as_vector(dq_null, "dq_null", self.robot.n)
+        return self.step_unchecked(Fd, Fm, vff, sec)
+
+    def step_unchecked(
+        self,
+        F_des: FloatArray,
+        F_meas: FloatArray,
+        v_ff: FloatArray,
+        dq_null: FloatArray | None = None,
+    ) -> AdmittanceCommand:
+        """:meth:`step` without input validation (arrays of the right shapes, finite), for a
+        simulator's 500 Hz loop."""
+        r = self.robot
+        Fd, Fm, vff = F_des, F_meas, v_ff
         dt = self.dt
         self.v_a = self.v_a + dt * (Fd - Fm - self._D * self.v_a) / self._M
         v_cmd = vff + self.v_a
@@ -152,7 +178,7 @@ class AdmittanceController:
         if dq_null is None:
             sec = self.gains.rest_gain * (self.q_rest - self.q_cmd)
         else:
-            sec = as_vector(dq_null, "dq_null", r.n)
+            sec = dq_null
         dq = Jp @ xdot + (self._eye - Jp @ J) @ sec
         self.q_cmd = self.q_cmd + dt * dq
         return AdmittanceCommand(

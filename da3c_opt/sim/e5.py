@@ -591,15 +591,15 @@ class _Member:
         dq_new = Jp @ xdot_task + (np.eye(n) - Jp @ J_d) @ self._dq_null
         self.ddq_d = (dq_new - self.dq_d) / self.dt
         cmd = self.ct.command_unchecked(st.q, st.dq, self.q_d, self.dq_d, self.ddq_d, F_b, J_b)
-        self.pb.apply_torques(cmd.tau)
+        self.pb.apply_torques(cmd.tau, check=False)
         self.q_d = self.q_d + self.dt * dq_new
         self.dq_d = dq_new
         return float(cmd.limit_ratio)
 
     def _admittance_step(self, st: Any, obj: Any, F_b: FloatArray) -> float:
         v_g = obj.point_velocity(self.grasp)
-        cmd = self.adm.step(F_b, self.R.T @ self.F_meas, self.R.T @ v_g)
-        self.pb.position_control(cmd.q_cmd, cmd.dq_cmd)
+        cmd = self.adm.step_unchecked(F_b, self.R.T @ self.F_meas, self.R.T @ v_g)
+        self.pb.position_control(cmd.q_cmd, cmd.dq_cmd, check=False)
         return float(np.max(np.abs(st.tau) / self.model.tau_max))
 
     def switch_off(self) -> None:
@@ -730,7 +730,7 @@ def run_e5(
                             f"t={t:.3f} s: robot {m.spec.label} torque at "
                             f"{res['ratio']:.3f} x tau_max (not clipped)"
                         )
-            vref[i] = np.mean(refs, axis=0) if refs else v_d
+            vref[i] = sum(refs) / len(refs) if refs else v_d
             for m in members:
                 cf = m.coupling.apply(obj)
                 m.F_meas = cf.force

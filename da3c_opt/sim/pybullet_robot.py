@@ -217,9 +217,10 @@ class PyBulletRobot:
         return pos, v
 
     # ------------------------------------------------------------------ actuation
-    def apply_torques(self, tau: Any) -> None:
-        """Send joint torques (n,) [N·m] for the next step (``TORQUE_CONTROL``)."""
-        t = as_vector(tau, "tau", self.n)
+    def apply_torques(self, tau: Any, check: bool = True) -> None:
+        """Send joint torques (n,) [N·m] for the next step (``TORQUE_CONTROL``); ``check=False``
+        skips the validation (a simulator loop that built tau itself)."""
+        t = as_vector(tau, "tau", self.n) if check else np.asarray(tau)
         self._p.setJointMotorControlArray(
             self.body,
             self.joint_indices,
@@ -235,11 +236,12 @@ class PyBulletRobot:
         max_force: Any = None,
         position_gain: float = 0.3,
         velocity_gain: float = 1.0,
+        check: bool = True,
     ) -> None:
         """PyBullet's joint position/velocity servo towards (q, dq), each joint's effort bounded
         by ``max_force`` (default the robot's τmax)."""
-        qv = self._check_q(q)
-        dqv = self._check_q(dq, "dq")
+        qv = self._check_q(q) if check else np.asarray(q)
+        dqv = self._check_q(dq, "dq") if check else np.asarray(dq)
         f = self.robot.tau_max if max_force is None else as_vector(max_force, "max_force", self.n)
         self._p.setJointMotorControlArray(
             self.body,
