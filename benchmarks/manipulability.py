@@ -123,6 +123,8 @@ def bench_jacobian(quick: bool = False, robots: tuple[str, ...] = ROBOTS) -> dic
                     ker_t[b].append(_time_per_call(lambda k=k, q=q: k(q), k_number))
         api_med = {b: float(np.median(v)) * 1e6 for b, v in api_t.items()}
         ker_med = {b: float(np.median(v)) * 1e6 for b, v in ker_t.items()}
+        api_min = {b: float(np.min(v)) * 1e6 for b, v in api_t.items()}
+        ker_min = {b: float(np.min(v)) * 1e6 for b, v in ker_t.items()}
         result[name] = {
             "n": robot.n,
             "rows": list(rows),
@@ -131,6 +133,8 @@ def bench_jacobian(quick: bool = False, robots: tuple[str, ...] = ROBOTS) -> dic
             "max_rel_diff_vs_numeric": agree,
             "api_us": api_med,
             "kernel_us": ker_med,
+            "api_best_us": api_min,
+            "kernel_best_us": ker_min,
             "api_speedup_vs_numeric": {b: api_med["numeric"] / t for b, t in api_med.items()},
             "kernel_speedup_vs_numeric": {b: ker_med["numeric"] / t for b, t in ker_med.items()},
         }
@@ -138,23 +142,25 @@ def bench_jacobian(quick: bool = False, robots: tuple[str, ...] = ROBOTS) -> dic
 
 
 def _print_jacobian(res: dict[str, Any]) -> None:
-    print("force-manipulability Jacobian (median µs per call; speed-up = numeric / backend)")
+    print(
+        "force-manipulability Jacobian (µs per call: median and best batch over configurations"
+        " x repeats; speed-up = numeric / backend, from the medians)"
+    )
     for name, r in res.items():
         print(
             f"\n{name} (n={r['n']}, rows={r['rows']}): symbolic build {r['build_s']:.2f} s, "
             f"compile {r['compile_s']:.2f} s (0 if cached)"
         )
-        print(
-            f"  {'level':8s} {'backend':10s} {'time µs':>10s} {'speed-up':>9s} {'rel. diff':>10s}"
-        )
-        for level, times, ratios in (
-            ("api", r["api_us"], r["api_speedup_vs_numeric"]),
-            ("kernel", r["kernel_us"], r["kernel_speedup_vs_numeric"]),
+        head = f"  {'level':8s} {'backend':10s} {'median µs':>10s} {'best µs':>9s} {'speed-up':>9s}"
+        print(head + f" {'rel. diff':>10s}")
+        for level, times, best, ratios in (
+            ("api", r["api_us"], r["api_best_us"], r["api_speedup_vs_numeric"]),
+            ("kernel", r["kernel_us"], r["kernel_best_us"], r["kernel_speedup_vs_numeric"]),
         ):
             for b, t in times.items():
-                diff = r["max_rel_diff_vs_numeric"].get(b, float("nan")) if level == "api" else None
-                d = f"{diff:10.1e}" if diff is not None else " " * 10
-                print(f"  {level:8s} {b:10s} {t:10.2f} {ratios[b]:8.1f}x {d}")
+                diff = r["max_rel_diff_vs_numeric"].get(b) if level == "api" else None
+                d = f"{diff:10.1e}" if diff is not None else ""
+                print(f"  {level:8s} {b:10s} {t:10.2f} {best[b]:9.2f} {ratios[b]:8.1f}x {d}")
 
 
 #: benchmark sections: name -> (run(quick) -> dict, print(dict))

@@ -153,6 +153,9 @@ def test_singular_raises_unless_damped() -> None:
         Jm = force_manipulability_jacobian(robot, q, backend=backend, damping=0.05)
         assert np.isfinite(Jm).all()
         assert rel_err(Jm, fd_jacobian(robot, q, damping=0.05)) < 1e-6
+        # exactly singular: the z row of a planar arm is zero
+        with pytest.raises(UnboundedError):
+            force_manipulability_jacobian(robot, robot.q_home, rows=(0, 1, 2), backend=backend)
 
 
 def test_bad_input() -> None:

@@ -87,8 +87,7 @@ def _check_singular(A: FloatArray, M: FloatArray, lam: float) -> None:
     Fast certificate: cond₂(A) <= ‖A‖_F ‖A⁻¹‖_F < 1/SINGULAR_TOL accepts; otherwise the smallest
     eigenvalue decides (relative to the largest).
     """
-    with np.errstate(all="ignore"):
-        cert = _sqnorm(A) * _sqnorm(M) * SINGULAR_TOL * SINGULAR_TOL
+    cert = _sqnorm(A) * _sqnorm(M) * SINGULAR_TOL * SINGULAR_TOL  # Python floats: inf, no trap
     if math.isfinite(cert) and cert < 1.0:
         return
     eig = np.linalg.eigvalsh(0.5 * (A + A.T))
@@ -108,12 +107,14 @@ def _check_singular(A: FloatArray, M: FloatArray, lam: float) -> None:
 def _from_dJ(
     J: FloatArray, dJ: FloatArray, tau: FloatArray, lam: float
 ) -> tuple[FloatArray, FloatArray]:
-    """M^f (m, m) and 𝒥 (k, n) from the task Jacobian J (m, n) and ∂J/∂q (n, m, n).
+    """M^f (m, m) and 𝒥 (k, n) from the task Jacobian J (m, n) and dJ (m, n, n) with
+    dJ[r, j, i] = ∂J[r, i]/∂q_j.
 
     With B = M^f J W² (m, n): M^f (∂J/∂q_j W² Jᵀ) M^f = (M^f ∂J/∂q_j) Bᵀ =: P_j, and
-    ∂M^f/∂q_j = −(P_j + P_jᵀ); 𝒥[:, j] = mandel of that, read straight from P.
+    ∂M^f/∂q_j = −(P_j + P_jᵀ); 𝒥[:, j] = mandel of that, read straight from P. Both products
+    are single 2-D matrix products (no batched small matmuls).
     """
-    m = J.shape[0]
+    m, n = J.shape
     JW2 = J / (tau * tau)  # J W²   (m, n)
     A = J @ JW2.T
     if lam > 0.0:
@@ -127,10 +128,11 @@ def _from_dJ(
     _check_singular(A, M, lam)
     M = 0.5 * (M + M.T)
     B = M @ JW2  # (m, n)
-    P = (M @ dJ) @ B.T  # (n, m, m)
+    MdJ = M @ dJ.reshape(m, n * n)  # (m, n*n): [r, (j, i)]
+    P = (MdJ.reshape(m * n, n) @ B.T).reshape(m, n, m)  # [r, j, s] = (M dJ_j Bᵀ)[r, s]
     r, c, w = mandel_index_arrays(m)
-    Jm = (P[:, r, c] + P[:, c, r]) * (-w)  # (n, k)
-    return M, Jm.T
+    Jm = (P[r, :, c] + P[c, :, r]) * (-w[:, None])  # (k, n)
+    return M, Jm
 
 
 _SERIAL: dict[int, tuple[Any, bool]] = {}
@@ -166,7 +168,8 @@ def _row_plan(n: int, rows: tuple[int, ...]) -> tuple[Any, Any, Any, Any, Any]:
 
 
 def task_jacobian_derivatives_serial(J6: FloatArray, rows: tuple[int, ...]) -> FloatArray:
-    """∂J/∂q_j for rows ``rows`` of a serial chain's world-aligned Jacobian: (n, len(rows), n).
+    """∂J/∂q for rows ``rows`` of a serial chain's world-aligned Jacobian, shape (m, n, n) with
+    entry [r, j, i] = ∂J[rows[r], i]/∂q_j (m = len(rows)).
 
     J6 (6, n) has columns J_i = [v_i; ω_i] (ω_i = 0 for prismatic joints). For j <= i:
     ∂v_i/∂q_j = ω_j × v_i, ∂ω_i/∂q_j = ω_j × ω_i; for j > i: ∂v_i/∂q_j = ω_i × v_j,
@@ -185,12 +188,13 @@ def task_jacobian_derivatives_serial(J6: FloatArray, rows: tuple[int, ...]) -> F
         Y = w[_C1[ang]][:, :, None] * w[_C2[ang]][:, None, :]
         Y -= w[_C2[ang]][:, :, None] * w[_C1[ang]][:, None, :]  # (ω_j × ω_i)_row
         out[ang_pos] = np.where(up, Y, 0.0)
-    return out.transpose(1, 0, 2)
+    return out
 
 
 def jacobian_derivatives_serial(J6: FloatArray) -> FloatArray:
-    """All six rows of :func:`task_jacobian_derivatives_serial`: ∂J/∂q_j, shape (n, 6, n)."""
-    return task_jacobian_derivatives_serial(J6, (0, 1, 2, 3, 4, 5))
+    """∂J/∂q_j of all six rows, shape (n, 6, n) with [j] = ∂J/∂q_j (the layout of
+    :meth:`RobotModel.jacobian_derivatives`)."""
+    return task_jacobian_derivatives_serial(J6, (0, 1, 2, 3, 4, 5)).transpose(1, 0, 2)
 
 
 # ----------------------------------------------------------------------------- backends
@@ -215,8 +219,8 @@ def _pinocchio(
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
     r = list(rows)
     J = robot.jacobian(q)[r]
-    dJ = robot.jacobian_derivatives(q)[:, r, :]
-    M, Jm = _from_dJ(J, dJ, robot.tau_max, lam)
+    dJ = robot.jacobian_derivatives(q)[:, r, :].transpose(1, 0, 2)  # (m, n, n)
+    M, Jm = _from_dJ(J, np.ascontiguousarray(dJ), robot.tau_max, lam)
     return M, Jm, J
 
 
