@@ -30,6 +30,7 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+from tracking import bench_tracking_step, print_tracking  # benchmarks/tracking.py
 
 from da3c_opt.manipulability import jacobian as jm
 from da3c_opt.robots import load
@@ -166,6 +167,7 @@ def _print_jacobian(res: dict[str, Any]) -> None:
 #: benchmark sections: name -> (run(quick) -> dict, print(dict))
 SECTIONS: dict[str, tuple[Callable[[bool], dict[str, Any]], Callable[[dict[str, Any]], None]]] = {
     "jacobian": (lambda quick: bench_jacobian(quick), _print_jacobian),
+    "tracking": (lambda quick: bench_tracking_step(quick), print_tracking),
 }
 
 

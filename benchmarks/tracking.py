@@ -1,7 +1,9 @@
 """Benchmark: one full null-space tracking step (velocity law and QP) on iiwa14 and panda, and the
 QP solvers side by side on the same tracking QPs.
 
-    /work/venv/bin/python benchmarks/tracking.py [--count N] [--robots iiwa14 panda]
+    /work/venv/bin/python benchmarks/tracking.py [--quick] [--json]
+
+(also a section of ``benchmarks/manipulability.py``)
 
 Prints, per robot: the median time of one velocity-law step (``tracking_velocity_step``, with the
 numeric and the generated force-manipulability Jacobian), of building the QP, and of one QP
@@ -15,6 +17,7 @@ on a shared machine: compare the ratios, not the absolute numbers.
 from __future__ import annotations
 
 import argparse
+import json
 import statistics
 import time
 import warnings
@@ -55,38 +58,43 @@ def _configs(robot: Any, count: int, rng: np.random.Generator) -> list[np.ndarra
     return out
 
 
-def bench_tracking_step(robots: list[str], count: int = 100, seed: int = 0) -> None:
-    """Time one tracking step (velocity law, QP) and compare the QP solvers (module doc)."""
-    rng = np.random.default_rng(seed)
+def bench_tracking_step(
+    quick: bool = False, robots: tuple[str, ...] = ("iiwa14", "panda")
+) -> dict[str, Any]:
+    """Time one tracking step (velocity law, QP) and compare the QP solvers (module doc).
+
+    Returns a JSON-ready dict ``{robot: {...}}``; :func:`print_tracking` prints it.
+    """
+    rng = np.random.default_rng(0)
     solvers = available_qp_solvers()
-    for name in robots:
-        _bench_robot(name, count, rng, solvers)
+    count = 20 if quick else 100
+    return {name: _bench_robot(name, count, rng, solvers) for name in robots}
 
 
-def _bench_robot(name: str, count: int, rng: np.random.Generator, solvers: list[str]) -> None:
+def _bench_robot(
+    name: str, count: int, rng: np.random.Generator, solvers: list[str]
+) -> dict[str, Any]:
     dt = 0.002
     robot = load(name)
     Mt = nominal_task_ellipsoid([1.0, 0.0, 0.0], 0.5, 3)
     qs = _configs(robot, count, rng)
     xds = [rng.normal(scale=0.05, size=3) for _ in qs]
     q0, xd0 = qs[0], xds[0]
-    print(f"\n== {name} (n = {robot.n}), {count} tracking QPs, dt = {dt} s ==")
-    t_law = _median_time(lambda: tracking_velocity_step(robot, q0, xd0, Mt, 1.0), 50)
-    print(f"velocity law step (numeric 𝒥)   : {1e6 * t_law:9.1f} µs")
+    out: dict[str, Any] = {"n": robot.n, "count": count, "dt": dt}
+    out["law_numeric_s"] = _median_time(lambda: tracking_velocity_step(robot, q0, xd0, Mt, 1.0), 50)
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            t_gen = _median_time(
+            out["law_generated_s"] = _median_time(
                 lambda: tracking_velocity_step(
                     robot, q0, xd0, Mt, 1.0, jacobian_backend="generated"
                 ),
                 50,
             )
-        print(f"velocity law step (generated 𝒥) : {1e6 * t_gen:9.1f} µs")
     except Exception as exc:  # generated backend unavailable here
-        print(f"velocity law step (generated 𝒥) : unavailable ({exc})")
-    t_build = _median_time(lambda: build_tracking_qp(robot, q0, xd0, Mt, dt, 1.0), 50)
-    print(f"QP build (terms + bounds)        : {1e6 * t_build:9.1f} µs")
+        out["law_generated_s"] = None
+        out["law_generated_error"] = str(exc)
+    out["qp_build_s"] = _median_time(lambda: build_tracking_qp(robot, q0, xd0, Mt, dt, 1.0), 50)
     problems = [build_tracking_qp(robot, q, xd, Mt, dt, 1.0) for q, xd in zip(qs, xds, strict=True)]
     n_active = 0
     times: dict[str, list[float]] = {s: [] for s in solvers}
@@ -109,25 +117,52 @@ def _bench_robot(name: str, count: int, rng: np.random.Generator, solvers: list[
         n_active += int(np.any((ref - p.data.lb < 1e-7) | (p.data.ub - ref < 1e-7)))
         for s, x in sols.items():
             dev[s] = max(dev[s], float(np.max(np.abs(x - ref))))
-    med = {s: statistics.median(times[s]) for s in solvers}
-    best = min(med.values())
-    print(f"QPs with an active bound at the optimum: {n_active}/{count}")
-    print(f"{'solver':>13} {'median µs':>10} {'× fastest':>10} {'failures':>9} {'max |Δx|':>10}")
-    for s in sorted(solvers, key=med.__getitem__):
+    out["active_bound_qps"] = n_active
+    out["solvers"] = {
+        s: {"median_s": statistics.median(times[s]), "failures": fails[s], "max_dev": dev[s]}
+        for s in solvers
+    }
+    out["qp_step_daqp_s"] = _median_time(
+        lambda: nullspace_tracking_qp(robot, q0, xd0, Mt, dt, 1.0), 50
+    )
+    return out
+
+
+def print_tracking(res: dict[str, Any]) -> None:
+    """Print :func:`bench_tracking_step`'s result."""
+    for name, r in res.items():
+        print(f"\n== tracking step, {name} (n = {r['n']}), {r['count']} QPs, dt = {r['dt']} s ==")
+        print(f"velocity law step (numeric 𝒥)   : {1e6 * r['law_numeric_s']:9.1f} µs")
+        if r["law_generated_s"] is not None:
+            print(f"velocity law step (generated 𝒥) : {1e6 * r['law_generated_s']:9.1f} µs")
+        else:
+            print(f"velocity law step (generated 𝒥) : unavailable ({r['law_generated_error']})")
+        print(f"QP build (terms + bounds)        : {1e6 * r['qp_build_s']:9.1f} µs")
+        print(f"full QP step (build + daqp)      : {1e6 * r['qp_step_daqp_s']:9.1f} µs")
+        print(f"QPs with an active bound at the optimum: {r['active_bound_qps']}/{r['count']}")
+        sv = r["solvers"]
+        best = min(v["median_s"] for v in sv.values())
         print(
-            f"{s:>13} {1e6 * med[s]:10.1f} {med[s] / best:10.1f} {fails[s]:>5}/{count:<3} "
-            f"{dev[s]:10.2e}"
+            f"{'solver':>13} {'median µs':>10} {'× fastest':>10} {'failures':>9} {'max |Δx|':>10}"
         )
-    t_step = _median_time(lambda: nullspace_tracking_qp(robot, q0, xd0, Mt, dt, 1.0), 50)
-    print(f"full QP step (build + daqp)      : {1e6 * t_step:9.1f} µs")
+        for s in sorted(sv, key=lambda k: sv[k]["median_s"]):
+            v = sv[s]
+            print(
+                f"{s:>13} {1e6 * v['median_s']:10.1f} {v['median_s'] / best:10.1f} "
+                f"{v['failures']:>5}/{r['count']:<3} {v['max_dev']:10.2e}"
+            )
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--count", type=int, default=100)
-    parser.add_argument("--robots", nargs="+", default=["iiwa14", "panda"])
+    parser.add_argument("--quick", action="store_true", help="20 QPs per robot instead of 100")
+    parser.add_argument("--json", action="store_true", help="print the result as JSON")
     args = parser.parse_args()
-    bench_tracking_step(args.robots, args.count)
+    res = bench_tracking_step(args.quick)
+    if args.json:
+        print(json.dumps(res, indent=2))
+    else:
+        print_tracking(res)
 
 
 if __name__ == "__main__":

@@ -198,3 +198,12 @@ def test_unknown_options():
         tracking_velocity_step(robot, robot.q_home, np.zeros(2), np.eye(2), 1.0, projection="x")
     with pytest.raises(Da3cError):
         nullspace_tracking_velocity("planar4_a", robot.q_home, np.zeros(2), np.eye(2), 1.0)
+
+
+@pytest.mark.parametrize("metric", ["affine", "euclidean"])
+def test_reported_distance_is_the_spd_distance(metric):
+    robot = load("panda")
+    Mt = nominal_task_ellipsoid([0.0, 1.0, 1.0], 0.4, 3)
+    terms = tracking_terms(robot, robot.q_home, Mt, metric=metric)
+    assert terms.distance == pytest.approx(distance(terms.M, terms.M_target), rel=1e-10)
+    assert np.allclose(terms.M, wfme_matrix(terms.J, robot.tau_max, damping=1e-4))

@@ -45,7 +45,13 @@ import numpy as np
 
 from da3c_opt._validate import FloatArray, as_array, as_positive_scalar, as_spd, as_vector
 from da3c_opt.errors import InvalidInputError, UnknownNameError
-from da3c_opt.geometry.spd import distance, log_map, mandel, mandel_unchecked, unmandel
+from da3c_opt.geometry.spd import (
+    distance,
+    log_map,
+    mandel,
+    mandel_index_arrays,
+    mandel_unchecked,
+)
 from da3c_opt.manipulability.jacobian import force_manipulability
 from da3c_opt.robots.model import RobotModel
 
@@ -173,11 +179,17 @@ def tracking_terms(
     L = log_map(M, Mt)
     if metric == "affine":
         S = _sqrt_inv(M)
-        err = mandel(S @ L @ S)
-        dM = np.stack([unmandel(jac[:, j]) for j in range(rb.n)])  # (n, m, m)
+        err = mandel_unchecked(S @ L @ S)  # = mandel(logm(M^-½ M_t M^-½))
+        rr, cc, w = mandel_index_arrays(m)
+        dM = np.zeros((rb.n, m, m))  # ∂M/∂q_j, unmandel of every column at once
+        vals = jac.T / w
+        dM[:, rr, cc] = vals
+        dM[:, cc, rr] = vals
         jac = mandel_unchecked(S @ dM @ S).T
+        dist = float(np.linalg.norm(err))  # δ(M, M_t) = ‖logm(M^-½ M_t M^-½)‖_F
     else:
         err = mandel(L)
+        dist = float(distance(M, Mt))
     return TrackingTerms(
         J=J,
         J_pinv=Jp,
@@ -186,7 +198,7 @@ def tracking_terms(
         M_target=Mt,
         manip_jacobian=np.asarray(jac, dtype=float),
         error=np.asarray(err, dtype=float),
-        distance=float(distance(M, Mt)),
+        distance=dist,
         metric=metric,
     )
 
