@@ -98,6 +98,20 @@ def test_robot_c_off_others_take_over_and_reference_is_modified(shutdown_run):
         assert r.max_force(rb.label, t_from=3.0) <= 1.02 * rb.f_max
 
 
+def test_vectorized_reference_inputs_equal_the_reference_model():
+    from da3c_opt.control.object_model import ObjectParams
+    from da3c_opt.control.reference import ReferenceModel
+    from da3c_opt.sim.e5 import desired_velocity, reference_inputs
+
+    ref = ReferenceModel.from_params(ObjectParams(5.0, 0.15, 200.0, 4.0), planar=True)
+    t = np.linspace(0.0, 13.0, 7)
+    V, F = reference_inputs(ref, t, 0.1, 12.0)
+    for i, ti in enumerate(t):
+        v, a = desired_velocity(ti, 0.1, 12.0)
+        np.testing.assert_allclose(V[i], v, atol=1e-15)
+        np.testing.assert_allclose(F[i], ref.reference_input(v, a), rtol=1e-12, atol=1e-12)
+
+
 def test_builtin_scenario_file_mirrors_the_defaults():
     from_file = load_config()
     defaults = E5Config()

@@ -386,6 +386,22 @@ def desired_velocity(t: float, radius: float, period: float) -> tuple[FloatArray
     return v, a
 
 
+def reference_inputs(
+    ref: Any, t: FloatArray, radius: float, period: float
+) -> tuple[FloatArray, FloatArray]:
+    """Desired velocities (T, 3) and reference inputs F_t* (T, 3) on the circle for all times t
+    (T,) at once: F_t* = B*⁻¹ (ẍ_des − A* ẋ_des) + N_cg, N_cg = 0 for the planar object
+    (``eqn:reference_model`` solved for F_t*; the same as ``ReferenceModel.reference_input``
+    sample by sample, vectorized because it is public, time-only knowledge)."""
+    w = 2.0 * np.pi / period
+    z = np.zeros_like(t)
+    V = np.column_stack([-radius * w * np.sin(w * t), radius * w * np.cos(w * t), z])
+    A = np.column_stack([-radius * w * w * np.cos(w * t), -radius * w * w * np.sin(w * t), z])
+    M = np.linalg.inv(ref.B_star)
+    F = (A - V @ ref.A_star.T) @ M.T
+    return V, F
+
+
 def solve_position_ik(
     robot: Any, target: FloatArray, q0: FloatArray, iters: int = 300, tol: float = 1e-9
 ) -> FloatArray:
@@ -688,6 +704,7 @@ def run_e5(
         from tqdm import tqdm
 
         bar = tqdm(total=T, desc="E5 PyBullet", unit="step", file=sys.stderr, mininterval=0.5)
+    V_des, F_refs = reference_inputs(ref, np.arange(T) * dt, cfg.circle_radius, cfg.circle_period)
     with PyBulletWorld(cfg.world) as world:
         members = [_Member(s, cfg, world, bus, K) for s in cfg.robots]
         world.robots = [m.pb for m in members]
@@ -696,8 +713,8 @@ def run_e5(
             t = i * dt
             obj = world.object_state()
             xdot_o = obj.planar_velocity
-            v_d, a_d = desired_velocity(t, cfg.circle_radius, cfg.circle_period)
-            F_ref = ref.reference_input(v_d, a_d)
+            v_d = V_des[i]
+            F_ref = F_refs[i]
             pos[i] = (obj.position[0], obj.position[1], obj.yaw)
             vel[i] = xdot_o
             vdes[i] = v_d
