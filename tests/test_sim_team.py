@@ -1,0 +1,114 @@
+"""Team simulator: communication only when saturated, lossy bus stays bounded, isolation, CLI."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from da3c_opt.errors import InvalidInputError
+from da3c_opt.sim.metrics import max_force_ratio, mean_abs
+from da3c_opt.sim.scenario import BusSpec, load_scenario
+from da3c_opt.sim.team import simulate
+
+DUR = 8.0  # [s] short horizon: E2's force reference saturates 1 N robots from t ≈ 2 s
+
+
+@pytest.fixture(scope="module")
+def e2():
+    return load_scenario("e2")
+
+
+def test_no_messages_while_no_robot_saturates(e2) -> None:
+    big = dataclasses.replace(e2, team=dataclasses.replace(e2.team, F_max=np.full((3, 2), 50.0)))
+    r = simulate(big, "aware", duration=DUR)
+    assert r.messages == 0 and r.bytes == 0
+    assert not r.sent.any()
+    assert np.all(r.deficiency == 0.0)
+    np.testing.assert_array_equal(r.F_applied, r.F_nominal)
+    # every robot's reference copy equals the unmodified (desired) reference model
+    for k in range(3):
+        np.testing.assert_allclose(r.xdot_ref[:, k], r.xdot_des, atol=1e-4)
+
+
+def test_messages_exactly_when_saturated(e2) -> None:
+    r = simulate(e2, "aware", duration=DUR)
+    sat = np.any(r.deficiency != 0.0, axis=2)
+    np.testing.assert_array_equal(r.sent, sat)
+    assert r.messages == int(sat.sum()) > 0
+    assert max_force_ratio(r.F_applied, r.F_max, r.active) <= 1.0 + 1e-12
+
+
+def test_agnostic_sends_nothing_and_is_clipped(e2) -> None:
+    r = simulate(e2, "agnostic", aware=False, duration=DUR)
+    assert r.messages == 0
+    np.testing.assert_allclose(r.F_applied, np.clip(r.F_nominal, -r.F_max, r.F_max))
+
+
+def test_lossy_bus_run_stays_bounded(e2) -> None:
+    lossless = simulate(e2, "aware", duration=DUR)
+    lossy = simulate(e2, "aware", bus=BusSpec(drop=0.5, delay=0.0, seed=3), duration=DUR)
+    err0 = mean_abs(lossless.xdot[:, :2], lossless.xdot_team_ref[:, :2])
+    err = mean_abs(lossy.xdot[:, :2], lossy.xdot_team_ref[:, :2])
+    assert np.all(np.isfinite(lossy.xdot))
+    assert np.max(np.abs(lossy.xdot[:, :2])) < 2.0 * np.max(np.abs(lossy.xdot_des[:, :2]))
+    assert np.max(err) < 0.02  # bounded (reported in docs/experiments.md)
+    assert np.max(err) >= np.max(err0) * 0.5  # the loss is visible, not ignored
+    # the robots' reference copies now differ (each misses other robots' terms)
+    spread = np.max(np.abs(lossy.xdot_ref[:, 0] - lossy.xdot_ref[:, 1]))
+    assert spread > 0.0
+
+
+def test_delay_runs_and_differs(e2) -> None:
+    r0 = simulate(e2, "aware", duration=4.0)
+    r1 = simulate(e2, "aware", bus=BusSpec(drop=0.0, delay=0.05), duration=4.0)
+    assert np.max(np.abs(r0.xdot_ref - r1.xdot_ref)) > 0.0
+
+
+def test_controllers_never_see_the_plant(e2) -> None:
+    from da3c_opt.sim.controllers import make_controller
+    from da3c_opt.sim.plant import PlanarObjectPlant
+
+    c = make_controller(e2, 0, aware=True, saturation=None, xdot0=np.zeros(3), delta=None)
+    seen = [v for v in vars(c).values()]
+    assert not any(isinstance(v, PlanarObjectPlant) for v in seen)
+    # the controller's object is the nominal one (80 %), not the true one
+    assert c.reference.nominal.mass == pytest.approx(0.8 * e2.object.mass)
+
+
+def test_bad_duration(e2) -> None:
+    with pytest.raises(InvalidInputError):
+        simulate(e2, "aware", duration=0.0)
+
+
+def test_cli_json_is_one_object(tmp_path: Path) -> None:
+    out = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "da3c_opt",
+            "sim",
+            "e2",
+            "--json",
+            "--duration",
+            "1",
+            "--no-plot",
+            "--out",
+            str(tmp_path),
+        ],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    data = json.loads(out.stdout)
+    assert set(data) == {"aware", "agnostic"}
+    for v in data.values():
+        assert {"mean_abs_error", "mean_abs_deviation", "max_force_ratio", "messages"} <= set(v)
+        assert len(v["mean_abs_error"]) == 2
+    assert (tmp_path / "e2" / "e2_aware.npz").exists()
+    assert (tmp_path / "e2" / "e2_aware.csv").exists()
