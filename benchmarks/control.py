@@ -168,6 +168,61 @@ def minimal_e2_loop(duration: float, saturation: str = "box") -> dict[str, float
     return {"simulated_s": duration, "wall_s": wall, "real_time_factor": duration / wall}
 
 
+def compare_saturation(duration: float) -> dict[str, Any]:
+    """E2's team and reference input (F_t* = 4 [sin 0.4t, sin 0.3t] N) with each robot's limits
+    taken from the planar arms ``planar4_a|b|c`` frozen at ``q_home``: the box variant uses
+    the largest square inside the force polygon (``max_box``), the polytope variant the polygon
+    itself; δ = 10 % of the box half-width in both. Zero-delay two-phase bus (``step_team``)."""
+    from da3c_opt.capability import max_box
+    from da3c_opt.control import step_team
+    from da3c_opt.control.reference import ReferenceModel
+
+    dt = 0.002
+    grasps = {"A": [0.5, 0.0], "B": [-0.25, 0.4], "C": [-0.25, -0.4]}
+    arms = {"A": "planar4_a", "B": "planar4_b", "C": "planar4_c"}
+    limits = {}
+    for k, name in arms.items():
+        robot = load(name)
+        J = robot.task_jacobian(robot.q_home)
+        poly = force_polytope(J, robot.tau_max)
+        limits[k] = (max_box(J, robot.tau_max).half_widths, (poly.A, poly.b))
+    ref = ReferenceModel.from_params(NOMINAL, True)
+    out: dict[str, Any] = {}
+    for sat in ("box", "polytope"):
+        ctrls = [
+            AdaptiveController(k, r, NOMINAL, AdaptiveConfig(saturation=sat), 3)
+            for k, r in grasps.items()
+        ]
+        G = {k: grasp_wrench_map(r, True) for k, r in grasps.items()}
+        bus = CommunicationBus(receivers=grasps)
+        x, x_des = np.zeros(3), np.zeros(3)
+        err, dev, viol = [], [], 0.0
+        for i in range(int(round(duration / dt))):
+            t = i * dt
+            F_ref = np.array([4 * np.sin(0.4 * t), 4 * np.sin(0.3 * t), 0.0])
+            obs = [
+                Observation(t, x, F_ref, F_max=limits[c.name][0], polytope=limits[c.name][1])
+                for c in ctrls
+            ]
+            outs = step_team(ctrls, obs, bus, dt)
+            wrench = np.zeros(3)
+            for c, o in zip(ctrls, outs, strict=True):
+                A, b = limits[c.name][1]
+                viol = max(viol, float(np.max(A @ o.F_applied - b)))
+                wrench += G[c.name] @ o.F_applied
+            err.append(np.abs(outs[0].error[:2]))
+            dev.append(np.abs(x - x_des)[:2])
+            x = x + dt * planar_object_accel(TRUE, x, wrench)
+            x_des = x_des + dt * ref.accel(x_des, F_ref)
+        out[sat] = {
+            "mean_abs_error": np.mean(err, axis=0).round(5).tolist(),
+            "mean_abs_deviation": np.mean(dev, axis=0).round(5).tolist(),
+            "max_polytope_violation": viol,
+            "messages": bus.messages,
+        }
+    return out
+
+
 def project_sim_e2(duration: float) -> dict[str, Any] | None:
     try:
         from da3c_opt.sim.e2 import run_e2
@@ -182,11 +237,51 @@ def project_sim_e2(duration: float) -> dict[str, Any] | None:
     return {"simulated_s": 2 * duration, "wall_s": wall, "real_time_factor": 2 * duration / wall}
 
 
+def bench_sim_realtime(duration: float) -> dict[str, Any]:
+    """Real-time factor of the team simulator (``da3c_opt.sim.team.simulate``) on E2, per
+    variant (one 500 Hz run of 3 robots each), with the share of wall time spent inside the
+    controllers' ``step`` (the rest: plant RK4, bus, logging, loop). Target >= 100x."""
+    from da3c_opt.control.adaptive import AdaptiveController
+    from da3c_opt.sim.scenario import load_scenario
+    from da3c_opt.sim.team import simulate
+
+    sc = load_scenario("e2")
+    out: dict[str, Any] = {"target": 100.0}
+    original = AdaptiveController.step
+    spent = [0.0]
+
+    def timed_step(self: Any, obs: Any, dt: float) -> Any:
+        t0 = time.perf_counter()
+        r = original(self, obs, dt)
+        spent[0] += time.perf_counter() - t0
+        return r
+
+    for variant in ("aware", "agnostic"):
+        spent[0] = 0.0
+        AdaptiveController.step = timed_step  # type: ignore[method-assign]
+        try:
+            t0 = time.perf_counter()
+            simulate(sc, variant, aware=(variant == "aware"), duration=duration)
+            wall = time.perf_counter() - t0
+        finally:
+            AdaptiveController.step = original  # type: ignore[method-assign]
+        out[variant] = {
+            "simulated_s": duration,
+            "wall_s": wall,
+            "real_time_factor": duration / wall,
+            "controller_share": spent[0] / wall,
+        }
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer steps (CI smoke run)")
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument(
+        "--compare", action="store_true", help="also compare box vs polytope saturation"
+    )
     args = ap.parse_args(argv)
     n = 500 if args.quick else 4000
     duration = 5.0 if args.quick else 30.0
@@ -197,8 +292,11 @@ def main(argv: list[str] | None = None) -> int:
         "minimal_e2_loop_box": minimal_e2_loop(duration, "box"),
         "minimal_e2_loop_polytope": minimal_e2_loop(duration, "polytope"),
         "project_sim_e2": project_sim_e2(duration),
+        "sim_realtime": bench_sim_realtime(duration),
         "target_step_us": 100.0,
     }
+    if args.compare:
+        result["box_vs_polytope"] = compare_saturation(20.0 if args.quick else 60.0)
     if args.json:
         json.dump(result, sys.stdout)
         print()
@@ -217,6 +315,20 @@ def main(argv: list[str] | None = None) -> int:
             print(
                 f"  {key:<27s} real-time factor {r['real_time_factor']:7.1f}x "
                 f"({r['simulated_s']:.0f} s simulated in {r['wall_s']:.2f} s)"
+            )
+    for variant, r in result["sim_realtime"].items():
+        if isinstance(r, dict):
+            print(
+                f"  sim.team E2 {variant:<15s} real-time factor {r['real_time_factor']:7.1f}x "
+                f"(target 100x; {100 * r['controller_share']:.0f} % of wall time in controllers)"
+            )
+    if "box_vs_polytope" in result:
+        print("box vs polytope saturation (E2 input, arm limits frozen at q_home):")
+        for sat, r in result["box_vs_polytope"].items():
+            print(
+                f"  {sat:<9s} error vs modified ref {r['mean_abs_error']} m/s, deviation from "
+                f"desired {r['mean_abs_deviation']} m/s, max A F - b "
+                f"{r['max_polytope_violation']:.2e} N, messages {r['messages']}"
             )
     return 0
 

@@ -118,6 +118,10 @@ class AdaptiveConfig:
         adapt: False freezes the gains (the reference model is still integrated).
         integration: "semi_implicit" (default) or "explicit" Euler for the adaptive laws
             (module docstring).
+        leakage: σ >= 0 [1/s] of the σ-modification Θ̇ = −Γ (z eᵀ P B̂_k + σ (Θ − Θ_0)) (and
+            likewise K_f) pulling the gains towards their initial values. 0 (default) is the
+            paper's law; a small σ bounds the gains against drift when the bus delays
+            deficiency messages (``docs/controller.md``), at the price of a small bias.
     """
 
     gamma_x: Any = 1.0
@@ -136,9 +140,13 @@ class AdaptiveConfig:
     initial_gains: Gains | None = None
     adapt: bool = True
     integration: str = "semi_implicit"
+    leakage: float = 0.0
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "mu", as_positive_scalar(self.mu, "mu"))
+        object.__setattr__(
+            self, "leakage", as_positive_scalar(self.leakage, "leakage", allow_zero=True)
+        )
         if self.integration not in INTEGRATIONS:
             raise InvalidInputError("integration", f"one of {INTEGRATIONS}", self.integration)
         if self.saturation not in SATURATIONS:
@@ -352,6 +360,9 @@ class AdaptiveController:
         self._theta = np.zeros((self._nz, f))
         self._K_f = np.zeros((f, d))
         self._set_gains(gains)
+        self._theta0 = self._theta.copy()
+        self._K_f0 = self._K_f.copy()
+        self._sigma = config.leakage
         self._xref = np.zeros(d) if xdot0 is None else as_vector(xdot0, "xdot0", d).copy()
         self._steps = 0
         self._pending: _Pending | None = None
@@ -578,11 +589,11 @@ class AdaptiveController:
         sat = self._saturate(F, obs)
         message = None
         K_f_new = None
+        if step_dt is not None and self.config.aware and (sat.saturated or self._sigma > 0.0):
+            # semi-implicit: K_f(t + dt) first (``eqn:adaptive_law``)
+            K_f_new = self._K_f + step_dt * self._K_f_rate(sat.deficiency, e)
         if self.config.aware and sat.saturated:
-            K_f = self._K_f
-            if step_dt is not None:  # semi-implicit: K_f(t + dt) first (``eqn:adaptive_law``)
-                K_f = K_f + step_dt * np.outer(self._gamma_f @ sat.deficiency, e @ self._PBs)
-                K_f_new = K_f
+            K_f = self._K_f if K_f_new is None else K_f_new
             own = sat.deficiency @ K_f  # K_fᵀ ΔF (d,)
             message = DeficiencyMessage(
                 sender=self.name, t=float(obs.t), deficiency=sat.deficiency, wrench=own
@@ -616,11 +627,21 @@ class AdaptiveController:
         return out
 
     def _theta_rate(self, z: FloatArray, e: FloatArray) -> FloatArray:
-        """d/dt [K_x; K_r; K_n; W_φ] = −Γ z eᵀ P B̂_k  (``eqn:adaptive_law``), (nz, f)."""
-        ePB = e @ self._PB  # (f,) = eᵀ P B̂_k
+        """−d/dt [K_x; K_r; K_n; W_φ] = Γ (z eᵀ P B̂_k + σ (Θ − Θ_0)), (nz, f):
+        ``eqn:adaptive_law`` plus the optional σ-modification (``leakage`` σ, default 0)."""
+        G = np.outer(z, e @ self._PB)  # z eᵀ P B̂_k
+        if self._sigma > 0.0:
+            G += self._sigma * (self._theta - self._theta0)
         if self._gamma_scalar:
-            return np.outer(self._gamma_vec * z, ePB)
-        return np.outer(self._gamma_mat @ z, ePB)
+            return self._gamma_vec[:, None] * G
+        return self._gamma_mat @ G
+
+    def _K_f_rate(self, deficiency: FloatArray, e: FloatArray) -> FloatArray:
+        """d/dt K_f = Γ_f (ΔF eᵀ P B* − σ (K_f − K_f0)), (f, d)."""
+        G = np.outer(deficiency, e @ self._PBs)
+        if self._sigma > 0.0:
+            G -= self._sigma * (self._K_f - self._K_f0)
+        return self._gamma_f @ G
 
     def advance(
         self, output: ControlOutput, messages: tuple[DeficiencyMessage, ...], dt: float
@@ -656,8 +677,8 @@ class AdaptiveController:
                 self._theta -= dt * self._theta_rate(pend.z, e)
             if pend.K_f is not None:
                 self._K_f = pend.K_f
-            elif self.config.aware and pend.saturated and pend.dt is None:
-                self._K_f += dt * np.outer(self._gamma_f @ pend.deficiency, e @ self._PBs)
+            elif self.config.aware and (pend.saturated or self._sigma > 0.0) and pend.dt is None:
+                self._K_f += dt * self._K_f_rate(pend.deficiency, e)
         self._xref = self._xref + dt * (self._A @ self._xref + self._B @ u)
         self._steps += 1
 
@@ -672,6 +693,8 @@ class AdaptiveController:
         """Reset the reference state (default zeros) and the gains (default initial gains)."""
         self._xref = np.zeros(self.d) if xdot0 is None else as_vector(xdot0, "xdot0", self.d)
         self._set_gains(gains or self.config.initial_gains or self.default_gains())
+        self._theta0 = self._theta.copy()
+        self._K_f0 = self._K_f.copy()
         self._steps = 0
         self._pending = None
 
