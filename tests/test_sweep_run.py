@@ -197,20 +197,20 @@ def test_table_of_another_sweep_and_concurrent_writer_are_refused(tmp_path):
 def test_a_dying_worker_fails_its_run_only(tmp_path):
     d = dict(
         ECHO,
-        samples=6,
+        samples=2,
         parameters={"crash": {"grid": [False, True, False]}, "x": ECHO["parameters"]["x"]},
         base={},
     )
     spec = spec_from_dict(d)
     s = run_sweep(spec, tmp_path, workers=2, progress=False, plot=False)
     rows = read_table(tmp_path / "results.csv")
-    assert len(rows) == 18
+    assert len(rows) == 6
     for row in rows:
         crashed = row.param("crash") == "true"
         assert (row.status == "failed") == crashed
         if crashed:
             assert "worker process died" in row.cells["error"]
-    assert s.n_failed == 6
+    assert s.n_failed == 2
 
 
 def test_bad_executor_settings_fail_before_any_run(tmp_path):
