@@ -77,14 +77,14 @@ class AdmittanceCommand:
 
 
 def _inv3(A: FloatArray) -> FloatArray:
-    """Inverse of a 3×3 matrix by the adjugate (rows of the inverse's transpose are cross
-    products of A's rows); ~10x faster than ``np.linalg.inv`` on one small matrix."""
-    a, b, c = A[0], A[1], A[2]
-    bc = np.array([b[1] * c[2] - b[2] * c[1], b[2] * c[0] - b[0] * c[2], b[0] * c[1] - b[1] * c[0]])
-    ca = np.array([c[1] * a[2] - c[2] * a[1], c[2] * a[0] - c[0] * a[2], c[0] * a[1] - c[1] * a[0]])
-    ab = np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
-    det = a[0] * bc[0] + a[1] * bc[1] + a[2] * bc[2]
-    return np.column_stack((bc, ca, ab)) / det
+    """Inverse of a 3×3 matrix by the adjugate (cofactors from cross products of A's rows);
+    several times faster than ``np.linalg.inv`` on one small matrix."""
+    (a0, a1, a2), (b0, b1, b2), (c0, c1, c2) = A.tolist()
+    bc = (b1 * c2 - b2 * c1, b2 * c0 - b0 * c2, b0 * c1 - b1 * c0)
+    ca = (c1 * a2 - c2 * a1, c2 * a0 - c0 * a2, c0 * a1 - c1 * a0)
+    ab = (a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0)
+    det = a0 * bc[0] + a1 * bc[1] + a2 * bc[2]
+    return np.array([bc, ca, ab]).T / det
 
 
 def damped_pinv(J: FloatArray, damping: float) -> FloatArray:

@@ -256,7 +256,9 @@ class E5Result:
             start).
         robots: one :class:`RobotLog` per robot.
         messages: deficiency messages published; bytes: their size.
-        wall_time: [s]; real_time_factor: simulated / wall-clock time.
+        wall_time: [s]; real_time_factor: simulated / wall-clock time of the loop.
+        cpu_time: CPU time of the loop [s] (this process; unaffected by other jobs waiting
+            for the cores, so duration / cpu_time is the factor an idle machine would give).
         torque_violations: steps where a commanded torque exceeded τmax (logged, never clipped).
         notes: log lines (torque-limit excesses, shutdown events).
     """
@@ -274,6 +276,7 @@ class E5Result:
     bytes: int
     wall_time: float
     real_time_factor: float
+    cpu_time: float
     torque_violations: int
     notes: tuple[str, ...]
 
@@ -337,6 +340,7 @@ class E5Result:
             "mean_abs_error": self.mean_abs_error().tolist(),
             "mean_abs_deviation": self.mean_abs_deviation().tolist(),
             "real_time_factor": self.real_time_factor,
+            "cpu_real_time_factor": float(self.config.duration / max(self.cpu_time, 1e-9)),
             "messages": self.messages,
             "duration": float(self.config.duration),
             "torque_violations": self.torque_violations,
@@ -585,7 +589,6 @@ class _Member:
         from da3c_opt.control.admittance import damped_pinv
 
         cfg = self.cfg
-        n = self.model.n
         J_d, x_d = self._kin(self._data_d, self.q_d)
         xdot_task = self.R.T @ v_ref + cfg.ik_gain * (self.pb.to_base(p_g) - x_d)
         Jp = damped_pinv(J_d, 1e-3)
@@ -604,7 +607,7 @@ class _Member:
         # blend towards the latest null-space velocity over one update period (a jump would
         # put a spike into q̈_d and hence into the computed torque)
         self._dq_null += (self._dq_null_target - self._dq_null) / cfg.manipulability_every
-        dq_new = Jp @ xdot_task + (np.eye(n) - Jp @ J_d) @ self._dq_null
+        dq_new = Jp @ xdot_task + self._dq_null - Jp @ (J_d @ self._dq_null)
         self.ddq_d = (dq_new - self.dq_d) / self.dt
         cmd = self.ct.command_unchecked(st.q, st.dq, self.q_d, self.dq_d, self.ddq_d, F_b, J_b)
         self.pb.apply_torques(cmd.tau, check=False)
@@ -709,6 +712,7 @@ def run_e5(
         members = [_Member(s, cfg, world, bus, K) for s in cfg.robots]
         world.robots = [m.pb for m in members]
         t0 = time.perf_counter()
+        c0 = time.process_time()
         for i in range(T):
             t = i * dt
             obj = world.object_state()
@@ -759,6 +763,7 @@ def run_e5(
             if bar is not None:
                 bar.update(1)
         wall = time.perf_counter() - t0
+        cpu = time.process_time() - c0
     if bar is not None:
         bar.close()
     tt = np.arange(T) * dt
@@ -790,6 +795,7 @@ def run_e5(
         bytes=int(bus.bytes),
         wall_time=float(wall),
         real_time_factor=float(cfg.duration / max(wall, 1e-9)),
+        cpu_time=float(cpu),
         torque_violations=violations,
         notes=tuple(notes),
     )
@@ -943,7 +949,8 @@ def format_summary(result: E5Result) -> str:
     s = result.summary()
     lines = [
         f"E5 PyBullet team: {s['duration']:.1f} s simulated at 500 Hz, "
-        f"real-time factor {s['real_time_factor']:.2f}x (DIRECT mode)",
+        f"real-time factor {s['real_time_factor']:.2f}x wall-clock, "
+        f"{s['cpu_real_time_factor']:.2f}x CPU time (DIRECT mode)",
         f"{'robot':<6}{'model':<20}{'control':<12}{'max |F| after 3 s [N]':>24}{'limit [N]':>11}"
         f"{'delta [N]':>11}{'max tau/tau_max':>17}",
     ]
