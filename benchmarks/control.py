@@ -223,6 +223,66 @@ def compare_saturation(duration: float) -> dict[str, Any]:
     return out
 
 
+def e2_variants(duration: float) -> dict[str, Any]:
+    """E2 (F_t* = 4 [sin 0.4t, sin 0.3t] N, F_max = [1, 1] N, δ = 10 %, 80 % nominal) in a bare
+    loop for several controller/bus variants: mean |e| against robot A's modified reference and
+    mean deviation from the desired (unmodified) reference, per axis [m/s]."""
+    from da3c_opt.control import step_team
+    from da3c_opt.control.reference import ReferenceModel
+
+    grasps = {"A": [0.5, 0.0], "B": [-0.25, 0.4], "C": [-0.25, -0.4]}
+    G = {k: grasp_wrench_map(r, True) for k, r in grasps.items()}
+    ref = ReferenceModel.from_params(NOMINAL, True)
+    dt = 0.002
+
+    def run(two_phase: bool = True, drop: float = 0.0, delay: float = 0.0, **kw: Any) -> Any:
+        ctrls = [
+            AdaptiveController(k, r, NOMINAL, AdaptiveConfig(**kw), 3) for k, r in grasps.items()
+        ]
+        bus = CommunicationBus(drop_probability=drop, delay=delay, seed=1, receivers=grasps)
+        x, xd, err, dev, worst = np.zeros(3), np.zeros(3), [], [], 0.0
+        F_max = np.ones(2)
+        try:
+            for i in range(int(round(duration / dt))):
+                t = i * dt
+                F_ref = np.array([4 * np.sin(0.4 * t), 4 * np.sin(0.3 * t), 0.0])
+                if two_phase:
+                    obs = [Observation(t, x, F_ref, F_max=F_max) for _ in ctrls]
+                    outs = list(step_team(ctrls, obs, bus, dt))
+                else:
+                    outs = []
+                    for c in ctrls:
+                        o = c.step(Observation(t, x, F_ref, bus.deliver(t, c.name), F_max), dt)
+                        if o.message is not None:
+                            bus.publish(o.message)
+                        outs.append(o)
+                wrench = sum(G[c.name] @ o.F_applied for c, o in zip(ctrls, outs, strict=True))
+                worst = max(worst, max(float(np.max(np.abs(o.F_applied))) for o in outs))
+                err.append(np.abs(outs[0].error[:2]))
+                dev.append(np.abs(x - xd)[:2])
+                x = x + dt * planar_object_accel(TRUE, x, wrench)
+                xd = xd + dt * ref.accel(xd, F_ref)
+        except Exception as exc:  # a diverging variant is a result, not a crash
+            return {"diverged_at_s": round(i * dt, 3), "error": type(exc).__name__}
+        return {
+            "mean_abs_error": np.mean(err, axis=0).round(4).tolist(),
+            "mean_abs_deviation": np.mean(dev, axis=0).round(4).tolist(),
+            "max_force_ratio": worst,
+            "messages": bus.messages,
+            "bytes": bus.bytes,
+        }
+
+    return {
+        "aware, step_team": run(),
+        "aware, sequential step()": run(two_phase=False),
+        "aware, forward-Euler gains": run(integration="explicit"),
+        "aware, drops p=0.5": run(drop=0.5),
+        "aware, delay 50 ms": run(delay=0.05),
+        "aware, delay 50 ms, leakage 0.1": run(delay=0.05, leakage=0.1),
+        "agnostic": run(aware=False),
+    }
+
+
 def project_sim_e2(duration: float) -> dict[str, Any] | None:
     try:
         from da3c_opt.sim.e2 import run_e2
@@ -282,6 +342,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--compare", action="store_true", help="also compare box vs polytope saturation"
     )
+    ap.add_argument("--e2", action="store_true", help="also run the E2 variants table")
     args = ap.parse_args(argv)
     n = 500 if args.quick else 4000
     duration = 5.0 if args.quick else 30.0
@@ -297,6 +358,8 @@ def main(argv: list[str] | None = None) -> int:
     }
     if args.compare:
         result["box_vs_polytope"] = compare_saturation(20.0 if args.quick else 60.0)
+    if args.e2:
+        result["e2_variants"] = e2_variants(20.0 if args.quick else 60.0)
     if args.json:
         json.dump(result, sys.stdout)
         print()
@@ -330,6 +393,10 @@ def main(argv: list[str] | None = None) -> int:
                 f"desired {r['mean_abs_deviation']} m/s, max A F - b "
                 f"{r['max_polytope_violation']:.2e} N, messages {r['messages']}"
             )
+    if "e2_variants" in result:
+        print("E2 variants (bare loop; error vs modified ref, deviation from desired) [m/s]:")
+        for name, r in result["e2_variants"].items():
+            print(f"  {name:<34s} {r}")
     return 0
 
 

@@ -461,3 +461,21 @@ def test_leakage_pulls_gains_back_at_the_exact_rate():
         np.testing.assert_allclose(after.K_x - g0.K_x, factor * (before.K_x - g0.K_x), atol=1e-14)
         np.testing.assert_allclose(after.K_f - g0.K_f, factor * (before.K_f - g0.K_f), atol=1e-14)
         assert not np.allclose(before.K_r, g0.K_r)
+
+
+def test_two_phase_api_errors():
+    c = AdaptiveController("A", GRASPS["A"], NOMINAL, AdaptiveConfig(), 3)
+    with pytest.raises(InvalidInputError) as info:
+        c.compute(obs())  # semi-implicit needs the step
+    assert info.value.argument == "dt"
+    out = c.compute(obs(), 0.002)
+    with pytest.raises(InvalidInputError) as info:
+        c.advance(out, (), 0.001)  # a different dt than compute() used
+    assert info.value.argument == "dt"
+    with pytest.raises(InvalidInputError) as info:
+        step_team([c], [obs(), obs()], CommunicationBus(), 0.002)
+    assert info.value.argument == "observations"
+    frozen = AdaptiveController("A", GRASPS["A"], NOMINAL, AdaptiveConfig(adapt=False), 3)
+    out = frozen.compute(obs())  # no adaptation: no dt needed
+    frozen.advance(out, (), 0.002)
+    np.testing.assert_array_equal(frozen.K_r, frozen.default_gains().K_r)
