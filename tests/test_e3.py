@@ -58,3 +58,12 @@ def test_arms_stay_on_grasp_points(runs) -> None:
 def test_optimisation_raises_the_weak_axis_capability(summary) -> None:
     for name in ("B", "C"):
         assert summary["with"]["mean_F_kmax"][name][1] > summary["without"]["mean_F_kmax"][name][1]
+
+
+def test_polytope_saturation_keeps_torques_within_limits() -> None:
+    from da3c_opt.sim.scenario import load_scenario
+    from da3c_opt.sim.team import simulate
+
+    r = simulate(load_scenario("e3"), "without", saturation="polytope", duration=3.0)
+    assert r.tau is not None and r.tau_max is not None
+    assert np.all(np.abs(r.tau) <= r.tau_max[None] * (1 + 1e-7))

@@ -50,7 +50,7 @@ def _pinv(J: FloatArray, damping: float) -> FloatArray:
 @dataclass(frozen=True)
 class ArmSample:
     """One arm at one step: q, q̇, q̈ (n,) [rad, rad/s, rad/s²], bias (n,) [N m], task
-    Jacobian (2, n), F_kmax (2,) [N], end-effector position error (2,) [m]."""
+    Jacobian (2, n), F_kmax (2,) [N], end-effector position error (2,) [m], τmax (n,) [N m]."""
 
     q: FloatArray
     dq: FloatArray
@@ -59,6 +59,7 @@ class ArmSample:
     J: FloatArray
     F_kmax: FloatArray
     ee_error: FloatArray
+    tau_max: FloatArray
 
 
 class PlanarArmTeam:
@@ -154,6 +155,7 @@ class PlanarArmTeam:
                     J=J,
                     F_kmax=self._capability(J, robot.tau_max, bias),
                     ee_error=ee_err,
+                    tau_max=robot.tau_max,
                 )
             )
         return out

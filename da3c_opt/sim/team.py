@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable
+from typing import Any
 from dataclasses import dataclass
 
 import numpy as np
@@ -172,6 +173,7 @@ def simulate(
 
     scale = np.ones(K)
     on = np.ones(K, dtype=bool)
+    use_poly = (saturation or sc.controller.saturation) == "polytope"
     events = list(sc.events)
     ev_i = 0
     last_ref = np.tile(np.asarray(xdot0, dtype=float), (K, 1))
@@ -209,12 +211,16 @@ def simulate(
                 the_bus.deliver(tk, names[j])  # a switched-off robot's inbox is discarded
                 xref_l[k, j] = last_ref[j]
                 continue
+            poly = None
+            if use_poly:
+                poly = _polytope(samples[j] if samples is not None else None, F_lim[j], scale[j])
             obs = Observation(
                 t=tk,
                 xdot_o=xo,
                 F_ref=ref.F_ref[k],
                 messages=the_bus.deliver(tk, names[j]),
                 F_max=F_lim[j],
+                polytope=poly,
             )
             out = ctrls[j].step(obs, dt)  # type: ignore[attr-defined]
             if out.message is not None:
@@ -271,6 +277,21 @@ def simulate(
         tau_max=None if arms is None else np.array(arms.tau_max),
         events=tuple((e.t, e.kind, e.robot or "", e.value) for e in sc.events),
     )
+
+
+def _polytope(sample: Any, F_lim: FloatArray, scale: float) -> tuple[FloatArray, FloatArray]:
+    """H-rep (A, b) of a robot's current force set {A F <= b} for the polytope saturation.
+
+    With an arm: its force polytope −τmax <= bias + Jᵀ F <= τmax (``eqn:dynamics_constraint``),
+    A = [Jᵀ; −Jᵀ], b = [τmax − bias; τmax + bias], shrunk about F = 0 by a force-limit ``scale``
+    event; without: the box |F_j| <= F_lim_j.
+    """
+    if sample is None:
+        eye = np.eye(F_lim.size)
+        return np.vstack([eye, -eye]), np.concatenate([F_lim, F_lim])
+    JT = sample.J.T
+    tau = sample.tau_max
+    return np.vstack([JT, -JT]), scale * np.concatenate([tau - sample.bias, tau + sample.bias])
 
 
 def with_bus(sc: Scenario, drop: float = 0.0, delay: float = 0.0, seed: int = 0) -> Scenario:
