@@ -176,3 +176,12 @@ def test_unknown_solver_and_option():
     with pytest.raises(InvalidInputError):
         nullspace_tracking_qp(robot, Q0, np.zeros(2), MT, DT, colour="red")
     assert set(available_qp_solvers()) <= set(QP_SOLVERS)
+
+
+def test_default_solver_is_the_first_installed():
+    from da3c_opt.manipulability.qp import FALLBACK_SOLVERS, default_qp_solver
+
+    first = next(s for s in FALLBACK_SOLVERS if s in available_qp_solvers())
+    assert default_qp_solver() == first
+    res = nullspace_tracking_qp(load("planar4_a"), Q0, np.zeros(2), MT, DT, 1.0)
+    assert res.solver == first

@@ -48,7 +48,16 @@ from da3c_opt.manipulability.tracking import _check_robot, gain_vector, tracking
 from da3c_opt.robots.model import RobotModel
 
 BIG = 1e6  # [rad/s] stand-in for an unbounded limit inside the solver interface
-DEFAULT_SOLVER = "daqp"
+DEFAULT_SOLVER = "daqp"  # fastest measured (docs/manipulability.md); fallbacks below
+FALLBACK_SOLVERS = ("daqp", "clarabel", "proxsuite", "osqp")
+
+
+def default_qp_solver() -> str:
+    """The first importable of :data:`FALLBACK_SOLVERS` (daqp when installed)."""
+    for s in FALLBACK_SOLVERS:
+        if importlib.util.find_spec(QP_SOLVERS[s][0]) is not None:
+            return s
+    raise SolverError("no QP solver installed (pip install daqp)", backend="qp")
 
 
 @dataclass(frozen=True)
@@ -240,13 +249,15 @@ def _feasible(d: QPData, x: FloatArray, tol: float) -> bool:
     return eq_ok and bool(np.all(x >= d.lb - tol) and np.all(x <= d.ub + tol))
 
 
-def solve_qp(d: QPData, solver: str = DEFAULT_SOLVER, tol: float = 1e-7) -> QPSolution:
+def solve_qp(d: QPData, solver: str | None = None, tol: float = 1e-7) -> QPSolution:
     """Solve a :class:`QPData` with ``solver``; a returned x is checked against the constraints
     (tolerance ``tol``), and a solution that violates them is reported as a failure.
 
     Raises:
         UnknownNameError: unknown solver. SolverError: the solver's package is missing.
     """
+    if solver is None:
+        solver = default_qp_solver()
     if solver not in QP_SOLVERS:
         raise UnknownNameError("solver", str(solver), list(QP_SOLVERS))
     module, fn = QP_SOLVERS[solver]
@@ -409,13 +420,14 @@ class TrackingQPResult:
     distance: float
 
 
-def solve_tracking_qp(problem: TrackingQP, solver: str = DEFAULT_SOLVER) -> TrackingQPResult:
+def solve_tracking_qp(problem: TrackingQP, solver: str | None = None) -> TrackingQPResult:
     """Solve a :class:`TrackingQP`: first with the task as an equality, then, if that fails
     (infeasible under the limits), with the task as a dominant weight.
 
     Raises:
         SolverError: both the equality and the relaxed problem failed.
     """
+    solver = default_qp_solver() if solver is None else solver
     sol = solve_qp(problem.data, solver)
     total = sol.solve_time
     status = "optimal"
@@ -460,7 +472,7 @@ def nullspace_tracking_qp(
     dt: float,
     gain: Any = 1.0,
     *,
-    solver: str = DEFAULT_SOLVER,
+    solver: str | None = None,
     **options: Any,
 ) -> TrackingQPResult:
     """One null-space tracking step as a QP with joint limits (module docstring).
@@ -472,7 +484,8 @@ def nullspace_tracking_qp(
         M_target: (m, m) SPD nominal task ellipsoid (``eqn:nominal_task_ellipsoid``).
         dt: step over which the position limits must hold [s].
         gain: K_M, scalar or (k,) >= 0 [1/s with ``metric="affine"``].
-        solver: one of :data:`QP_SOLVERS` (default ``"daqp"``).
+        solver: one of :data:`QP_SOLVERS` (default: :func:`default_qp_solver`, daqp when
+            installed, else clarabel).
         options: ``damping_weight``, ``margin`` [rad], ``task_weight``, ``damping`` [m], ``rows``,
             ``scale``, ``metric``, ``jacobian_backend`` (see :func:`build_tracking_qp`).
 
@@ -480,7 +493,7 @@ def nullspace_tracking_qp(
         InvalidInputError: bad shapes / values (names the argument); UnknownNameError: unknown
         solver; SolverError: the solver failed.
     """
-    if solver not in QP_SOLVERS:
+    if solver is not None and solver not in QP_SOLVERS:
         raise UnknownNameError("solver", str(solver), list(QP_SOLVERS))
     unknown = set(options) - {
         "damping_weight",
@@ -507,6 +520,7 @@ __all__ = [
     "TrackingQPResult",
     "available_qp_solvers",
     "build_tracking_qp",
+    "default_qp_solver",
     "nullspace_tracking_qp",
     "solve_qp",
     "solve_tracking_qp",

@@ -16,11 +16,12 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from da3c_opt.sim.planar_team import E1Result, load_e1_scenario, run_e1
+if TYPE_CHECKING:
+    from da3c_opt.sim.planar_team import E1Result
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -80,6 +81,8 @@ def format_summary(summary: dict[str, Any]) -> str:
 
 def run(args: Any) -> int:
     """Run E1 and write its outputs; returns the exit code."""
+    from da3c_opt.sim.planar_team import load_e1_scenario, run_e1  # heavy: keep `da3c -h` fast
+
     sc = load_e1_scenario(getattr(args, "scenario", None))
     if getattr(args, "duration", None) is not None:
         sc = sc.with_duration(args.duration)
