@@ -1,5 +1,9 @@
 """The figure of a sweep: one row per metric — its histogram, then the metric against each
-swept parameter (scatter for numbers, jittered strips for categories and booleans)."""
+swept parameter (scatter for numbers, jittered strips for categories and booleans).
+
+When a categorical (string or boolean) parameter with at most :data:`MAX_HUES` values is swept,
+the first such parameter colours every panel (stacked histograms, coloured points) so that, e.g.,
+the two controller variants of an experiment are told apart."""
 
 from __future__ import annotations
 
@@ -15,6 +19,8 @@ from da3c_opt.sweep.targets import get_target
 #: most metrics / parameters drawn (the first ones in spec order)
 MAX_METRICS = 6
 MAX_PARAMETERS = 6
+#: most categories used to colour the points
+MAX_HUES = 8
 
 
 def _label(name: str, unit: str) -> str:
@@ -32,6 +38,18 @@ def plot_sweep(spec: SweepSpec, rows: Sequence[Row], path: str | Path) -> Path:
     metrics = list(spec.metrics[:MAX_METRICS])
     params = list(spec.parameter_names[:MAX_PARAMETERS])
     ok = [r for r in rows if r.status == "ok"]
+    hue = next(
+        (
+            p.name
+            for p in spec.parameters
+            if target.parameters[p.name].type in (str, bool)
+            and len({r.param(p.name) for r in ok}) in range(2, MAX_HUES + 1)
+        ),
+        None,
+    )
+    groups = sorted({r.param(hue) for r in ok}) if hue else [""]
+    member = [np.array([hue is None or r.param(hue) == g for r in ok], dtype=bool) for g in groups]
+    colors = [f"C{k}" for k in range(len(groups))]
     ncols = 1 + len(params)
     fig, axes = plt.subplots(
         len(metrics),
@@ -44,7 +62,16 @@ def plot_sweep(spec: SweepSpec, rows: Sequence[Row], path: str | Path) -> Path:
         values = np.array([r.metric(m) for r in ok], dtype=float)
         ax = axes[i][0]
         if values.size:
-            ax.hist(values, bins=min(30, max(5, int(np.sqrt(values.size)))), color="tab:blue")
+            bins = np.histogram_bin_edges(values, bins=min(30, max(5, int(np.sqrt(values.size)))))
+            ax.hist(
+                [values[m] for m in member],
+                bins=bins,
+                stacked=True,
+                color=colors,
+                label=[f"{hue} = {g}" for g in groups] if hue else None,
+            )
+            if hue and i == 0:
+                ax.legend(fontsize=7)
         mlabel = _label(m, target.metric_units.get(m, ""))
         ax.set_xlabel(mlabel)
         ax.set_ylabel("runs")
@@ -53,13 +80,16 @@ def plot_sweep(spec: SweepSpec, rows: Sequence[Row], path: str | Path) -> Path:
             kind = target.parameters[p].type
             raw = [r.param(p) for r in ok]
             if kind in (float, int) and raw:
-                ax.scatter(np.array(raw, dtype=float), values, s=8, alpha=0.6)
+                x = np.array(raw, dtype=float)
             elif raw:
                 cats = sorted(set(raw))
                 pos = np.array([cats.index(c) for c in raw], dtype=float)
-                ax.scatter(pos + rng.uniform(-0.2, 0.2, pos.size), values, s=8, alpha=0.6)
+                x = pos + rng.uniform(-0.2, 0.2, pos.size)
                 ax.set_xticks(range(len(cats)))
                 ax.set_xticklabels(cats, rotation=20, fontsize=7)
+            if raw:
+                for sel, c in zip(member, colors, strict=True):
+                    ax.scatter(x[sel], values[sel], s=8, alpha=0.6, color=c)
             ax.set_xlabel(_label(p, target.parameters[p].unit))
             if j == 0:
                 ax.set_ylabel(mlabel)
