@@ -90,6 +90,9 @@ def test_robot_c_off_others_take_over_and_reference_is_modified(shutdown_run):
     assert np.max(dev[after, :2]) > 5e-3  # the reference is modified ...
     assert np.max(dev[after, :2]) > 5 * np.max(dev[before, :2])  # ... by the deficiency
     assert r.messages > 0
+    # decentralized, yet every robot integrates the same modified reference (lossless bus)
+    A, B = r.robots[0], r.robots[1]
+    assert np.max(np.abs(A.xdot_ref - B.xdot_ref)) < 1e-12
     assert np.all(r.mean_abs_error(SHUTDOWN_AT) <= 0.02)
     assert r.finite()
     # the saturated robots sit at their limit F_max (ΔF puts F̄ back in the box); measured force

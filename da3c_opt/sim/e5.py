@@ -519,6 +519,7 @@ class _Member:
         self._F_kmax: FloatArray | None = None
         self._dq_null = np.zeros(n)
         self._dq_null_target = np.zeros(n)
+        self._out: Any = None  # this step's ControlOutput, between step() and finish()
 
     # ---------------------------------------------------------------- kinematics (fast)
     def _kin(self, data: Any, q: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -558,10 +559,12 @@ class _Member:
         if self._F_kmax is None or i % self.cfg.capability_every == 0:
             self._F_kmax = self.capability(st.q, st.dq, J_b)
         F_kmax = self._F_kmax
-        msgs = self.bus.deliver(t, self.spec.label)
-        out = self.ctl.step(Observation(t, xdot_o, F_ref, msgs, F_max=F_kmax), self.dt)
+        # two-phase step: every robot computes and publishes first, then each one integrates its
+        # reference with the messages of the same instant (:meth:`finish`)
+        out = self.ctl.compute(Observation(t, xdot_o, F_ref, (), F_max=F_kmax), self.dt)
         if out.message is not None:
             self.bus.publish(out.message)
+        self._out = out
         F_w = np.array([out.F_applied[0], out.F_applied[1], 0.0])
         F_b = self.R.T @ F_w
         r_w = obj.rotation @ self.grasp
@@ -576,6 +579,12 @@ class _Member:
             ratio = self._admittance_step(st, obj, F_b)
         jerr = float(np.max(np.abs(q_target - st.q)))
         return {"out": out, "F_kmax": F_kmax, "ratio": ratio, "joint_error": jerr}
+
+    def finish(self, t: float) -> None:
+        """Second phase of the step: integrate the modified reference model and the adaptive
+        laws with the deficiency messages the bus delivers at t."""
+        msgs = self.bus.deliver(t, self.spec.label)
+        self.ctl.advance(self._out, msgs, self.dt)
 
     def _torque_step(
         self,
@@ -751,6 +760,9 @@ def run_e5(
                             f"t={t:.3f} s: robot {m.spec.label} torque at "
                             f"{res['ratio']:.3f} x tau_max (not clipped)"
                         )
+            for m in members:
+                if m.active:
+                    m.finish(t)
             vref[i] = sum(refs) / len(refs) if refs else v_d
             for m in members:
                 cf = m.coupling.apply(obj)
