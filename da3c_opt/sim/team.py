@@ -6,8 +6,9 @@ One step of length dt (500 Hz in the paper's experiments), at t_k = k dt:
    ẋ_o(t_k), the reference input F_t*(t_k), the messages the bus delivers to it at t_k and its own
    current per-axis force limit F_kmax (fixed, or from its arm's capability in the current
    configuration and motion, :mod:`da3c_opt.sim.arms`) — and its
-   :class:`~da3c_opt.control.AdaptiveController` returns F_applied = F_k + ΔF_k; a non-zero
-   deficiency is published on the bus;
+   :class:`~da3c_opt.control.AdaptiveController` returns F_applied = F_k + ΔF_k; non-zero
+   deficiencies are published on the bus, then every robot advances its reference and gains
+   with what the bus delivers at t_k (:func:`da3c_opt.control.exchange.step_team`);
 2. the true object (:class:`~da3c_opt.sim.plant.PlanarObjectPlant`) is integrated over
    [t_k, t_k+1] under the applied forces (zero-order hold, RK4); the arms (if any) follow;
 3. events due at or before t_k+1 change the true object or a robot (mass, friction, force-limit
@@ -120,6 +121,7 @@ def simulate(
         progress: show a tqdm bar on stderr.
     """
     from da3c_opt.control import CommunicationBus, Observation
+    from da3c_opt.control.exchange import step_team
 
     dur = sc.duration if duration is None else float(duration)
     if not np.isfinite(dur) or dur < sc.dt:
@@ -206,6 +208,8 @@ def simulate(
         F_lim = F_lim * scale[:, None]
         xo = plant.xdot.copy()
         F_app[:] = 0.0
+        idx: list[int] = []
+        obs_list = []
         for j in range(K):
             if not on[j]:
                 the_bus.deliver(tk, names[j])  # a switched-off robot's inbox is discarded
@@ -214,18 +218,15 @@ def simulate(
             poly = None
             if use_poly:
                 poly = _polytope(samples[j] if samples is not None else None, F_lim[j], scale[j])
-            obs = Observation(
-                t=tk,
-                xdot_o=xo,
-                F_ref=ref.F_ref[k],
-                messages=the_bus.deliver(tk, names[j]),
-                F_max=F_lim[j],
-                polytope=poly,
+            idx.append(j)
+            obs_list.append(
+                Observation(t=tk, xdot_o=xo, F_ref=ref.F_ref[k], F_max=F_lim[j], polytope=poly)
             )
-            out = ctrls[j].step(obs, dt)  # type: ignore[attr-defined]
-            if out.message is not None:
-                the_bus.publish(out.message)
-                sent_l[k, j] = True
+        # exact team step: all compute at t, messages published, all advance with what the bus
+        # delivers at t (da3c_opt.control.exchange.step_team)
+        outs = step_team([ctrls[j] for j in idx], obs_list, the_bus, dt)  # type: ignore[misc]
+        for j, out in zip(idx, outs, strict=True):
+            sent_l[k, j] = out.message is not None
             F_app[j] = out.F_applied
             Fn_l[k, j] = out.F_nominal
             Fb_l[k, j] = out.F_bar
