@@ -243,18 +243,14 @@ def _project_2d(A: FloatArray, b: FloatArray, x: FloatArray, tol: float) -> Floa
                 return False
         return True
 
-    best = None
-    best_d = np.inf
+    # a primal-feasible candidate with λ >= 0 satisfies KKT, so it *is* the projection:
+    # return the first one found (singles before pairs)
     for i in viol:
         a0, a1 = rows[i]
         lam = r[i] / (a0 * a0 + a1 * a1)
         y0, y1 = x0 - lam * a0, x1 - lam * a1
         if feasible(y0, y1):
-            dd = (lam * a0) ** 2 + (lam * a1) ** 2
-            if dd < best_d:
-                best, best_d = (y0, y1), dd
-    if best is not None:
-        return np.array(best)
+            return np.array((y0, y1))
     p = len(rows)
     for i in viol:
         a0, a1 = rows[i]
@@ -275,10 +271,8 @@ def _project_2d(A: FloatArray, b: FloatArray, x: FloatArray, tol: float) -> Floa
             y0 = x0 - li * a0 - lj * c0
             y1 = x1 - li * a1 - lj * c1
             if feasible(y0, y1):
-                dd = (x0 - y0) ** 2 + (x1 - y1) ** 2
-                if dd < best_d:
-                    best, best_d = (y0, y1), dd
-    return None if best is None else np.array(best)
+                return np.array((y0, y1))
+    return None
 
 
 def _project(A: FloatArray, b: FloatArray, x: FloatArray) -> FloatArray:
