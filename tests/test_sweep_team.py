@@ -59,3 +59,46 @@ def test_team_target_parameters_come_from_the_scenario_file():
         spec_from_dict({"target": "e2", "base": {"drop": 1.0}})
     with pytest.raises(UnknownNameError, match="aware"):
         spec_from_dict({"target": "e2", "parameters": {"variant": {"grid": ["with"]}}})
+
+
+@pytest.mark.parametrize("scenario", ["e3", "e4"])
+def test_e3_e4_rows_equal_direct_simulations(tmp_path, scenario):
+    from da3c_opt.sim.metrics import run_summary
+    from da3c_opt.sim.scenario import load_scenario
+    from da3c_opt.sim.team import simulate
+
+    target = get_target(scenario)
+    variants = list(target.parameters["variant"].choices or ())
+    spec = spec_from_dict(
+        {
+            "target": scenario,
+            "seed": 2,
+            "base": {"duration": 0.3, "friction": 0.15},
+            "parameters": {"variant": {"grid": variants}},
+        }
+    )
+    s = run_sweep(spec, tmp_path, workers=2, progress=False, plot=False)
+    assert s.n_ok == 2, s.failures
+    base = load_scenario(scenario)
+    for row, run in zip(read_table(tmp_path / "results.csv"), expand(spec), strict=True):
+        v = run.params["variant"]
+        sc = dataclasses.replace(
+            base,
+            duration=0.3,
+            object=dataclasses.replace(base.object, friction=0.15),
+            bus=dataclasses.replace(base.bus, seed=run.seed % 2**31),
+        )
+        if v in ("with", "without"):
+            tr = simulate(sc, v, aware=True, optimise=v == "with")
+        else:
+            tr = simulate(sc, v, aware=v == "aware")
+        direct = run_summary(tr)
+        assert row.metric("mean_abs_error_x") == direct["mean_abs_error"][0]
+        assert row.metric("mean_abs_deviation_y") == direct["mean_abs_deviation"][1]
+        assert row.metric("max_force_ratio") == direct["max_force_ratio"]
+        if tr.tau is not None:
+            import numpy as np
+
+            ratio = float(np.max(np.abs(tr.tau) / np.asarray(tr.tau_max)[None, :, :]))
+            assert row.metric("max_torque_ratio") == ratio
+            assert ratio <= 1.0 + 1e-9  # E3's invariant: the arms stay within their limits
