@@ -168,3 +168,11 @@ def test_unknown_builtin_and_bad_toml(tmp_path: Path) -> None:
     p.write_text("[object\nmass = 1\n")
     with pytest.raises(ScenarioError):
         load_scenario(p)
+
+
+def test_builtin_name_wins_over_a_directory_of_the_same_name(tmp_path: Path, monkeypatch) -> None:
+    (tmp_path / "e2").mkdir()  # e.g. the output directory of a previous run
+    monkeypatch.chdir(tmp_path)
+    assert load_scenario("e2").name == "e2"
+    with pytest.raises(ScenarioError):
+        load_scenario(tmp_path / "missing.toml")

@@ -515,11 +515,11 @@ def load_scenario(path_or_name: str | Path) -> Scenario:
 
 def _read(path_or_name: str | Path) -> tuple[str, str]:
     p = Path(path_or_name)
-    if p.suffix == ".toml" or p.exists():
+    name = str(path_or_name)
+    if p.suffix == ".toml" or (p.is_file() and name not in BUILTIN_SCENARIOS):
         if not p.is_file():
             raise ScenarioError("path", "an existing scenario file", str(p))
         return p.read_text(encoding="utf-8"), str(p)
-    name = str(path_or_name)
     if name not in BUILTIN_SCENARIOS:
         raise UnknownNameError("scenario", name, BUILTIN_SCENARIOS)
     return builtin_scenario_text(name), f"builtin:{name}"
