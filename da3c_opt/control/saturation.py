@@ -145,6 +145,8 @@ def _project_enum(A: FloatArray, b: FloatArray, x: FloatArray, tol: float) -> Fl
     """
     p, m = A.shape
     r = A @ x - b  # (p,)
+    if (r <= 0.0).all():
+        return x
     g = np.einsum("ij,ij->i", A, A)  # (p,)
     # |S| = 1: violated constraints only (λ = r / |a|² > 0)
     lam = r / g
@@ -226,13 +228,18 @@ def _project_enum_small_fix(A: FloatArray, b: FloatArray, y: FloatArray) -> Floa
     return y * t
 
 
-def _project_2d(A: FloatArray, b: FloatArray, x: FloatArray, tol: float) -> FloatArray | None:
+def _project_2d(
+    A: FloatArray | list[list[float]],
+    b: FloatArray | list[float],
+    x: FloatArray,
+    tol: float,
+) -> FloatArray | None:
     """Exact projection onto a polygon {A y <= b} in plain float arithmetic (the KKT
     enumeration of :func:`_project_enum` specialised to m = 2; every active set contains a
     violated constraint because Σ_S λ_s (a_s·x − b_s) = ‖x − y*‖² > 0). None if no candidate
     passes (numerical corner case; the caller falls back to the vectorised enumeration)."""
-    rows = A.tolist()
-    bl = b.tolist()
+    rows = A.tolist() if isinstance(A, np.ndarray) else A
+    bl = b.tolist() if isinstance(b, np.ndarray) else b
     x0, x1 = float(x[0]), float(x[1])
     r = [a0 * x0 + a1 * x1 - bi for (a0, a1), bi in zip(rows, bl, strict=True)]
     viol = [i for i, ri in enumerate(r) if ri > 0.0]
@@ -275,10 +282,39 @@ def _project_2d(A: FloatArray, b: FloatArray, x: FloatArray, tol: float) -> Floa
     return None
 
 
+def _project_polygon(A: FloatArray, b: FloatArray, x: FloatArray) -> FloatArray:
+    """:func:`_project` for m = 2 in plain float arithmetic (inside test, tolerance, the
+    projection and the final feasibility pull), ~3× faster than the NumPy calls on 8 rows."""
+    rows = A.tolist()
+    bl = b.tolist()
+    x0, x1 = float(x[0]), float(x[1])
+    inside = True
+    amax = 0.0
+    for (a0, a1), bi in zip(rows, bl, strict=True):
+        if a0 * x0 + a1 * x1 > bi:
+            inside = False
+        amax = max(amax, abs(a0), abs(a1))
+    if inside:
+        return x
+    tol = FEAS_TOL * (1.0 + max(abs(v) for v in bl)) + 1e-12 * amax * max(abs(x0), abs(x1))
+    y = _project_2d(rows, bl, x, tol)
+    if y is None:
+        y = _project_enum(A, b, x, tol)
+    y0, y1 = float(y[0]), float(y[1])
+    shrink = 1.0
+    for (a0, a1), bi in zip(rows, bl, strict=True):
+        ay = a0 * y0 + a1 * y1
+        if ay > bi:
+            shrink = min(shrink, bi / ay)
+    return y if shrink == 1.0 else y * shrink
+
+
 def _project(A: FloatArray, b: FloatArray, x: FloatArray) -> FloatArray:
     """Projection onto {A y <= b} (origin strictly inside), returned exactly feasible: the
     rounding error of the active-set solve (~1e-16 |A| |x|) is removed by pulling y towards
     the origin by a factor 1 − O(1e-16)."""
+    if A.shape[1] == 2:
+        return _project_polygon(A, b, x)
     Ax = A @ x
     if (Ax <= b).all():
         return x
