@@ -87,7 +87,8 @@ def plot_inputs(run: TeamRun, path: str | Path, title: str) -> Path:
 
 
 def plot_e3(with_run: TeamRun, without_run: TeamRun, path: str | Path, robot: int = 0) -> Path:
-    """Fig. 8: velocity tracking errors with and without manipulability optimisation (left) and
+    """Fig. 8: velocity tracking errors against the desired circle with and without
+    manipulability optimisation (left) and
     robot A's input with its capability envelope ±F_kmax (cyan without, orange with)."""
     plt = _plt()
     fig, axs = plt.subplots(2, 2, figsize=(10, 5.5), sharex=True)
@@ -97,9 +98,9 @@ def plot_e3(with_run: TeamRun, without_run: TeamRun, path: str | Path, robot: in
             (without_run, "tab:cyan", "without"),
             (with_run, "tab:orange", "with"),
         ):
-            e = run.xdot[:, j] - run.xdot_team_ref[:, j]
+            e = run.xdot[:, j] - run.xdot_des[:, j]
             ax.plot(run.t, e, color=col, lw=1.0, label=f"{lab} optimisation")
-        ax.set_ylabel(f"$e_{_AXES[j]}$ [m/s]")
+        ax.set_ylabel(f"$v_{_AXES[j]} - v_{{{_AXES[j]},des}}$ [m/s]")
         ax.grid(alpha=0.3)
         ax = axs[j, 1]
         for run, col, lab in (
