@@ -65,3 +65,18 @@ def test_e5_row_equals_direct_run_and_json_is_clean(tmp_path):
     assert row.metric("mean_abs_deviation_y") == float(dev[1])
     assert row.metric("messages") == float(res.messages)
     assert row.metric("torque_violations") == float(res.torque_violations)
+
+
+def test_invalid_combination_in_some_draws_is_rejected_before_any_run():
+    from da3c_opt.errors import ScenarioError
+
+    # robot C has δ = 3 N and F_max = 10 N: δ × 3.8 > F_max in some draws
+    with pytest.raises(ScenarioError, match=r"delta.*in run \d+"):
+        spec_from_dict(
+            {
+                "target": "e5",
+                "samples": 30,
+                "parameters": {"delta_scale": {"dist": "uniform", "low": 1.0, "high": 4.0}},
+            }
+        )
+    assert spec_from_dict({"target": "e5", "samples": 3, "base": {"delta_scale": 3.2}}).n_runs == 3

@@ -182,6 +182,13 @@ def test_partial_last_line_is_cut_and_redone(tmp_path):
     assert len(new_lines) == len(lines) and new_lines[-1].split(",")[0] == lost.split(",")[0]
 
 
+def test_table_killed_while_writing_its_header_is_restarted(tmp_path):
+    spec = spec_from_dict(ECHO)
+    (tmp_path / "results.csv").write_text("run_id,index,se")  # no newline: a partial header
+    s = run_sweep(spec, tmp_path, workers=1, progress=False, plot=False)
+    assert s.n_executed == 24 and len(read_table(tmp_path / "results.csv")) == 24
+
+
 def test_table_of_another_sweep_and_concurrent_writer_are_refused(tmp_path):
     spec = spec_from_dict(ECHO)
     run_sweep(spec, tmp_path, workers=1, progress=False, plot=False)

@@ -394,23 +394,32 @@ def spec_from_dict(
         description=description,
         source=source,
     )
-    # a target may check combinations (e.g. a parameter valid only for some robots) on the
-    # configurations of the grid points with the distributions' central values
-    target.check_config(spec.config(_probe_run(spec)))
+    if target.check is not None:
+        _check_combinations(spec, target)
     return spec
 
 
-def _probe_run(spec: SweepSpec) -> RunSpec:
-    params: dict[str, Any] = {}
-    for p in spec.parameters:
-        if p.kind in ("grid", "choice"):
-            params[p.name] = p.values[0]
-        elif p.kind == "uniform":
-            assert p.low is not None and p.high is not None
-            params[p.name] = 0.5 * (p.low + p.high)
-        else:
-            params[p.name] = p.mean
-    return RunSpec(index=-1, run_id="", seed=0, params=params)
+#: a target's combination check runs on every run of sweeps up to this size (else on the first
+#: run of every grid point)
+MAX_CHECKED_RUNS = 5000
+
+
+def _check_combinations(spec: SweepSpec, target: SweepTarget) -> None:
+    """Run the target's combination check (e.g. δ < F_max) on the runs' configurations."""
+    if spec.n_runs <= MAX_CHECKED_RUNS:
+        indices: Sequence[int] = range(spec.n_runs)
+    else:
+        indices = range(0, spec.n_runs, spec.samples)[:MAX_CHECKED_RUNS]
+    for i in indices:
+        run = make_run(spec, i)
+        try:
+            target.check_config(spec.config(run))
+        except ScenarioError as exc:
+            raise ScenarioError(
+                exc.argument,
+                f"{exc.expected} — in run {i} with parameters {run.params}",
+                exc.value,
+            ) from None
 
 
 def resolve_spec_path(spec: str | Path) -> Path:

@@ -152,6 +152,7 @@ class ResultsTable:
         self._acquire_lock()
         if self.path.exists() and self.path.stat().st_size > 0:
             self._repair_tail()
+        if self.path.exists() and self.path.stat().st_size > 0:
             for row in _read_rows(self.path, self.header):
                 self._rows[row.run_id] = row
             self._file = self.path.open("a", newline="", encoding="utf-8")
