@@ -555,8 +555,11 @@ class _Member:
         from da3c_opt.control.adaptive import Observation
 
         st = self.pb.state()
-        J_b, _ = self._kin(self._data_q, st.q)
-        if self._F_kmax is None or i % self.cfg.capability_every == 0:
+        update_cap = self._F_kmax is None or i % self.cfg.capability_every == 0
+        # the arms need J for Jᵀ F every step; the admittance robot only for its capability
+        J_b = self._kin(self._data_q, st.q)[0] if (self.ct is not None or update_cap) else None
+        if update_cap:
+            assert J_b is not None
             self._F_kmax = self.capability(st.q, st.dq, J_b)
         F_kmax = self._F_kmax
         # two-phase step: every robot computes and publishes first, then each one integrates its
@@ -572,6 +575,7 @@ class _Member:
         v_ref = np.array([out.xdot_ref[0] - wz * r_w[1], out.xdot_ref[1] + wz * r_w[0], 0.0])
         p_g = obj.world_point(self.grasp)
         if self.ct is not None:
+            assert J_b is not None
             q_target = self.q_d
             ratio = self._torque_step(i, st, J_b, p_g, v_ref, F_b)
         else:
