@@ -16,6 +16,7 @@ EXPERIMENTS: dict[str, str] = {
     "e2": "da3c_opt.sim.e2",
     "e3": "da3c_opt.sim.e3",
     "e4": "da3c_opt.sim.e4",
+    "e5": "da3c_opt.sim.e5",
 }
 
 _HELP = {
@@ -23,11 +24,12 @@ _HELP = {
     "e2": "ability-aware vs ability-agnostic adaptive control (paper V-A-2)",
     "e3": "DA3C with and without manipulability optimisation on a circle (paper V-A-3)",
     "e4": "on-the-fly adaptation: mass, friction and robot faults (paper V-B)",
+    "e5": "PyBullet heterogeneous team: iiwa, Panda, mobile manipulator (paper V-C)",
 }
 
 
 def register(sub: Any) -> None:
-    p = sub.add_parser("sim", help="run one of the paper's experiments (e1 ... e4)")
+    p = sub.add_parser("sim", help="run one of the paper's experiments (e1 ... e5)")
     exp = p.add_subparsers(dest="experiment", metavar="EXPERIMENT")
     for name, modname in EXPERIMENTS.items():
         try:
