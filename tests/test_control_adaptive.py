@@ -479,3 +479,43 @@ def test_two_phase_api_errors():
     out = frozen.compute(obs())  # no adaptation: no dt needed
     frozen.advance(out, (), 0.002)
     np.testing.assert_array_equal(frozen.K_r, frozen.default_gains().K_r)
+
+
+def test_rbf_weights_absorb_an_unmodelled_term():
+    """Plant with an unmodelled constant term per robot, ẍ = A ẋ + Σ B_k (F_k − u_k)
+    (``eqn:actual_model`` with U_k = W_φk*ᵀ Φ, Φ's bias feature = 1): the ideal gains plus
+    W_φ* = [0; u_kᵀ] are a fixed point, and without that prior knowledge the adaptive W_φ
+    removes the steady error that frozen W_φ leaves."""
+    rbf = RBFConfig(centres=[[0.0, 0.0]], widths=0.1, input_indices=(0, 1))
+    u = {"A": np.array([0.3, -0.2]), "B": np.array([0.1, 0.25]), "C": np.array([-0.2, 0.1])}
+    ideal = ideal_gains_for_team(TRUE, NOMINAL, list(GRASPS.values()), True, rbf.n_features)
+
+    def run(gains, gamma_phi, steps):
+        cfg = AdaptiveConfig(rbf=rbf, gamma_phi=gamma_phi, gamma_x=1e-9, gamma_r=1e-9)
+        ctrls = [
+            AdaptiveController(k, r, NOMINAL, cfg.with_initial(g), 3)
+            for (k, r), g in zip(GRASPS.items(), gains, strict=True)
+        ]
+        bus = CommunicationBus(receivers=GRASPS)
+        x, dt, errs = np.zeros(3), 0.002, []
+        for i in range(steps):
+            t = i * dt
+            outs = team_step(ctrls, bus, t, x, e2_input(t), dt, lambda _: np.full(2, 100.0))
+            errs.append(float(np.max(np.abs(outs[0].error))))
+            wrench = sum(
+                grasp_wrench_map(GRASPS[c.name], True) @ (o.F_applied - u[c.name])
+                for c, o in zip(ctrls, outs, strict=True)
+            )
+            x = x + dt * planar_object_accel(TRUE, x, wrench)
+        return np.array(errs)
+
+    with_w = [
+        Gains(g.K_x, g.K_r, g.K_n, np.vstack([np.zeros(2), u[k]]), g.K_f)
+        for k, g in zip(GRASPS, ideal, strict=True)
+    ]
+    assert np.max(run(with_w, 1.0, 1000)) < 1e-12
+    adaptive = run(ideal, 200.0, 6000)
+    frozen = run(ideal, 1e-9, 6000)
+    late = slice(4000, None)
+    # measured: 0.0012 vs 0.146 m/s
+    assert np.mean(adaptive[late]) < 0.05 * np.mean(frozen[late])
