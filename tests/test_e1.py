@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from da3c_opt.capability import max_force_along
-from da3c_opt.errors import ScenarioError
+from da3c_opt.errors import InvalidInputError, ScenarioError
 from da3c_opt.robots import load
 from da3c_opt.sim import e1
 from da3c_opt.sim.planar_team import (
@@ -110,3 +110,42 @@ def test_e1_cli_json_and_outputs(tmp_path, capsys):
     npz = np.load(tmp_path / "e1_timeseries.npz")
     assert npz["B_q_with"].shape[1] == 4
     assert json.loads((tmp_path / "e1_summary.json").read_text()) == data
+
+
+def test_e1_joints_stay_within_urdf_limits(short_run):
+    for arm, wi, wo in zip(
+        short_run.scenario.arms, short_run.with_, short_run.without, strict=True
+    ):
+        robot = load(arm.model)
+        for run in (wi, wo):
+            assert np.all(run.q >= robot.q_lower) and np.all(run.q <= robot.q_upper)
+
+
+def test_e1_qp_method_meets_checks_and_limits():
+    sc = load_e1_scenario().with_duration(1.0).with_method("qp")
+    res = run_e1(sc, record_every=1)
+    for name, a in res.summary()["arms"].items():
+        assert a["capability_with"] >= 1.2 * a["capability_without"], name
+        assert a["distance_end"] <= 0.5 * a["distance_start"], name
+        assert a["task_error_max"] < 1e-3, name
+    for arm, run in zip(sc.arms, res.with_, strict=True):
+        robot = load(arm.model)
+        speed = np.abs(np.diff(run.q, axis=0)) / sc.dt
+        assert np.all(speed <= robot.v_max + 1e-9)  # 3 rad/s, which the velocity law exceeds
+        assert np.all(run.q >= robot.q_lower + 0.02 - 1e-9)
+        assert np.all(run.q <= robot.q_upper - 0.02 + 1e-9)
+
+
+def test_e1_method_errors():
+    with pytest.raises(ScenarioError, match="method"):
+        e1_scenario_from_dict(
+            {
+                "simulation": {"dt": 0.002, "duration": 1.0},
+                "object": {"start": [0, 0], "goal": [-0.1, -0.2]},
+                "task": {"F_t": [1, 0], "c_f": 0.3},
+                "tracking": {"gain": 1.0, "feedback": 1.0, "damping": 0.0, "method": "mpc"},
+                "arms": [],
+            }
+        )
+    with pytest.raises(InvalidInputError, match="method"):
+        load_e1_scenario().with_method("mpc")

@@ -337,6 +337,7 @@ def build_tracking_qp(
     damping_weight: float = 1e-4,  # [1/(rad/s)²] weight of ‖q̇‖² (w_d)
     margin: float = 0.02,  # [rad] distance kept from each position limit
     task_weight: float = 1e6,  # weight of ‖J q̇ − ẋ‖² when the equality is relaxed
+    tracking_weight: float = 1.0,  # weight of ‖𝒥 q̇ − K_M v‖² (0: minimum-norm q̇ with limits)
     damping: float = 1e-3,  # [m] damping of J in the WFME (singular J stays finite)
     rows: Sequence[int] | None = None,
     scale: str | float = "volume",
@@ -351,6 +352,7 @@ def build_tracking_qp(
     wd = as_positive_scalar(damping_weight, "damping_weight")
     mg = as_positive_scalar(margin, "margin", allow_zero=True)
     tw = as_positive_scalar(task_weight, "task_weight")
+    wt = as_positive_scalar(tracking_weight, "tracking_weight", allow_zero=True)
     terms = tracking_terms(
         rb,
         qv,
@@ -365,8 +367,8 @@ def build_tracking_qp(
     g = gain_vector(gain, terms.error.size)
     jac = terms.manip_jacobian
     target = g * terms.error
-    P = 2.0 * (jac.T @ jac + wd * np.eye(rb.n))
-    c = -2.0 * jac.T @ target
+    P = 2.0 * (wt * jac.T @ jac + wd * np.eye(rb.n))
+    c = -2.0 * wt * jac.T @ target
     lb, ub, lpos, upos = velocity_bounds(rb, qv, step, mg)
     kinds = tuple(
         (
@@ -486,7 +488,8 @@ def nullspace_tracking_qp(
         gain: K_M, scalar or (k,) >= 0 [1/s with ``metric="affine"``].
         solver: one of :data:`QP_SOLVERS` (default: :func:`default_qp_solver`, daqp when
             installed, else clarabel).
-        options: ``damping_weight``, ``margin`` [rad], ``task_weight``, ``damping`` [m], ``rows``,
+        options: ``damping_weight``, ``margin`` [rad], ``task_weight``, ``tracking_weight``,
+            ``damping`` [m], ``rows``,
             ``scale``, ``metric``, ``jacobian_backend`` (see :func:`build_tracking_qp`).
 
     Raises:
@@ -499,6 +502,7 @@ def nullspace_tracking_qp(
         "damping_weight",
         "margin",
         "task_weight",
+        "tracking_weight",
         "damping",
         "rows",
         "scale",

@@ -34,6 +34,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--scenario", default=None, help="scenario TOML (default: da3c_opt/scenarios/e1.toml)"
     )
     parser.add_argument(
+        "--method",
+        choices=("law", "qp"),
+        default=None,
+        help="tracking: velocity law (default) or QP with joint position/velocity limits",
+    )
+    parser.add_argument(
         "--record-every",
         type=int,
         default=5,
@@ -86,6 +92,8 @@ def run(args: Any) -> int:
     sc = load_e1_scenario(getattr(args, "scenario", None))
     if getattr(args, "duration", None) is not None:
         sc = sc.with_duration(args.duration)
+    if getattr(args, "method", None) is not None:
+        sc = sc.with_method(args.method)
     every = max(1, int(getattr(args, "record_every", 5)))
     result = run_e1(sc, record_every=every)
     summary = result.summary()

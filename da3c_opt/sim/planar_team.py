@@ -10,6 +10,10 @@ to a grasp point p_k = p_o + r_k (the object does not rotate, so ẋ_k = v_o,
     q̇   = J⁺ ẋ_k + (I − J⁺J) 𝒥^† K_M vec(Log_{M^f}(M_t))   (with; null_space_geometry_tracking)
     q   ← q + q̇ dt                                          (explicit Euler)
 
+or, with ``method = "qp"``, q̇ from the tracking QP with joint position and velocity limits
+(for the run without optimisation: the same QP without the tracking cost, i.e. the
+minimum-norm q̇ within the limits).
+
 The drift feedback K_p removes the O(dt²) drift of explicit Euler along curved self-motions.
 
 The paper gives no base positions, grasp points, duration or gains: they are ours and live in the
@@ -33,6 +37,7 @@ from da3c_opt.errors import InvalidInputError, ScenarioError
 from da3c_opt.geometry.ellipsoids import wfme_matrix
 from da3c_opt.geometry.spd import distance
 from da3c_opt.geometry.task_ellipsoid import nominal_task_ellipsoid
+from da3c_opt.manipulability.qp import nullspace_tracking_qp
 from da3c_opt.manipulability.tracking import damped_pinv, scale_target, tracking_velocity_step
 from da3c_opt.robots import RobotModel, load
 
@@ -41,6 +46,7 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
+METHODS = ("law", "qp")
 SCENARIO_PATH = Path(__file__).resolve().parent.parent / "scenarios" / "e1.toml"
 
 
@@ -70,6 +76,9 @@ class E1Scenario:
         feedback: K_p [1/s] of the end-effector drift feedback.
         damping: λ [m] of the damped J⁺.
         arms: the three arms.
+        method: ``"law"`` — the velocity law (no joint limits), or ``"qp"`` — the QP with joint
+            position and velocity limits (:mod:`da3c_opt.manipulability.qp`; its "without" run is
+            the same QP without the tracking cost: minimum-norm q̇ within the limits).
     """
 
     start: FloatArray
@@ -82,6 +91,7 @@ class E1Scenario:
     feedback: float
     damping: float
     arms: tuple[ArmSetup, ...]
+    method: str = "law"
 
     @property
     def steps(self) -> int:
@@ -93,6 +103,12 @@ class E1Scenario:
         if not (np.isfinite(duration) and duration > 0):
             raise InvalidInputError("duration", "a positive number of seconds", duration)
         return replace(self, duration=float(duration))
+
+    def with_method(self, method: str) -> E1Scenario:
+        """The same scenario with another tracking method (``"law"`` or ``"qp"``)."""
+        if method not in METHODS:
+            raise InvalidInputError("method", f"one of {list(METHODS)}", method)
+        return replace(self, method=method)
 
 
 def _vec(table: Mapping[str, Any], key: str, path: str, size: int) -> FloatArray:
@@ -137,7 +153,10 @@ def e1_scenario_from_dict(data: Mapping[str, Any]) -> E1Scenario:
     sim = _keys(top.get("simulation", {}), {"name", "dt", "duration"}, "simulation")
     obj = _keys(top.get("object", {}), {"start", "goal"}, "object")
     task = _keys(top.get("task", {}), {"F_t", "c_f"}, "task")
-    trk = _keys(top.get("tracking", {}), {"gain", "feedback", "damping"}, "tracking")
+    trk = _keys(top.get("tracking", {}), {"gain", "feedback", "damping", "method"}, "tracking")
+    method = trk.get("method", "law")
+    if method not in METHODS:
+        raise ScenarioError("tracking.method", f"one of {list(METHODS)}", method)
     raw_arms = top.get("arms")
     if not isinstance(raw_arms, list) or not raw_arms:
         raise ScenarioError("arms", "an array of tables [[arms]]", raw_arms)
@@ -174,6 +193,7 @@ def e1_scenario_from_dict(data: Mapping[str, Any]) -> E1Scenario:
         feedback=_pos(trk, "feedback", "tracking", allow_zero=True),
         damping=_pos(trk, "damping", "tracking", allow_zero=True),
         arms=tuple(arms),
+        method=method,
     )
 
 
@@ -286,7 +306,18 @@ def simulate_arm(sc: E1Scenario, arm: ArmSetup, optimise: bool, record_every: in
         if i == n:
             break
         xdot = v + sc.feedback * e
-        if optimise:
+        if sc.method == "qp":
+            dq = nullspace_tracking_qp(
+                robot,
+                q,
+                xdot,
+                Mt,
+                sc.dt,
+                gain,
+                damping=sc.damping,
+                tracking_weight=1.0 if optimise else 0.0,
+            ).dq
+        elif optimise:
             dq = tracking_velocity_step(robot, q, xdot, Mt, gain, sc.damping).dq
         else:
             dq = damped_pinv(robot.task_jacobian(q), sc.damping) @ xdot
@@ -336,6 +367,7 @@ def run_e1(sc: E1Scenario, record_every: int = 1) -> E1Result:
 
 __all__ = [
     "SCENARIO_PATH",
+    "METHODS",
     "ArmRun",
     "ArmSetup",
     "E1Result",

@@ -105,12 +105,14 @@ def e1_figure(result: E1Result, path: str | Path) -> Path:
         Patch(color="gold", alpha=0.5, label="nominal ellipsoid (volume-scaled)"),
         Line2D([], [], color="red", lw=2, label="max force along $F_t$"),
     ]
-    fig.legend(handles=handles, loc="lower center", ncol=4, frameon=False)
+    fig.legend(
+        handles=handles, loc="lower center", ncol=4, frameon=False, bbox_to_anchor=(0.5, 0.0)
+    )
     fig.suptitle(
         f"E1: object [0, 0] → [−0.1, −0.2] m, end of motion; forces drawn at "
         f"{FORCE_SCALE * 100:.0f} cm/N; $c_f$ = {result.scenario.c_f}"
     )
-    fig.tight_layout(rect=(0, 0.05, 1, 0.96))
+    fig.tight_layout(rect=(0, 0.07, 1, 0.96))
     out = Path(path)
     fig.savefig(out, dpi=110)
     plt.close(fig)
