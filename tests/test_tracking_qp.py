@@ -185,3 +185,12 @@ def test_default_solver_is_the_first_installed():
     assert default_qp_solver() == first
     res = nullspace_tracking_qp(load("planar4_a"), Q0, np.zeros(2), MT, DT, 1.0)
     assert res.solver == first
+
+
+def test_zero_tracking_weight_is_minimum_norm():
+    robot = load("panda")
+    xd = np.array([0.05, -0.02, 0.01])
+    Mt = nominal_task_ellipsoid([1.0, 0.0, 0.0], 0.5, 3)
+    res = nullspace_tracking_qp(robot, robot.q_home, xd, Mt, 0.1, 1.0, tracking_weight=0.0)
+    J = robot.task_jacobian(robot.q_home)
+    assert np.allclose(res.dq, np.linalg.pinv(J) @ xd, atol=1e-9)
