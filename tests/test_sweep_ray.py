@@ -21,9 +21,12 @@ SPEC = {
 }
 
 
-def test_ray_and_local_tables_agree_row_by_row(tmp_path):
+def test_ray_and_local_tables_agree_row_by_row(tmp_path, monkeypatch):
     spec = spec_from_dict(SPEC)
     local = run_sweep(spec, tmp_path / "local", workers=2, progress=False, plot=False)
+    # no address means a new local instance, whatever cluster RAY_ADDRESS (or a stale
+    # /tmp/ray/ray_current_cluster) points to
+    monkeypatch.setenv("RAY_ADDRESS", "127.0.0.1:1")
     remote = run_sweep(spec, tmp_path / "ray", backend="ray", workers=2, progress=False, plot=False)
     assert not ray.is_initialized()  # the local instance it started is shut down
     a = read_table(tmp_path / "local" / "results.csv")

@@ -1,7 +1,8 @@
 """Ray executor: the runs of a sweep as Ray tasks, on a cluster or on a local Ray instance.
 
-- ``address=None``: a local Ray instance with ``num_cpus = workers`` (no dashboard, worker logs
-  not forwarded), shut down at the end.
+- ``address=None``: a new local Ray instance with ``num_cpus = workers`` (no dashboard, worker
+  logs not forwarded; ``ray.init(address="local")``, so an existing cluster on this machine or
+  ``RAY_ADDRESS`` is not used), shut down at the end.
 - ``address="HOST:PORT"`` (the GCS address printed by ``ray start --head``), ``"ray://HOST:PORT"``
   (Ray client) or ``"auto"``: an existing cluster; the address is probed with a TCP connection
   first, so an unreachable cluster fails with :class:`SweepBackendError` before any run.
@@ -100,7 +101,8 @@ def connect(address: str | None, workers: int | None) -> bool:
         return False
     kwargs: dict[str, Any] = {"log_to_driver": False, "configure_logging": True}
     if address is None:
-        kwargs.update(num_cpus=workers, include_dashboard=False)
+        # "local": always a new instance, even if a cluster runs here or RAY_ADDRESS is set
+        kwargs.update(address="local", num_cpus=workers, include_dashboard=False)
     else:
         probe_address(address)
         kwargs["address"] = address
