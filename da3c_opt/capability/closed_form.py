@@ -9,6 +9,7 @@ and α* is the smallest such bound; its joint is the limiting one. Exact, no sol
 
 from __future__ import annotations
 
+import math
 import time
 from typing import Any
 
@@ -20,13 +21,36 @@ from da3c_opt.capability.result import CapabilityResult
 from da3c_opt.errors import InfeasibleError, InvalidInputError, UnboundedError
 from da3c_opt.geometry.polytopes import check_jacobian
 
+#: below this many joints a plain Python loop beats numpy's per-call overhead (measured ~3x at n=7)
+_PY_LOOP_MAX_N = 32
 
-def _ratio(g: FloatArray, lo: FloatArray, hi: FloatArray, b: FloatArray) -> tuple[float, int]:
+
+def _ratio_numpy(g: FloatArray, lo: FloatArray, hi: FloatArray, b: FloatArray) -> tuple[float, int]:
     num = np.where(g > 0, hi - b, lo - b)
     bound = np.full(g.shape, np.inf)
     np.divide(num, g, out=bound, where=g != 0)
     i = int(bound.argmin())
     return float(bound[i]), i
+
+
+def _ratio(g: FloatArray, lo: FloatArray, hi: FloatArray, b: FloatArray) -> tuple[float, int]:
+    """Smallest upper bound on α over the joints and its joint (first on ties)."""
+    if g.shape[0] > _PY_LOOP_MAX_N:
+        return _ratio_numpy(g, lo, hi, b)
+    best = math.inf
+    j = 0
+    rows = zip(g.tolist(), lo.tolist(), hi.tolist(), b.tolist(), strict=True)
+    for i, (gi, li, hi_i, bi) in enumerate(rows):
+        if gi > 0.0:
+            r = (hi_i - bi) / gi
+        elif gi < 0.0:
+            r = (li - bi) / gi
+        else:
+            continue
+        if r < best:
+            best = r
+            j = i
+    return best, j
 
 
 def solve_closed_form(p: DirectionalProblem, two_sided: bool = False) -> tuple[float, int]:
