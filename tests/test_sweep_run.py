@@ -245,6 +245,28 @@ def test_unreachable_ray_address_fails_before_any_run(tmp_path):
     assert not (tmp_path / "results.csv").exists()
 
 
+def test_ray_address_auto_is_resolved_and_probed(tmp_path, monkeypatch):
+    import socket
+    import tempfile
+
+    spec = spec_from_dict(ECHO)
+    monkeypatch.delenv("RAY_ADDRESS", raising=False)
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))  # no ray/ray_current_cluster here
+    with pytest.raises(SweepBackendError, match="no Ray cluster found"):
+        run_sweep(spec, tmp_path / "a", backend="ray", address="auto", progress=False)
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    (tmp_path / "ray").mkdir()
+    (tmp_path / "ray" / "ray_current_cluster").write_text(f"127.0.0.1:{port}")  # a stale record
+    with pytest.raises(SweepBackendError, match=f"auto = 127.0.0.1:{port}"):
+        run_sweep(spec, tmp_path / "b", backend="ray", address="auto", progress=False)
+    monkeypatch.setenv("RAY_ADDRESS", f"127.0.0.1:{port}")
+    with pytest.raises(SweepBackendError, match="cannot reach"):
+        run_sweep(spec, tmp_path / "c", backend="ray", address="auto", progress=False)
+    assert not any((tmp_path / x).exists() for x in "abc")
+
+
 def _write_spec(path: Path, samples: int, delay: float) -> Path:
     path.write_text(
         f"""

@@ -18,8 +18,11 @@ Ray is an optional dependency: ``pip install da3c_opt[ray]``.
 
 from __future__ import annotations
 
+import os
 import socket
+import tempfile
 from collections.abc import Callable, Sequence
+from pathlib import Path
 from typing import Any
 
 from da3c_opt.sweep.execute import (
@@ -73,15 +76,45 @@ def parse_address(address: str) -> tuple[str, int] | None:
     return host.strip("[]"), int(port)
 
 
+def resolve_auto() -> str:
+    """The cluster ``"auto"`` means: ``RAY_ADDRESS``, else the address ``ray start`` recorded
+    in ``<tmp>/ray/ray_current_cluster``.
+
+    Raises:
+        SweepBackendError: neither exists (no cluster was started on this machine).
+    """
+    env = os.environ.get("RAY_ADDRESS", "").strip()
+    if env and env != "auto":
+        return env
+    record = Path(tempfile.gettempdir()) / "ray" / "ray_current_cluster"
+    try:
+        text = record.read_text().strip()
+    except OSError:
+        text = ""
+    if not text:
+        raise SweepBackendError(
+            "address 'auto': no Ray cluster found on this machine (RAY_ADDRESS unset, no "
+            f"{record}); start one with 'ray start --head' or pass HOST:PORT",
+            "ray",
+            "auto",
+        )
+    return text.splitlines()[0].strip()
+
+
 def probe_address(address: str, timeout: float = PROBE_TIMEOUT) -> None:
-    """Check that a TCP connection to the Ray address can be opened.
+    """Check that a TCP connection to the Ray address can be opened (``"auto"`` is resolved
+    with :func:`resolve_auto` first).
 
     Raises:
         SweepBackendError: the address is malformed or nothing answers there.
     """
     hp = parse_address(address)
     if hp is None:
-        return
+        resolved = resolve_auto()
+        hp = parse_address(resolved)
+        if hp is None:  # pragma: no cover - RAY_ADDRESS=auto is handled in resolve_auto
+            return
+        address = f"auto = {resolved}"
     try:
         with socket.create_connection(hp, timeout=timeout):
             pass
@@ -175,4 +208,11 @@ def run_ray(
             ray.shutdown()
 
 
-__all__ = ["connect", "parse_address", "probe_address", "ray_available", "run_ray"]
+__all__ = [
+    "connect",
+    "parse_address",
+    "probe_address",
+    "ray_available",
+    "resolve_auto",
+    "run_ray",
+]
