@@ -7,6 +7,12 @@ import tempfile
 
 import numpy as np
 import pytest
+from hypothesis import settings
+
+# CI runs a fixed, reproducible set of examples; locally hypothesis explores new ones each run
+settings.register_profile("ci", derandomize=True, print_blob=True)
+if os.environ.get("CI"):
+    settings.load_profile("ci")
 
 # generated C code goes to a per-run cache unless the user set one
 os.environ.setdefault("DA3C_CACHE", os.path.join(tempfile.gettempdir(), "da3c_test_cache"))

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from scipy.spatial import ConvexHull
+from scipy.optimize import linprog
+from scipy.spatial import ConvexHull, QhullError
 
 from da3c_opt.capability import (
     capability_from_robot,
@@ -21,13 +22,32 @@ from da3c_opt.robots import load
 from conftest import random_problem
 
 
-def ray_from_vertices(V: np.ndarray, d: np.ndarray) -> float:
-    """Independent ground truth: largest α with α d in conv(V), from qhull's facets of V."""
-    hull = ConvexHull(V)
+def ray_from_vertices(V: np.ndarray, d: np.ndarray) -> tuple[float, float]:
+    """Independent ground truth: largest α with α d in conv(V), and the relative tolerance it has.
+
+    From qhull's facets of V (exact to round-off); where qhull reports a precision problem (it
+    does on some nearly degenerate 6-D vertex sets) from the LP over the V-representation
+    max α s.t. Vᵀ λ = α d, Σ λ = 1, λ >= 0 (HiGHS, ~1e-9).
+    """
+    try:
+        hull = ConvexHull(V)
+    except QhullError:
+        k, m = V.shape
+        c = np.zeros(k + 1)
+        c[-1] = -1.0
+        A_eq = np.zeros((m + 1, k + 1))
+        A_eq[:m, :k] = V.T
+        A_eq[:m, k] = -d
+        A_eq[m, :k] = 1.0
+        b_eq = np.zeros(m + 1)
+        b_eq[m] = 1.0
+        res = linprog(c, A_eq=A_eq, b_eq=b_eq, bounds=[(0, None)] * k + [(None, None)])
+        assert res.status == 0
+        return float(res.x[-1]), 1e-7
     normals, offsets = hull.equations[:, :-1], -hull.equations[:, -1]  # n·x <= offset
     nd = normals @ d
     pos = nd > 1e-14
-    return float(np.min(offsets[pos] / nd[pos]))
+    return float(np.min(offsets[pos] / nd[pos])), 1e-9
 
 
 @settings(max_examples=60, deadline=None)
@@ -39,8 +59,8 @@ def test_directional_max_equals_vertex_ray(seed, m, extra):
     d = rng.normal(size=m)
     res = max_force_along(J, tau, d, bias)
     V = force_polytope(J, tau, bias).vertices
-    alpha = ray_from_vertices(V, d / np.linalg.norm(d))
-    assert res.magnitude == pytest.approx(alpha, rel=1e-9)
+    alpha, rtol = ray_from_vertices(V, d / np.linalg.norm(d))
+    assert res.magnitude == pytest.approx(alpha, rel=rtol)
     # the limiting joint is at its limit, all others inside
     tau_opt = J.T @ res.force + bias
     j = res.limiting_joint
