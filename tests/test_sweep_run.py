@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import signal
@@ -292,7 +293,7 @@ def _data_rows(path: Path) -> int:
     return max(0, path.read_text().count("\n") - 1)
 
 
-def test_killed_sweep_resumes_without_loss_or_repeat(tmp_path):
+def test_killed_sweep_resumes_without_loss_or_repeat(tmp_path, capsys):
     spec_file = _write_spec(tmp_path / "kill.toml", samples=40, delay=0.1)
     out = tmp_path / "out"
     env = dict(
@@ -314,7 +315,10 @@ def test_killed_sweep_resumes_without_loss_or_repeat(tmp_path):
     before = read_table(table)
     assert 6 <= len(before) < 40, proc.stderr.read().decode() if proc.stderr else ""
     proc.stderr.close() if proc.stderr else None
+    capsys.readouterr()
     assert main([*cmd[3:], "--json"]) == 0
+    resumed = json.loads(capsys.readouterr().out)
+    assert resumed["n_skipped"] == len(before) and resumed["n_executed"] == 40 - len(before)
     after_lines = table.read_text().splitlines()[1:]
     ids = [line.split(",")[0] for line in after_lines]
     assert len(ids) == len(set(ids)) == 40  # nothing done twice, nothing lost
@@ -342,8 +346,6 @@ def test_cli_json_and_bad_spec(tmp_path, capsys):
         ]
     )
     assert rc == 0
-    import json
-
     out = json.loads(capsys.readouterr().out)
     assert out["n_runs"] == 20 and out["n_ok"] + out["n_failed"] == 20
     assert Path(out["table"]).is_file() and Path(out["figure"]).is_file()
