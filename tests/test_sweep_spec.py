@@ -135,6 +135,7 @@ BAD = [
     ({"samples": 0}, ScenarioError, "samples"),
     ({"samples": -3}, ScenarioError, "samples"),
     ({"samples": 2.5}, ScenarioError, "samples"),
+    ({"samples": 10**7}, ScenarioError, "samples"),  # x 6 grid points > 10 million runs
     ({"seed": -1}, ScenarioError, "seed"),
     ({"metrics": ["magnitude", "speed"]}, UnknownNameError, "metrics"),
     ({"metrics": []}, ScenarioError, "metrics"),

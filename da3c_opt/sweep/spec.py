@@ -73,6 +73,8 @@ _DIST_KEYS = {
     "normal": ({"mean", "std"}, {"low", "high"}),
     "choice": ({"values"}, {"weights"}),
 }
+#: largest sweep (runs are expanded in memory and the table is one file)
+MAX_RUNS = 10_000_000
 #: attempts of the rejection sampler of a truncated normal before the spec is declared unusable
 _MAX_REJECTIONS = 10_000
 
@@ -394,6 +396,13 @@ def spec_from_dict(
         description=description,
         source=source,
     )
+    if spec.n_runs > MAX_RUNS:
+        raise _fail(
+            "samples",
+            f"at most {MAX_RUNS} runs in one sweep (grid {spec.grid_size} × samples "
+            f"{spec.samples} = {spec.n_runs}); split it into several specs",
+            spec.samples,
+        )
     if target.check is not None:
         _check_combinations(spec, target)
     return spec
