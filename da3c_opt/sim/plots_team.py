@@ -70,9 +70,20 @@ def plot_inputs(run: TeamRun, path: str | Path, title: str) -> Path:
             ax.fill_between(run.t, -fm, fm, color="0.88", lw=0, label="±F_max")
             ax.plot(run.t, run.F_nominal[:, k, j], "--", color="tab:orange", lw=0.9, label="F_k")
             ax.plot(run.t, run.F_applied[:, k, j], color="tab:blue", lw=1.0, label="applied")
-            lim = max(1.2 * float(np.max(fm)), 1.05 * float(np.max(np.abs(run.F_applied))))
-            lo, hi = np.percentile(run.F_nominal[:, k, j], [1, 99])
-            ax.set_ylim(min(-lim, lo * 1.1), max(lim, hi * 1.1))
+            fmax = float(np.max(fm))
+            peak = float(np.max(np.abs(run.F_nominal[:, k, j])))
+            lim = max(1.3 * fmax, 1.05 * float(np.max(np.abs(run.F_applied[:, k, j]))))
+            lim = max(lim, min(1.1 * peak, 4.0 * fmax))  # F_k may wind up far beyond the limit
+            ax.set_ylim(-lim, lim)
+            if peak > lim:
+                ax.text(
+                    0.02,
+                    0.03,
+                    f"max |F_k| = {peak:.0f} N (off scale)",
+                    fontsize=7,
+                    transform=ax.transAxes,
+                    color="tab:orange",
+                )
             ax.grid(alpha=0.3)
             if j == 0:
                 ax.set_title(f"robot {name}")
