@@ -98,7 +98,7 @@ def plot_sweep(spec: SweepSpec, rows: Sequence[Row], path: str | Path) -> Path:
         f"sweep {spec.name}: target {spec.target}, {len(ok)} ok, {n_failed} failed runs",
         fontsize=10,
     )
-    fig.tight_layout()
+    fig.tight_layout(rect=(0.0, 0.0, 1.0, 1.0 - 0.35 / fig.get_figheight()))
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=110)
