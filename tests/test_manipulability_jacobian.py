@@ -189,3 +189,36 @@ def test_no_compiler_falls_back_with_one_warning(monkeypatch) -> None:
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         force_manipulability_jacobian(robot, q + 0.1, backend="generated")  # warned once only
+
+
+def test_lean_jacobian_path_equals_the_full_path() -> None:
+    """force_manipulability_jacobian's lean buffer path (casadi / generated, q a float array)
+    returns exactly the Jacobian of the full path, for any damping, and is used repeatedly
+    without stale inputs; every other input form gives the same numbers through the full path."""
+    robot = load("iiwa14")
+    other = robot.with_tau_max(robot.tau_max * 1.7)
+    for backend in ("casadi", "generated"):
+        for q in configs(robot, 3, seed=7):
+            for lam in (0.0, 1e-3):
+                full = force_manipulability(robot, q, backend=backend, damping=lam).jacobian
+                lean = force_manipulability_jacobian(robot, q, backend=backend, damping=lam)
+                np.testing.assert_array_equal(lean, full)
+                lean2 = force_manipulability_jacobian(other, q, backend=backend, damping=lam)
+                full2 = force_manipulability(other, q, backend=backend, damping=lam).jacobian
+                np.testing.assert_array_equal(lean2, full2)
+                assert not np.allclose(lean2, lean)  # tau_max really reaches the function
+            # the result is a copy, not a view of the evaluator's buffer
+            a = force_manipulability_jacobian(robot, q, backend=backend)
+            b = a.copy()
+            force_manipulability_jacobian(robot, q + 0.2, backend=backend)
+            np.testing.assert_array_equal(a, b)
+        q = robot.q_home
+        ref = force_manipulability_jacobian(robot, q, backend=backend)
+        for alt in (q.tolist(), np.repeat(q, 2)[::2], tuple(q)):  # strided, other types
+            np.testing.assert_allclose(
+                force_manipulability_jacobian(robot, alt, backend=backend), ref, rtol=1e-15
+            )
+        with pytest.raises(InvalidInputError, match="^q"):
+            force_manipulability_jacobian(robot, np.full(robot.n, np.inf), backend=backend)
+        with pytest.raises(InvalidInputError, match="^damping"):
+            force_manipulability_jacobian(robot, q, backend=backend, damping=float("nan"))

@@ -289,23 +289,52 @@ class _Evaluator:
         slots = getattr(self.local, "slots", None)
         if slots is None:
             f = self.f
-            ins = [np.zeros(f.nnz_in(i)) for i in range(f.n_in())]
-            outs = [np.zeros(f.nnz_out(i)) for i in range(f.n_out())]
+            sizes = [f.nnz_in(i) for i in range(f.n_in())] + [
+                f.nnz_out(i) for i in range(f.n_out())
+            ]
+            # one contiguous slab, inputs then outputs (disjoint views): one dot product over
+            # it checks that everything in and out of the call is finite
+            slab = np.zeros(sum(sizes))
+            views = np.split(slab, np.cumsum(sizes)[:-1])
+            ins, outs = views[: f.n_in()], views[f.n_in() :]
             buf, trigger = f.buffer()
             for i, a in enumerate(ins):
                 buf.set_arg(i, a.data)
             for i, a in enumerate(outs):
                 buf.set_res(i, a.data)
-            slots = (buf, trigger, ins, outs)
+            slots = (buf, trigger, ins, outs, slab)
             self.local.slots = slots
         return slots
 
     def __call__(self, *args: Any) -> list[FloatArray]:
-        _buf, trigger, ins, outs = self._slots()
+        _buf, trigger, ins, outs, _slab = self._slots()
         for a, x in zip(ins, args, strict=True):
             a[:] = x
         trigger()
         return [o.reshape(s, order="F").copy() for o, s in zip(outs, self.shapes, strict=True)]
+
+    def jacobian_only(self, q: FloatArray, tau: FloatArray, lam: float) -> FloatArray | None:
+        """The force-manipulability Jacobian alone, (k, n) (:func:`force_manipulability_jacobian`).
+
+        q (n,), tau (n,) and lam are copied into the input buffers (no validation: the caller
+        checked type and shape). Returns ``None`` — and the caller takes the fully checked
+        path — unless everything in and out of the call (q, tau, J, A = J W² Jᵀ + λ² I,
+        M = A⁻¹, the Jacobian) is finite and the conditioning certificate of
+        :func:`_check_singular` accepts A. The checks are three dot products on the buffers
+        (an overflow in them only sends a valid call to the slow path, never lets a bad one
+        through).
+        """
+        _buf, trigger, ins, outs, slab = self._slots()
+        ins[0][:] = q
+        ins[1][:] = tau
+        ins[2][0] = lam
+        trigger()
+        A = outs[1]
+        M = outs[2]
+        cert = float(A.dot(A)) * float(M.dot(M)) * (SINGULAR_TOL * SINGULAR_TOL)  # no trap
+        if not (math.isfinite(slab.dot(slab)) and cert < 1.0):  # cert NaN: not < 1
+            return None
+        return outs[3].reshape(self.shapes[3], order="F").copy()
 
 
 def _evaluator(robot: Any, rows: tuple[int, ...], generated: bool) -> _Evaluator:
@@ -390,7 +419,32 @@ def force_manipulability_jacobian(
 
     Column j is ``mandel(∂M^f/∂q_j)`` with M^f = (J W² Jᵀ)⁻¹ [N²]. Arguments and errors as in
     :func:`force_manipulability`.
+
+    For ``"casadi"`` and ``"generated"`` a lean path skips what the Jacobian alone does not
+    need (the copies of J, A, M and the :class:`ForceManipulability` record): q, given as a
+    float ndarray of length n, goes straight into the function's input buffer and its
+    finiteness, with the singularity certificate, is checked by scalar products on the
+    buffers (:meth:`_Evaluator.jacobian_only`). Anything that does not pass — q of another
+    type, shape or not finite, explicit rows, an ill-conditioned A — takes the
+    full path of :func:`force_manipulability`, which raises the same errors as before. Same
+    numbers either way (the same compiled function).
     """
+    if (
+        rows is None
+        and type(backend) is str
+        and (backend == "generated" or backend == "casadi")
+        and type(damping) is float
+        and 0.0 <= damping < math.inf
+        and type(q) is np.ndarray
+        and q.dtype == np.float64
+        and q.shape == (robot.n,)
+    ):
+        rr = robot.task_rows
+        ev = _EVALS.get((id(robot.urdf_text), robot.ee_frame, rr, backend == "generated"))
+        if ev is not None and ev[0] is robot.urdf_text:
+            Jm = ev[1].jacobian_only(q, robot.tau_max, damping)
+            if Jm is not None:
+                return Jm
     return force_manipulability(robot, q, rows, backend, damping).jacobian
 
 
