@@ -1,7 +1,7 @@
 """Sweep throughput (runs per second) with 1 and 2 workers, local pool and Ray, on this machine.
 
 Two workloads: ``capability_planar`` (300 runs of ~0.3 ms: measures the executor's overhead) and
-a short E2 sweep (8 runs of 5 s simulated, ~1 s each: measures scaling). Prints one line per
+a short E2 sweep (16 runs of 5 s simulated, ~0.5-1 s each: measures scaling). Prints one line per
 measurement and a JSON list at the end. Timings depend on the machine's load: run it on an idle
 machine for numbers to quote.
 
@@ -36,7 +36,7 @@ def main() -> int:
     root = Path(args.out or tempfile.mkdtemp(prefix="da3c_sweep_tp_"))
     cap = load_spec(HERE / "capability_planar.toml")
     e2d = tomllib.loads((HERE / "e2_robustness.toml").read_text())
-    e2d["samples"], e2d["name"] = 4, "e2_short"
+    e2d["samples"], e2d["name"] = 8, "e2_short"
     e2d["base"]["duration"] = 5.0
     e2 = spec_from_dict(e2d)
     backends = ["local"] + ([] if args.skip_ray or not ray_available() else ["ray"])
