@@ -163,8 +163,9 @@ def test_polytope_variant_reduces_to_box_on_a_box(F, fmax, frac, mu):
     box = mu_modification_box(F, Fm, delta, mu)
     poly = mu_modification_polytope(F, A, b, delta, mu)
     np.testing.assert_allclose(poly.F_bar, box.F_bar, atol=1e-12)
-    np.testing.assert_allclose(poly.F_applied, box.F_applied, atol=1e-12)
-    np.testing.assert_allclose(poly.deficiency, box.deficiency, atol=1e-12)
+    # the polytope variant keeps a 1e-12 · max b safety margin on the applied force
+    np.testing.assert_allclose(poly.F_applied, box.F_applied, atol=1e-11)
+    np.testing.assert_allclose(poly.deficiency, box.deficiency, atol=1e-11)
     assert poly.saturated == box.saturated
 
 
@@ -178,7 +179,7 @@ def test_polytope_applied_force_stays_in_polytope(seed, m, scale):
     delta = np.full(m, 0.2 * cube)
     F = rng.normal(size=m) * scale * float(np.max(b))
     res = mu_modification_polytope(F, A, b, delta, 1.0)
-    assert np.all(A @ res.F_applied <= b + 1e-9 * (1 + np.max(b)))
+    assert np.all(A @ res.F_applied <= b)  # strictly, no tolerance
     np.testing.assert_allclose(res.F_applied, F + res.deficiency, atol=1e-12)
     bd = b - np.abs(A) @ delta
     if np.all(A @ F <= bd):  # inside the δ-eroded polytope: untouched
@@ -187,7 +188,7 @@ def test_polytope_applied_force_stays_in_polytope(seed, m, scale):
     else:
         assert res.saturated
     agn = clip_polytope(F, A, b)
-    assert np.all(A @ agn.F_applied <= b + 1e-9 * (1 + np.max(b)))
+    assert np.all(A @ agn.F_applied <= b)
 
 
 def test_polytope_delta_too_large():
@@ -214,3 +215,22 @@ def test_six_dimensional_projection_uses_qp():
     y = project_onto_polytope(poly.A, poly.b, x)
     assert np.all(poly.A @ y <= poly.b + 1e-9)
     np.testing.assert_allclose(y, qp_projection(poly.A, poly.b, x), atol=1e-5)
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 10_000), m=st.sampled_from([2, 3]))
+def test_polytope_variant_never_exceeds_joint_torque_limits(seed, m):
+    """The joint torques of the applied force, recomputed independently as bias + Jᵀ F, stay
+    within ±τmax: no rounding overshoot on the faces the force is projected onto."""
+    rng = np.random.default_rng(seed)
+    n = {2: 4, 3: 7}[m]
+    J = rng.normal(size=(m, n))
+    tau = rng.uniform(0.3, 2.0, size=n)
+    bias = rng.uniform(-0.5, 0.5, size=n) * tau
+    poly = force_polytope(J, tau, bias)
+    cube = float(np.min(poly.b / np.abs(poly.A).sum(axis=1)))
+    for _ in range(20):
+        F = rng.normal(size=m) * 10 * cube
+        res = mu_modification_polytope(F, poly.A, poly.b, np.full(m, 0.1 * cube), 1.0)
+        torque = bias + J.T @ res.F_applied
+        assert np.all(np.abs(torque) <= tau)

@@ -19,6 +19,8 @@ F ± δ stays in P; for a box P this is exactly F_kmax − δ) gives
            (F_k + µ Π_{P_δ}(F_k)) / (1 + µ)     otherwise
     applied = Π_P(F̄_k),   ΔF_k = applied − F_k.
 
+The applied force is projected onto {A F <= b − 1e-12 · max b} so that joint torques recomputed
+by the caller (τ = bias + Jᵀ F, rounded differently) never exceed τmax by a rounding error.
 Π is the exact Euclidean projection: for task dimension m <= 3 by enumerating active sets of
 1..m constraints (the projection is the projection onto the affine hull of its active face, so it
 is the nearest feasible candidate), for larger m by a small QP solved with Clarabel.
@@ -38,6 +40,8 @@ from da3c_opt.errors import InvalidInputError, SolverError
 
 #: relative feasibility tolerance of the projection (scaled by 1 + max |b|)
 FEAS_TOL = 1e-10
+#: the applied force of the polytope variants satisfies A F <= b − SAFETY_MARGIN · max b
+SAFETY_MARGIN = 1e-12
 
 
 @dataclass(frozen=True)
@@ -393,7 +397,7 @@ def _mu_polytope(
         zero = np.zeros_like(F)
         return SaturationResult(F, F, zero, False)
     F_bar = (F + mu * _project(A, b_delta, F)) / (1.0 + mu)
-    applied = _project(A, b, F_bar)
+    applied = _project(A, _safe(b), F_bar)
     deficiency = applied - F
     return SaturationResult(F_bar, applied, deficiency, bool((deficiency != 0.0).any()))
 
@@ -421,8 +425,15 @@ def clip_polytope(F: Any, A: Any, b: Any) -> SaturationResult:
     return _clip_polytope(Fv, Am, bv)
 
 
+def _safe(b: FloatArray) -> FloatArray:
+    """b shrunk by SAFETY_MARGIN · max b (at most half of any b_i): an applied force on the
+    polytope's face then keeps its joint torques within the limits even after the caller
+    recomputes τ = bias + Jᵀ F with its own rounding (~1e-16 relative)."""
+    return b - np.minimum(SAFETY_MARGIN * float(b.max()), 0.5 * b)
+
+
 def _clip_polytope(F: FloatArray, A: FloatArray, b: FloatArray) -> SaturationResult:
-    applied = _project(A, b, F)
+    applied = _project(A, _safe(b), F)
     deficiency = applied - F
     return SaturationResult(F, applied, deficiency, bool((deficiency != 0.0).any()))
 
