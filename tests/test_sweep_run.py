@@ -101,6 +101,20 @@ def test_local_sweep_matches_direct_calls_and_records_failures(tmp_path):
     assert (tmp_path / "summary.json").is_file()
 
 
+def test_worker_count_does_not_change_the_table(tmp_path):
+    spec = spec_from_dict(CAPABILITY)
+    run_sweep(spec, tmp_path / "w1", workers=1, progress=False, plot=False)
+    run_sweep(spec, tmp_path / "w2", workers=2, progress=False, plot=False)
+    a = read_table(tmp_path / "w1" / "results.csv")
+    b = read_table(tmp_path / "w2" / "results.csv")
+    assert len(a) == len(b) == 24
+    for x, y in zip(a, b, strict=True):
+        cx, cy = dict(x.cells), dict(y.cells)
+        cx.pop("elapsed_s")
+        cy.pop("elapsed_s")
+        assert cx == cy
+
+
 def test_capability_rows_satisfy_the_torque_limits(tmp_path):
     """Ground truth for the capability target, rebuilt from the documented sampling recipe:
     τ = bias + Jᵀ F is within the limits with one joint at its limit, for the directional
