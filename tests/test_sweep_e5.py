@@ -10,6 +10,11 @@ import sys
 
 import pytest
 
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - Python 3.10
+    import tomli as tomllib
+
 from da3c_opt.sweep import expand, read_table, spec_from_dict
 
 pytest.importorskip("pybullet")
@@ -48,7 +53,7 @@ def test_e5_row_equals_direct_run_and_json_is_clean(tmp_path):
     summary = json.loads(proc.stdout)  # the whole stdout is one JSON object
     assert summary["n_ok"] == 1, summary
     (row,) = read_table(out / "results.csv")
-    (run,) = expand(spec_from_dict(__import__("tomllib").loads(SPEC)))
+    (run,) = expand(spec_from_dict(tomllib.loads(SPEC)))
     cfg = config_from_dict(scenario_dict())
     cfg = dataclasses.replace(
         cfg,

@@ -14,6 +14,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - Python 3.10
+    import tomli as tomllib
+
 from da3c_opt.cli import main
 from da3c_opt.errors import Da3cError, ScenarioError, UnknownNameError
 from da3c_opt.sweep import (
@@ -336,7 +341,7 @@ def test_killed_sweep_resumes_without_loss_or_repeat(tmp_path, capsys):
     after_lines = table.read_text().splitlines()[1:]
     ids = [line.split(",")[0] for line in after_lines]
     assert len(ids) == len(set(ids)) == 40  # nothing done twice, nothing lost
-    spec = spec_from_dict({**__import__("tomllib").loads(spec_file.read_text())})
+    spec = spec_from_dict(tomllib.loads(spec_file.read_text()))
     assert set(ids) == {r.run_id for r in expand(spec)}
     after = {r.run_id: r for r in read_table(table)}
     for row in before:  # finished rows are kept as they were
