@@ -31,9 +31,16 @@ def as_array(
         if isinstance(value, (str, bytes)):
             raise InvalidInputError(name, "a numeric array", value)
         try:
-            arr = np.asarray(value, dtype=np.float64)
+            raw = np.asarray(value)
+            # complex parts would be dropped and strings parsed by a float cast: reject them
+            if raw.dtype.kind in "cUSVM" or (
+                raw.dtype.kind == "O"
+                and any(isinstance(x, (complex, str, bytes)) for x in raw.flat)
+            ):
+                raise TypeError(f"dtype {raw.dtype} is not real numeric")
+            arr = raw.astype(np.float64, copy=False)
         except (TypeError, ValueError) as exc:
-            raise InvalidInputError(name, f"a numeric array ({exc})", value) from None
+            raise InvalidInputError(name, f"a real numeric array ({exc})", value) from None
     if ndim is not None and arr.ndim != ndim:
         raise InvalidInputError(name, f"a {ndim}-D array, got shape {arr.shape}", value)
     if shape is not None:

@@ -119,6 +119,8 @@ class AdmittanceController:
     ) -> None:
         if not isinstance(robot, RobotModel):
             raise InvalidInputError("robot", "a RobotModel", robot)
+        if not isinstance(gains, AdmittanceGains):
+            raise InvalidInputError("gains", "an AdmittanceGains", gains)
         self.robot = robot
         self.gains = gains
         self.dt = as_positive_scalar(dt, "dt")

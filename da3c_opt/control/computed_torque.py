@@ -104,6 +104,8 @@ class ComputedTorqueController:
     ) -> None:
         if not isinstance(robot, RobotModel):
             raise InvalidInputError("robot", "a RobotModel", robot)
+        if not isinstance(gains, ComputedTorqueGains):
+            raise InvalidInputError("gains", "a ComputedTorqueGains", gains)
         if gains.kp.size != robot.n or gains.kv.size != robot.n:
             raise InvalidInputError(
                 "gains", f"{robot.n} gains for robot {robot.name!r}, got {gains.kp.size}"

@@ -46,8 +46,9 @@ from typing import Any
 import numpy as np
 
 from da3c_opt._validate import FloatArray, as_positive_scalar
-from da3c_opt.errors import UnboundedError, UnknownNameError
+from da3c_opt.errors import InvalidInputError, UnboundedError, UnknownNameError
 from da3c_opt.geometry.spd import mandel_index_arrays
+from da3c_opt.robots.model import RobotModel
 
 #: Relative eigenvalue threshold below which J W² Jᵀ counts as singular (as in ``wfme_matrix``).
 SINGULAR_TOL = 1e-14
@@ -399,6 +400,8 @@ def force_manipulability(
     """
     if not isinstance(backend, str) or backend not in _BACKENDS:
         raise UnknownNameError("backend", str(backend), list(_BACKENDS))
+    if not isinstance(robot, RobotModel):
+        raise InvalidInputError("robot", "a da3c_opt.robots.RobotModel", robot)
     qv = robot._q(q)
     r = robot.rows(rows)
     lam = as_positive_scalar(damping, "damping", allow_zero=True)
@@ -437,6 +440,7 @@ def force_manipulability_jacobian(
         and 0.0 <= damping < math.inf
         and type(q) is np.ndarray
         and q.dtype == np.float64
+        and isinstance(robot, RobotModel)
         and q.shape == (robot.n,)
     ):
         rr = robot.task_rows

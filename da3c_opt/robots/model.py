@@ -137,7 +137,10 @@ class RobotModel:
             vm[~(vm > 0)] = np.inf
         else:
             vm = as_positive_vector(v_max, "v_max", n)
-        rows = tuple(int(r) for r in task_rows)
+        try:
+            rows = tuple(int(r) for r in task_rows)
+        except (TypeError, ValueError):
+            raise InvalidInputError("task_rows", "integer row indices in 0..5", task_rows) from None
         if not rows or len(set(rows)) != len(rows) or any(r < 0 or r > 5 for r in rows):
             raise InvalidInputError("task_rows", "distinct row indices in 0..5", task_rows)
         if q_home is None:
@@ -204,7 +207,12 @@ class RobotModel:
         """Validated task rows (default: :attr:`task_rows`)."""
         if rows is None:
             return self.task_rows
-        r = tuple(int(i) for i in rows)
+        try:
+            r = tuple(int(i) for i in rows)
+        except (TypeError, ValueError):
+            raise InvalidInputError(
+                "rows", "a sequence of integer row indices in 0..5", rows
+            ) from None
         if not r or len(set(r)) != len(r) or any(i < 0 or i > 5 for i in r):
             raise InvalidInputError("rows", "distinct row indices in 0..5", rows)
         return r

@@ -10,7 +10,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from da3c_opt._validate import as_positive_vector
+from da3c_opt._validate import as_positive_vector, as_vector
 from da3c_opt.robots.model import RobotModel
 
 
@@ -73,7 +73,8 @@ def planar_arm(
     q_home: Sequence[float] | None = None,
 ) -> RobotModel:
     """A planar arm as a :class:`RobotModel` with task rows (x, y)."""
-    text = planar_arm_urdf(lengths, masses, name=name, effort=tau_max)
+    tau = as_positive_vector(tau_max, "tau_max", len(as_vector(lengths, "lengths")))
+    text = planar_arm_urdf(lengths, masses, name=name, effort=[float(x) for x in tau])
     robot = RobotModel.from_urdf_text(
         text, "ee", tau_max, name=name, task_rows=(0, 1), q_home=q_home
     )

@@ -20,7 +20,7 @@ from typing import Any
 
 import casadi as ca
 
-from da3c_opt.errors import CodegenError
+from da3c_opt.errors import CodegenError, InvalidInputError
 
 _WARNED: set[str] = set()
 _LOADED: dict[str, Any] = {}
@@ -108,8 +108,11 @@ def compile_function(f: Any, name: str | None = None, fallback: bool = True) -> 
         fallback: with no compiler, return ``f`` itself and warn once (instead of raising).
 
     Raises:
+        InvalidInputError: ``f`` is not a CasADi function.
         CodegenError: compilation or loading failed (or no compiler and ``fallback`` is False).
     """
+    if not isinstance(f, ca.Function):
+        raise InvalidInputError("f", "a casadi.Function", f)
     base = name or f.name()
     try:
         source = generate_source([f], base)
