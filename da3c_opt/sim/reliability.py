@@ -897,7 +897,8 @@ class FaultResult:
             (A F)_i / b_i); max_torque_ratio: largest |τ_i| / τmax_i of the arms.
         bounded: finite, limits respected, ‖ẋ_o‖ <= ``SPEED_BOUND`` × the largest desired
             speed and ‖e‖ <= ``ERROR_BOUND`` × it, over the whole run.
-        messages: deficiency messages published.
+        messages: deficiency messages published; messages_after: those at or after t_fault
+            (a bus fault only acts on these).
     """
 
     name: str
@@ -914,6 +915,7 @@ class FaultResult:
     max_torque_ratio: float
     bounded: bool
     messages: int
+    messages_after: int
 
 
 #: bounded: ‖ẋ_o‖ never above this multiple of the largest desired speed
@@ -1004,6 +1006,7 @@ def run_fault(
         max_torque_ratio=rep.max_torque_ratio if rep.max_torque_ratio is not None else 0.0,
         bounded=bounded,
         messages=rep.messages,
+        messages_after=int(run.sent[after].sum()),
     )
 
 
