@@ -12,6 +12,7 @@ import argparse
 import importlib
 import sys
 from collections.abc import Sequence
+from typing import NoReturn
 
 from da3c_opt.errors import Da3cError
 
@@ -25,8 +26,16 @@ COMMAND_MODULES = [
 ]
 
 
+class _Parser(argparse.ArgumentParser):
+    """Argument errors as one line on stderr (no usage block), exit code 2; subparsers inherit
+    the class (``add_subparsers`` defaults to ``type(self)``)."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="da3c",
         description="Ability-aware multi-robot collaborative manipulation (DA3C) toolkit.",
     )
