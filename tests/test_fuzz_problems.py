@@ -10,11 +10,11 @@ from __future__ import annotations
 
 import math
 import tempfile
-import tomllib
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+import tomllib
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
