@@ -353,7 +353,11 @@ def test_bad_construction(make, name):
         (AdaptiveConfig(), obs(F_max=[1.0, 0.0]), 0.002, "obs.F_max"),
         (AdaptiveConfig(), obs(F_max=None), 0.002, "obs.F_max"),
         (AdaptiveConfig(), obs(xdot_o=np.zeros(2)), 0.002, "obs.xdot_o"),
-        (AdaptiveConfig(), obs(F_ref=[np.nan, 0.0, 0.0]), 0.002, "obs"),
+        (AdaptiveConfig(), obs(F_ref=[np.nan, 0.0, 0.0]), 0.002, "obs.F_ref"),
+        (AdaptiveConfig(), obs(F_ref=["a", "b", "c"]), 0.002, "obs.F_ref"),
+        (AdaptiveConfig(), obs(xdot_o=np.array([1j, 0, 0])), 0.002, "obs.xdot_o"),
+        (AdaptiveConfig(), obs(t=float("nan")), 0.002, "obs.t"),
+        (AdaptiveConfig(), obs(F_max="1,1"), 0.002, "obs.F_max"),
         (AdaptiveConfig(saturation="polytope"), obs(), 0.002, "obs.polytope"),
         (
             AdaptiveConfig(saturation="polytope"),

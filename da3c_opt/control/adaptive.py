@@ -144,6 +144,8 @@ class AdaptiveConfig:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "mu", as_positive_scalar(self.mu, "mu"))
+        for key in ("gamma_x", "gamma_r", "gamma_n", "gamma_phi", "gamma_f", "Q"):
+            object.__setattr__(self, key, _check_gain(getattr(self, key), key))
         object.__setattr__(
             self, "leakage", as_positive_scalar(self.leakage, "leakage", allow_zero=True)
         )
@@ -249,6 +251,34 @@ class _Pending:
     theta: FloatArray | None = None
     K_f: FloatArray | None = None
     dt: float | None = None
+
+
+def _real_vector(value: Any, name: str, size: int) -> FloatArray:
+    """A finite real (size,) float vector; fast path for float64 arrays (hot loop)."""
+    if type(value) is np.ndarray and value.dtype == np.float64:
+        arr = value
+    else:
+        if isinstance(value, (str, bytes)):
+            raise InvalidInputError(name, f"a ({size},) real vector", value)
+        try:
+            raw = np.asarray(value)
+        except (TypeError, ValueError):
+            raise InvalidInputError(name, f"a ({size},) real vector", value) from None
+        if raw.dtype.kind not in "fiu":
+            raise InvalidInputError(name, f"a ({size},) real vector, got dtype {raw.dtype}", value)
+        arr = raw.astype(np.float64)
+    if arr.shape != (size,):
+        raise InvalidInputError(name, f"shape ({size},), got {arr.shape}", value)
+    if not np.isfinite(arr).all():
+        raise InvalidInputError(name, "finite values (no NaN or inf)", value)
+    return arr
+
+
+def _check_gain(value: Any, name: str) -> Any:
+    """A positive scalar or an SPD matrix (size checked later by the controller)."""
+    if np.ndim(value) == 0:
+        return as_positive_scalar(value, name)
+    return as_spd(value, name)
 
 
 def _gamma(value: Any, size: int, name: str) -> tuple[FloatArray | None, float]:
@@ -471,15 +501,14 @@ class AdaptiveController:
     def _check_obs(self, obs: Observation) -> tuple[FloatArray, FloatArray]:
         if not isinstance(obs, Observation):
             raise InvalidInputError("obs", "an Observation", obs)
+        t = obs.t
+        if isinstance(t, bool) or not isinstance(t, (int, float, np.integer, np.floating)):
+            raise InvalidInputError("obs.t", "a finite time [s]", t)
+        if not np.isfinite(t):
+            raise InvalidInputError("obs.t", "a finite time [s]", t)
         d = self.d
-        x = np.asarray(obs.xdot_o, dtype=float)
-        F_ref = np.asarray(obs.F_ref, dtype=float)
-        if x.shape != (d,):
-            raise InvalidInputError("obs.xdot_o", f"shape ({d},), got {x.shape}", obs.xdot_o)
-        if F_ref.shape != (d,):
-            raise InvalidInputError("obs.F_ref", f"shape ({d},), got {F_ref.shape}", obs.F_ref)
-        if not (np.isfinite(x).all() and np.isfinite(F_ref).all()):
-            raise InvalidInputError("obs", "finite xdot_o and F_ref (no NaN or inf)", obs)
+        x = _real_vector(obs.xdot_o, "obs.xdot_o", d)
+        F_ref = _real_vector(obs.F_ref, "obs.F_ref", d)
         return x, F_ref
 
     def _f_max(self, obs: Observation, required: bool) -> FloatArray | None:
@@ -487,8 +516,8 @@ class AdaptiveController:
             if required:
                 raise InvalidInputError("obs.F_max", f"the ({self.f},) per-axis force limit [N]")
             return None
-        Fm = np.asarray(obs.F_max, dtype=float)
-        if Fm.shape != (self.f,) or not (Fm.min() > 0.0 and Fm.max() < np.inf):
+        Fm = _real_vector(obs.F_max, "obs.F_max", self.f)
+        if not Fm.min() > 0.0:
             raise InvalidInputError(
                 "obs.F_max", f"({self.f},) finite, strictly positive limits [N]", obs.F_max
             )

@@ -116,6 +116,11 @@ def friction_matrix(params: ObjectParams, planar: bool) -> FloatArray:
     return np.diag([params.mu_l] * 3 + [params.mu_r] * 3)
 
 
+def _check_params(params: Any) -> None:
+    if not isinstance(params, ObjectParams):
+        raise InvalidInputError("params", "an ObjectParams", params)
+
+
 def _check_state(xdot: Any, name: str, d: int) -> FloatArray:
     return as_vector(xdot, name, d)
 
@@ -128,6 +133,7 @@ def planar_object_accel(params: ObjectParams, xdot: Any, wrench: Any) -> FloatAr
         xdot: (3,) [m/s, m/s, rad/s] current velocity.
         wrench: (3,) [N, N, N·m] total external wrench (f_x, f_y, τ_z) from the robots.
     """
+    _check_params(params)
     v = _check_state(xdot, "xdot", 3)
     w = _check_state(wrench, "wrench", 3)
     return np.array(
@@ -146,6 +152,7 @@ def spatial_object_accel(params: ObjectParams, xdot: Any, wrench: Any) -> FloatA
         xdot: (6,) [m/s, rad/s] = [v_o, ω_o] in the world frame.
         wrench: (6,) [N, N·m] total external wrench about the centre of mass.
     """
+    _check_params(params)
     x = _check_state(xdot, "xdot", 6)
     w = _check_state(wrench, "wrench", 6)
     v, om = x[:3], x[3:]

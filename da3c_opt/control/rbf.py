@@ -16,7 +16,13 @@ from typing import Any
 
 import numpy as np
 
-from da3c_opt._validate import FloatArray, as_array, as_positive_vector, as_vector
+from da3c_opt._validate import (
+    FloatArray,
+    as_array,
+    as_positive_scalar,
+    as_positive_vector,
+    as_vector,
+)
 from da3c_opt.errors import InvalidInputError
 
 
@@ -41,7 +47,7 @@ class RBFConfig:
         c = as_array(self.centres, "rbf.centres", ndim=2)
         p, q = c.shape
         if np.ndim(self.widths) == 0:
-            w = as_positive_vector(np.full(p, float(self.widths)), "rbf.widths", p)
+            w = np.full(p, as_positive_scalar(self.widths, "rbf.widths"))
         else:
             w = as_positive_vector(self.widths, "rbf.widths", p)
         object.__setattr__(self, "centres", c)
