@@ -589,7 +589,6 @@ def _entries_control() -> list[Entry]:
                 "saturation": NAME,
             },
             exc={"saturation": InvalidInputError},
-            xfail={"Q:str": "control/adaptive.py (owner active): raw ValueError from float()"},
         ),
         Entry(
             "control.AdaptiveController",
@@ -621,19 +620,6 @@ def _entries_control() -> list[Entry]:
                 "F_max": ("nan", "negative", "str", "complex"),
             },
             argument={"t": "obs", "xdot_o": "obs", "F_ref": "obs", "F_max": "obs"},
-            xfail={
-                **{
-                    f"{a}:{k}": "control/adaptive.py (owner active): Observation field "
-                    f"{k} not rejected (raw error or silently used)"
-                    for a in ("xdot_o", "F_ref")
-                    for k in ("str", "object", "complex")
-                },
-                "t:scalar_nan": "control/adaptive.py (owner active): NaN time accepted",
-                "t:scalar_inf": "control/adaptive.py (owner active): inf time accepted",
-                "t:str": "control/adaptive.py (owner active): raw ValueError",
-                "F_max:str": "control/adaptive.py (owner active): raw ValueError",
-                "F_max:complex": "control/adaptive.py (owner active): imaginary part dropped",
-            },
         ),
         Entry(
             "control.CommunicationBus",
@@ -697,17 +683,12 @@ def _entries_control() -> list[Entry]:
             ctl.RBFConfig,
             lambda: {"centres": np.zeros((2, 2)), "widths": [0.1, 0.2]},
             {"centres": ("nan", "str", "complex", "empty"), "widths": POS_VEC},
-            xfail={
-                "widths:str": "control/rbf.py (owner active): raw ValueError from float()",
-                "widths:object": "control/rbf.py (owner active): raw TypeError from float()",
-            },
         ),
         Entry(
             "control.planar_object_accel",
             ctl.planar_object_accel,
             lambda: {"params": nominal(), "xdot": np.zeros(3), "wrench": np.ones(3)},
             {"params": ("str",), "xdot": VEC, "wrench": VEC},
-            xfail={"params": "control/object_model.py (owner active): raw AttributeError"},
         ),
     ]
 
