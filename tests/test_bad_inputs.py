@@ -813,7 +813,85 @@ def _entries_sim() -> list[Entry]:
     ]
 
 
-ENTRIES += _entries_control() + _entries_hardware() + _entries_sim()
+def _entries_more() -> list[Entry]:
+    """Methods of result objects, the team simulator, sweep specs, gains and RBF grids."""
+    import tomllib
+
+    from da3c_opt import control as ctl
+    from da3c_opt.sim import scenario, team
+    from da3c_opt.sweep import spec_from_dict
+
+    def poly() -> Any:
+        return geo.force_polytope(J3(), tau3(), bias3())
+
+    spec = tomllib.loads(
+        Path(__import__("da3c_opt.sweep", fromlist=["x"]).__file__)
+        .with_name("specs")
+        .joinpath("capability_planar.toml")
+        .read_text()
+    )
+    true = ctl.ObjectParams(20.0, 20.0, 0.2, 0.2)
+    return [
+        Entry(
+            "ForcePolytope.support",
+            lambda **k: poly().support(**k),
+            lambda: {"direction": [1.0, 0.0, 0.0]},
+            {"direction": VEC + ("zero",)},
+        ),
+        Entry(
+            "ForcePolytope.contains",
+            lambda **k: poly().contains(**k),
+            lambda: {"F": [1.0, 0.0, 0.0]},
+            {"F": VEC},
+        ),
+        Entry(
+            "control.RBFConfig.grid",
+            ctl.RBFConfig.grid,
+            lambda: {"lows": [-0.1, -0.1], "highs": [0.1, 0.1], "counts": [3, 3]},
+            {"lows": ("nan", "str", "longer"), "highs": ("nan", "inf"), "counts": ("negative",)},
+        ),
+        Entry(
+            "control.ideal_gains_for_team",
+            ctl.ideal_gains_for_team,
+            lambda: {
+                "true_params": true,
+                "nominal": true.scaled(0.8),
+                "grasps": [[0.5, 0.0], [-0.25, 0.4]],
+                "planar": True,
+            },
+            {"true_params": ("str",), "grasps": ("nan", "empty", "str")},
+            xfail={
+                "true_params": "control/ideal_gains.py (owner active): a bad true_params is "
+                "reported as 'nominal'",
+                "grasps": "control/ideal_gains.py (owner active): bad grasps are reported under "
+                "internal names ('r_k', 'B_list')",
+            },
+        ),
+        Entry(
+            "sim.team.simulate",
+            team.simulate,
+            lambda: {
+                "sc": scenario.load_scenario("e2"),
+                "variant": "aware",
+                "duration": 0.01,
+            },
+            {"sc": ("str",), "duration": ("scalar_nan", "negative", "zero", "str")},
+            xfail={
+                "sc": "sim/team.py (owner active): raw AttributeError for a non-Scenario",
+                "duration:str": "sim/team.py (owner active): raw ValueError from float()",
+            },
+        ),
+        Entry(
+            "sweep.spec_from_dict",
+            spec_from_dict,
+            lambda: {"data": dict(spec)},
+            {"data": ("str", "none")},
+            argument={"data": "spec"},
+        ),
+    ]
+
+
+ENTRIES += _entries_control() + _entries_hardware() + _entries_sim() + _entries_more()
 
 
 # --------------------------------------------------------------------------- special cases
