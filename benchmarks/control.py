@@ -300,31 +300,37 @@ def project_sim_e2(duration: float) -> dict[str, Any] | None:
 def bench_sim_realtime(duration: float) -> dict[str, Any]:
     """Real-time factor of the team simulator (``da3c_opt.sim.team.simulate``) on E2, per
     variant (one 500 Hz run of 3 robots each), with the share of wall time spent inside the
-    controllers' ``step`` (the rest: plant RK4, bus, logging, loop). Target >= 100x."""
+    controllers' ``compute`` + ``advance`` (the rest: plant RK4, bus, logging, loop). Target
+    >= 100x."""
     from da3c_opt.control.adaptive import AdaptiveController
     from da3c_opt.sim.scenario import load_scenario
     from da3c_opt.sim.team import simulate
 
     sc = load_scenario("e2")
     out: dict[str, Any] = {"target": 100.0}
-    original = AdaptiveController.step
+    originals = {name: getattr(AdaptiveController, name) for name in ("compute", "advance")}
     spent = [0.0]
 
-    def timed_step(self: Any, obs: Any, dt: float) -> Any:
-        t0 = time.perf_counter()
-        r = original(self, obs, dt)
-        spent[0] += time.perf_counter() - t0
-        return r
+    def timed(fn: Any) -> Any:
+        def wrapper(self: Any, *args: Any, **kwargs: Any) -> Any:
+            t0 = time.perf_counter()
+            r = fn(self, *args, **kwargs)
+            spent[0] += time.perf_counter() - t0
+            return r
+
+        return wrapper
 
     for variant in ("aware", "agnostic"):
         spent[0] = 0.0
-        AdaptiveController.step = timed_step  # type: ignore[method-assign]
+        for name, fn in originals.items():  # step() and step_team() both go through these
+            setattr(AdaptiveController, name, timed(fn))
         try:
             t0 = time.perf_counter()
             simulate(sc, variant, aware=(variant == "aware"), duration=duration)
             wall = time.perf_counter() - t0
         finally:
-            AdaptiveController.step = original  # type: ignore[method-assign]
+            for name, fn in originals.items():
+                setattr(AdaptiveController, name, fn)
         out[variant] = {
             "simulated_s": duration,
             "wall_s": wall,
