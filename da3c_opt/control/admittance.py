@@ -76,23 +76,35 @@ class AdmittanceCommand:
     v_admittance: FloatArray
 
 
-def _inv3(A: FloatArray) -> FloatArray:
-    """Inverse of a 3×3 matrix by the adjugate (cofactors from cross products of A's rows);
-    several times faster than ``np.linalg.inv`` on one small matrix."""
+def _inv3(A: FloatArray, shift: float = 0.0) -> FloatArray:
+    """Inverse of the 3×3 matrix A + shift·I by the adjugate (cofactors from cross products of
+    the rows), in plain floats; several times faster than ``np.linalg.inv`` on one small
+    matrix."""
     (a0, a1, a2), (b0, b1, b2), (c0, c1, c2) = A.tolist()
+    if shift:
+        a0 += shift
+        b1 += shift
+        c2 += shift
     bc = (b1 * c2 - b2 * c1, b2 * c0 - b0 * c2, b0 * c1 - b1 * c0)
     ca = (c1 * a2 - c2 * a1, c2 * a0 - c0 * a2, c0 * a1 - c1 * a0)
     ab = (a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0)
     det = a0 * bc[0] + a1 * bc[1] + a2 * bc[2]
-    return np.array([bc, ca, ab]).T / det
+    # the transpose of the cofactor rows, each entry divided by det
+    return np.array(
+        [
+            [bc[0] / det, ca[0] / det, ab[0] / det],
+            [bc[1] / det, ca[1] / det, ab[1] / det],
+            [bc[2] / det, ca[2] / det, ab[2] / det],
+        ]
+    )
 
 
 def damped_pinv(J: FloatArray, damping: float) -> FloatArray:
     """Jᵀ (J Jᵀ + λ² I)⁻¹ for J (m, n): shape (n, m); finite even at singularities (λ > 0)."""
     A = J @ J.T
-    A.flat[:: A.shape[0] + 1] += damping * damping
     if A.shape == (3, 3) and damping > 0:  # SPD, well conditioned by the damping
-        return np.asarray(J.T @ _inv3(A))
+        return np.asarray(J.T @ _inv3(A, damping * damping))
+    A.flat[:: A.shape[0] + 1] += damping * damping
     return np.asarray(J.T @ np.linalg.inv(A))
 
 
@@ -134,6 +146,11 @@ class AdmittanceController:
         self.v_a = np.zeros(m)
         self._data = robot.model.createData()
         self._eye = np.eye(robot.n)
+        self._lwa = pin.LOCAL_WORLD_ALIGNED
+        # task rows as a slice when contiguous (a view instead of a fancy-index copy)
+        rr = self.rows
+        contiguous = rr == list(range(rr[0], rr[0] + m))
+        self._rows_index: Any = slice(rr[0], rr[0] + m) if contiguous else np.array(rr)
 
     def step(
         self, F_des: Any, F_meas: Any, v_ff: Any = None, dq_null: Any = None
@@ -169,19 +186,17 @@ class AdmittanceController:
         self.v_a = self.v_a + dt * (Fd - Fm - self._D * self.v_a) / self._M
         v_cmd = vff + self.v_a
         self.x_cmd = self.x_cmd + dt * v_cmd
-        pin.computeJointJacobians(r.model, self._data, self.q_cmd)
-        pin.updateFramePlacements(r.model, self._data)
-        J = np.asarray(pin.getFrameJacobian(r.model, self._data, r._fid, pin.LOCAL_WORLD_ALIGNED))[
-            self.rows, :
-        ]
-        x_now = np.asarray(self._data.oMf[r._fid].translation)[self.rows]
+        # one pass: forward kinematics + the end-effector Jacobian (and its placement)
+        J6 = pin.computeFrameJacobian(r.model, self._data, self.q_cmd, r._fid, self._lwa)
+        J = J6[self._rows_index]
+        x_now = self._data.oMf[r._fid].translation[self._rows_index]
         Jp = damped_pinv(J, self.gains.ik_damping)
         xdot = v_cmd + self.gains.ik_gain * (self.x_cmd - x_now)
         if dq_null is None:
             sec = self.gains.rest_gain * (self.q_rest - self.q_cmd)
         else:
             sec = dq_null
-        dq = Jp @ xdot + (self._eye - Jp @ J) @ sec
+        dq = Jp @ (xdot - J @ sec) + sec  # = J⁺ ẋ + (I − J⁺J) sec
         self.q_cmd = self.q_cmd + dt * dq
         return AdmittanceCommand(
             q_cmd=self.q_cmd.copy(),

@@ -159,6 +159,6 @@ class ComputedTorqueController:
         r = self.robot
         a = ddq_d + self.gains.kp * (q_d - q) + self.gains.kv * (dq_d - dq)
         tau_f = J_rows.T @ F_cmd
-        tau = np.array(pin.rnea(r.model, self._data, q, dq, a), dtype=float) + tau_f
-        ratio = float(np.max(np.abs(tau) / r.tau_max))
+        tau = pin.rnea(r.model, self._data, q, dq, a) + tau_f  # rnea returns a new array
+        ratio = float((np.abs(tau) / r.tau_max).max())
         return TorqueCommand(tau=tau, tau_force=tau_f, acceleration=a, limit_ratio=ratio)

@@ -92,6 +92,42 @@ class SpringDamperCoupling:
             F = np.zeros(3)
         return CouplingForce(force=F, grasp_position=xg, ee_position=xe, stretch=d)
 
+    def apply_at(self, grasp_position: Any, grasp_velocity: Any) -> FloatArray:
+        """:meth:`apply` for a caller that already has the grasp point's world position [m]
+        and velocity [m/s] of this step (3 floats each): reads the end effector
+        once, applies F on the object and −F on the end effector, returns F (3,) [N]
+        (zeros when disabled, nothing applied). The same arithmetic as :meth:`compute`, in
+        plain floats, without the :class:`CouplingForce` record (a simulator's 500 Hz loop)."""
+        if not self.enabled:
+            return np.zeros(3)
+        xe, ye, ze, vxe, vye, vze = self.robot.ee_point_velocity()
+        xg, yg, zg = grasp_position
+        vxg, vyg, vzg = grasp_velocity
+        k, c = self.stiffness, self.damping
+        F = [
+            k * (xe - xg) + c * (vxe - vxg),
+            k * (ye - yg) + c * (vye - vyg),
+            k * (ze - zg) + c * (vze - vzg),
+        ]
+        p = self.world.pybullet
+        p.applyExternalForce(
+            self.world.object_id,
+            -1,
+            forceObj=F,
+            posObj=[xg, yg, zg],
+            flags=p.WORLD_FRAME,
+            physicsClientId=self.world.client,
+        )
+        p.applyExternalForce(
+            self.robot.body,
+            self.robot.ee_link,
+            forceObj=[-F[0], -F[1], -F[2]],
+            posObj=[xe, ye, ze],
+            flags=p.WORLD_FRAME,
+            physicsClientId=self.world.client,
+        )
+        return np.array(F)
+
     def apply(self, obj: ObjectState) -> CouplingForce:
         """Compute the coupling force and apply it (F on the object, −F on the robot) for the
         next step."""

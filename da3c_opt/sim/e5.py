@@ -48,7 +48,6 @@ from da3c_opt.sim.e5_config import (
     load_config,
 )
 from da3c_opt.sim.e5_result import E5Result, RobotLog
-from da3c_opt.sim.e5_stack import RobotStack, solve_position_ik
 
 
 def desired_velocity(t: float, radius: float, period: float) -> tuple[FloatArray, FloatArray]:
@@ -96,6 +95,7 @@ def run_e5(
     from da3c_opt.control.bus import CommunicationBus
     from da3c_opt.control.object_model import ObjectParams
     from da3c_opt.control.reference import ReferenceModel
+    from da3c_opt.sim.e5_stack import RobotStack
     from da3c_opt.sim.pybullet_world import PyBulletWorld
 
     cfg = E5Config() if config is None else config
@@ -120,20 +120,6 @@ def run_e5(
     vel = np.zeros((T, 3))
     vdes = np.zeros((T, 3))
     vref = np.zeros((T, 3))
-    logs = {
-        s.label: {
-            "F_desired": np.zeros((T, 2)),
-            "F_nominal": np.zeros((T, 2)),
-            "F_measured": np.zeros((T, 3)),
-            "F_kmax": np.zeros((T, 2)),
-            "deficiency": np.zeros((T, 2)),
-            "torque_ratio": np.zeros(T),
-            "xdot_ref": np.zeros((T, 3)),
-            "joint_error": np.zeros(T),
-            "active": np.zeros(T),
-        }
-        for s in cfg.robots
-    }
     notes: list[str] = []
     violations = 0
     bar = None
@@ -142,57 +128,46 @@ def run_e5(
 
         bar = tqdm(total=T, desc="E5 PyBullet", unit="step", file=sys.stderr, mininterval=0.5)
     V_des, F_refs = reference_inputs(ref, np.arange(T) * dt, cfg.circle_radius, cfg.circle_period)
+    vdes[:] = V_des
+    logs: dict[str, dict[str, FloatArray]] = {}
     with PyBulletWorld(cfg.world) as world:
         members = [RobotStack(s, cfg, world, bus, K) for s in cfg.robots]
         world.robots = [m.pb for m in members]
+        for m in members:
+            logs[m.spec.label] = m.attach_log(T)
+        off_label, off_time = cfg.shutdown if cfg.shutdown is not None else (None, np.inf)
         t0 = time.perf_counter()
         c0 = time.process_time()
         for i in range(T):
             t = i * dt
             obj = world.object_state()
             xdot_o = obj.planar_velocity
-            v_d = V_des[i]
             F_ref = F_refs[i]
             pos[i] = (obj.position[0], obj.position[1], obj.yaw)
             vel[i] = xdot_o
-            vdes[i] = v_d
             refs = []
             for m in members:
-                L = logs[m.spec.label]
-                if m.active and cfg.shutdown is not None:
-                    lab, ts = cfg.shutdown
-                    if m.spec.label == lab and t >= ts:
-                        m.switch_off()
-                        notes.append(f"t={t:.3f} s: robot {lab} switched off")
+                if m.active and t >= off_time and m.spec.label == off_label:
+                    m.switch_off()
+                    notes.append(f"t={t:.3f} s: robot {off_label} switched off")
                 if not m.active:
                     m.hold()
                     continue
-                res = m.step(i, t, obj, xdot_o, F_ref)
-                out = res["out"]
-                L["F_desired"][i] = out.F_applied
-                L["F_nominal"][i] = out.F_nominal
-                L["F_kmax"][i] = res["F_kmax"]
-                L["deficiency"][i] = out.deficiency
-                L["torque_ratio"][i] = res["ratio"]
-                L["xdot_ref"][i] = out.xdot_ref
-                L["joint_error"][i] = res["joint_error"]
-                L["active"][i] = 1.0
-                refs.append(out.xdot_ref)
-                if res["ratio"] > 1.0 and m.ct is not None:
+                ratio = m.step(i, t, obj, xdot_o, F_ref)
+                refs.append(m._out.xdot_ref)
+                if ratio > 1.0 and m.ct is not None:
                     violations += 1
                     if len(notes) < 50:
                         notes.append(
                             f"t={t:.3f} s: robot {m.spec.label} torque at "
-                            f"{res['ratio']:.3f} x tau_max (not clipped)"
+                            f"{ratio:.3f} x tau_max (not clipped)"
                         )
             for m in members:
                 if m.active:
                     m.finish(t)
-            vref[i] = sum(refs) / len(refs) if refs else v_d
+            vref[i] = sum(refs) / len(refs) if refs else V_des[i]
             for m in members:
-                cf = m.coupling.apply(obj)
-                m.F_meas = cf.force
-                logs[m.spec.label]["F_measured"][i] = cf.force
+                m.couple(i, obj)
             world.apply_viscous_friction(obj)
             world.step()
             if frame_callback is not None:
@@ -372,13 +347,22 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
+def __getattr__(name: str) -> Any:
+    """``RobotStack`` and ``solve_position_ik`` (:mod:`da3c_opt.sim.e5_stack`), imported on
+    first use so that ``da3c --help`` does not load pinocchio."""
+    if name in ("RobotStack", "solve_position_ik"):
+        from da3c_opt.sim import e5_stack
+
+        return getattr(e5_stack, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
 __all__ = [
     "CONTROL_MODES",
     "E5Config",
     "E5Result",
     "RobotLog",
     "RobotSpec",
-    "RobotStack",
     "add_arguments",
     "config_from_args",
     "config_from_dict",
@@ -391,6 +375,5 @@ __all__ = [
     "run",
     "run_e5",
     "run_with_outputs",
-    "solve_position_ik",
     "write_outputs",
 ]

@@ -14,7 +14,10 @@ from typing import Any
 import numpy as np
 
 from da3c_opt._validate import FloatArray
-from da3c_opt.errors import InvalidInputError
+from da3c_opt.capability import max_box
+from da3c_opt.control.admittance import damped_pinv
+from da3c_opt.errors import Da3cError, InvalidInputError
+from da3c_opt.manipulability.tracking import tracking_velocity_step
 from da3c_opt.sim.e5_config import E5Config, RobotSpec
 
 
@@ -27,8 +30,6 @@ def solve_position_ik(
     Raises:
         InvalidInputError: ``grasp``: the point is out of the robot's reach.
     """
-    from da3c_opt.control.admittance import damped_pinv
-
     q = np.array(q0, dtype=float)
     for _ in range(iters):
         err = target - robot.ee_position(q)
@@ -49,10 +50,27 @@ def solve_position_ik(
 
 
 class RobotStack:
-    """One robot's full stack in the E5 loop."""
+    """One robot's full stack in the E5 loop.
+
+    Built from its :class:`RobotSpec`: the robot's own pinocchio model, its PyBullet body (the
+    same URDF), its coupling to the object, its DA3C controller on the bus and its robot
+    controller (computed torque or admittance). :meth:`attach_log` allocates its time series;
+    per step the runner calls :meth:`step` (capability, controller compute + publish, motion
+    command), then :meth:`finish` (the controller's second phase with the same instant's
+    messages), then :meth:`couple` (the spring-damper force, measured and applied).
+
+    Hot-path notes (same numbers as the straightforward code, to rounding): validation happens
+    once, at construction (the spec, the configuration, the IK); the loop uses the unchecked
+    fast paths of the controllers, PyBullet and the coupling, one pinocchio
+    ``computeFrameJacobian`` per configuration (J and the end-effector placement together), 2-D
+    rotations and grasp-point kinematics in plain floats, and writes its log rows straight into
+    preallocated arrays.
+    """
 
     def __init__(self, spec: RobotSpec, cfg: E5Config, world: Any, bus: Any, n_team: int) -> None:
-        from da3c_opt.control.adaptive import AdaptiveConfig, AdaptiveController
+        import pinocchio as pin
+
+        from da3c_opt.control.adaptive import AdaptiveConfig, AdaptiveController, Observation
         from da3c_opt.control.admittance import AdmittanceController, AdmittanceGains
         from da3c_opt.control.computed_torque import ComputedTorqueController, ComputedTorqueGains
         from da3c_opt.control.object_model import ObjectParams
@@ -63,7 +81,11 @@ class RobotStack:
         self.spec = spec
         self.cfg = cfg
         self.model = load(spec.robot)
-        self.pb = PyBulletRobot(world.client, self.model, spec.base_position, spec.base_yaw)
+        # the robots touch the object only through the coupling: no collision geometry at all
+        # (same dynamics; cheaper physics step), and collisions disabled for good measure
+        self.pb = PyBulletRobot(
+            world.client, self.model, spec.base_position, spec.base_yaw, collision_shapes=False
+        )
         self.pb.disable_collisions()
         self.R = self.pb.base_rotation
         self.grasp = np.array(spec.grasp, dtype=float)
@@ -115,80 +137,129 @@ class RobotStack:
         # the grasp point relative to the object's centre, world frame (the object starts
         # unrotated and the reference keeps ω_z = 0)
         self.ctl = AdaptiveController(spec.label, self.grasp[:2], nominal, acfg, n_team)
+        self._Observation = Observation
         self.bus = bus
         self.active = True
         self.F_meas = np.zeros(3)
         self.M_target = np.eye(3)  # nominal task ellipsoid: a sphere (as in E3)
-        self._data_q = self.model.model.createData()
-        self._data_d = self.model.model.createData()
-        self._data_cap = self.model.model.createData()
+        mdl = self.model.model
+        self._mdl = mdl
+        self._fid = self.model._fid
+        self._lwa = pin.LOCAL_WORLD_ALIGNED
+        self._frame_jacobian = pin.computeFrameJacobian
+        self._rnea = pin.rnea
+        self._max_box = max_box
+        self._data_q = mdl.createData()
+        self._data_d = mdl.createData()
+        self._data_cap = mdl.createData()
         self._F_kmax: FloatArray | None = None
         self._dq_null = np.zeros(n)
         self._dq_null_target = np.zeros(n)
         self._out: Any = None  # this step's ControlOutput, between step() and finish()
+        # constants of the loop
+        self._RT = np.ascontiguousarray(self.R.T)
+        self._c = float(self.R[0, 0])  # base yaw: R = [[c, -s, 0], [s, c, 0], [0, 0, 1]]
+        self._s = float(self.R[1, 0])
+        self._base_t = tuple(float(x) for x in self.pb.base_position)
+        self._g = tuple(float(x) for x in self.grasp)
+        self._tau_max = self.model.tau_max
+        self._p_g = (0.0, 0.0, 0.0)  # this step's grasp point (world), reused by couple()
+        self._v_g = (0.0, 0.0, 0.0)
+        self._log: dict[str, FloatArray] = {}
+
+    # ---------------------------------------------------------------- logs
+    def attach_log(self, steps: int) -> dict[str, FloatArray]:
+        """Allocate this robot's time series for ``steps`` steps (the :class:`RobotLog`
+        fields) and return them (filled in place by the loop)."""
+        T = steps
+        self._log = {
+            "F_desired": np.zeros((T, 2)),
+            "F_nominal": np.zeros((T, 2)),
+            "F_measured": np.zeros((T, 3)),
+            "F_kmax": np.zeros((T, 2)),
+            "deficiency": np.zeros((T, 2)),
+            "torque_ratio": np.zeros(T),
+            "xdot_ref": np.zeros((T, 3)),
+            "joint_error": np.zeros(T),
+            "active": np.zeros(T),
+        }
+        L = self._log
+        self._L_Fd, self._L_Fn, self._L_Fm = L["F_desired"], L["F_nominal"], L["F_measured"]
+        self._L_Fk, self._L_dF, self._L_tr = L["F_kmax"], L["deficiency"], L["torque_ratio"]
+        self._L_xr, self._L_je, self._L_on = L["xdot_ref"], L["joint_error"], L["active"]
+        return self._log
 
     # ---------------------------------------------------------------- kinematics (fast)
     def _kin(self, data: Any, q: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """(J (3, n) world-aligned translation rows, ee position (3,)) in the base frame."""
-        import pinocchio as pin
-
-        mdl = self.model.model
-        pin.computeJointJacobians(mdl, data, q)
-        pin.updateFramePlacements(mdl, data)
-        J = pin.getFrameJacobian(mdl, data, self.model._fid, pin.LOCAL_WORLD_ALIGNED)
-        return np.asarray(J[:3]), np.array(data.oMf[self.model._fid].translation)
+        """(J (3, n) world-aligned translation rows, ee position (3,)) in the base frame: one
+        ``computeFrameJacobian`` (forward kinematics + the frame's Jacobian)."""
+        J = self._frame_jacobian(self._mdl, data, q, self._fid, self._lwa)
+        return J[:3], data.oMf[self._fid].translation
 
     # ---------------------------------------------------------------- per step
     def capability(self, q: FloatArray, dq: FloatArray, J_b: FloatArray) -> FloatArray:
         """Per-axis world (x, y) limit F_kmax: ``max_box`` of the world (x, y) rows with the
         dynamics bias H q̈_d + C q̇ + G, capped at f_max."""
-        import pinocchio as pin
-
-        from da3c_opt.capability import max_box
-        from da3c_opt.errors import Da3cError
-
         J_w = self.R @ J_b
-        bias = np.array(pin.rnea(self.model.model, self._data_cap, q, dq, self.ddq_d))
+        bias = self._rnea(self._mdl, self._data_cap, q, dq, self.ddq_d)  # a new array
         try:
-            hw = max_box(J_w[:2], self.model.tau_max, bias).half_widths
+            hw = self._max_box(J_w[:2], self._tau_max, bias).half_widths
         except Da3cError:  # bias beyond the limits: no capability left (never NaN)
             hw = np.full(2, 1e-6)
         return np.asarray(np.minimum(hw, self.spec.f_max))
 
-    def step(
-        self, i: int, t: float, obj: Any, xdot_o: FloatArray, F_ref: FloatArray
-    ) -> dict[str, Any]:
-        from da3c_opt.control.adaptive import Observation
-
-        st = self.pb.state()
+    def step(self, i: int, t: float, obj: Any, xdot_o: FloatArray, F_ref: FloatArray) -> float:
+        """First phase of step i at time t [s]: capability (every ``capability_every`` steps),
+        the controller's output (published on the bus when saturated), the motion command sent
+        to PyBullet; the log row i is written. Returns the torque ratio max_i |τ_i| / τmax_i
+        of the command (admittance: of PyBullet's applied torques)."""
+        q, dq, tau_applied = self.pb.read_state()
         update_cap = self._F_kmax is None or i % self.cfg.capability_every == 0
         # the arms need J for Jᵀ F every step; the admittance robot only for its capability
-        J_b = self._kin(self._data_q, st.q)[0] if (self.ct is not None or update_cap) else None
+        J_b = self._kin(self._data_q, q)[0] if (self.ct is not None or update_cap) else None
         if update_cap:
             assert J_b is not None
-            self._F_kmax = self.capability(st.q, st.dq, J_b)
+            self._F_kmax = self.capability(q, dq, J_b)
         F_kmax = self._F_kmax
         # two-phase step: every robot computes and publishes first, then each one integrates its
         # reference with the messages of the same instant (:meth:`finish`)
-        out = self.ctl.compute(Observation(t, xdot_o, F_ref, (), F_max=F_kmax), self.dt)
+        out = self.ctl.compute(self._Observation(t, xdot_o, F_ref, (), F_max=F_kmax), self.dt)
         if out.message is not None:
             self.bus.publish(out.message)
         self._out = out
-        F_w = np.array([out.F_applied[0], out.F_applied[1], 0.0])
-        F_b = self.R.T @ F_w
-        r_w = obj.rotation @ self.grasp
-        wz = out.xdot_ref[2]
-        v_ref = np.array([out.xdot_ref[0] - wz * r_w[1], out.xdot_ref[1] + wz * r_w[0], 0.0])
-        p_g = obj.world_point(self.grasp)
+        Fx, Fy = out.F_applied.tolist()
+        c, s = self._c, self._s
+        F_b = np.array([c * Fx + s * Fy, c * Fy - s * Fx, 0.0])  # Rᵀ (Fx, Fy, 0)
+        # grasp point: world position p_g = p + R g and velocity v + ω × (R g), in floats
+        (R00, R01, R02), (R10, R11, R12), (R20, R21, R22) = obj.rotation.tolist()
+        g0, g1, g2 = self._g
+        rx = R00 * g0 + R01 * g1 + R02 * g2
+        ry = R10 * g0 + R11 * g1 + R12 * g2
+        rz = R20 * g0 + R21 * g1 + R22 * g2
+        px, py, pz = obj.position.tolist()
+        self._p_g = p_g = (px + rx, py + ry, pz + rz)
+        vx, vy, vz = obj.velocity.tolist()
+        wx, wy, wzo = obj.omega.tolist()
+        self._v_g = (vx + wy * rz - wzo * ry, vy + wzo * rx - wx * rz, vz + wx * ry - wy * rx)
+        xr = out.xdot_ref
+        xr0, xr1, wz = xr.tolist()
         if self.ct is not None:
             assert J_b is not None
             q_target = self.q_d
-            ratio = self._torque_step(i, st, J_b, p_g, v_ref, F_b)
+            # the grasp point's velocity under the modified reference (x, y, ω_z)
+            ratio = self._torque_step(i, q, dq, J_b, p_g, (xr0 - wz * ry, xr1 + wz * rx), F_b)
         else:
             q_target = self.adm.q_cmd
-            ratio = self._admittance_step(st, obj, F_b)
-        jerr = float(np.max(np.abs(q_target - st.q)))
-        return {"out": out, "F_kmax": F_kmax, "ratio": ratio, "joint_error": jerr}
+            ratio = self._admittance_step(tau_applied, F_b)
+        self._L_Fd[i] = out.F_applied
+        self._L_Fn[i] = out.F_nominal
+        self._L_Fk[i] = F_kmax
+        self._L_dF[i] = out.deficiency
+        self._L_tr[i] = ratio
+        self._L_xr[i] = xr
+        self._L_je[i] = np.abs(q_target - q).max()
+        self._L_on[i] = 1.0
+        return ratio
 
     def finish(self, t: float) -> None:
         """Second phase of the step: integrate the modified reference model and the adaptive
@@ -196,24 +267,51 @@ class RobotStack:
         msgs = self.bus.deliver(t, self.spec.label)
         self.ctl.advance(self._out, msgs, self.dt)
 
+    def couple(self, i: int, obj: Any) -> None:
+        """Apply this step's coupling force (on the object at the grasp point, its opposite on
+        the end effector), remember it as the measured force and log it (row i). Uses the
+        grasp point of :meth:`step` when the robot is active (same object state)."""
+        cp = self.coupling
+        if not cp.enabled:
+            self.F_meas = np.zeros(3)
+            return  # the log row stays zero
+        if not self.active:  # pragma: no cover - a switched-off robot's coupling is disabled
+            self._p_g = tuple(obj.world_point(self.grasp).tolist())
+            self._v_g = tuple(obj.point_velocity(self.grasp).tolist())
+        F = cp.apply_at(self._p_g, self._v_g)
+        self.F_meas = F
+        self._L_Fm[i] = F
+
     def _torque_step(
         self,
         i: int,
-        st: Any,
+        q: FloatArray,
+        dq: FloatArray,
         J_b: FloatArray,
-        p_g: FloatArray,
-        v_ref: FloatArray,
+        p_g: tuple[float, float, float],
+        v_ref: tuple[float, float],
         F_b: FloatArray,
     ) -> float:
-        from da3c_opt.control.admittance import damped_pinv
-
+        """Desired joint trajectory (damped IK on the grasp point + null-space tracking) and
+        the computed torque sent to PyBullet; returns the torque ratio."""
         cfg = self.cfg
         J_d, x_d = self._kin(self._data_d, self.q_d)
-        xdot_task = self.R.T @ v_ref + cfg.ik_gain * (self.pb.to_base(p_g) - x_d)
+        # ẋ = Rᵀ v_ref + k (Rᵀ (p_g − base) − x_d), base yaw R: plain floats
+        c, s = self._c, self._s
+        k = cfg.ik_gain
+        vx, vy = v_ref
+        b0, b1, b2 = self._base_t
+        ex, ey, ez = p_g[0] - b0, p_g[1] - b1, p_g[2] - b2
+        d0, d1, d2 = x_d.tolist()
+        xdot_task = np.array(
+            [
+                (c * vx + s * vy) + k * ((c * ex + s * ey) - d0),
+                (c * vy - s * vx) + k * ((c * ey - s * ex) - d1),
+                0.0 + k * (ez - d2),
+            ]
+        )
         Jp = damped_pinv(J_d, 1e-3)
         if cfg.manipulability_gain > 0 and i % cfg.manipulability_every == 0:
-            from da3c_opt.manipulability.tracking import tracking_velocity_step
-
             self._dq_null_target = tracking_velocity_step(
                 self.model,
                 self.q_d,
@@ -225,20 +323,22 @@ class RobotStack:
             ).dq_null
         # blend towards the latest null-space velocity over one update period (a jump would
         # put a spike into q̈_d and hence into the computed torque)
-        self._dq_null += (self._dq_null_target - self._dq_null) / cfg.manipulability_every
-        dq_new = Jp @ xdot_task + self._dq_null - Jp @ (J_d @ self._dq_null)
+        dq_null = self._dq_null
+        dq_null += (self._dq_null_target - dq_null) / cfg.manipulability_every
+        # J⁺ ẋ + (I − J⁺J) q̇_N = J⁺ (ẋ − J q̇_N) + q̇_N
+        dq_new = Jp @ (xdot_task - J_d @ dq_null) + dq_null
         self.ddq_d = (dq_new - self.dq_d) / self.dt
-        cmd = self.ct.command_unchecked(st.q, st.dq, self.q_d, self.dq_d, self.ddq_d, F_b, J_b)
+        cmd = self.ct.command_unchecked(q, dq, self.q_d, self.dq_d, self.ddq_d, F_b, J_b)
         self.pb.apply_torques(cmd.tau, check=False)
         self.q_d = self.q_d + self.dt * dq_new
         self.dq_d = dq_new
         return float(cmd.limit_ratio)
 
-    def _admittance_step(self, st: Any, obj: Any, F_b: FloatArray) -> float:
-        v_g = obj.point_velocity(self.grasp)
-        cmd = self.adm.step_unchecked(F_b, self.R.T @ self.F_meas, self.R.T @ v_g)
+    def _admittance_step(self, tau_applied: FloatArray, F_b: FloatArray) -> float:
+        RT = self._RT
+        cmd = self.adm.step_unchecked(F_b, RT @ self.F_meas, RT @ np.array(self._v_g))
         self.pb.position_control(cmd.q_cmd, cmd.dq_cmd, check=False)
-        return float(np.max(np.abs(st.tau) / self.model.tau_max))
+        return float((np.abs(tau_applied) / self._tau_max).max())
 
     def switch_off(self) -> None:
         """The robot lets go: no more coupling force, no more control output (it holds its

@@ -69,6 +69,11 @@ class PyBulletRobot:
         robot: the robot's model (its ``urdf_path`` is loaded).
         base_position: (3,) world position of the robot's base (URDF root) [m].
         base_yaw: rotation of the base about the world z axis [rad].
+        collision_shapes: load the URDF's collision geometry (default). ``False`` loads the
+            robot without any (``URDF_IGNORE_COLLISION_SHAPES``: masses and inertias still come
+            from the file, so the dynamics are the same), for a robot that touches nothing —
+            the E5 robots, coupled to the object by a spring-damper — and saves the physics
+            step the links' bounding-box updates.
     """
 
     def __init__(
@@ -77,10 +82,12 @@ class PyBulletRobot:
         robot: RobotModel,
         base_position: Any = (0.0, 0.0, 0.0),
         base_yaw: float = 0.0,
+        collision_shapes: bool = True,
     ) -> None:
         p = import_pybullet()
         self._p = p
         self.client = int(client)
+        self._tau_max_list: list[float] | None = None
         if not isinstance(robot, RobotModel):
             raise InvalidInputError("robot", "a RobotModel", robot)
         if robot.urdf_path is None:
@@ -99,7 +106,8 @@ class PyBulletRobot:
                     basePosition=self.base_position.tolist(),
                     baseOrientation=quat,
                     useFixedBase=True,
-                    flags=p.URDF_USE_INERTIA_FROM_FILE,
+                    flags=p.URDF_USE_INERTIA_FROM_FILE
+                    | (0 if collision_shapes else p.URDF_IGNORE_COLLISION_SHAPES),
                     physicsClientId=self.client,
                 )
             self.body = int(body)
@@ -195,6 +203,38 @@ class PyBulletRobot:
             tau=np.array([s[3] for s in st], dtype=float),
         )
 
+    def read_state(self) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """(q, q̇, τ_applied), each (n,): :meth:`state` without the :class:`JointState` record
+        (one ``getJointStates`` call; for a simulator's 500 Hz loop)."""
+        st = self._p.getJointStates(self.body, self.joint_indices, physicsClientId=self.client)
+        a = np.ascontiguousarray(np.array([(s[0], s[1], s[3]) for s in st], dtype=float).T)
+        return a[0], a[1], a[2]  # contiguous rows of one fresh (3, n) array
+
+    def ee_point_velocity(self) -> tuple[float, float, float, float, float, float]:
+        """World position and velocity of the end-effector point as six floats
+        (x, y, z [m], vx, vy, vz [m/s]): :meth:`ee_world` without arrays, one ``getLinkState``
+        call (for the coupling's 500 Hz loop; the same arithmetic)."""
+        ls = self._p.getLinkState(
+            self.body,
+            self.ee_link,
+            computeLinkVelocity=1,
+            computeForwardKinematics=1,
+            physicsClientId=self.client,
+        )
+        px, py, pz = ls[4]  # URDF link frame origin
+        cx, cy, cz = ls[0]  # link COM
+        dx, dy, dz = px - cx, py - cy, pz - cz  # COM -> origin
+        vx, vy, vz = ls[6]
+        wx, wy, wz = ls[7]
+        return (
+            px,
+            py,
+            pz,
+            vx + wy * dz - wz * dy,
+            vy + wz * dx - wx * dz,
+            vz + wx * dy - wy * dx,
+        )
+
     def ee_world(self) -> tuple[FloatArray, FloatArray]:
         """World position (3,) [m] and velocity (3,) [m/s] of the end-effector point."""
         ls = self._p.getLinkState(
@@ -242,14 +282,19 @@ class PyBulletRobot:
         by ``max_force`` (default the robot's τmax)."""
         qv = self._check_q(q) if check else np.asarray(q)
         dqv = self._check_q(dq, "dq") if check else np.asarray(dq)
-        f = self.robot.tau_max if max_force is None else as_vector(max_force, "max_force", self.n)
+        if max_force is None:
+            if self._tau_max_list is None:
+                self._tau_max_list = np.asarray(self.robot.tau_max, dtype=float).tolist()
+            forces = self._tau_max_list
+        else:
+            forces = as_vector(max_force, "max_force", self.n).tolist()
         self._p.setJointMotorControlArray(
             self.body,
             self.joint_indices,
             self._p.POSITION_CONTROL,
             targetPositions=qv.tolist(),
             targetVelocities=dqv.tolist(),
-            forces=np.asarray(f, dtype=float).tolist(),
+            forces=forces,
             positionGains=[position_gain] * self.n,
             velocityGains=[velocity_gain] * self.n,
             physicsClientId=self.client,

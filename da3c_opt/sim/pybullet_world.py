@@ -14,6 +14,7 @@ term ``−µ_l v, −µ_r ω`` as an external force/torque at the object's centr
 from __future__ import annotations
 
 import contextlib
+import math
 import os
 import sys
 from collections.abc import Iterator
@@ -263,12 +264,11 @@ class PyBulletWorld:
         p, c = self._p, self.client
         pos, orn = p.getBasePositionAndOrientation(self.object_id, physicsClientId=c)
         v, w = p.getBaseVelocity(self.object_id, physicsClientId=c)
-        R = np.array(p.getMatrixFromQuaternion(orn), dtype=float).reshape(3, 3)
-        yaw = float(np.arctan2(R[1, 0], R[0, 0]))
+        Rf = p.getMatrixFromQuaternion(orn)  # 9 floats, row-major
         return ObjectState(
             position=np.array(pos, dtype=float),
-            yaw=yaw,
-            rotation=R,
+            yaw=math.atan2(Rf[3], Rf[0]),
+            rotation=np.array(Rf, dtype=float).reshape(3, 3),
             velocity=np.array(v, dtype=float),
             omega=np.array(w, dtype=float),
         )
@@ -295,19 +295,23 @@ class PyBulletWorld:
         Returns the applied planar wrench (fx, fy, τz) [N, N, N·m]."""
         s = self.object_state() if state is None else state
         cfg = self.config
-        f = np.array(
-            [-cfg.viscous_linear * s.velocity[0], -cfg.viscous_linear * s.velocity[1], 0.0]
-        )
-        tz = -cfg.viscous_angular * s.omega[2]
-        self.apply_object_force(f, s.position)
-        self._p.applyExternalTorque(
+        vx, vy, _ = s.velocity.tolist()
+        fx = -cfg.viscous_linear * vx
+        fy = -cfg.viscous_linear * vy
+        tz = -cfg.viscous_angular * float(s.omega[2])
+        p = self._p
+        p.applyExternalForce(
             self.object_id,
             -1,
-            [0.0, 0.0, tz],
-            flags=self._p.WORLD_FRAME,
+            forceObj=[fx, fy, 0.0],
+            posObj=s.position.tolist(),
+            flags=p.WORLD_FRAME,
             physicsClientId=self.client,
         )
-        return np.array([f[0], f[1], tz])
+        p.applyExternalTorque(
+            self.object_id, -1, [0.0, 0.0, tz], flags=p.WORLD_FRAME, physicsClientId=self.client
+        )
+        return np.array([fx, fy, tz])
 
     def step(self) -> None:
         """Advance the physics by one step of ``config.dt``."""
