@@ -185,24 +185,44 @@ def section_capability(quick: bool) -> tuple[dict[str, Any], list[Row]]:
         if backend == "closed_form":
             continue
         name = f"{backend}/{solver}"
-        primary = (backend, solver) == ("cvxpy", "CLARABEL")
-        for level, key in (("public call", "median_call_s"), ("solve only", "median_solve_s")):
-            ratio = _ratio(r[key], cf[key])
-            note = f"max rel err {r['max_rel_err']:.1e}, failures {r['failures']}"
-            rows.append(
-                Row(
-                    "capability",
-                    f"directional max force, closed form, {level}",
-                    "s",
-                    _fin(cf[key]),
-                    name,
-                    _fin(r[key]),
-                    ratio,
-                    f">= {t:.0f}x" if primary else "",
-                    _at_least(ratio, t) if primary else None,
-                    note,
+        call, solve = (
+            _ratio(r["median_call_s"], cf["median_call_s"]),
+            _ratio(r["median_solve_s"], cf["median_solve_s"]),
+        )
+        err = f"max rel err {r['max_rel_err']:.1e}, failures {r['failures']}"
+        if (backend, solver) == ("cvxpy", "CLARABEL"):  # the target peer: both levels
+            for level, key, ratio in (
+                ("public call", "median_call_s", call),
+                ("solve only", "median_solve_s", solve),
+            ):
+                rows.append(
+                    Row(
+                        "capability",
+                        f"directional max force, closed form, {level}",
+                        "s",
+                        _fin(cf[key]),
+                        name,
+                        _fin(r[key]),
+                        ratio,
+                        f">= {t:.0f}x",
+                        _at_least(ratio, t),
+                        err,
+                    )
                 )
+            continue
+        solve_note = "" if solve is None else f"solve only {solve:.0f}x; "
+        rows.append(
+            Row(
+                "capability",
+                "directional max force, closed form, public call",
+                "s",
+                _fin(cf["median_call_s"]),
+                name,
+                _fin(r["median_call_s"]),
+                call,
+                note=solve_note + err,
             )
+        )
     g = res.get("generated_vs_interpreted_qrqp")
     if g:
         mp = g["mapped"]

@@ -45,11 +45,11 @@ def load_report_module() -> ModuleType:
     d = benchmarks_dir()
     if str(d) not in sys.path:
         sys.path.insert(0, str(d))  # the per-topic scripts import each other by plain name
-    spec = importlib.util.spec_from_file_location("report", d / "report.py")
+    spec = importlib.util.spec_from_file_location("da3c_benchmarks_report", d / "report.py")
     if spec is None or spec.loader is None:  # pragma: no cover
         raise Da3cError(f"cannot import {d / 'report.py'}")
     module = importlib.util.module_from_spec(spec)
-    sys.modules["report"] = module
+    sys.modules["da3c_benchmarks_report"] = module
     spec.loader.exec_module(module)
     return module
 
