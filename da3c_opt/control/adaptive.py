@@ -610,7 +610,7 @@ class AdaptiveController:
             step_dt = self._check_dt(dt)
             theta = theta - step_dt * self._theta_rate(z, e)
         F = z @ theta  # (f,)
-        if not np.abs(F).max() < 1e100:  # also catches NaN
+        if not float(F @ F) < 1e200:  # |F| >= 1e100, or NaN
             raise Da3cError(
                 f"{self.name}: the control law produced a non-finite or absurd force {F} "
                 "(the adaptive gains diverged; lower the adaptation gains or the time step)"

@@ -65,15 +65,27 @@ class SaturationResult:
 
 
 def _mu_box(F: FloatArray, F_max: FloatArray, F_delta: FloatArray, mu: float) -> SaturationResult:
-    """Hot path of :func:`mu_modification_box` without validation."""
-    inside = np.abs(F) <= F_delta
-    if inside.all():
-        zero = np.zeros_like(F)
-        return SaturationResult(F, F, zero, False)
-    F_bar = np.where(inside, F, (F + mu * np.copysign(F_delta, F)) / (1.0 + mu))
-    applied = np.minimum(np.maximum(F_bar, -F_max), F_max)
+    """Hot path of :func:`mu_modification_box` without validation (plain floats per axis:
+    several times faster than NumPy calls on 2–6 entries)."""
+    Fl = F.tolist()
+    Fd = F_delta.tolist()
+    if all(-d <= v <= d for v, d in zip(Fl, Fd, strict=True)):
+        return SaturationResult(F, F, np.zeros_like(F), False)
+    Fm = F_max.tolist()
+    k = 1.0 / (1.0 + mu)
+    bar, app = [], []
+    for v, d, m in zip(Fl, Fd, Fm, strict=True):
+        if v > d:
+            v_bar = (v + mu * d) * k
+        elif v < -d:
+            v_bar = (v - mu * d) * k
+        else:
+            v_bar = v
+        bar.append(v_bar)
+        app.append(m if v_bar > m else (-m if v_bar < -m else v_bar))
+    applied = np.array(app)
     deficiency = applied - F
-    return SaturationResult(F_bar, applied, deficiency, bool((deficiency != 0.0).any()))
+    return SaturationResult(np.array(bar), applied, deficiency, bool((deficiency != 0.0).any()))
 
 
 def _check_limits(F: Any, F_max: Any, delta: Any) -> tuple[FloatArray, FloatArray, FloatArray]:
