@@ -523,3 +523,40 @@ def test_rbf_weights_absorb_an_unmodelled_term():
     late = slice(4000, None)
     # measured: 0.0012 vs 0.146 m/s
     assert np.mean(adaptive[late]) < 0.05 * np.mean(frozen[late])
+
+
+def test_limit_drop_and_robot_off_mid_run():
+    """E4-like events, half of E2's reference input (within the team's capability): at 6 s
+    robot B's limit falls to 1/3 (applied forces obey the new limit from that step on, δ
+    follows it), at 8 s robot C stops (it is no longer stepped). Robot A's effort rises, the
+    team starts to saturate and broadcast, and the tracking stays bounded."""
+    ctrls = {k: AdaptiveController(k, r, NOMINAL, AdaptiveConfig(), 3) for k, r in GRASPS.items()}
+    bus = CommunicationBus(receivers=GRASPS)
+    x, dt = np.zeros(3), 0.002
+    effort_a: dict[str, list[float]] = {"before": [], "after": []}
+    errs, sent = [], {"before": 0, "after": 0}
+    for i in range(8000):
+        t = i * dt
+        limits = {"A": 1.0, "B": 1.0 / 3.0 if t >= 6.0 else 1.0, "C": 1.0}
+        active = [c for k, c in ctrls.items() if not (k == "C" and t >= 8.0)]
+        F_ref = 0.5 * e2_input(t)
+        obs_list = [Observation(t, x, F_ref, F_max=np.full(2, limits[c.name])) for c in active]
+        outs = step_team(active, obs_list, bus, dt)
+        wrench = np.zeros(3)
+        for c, o in zip(active, outs, strict=True):
+            assert np.all(np.abs(o.F_applied) <= limits[c.name])
+            wrench += grasp_wrench_map(GRASPS[c.name], True) @ o.F_applied
+            sent["before" if t < 6.0 else "after"] += o.message is not None
+            if c.name == "A":
+                if t < 6.0 or t >= 8.0:
+                    effort_a["before" if t < 6.0 else "after"].append(
+                        float(o.F_applied @ o.F_applied)
+                    )
+                errs.append(float(np.max(np.abs(o.error))))
+        x = x + dt * planar_object_accel(TRUE, x, wrench)
+    rms_before = np.sqrt(np.mean(effort_a["before"][-3000:]))
+    rms_after = np.sqrt(np.mean(effort_a["after"]))
+    assert rms_after > 1.2 * rms_before
+    # saturated share of robot-steps: 0.16 before (start-up transient), 0.68 after
+    assert sent["after"] / 11000 > 3 * sent["before"] / 9000
+    assert max(errs) < 0.1 and np.mean(errs[-3000:]) < 0.03
