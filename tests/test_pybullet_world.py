@@ -125,3 +125,79 @@ def test_missing_pybullet_says_how_to_install(monkeypatch):
     with pytest.raises(PyBulletMissingError, match="pip install pybullet") as info:
         pw.import_pybullet()
     assert isinstance(info.value, Da3cError)
+
+
+# ------------------------------------------------------------------ the E5 loop's fast paths
+def _moving_setup(w, name="iiwa14", steps=20, collision_shapes=True):
+    """A robot coupled to the object, driven by a non-trivial torque for a few steps."""
+    robot = load(name)
+    pb = PyBulletRobot(w.client, robot, (-0.7, 0.1, 0.0), 0.4, collision_shapes=collision_shapes)
+    pb.disable_collisions()
+    q0 = robot.q_home + 0.1
+    pb.reset(q0, np.linspace(-0.2, 0.2, robot.n))
+    for k in range(steps):
+        pb.apply_torques(
+            robot.gravity_torque(pb.state().q) + 0.5 * np.sin(0.3 * k + np.arange(robot.n))
+        )
+        w.apply_object_force((3.0, -2.0, 0.0), w.object_state().world_point((0.1, 0.05, 0.0)))
+        w.step()
+    return robot, pb
+
+
+def test_fast_state_and_end_effector_reads_equal_the_checked_ones():
+    with PyBulletWorld(WorldConfig()) as w:
+        _robot, pb = _moving_setup(w)
+        st = pb.state()
+        q, dq, tau = pb.read_state()
+        np.testing.assert_array_equal(q, st.q)
+        np.testing.assert_array_equal(dq, st.dq)
+        np.testing.assert_array_equal(tau, st.tau)
+        assert q.flags.c_contiguous and dq.flags.c_contiguous
+        pos, vel = pb.ee_world()
+        fast = pb.ee_point_velocity()
+        assert all(isinstance(x, float) for x in fast)
+        np.testing.assert_allclose(fast[:3], pos, rtol=0, atol=1e-15)
+        np.testing.assert_allclose(fast[3:], vel, rtol=0, atol=1e-15)
+        assert np.linalg.norm(vel) > 1e-3  # really moving
+
+
+def test_coupling_apply_at_equals_compute_and_applies_both_forces():
+    """apply_at (the loop's path: grasp kinematics given) gives the force of compute(); applied,
+    it changes the object's and the arm's motion exactly as apply() does (two identical worlds)."""
+    results = []
+    for fast in (False, True):
+        with PyBulletWorld(WorldConfig()) as w:
+            _robot, pb = _moving_setup(w)
+            g = np.array([-0.2, 0.0, 0.0])
+            cp = SpringDamperCoupling(w, pb, g, 5000.0, 500.0)
+            obj = w.object_state()
+            cf = cp.compute(obj)
+            if fast:
+                F = cp.apply_at(
+                    tuple(obj.world_point(g).tolist()), tuple(obj.point_velocity(g).tolist())
+                )
+                np.testing.assert_allclose(F, cf.force, rtol=1e-14, atol=1e-12)
+            else:
+                F = cp.apply(obj).force
+            assert np.linalg.norm(F) > 1.0
+            w.step()
+            after = w.object_state()
+            results.append((F, after.velocity, after.omega, pb.state().dq))
+            cp.enabled = False
+            np.testing.assert_array_equal(cp.apply_at((0.0, 0.0, 0.0), (0.0, 0.0, 0.0)), 0.0)
+    for a, b in zip(results[0], results[1], strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-14)
+
+
+def test_robot_without_collision_shapes_has_the_same_dynamics():
+    """collision_shapes=False (the E5 robots) keeps masses and inertias from the URDF: the
+    same motion, step for step, as the robot with its (disabled) collision geometry."""
+    traj = []
+    for shapes in (True, False):
+        with PyBulletWorld(WorldConfig()) as w:
+            robot, pb = _moving_setup(w, "panda", steps=30, collision_shapes=shapes)
+            traj.append(np.concatenate(pb.read_state()[:2]))
+            np.testing.assert_allclose(
+                pb.pybullet_mass_matrix(robot.q_home), robot.mass_matrix(robot.q_home), atol=1e-8
+            )
+    np.testing.assert_allclose(traj[0], traj[1], rtol=0, atol=1e-12)
