@@ -274,6 +274,19 @@ def _real_vector(value: Any, name: str, size: int) -> FloatArray:
     return arr
 
 
+def _real_array(value: Any, name: str) -> FloatArray:
+    """A real float64 array (rejecting strings, objects and complex values)."""
+    if isinstance(value, (str, bytes)):
+        raise InvalidInputError(name, "a real array", value)
+    try:
+        raw = np.asarray(value)
+    except (TypeError, ValueError):
+        raise InvalidInputError(name, "a real array", value) from None
+    if raw.dtype.kind not in "fiu":
+        raise InvalidInputError(name, f"a real array, got dtype {raw.dtype}", value)
+    return raw.astype(np.float64)
+
+
 def _check_gain(value: Any, name: str) -> Any:
     """A positive scalar or an SPD matrix (size checked later by the controller)."""
     if np.ndim(value) == 0:
@@ -397,6 +410,9 @@ class AdaptiveController:
         self._steps = 0
         self._pending: _Pending | None = None
         self._zero_d = np.zeros(d)
+        # warm-start active sets of the two polytope projections (a cache: the output does not
+        # depend on it, only the time to find it)
+        self._hints: tuple[list[tuple[int, ...]], list[tuple[int, ...]]] = ([], [])
 
     # ------------------------------------------------------------------ gains and state
 
@@ -542,28 +558,39 @@ class AdaptiveController:
             return _mu_box(F, F_max, F_max - self._delta_for(F_max), cfg.mu)
         if obs.polytope is None:
             raise InvalidInputError("obs.polytope", "(A, b) of the robot's force polytope")
-        A = np.asarray(obs.polytope[0], dtype=float)
-        b = np.asarray(obs.polytope[1], dtype=float)
+        try:
+            A, b = obs.polytope
+        except (TypeError, ValueError):
+            raise InvalidInputError("obs.polytope", "a pair (A, b)", obs.polytope) from None
+        if not (type(A) is np.ndarray and A.dtype == np.float64):
+            A = _real_array(A, "obs.polytope")
+        if not (type(b) is np.ndarray and b.dtype == np.float64):
+            b = _real_array(b, "obs.polytope")
         if A.ndim != 2 or A.shape[1] != self.f or b.shape != (A.shape[0],):
             raise InvalidInputError(
                 "obs.polytope", f"(A (p, {self.f}), b (p,)), got {A.shape}, {b.shape}"
             )
-        if not (np.isfinite(A).all() and np.isfinite(b).all()) or np.any(b <= 0.0):
+        # one reduction each: a NaN or inf anywhere makes the sum non-finite
+        if not (np.isfinite(A.sum() + b.sum()) and b.min() > 0.0):
             raise InvalidInputError(
                 "obs.polytope", "finite (A, b) with b > 0 (zero force strictly inside)"
             )
-        row = np.abs(A).sum(axis=1)
-        if not (row > 0.0).all():  # 0·F <= b > 0: rows that never bind (e.g. a joint with Jᵀ = 0)
+        absA = np.abs(A)
+        row = absA.sum(axis=1)
+        if not row.min() > 0.0:  # 0·F <= b > 0: rows that never bind (e.g. a joint with Jᵀ = 0)
             keep = row > 0.0
-            A, b, row = A[keep], b[keep], row[keep]
+            A, b, row, absA = A[keep], b[keep], row[keep], absA[keep]
         if not cfg.aware:
-            return _clip_polytope(F, A, b)
+            return _clip_polytope(F, A, b, self._hints[1])
         F_max = self._f_max(obs, required=False)
         if F_max is None:
             # the largest centred cube inside the polytope scales delta_fraction
-            F_max = np.full(self.f, float(np.min(b / row)))
+            F_max = np.full(self.f, float((b / row).min()))
         delta = self._delta_for(F_max)
-        return _mu_polytope(F, A, b, _erode(A, b, delta), cfg.mu)
+        b_delta = b - absA @ delta  # the δ-eroded polytope (saturation.erode_polytope)
+        if not b_delta.min() > 0.0:
+            _erode(A, b, delta)  # raises the documented error naming ``delta``
+        return _mu_polytope(F, A, b, b_delta, cfg.mu, self._hints)
 
     def _n_cg(self, x: FloatArray) -> FloatArray:
         if self.planar:

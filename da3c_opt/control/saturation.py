@@ -143,38 +143,47 @@ def _subsets(p: int, s: int) -> np.ndarray:
     return np.array(list(combinations(range(p), s)), dtype=np.intp).reshape(-1, s)
 
 
-def _pick(Y: FloatArray, ok: np.ndarray, x: FloatArray) -> FloatArray | None:
+def _pick(Y: FloatArray, ok: np.ndarray, x: FloatArray) -> int | None:
+    """Index of the candidate row of Y nearest to x among those marked ok (None if none)."""
     if not ok.any():
         return None
-    Yk = Y[ok]
-    return Yk[int(np.argmin(np.sum((Yk - x) ** 2, axis=1)))]
+    cand = np.flatnonzero(ok)
+    return int(cand[int(np.argmin(np.sum((Y[cand] - x) ** 2, axis=1)))])
 
 
 def _project_enum(A: FloatArray, b: FloatArray, x: FloatArray, tol: float) -> FloatArray:
-    """Exact projection onto {A y <= b} for small m by active-set enumeration (no checks).
+    """Exact projection onto {A y <= b} for small m by active-set enumeration (no checks)."""
+    return _project_enum_set(A, b, x, tol)[0]
+
+
+def _project_enum_set(
+    A: FloatArray, b: FloatArray, x: FloatArray, tol: float
+) -> tuple[FloatArray, tuple[int, ...]]:
+    """Exact projection onto {A y <= b} and its active set, by active-set enumeration.
 
     A candidate y = x − A_Sᵀ λ on the affine hull of the active set S (linearly independent
     rows) that is primal feasible with λ >= 0 satisfies the KKT conditions of the (strictly
     convex) projection QP, hence is the projection; by Carathéodory such an S exists with
     |S| <= m. Sets are tried by increasing size, so most calls stop after the single
-    constraints (an edge of the polytope) or the pairs (a vertex in 2-D).
+    constraints (a facet) or the pairs (an edge in 3-D, a vertex in 2-D). Every such S holds a
+    row violated at x, since Σ_S λ_s (a_s·x − b_s) = ‖x − y‖² > 0.
     """
     p, m = A.shape
     r = A @ x - b  # (p,)
     if (r <= 0.0).all():
-        return x
+        return x, ()
     g = np.einsum("ij,ij->i", A, A)  # (p,)
     # |S| = 1: violated constraints only (λ = r / |a|² > 0)
     lam = r / g
     Y = x - lam[:, None] * A  # (p, m)
     ok = (r > 0.0) & np.all(Y @ A.T <= b + tol, axis=1)
-    y = _pick(Y, ok, x)
-    if y is not None:
-        return y
+    k = _pick(Y, ok, x)
+    if k is not None:
+        return Y[k], (k,)
     viol = r > 0.0
     if m >= 2 and p >= 2:
         idx = _subsets(p, 2)
-        idx = idx[viol[idx].any(axis=1)]  # every KKT active set holds a violated row
+        idx = idx[viol[idx].any(axis=1)]
         i, j = idx[:, 0], idx[:, 1]
         gij = np.einsum("ij,ij->i", A[i], A[j])
         det = g[i] * g[j] - gij * gij
@@ -184,9 +193,9 @@ def _project_enum(A: FloatArray, b: FloatArray, x: FloatArray, tol: float) -> Fl
         lj = (g[i] * r[j] - gij * r[i]) / det
         Y = x - li[:, None] * A[i] - lj[:, None] * A[j]
         ok = good & (li >= -tol) & (lj >= -tol) & np.all(Y @ A.T <= b + tol, axis=1)
-        y = _pick(Y, ok, x)
-        if y is not None:
-            return y
+        k = _pick(Y, ok, x)
+        if k is not None:
+            return Y[k], (int(i[k]), int(j[k]))
     for s in range(3, min(m, p) + 1):
         idx = _subsets(p, s)
         idx = idx[viol[idx].any(axis=1)]
@@ -201,10 +210,30 @@ def _project_enum(A: FloatArray, b: FloatArray, x: FloatArray, tol: float) -> Fl
         lam_s[good] = np.linalg.solve(gram[good], r[idx][good][..., None])[..., 0]
         Y = x - np.einsum("nsm,ns->nm", As, lam_s)
         ok = good & np.all(lam_s >= -tol, axis=1) & np.all(Y @ A.T <= b + tol, axis=1)
-        y = _pick(Y, ok, x)
-        if y is not None:
-            return y
+        k = _pick(Y, ok, x)
+        if k is not None:
+            return Y[k], tuple(int(v) for v in idx[k])
     raise InvalidInputError("polytope", "a non-empty polytope {A F <= b}", None)
+
+
+def _try_active_set(
+    A: FloatArray, b: FloatArray, x: FloatArray, S: tuple[int, ...], tol: float
+) -> FloatArray | None:
+    """The projection if the active set S satisfies KKT at x (warm start), else None."""
+    if not S or max(S) >= A.shape[0]:
+        return None
+    As = A[list(S)]  # (s, m)
+    rs = As @ x - b[list(S)]
+    try:
+        lam = np.linalg.solve(As @ As.T, rs)
+    except np.linalg.LinAlgError:
+        return None
+    if (lam < -tol).any():
+        return None
+    y = x - lam @ As
+    if (A @ y <= b + tol).all():
+        return np.asarray(y, dtype=float)
+    return None
 
 
 def _project_qp(A: FloatArray, b: FloatArray, x: FloatArray) -> FloatArray:
@@ -325,10 +354,16 @@ def _project_polygon(A: FloatArray, b: FloatArray, x: FloatArray) -> FloatArray:
     return y if shrink == 1.0 else y * shrink
 
 
-def _project(A: FloatArray, b: FloatArray, x: FloatArray) -> FloatArray:
+def _project(
+    A: FloatArray, b: FloatArray, x: FloatArray, hint: list[tuple[int, ...]] | None = None
+) -> FloatArray:
     """Projection onto {A y <= b} (origin strictly inside), returned exactly feasible: the
     rounding error of the active-set solve (~1e-16 |A| |x|) is removed by pulling y towards
-    the origin by a factor 1 − O(1e-16)."""
+    the origin by a factor 1 − O(1e-16).
+
+    ``hint`` (m = 3): a one-element list holding the active set of the previous call; it is
+    tried first (a KKT check, exact) and updated, since successive control steps nearly
+    always project onto the same face."""
     if A.shape[1] == 2:
         return _project_polygon(A, b, x)
     Ax = A @ x
@@ -338,10 +373,15 @@ def _project(A: FloatArray, b: FloatArray, x: FloatArray) -> FloatArray:
     tol = FEAS_TOL * (1.0 + float(np.abs(b).max())) + 1e-12 * scale
     m = A.shape[1]
     y: FloatArray | None = None
-    if m == 2:
-        y = _project_2d(A, b, x, tol)
-    if y is None:
-        y = _project_enum(A, b, x, tol) if m <= 3 else _project_qp(A, b, x)
+    if m <= 3:
+        if hint is not None and hint:
+            y = _try_active_set(A, b, x, hint[0], tol)
+        if y is None:
+            y, S = _project_enum_set(A, b, x, tol)
+            if hint is not None:
+                hint[:] = [S]
+    else:
+        y = _project_qp(A, b, x)
     Ay = A @ y
     if (Ay > b).any():
         y = y * float(np.min(np.where(Ay > b, b / np.where(Ay > b, Ay, 1.0), 1.0)))
@@ -403,13 +443,19 @@ def _erode(A: FloatArray, b: FloatArray, delta: FloatArray) -> FloatArray:
 
 
 def _mu_polytope(
-    F: FloatArray, A: FloatArray, b: FloatArray, b_delta: FloatArray, mu: float
+    F: FloatArray,
+    A: FloatArray,
+    b: FloatArray,
+    b_delta: FloatArray,
+    mu: float,
+    hints: tuple[list[tuple[int, ...]], list[tuple[int, ...]]] | None = None,
 ) -> SaturationResult:
     if (A @ F <= b_delta).all():
         zero = np.zeros_like(F)
         return SaturationResult(F, F, zero, False)
-    F_bar = (F + mu * _project(A, b_delta, F)) / (1.0 + mu)
-    applied = _project(A, _safe(b), F_bar)
+    h_delta, h_full = hints if hints is not None else (None, None)
+    F_bar = (F + mu * _project(A, b_delta, F, h_delta)) / (1.0 + mu)
+    applied = _project(A, _safe(b), F_bar, h_full)
     deficiency = applied - F
     return SaturationResult(F_bar, applied, deficiency, bool((deficiency != 0.0).any()))
 
@@ -444,8 +490,10 @@ def _safe(b: FloatArray) -> FloatArray:
     return b - np.minimum(SAFETY_MARGIN * float(b.max()), 0.5 * b)
 
 
-def _clip_polytope(F: FloatArray, A: FloatArray, b: FloatArray) -> SaturationResult:
-    applied = _project(A, _safe(b), F)
+def _clip_polytope(
+    F: FloatArray, A: FloatArray, b: FloatArray, hint: list[tuple[int, ...]] | None = None
+) -> SaturationResult:
+    applied = _project(A, _safe(b), F, hint)
     deficiency = applied - F
     return SaturationResult(F, applied, deficiency, bool((deficiency != 0.0).any()))
 
