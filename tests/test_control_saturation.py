@@ -234,3 +234,21 @@ def test_polytope_variant_never_exceeds_joint_torque_limits(seed, m):
         res = mu_modification_polytope(F, poly.A, poly.b, np.full(m, 0.1 * cube), 1.0)
         torque = bias + J.T @ res.F_applied
         assert np.all(np.abs(torque) <= tau)
+
+
+def test_warm_started_projection_equals_cold(rng):
+    """The active-set warm start (3-D) returns the same projection as a cold enumeration along a
+    slowly moving point sequence, and stays exactly feasible."""
+    from da3c_opt.control.saturation import _project
+
+    for seed in range(5):
+        A, b = random_polytope(seed, 3)
+        hint: list[tuple[int, ...]] = []
+        c = rng.normal(size=3) * 3 * float(np.max(b))
+        for k in range(200):
+            x = c + 0.5 * float(np.max(b)) * np.array([np.sin(0.05 * k), np.cos(0.03 * k), 0.2])
+            warm = _project(A, b, x, hint)
+            cold = _project(A, b, x)
+            np.testing.assert_allclose(warm, cold, atol=1e-9 * (1 + np.linalg.norm(x)))
+            assert np.all(A @ warm <= b)
+        assert hint  # the cache was used
