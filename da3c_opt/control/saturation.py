@@ -351,7 +351,7 @@ def _project_polygon(A: FloatArray, b: FloatArray, x: FloatArray) -> FloatArray:
         ay = a0 * y0 + a1 * y1
         if ay > bi:
             shrink = min(shrink, bi / ay)
-    return y if shrink == 1.0 else y * shrink
+    return y if shrink == 1.0 else _pull_inside(A, b, y, shrink)
 
 
 def _project(
@@ -384,8 +384,20 @@ def _project(
         y = _project_qp(A, b, x)
     Ay = A @ y
     if (Ay > b).any():
-        y = y * float(np.min(np.where(Ay > b, b / np.where(Ay > b, Ay, 1.0), 1.0)))
+        y = _pull_inside(
+            A, b, y, float(np.min(np.where(Ay > b, b / np.where(Ay > b, Ay, 1.0), 1.0)))
+        )
     return y
+
+
+def _pull_inside(A: FloatArray, b: FloatArray, y: FloatArray, shrink: float) -> FloatArray:
+    """y scaled by ``shrink`` (< 1, from min b_i / a_i·y) and, if rounding still leaves a row
+    1 ulp outside, by a few more ulps: A y <= b then holds exactly in float arithmetic."""
+    for k in range(8):
+        z = y * (shrink * (1.0 - 4e-16 * k))
+        if (A @ z <= b).all():
+            return z
+    return y * (shrink * (1.0 - 1e-12))
 
 
 def check_polytope(A: Any, b: Any, f: int | None = None) -> tuple[FloatArray, FloatArray]:
