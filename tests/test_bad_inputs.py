@@ -882,6 +882,22 @@ def _entries_more() -> list[Entry]:
             },
         ),
         Entry(
+            "sim.pybullet_world.WorldConfig",
+            lambda **k: __import__("da3c_opt.sim.pybullet_world", fromlist=["x"]).WorldConfig(**k),
+            lambda: {"dt": 0.002, "object_mass": 4.0, "lateral_friction": 0.05},
+            {"dt": POS, "object_mass": POS, "lateral_friction": NONNEG},
+        ),
+        Entry(
+            "sim.planar_team.load_e1_scenario",
+            lambda **k: __import__("da3c_opt.sim.planar_team", fromlist=["x"]).load_e1_scenario(
+                **k
+            ),
+            lambda: {"path": None},
+            {"path": ("unknown",)},
+            exc={"path": InvalidInputError},
+            argument={"path": "scenario"},
+        ),
+        Entry(
             "sweep.spec_from_dict",
             spec_from_dict,
             lambda: {"data": dict(spec)},
