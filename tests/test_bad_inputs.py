@@ -791,10 +791,6 @@ def _entries_sim() -> list[Entry]:
                 "circle_radius": POS,
                 "bus_drop": ("scalar_nan", "negative", "longer_prob"),
             },
-            xfail={
-                "bus_drop": "sim/e5_config.py (owner active, split at 22:27): bus_drop not "
-                "validated until the run builds its CommunicationBus"
-            },
         ),
         Entry(
             "sweep.get_target",

@@ -148,6 +148,9 @@ def test_bad_input_is_named(tmp_path):
         E5Config(duration=-2.0)
     with pytest.raises(UnknownNameError, match="shutdown"):
         E5Config(shutdown=("Z", 1.0))
+    for p in (1.0, -0.1, float("nan")):  # a loss probability in [0, 1), checked up front
+        with pytest.raises(InvalidInputError, match="bus_drop"):
+            E5Config(bus_drop=p)
     with pytest.raises(ScenarioError, match="nominal.weight"):
         config_from_dict({"nominal": {"weight": 3.0}})
     with pytest.raises(ScenarioError, match="robots"):

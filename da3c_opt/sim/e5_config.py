@@ -168,6 +168,9 @@ class E5Config:
                 raise InvalidInputError(nm, "a positive integer (steps)", v)
         for nm in ("ik_gain", "manipulability_gain", "damping", "bus_delay"):
             as_positive_scalar(getattr(self, nm), nm, allow_zero=True)
+        p_drop = as_positive_scalar(self.bus_drop, "bus_drop", allow_zero=True)
+        if p_drop >= 1.0:
+            raise InvalidInputError("bus_drop", "a probability in [0, 1)", self.bus_drop)
         if self.shutdown is not None:
             lab, ts = self.shutdown
             if lab not in labels:
