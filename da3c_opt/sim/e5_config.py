@@ -97,7 +97,7 @@ class E5Config:
         manipulability_gain: null-space ellipsoid-tracking gain [1/s] (0: plain damped IK).
         manipulability_every: the null-space tracking velocity is recomputed every this many
             steps (default 50: 10 Hz) and held in between (re-projected on the current null
-            space every step); it is slow (0.5 /s) and costs ~1.5 ms per evaluation.
+            space every step); it is slow (0.5 /s) and costs ~0.7 ms per evaluation.
         capability_every: F_kmax is recomputed every this many steps (default 10: 50 Hz).
         admittance_mass, admittance_damping: M_a [kg], D_a [N·s/m] of robot C.
         stiffness, damping: coupling [N/m], [N·s/m].

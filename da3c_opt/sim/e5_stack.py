@@ -270,12 +270,13 @@ class RobotStack:
     def couple(self, i: int, obj: Any) -> None:
         """Apply this step's coupling force (on the object at the grasp point, its opposite on
         the end effector), remember it as the measured force and log it (row i). Uses the
-        grasp point of :meth:`step` when the robot is active (same object state)."""
+        grasp point :meth:`step` computed from the same object state ``obj``; a robot that
+        was not stepped (switched off, or not yet) recomputes it from ``obj``."""
         cp = self.coupling
-        if not cp.enabled:
+        if not cp.enabled:  # a switched-off robot lets go
             self.F_meas = np.zeros(3)
             return  # the log row stays zero
-        if not self.active:  # pragma: no cover - a switched-off robot's coupling is disabled
+        if not self.active or self._L_on[i] == 0.0:
             self._p_g = tuple(obj.world_point(self.grasp).tolist())
             self._v_g = tuple(obj.point_velocity(self.grasp).tolist())
         F = cp.apply_at(self._p_g, self._v_g)
