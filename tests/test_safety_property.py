@@ -15,7 +15,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from da3c_opt.errors import InvalidInputError
+from da3c_opt.errors import Da3cError, InvalidInputError
 from da3c_opt.sim.reliability import (
     FixedLimit,
     Perturbation,
@@ -174,3 +174,21 @@ def test_campaign_summary_counts() -> None:
     assert summ.error_p50 == pytest.approx(errs[1])
     row = outs[0].row()
     assert row["status"] == outs[0].status and "max_force_ratio" in row
+
+
+def test_diverging_run_stops_loudly_within_limits() -> None:
+    """Seed 10 (5 robots, light object, 50 ms bus delay, saturated throughout) makes the gains
+    diverge: the controller raises instead of commanding an absurd force, and every force it
+    applied before stopping was inside the limits."""
+    case = random_case(10, duration=1.0)
+    assert case.params["delay"] == 0.05
+    with pytest.raises(Da3cError, match="diverged"):
+        simulate_perturbed(case)
+    pr = simulate_perturbed(case, truncate=True)
+    assert "diverged" in pr.error and 0 < pr.run.t[-1] < 1.0
+    rep = check_safety(pr)
+    assert rep.ok and _independent_violations(case, pr) == 0
+    out = run_random_scenario(10, duration=1.0)
+    assert out.status.startswith("error") and out.params["t_stop"] == pr.run.t[-1]
+    summ = summarise_campaign([out, run_random_scenario(0, duration=0.3)])
+    assert summ.n_error == 1 and summ.n_ok == 1 and np.isfinite(summ.error_max)

@@ -185,6 +185,7 @@ class PerturbedRun:
         gains_finite: every controller's gains are finite at the end.
         xdot_measured: (N, 3) the velocity the controllers measured.
         cpu_time: process time of the run [s].
+        error: ``""``, or the error that stopped a ``truncate`` run (the logs end before it).
     """
 
     run: TeamRun
@@ -194,6 +195,7 @@ class PerturbedRun:
     gains_finite: bool
     xdot_measured: FloatArray
     cpu_time: float
+    error: str = ""
 
 
 def _arm_polytope(sample: Any, scale: float) -> tuple[FloatArray, FloatArray]:
@@ -207,6 +209,7 @@ def simulate_perturbed(
     perturbation: Perturbation | None = None,
     duration: float | None = None,
     optimise: bool = False,
+    truncate: bool = False,
 ) -> PerturbedRun:
     """Simulate ``case`` (the loop of :func:`da3c_opt.sim.team.simulate`, module docstring).
 
@@ -215,6 +218,9 @@ def simulate_perturbed(
         perturbation: measurement noise, grasp-point estimate errors, a bus change.
         duration: override of the scenario's duration [s].
         optimise: arms only — null-space manipulability optimisation.
+        truncate: when a controller raises a :class:`~da3c_opt.errors.Da3cError` (e.g. its
+            gains diverged) after the first step, return the logs of the steps done before it
+            with ``error`` set, instead of raising.
 
     Raises:
         InvalidInputError: a perturbation that does not fit the team.
@@ -310,6 +316,7 @@ def simulate_perturbed(
     bus_changed = pert.bus_from is None
     last_ref = np.tile(np.asarray(xdot0, dtype=float), (K, 1))
     F_app = np.zeros((K, 2))
+    error = ""
     for k in range(N):
         tk = k * dt
         while ev_i < len(events) and events[ev_i].t <= tk + 1e-12:
@@ -359,7 +366,14 @@ def simulate_perturbed(
                     polytope=polys[j] if use_poly else None,
                 )
             )
-        outs = step_team([ctrls[j] for j in idx], obs_list, bus, dt)
+        try:
+            outs = step_team([ctrls[j] for j in idx], obs_list, bus, dt)
+        except Da3cError as exc:
+            if not truncate or k == 0:
+                raise
+            error = f"t = {tk:.3f} s: " + " ".join(str(exc).split())[:200]
+            N = k  # keep the k steps done
+            break
         for j, out in zip(idx, outs, strict=True):
             sent_l[k, j] = out.message is not None
             F_app[j] = out.F_applied
@@ -392,6 +406,14 @@ def simulate_perturbed(
             if k + 1 < N:
                 samples = arms.sample(plant.pose, plant.xdot, dt)
 
+    if error:
+        pose_l, xdot_l, meas_l, xref_l = pose_l[:N], xdot_l[:N], meas_l[:N], xref_l[:N]
+        Fn_l, Fb_l, Fa_l, dF_l, Fm_l = Fn_l[:N], Fb_l[:N], Fa_l[:N], dF_l[:N], Fm_l[:N]
+        act_l, sent_l, poly_l = act_l[:N], sent_l[:N], poly_l[:N]
+        if vtau_l is not None:
+            vtau_l = vtau_l[:N]
+        if q_l is not None and tau_l is not None:
+            q_l, tau_l = q_l[:N], tau_l[:N]
     gains_finite = all(
         all(np.isfinite(g).all() for g in c.gains.as_tuple()) and np.isfinite(c.xdot_ref).all()
         for c in ctrls
@@ -400,11 +422,11 @@ def simulate_perturbed(
         name=sc.name,
         variant=case.saturation,
         robots=tuple(names),
-        t=ref.t,
+        t=ref.t[:N],
         pose=pose_l,
         xdot=xdot_l,
-        xdot_des=ref.xdot_des,
-        F_ref=ref.F_ref,
+        xdot_des=ref.xdot_des[:N],
+        F_ref=ref.F_ref[:N],
         xdot_ref=xref_l,
         F_nominal=Fn_l,
         F_bar=Fb_l,
@@ -428,6 +450,7 @@ def simulate_perturbed(
         gains_finite=bool(gains_finite),
         xdot_measured=meas_l,
         cpu_time=time.process_time() - t_cpu,
+        error=error,
     )
 
 
@@ -709,8 +732,10 @@ def random_case(
 class ScenarioOutcome:
     """One random scenario of the safety campaign: its parameters, report, status, CPU time.
 
-    ``status`` is ``"ok"``, ``"violation"`` (limits or NaN) or ``"error: <message>"`` (a
-    :class:`~da3c_opt.errors.Da3cError` stopped the run — counted as a failure too).
+    ``status`` is ``"ok"``, ``"violation"`` (limits or NaN, including in the steps before an
+    error) or ``"error: <message>"`` (a :class:`~da3c_opt.errors.Da3cError` stopped the run —
+    counted as a failure too; ``report`` then covers the steps done before it, and
+    ``params["t_stop"]`` is the last logged time [s]).
     """
 
     params: dict[str, Any]
@@ -743,13 +768,20 @@ def run_random_scenario(
     t0 = time.process_time()
     case = random_case(seed, duration, delays=delays)
     try:
-        pr = simulate_perturbed(case)
+        pr = simulate_perturbed(case, truncate=True)
     except Da3cError as exc:
         msg = " ".join(str(exc).split())[:200]
         return ScenarioOutcome(case.params, None, f"error: {msg}", time.process_time() - t0)
     rep = check_safety(pr)
-    status = "ok" if rep.ok else "violation"
-    return ScenarioOutcome(case.params, rep, status, time.process_time() - t0)
+    if not rep.ok:
+        status = "violation"
+    elif pr.error:
+        status = f"error: {pr.error}"
+    else:
+        status = "ok"
+    params = dict(case.params)
+    params["t_stop"] = float(pr.run.t[-1]) if pr.error else None
+    return ScenarioOutcome(params, rep, status, time.process_time() - t0)
 
 
 @dataclass(frozen=True)
@@ -761,7 +793,9 @@ class CampaignSummary:
         violating_samples: total (step, robot) samples outside the limits.
         max_force_ratio, max_torque_ratio: over every scenario (<= 1 means inside).
         error_mean, error_p50, error_p90, error_p99, error_max: distribution over the scenarios
-            of the per-scenario mean ‖(e_x, e_y)‖₁/2 = (mean|e_x| + mean|e_y|)/2 [m/s].
+            that completed (status ``"ok"``) of (mean|e_x| + mean|e_y|)/2 [m/s] (``inf`` if none
+            did). violating_samples and the ratios also cover the steps of runs stopped by an
+            error, before it.
         cpu_time: total CPU time [s].
     """
 
@@ -785,7 +819,8 @@ def summarise_campaign(outcomes: Sequence[ScenarioOutcome]) -> CampaignSummary:
     if not outcomes:
         raise InvalidInputError("outcomes", "at least one scenario outcome", outcomes)
     reps = [o.report for o in outcomes if o.report is not None]
-    errs = np.array([0.5 * (r.mean_abs_error[0] + r.mean_abs_error[1]) for r in reps if r.finite])
+    done = [o.report for o in outcomes if o.report is not None and o.status == "ok"]
+    errs = np.array([0.5 * (r.mean_abs_error[0] + r.mean_abs_error[1]) for r in done])
     if errs.size == 0:
         errs = np.array([math.inf])
     torques = [r.max_torque_ratio for r in reps if r.max_torque_ratio is not None]
