@@ -140,6 +140,8 @@ class AdmittanceController:
         m = len(self.rows)
         self._M = as_positive_vector(np.full(m, gains.mass), "mass", m)
         self._D = as_positive_vector(np.full(m, gains.damping), "damping", m)
+        self._Ml = self._M.tolist()
+        self._Dl = self._D.tolist()
         self.q_cmd = as_vector(q0, "q0", robot.n).copy()
         self.q_rest = self.q_cmd.copy() if q_rest is None else as_vector(q_rest, "q_rest", robot.n)
         self.x_cmd = robot.ee_position(self.q_cmd)[self.rows].copy()
@@ -181,17 +183,30 @@ class AdmittanceController:
         """:meth:`step` without input validation (arrays of the right shapes, finite), for a
         simulator's 500 Hz loop."""
         r = self.robot
-        Fd, Fm, vff = F_des, F_meas, v_ff
         dt = self.dt
-        self.v_a = self.v_a + dt * (Fd - Fm - self._D * self.v_a) / self._M
-        v_cmd = vff + self.v_a
-        self.x_cmd = self.x_cmd + dt * v_cmd
+        # the task-space updates on m <= 6 entries, in plain floats (the same operations, in
+        # the same order, as the array expressions v_a + dt (F_des − F_meas − D v_a) / M,
+        # v_ff + v_a, x_cmd + dt v_cmd, v_cmd + k_ik (x_cmd − x))
+        va = [
+            v + dt * ((fd - fm) - d * v) / mm
+            for v, fd, fm, d, mm in zip(
+                self.v_a.tolist(), F_des.tolist(), F_meas.tolist(), self._Dl, self._Ml, strict=True
+            )
+        ]
+        v_cmd_l = [f + v for f, v in zip(v_ff.tolist(), va, strict=True)]
+        x_cmd_l = [x + dt * v for x, v in zip(self.x_cmd.tolist(), v_cmd_l, strict=True)]
+        self.v_a = np.array(va)
+        self.x_cmd = np.array(x_cmd_l)
+        v_cmd = np.array(v_cmd_l)
         # one pass: forward kinematics + the end-effector Jacobian (and its placement)
         J6 = pin.computeFrameJacobian(r.model, self._data, self.q_cmd, r._fid, self._lwa)
         J = J6[self._rows_index]
-        x_now = self._data.oMf[r._fid].translation[self._rows_index]
+        x_now = self._data.oMf[r._fid].translation[self._rows_index].tolist()
         Jp = damped_pinv(J, self.gains.ik_damping)
-        xdot = v_cmd + self.gains.ik_gain * (self.x_cmd - x_now)
+        k = self.gains.ik_gain
+        xdot = np.array(
+            [v + k * (x - xn) for v, x, xn in zip(v_cmd_l, x_cmd_l, x_now, strict=True)]
+        )
         if dq_null is None:
             sec = self.gains.rest_gain * (self.q_rest - self.q_cmd)
         else:
@@ -201,7 +216,7 @@ class AdmittanceController:
         return AdmittanceCommand(
             q_cmd=self.q_cmd.copy(),
             dq_cmd=dq,
-            x_cmd=self.x_cmd.copy(),
+            x_cmd=np.array(x_cmd_l),
             v_cmd=v_cmd,
-            v_admittance=self.v_a.copy(),
+            v_admittance=np.array(va),
         )

@@ -207,7 +207,8 @@ class PyBulletRobot:
         """(q, q̇, τ_applied), each (n,): :meth:`state` without the :class:`JointState` record
         (one ``getJointStates`` call; for a simulator's 500 Hz loop)."""
         st = self._p.getJointStates(self.body, self.joint_indices, physicsClientId=self.client)
-        a = np.ascontiguousarray(np.array([(s[0], s[1], s[3]) for s in st], dtype=float).T)
+        q, dq, _reaction, tau = zip(*st, strict=True)
+        a = np.array((q, dq, tau), dtype=float)
         return a[0], a[1], a[2]  # contiguous rows of one fresh (3, n) array
 
     def ee_point_velocity(self) -> tuple[float, float, float, float, float, float]:
