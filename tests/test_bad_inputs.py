@@ -777,10 +777,6 @@ def _entries_sim() -> list[Entry]:
             {"path_or_name": ("unknown", "int_name")},
             exc={"path_or_name": InvalidInputError},
             argument={"path_or_name": "scenario"},
-            xfail={
-                "path_or_name:int_name": "sim/scenario.py (owner active): raw TypeError for a "
-                "non-string name"
-            },
         ),
         Entry(
             "sim.e5.E5Config",
@@ -856,12 +852,6 @@ def _entries_more() -> list[Entry]:
                 "planar": True,
             },
             {"true_params": ("str",), "grasps": ("nan", "empty", "str")},
-            xfail={
-                "true_params": "control/ideal_gains.py (owner active): a bad true_params is "
-                "reported as 'nominal'",
-                "grasps": "control/ideal_gains.py (owner active): bad grasps are reported under "
-                "internal names ('r_k', 'B_list')",
-            },
         ),
         Entry(
             "sim.team.simulate",
@@ -872,10 +862,6 @@ def _entries_more() -> list[Entry]:
                 "duration": 0.01,
             },
             {"sc": ("str",), "duration": ("scalar_nan", "negative", "zero", "str")},
-            xfail={
-                "sc": "sim/team.py (owner active): raw AttributeError for a non-Scenario",
-                "duration:str": "sim/team.py (owner active): raw ValueError from float()",
-            },
         ),
         Entry(
             "sim.pybullet_world.WorldConfig",

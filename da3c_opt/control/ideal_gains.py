@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from da3c_opt._validate import FloatArray, as_array
+from da3c_opt._validate import FloatArray, as_array, as_vector
 from da3c_opt.control.adaptive import Gains
 from da3c_opt.control.object_model import ObjectParams, input_matrix
 from da3c_opt.control.reference import ReferenceModel
@@ -102,6 +102,18 @@ def ideal_gains_for_team(
     gravity_in_plant: bool = False,
 ) -> tuple[Gains, ...]:
     """:func:`ideal_gains` for true/nominal object parameters and grasp points r_k [m]."""
+    if not isinstance(true_params, ObjectParams):
+        raise InvalidInputError(
+            "true_params", f"an ObjectParams, got {type(true_params).__name__}", true_params
+        )
+    if not isinstance(nominal, ObjectParams):
+        raise InvalidInputError(
+            "nominal", f"an ObjectParams, got {type(nominal).__name__}", nominal
+        )
+    size = 2 if planar else 3
+    if isinstance(grasps, (str, bytes)) or len(grasps) == 0:
+        raise InvalidInputError("grasps", "a non-empty sequence of grasp points", grasps)
+    grasps = [as_vector(r, f"grasps[{k}]", size) for k, r in enumerate(grasps)]
     A, Bk = team_matrices(true_params, grasps, planar, wrench)
     ref = ReferenceModel.from_params(nominal, planar)
     return ideal_gains(A, Bk, ref.A_star, ref.B_star, n_features, gravity_in_plant)

@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 
 from da3c_opt._validate import FloatArray
-from da3c_opt.errors import ScenarioError, UnknownNameError
+from da3c_opt.errors import InvalidInputError, ScenarioError, UnknownNameError
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -514,6 +514,10 @@ def load_scenario(path_or_name: str | Path) -> Scenario:
 
 
 def _read(path_or_name: str | Path) -> tuple[str, str]:
+    if not isinstance(path_or_name, (str, Path)):
+        raise InvalidInputError(
+            "scenario", "a scenario name or a TOML file path", repr(path_or_name)
+        )
     p = Path(path_or_name)
     name = str(path_or_name)
     if p.suffix == ".toml" or (p.is_file() and name not in BUILTIN_SCENARIOS):

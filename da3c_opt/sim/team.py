@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from da3c_opt._validate import FloatArray
+from da3c_opt._validate import FloatArray, as_positive_scalar
 from da3c_opt.errors import InvalidInputError
 from da3c_opt.sim.plant import PlanarObjectPlant
 from da3c_opt.sim.references import DesiredReference, desired_reference
@@ -123,7 +123,14 @@ def simulate(
     from da3c_opt.control import CommunicationBus, Observation
     from da3c_opt.control.exchange import step_team
 
-    dur = sc.duration if duration is None else float(duration)
+    if not isinstance(sc, Scenario):
+        raise InvalidInputError(
+            "sc", f"a Scenario (see sim.scenario.load_scenario), got {type(sc).__name__}"
+        )
+    if duration is None:
+        dur = sc.duration
+    else:
+        dur = as_positive_scalar(duration, "duration")
     if not np.isfinite(dur) or dur < sc.dt:
         raise InvalidInputError("duration", f"a duration >= dt = {sc.dt} s", duration)
     dt = sc.dt
