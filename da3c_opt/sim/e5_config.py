@@ -292,9 +292,9 @@ def load_config(path: str | Path | None = None) -> E5Config:
     else:  # pragma: no cover
         import tomli as tomllib
     if path is None:
-        from importlib import resources
-
-        text = resources.files("da3c_opt").joinpath("scenarios/e5.toml").read_text()
+        # located from this file, not importlib.resources: with an editable install
+        # resources.files("da3c_opt") fails outside the repo ("MultiplexedPath ...")
+        text = (Path(__file__).resolve().parents[1] / "scenarios" / "e5.toml").read_text()
     else:
         p = Path(path)
         if not p.is_file():
