@@ -107,6 +107,7 @@ def simulate(
     bus: BusSpec | None = None,
     duration: float | None = None,
     progress: bool = False,
+    engine: str = "python",
 ) -> TeamRun:
     """Run one scenario variant.
 
@@ -119,6 +120,9 @@ def simulate(
         bus: override the scenario's bus (drop, delay, seed).
         duration: override the scenario's duration [s].
         progress: show a tqdm bar on stderr.
+        engine: ``"python"`` (default, the reference), ``"generated"`` (compiled CasADi chunks,
+            :mod:`da3c_opt.sim.fast_team`; raises for runs it does not cover), ``"casadi"``
+            (the same, interpreted) or ``"auto"`` (generated when it covers the run).
     """
     from da3c_opt.control import CommunicationBus, Observation
     from da3c_opt.control.exchange import step_team
@@ -133,6 +137,18 @@ def simulate(
         dur = as_positive_scalar(duration, "duration")
     if not np.isfinite(dur) or dur < sc.dt:
         raise InvalidInputError("duration", f"a duration >= dt = {sc.dt} s", duration)
+    if engine != "python":
+        from da3c_opt.sim import fast_team
+
+        if engine not in fast_team.ENGINES:
+            raise InvalidInputError("engine", f"one of {fast_team.ENGINES}", engine)
+        if engine == "auto":
+            ok = fast_team.applicable(sc, aware, saturation, bus) is None
+            engine = "generated" if ok else "python"
+        if engine != "python":
+            return fast_team.simulate_generated(
+                sc, variant, aware, saturation, bus, dur, progress, engine
+            )
     dt = sc.dt
     N = int(round(dur / dt)) + 1
     K = sc.n_robots

@@ -1,0 +1,371 @@
+"""CasADi expression of one step of the planar team simulator, and of a chunk of steps.
+
+One step at t_k (the same operations, in the same order, as the Python path of
+:func:`da3c_opt.sim.team.simulate` with box saturation and a lossless, zero-delay bus):
+
+1. every robot k computes (:meth:`~da3c_opt.control.AdaptiveController.compute`):
+   z = [ẋ_o, F_t*, N_cg = 0, Φ(ẋ_o)], e = ẋ_o − ẋ_o*_k, the semi-implicit gains
+   Θ⁺ = Θ − dt Γ z (eᵀ P B̂_k) (``eqn:adaptive_law``), F_k = zᵀ Θ⁺ (``eqn:actual_model``), the
+   µ-modification and deficiency of Appendix A per axis (``sec:mu_modification``; the
+   ability-agnostic baseline clips to ±F_max instead), K_f⁺ = K_f + dt Γ_f ΔF_k (eᵀ P B*) when
+   saturated, and its broadcast K_f⁺ᵀ ΔF_k;
+2. every robot advances its copy of the modified reference (``eqn:modified reference model``,
+   forward Euler) with F_t* + its own term + the other active robots' terms, in robot order
+   (the order in which the bus delivers them);
+3. the true object (``eqn:target_dynamic_equation``) takes one RK4 step under the applied
+   forces (zero-order hold), exactly as :meth:`da3c_opt.sim.plant.PlanarObjectPlant.step`.
+
+The branches of the Python path collapse to arithmetic: inside the δ-box the per-axis formula
+gives ΔF = 0 exactly, so a robot is "saturated" (publishes) iff some ΔF_j ≠ 0; a robot that is
+off keeps its state (``if_else``) and applies no force.
+
+Everything numeric (gains, grasp points, controller constants, limits, object parameters) is an
+input, so one compiled function serves every scenario with the same structure (K robots, p RBF
+features, aware or not). The chunk function advances ``n`` steps in one call (an unrolled loop of
+calls to the step function; the generated C is one function call per step), with a run-time
+count ``n_used <= n`` for chunks cut short by an event.
+
+Layouts (all flat float vectors; matrices row-major):
+
+* state x: pose (3) [m, m, rad], ẋ_o (3) [m/s, m/s, rad/s], then per robot ẋ_o*_k (3),
+  Θ_k (nz, 2), K_f,k (2, 3);
+* per-step input u: F_t* (3) [N, N, N m];
+* parameters p (:class:`TeamStepLayout.param_slices`): dt [s], 1/m, 1/I, µ_l, µ_r of the true
+  object, then per robot: on (0/1), F_max (2) [N], F_max − δ (2) [N], µ, 1/(1+µ), grasp r_k (2)
+  [m] (object frame), A* (3, 3), B* (3, 3), P B̂_k (3, 2), P B* (3, 3), Γ diagonal (nz), Γ_f
+  (2, 2), RBF centres (c, q), 1/(2σ²) (c);
+* per-step output y: pose (3), ẋ_o (3) at t_k, then per robot ẋ_o*_k at t_k (3), F_k (2), F̄_k
+  (2), F_applied (2), ΔF_k (2), published (1), F_k·F_k (1) [N²].
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import casadi as ca
+
+from da3c_opt.errors import InvalidInputError
+
+D = 3  # planar state dimension (v_x, v_y, ω)
+F = 2  # planar force dimension
+ROBOT_OUT = 3 + 4 * F + 2  # per-robot entries of the per-step output
+
+
+@dataclass(frozen=True)
+class TeamStepLayout:
+    """Structure of the team step: K robots, c RBF centres of input dimension q (with or without
+    the bias feature), RBF input indices into ẋ_o, aware (DA3C) or agnostic (clipped)."""
+
+    n_robots: int
+    n_centres: int
+    rbf_input: tuple[int, ...]
+    rbf_bias: bool
+    aware: bool
+
+    def __post_init__(self) -> None:
+        if isinstance(self.n_robots, bool) or not isinstance(self.n_robots, int):
+            raise InvalidInputError("n_robots", "a positive integer", self.n_robots)
+        if self.n_robots < 1:
+            raise InvalidInputError("n_robots", "a positive integer", self.n_robots)
+        if self.n_centres < 0 or any(i not in range(D) for i in self.rbf_input):
+            raise InvalidInputError(
+                "rbf_input", f"indices into the ({D},) velocity", self.rbf_input
+            )
+
+    @property
+    def n_features(self) -> int:
+        """p, the length of Φ (0 without RBF)."""
+        if self.n_centres == 0:
+            return 0
+        return self.n_centres + (1 if self.rbf_bias else 0)
+
+    @property
+    def nz(self) -> int:
+        """Length of z = [ẋ_o, F_t*, N_cg, Φ]."""
+        return 3 * D + self.n_features
+
+    @property
+    def robot_state(self) -> int:
+        return D + self.nz * F + F * D
+
+    @property
+    def n_state(self) -> int:
+        return 6 + self.n_robots * self.robot_state
+
+    @property
+    def n_out(self) -> int:
+        return 6 + self.n_robots * ROBOT_OUT
+
+    def robot_param_sizes(self) -> dict[str, int]:
+        q = len(self.rbf_input)
+        return {
+            "on": 1,
+            "F_max": F,
+            "F_delta": F,
+            "mu": 1,
+            "mu_k": 1,
+            "grasp": 2,
+            "A": D * D,
+            "B": D * D,
+            "PB": D * F,
+            "PBs": D * D,
+            "gamma": self.nz,
+            "gamma_f": F * F,
+            "centres": self.n_centres * q,
+            "inv2s2": self.n_centres,
+        }
+
+    @property
+    def robot_params(self) -> int:
+        return sum(self.robot_param_sizes().values())
+
+    @property
+    def n_param(self) -> int:
+        return 5 + self.n_robots * self.robot_params
+
+    def param_slices(self, k: int) -> dict[str, slice]:
+        """Slices of robot k's parameters in p (the first 5 entries: dt, 1/m, 1/I, µ_l, µ_r)."""
+        o = 5 + k * self.robot_params
+        out = {}
+        for key, size in self.robot_param_sizes().items():
+            out[key] = slice(o, o + size)
+            o += size
+        return out
+
+    def state_slices(self, k: int) -> dict[str, slice]:
+        """Slices of robot k's ẋ_o* (3), Θ (nz·2, row-major) and K_f (2·3, row-major) in x."""
+        o = 6 + k * self.robot_state
+        nth = self.nz * F
+        return {
+            "xref": slice(o, o + D),
+            "theta": slice(o + D, o + D + nth),
+            "K_f": slice(o + D + nth, o + self.robot_state),
+        }
+
+
+def _mat(v: Any, rows: int, cols: int) -> Any:
+    """(rows, cols) matrix from a row-major flat vector."""
+    return ca.reshape(v, cols, rows).T
+
+
+def _row_vec_times(v: list[Any], M: Any, rows: int, cols: int) -> list[Any]:
+    """vᵀ M for a list v (rows,) and M (rows, cols): summed in index order, as numpy does."""
+    out = []
+    for j in range(cols):
+        acc = v[0] * M[0, j]
+        for i in range(1, rows):
+            acc = acc + v[i] * M[i, j]
+        out.append(acc)
+    return out
+
+
+def _mat_vec(M: Any, v: list[Any], rows: int, cols: int) -> list[Any]:
+    """M v for M (rows, cols) and a list v (cols,)."""
+    out = []
+    for i in range(rows):
+        acc = M[i, 0] * v[0]
+        for j in range(1, cols):
+            acc = acc + M[i, j] * v[j]
+        out.append(acc)
+    return out
+
+
+def build_step(layout: TeamStepLayout) -> ca.Function:
+    """The one-step function ``team_step(x, u, p) -> (x_next, y)`` (module docstring)."""
+    K = layout.n_robots
+    nz = layout.nz
+    x = ca.SX.sym("x", layout.n_state)
+    u = ca.SX.sym("u", D)
+    p = ca.SX.sym("p", layout.n_param)
+    dt, inv_m, inv_i, mu_l, mu_r = (p[i] for i in range(5))
+    xo = [x[3 + i] for i in range(D)]
+    F_ref = [u[i] for i in range(D)]
+    zero = ca.SX(0.0)
+
+    robots = []
+    for k in range(K):
+        ps = layout.param_slices(k)
+        ss = layout.state_slices(k)
+        xref = [x[ss["xref"]][i] for i in range(D)]
+        theta = _mat(x[ss["theta"]], nz, F)
+        K_f = _mat(x[ss["K_f"]], F, D)
+        # z = [ẋ_o, F_t*, N_cg = 0 (planar), Φ]
+        z: list[Any] = [*xo, *F_ref, zero, zero, zero]
+        if layout.n_centres:
+            q = len(layout.rbf_input)
+            C = _mat(p[ps["centres"]], layout.n_centres, q)
+            inv2s2 = p[ps["inv2s2"]]
+            zin = [xo[i] for i in layout.rbf_input]
+            for c in range(layout.n_centres):
+                s = (C[c, 0] - zin[0]) * (C[c, 0] - zin[0])
+                for j in range(1, q):
+                    s = s + (C[c, j] - zin[j]) * (C[c, j] - zin[j])
+                z.append(ca.exp(-s * inv2s2[c]))
+            if layout.rbf_bias:
+                z.append(ca.SX(1.0))
+        e = [xo[i] - xref[i] for i in range(D)]
+        w = _row_vec_times(e, _mat(p[ps["PB"]], D, F), D, F)  # eᵀ P B̂_k (2,)
+        gam = p[ps["gamma"]]
+        th_new = ca.SX.zeros(nz, F)
+        for i in range(nz):
+            for j in range(F):
+                th_new[i, j] = theta[i, j] - dt * (gam[i] * (z[i] * w[j]))
+        Fk = _row_vec_times(z, th_new, nz, F)
+        Fmax = p[ps["F_max"]]
+        if layout.aware:
+            Fd = p[ps["F_delta"]]
+            mu, mu_k = p[ps["mu"]], p[ps["mu_k"]]
+            bar = []
+            for j in range(F):
+                v = Fk[j]
+                up = (v + mu * Fd[j]) * mu_k
+                lo = (v - mu * Fd[j]) * mu_k
+                bar.append(ca.if_else(v > Fd[j], up, ca.if_else(v < -Fd[j], lo, v)))
+        else:
+            bar = list(Fk)
+        app = [ca.fmin(ca.fmax(bar[j], -Fmax[j]), Fmax[j]) for j in range(F)]
+        dF = [app[j] - Fk[j] for j in range(F)]
+        sat = ca.logic_or(dF[0] != 0.0, dF[1] != 0.0) if layout.aware else ca.SX(0.0)
+        if layout.aware:
+            ws = _row_vec_times(e, _mat(p[ps["PBs"]], D, D), D, D)  # eᵀ P B* (3,)
+            Gf = _mat(p[ps["gamma_f"]], F, F)
+            Kf_new = ca.SX.zeros(F, D)
+            for i in range(F):
+                for j in range(D):
+                    g = Gf[i, 0] * (dF[0] * ws[j])
+                    for m in range(1, F):
+                        g = g + Gf[i, m] * (dF[m] * ws[j])
+                    Kf_new[i, j] = ca.if_else(sat, K_f[i, j] + dt * g, K_f[i, j])
+            own = _row_vec_times(dF, Kf_new, F, D)  # K_f⁺ᵀ ΔF (3,)
+        else:
+            Kf_new = K_f
+            own = [zero, zero, zero]
+        robots.append(
+            {
+                "ps": ps,
+                "xref": xref,
+                "theta": theta,
+                "K_f": K_f,
+                "th_new": th_new,
+                "Kf_new": Kf_new,
+                "F": Fk,
+                "bar": bar,
+                "app": app,
+                "dF": dF,
+                "sat": sat,
+                "own": own,
+                "on": p[ps["on"]][0],
+            }
+        )
+
+    x_next = []
+    y: list[Any] = [x[i] for i in range(6)]
+    for k, r in enumerate(robots):
+        ps = r["ps"]
+        on = r["on"]
+        uk = list(F_ref)  # F_t* − N_cg with N_cg = 0
+        if layout.aware:
+            uk = [uk[i] + r["own"][i] for i in range(D)]
+            for j, other in enumerate(robots):  # the bus delivers in publication (robot) order
+                if j == k:
+                    continue
+                uk = [
+                    uk[i] + ca.if_else(ca.logic_and(other["on"], other["sat"]), other["own"][i], 0)
+                    for i in range(D)
+                ]
+        A = _mat(p[ps["A"]], D, D)
+        B = _mat(p[ps["B"]], D, D)
+        Ax = _mat_vec(A, r["xref"], D, D)
+        Bu = _mat_vec(B, uk, D, D)
+        xr_new = [r["xref"][i] + dt * (Ax[i] + Bu[i]) for i in range(D)]
+        x_next.append(r)
+        r["xr_new"] = xr_new
+        y += [*r["xref"], *r["F"], *r["bar"], *r["app"], *r["dF"]]
+        y += [ca.logic_and(on, r["sat"]), r["F"][0] * r["F"][0] + r["F"][1] * r["F"][1]]
+
+    # plant: RK4 of PlanarObjectPlant.step with forces held over the step (off robots: 0)
+    fx = [ca.if_else(r["on"], r["app"][0], 0) for r in robots]
+    fy = [ca.if_else(r["on"], r["app"][1], 0) for r in robots]
+    gx = [p[r["ps"]["grasp"]][0] for r in robots]
+    gy = [p[r["ps"]["grasp"]][1] for r in robots]
+    fsx, fsy = _sum(fx), _sum(fy)
+    a1 = _sum([gx[k] * fy[k] for k in range(K)]) - _sum([gy[k] * fx[k] for k in range(K)])
+    a2 = _sum([gx[k] * fx[k] for k in range(K)]) + _sum([gy[k] * fy[k] for k in range(K)])
+    px, py, th = x[0], x[1], x[2]
+    vx, vy, om = x[3], x[4], x[5]
+    h = 0.5 * dt
+    cos, sin = ca.cos, ca.sin
+    ax1, ay1 = (fsx - mu_l * vx) * inv_m, (fsy - mu_l * vy) * inv_m
+    aw1 = (cos(th) * a1 - sin(th) * a2 - mu_r * om) * inv_i
+    vx2, vy2, w2, th2 = vx + h * ax1, vy + h * ay1, om + h * aw1, th + h * om
+    ax2, ay2 = (fsx - mu_l * vx2) * inv_m, (fsy - mu_l * vy2) * inv_m
+    aw2 = (cos(th2) * a1 - sin(th2) * a2 - mu_r * w2) * inv_i
+    vx3, vy3, w3, th3 = vx + h * ax2, vy + h * ay2, om + h * aw2, th + h * w2
+    ax3, ay3 = (fsx - mu_l * vx3) * inv_m, (fsy - mu_l * vy3) * inv_m
+    aw3 = (cos(th3) * a1 - sin(th3) * a2 - mu_r * w3) * inv_i
+    vx4, vy4, w4, th4 = vx + dt * ax3, vy + dt * ay3, om + dt * aw3, th + dt * w3
+    ax4, ay4 = (fsx - mu_l * vx4) * inv_m, (fsy - mu_l * vy4) * inv_m
+    aw4 = (cos(th4) * a1 - sin(th4) * a2 - mu_r * w4) * inv_i
+    s6 = dt / 6.0
+    xn: list[Any] = [
+        px + s6 * (vx + 2 * vx2 + 2 * vx3 + vx4),
+        py + s6 * (vy + 2 * vy2 + 2 * vy3 + vy4),
+        th + s6 * (om + 2 * w2 + 2 * w3 + w4),
+        vx + s6 * (ax1 + 2 * ax2 + 2 * ax3 + ax4),
+        vy + s6 * (ay1 + 2 * ay2 + 2 * ay3 + ay4),
+        om + s6 * (aw1 + 2 * aw2 + 2 * aw3 + aw4),
+    ]
+    for r in robots:
+        on = r["on"]
+        new = [
+            *r["xr_new"],
+            *ca.vertsplit(ca.vec(r["th_new"].T)),
+            *ca.vertsplit(ca.vec(r["Kf_new"].T)),
+        ]
+        old = [*r["xref"], *ca.vertsplit(ca.vec(r["theta"].T)), *ca.vertsplit(ca.vec(r["K_f"].T))]
+        xn += [ca.if_else(on, a, b) for a, b in zip(new, old, strict=True)]
+    return ca.Function(
+        "da3c_team_step",
+        [x, u, p],
+        [ca.vertcat(*xn), ca.vertcat(*y)],
+        ["x", "u", "p"],
+        ["x_next", "y"],
+    )
+
+
+def _sum(values: list[Any]) -> Any:
+    """Σ values in index order (as numpy's sum over 2–6 entries)."""
+    acc = values[0]
+    for v in values[1:]:
+        acc = acc + v
+    return acc
+
+
+def build_chunk(layout: TeamStepLayout, n: int) -> ca.Function:
+    """``team_chunk(x0, U, p, n_used) -> (x_n, Y)``: ``n`` steps of :func:`build_step` in one
+    call, U (3, n) the per-step inputs, Y (ny, n) the per-step outputs; steps i >= n_used leave
+    the state unchanged (their outputs are to be ignored)."""
+    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+        raise InvalidInputError("n", "a positive number of steps per chunk", n)
+    step = build_step(layout)
+    x0 = ca.MX.sym("x0", layout.n_state)
+    U = ca.MX.sym("U", D, n)
+    p = ca.MX.sym("p", layout.n_param)
+    n_used = ca.MX.sym("n_used")
+    xk = x0
+    ys = []
+    for i in range(n):
+        x_next, y = step(xk, U[:, i], p)
+        xk = x_next if i == 0 else ca.if_else(i < n_used, x_next, xk)
+        ys.append(y)
+    return ca.Function(
+        f"da3c_team_chunk_{layout.n_robots}_{layout.n_features}_{int(layout.aware)}_{n}",
+        [x0, U, p, n_used],
+        [xk, ca.horzcat(*ys)],
+        ["x0", "U", "p", "n_used"],
+        ["x_n", "Y"],
+    )
+
+
+__all__ = ["ROBOT_OUT", "TeamStepLayout", "build_chunk", "build_step"]
