@@ -27,6 +27,13 @@ PAPER = {"aware": {"mean_abs_error": [0.009, 0.013]}}
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_common_arguments(parser, "e2")
+    parser.add_argument(
+        "--engine",
+        choices=("python", "generated", "casadi", "auto"),
+        default="python",
+        help="simulator engine: the Python reference (default) or the generated-code fast path "
+        "(da3c_opt.sim.fast_team; box saturation, lossless bus)",
+    )
 
 
 def run_e2(
@@ -34,6 +41,7 @@ def run_e2(
     duration: float | None = None,
     saturation: str | None = None,
     progress: bool = False,
+    engine: str = "python",
 ) -> dict[str, Any]:
     """Run both variants; returns ``{"aware": TeamRun, "agnostic": TeamRun}``."""
     from da3c_opt.sim.scenario import Scenario, load_scenario
@@ -42,7 +50,13 @@ def run_e2(
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
     return {
         v: simulate(
-            sc, v, aware=(v == "aware"), saturation=saturation, duration=duration, progress=progress
+            sc,
+            v,
+            aware=(v == "aware"),
+            saturation=saturation,
+            duration=duration,
+            progress=progress,
+            engine=engine,
         )
         for v in ("aware", "agnostic")
     }
@@ -59,7 +73,13 @@ def run(args: argparse.Namespace) -> int:
 
     sc = scenario_from_args(args, "e2")
     dur = duration_from_args(args, sc)
-    runs = run_e2(sc, dur, getattr(args, "saturation", None), show_progress(args))
+    runs = run_e2(
+        sc,
+        dur,
+        getattr(args, "saturation", None),
+        show_progress(args),
+        getattr(args, "engine", "python"),
+    )
     summary = summarise(runs)
     out = out_dir(args, "e2")
     for k, r in runs.items():

@@ -27,6 +27,13 @@ from da3c_opt.sim.experiment_io import (
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_common_arguments(parser, "e4")
+    parser.add_argument(
+        "--engine",
+        choices=("python", "generated", "casadi", "auto"),
+        default="python",
+        help="simulator engine: the Python reference (default) or the generated-code fast path "
+        "(da3c_opt.sim.fast_team; box saturation, lossless bus)",
+    )
 
 
 def run_e4(
@@ -34,13 +41,16 @@ def run_e4(
     duration: float | None = None,
     saturation: str | None = None,
     progress: bool = False,
+    engine: str = "python",
 ) -> Any:
     """One DA3C run of the scenario (a :class:`~da3c_opt.sim.team.TeamRun`)."""
     from da3c_opt.sim.scenario import Scenario, load_scenario
     from da3c_opt.sim.team import simulate
 
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
-    return simulate(sc, "e4", saturation=saturation, duration=duration, progress=progress)
+    return simulate(
+        sc, "e4", saturation=saturation, duration=duration, progress=progress, engine=engine
+    )
 
 
 def event_times(run: Any) -> list[float]:
@@ -94,7 +104,13 @@ def run(args: argparse.Namespace) -> int:
 
     sc = scenario_from_args(args, "e4")
     dur = duration_from_args(args, sc)
-    r = run_e4(sc, dur, getattr(args, "saturation", None), show_progress(args))
+    r = run_e4(
+        sc,
+        dur,
+        getattr(args, "saturation", None),
+        show_progress(args),
+        getattr(args, "engine", "python"),
+    )
     summary = summarise(r)
     out = out_dir(args, "e4")
     write_npz(r, out / "e4.npz")
