@@ -51,10 +51,30 @@ def max_box(
     Jm = check_jacobian(J)
     m, n = Jm.shape
     lo, hi, b = torque_bounds(n, tau_max, bias, tau_min)
-    check_bias_feasible(lo, hi, b)
     w = np.ones(m) if weights is None else as_positive_vector(weights, "weights", m)
-    a = np.abs(Jm).T @ w  # (n,)
-    slack = np.minimum(hi - b, b - lo)
+    return max_box_unchecked(Jm, lo, hi, b, w)
+
+
+def max_box_unchecked(
+    J: FloatArray, lo: FloatArray, hi: FloatArray, bias: FloatArray, weights: FloatArray
+) -> BoxResult:
+    """:func:`max_box` without validating its inputs, for internal callers that built them
+    (the E5 loop: constant limits, its own Jacobian and RNEA bias). Same numbers and the same
+    errors for feasibility (Appendix A, F_kmax).
+
+    Args:
+        J: (m, n) finite float64 task Jacobian, 1 <= m <= 6.
+        lo, hi: (n,) torque limits [N·m], lo < hi (e.g. ``-tau_max``, ``tau_max``).
+        bias: (n,) finite dynamics bias H q̈ + C q̇ + G [N·m].
+        weights: (m,) strictly positive box aspect.
+
+    Raises:
+        InfeasibleError: the bias already exceeds the limits.
+        UnboundedError: every torque is independent of F (J = 0).
+    """
+    check_bias_feasible(lo, hi, bias)
+    a = np.abs(J).T @ weights  # (n,)
+    slack = np.minimum(hi - bias, bias - lo)
     with np.errstate(divide="ignore"):
         t = np.where(a > 1e-15, slack / np.where(a > 1e-15, a, 1.0), np.inf)
     i = int(np.argmin(t))
@@ -62,4 +82,4 @@ def max_box(
         raise UnboundedError(
             "J", "J = 0: no joint torque depends on the force, the box is unbounded"
         )
-    return BoxResult(half_widths=t[i] * w, scale=float(t[i]), limiting_joint=i)
+    return BoxResult(half_widths=t[i] * weights, scale=float(t[i]), limiting_joint=i)

@@ -548,20 +548,45 @@ class AdaptiveController:
             )
         return self._delta
 
-    def _saturate(self, F: FloatArray, obs: Observation) -> SaturationResult:
+    def _saturate(self, F: FloatArray, obs: Observation, checked: bool = True) -> SaturationResult:
         cfg = self.config
         if cfg.saturation == "box":
-            F_max = self._f_max(obs, required=True)
-            assert F_max is not None
+            if checked or obs.F_max is None:  # (a missing limit raises in both modes)
+                F_max = self._f_max(obs, required=True)
+                assert F_max is not None
+            else:
+                F_max = obs.F_max
             if not cfg.aware:
                 return _clip_box(F, F_max)
             return _mu_box(F, F_max, F_max - self._delta_for(F_max), cfg.mu)
         if obs.polytope is None:
             raise InvalidInputError("obs.polytope", "(A, b) of the robot's force polytope")
-        try:
+        if checked:
+            A, b = self._check_polytope(obs.polytope)
+        else:
             A, b = obs.polytope
+        absA = np.abs(A)
+        row = absA.sum(axis=1)
+        if not row.min() > 0.0:  # 0·F <= b > 0: rows that never bind (e.g. a joint with Jᵀ = 0)
+            keep = row > 0.0
+            A, b, row, absA = A[keep], b[keep], row[keep], absA[keep]
+        if not cfg.aware:
+            return _clip_polytope(F, A, b, self._hints[1])
+        F_max = self._f_max(obs, required=False) if checked else obs.F_max
+        if F_max is None:
+            # the largest centred cube inside the polytope scales delta_fraction
+            F_max = np.full(self.f, float((b / row).min()))
+        delta = self._delta_for(F_max)
+        b_delta = b - absA @ delta  # the δ-eroded polytope (saturation.erode_polytope)
+        if not b_delta.min() > 0.0:
+            _erode(A, b, delta)  # raises the documented error naming ``delta``
+        return _mu_polytope(F, A, b, b_delta, cfg.mu, self._hints)
+
+    def _check_polytope(self, polytope: Any) -> tuple[FloatArray, FloatArray]:
+        try:
+            A, b = polytope
         except (TypeError, ValueError):
-            raise InvalidInputError("obs.polytope", "a pair (A, b)", obs.polytope) from None
+            raise InvalidInputError("obs.polytope", "a pair (A, b)", polytope) from None
         if not (type(A) is np.ndarray and A.dtype == np.float64):
             A = _real_array(A, "obs.polytope")
         if not (type(b) is np.ndarray and b.dtype == np.float64):
@@ -575,22 +600,7 @@ class AdaptiveController:
             raise InvalidInputError(
                 "obs.polytope", "finite (A, b) with b > 0 (zero force strictly inside)"
             )
-        absA = np.abs(A)
-        row = absA.sum(axis=1)
-        if not row.min() > 0.0:  # 0·F <= b > 0: rows that never bind (e.g. a joint with Jᵀ = 0)
-            keep = row > 0.0
-            A, b, row, absA = A[keep], b[keep], row[keep], absA[keep]
-        if not cfg.aware:
-            return _clip_polytope(F, A, b, self._hints[1])
-        F_max = self._f_max(obs, required=False)
-        if F_max is None:
-            # the largest centred cube inside the polytope scales delta_fraction
-            F_max = np.full(self.f, float((b / row).min()))
-        delta = self._delta_for(F_max)
-        b_delta = b - absA @ delta  # the δ-eroded polytope (saturation.erode_polytope)
-        if not b_delta.min() > 0.0:
-            _erode(A, b, delta)  # raises the documented error naming ``delta``
-        return _mu_polytope(F, A, b, b_delta, cfg.mu, self._hints)
+        return A, b
 
     def _n_cg(self, x: FloatArray) -> FloatArray:
         if self.planar:
@@ -609,15 +619,28 @@ class AdaptiveController:
             raise InvalidInputError("dt", "a positive finite time step [s]", dt)
         return float(dt)
 
-    def compute(self, obs: Observation, dt: float | None = None) -> ControlOutput:
+    def compute(
+        self, obs: Observation, dt: float | None = None, *, checked: bool = True
+    ) -> ControlOutput:
         """The control output at obs.t from the current state; does not change the state.
 
         With ``integration="semi_implicit"`` (default) the output uses the gains already
         updated with e(t) over the coming step, so ``dt`` [s] is required (unless
         ``adapt=False``). Call :meth:`advance` with the returned output to move the state by the
         same dt, or use :meth:`step` for both.
+
+        ``checked=False`` is the unchecked fast path for observations built by trusted code
+        (the E5 loop, team simulators): ``obs`` must be an :class:`Observation` whose
+        ``xdot_o``, ``F_ref`` are finite float64 ndarrays of shape (d,), ``F_max`` (when given)
+        a finite float64 (f,) ndarray > 0, ``polytope`` (when given) finite float64 (A, b)
+        with b > 0, ``t`` a finite number and ``dt`` a positive finite float. Nothing of that
+        is checked (a missing F_max of the box variant and δ >= F_max still raise); the
+        output is bit-for-bit the one of the checked call (``tests/test_fast_paths.py``).
         """
-        x, F_ref = self._check_obs(obs)
+        if checked:
+            x, F_ref = self._check_obs(obs)
+        else:
+            x, F_ref = obs.xdot_o, obs.F_ref
         d = self.d
         n_cg = self._n_cg(x)
         z = np.empty(self._nz)
@@ -634,7 +657,7 @@ class AdaptiveController:
                 raise InvalidInputError(
                     "dt", "the step [s] (compute() with integration='semi_implicit')"
                 )
-            step_dt = self._check_dt(dt)
+            step_dt = self._check_dt(dt) if checked else float(dt)
             theta = theta - step_dt * self._theta_rate(z, e)
         F = z @ theta  # (f,)
         if not float(F @ F) < 1e200:  # |F| >= 1e100, or NaN
@@ -642,7 +665,7 @@ class AdaptiveController:
                 f"{self.name}: the control law produced a non-finite or absurd force {F} "
                 "(the adaptive gains diverged; lower the adaptation gains or the time step)"
             )
-        sat = self._saturate(F, obs)
+        sat = self._saturate(F, obs, checked)
         message = None
         K_f_new = None
         if step_dt is not None and self.config.aware and (sat.saturated or self._sigma > 0.0):
@@ -700,17 +723,31 @@ class AdaptiveController:
         return self._gamma_f @ G
 
     def advance(
-        self, output: ControlOutput, messages: tuple[DeficiencyMessage, ...], dt: float
+        self,
+        output: ControlOutput,
+        messages: tuple[DeficiencyMessage, ...],
+        dt: float,
+        *,
+        checked: bool = True,
     ) -> None:
         """Integrate the modified reference model and the adaptive laws over dt [s], using the
         signals of ``output`` (from the last :meth:`compute`) and the other robots' deficiency
-        messages delivered for this step (module docstring: integration)."""
+        messages delivered for this step (module docstring: integration).
+
+        ``checked=False`` (trusted callers, e.g. after ``compute(..., checked=False)``): dt is
+        not validated nor compared with the dt given to :meth:`compute` (it must be the same
+        positive float), the messages' wrench shapes are not checked; ``output`` must still be
+        the last compute()'s. Same state afterwards as the checked call, bit for bit.
+        """
         pend = self._pending
         if pend is None or pend.output is not output:
             raise InvalidInputError("output", "the ControlOutput of the last compute() call")
-        dt = self._check_dt(dt)
-        if pend.dt is not None and abs(pend.dt - dt) > 1e-12 * dt:
-            raise InvalidInputError("dt", f"the dt given to compute() ({pend.dt})", dt)
+        if checked:
+            dt = self._check_dt(dt)
+            if pend.dt is not None and abs(pend.dt - dt) > 1e-12 * dt:
+                raise InvalidInputError("dt", f"the dt given to compute() ({pend.dt})", dt)
+        else:
+            dt = float(dt)
         self._pending = None
         d = self.d
         u = pend.F_ref - pend.n_cg
@@ -720,7 +757,7 @@ class AdaptiveController:
                 if msg.sender == self.name:
                     continue
                 w = msg.wrench
-                if np.shape(w) != (d,):
+                if checked and np.shape(w) != (d,):
                     raise InvalidInputError(
                         "messages", f"wrench of shape ({d},) from {msg.sender!r}", np.shape(w)
                     )

@@ -37,6 +37,7 @@ Choices where the paper is silent (see ``docs/manipulability.md``):
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -44,11 +45,10 @@ from typing import Any
 import numpy as np
 
 from da3c_opt._validate import FloatArray, as_array, as_positive_scalar, as_spd, as_vector
-from da3c_opt.errors import InvalidInputError, UnknownNameError
+from da3c_opt.errors import Da3cError, InvalidInputError, UnknownNameError
 from da3c_opt.geometry.spd import (
-    distance,
-    log_map,
-    mandel,
+    _eig_fn,
+    _sqrt_and_isqrt,
     mandel_index_arrays,
     mandel_unchecked,
 )
@@ -94,17 +94,54 @@ def scale_target(M_target: Any, M_current: Any, scale: str | float = "volume") -
     """
     Mc = as_spd(M_current, "M_current")
     Mt = as_spd(M_target, "M_target", Mc.shape[0])
+    return _scale_target_unchecked(Mt, Mc, _check_scale(scale))
+
+
+def _check_scale(scale: Any) -> str | float:
+    """``"volume"``, ``"none"`` or a positive force [N] (validated)."""
     if isinstance(scale, str):
-        if scale == "volume":
-            m = Mt.shape[0]
-            _, ld_c = np.linalg.slogdet(Mc)
-            _, ld_t = np.linalg.slogdet(Mt)
-            return np.asarray(Mt * np.exp((ld_c - ld_t) / m), dtype=float)
-        if scale == "none":
-            return Mt
+        if scale in ("volume", "none"):
+            return scale
         raise UnknownNameError("scale", scale, ["volume", "none", "<force [N]>"])
-    F = as_positive_scalar(scale, "scale")
+    return as_positive_scalar(scale, "scale")
+
+
+# Unchecked SPD handling for matrices this module built itself: ``as_spd`` of a valid SPD
+# matrix returns its symmetrised copy 0.5 (A + Aᵀ); the helpers below take that copy as given
+# (computed once per step, ``_sym``) and skip the symmetry / eigenvalue checks, with the same
+# floating-point operations as the validated geometry functions (bit-identical results).
+def _sym(A: FloatArray) -> FloatArray:
+    """0.5 (A + Aᵀ): what :func:`as_spd` returns for a valid (m, m) SPD matrix A."""
+    return 0.5 * (A + A.T)
+
+
+def _scale_target_unchecked(Mt: FloatArray, Mc: FloatArray, scale: str | float) -> FloatArray:
+    """:func:`scale_target` for symmetric SPD Mt, Mc (symmetrised, as ``as_spd`` returns them)
+    and a validated ``scale``."""
+    if scale == "volume":
+        m = Mt.shape[0]
+        _, ld_c = np.linalg.slogdet(Mc)
+        _, ld_t = np.linalg.slogdet(Mt)
+        return np.asarray(Mt * np.exp((ld_c - ld_t) / m), dtype=float)
+    if scale == "none":
+        return Mt
+    F = float(scale)
     return np.asarray(Mt * (F * F / np.linalg.eigvalsh(Mt)[-1]), dtype=float)
+
+
+def _log_map_unchecked(A: FloatArray, B: FloatArray) -> FloatArray:
+    """:func:`da3c_opt.geometry.spd.log_map` for symmetric SPD A, B (same operations)."""
+    s, si = _sqrt_and_isqrt(A)
+    inner = _eig_fn(si @ B @ si, np.log)
+    out = s @ inner @ s
+    return 0.5 * (out + out.T)
+
+
+def _distance_unchecked(A: FloatArray, B: FloatArray) -> float:
+    """:func:`da3c_opt.geometry.spd.distance` for symmetric SPD A, B (same operations)."""
+    _, si = _sqrt_and_isqrt(A)
+    lam = np.linalg.eigvalsh(si @ B @ si)
+    return float(np.sqrt(np.sum(np.log(lam) ** 2)))
 
 
 @dataclass(frozen=True)
@@ -166,17 +203,36 @@ def tracking_terms(
     if metric not in METRICS:
         raise UnknownNameError("metric", str(metric), list(METRICS))
     r = rb.rows(rows)
-    m = len(r)
-    Mt0 = as_spd(M_target, "M_target", m)
+    Mt0 = as_spd(M_target, "M_target", len(r))
     lam_f = as_positive_scalar(wfme_damping, "wfme_damping", allow_zero=True)
+    sc = _check_scale(scale)
+    return _tracking_terms(rb, qv, Mt0, lam, r, sc, metric, jacobian_backend, lam_f)
+
+
+def _tracking_terms(
+    rb: RobotModel,
+    qv: FloatArray,
+    Mt0: FloatArray,
+    lam: float,
+    r: tuple[int, ...],
+    scale: str | float,
+    metric: str,
+    jacobian_backend: str,
+    lam_f: float,
+) -> TrackingTerms:
+    """:func:`tracking_terms` on validated arguments (Mt0 symmetrised SPD, as ``as_spd``
+    returns it; ``scale`` from :func:`_check_scale`), with unchecked SPD handling of the
+    matrices built here (M^f, the scaled target)."""
+    m = len(r)
     fm = force_manipulability(rb, qv, rows=r, backend=jacobian_backend, damping=lam_f)
     J = np.asarray(fm.task_jacobian, dtype=float)
     Jp = damped_pinv(J, lam)
     N = np.eye(rb.n) - Jp @ J
     M = np.asarray(fm.matrix, dtype=float)
-    Mt = scale_target(Mt0, M, scale)
+    Ms = _sym(M)  # as_spd(M), once
+    Mt = _scale_target_unchecked(Mt0, Ms, scale)
     jac = np.asarray(fm.jacobian, dtype=float)
-    L = log_map(M, Mt)
+    L = _log_map_unchecked(Ms, _sym(Mt))
     if metric == "affine":
         S = _sqrt_inv(M)
         err = mandel_unchecked(S @ L @ S)  # = mandel(logm(M^-½ M_t M^-½))
@@ -188,8 +244,13 @@ def tracking_terms(
         jac = mandel_unchecked(S @ dM @ S).T
         dist = float(np.linalg.norm(err))  # δ(M, M_t) = ‖logm(M^-½ M_t M^-½)‖_F
     else:
-        err = mandel(L)
-        dist = float(distance(M, Mt))
+        err = mandel_unchecked(_sym(L))  # = mandel(L)
+        dist = _distance_unchecked(Ms, _sym(Mt))
+    if not math.isfinite(float(err @ err)):  # an ill-conditioned M^f (never NaN downstream)
+        raise Da3cError(
+            f"force-manipulability tracking at q = {qv.tolist()}: the WFME is numerically "
+            "singular (non-finite ellipsoid error); raise wfme_damping"
+        )
     return TrackingTerms(
         J=J,
         J_pinv=Jp,
@@ -309,6 +370,51 @@ def tracking_velocity_step(
     xd = as_vector(xdot_task, "xdot_task", terms.J.shape[0])
     g = gain_vector(gain, terms.error.size)
     md = as_positive_scalar(manip_damping, "manip_damping", allow_zero=True)
+    return _velocity_step(terms, xd, g, projection, md)
+
+
+def tracking_velocity_step_unchecked(
+    robot: RobotModel,
+    q: FloatArray,
+    xdot_task: FloatArray,
+    M_target: FloatArray,
+    gain_k: FloatArray,
+    damping: float,
+    rows: tuple[int, ...],
+    *,
+    scale: str | float = "volume",
+    metric: str = "affine",
+    projection: str = "projected",
+    manip_damping: float = 0.05,
+    jacobian_backend: str = "numeric",
+    wfme_damping: float = 1e-4,
+) -> TrackingStep:
+    """:func:`tracking_velocity_step` (``eqn:null_space_geometry_tracking``) for trusted
+    callers that validated their arguments once (the E5 loop): nothing is checked and the
+    SPD matrices built inside are not re-validated; same result bit for bit.
+
+    Args:
+        robot: a :class:`RobotModel`.
+        q: (n,) finite float64 joint positions [rad].
+        xdot_task: (m,) finite float64 task velocity [m/s].
+        M_target: (m, m) symmetric SPD target, e.g. ``as_spd(M)`` (the symmetrised copy).
+        gain_k: (k,) float64 K_M diagonal >= 0 (:func:`gain_vector`).
+        damping: λ >= 0 [m]; rows: validated task rows (``robot.rows(...)``).
+        scale, metric, projection, manip_damping, jacobian_backend, wfme_damping: valid values
+            (see :func:`tracking_velocity_step`).
+
+    Raises:
+        Da3cError: the WFME is numerically singular (non-finite error; never NaN).
+    """
+    terms = _tracking_terms(
+        robot, q, M_target, damping, rows, scale, metric, jacobian_backend, wfme_damping
+    )
+    return _velocity_step(terms, xdot_task, gain_k, projection, manip_damping)
+
+
+def _velocity_step(
+    terms: TrackingTerms, xd: FloatArray, g: FloatArray, projection: str, md: float
+) -> TrackingStep:
     dq_task = terms.J_pinv @ xd
     dq_null = null_space_step(terms, g, projection, md)
     dq = dq_task + dq_null
@@ -351,4 +457,5 @@ __all__ = [
     "scale_target",
     "tracking_terms",
     "tracking_velocity_step",
+    "tracking_velocity_step_unchecked",
 ]

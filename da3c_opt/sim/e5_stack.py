@@ -13,11 +13,12 @@ from typing import Any
 
 import numpy as np
 
-from da3c_opt._validate import FloatArray
-from da3c_opt.capability import max_box
+from da3c_opt._validate import FloatArray, as_spd
+from da3c_opt.capability.box import max_box_unchecked
 from da3c_opt.control.admittance import damped_pinv
 from da3c_opt.errors import Da3cError, InvalidInputError
-from da3c_opt.manipulability.tracking import tracking_velocity_step
+from da3c_opt.geometry.polytopes import torque_bounds
+from da3c_opt.manipulability.tracking import gain_vector, tracking_velocity_step_unchecked
 from da3c_opt.sim.e5_config import E5Config, RobotSpec
 
 
@@ -61,7 +62,8 @@ class RobotStack:
 
     Hot-path notes (same numbers as the straightforward code, to rounding): validation happens
     once, at construction (the spec, the configuration, the IK); the loop uses the unchecked
-    fast paths of the controllers, PyBullet and the coupling, one pinocchio
+    fast paths of the controllers (the DA3C controller's ``checked=False``, ``max_box_unchecked``,
+    ``tracking_velocity_step_unchecked``), PyBullet and the coupling, one pinocchio
     ``computeFrameJacobian`` per configuration (J and the end-effector placement together), 2-D
     rotations and grasp-point kinematics in plain floats, and writes its log rows straight into
     preallocated arrays.
@@ -142,13 +144,20 @@ class RobotStack:
         self.active = True
         self.F_meas = np.zeros(3)
         self.M_target = np.eye(3)  # nominal task ellipsoid: a sphere (as in E3)
+        # validated once for the loop's unchecked tracking call (rows x, y, z of the base frame)
+        self._track_rows = self.model.rows((0, 1, 2))
+        self._track_target = as_spd(self.M_target, "M_target", 3)
+        self._track_gain = gain_vector(cfg.manipulability_gain, 6)
         mdl = self.model.model
         self._mdl = mdl
         self._fid = self.model._fid
         self._lwa = pin.LOCAL_WORLD_ALIGNED
         self._frame_jacobian = pin.computeFrameJacobian
         self._rnea = pin.rnea
-        self._max_box = max_box
+        self._max_box = max_box_unchecked
+        # validated once for the loop's unchecked max_box: limits ±τmax, a cube (weights 1)
+        self._tau_lo, self._tau_hi, _ = torque_bounds(n, self.model.tau_max)
+        self._box_w = np.ones(2)
         self._data_q = mdl.createData()
         self._data_d = mdl.createData()
         self._data_cap = mdl.createData()
@@ -203,7 +212,7 @@ class RobotStack:
         J_w = self.R @ J_b
         bias = self._rnea(self._mdl, self._data_cap, q, dq, self.ddq_d)  # a new array
         try:
-            hw = self._max_box(J_w[:2], self._tau_max, bias).half_widths
+            hw = self._max_box(J_w[:2], self._tau_lo, self._tau_hi, bias, self._box_w).half_widths
         except Da3cError:  # bias beyond the limits: no capability left (never NaN)
             hw = np.full(2, 1e-6)
         return np.asarray(np.minimum(hw, self.spec.f_max))
@@ -223,7 +232,10 @@ class RobotStack:
         F_kmax = self._F_kmax
         # two-phase step: every robot computes and publishes first, then each one integrates its
         # reference with the messages of the same instant (:meth:`finish`)
-        out = self.ctl.compute(self._Observation(t, xdot_o, F_ref, (), F_max=F_kmax), self.dt)
+        # the observation is built here from arrays this loop made (float64, right shapes,
+        # finite): the controller's unchecked path (bit-identical to the checked one)
+        obs = self._Observation(t, xdot_o, F_ref, (), F_max=F_kmax)
+        out = self.ctl.compute(obs, self.dt, checked=False)
         if out.message is not None:
             self.bus.publish(out.message)
         self._out = out
@@ -265,7 +277,7 @@ class RobotStack:
         """Second phase of the step: integrate the modified reference model and the adaptive
         laws with the deficiency messages the bus delivers at t."""
         msgs = self.bus.deliver(t, self.spec.label)
-        self.ctl.advance(self._out, msgs, self.dt)
+        self.ctl.advance(self._out, msgs, self.dt, checked=False)
 
     def couple(self, i: int, obj: Any) -> None:
         """Apply this step's coupling force (on the object at the grasp point, its opposite on
@@ -313,14 +325,14 @@ class RobotStack:
         )
         Jp = damped_pinv(J_d, 1e-3)
         if cfg.manipulability_gain > 0 and i % cfg.manipulability_every == 0:
-            self._dq_null_target = tracking_velocity_step(
+            self._dq_null_target = tracking_velocity_step_unchecked(
                 self.model,
                 self.q_d,
                 xdot_task,
-                self.M_target,
-                cfg.manipulability_gain,
+                self._track_target,
+                self._track_gain,
                 1e-3,
-                (0, 1, 2),
+                self._track_rows,
             ).dq_null
         # blend towards the latest null-space velocity over one update period (a jump would
         # put a spike into q̈_d and hence into the computed torque)
