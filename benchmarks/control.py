@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import statistics
 import sys
@@ -337,6 +338,21 @@ def bench_sim_realtime(duration: float) -> dict[str, Any]:
             "real_time_factor": duration / wall,
             "controller_share": spent[0] / wall,
         }
+        # the generated-code engine (da3c_opt.sim.fast_team) on the same run, in the same
+        # process; its one-off build + C compile (cached on disk) is timed apart
+        t0 = time.perf_counter()
+        simulate(sc, variant, aware=(variant == "aware"), duration=0.1, engine="generated")
+        build = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        simulate(sc, variant, aware=(variant == "aware"), duration=duration, engine="generated")
+        wall = time.perf_counter() - t0
+        out[f"{variant}, generated"] = {
+            "simulated_s": duration,
+            "wall_s": wall,
+            "real_time_factor": duration / wall,
+            "build_s": build,
+        }
+    out["load_average"] = os.getloadavg()
     return out
 
 
@@ -386,11 +402,21 @@ def main(argv: list[str] | None = None) -> int:
                 f"({r['simulated_s']:.0f} s simulated in {r['wall_s']:.2f} s)"
             )
     for variant, r in result["sim_realtime"].items():
-        if isinstance(r, dict):
+        if isinstance(r, dict) and "controller_share" in r:
             print(
                 f"  sim.team E2 {variant:<15s} real-time factor {r['real_time_factor']:7.1f}x "
                 f"(target 100x; {100 * r['controller_share']:.0f} % of wall time in controllers)"
             )
+        elif isinstance(r, dict):
+            print(
+                f"  sim.team E2 {variant:<20s} real-time factor {r['real_time_factor']:7.1f}x "
+                f"(target 100x; build + compile {r['build_s']:.2f} s, once)"
+            )
+    print(
+        "  load average (1, 5, 15 min): {:.2f} {:.2f} {:.2f}".format(
+            *result["sim_realtime"]["load_average"]
+        )
+    )
     if "box_vs_polytope" in result:
         print("box vs polytope saturation (E2 input, arm limits frozen at q_home):")
         for sat, r in result["box_vs_polytope"].items():

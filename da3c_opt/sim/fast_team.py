@@ -231,6 +231,7 @@ def simulate_generated(
         from tqdm import tqdm
 
         bar = tqdm(total=N, desc=f"{sc.name} {variant}", unit="step", leave=False, mininterval=0.5)
+    pslices = [layout.param_slices(j) for j in range(K)]
     k = 0
     while k < N:
         tk = k * dt
@@ -249,7 +250,7 @@ def simulate_generated(
         pp = plant.params
         p_in[1:5] = (1.0 / pp.mass, 1.0 / pp.inertia, pp.mu_l, pp.mu_r)
         for j in range(K):
-            ps = layout.param_slices(j)
+            ps = pslices[j]
             p_in[ps["on"]] = 1.0 if on[j] else 0.0
             p_in[ps["F_max"]] = F_lim[j]
             if on[j]:
