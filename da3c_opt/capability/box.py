@@ -9,6 +9,7 @@ worst torque of joint i is b_i ± t Σ_j |J_ji| w_j, hence the exact largest sca
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -72,13 +73,14 @@ def max_box_unchecked(
         InfeasibleError: the bias already exceeds the limits.
         UnboundedError: every torque is independent of F (J = 0).
     """
-    check_bias_feasible(lo, hi, bias)
     a = np.abs(J).T @ weights  # (n,)
     slack = np.minimum(hi - bias, bias - lo)
-    with np.errstate(divide="ignore"):
-        t = np.where(a > 1e-15, slack / np.where(a > 1e-15, a, 1.0), np.inf)
+    if slack.min() < 0.0:  # bias > hi or bias < lo somewhere (the sign of hi − b is exact)
+        check_bias_feasible(lo, hi, bias)  # raises, naming the joints
+    ok = a > 1e-15
+    t = np.where(ok, slack / np.where(ok, a, 1.0), np.inf)  # (no division by zero)
     i = int(np.argmin(t))
-    if not np.isfinite(t[i]):
+    if not math.isfinite(t[i]):
         raise UnboundedError(
             "J", "J = 0: no joint torque depends on the force, the box is unbounded"
         )
