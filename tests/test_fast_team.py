@@ -196,3 +196,34 @@ def test_no_compiler_falls_back_to_interpreted(e2, monkeypatch):
         r = fast_team.simulate_generated(e2, "v", True, None, None, 0.2, chunk=13)
     assert any("no C compiler" in str(w.message) for w in rec)
     assert_same_run(r, simulate(e2, "v", duration=0.2))
+
+
+def test_cli_engine_flag_gives_the_same_summary(tmp_path):
+    """``da3c sim e2 --engine generated --json`` prints the Python engine's numbers."""
+    import argparse
+    import contextlib
+    import io
+    import json
+
+    from da3c_opt.sim import e2 as e2_cmd
+
+    out = {}
+    for engine in ("python", "generated"):
+        parser = argparse.ArgumentParser()
+        e2_cmd.add_arguments(parser)
+        parser.add_argument("--json", action="store_true")
+        parser.add_argument("--out", default=None)
+        args = parser.parse_args(
+            ["--engine", engine, "--duration", "1", "--no-plot", "--json", "--out", str(tmp_path)]
+        )
+        buf = io.StringIO()
+        with contextlib.redirect_stdout(buf):
+            assert e2_cmd.run(args) == 0
+        out[engine] = json.loads(buf.getvalue())
+    a, b = out["generated"], out["python"]
+    assert set(a) == set(b) == {"aware", "agnostic"}
+    for v in ("aware", "agnostic"):
+        assert a[v]["messages"] == b[v]["messages"]
+        assert a[v]["max_force_ratio"] == pytest.approx(b[v]["max_force_ratio"], rel=1e-12)
+        np.testing.assert_allclose(a[v]["mean_abs_error"], b[v]["mean_abs_error"], rtol=1e-9)
+        assert a[v]["max_force_ratio"] <= 1.0
