@@ -412,8 +412,11 @@ def section_sim(quick: bool) -> tuple[dict[str, Any], list[Row]]:
     bare = _fin(res["minimal_e2_loop_box"]["real_time_factor"])
     rows: list[Row] = []
     t = TARGETS["sim_rtf"]
-    for variant in ("aware", "agnostic"):
+    variants = [v for v in res["sim_realtime"] if isinstance(res["sim_realtime"][v], dict)]
+    for variant in variants:
         r = res["sim_realtime"][variant]
+        if "real_time_factor" not in r:
+            continue
         rtf = _fin(r["real_time_factor"])
         rows.append(
             Row(

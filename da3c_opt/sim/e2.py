@@ -30,9 +30,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--engine",
         choices=("python", "generated", "casadi", "auto"),
-        default="python",
-        help="simulator engine: the Python reference (default) or the generated-code fast path "
-        "(da3c_opt.sim.fast_team; box saturation, lossless bus)",
+        default="auto",
+        help="simulator engine: 'auto' (default: the generated-code fast path where it applies — "
+        "box saturation, lossless bus — else the Python reference), 'python', 'generated'",
     )
 
 
@@ -78,7 +78,7 @@ def run(args: argparse.Namespace) -> int:
         dur,
         getattr(args, "saturation", None),
         show_progress(args),
-        getattr(args, "engine", "python"),
+        getattr(args, "engine", "auto"),
     )
     summary = summarise(runs)
     out = out_dir(args, "e2")
