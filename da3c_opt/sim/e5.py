@@ -165,7 +165,17 @@ def run_e5(
             for m in members:
                 if m.active:
                     m.finish(t)
-            vref[i] = sum(refs) / len(refs) if refs else V_des[i]
+            if refs:  # the mean of the active robots' copies, in floats (= sum(refs) / len)
+                sx = sy = sw = 0.0
+                for r in refs:
+                    rx, ry, rw = r.tolist()
+                    sx += rx
+                    sy += ry
+                    sw += rw
+                nr = len(refs)
+                vref[i] = (sx / nr, sy / nr, sw / nr)
+            else:
+                vref[i] = V_des[i]
             for m in members:
                 m.couple(i, obj)
             world.apply_viscous_friction(obj)

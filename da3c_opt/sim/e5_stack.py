@@ -172,6 +172,7 @@ class RobotStack:
         self._base_t = tuple(float(x) for x in self.pb.base_position)
         self._g = tuple(float(x) for x in self.grasp)
         self._tau_max = self.model.tau_max
+        self._tau_max_l = self._tau_max.tolist()
         self._p_g = (0.0, 0.0, 0.0)  # this step's grasp point (world), reused by couple()
         self._v_g = (0.0, 0.0, 0.0)
         self._log: dict[str, FloatArray] = {}
@@ -351,7 +352,8 @@ class RobotStack:
         RT = self._RT
         cmd = self.adm.step_unchecked(F_b, RT @ self.F_meas, RT @ np.array(self._v_g))
         self.pb.position_control(cmd.q_cmd, cmd.dq_cmd, check=False)
-        return float((np.abs(tau_applied) / self._tau_max).max())
+        # max_i |τ_i| / τmax_i in floats (same IEEE operations as the NumPy expression)
+        return max(abs(a) / b for a, b in zip(tau_applied.tolist(), self._tau_max_l, strict=True))
 
     def switch_off(self) -> None:
         """The robot lets go: no more coupling force, no more control output (it holds its
