@@ -114,7 +114,7 @@ def safety_table(outcomes: Sequence[Any], duration: float) -> str:
         )
     errs = [o for o in outcomes if o.status.startswith("error")]
     if errs:
-        lines += ["", "Runs stopped by an error:", ""]
+        lines += ["", f"Runs stopped by an error (first 20 of {len(errs)}; all in safety.csv):", ""]
         for o in errs[:20]:
             p = o.params
             lines.append(
