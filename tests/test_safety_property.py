@@ -57,7 +57,7 @@ def test_loop_reproduces_team_simulate() -> None:
     """Without perturbation the reliability loop is the project's simulator, bit for bit."""
     for name, sat in (("e2", "box"), ("e3", "polytope")):
         sc = load_scenario(name)
-        ref = simulate(sc, "x", saturation=sat, duration=0.6)
+        ref = simulate(sc, "x", saturation=sat, duration=0.6, engine="python")
         pr = simulate_perturbed(TeamCase(sc, sat), duration=0.6)
         np.testing.assert_array_equal(ref.F_applied, pr.run.F_applied)
         np.testing.assert_array_equal(ref.xdot, pr.run.xdot)
