@@ -61,6 +61,22 @@ def _result(fut: Future[RunRecord], task: RunTask) -> RunRecord:
         return failed_record(task, f"{type(exc).__name__}: {exc}")
 
 
+def _suspects(
+    in_flight: dict[Future[RunRecord], RunTask], on_record: Callable[[RunRecord], None]
+) -> list[RunTask]:
+    """After the pool broke: record the runs that did finish, return the others (by index)."""
+    rest: list[RunTask] = []
+    for fut, task in in_flight.items():
+        if fut.done():
+            try:
+                on_record(_result(fut, task))
+                continue
+            except BrokenProcessPool:
+                pass
+        rest.append(task)
+    return sorted(rest, key=lambda t: t.index)
+
+
 def _isolate(ctx: Any, suspects: list[RunTask], on_record: Callable[[RunRecord], None]) -> None:
     """Run each suspect alone; a task whose worker dies is recorded as failed."""
     pool = ProcessPoolExecutor(max_workers=1, mp_context=ctx, initializer=worker_stdout_to_stderr)
@@ -103,9 +119,19 @@ def run_local(
         suspects: list[RunTask] = []
         try:
             while queue or in_flight:
+                broken = False
                 while queue and len(in_flight) < IN_FLIGHT_PER_WORKER * n_workers:
                     task = queue.popleft()
-                    in_flight[pool.submit(execute_run, task)] = task
+                    try:
+                        in_flight[pool.submit(execute_run, task)] = task
+                    except BrokenProcessPool:
+                        # a worker died between two submissions: this task never ran
+                        queue.appendleft(task)
+                        broken = True
+                        break
+                if broken:
+                    suspects = _suspects(in_flight, on_record)
+                    break
                 done, _ = wait(list(in_flight), return_when=FIRST_COMPLETED)
                 try:
                     for fut in done:
@@ -113,7 +139,7 @@ def run_local(
                         del in_flight[fut]
                         on_record(record)
                 except BrokenProcessPool:
-                    suspects = sorted(in_flight.values(), key=lambda t: t.index)
+                    suspects = _suspects(in_flight, on_record)
                     break
         except BaseException:
             pool.shutdown(wait=False, cancel_futures=True)
