@@ -88,9 +88,9 @@ def dedupe_rows(points: FloatArray, tol: float) -> FloatArray:
     if pts.shape[0] > 2000:  # coarse pass first to bound the pairwise matrix
         _, idx = np.unique(np.round(pts / tol), axis=0, return_index=True)
         pts = pts[np.sort(idx)]
-    d = np.max(np.abs(pts[:, None, :] - pts[None, :, :]), axis=2)
-    dup = np.triu(d <= tol, 1).any(axis=0)
-    return pts[~dup]
+    close = np.max(np.abs(pts[:, None, :] - pts[None, :, :]), axis=2) <= tol
+    # keep row j iff the first row within tol of it is j itself (no earlier near-duplicate)
+    return pts[close.argmax(axis=0) == np.arange(pts.shape[0])]
 
 
 def enumerate_vertices(
@@ -112,16 +112,13 @@ def enumerate_vertices(
     combos = combos[ok]
     if combos.shape[0] == 0:
         return np.zeros((0, m))
-    rhs_lo = (lo - bias)[combos]  # (C, m)
-    rhs_hi = (hi - bias)[combos]
-    # B[c, :, p] = bound pattern p for combo c
-    B = np.where(patterns.T[None, :, :] == 1, rhs_hi[:, :, None], rhs_lo[:, :, None])  # (C, m, P)
-    F = np.linalg.solve(M[ok], B)  # (C, m, P)
+    # B[c, :, p] = bound pattern p for combo c: lo - bias where the pattern is 0, hi - bias at 1
+    B = (lo - bias)[combos][:, :, None] + (hi - lo)[combos][:, :, None] * patterns.T[None]
+    F = np.linalg.inv(M[ok]) @ B  # (C, m, P); inv + matmul beats batched solve here
     F = np.transpose(F, (0, 2, 1)).reshape(-1, m)  # (C*P, m)
     tau = F @ J + bias  # (K, n)
-    tscale = max(1.0, float(np.max(np.abs(hi))), float(np.max(np.abs(lo))))
-    tol = 1e-8 * tscale
-    feas = np.all((tau <= hi + tol) & (tau >= lo - tol), axis=1)
+    tol = 1e-8 * max(1.0, float(np.abs(hi).max()), float(np.abs(lo).max()))
+    feas = (np.abs(tau - 0.5 * (hi + lo)) <= 0.5 * (hi - lo) + tol).all(axis=1)
     V = F[feas]
     fscale = max(1.0, float(np.max(np.abs(V)))) if V.size else 1.0
     return dedupe_rows(V, 1e-7 * fscale)
