@@ -247,7 +247,14 @@ def simulate(
             )
         # exact team step: all compute at t, messages published, all advance with what the bus
         # delivers at t (da3c_opt.control.exchange.step_team)
-        outs = step_team([ctrls[j] for j in idx], obs_list, the_bus, dt)  # type: ignore[misc]
+        # observations built here from validated scenario data: the unchecked controller path
+        outs = step_team(
+            [ctrls[j] for j in idx],  # type: ignore[misc]
+            obs_list,
+            the_bus,
+            dt,
+            checked=False,
+        )
         for j, out in zip(idx, outs, strict=True):
             sent_l[k, j] = out.message is not None
             F_app[j] = out.F_applied
