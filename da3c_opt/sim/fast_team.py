@@ -155,7 +155,7 @@ def simulate_generated(
     from da3c_opt.sim.controllers import make_controller
     from da3c_opt.sim.plant import PlanarObjectPlant
     from da3c_opt.sim.references import desired_reference
-    from da3c_opt.sim.team import TeamRun
+    from da3c_opt.sim.team import TeamRun, apply_due_events
     from da3c_opt.symbolic.team_step import ROBOT_OUT, TeamStepLayout
 
     if engine not in ("generated", "casadi"):
@@ -235,17 +235,7 @@ def simulate_generated(
     k = 0
     while k < N:
         tk = k * dt
-        while ev_i < len(events) and events[ev_i].t <= tk + 1e-12:
-            e = events[ev_i]
-            if e.kind in ("mass", "inertia", "friction"):
-                plant.set_param(e.kind, e.value)
-            else:
-                j = names.index(str(e.robot))
-                if e.kind == "force_scale":
-                    scale[j] *= e.value
-                else:
-                    on[j] = False
-            ev_i += 1
+        ev_i = apply_due_events(events, ev_i, tk, plant, names, scale, on)
         F_lim = F_lim0 * scale[:, None]
         pp = plant.params
         p_in[1:5] = (1.0 / pp.mass, 1.0 / pp.inertia, pp.mu_l, pp.mu_r)

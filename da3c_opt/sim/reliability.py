@@ -46,7 +46,7 @@ import numpy as np
 from da3c_opt._validate import FloatArray, as_array, as_positive_scalar, as_vector
 from da3c_opt.errors import Da3cError, InvalidInputError, UnknownNameError
 from da3c_opt.sim.scenario import EventSpec, Scenario
-from da3c_opt.sim.team import TeamRun
+from da3c_opt.sim.team import TeamRun, apply_due_events
 
 #: relative tolerance of the limit checks (floating-point rounding of the projections)
 REL_TOL = 1e-9
@@ -319,17 +319,7 @@ def simulate_perturbed(
     error = ""
     for k in range(N):
         tk = k * dt
-        while ev_i < len(events) and events[ev_i].t <= tk + 1e-12:
-            ev = events[ev_i]
-            if ev.kind in ("mass", "inertia", "friction"):
-                plant.set_param(ev.kind, ev.value)
-            else:
-                j = names.index(str(ev.robot))
-                if ev.kind == "force_scale":
-                    scale[j] *= ev.value
-                else:
-                    on[j] = False
-            ev_i += 1
+        ev_i = apply_due_events(events, ev_i, tk, plant, names, scale, on)
         if not bus_changed and pert.bus_from is not None and tk >= pert.bus_from - 1e-12:
             bus.drop_probability = float(pert.bus_drop)
             bus.delay = float(pert.bus_delay)

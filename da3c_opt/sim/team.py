@@ -21,7 +21,7 @@ passes values only (``eqn:actual_model`` stays unknown to them).
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -96,6 +96,35 @@ def _controller_factory(sc: Scenario, aware: bool, saturation: str | None) -> Ca
         return make_controller(sc, k, aware=aware, saturation=saturation, xdot0=xdot0, delta=delta)
 
     return make
+
+
+def apply_due_events(
+    events: Sequence[Any],
+    ev_i: int,
+    t: float,
+    plant: PlanarObjectPlant,
+    names: Sequence[str],
+    scale: FloatArray,
+    on: Any,
+) -> int:
+    """Apply the scenario events due at time t [s] (sorted by time), from index ``ev_i`` on.
+
+    ``mass``/``inertia``/``friction`` change the true plant; ``force_scale`` multiplies robot
+    ``robot``'s force limit (``scale``, in place); ``robot_off`` switches it off (``on``, in place).
+    Returns the index of the first event not yet due.
+    """
+    while ev_i < len(events) and events[ev_i].t <= t + 1e-12:
+        ev = events[ev_i]
+        if ev.kind in ("mass", "inertia", "friction"):
+            plant.set_param(ev.kind, ev.value)
+        else:
+            j = list(names).index(str(ev.robot))
+            if ev.kind == "force_scale":
+                scale[j] *= ev.value
+            else:
+                on[j] = False
+        ev_i += 1
+    return ev_i
 
 
 def simulate(
@@ -213,17 +242,7 @@ def simulate(
     F_app = np.zeros((K, 2))
     for k in it:
         tk = k * dt
-        while ev_i < len(events) and events[ev_i].t <= tk + 1e-12:
-            ev = events[ev_i]
-            if ev.kind in ("mass", "inertia", "friction"):
-                plant.set_param(ev.kind, ev.value)
-            else:
-                j = names.index(str(ev.robot))
-                if ev.kind == "force_scale":
-                    scale[j] *= ev.value
-                else:
-                    on[j] = False
-            ev_i += 1
+        ev_i = apply_due_events(events, ev_i, tk, plant, names, scale, on)
         if samples is not None:
             F_lim = np.array([s.F_kmax for s in samples])
         else:
