@@ -14,6 +14,7 @@ from typing import Any
 
 from da3c_opt.sim.experiment_io import (
     add_common_arguments,
+    add_engine_argument,
     duration_from_args,
     out_dir,
     print_json,
@@ -27,13 +28,7 @@ PAPER = {"aware": {"mean_abs_error": [0.009, 0.013]}}
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_common_arguments(parser, "e2")
-    parser.add_argument(
-        "--engine",
-        choices=("python", "generated", "casadi", "auto"),
-        default="auto",
-        help="simulator engine: 'auto' (default: the generated-code fast path where it applies — "
-        "box saturation, lossless bus — else the Python reference), 'python', 'generated'",
-    )
+    add_engine_argument(parser)
 
 
 def run_e2(

@@ -29,6 +29,17 @@ def add_common_arguments(parser: argparse.ArgumentParser, name: str) -> None:
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
+def add_engine_argument(parser: argparse.ArgumentParser) -> None:
+    """``--engine`` of the experiments the generated-code fast path can run (E2, E4)."""
+    parser.add_argument(
+        "--engine",
+        choices=("python", "generated", "casadi", "auto"),
+        default="auto",
+        help="simulator engine: 'auto' (default: the generated-code fast path where it applies — "
+        "box saturation, lossless bus — else the Python reference), 'python', 'generated'",
+    )
+
+
 def scenario_from_args(args: argparse.Namespace, name: str) -> Scenario:
     """Load the scenario and apply ``--drop`` / ``--delay``."""
     import dataclasses
