@@ -1308,10 +1308,29 @@ def _check(
         assert ok, f".argument is {exc.argument!r}, expected {names}"
 
 
+def _finite_everywhere(value: Any, depth: int = 0) -> bool:
+    """No NaN in a result: numbers, arrays, and (one level into) dataclasses, tuples, lists."""
+    if isinstance(value, bool) or value is None or depth > 2:
+        return True
+    if isinstance(value, (int, float, np.floating, np.integer)):
+        return not np.isnan(value)
+    if isinstance(value, np.ndarray):
+        return value.dtype.kind not in "fc" or not np.isnan(value).any()
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        return all(
+            _finite_everywhere(getattr(value, f.name), depth + 1) for f in dataclasses.fields(value)
+        )
+    if isinstance(value, (tuple, list)):
+        return all(_finite_everywhere(v, depth + 1) for v in value[:64])
+    return True
+
+
 @pytest.mark.parametrize("entry", [pytest.param(e, id=e.name) for e in ENTRIES])
 def test_good_call_succeeds(entry: Entry) -> None:
-    """The good call of each entry works, so each bad variant differs in one argument only."""
-    entry.fn(**entry.good())
+    """The good call of each entry works (and returns no NaN), so each bad variant differs from
+    a working call in one argument only."""
+    out = entry.fn(**entry.good())
+    assert _finite_everywhere(out), f"{entry.name} returned a NaN for good input"
 
 
 @pytest.mark.parametrize(("entry", "arg", "kind"), VARIANTS)

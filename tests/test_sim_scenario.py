@@ -80,7 +80,7 @@ def _data(name: str = "e2") -> dict:
     return tomllib.loads(builtin_scenario_text(name))
 
 
-def _expect(data: dict, field: str) -> ScenarioError:
+def assert_scenario_error(data: dict, field: str) -> ScenarioError:
     with pytest.raises(ScenarioError) as info:
         scenario_from_dict(data)
     assert info.value.argument == field, str(info.value)
@@ -91,44 +91,44 @@ def _expect(data: dict, field: str) -> ScenarioError:
 def test_unknown_keys_name_the_field() -> None:
     d = _data()
     d["object"]["colour"] = "red"
-    _expect(d, "object.colour")
+    assert_scenario_error(d, "object.colour")
     d = _data()
     d["extra"] = {}
-    _expect(d, "extra")
+    assert_scenario_error(d, "extra")
     d = _data("e4")
     d["events"][0]["when"] = 3.0
-    _expect(d, "events[0].when")
+    assert_scenario_error(d, "events[0].when")
 
 
 def test_missing_values_name_the_field() -> None:
     d = _data()
     del d["object"]["mass"]
-    _expect(d, "object.mass")
+    assert_scenario_error(d, "object.mass")
     d = _data()
     del d["controller"]
-    _expect(d, "controller")
+    assert_scenario_error(d, "controller")
     d = _data()
     del d["team"]["F_max"]
-    _expect(d, "team.F_max")  # required without arms
+    assert_scenario_error(d, "team.F_max")  # required without arms
     d = _data("e4")
     del d["events"][2]["robot"]
-    _expect(d, "events[2].robot")
+    assert_scenario_error(d, "events[2].robot")
 
 
 def test_robot_count_must_match_grasp_points() -> None:
     d = _data()
     d["team"]["grasp_points"] = d["team"]["grasp_points"][:2]
-    err = _expect(d, "team.grasp_points")
+    err = assert_scenario_error(d, "team.grasp_points")
     assert "3 robots" in str(err)
     d = _data()
     d["team"]["F_max"] = [[1.0, 1.0]]
-    _expect(d, "team.F_max")
+    assert_scenario_error(d, "team.F_max")
     d = _data("e3")
     d["arms"]["bases"] = d["arms"]["bases"][:2]
-    _expect(d, "arms.bases")
+    assert_scenario_error(d, "arms.bases")
     d = _data("e3")
     d["arms"]["models"] = ["planar4_a"]
-    _expect(d, "arms.models")
+    assert_scenario_error(d, "arms.models")
 
 
 @pytest.mark.parametrize(
@@ -152,13 +152,13 @@ def test_robot_count_must_match_grasp_points() -> None:
 def test_bad_values_name_the_field(section: str, key: str, value: object, field: str) -> None:
     d = _data()
     d.setdefault(section, {})[key] = value
-    _expect(d, field)
+    assert_scenario_error(d, field)
 
 
 def test_event_robot_must_be_in_team() -> None:
     d = _data("e4")
     d["events"][2]["robot"] = "Z"
-    _expect(d, "events[2].robot")
+    assert_scenario_error(d, "events[2].robot")
 
 
 def test_unknown_builtin_and_bad_toml(tmp_path: Path) -> None:
