@@ -41,7 +41,9 @@ def test_e2_rows_equal_direct_simulations(tmp_path):
             team=dataclasses.replace(base.team, F_max=base.team.F_max * 0.7),
             bus=dataclasses.replace(base.bus, drop=0.3, seed=run.seed % 2**31),
         )
-        direct = run_summary(simulate(sc, p["variant"], aware=p["variant"] == "aware"))
+        direct = run_summary(
+            simulate(sc, p["variant"], aware=p["variant"] == "aware", engine="auto")
+        )
         assert row.metric("mean_abs_error_x") == direct["mean_abs_error"][0]
         assert row.metric("mean_abs_error_y") == direct["mean_abs_error"][1]
         assert row.metric("mean_abs_deviation_y") == direct["mean_abs_deviation"][1]
@@ -89,9 +91,9 @@ def test_e3_e4_rows_equal_direct_simulations(tmp_path, scenario):
             bus=dataclasses.replace(base.bus, seed=run.seed % 2**31),
         )
         if v in ("with", "without"):
-            tr = simulate(sc, v, aware=True, optimise=v == "with")
+            tr = simulate(sc, v, aware=True, optimise=v == "with", engine="auto")
         else:
-            tr = simulate(sc, v, aware=v == "aware")
+            tr = simulate(sc, v, aware=v == "aware", engine="auto")
         direct = run_summary(tr)
         assert row.metric("mean_abs_error_x") == direct["mean_abs_error"][0]
         assert row.metric("mean_abs_deviation_y") == direct["mean_abs_deviation"][1]

@@ -26,6 +26,9 @@ drop           bus.drop                message drop probability
 delay          bus.delay               message delay [s]
 variant        —                       ``aware`` / ``agnostic`` (no arms), ``with`` /
                                        ``without`` manipulability optimisation (arms)
+engine         —                       simulator engine (default ``auto``: the generated-
+                                       code fast path where it applies, see
+                                       ``docs/fast_sim.md``; ``python`` for the reference)
 ============== ======================= ==========================================
 
 Metrics (:func:`da3c_opt.sim.metrics.run_summary`): mean |error| per axis against the reference
@@ -127,10 +130,11 @@ def run_team(scenario: str, config: dict[str, Any], seed: int) -> dict[str, floa
     data = apply_config(scenario_dict(scenario), config, seed)
     sc = scenario_from_dict(data, source=f"sweep:{scenario}")
     variant = config["variant"]
+    engine = str(config.get("engine", "auto"))
     if variant in ("aware", "agnostic"):
-        run = simulate(sc, variant, aware=variant == "aware")
+        run = simulate(sc, variant, aware=variant == "aware", engine=engine)
     else:
-        run = simulate(sc, variant, aware=True, optimise=variant == "with")
+        run = simulate(sc, variant, aware=True, optimise=variant == "with", engine=engine)
     s = run_summary(run)
     err, dev = s["mean_abs_error"], s["mean_abs_deviation"]
     assert isinstance(err, list) and isinstance(dev, list)
@@ -166,6 +170,8 @@ def team_target(scenario: str) -> SweepTarget:
     variants = ("with", "without") if has_arms else ("aware", "agnostic")
     defaults["variant"] = variants[0]
     params["variant"] = Param(str, choices=variants, doc="controller variant")
+    defaults["engine"] = "auto"
+    params["engine"] = Param(str, choices=("auto", "python", "generated"), doc="simulator engine")
     metrics = BASE_METRICS + (("max_torque_ratio",) if has_arms else ())
     return SweepTarget(
         name=scenario,
