@@ -155,7 +155,7 @@ def simulate_generated(
     from da3c_opt.sim.controllers import make_controller
     from da3c_opt.sim.plant import PlanarObjectPlant
     from da3c_opt.sim.references import desired_reference
-    from da3c_opt.sim.team import TeamRun, apply_due_events
+    from da3c_opt.sim.team import TeamLogs, apply_due_events
     from da3c_opt.symbolic.team_step import ROBOT_OUT, TeamStepLayout
 
     if engine not in ("generated", "casadi"):
@@ -209,16 +209,8 @@ def simulate_generated(
         _robot_params(layout, c, k, p_in, grasp[k])
     p_in[0] = dt
 
-    pose_l = np.empty((N, 3))
-    xdot_l = np.empty((N, 3))
-    xref_l = np.empty((N, K, 3))
-    Fn_l = np.zeros((N, K, 2))
-    Fb_l = np.zeros((N, K, 2))
-    Fa_l = np.zeros((N, K, 2))
-    dF_l = np.zeros((N, K, 2))
-    Fm_l = np.empty((N, K, 2))
-    act_l = np.ones((N, K), dtype=bool)
-    sent_l = np.zeros((N, K), dtype=bool)
+    logs = TeamLogs.allocate(N, K)
+    pose_l, xdot_l, xref_l, Fn_l, Fb_l, Fa_l, dF_l, Fm_l, act_l, sent_l = logs.arrays()
 
     names = sc.team.names
     scale = np.ones(K)
@@ -305,26 +297,12 @@ def simulate_generated(
     counts = sent_l.sum(axis=0)
     zeros2, zeros3 = np.zeros(2), np.zeros(3)
     size = [len(DeficiencyMessage(nm, 0.0, zeros2, zeros3).encode()) for nm in names]
-    return TeamRun(
-        name=sc.name,
-        variant=variant,
-        robots=tuple(names),
-        t=ref.t,
-        pose=pose_l,
-        xdot=xdot_l,
-        xdot_des=ref.xdot_des,
-        F_ref=ref.F_ref,
-        xdot_ref=xref_l,
-        F_nominal=Fn_l,
-        F_bar=Fb_l,
-        F_applied=Fa_l,
-        deficiency=dF_l,
-        F_max=Fm_l,
-        active=act_l,
-        sent=sent_l,
-        messages=int(counts.sum()),
-        bytes=int(sum(int(c) * s for c, s in zip(counts, size, strict=True))),
-        events=tuple((e.t, e.kind, e.robot or "", e.value) for e in sc.events),
+    return logs.to_run(
+        sc,
+        variant,
+        ref,
+        int(counts.sum()),
+        sum(int(c) * sz for c, sz in zip(counts, size, strict=True)),
     )
 
 

@@ -46,7 +46,7 @@ import numpy as np
 from da3c_opt._validate import FloatArray, as_array, as_positive_scalar, as_vector
 from da3c_opt.errors import Da3cError, InvalidInputError, UnknownNameError
 from da3c_opt.sim.scenario import EventSpec, Scenario
-from da3c_opt.sim.team import TeamRun, apply_due_events
+from da3c_opt.sim.team import TeamLogs, TeamRun, apply_due_events
 
 #: relative tolerance of the limit checks (floating-point rounding of the projections)
 REL_TOL = 1e-9
@@ -289,17 +289,9 @@ def simulate_perturbed(
     std = np.asarray(pert.noise_std, dtype=float)
     noisy = bool(np.any(std > 0))
 
-    pose_l = np.empty((N, 3))
-    xdot_l = np.empty((N, 3))
+    logs = TeamLogs.allocate(N, K)
+    pose_l, xdot_l, xref_l, Fn_l, Fb_l, Fa_l, dF_l, Fm_l, act_l, sent_l = logs.arrays()
     meas_l = np.empty((N, 3))
-    xref_l = np.empty((N, K, 3))
-    Fn_l = np.zeros((N, K, 2))
-    Fb_l = np.zeros((N, K, 2))
-    Fa_l = np.zeros((N, K, 2))
-    dF_l = np.zeros((N, K, 2))
-    Fm_l = np.empty((N, K, 2))
-    act_l = np.ones((N, K), dtype=bool)
-    sent_l = np.zeros((N, K), dtype=bool)
     poly_l = np.zeros((N, K))
     vtau_l = np.zeros((N, K)) if case.limits is not None else None
     q_l = tau_l = None
@@ -396,41 +388,24 @@ def simulate_perturbed(
             if k + 1 < N:
                 samples = arms.sample(plant.pose, plant.xdot, dt)
 
-    if error:
-        pose_l, xdot_l, meas_l, xref_l = pose_l[:N], xdot_l[:N], meas_l[:N], xref_l[:N]
-        Fn_l, Fb_l, Fa_l, dF_l, Fm_l = Fn_l[:N], Fb_l[:N], Fa_l[:N], dF_l[:N], Fm_l[:N]
-        act_l, sent_l, poly_l = act_l[:N], sent_l[:N], poly_l[:N]
+    if error:  # the run's logs (TeamLogs.to_run below) and these are cut to the N steps done
+        meas_l, poly_l = meas_l[:N], poly_l[:N]
         if vtau_l is not None:
             vtau_l = vtau_l[:N]
-        if q_l is not None and tau_l is not None:
-            q_l, tau_l = q_l[:N], tau_l[:N]
     gains_finite = all(
         all(np.isfinite(g).all() for g in c.gains.as_tuple()) and np.isfinite(c.xdot_ref).all()
         for c in ctrls
     )
-    run = TeamRun(
-        name=sc.name,
-        variant=case.saturation,
-        robots=tuple(names),
-        t=ref.t[:N],
-        pose=pose_l,
-        xdot=xdot_l,
-        xdot_des=ref.xdot_des[:N],
-        F_ref=ref.F_ref[:N],
-        xdot_ref=xref_l,
-        F_nominal=Fn_l,
-        F_bar=Fb_l,
-        F_applied=Fa_l,
-        deficiency=dF_l,
-        F_max=Fm_l,
-        active=act_l,
-        sent=sent_l,
-        messages=int(bus.messages),
-        bytes=int(bus.bytes),
+    run = logs.to_run(
+        sc,
+        case.saturation,
+        ref,
+        bus.messages,
+        bus.bytes,
+        n=N,
         q=q_l,
         tau=tau_l,
         tau_max=None if arms is None else np.array(arms.tau_max),
-        events=tuple((e.t, e.kind, e.robot or "", e.value) for e in sc.events),
     )
     return PerturbedRun(
         run=run,

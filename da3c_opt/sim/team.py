@@ -98,6 +98,96 @@ def _controller_factory(sc: Scenario, aware: bool, saturation: str | None) -> Ca
     return make
 
 
+@dataclass
+class TeamLogs:
+    """Per-step log buffers of one team run, filled in place by a simulation loop.
+
+    Shared by the Python loop here, the generated-code engine (:mod:`da3c_opt.sim.fast_team`) and
+    the perturbed loop of :mod:`da3c_opt.sim.reliability`; shapes as in :class:`TeamRun`.
+    """
+
+    pose: FloatArray
+    xdot: FloatArray
+    xdot_ref: FloatArray
+    F_nominal: FloatArray
+    F_bar: FloatArray
+    F_applied: FloatArray
+    deficiency: FloatArray
+    F_max: FloatArray
+    active: Any
+    sent: Any
+
+    @classmethod
+    def allocate(cls, N: int, K: int) -> TeamLogs:
+        """Buffers for N steps of K robots (forces zero, robots active, nothing sent)."""
+        return cls(
+            pose=np.empty((N, 3)),
+            xdot=np.empty((N, 3)),
+            xdot_ref=np.empty((N, K, 3)),
+            F_nominal=np.zeros((N, K, 2)),
+            F_bar=np.zeros((N, K, 2)),
+            F_applied=np.zeros((N, K, 2)),
+            deficiency=np.zeros((N, K, 2)),
+            F_max=np.empty((N, K, 2)),
+            active=np.ones((N, K), dtype=bool),
+            sent=np.zeros((N, K), dtype=bool),
+        )
+
+    def arrays(self) -> tuple[Any, ...]:
+        """(pose, xdot, xdot_ref, F_nominal, F_bar, F_applied, deficiency, F_max, active, sent)."""
+        return (
+            self.pose,
+            self.xdot,
+            self.xdot_ref,
+            self.F_nominal,
+            self.F_bar,
+            self.F_applied,
+            self.deficiency,
+            self.F_max,
+            self.active,
+            self.sent,
+        )
+
+    def to_run(
+        self,
+        sc: Scenario,
+        variant: str,
+        ref: DesiredReference,
+        messages: int,
+        n_bytes: int,
+        n: int | None = None,
+        q: FloatArray | None = None,
+        tau: FloatArray | None = None,
+        tau_max: FloatArray | None = None,
+    ) -> TeamRun:
+        """The :class:`TeamRun` of the first ``n`` steps (default all) of these logs."""
+        cut = slice(None) if n is None else slice(0, n)
+        return TeamRun(
+            name=sc.name,
+            variant=variant,
+            robots=tuple(sc.team.names),
+            t=ref.t[cut],
+            pose=self.pose[cut],
+            xdot=self.xdot[cut],
+            xdot_des=ref.xdot_des[cut],
+            F_ref=ref.F_ref[cut],
+            xdot_ref=self.xdot_ref[cut],
+            F_nominal=self.F_nominal[cut],
+            F_bar=self.F_bar[cut],
+            F_applied=self.F_applied[cut],
+            deficiency=self.deficiency[cut],
+            F_max=self.F_max[cut],
+            active=self.active[cut],
+            sent=self.sent[cut],
+            messages=int(messages),
+            bytes=int(n_bytes),
+            q=None if q is None else q[cut],
+            tau=None if tau is None else tau[cut],
+            tau_max=tau_max,
+            events=tuple((e.t, e.kind, e.robot or "", e.value) for e in sc.events),
+        )
+
+
 def apply_due_events(
     events: Sequence[Any],
     ev_i: int,
@@ -209,16 +299,8 @@ def simulate(
     )
 
     # logs
-    pose_l = np.empty((N, 3))
-    xdot_l = np.empty((N, 3))
-    xref_l = np.empty((N, K, 3))
-    Fn_l = np.zeros((N, K, 2))
-    Fb_l = np.zeros((N, K, 2))
-    Fa_l = np.zeros((N, K, 2))
-    dF_l = np.zeros((N, K, 2))
-    Fm_l = np.empty((N, K, 2))
-    act_l = np.ones((N, K), dtype=bool)
-    sent_l = np.zeros((N, K), dtype=bool)
+    logs = TeamLogs.allocate(N, K)
+    pose_l, xdot_l, xref_l, Fn_l, Fb_l, Fa_l, dF_l, Fm_l, act_l, sent_l = logs.arrays()
     q_l = tau_l = None
     if arms is not None:
         n = arms.robots[0].n
@@ -303,29 +385,15 @@ def simulate(
         bar.update(N - bar.n)
         bar.close()
 
-    return TeamRun(
-        name=sc.name,
-        variant=variant,
-        robots=tuple(names),
-        t=ref.t,
-        pose=pose_l,
-        xdot=xdot_l,
-        xdot_des=ref.xdot_des,
-        F_ref=ref.F_ref,
-        xdot_ref=xref_l,
-        F_nominal=Fn_l,
-        F_bar=Fb_l,
-        F_applied=Fa_l,
-        deficiency=dF_l,
-        F_max=Fm_l,
-        active=act_l,
-        sent=sent_l,
-        messages=int(the_bus.messages),
-        bytes=int(the_bus.bytes),
+    return logs.to_run(
+        sc,
+        variant,
+        ref,
+        the_bus.messages,
+        the_bus.bytes,
         q=q_l,
         tau=tau_l,
         tau_max=None if arms is None else np.array(arms.tau_max),
-        events=tuple((e.t, e.kind, e.robot or "", e.value) for e in sc.events),
     )
 
 
