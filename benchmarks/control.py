@@ -12,7 +12,7 @@ on a fresh :class:`Observation` each call, as a simulator would call it. Cases:
 * spatial (d = 6, f = 3) box, and polytope of the iiwa14 force polytope (14 half-spaces).
 
 Then the real-time factor of a minimal 3-robot E2 loop written here (controllers + bus + Euler
-plant, no logging), and of the project's simulator ``da3c_opt.sim.e2.run_e2`` when importable.
+plant, no logging), and of the project's simulator ``da3c_opt.cli.sim_e2.run_e2`` when importable.
 Timings are wall-clock medians on a shared machine: noisy. Target: < 100 µs per step.
 """
 
@@ -286,7 +286,7 @@ def e2_variants(duration: float) -> dict[str, Any]:
 
 def project_sim_e2(duration: float) -> dict[str, Any] | None:
     try:
-        from da3c_opt.sim.e2 import run_e2
+        from da3c_opt.cli.sim_e2 import run_e2
     except ImportError:
         return None
     try:
@@ -299,13 +299,13 @@ def project_sim_e2(duration: float) -> dict[str, Any] | None:
 
 
 def bench_sim_realtime(duration: float) -> dict[str, Any]:
-    """Real-time factor of the team simulator (``da3c_opt.sim.team.simulate``) on E2, per
+    """Real-time factor of the team simulator (``da3c_opt.team.loop.simulate``) on E2, per
     variant (one 500 Hz run of 3 robots each), with the share of wall time spent inside the
     controllers' ``compute`` + ``advance`` (the rest: plant RK4, bus, logging, loop). Target
     >= 100x."""
     from da3c_opt.control.adaptive import AdaptiveController
-    from da3c_opt.sim.scenario import load_scenario
-    from da3c_opt.sim.team import simulate
+    from da3c_opt.team.loop import simulate
+    from da3c_opt.team.scenario import load_scenario
 
     sc = load_scenario("e2")
     out: dict[str, Any] = {"target": 100.0}
@@ -338,7 +338,7 @@ def bench_sim_realtime(duration: float) -> dict[str, Any]:
             "real_time_factor": duration / wall,
             "controller_share": spent[0] / wall,
         }
-        # the generated-code engine (da3c_opt.sim.fast_team) on the same run, in the same
+        # the generated-code engine (da3c_opt.team.generated) on the same run, in the same
         # process; its one-off build + C compile (cached on disk) is timed apart
         t0 = time.perf_counter()
         simulate(sc, variant, aware=(variant == "aware"), duration=0.1, engine="generated")

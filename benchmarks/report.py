@@ -15,7 +15,7 @@ numbers are the same as theirs; each script keeps its own command line):
   solvers side by side;
 * ``control`` (``control.py``): one full DA3C controller step per robot;
 * ``sim`` (``control.py``): real-time factor of the numeric team simulator on E2;
-* ``pybullet``: real-time factor of a short DIRECT-mode E5 run (``da3c_opt.sim.e5.run_e5``).
+* ``pybullet``: real-time factor of a short DIRECT-mode E5 run (``da3c_opt.experiments.e5.run_e5``).
 
 The result is one table of rows ``metric, ours, peer, ratio, target, met?`` with the machine
 noted (CPU model, cores, load average at start and end, numpy/BLAS). Timings are wall clock on
@@ -438,8 +438,8 @@ def section_sim(quick: bool) -> tuple[dict[str, Any], list[Row]]:
 
 
 def section_pybullet(quick: bool) -> tuple[dict[str, Any], list[Row]]:
-    """Real-time factor of a short DIRECT-mode E5 run (``da3c_opt.sim.e5.run_e5``)."""
-    from da3c_opt.sim.e5 import E5Config, run_e5
+    """Real-time factor of a short DIRECT-mode E5 run (``da3c_opt.experiments.e5.run_e5``)."""
+    from da3c_opt.experiments.e5 import E5Config, run_e5
 
     duration = 2.0 if quick else 10.0
     cfg = dataclasses.replace(E5Config(), duration=duration)

@@ -1,6 +1,6 @@
 """E1 (paper Sec. V-A-1): ``python sims/e1.py [--json] [--out DIR] [--duration S] [--no-plot]``.
 
-Thin wrapper around :mod:`da3c_opt.sim.e1` (the same as ``da3c sim e1``).
+Thin wrapper around :mod:`da3c_opt.cli.sim_e1` (the same as ``da3c sim e1``).
 """
 
 from __future__ import annotations
@@ -8,7 +8,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from da3c_opt.sim import e1
+from da3c_opt.cli import sim_e1 as e1
 
 
 def main(argv: list[str] | None = None) -> int:

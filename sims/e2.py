@@ -2,7 +2,7 @@
 
 Usage: ``python sims/e2.py [--json] [--out DIR] [--duration S] [--no-plot]``
 
-Thin wrapper around :mod:`da3c_opt.sim.e2` (the same as ``da3c sim e2``); the scenario file is
+Thin wrapper around :mod:`da3c_opt.cli.sim_e2` (the same as ``da3c sim e2``); the scenario file is
 ``sims/scenarios/e2.toml`` (a copy of the package's) unless ``--scenario`` says otherwise.
 """
 
@@ -12,7 +12,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from da3c_opt.sim import e2
+from da3c_opt.cli import sim_e2 as e2
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -2,7 +2,7 @@
 
 Usage: ``python sims/e3.py [--json] [--out DIR] [--duration S] [--no-plot]``
 
-Thin wrapper around :mod:`da3c_opt.sim.e3` (the same as ``da3c sim e3``); the scenario file is
+Thin wrapper around :mod:`da3c_opt.cli.sim_e3` (the same as ``da3c sim e3``); the scenario file is
 ``sims/scenarios/e3.toml`` (a copy of the package's) unless ``--scenario`` says otherwise.
 """
 
@@ -12,7 +12,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from da3c_opt.sim import e3
+from da3c_opt.cli import sim_e3 as e3
 
 
 def main(argv: list[str] | None = None) -> int:

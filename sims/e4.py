@@ -2,7 +2,7 @@
 
 Usage: ``python sims/e4.py [--json] [--out DIR] [--duration S] [--no-plot]``
 
-Thin wrapper around :mod:`da3c_opt.sim.e4` (the same as ``da3c sim e4``); the scenario file is
+Thin wrapper around :mod:`da3c_opt.cli.sim_e4` (the same as ``da3c sim e4``); the scenario file is
 ``sims/scenarios/e4.toml`` (a copy of the package's) unless ``--scenario`` says otherwise.
 """
 
@@ -12,7 +12,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from da3c_opt.sim import e4
+from da3c_opt.cli import sim_e4 as e4
 
 
 def main(argv: list[str] | None = None) -> int:

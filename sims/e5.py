@@ -1,9 +1,9 @@
 """E5 (paper Sec. V-C): ``python sims/e5.py [--json] [--out DIR] [--duration S] [--scenario FILE]
 [--shutdown C@10] [--gif] [--gui]``.
 
-Thin wrapper around :mod:`da3c_opt.sim.e5` (the same runner as ``da3c demo``): a KUKA iiwa, a
-Franka Panda and a mobile manipulator push an object along a circle in PyBullet, each with its
-own DA3C stack. Writes ``e5.png`` (like the paper's Fig. 11), ``e5.npz``, ``e5.csv``,
+Thin wrapper around :mod:`da3c_opt.experiments.e5` (the same runner as ``da3c demo``): a KUKA
+iiwa, a Franka Panda and a mobile manipulator push an object along a circle in PyBullet,
+each with its own DA3C stack. Writes ``e5.png`` (like the paper's Fig. 11), ``e5.npz``, ``e5.csv``,
 ``e5_summary.json`` (and ``e5.gif`` with ``--gif``) to ``--out``.
 """
 
@@ -13,7 +13,7 @@ import argparse
 import sys
 
 from da3c_opt.errors import Da3cError
-from da3c_opt.sim import e5
+from da3c_opt.experiments import e5
 
 
 def main(argv: list[str] | None = None) -> int:

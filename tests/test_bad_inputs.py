@@ -766,8 +766,9 @@ def _entries_hardware() -> list[Entry]:
 
 
 def _entries_sim() -> list[Entry]:
-    from da3c_opt.sim import e5, scenario
+    from da3c_opt.experiments import e5
     from da3c_opt.sweep import get_target, load_spec
+    from da3c_opt.team import scenario
 
     return [
         Entry(
@@ -810,8 +811,9 @@ def _entries_more() -> list[Entry]:
     import tomllib
 
     from da3c_opt import control as ctl
-    from da3c_opt.sim import scenario, team
     from da3c_opt.sweep import spec_from_dict
+    from da3c_opt.team import loop as team
+    from da3c_opt.team import scenario
 
     def poly() -> Any:
         return geo.force_polytope(J3(), tau3(), bias3())
@@ -865,15 +867,13 @@ def _entries_more() -> list[Entry]:
         ),
         Entry(
             "sim.pybullet_world.WorldConfig",
-            lambda **k: __import__("da3c_opt.sim.pybullet_world", fromlist=["x"]).WorldConfig(**k),
+            lambda **k: __import__("da3c_opt.bullet.world", fromlist=["x"]).WorldConfig(**k),
             lambda: {"dt": 0.002, "object_mass": 4.0, "lateral_friction": 0.05},
             {"dt": POS, "object_mass": POS, "lateral_friction": NONNEG},
         ),
         Entry(
             "sim.planar_team.load_e1_scenario",
-            lambda **k: __import__("da3c_opt.sim.planar_team", fromlist=["x"]).load_e1_scenario(
-                **k
-            ),
+            lambda **k: __import__("da3c_opt.experiments.e1", fromlist=["x"]).load_e1_scenario(**k),
             lambda: {"path": None},
             {"path": ("unknown",)},
             exc={"path": InvalidInputError},
@@ -1120,7 +1120,7 @@ CASES: list[Case] = [
     # scenarios, sweep specs, E5 config files
     Case(
         "sim.scenario.load_scenario: malformed TOML",
-        lambda **k: __import__("da3c_opt.sim.scenario", fromlist=["x"]).load_scenario(**k),
+        lambda **k: __import__("da3c_opt.team.scenario", fromlist=["x"]).load_scenario(**k),
         lambda: {"path_or_name": _tmp_file(MALFORMED_TOML)},
         ScenarioError,
         "da3c_bad_",
@@ -1135,14 +1135,14 @@ CASES: list[Case] = [
     ),
     Case(
         "sim.e5.load_config: malformed TOML",
-        lambda **k: __import__("da3c_opt.sim.e5", fromlist=["x"]).load_config(**k),
+        lambda **k: __import__("da3c_opt.experiments.e5", fromlist=["x"]).load_config(**k),
         lambda: {"path": _tmp_file(MALFORMED_TOML)},
         ScenarioError,
         "scenario",
     ),
     Case(
         "sim.e5.load_config: nonexistent file",
-        lambda **k: __import__("da3c_opt.sim.e5", fromlist=["x"]).load_config(**k),
+        lambda **k: __import__("da3c_opt.experiments.e5", fromlist=["x"]).load_config(**k),
         lambda: {"path": "/nonexistent/e5.toml"},
         InvalidInputError,
         "scenario",
@@ -1242,7 +1242,7 @@ CASES: list[Case] = [
 def _scenario_with(**tables: Any) -> Any:
     import tomllib
 
-    from da3c_opt.sim.scenario import builtin_scenario_text, scenario_from_dict
+    from da3c_opt.team.scenario import builtin_scenario_text, scenario_from_dict
 
     raw = tomllib.loads(builtin_scenario_text("e2"))
     raw.update(tables)

@@ -65,7 +65,7 @@ def _closed_loop(
 ):
     """Run computed torque in PyBullet holding q_d = q0 (optionally with an external force);
     return times and joint errors (steps, n)."""
-    from da3c_opt.sim.pybullet_robot import PyBulletRobot
+    from da3c_opt.bullet.robot import PyBulletRobot
 
     robot = load(name)
     c = pb.connect(pb.DIRECT)

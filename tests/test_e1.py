@@ -10,16 +10,16 @@ import numpy as np
 import pytest
 
 from da3c_opt.capability import max_force_along
+from da3c_opt.cli import sim_e1 as e1
 from da3c_opt.errors import InvalidInputError, ScenarioError
-from da3c_opt.robots import load
-from da3c_opt.sim import e1
-from da3c_opt.sim.planar_team import (
+from da3c_opt.experiments.e1 import (
     e1_scenario_from_dict,
     ee_world,
     load_e1_scenario,
     object_motion,
     run_e1,
 )
+from da3c_opt.robots import load
 
 
 @pytest.fixture(scope="module")

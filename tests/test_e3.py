@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from da3c_opt.sim.e3 import run_e3, summarise
+from da3c_opt.cli.sim_e3 import run_e3, summarise
 
 DUR = 12.0
 
@@ -39,7 +39,7 @@ def test_joint_torques_within_limits(runs) -> None:
 
 def test_arms_stay_on_grasp_points(runs) -> None:
     from da3c_opt.robots import load
-    from da3c_opt.sim.scenario import load_scenario
+    from da3c_opt.team.scenario import load_scenario
 
     sc = load_scenario("e3")
     assert sc.arms is not None
@@ -61,8 +61,8 @@ def test_optimisation_raises_the_weak_axis_capability(summary) -> None:
 
 
 def test_polytope_saturation_keeps_torques_within_limits() -> None:
-    from da3c_opt.sim.scenario import load_scenario
-    from da3c_opt.sim.team import simulate
+    from da3c_opt.team.loop import simulate
+    from da3c_opt.team.scenario import load_scenario
 
     r = simulate(load_scenario("e3"), "without", saturation="polytope", duration=3.0)
     assert r.tau is not None and r.tau_max is not None

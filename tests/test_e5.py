@@ -12,7 +12,7 @@ import pytest
 pytest.importorskip("pybullet")
 
 from da3c_opt.errors import Da3cError, InvalidInputError, ScenarioError, UnknownNameError  # noqa: E402
-from da3c_opt.sim.e5 import (  # noqa: E402
+from da3c_opt.experiments.e5 import (  # noqa: E402
     E5Config,
     RobotSpec,
     config_from_dict,
@@ -104,7 +104,7 @@ def test_robot_c_off_others_take_over_and_reference_is_modified(shutdown_run):
 def test_vectorized_reference_inputs_equal_the_reference_model():
     from da3c_opt.control.object_model import ObjectParams
     from da3c_opt.control.reference import ReferenceModel
-    from da3c_opt.sim.e5 import desired_velocity, reference_inputs
+    from da3c_opt.experiments.e5 import desired_velocity, reference_inputs
 
     ref = ReferenceModel.from_params(ObjectParams(5.0, 0.15, 200.0, 4.0), planar=True)
     t = np.linspace(0.0, 13.0, 7)

@@ -313,10 +313,10 @@ def test_e5_stack_fast_paths_equal_checked_run(monkeypatch):
     """A short E5 run through the stack's unchecked calls equals the same run with every
     unchecked call replaced by its validated public counterpart (all logs bit for bit)."""
     pytest.importorskip("pybullet")
+    from da3c_opt.bullet import stack as e5_stack
     from da3c_opt.capability import max_box as public_max_box
     from da3c_opt.control.adaptive import AdaptiveController as AC
-    from da3c_opt.sim import e5_stack
-    from da3c_opt.sim.e5 import E5Config, run_e5
+    from da3c_opt.experiments.e5 import E5Config, run_e5
 
     cfg = replace(E5Config(), duration=0.4, manipulability_every=25, capability_every=5)
     fast = run_e5(cfg)

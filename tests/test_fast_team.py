@@ -1,4 +1,4 @@
-"""The generated-code team simulator (da3c_opt.sim.fast_team) against the Python reference path.
+"""The generated-code team simulator (da3c_opt.team.generated) against the Python reference path.
 
 Ground truth: the Python path of ``simulate`` (AdaptiveController + step_team + bus + plant),
 run on the same scenario; the compiled and the interpreted CasADi chunk function must give the
@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 
 from da3c_opt.errors import Da3cError, InvalidInputError
-from da3c_opt.sim import fast_team
-from da3c_opt.sim.scenario import BusSpec, EventSpec, load_scenario
-from da3c_opt.sim.team import simulate
+from da3c_opt.team import generated as fast_team
+from da3c_opt.team.loop import simulate
+from da3c_opt.team.scenario import BusSpec, EventSpec, load_scenario
 
 FIELDS = (
     "pose",
@@ -205,7 +205,7 @@ def test_cli_engine_flag_gives_the_same_summary(tmp_path):
     import io
     import json
 
-    from da3c_opt.sim import e2 as e2_cmd
+    from da3c_opt.cli import sim_e2 as e2_cmd
 
     out = {}
     for engine in ("python", "generated"):

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from da3c_opt.errors import InvalidInputError, UnknownNameError
-from da3c_opt.sim.reliability import (
+from da3c_opt.reliability.perturbed import (
     FAULTS,
     check_safety,
     fault_case,

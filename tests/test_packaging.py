@@ -10,8 +10,8 @@ SCRIPT = """
 import json
 from da3c_opt.problems import builtin_problems, load
 from da3c_opt.robots import builtin_names, load as load_robot
-from da3c_opt.sim.e5 import load_config
-from da3c_opt.sim.scenario import load_scenario
+from da3c_opt.experiments.e5 import load_config
+from da3c_opt.team.scenario import load_scenario
 from da3c_opt.sweep import load_spec
 out = {
     "problems": [load(p).name for p in builtin_problems()],

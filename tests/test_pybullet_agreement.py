@@ -9,9 +9,9 @@ import pytest
 
 pytest.importorskip("pybullet")
 
+from da3c_opt.bullet.robot import PyBulletRobot  # noqa: E402
+from da3c_opt.bullet.world import import_pybullet  # noqa: E402
 from da3c_opt.robots import load  # noqa: E402
-from da3c_opt.sim.pybullet_robot import PyBulletRobot  # noqa: E402
-from da3c_opt.sim.pybullet_world import import_pybullet  # noqa: E402
 
 ROBOTS = ["iiwa14", "panda", "mobile_manipulator"]
 

@@ -7,15 +7,15 @@ import pytest
 
 pytest.importorskip("pybullet")
 
-from da3c_opt.errors import Da3cError, InvalidInputError  # noqa: E402
-from da3c_opt.robots import load  # noqa: E402
-from da3c_opt.sim.coupling import SpringDamperCoupling  # noqa: E402
-from da3c_opt.sim.pybullet_robot import PyBulletRobot  # noqa: E402
-from da3c_opt.sim.pybullet_world import (  # noqa: E402
+from da3c_opt.bullet.coupling import SpringDamperCoupling  # noqa: E402
+from da3c_opt.bullet.robot import PyBulletRobot  # noqa: E402
+from da3c_opt.bullet.world import (  # noqa: E402
     PyBulletMissingError,
     PyBulletWorld,
     WorldConfig,
 )
+from da3c_opt.errors import Da3cError, InvalidInputError  # noqa: E402
+from da3c_opt.robots import load  # noqa: E402
 
 
 def test_viscous_friction_decays_velocity_as_the_paper_model():
@@ -112,7 +112,7 @@ def test_gui_without_display_is_an_error(monkeypatch):
 def test_missing_pybullet_says_how_to_install(monkeypatch):
     import builtins
 
-    import da3c_opt.sim.pybullet_world as pw
+    import da3c_opt.bullet.world as pw
 
     real_import = builtins.__import__
 

@@ -93,7 +93,12 @@ def _team_run_arrays(run: Any, prefix: str = "") -> dict[str, np.ndarray]:
 
 
 def _run_reliability(out: Path) -> None:
-    from da3c_opt.sim.reliability import Perturbation, random_case, run_faults, simulate_perturbed
+    from da3c_opt.reliability.perturbed import (
+        Perturbation,
+        random_case,
+        run_faults,
+        simulate_perturbed,
+    )
 
     case = random_case(3, duration=0.4, arms=True, delays=(0.0,))
     n = case.scenario.n_robots

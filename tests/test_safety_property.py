@@ -16,7 +16,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from da3c_opt.errors import Da3cError, InvalidInputError
-from da3c_opt.sim.reliability import (
+from da3c_opt.reliability.perturbed import (
     FixedLimit,
     Perturbation,
     TeamCase,
@@ -26,8 +26,8 @@ from da3c_opt.sim.reliability import (
     simulate_perturbed,
     summarise_campaign,
 )
-from da3c_opt.sim.scenario import load_scenario
-from da3c_opt.sim.team import simulate
+from da3c_opt.team.loop import simulate
+from da3c_opt.team.scenario import load_scenario
 
 TOL = 1e-9
 

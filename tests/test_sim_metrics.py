@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from da3c_opt.errors import InvalidInputError
-from da3c_opt.sim.metrics import max_force_ratio, mean_abs, moving_mean, recovery_times, rms
+from da3c_opt.team.metrics import max_force_ratio, mean_abs, moving_mean, recovery_times, rms
 
 
 def test_moving_mean_matches_naive() -> None:

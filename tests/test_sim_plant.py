@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from da3c_opt.control import ObjectParams, planar_object_accel
-from da3c_opt.sim.plant import PlanarObjectPlant
-from da3c_opt.sim.references import circle_velocity, desired_reference
-from da3c_opt.sim.scenario import ObjectSpec, PhysicalParams, ReferenceSpec
+from da3c_opt.team.desired import circle_velocity, desired_reference
+from da3c_opt.team.plant import PlanarObjectPlant
+from da3c_opt.team.scenario import ObjectSpec, PhysicalParams, ReferenceSpec
 
 GRASP = np.array([[0.25, 0.0], [-0.125, 0.2165], [-0.125, -0.2165]])
 

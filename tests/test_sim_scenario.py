@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from da3c_opt.errors import ScenarioError, UnknownNameError
-from da3c_opt.sim.scenario import (
+from da3c_opt.team.scenario import (
     BUILTIN_SCENARIOS,
     SCENARIO_DIR,
     builtin_scenario_text,

@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 
 from da3c_opt.errors import InvalidInputError
-from da3c_opt.sim.metrics import max_force_ratio, mean_abs
-from da3c_opt.sim.scenario import BusSpec, load_scenario
-from da3c_opt.sim.team import simulate
+from da3c_opt.team.loop import simulate
+from da3c_opt.team.metrics import max_force_ratio, mean_abs
+from da3c_opt.team.scenario import BusSpec, load_scenario
 
 DUR = 8.0  # [s] short horizon: E2's force reference saturates 1 N robots from t ≈ 2 s
 
@@ -71,8 +71,8 @@ def test_delay_runs_and_differs(e2) -> None:
 
 
 def test_controllers_never_see_the_plant(e2) -> None:
-    from da3c_opt.sim.controllers import make_controller
-    from da3c_opt.sim.plant import PlanarObjectPlant
+    from da3c_opt.team.controllers import make_controller
+    from da3c_opt.team.plant import PlanarObjectPlant
 
     c = make_controller(e2, 0, aware=True, saturation=None, xdot0=np.zeros(3), delta=None)
     seen = [v for v in vars(c).values()]

@@ -18,7 +18,7 @@ else:  # pragma: no cover - Python 3.10
 from da3c_opt.sweep import expand, read_table, spec_from_dict
 
 pytest.importorskip("pybullet")
-pytest.importorskip("da3c_opt.sim.e5")
+pytest.importorskip("da3c_opt.experiments.e5")
 
 SPEC = """
 target = "e5"
@@ -35,7 +35,7 @@ grid = [1.5]
 
 
 def test_e5_row_equals_direct_run_and_json_is_clean(tmp_path):
-    from da3c_opt.sim.e5 import config_from_dict, run_e5
+    from da3c_opt.experiments.e5 import config_from_dict, run_e5
     from da3c_opt.sweep.target_pybullet import scenario_dict
 
     path = tmp_path / "e5.toml"

@@ -9,13 +9,13 @@ import pytest
 from da3c_opt.errors import ScenarioError, UnknownNameError
 from da3c_opt.sweep import expand, get_target, read_table, run_sweep, spec_from_dict
 
-pytest.importorskip("da3c_opt.sim.team")
+pytest.importorskip("da3c_opt.team.loop")
 
 
 def test_e2_rows_equal_direct_simulations(tmp_path):
-    from da3c_opt.sim.metrics import run_summary
-    from da3c_opt.sim.scenario import load_scenario
-    from da3c_opt.sim.team import simulate
+    from da3c_opt.team.loop import simulate
+    from da3c_opt.team.metrics import run_summary
+    from da3c_opt.team.scenario import load_scenario
 
     spec = spec_from_dict(
         {
@@ -65,9 +65,9 @@ def test_team_target_parameters_come_from_the_scenario_file():
 
 @pytest.mark.parametrize("scenario", ["e3", "e4"])
 def test_e3_e4_rows_equal_direct_simulations(tmp_path, scenario):
-    from da3c_opt.sim.metrics import run_summary
-    from da3c_opt.sim.scenario import load_scenario
-    from da3c_opt.sim.team import simulate
+    from da3c_opt.team.loop import simulate
+    from da3c_opt.team.metrics import run_summary
+    from da3c_opt.team.scenario import load_scenario
 
     target = get_target(scenario)
     variants = list(target.parameters["variant"].choices or ())

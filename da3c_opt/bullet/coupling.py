@@ -17,9 +17,9 @@ from typing import Any
 import numpy as np
 
 from da3c_opt._validate import FloatArray, as_positive_scalar, as_vector
+from da3c_opt.bullet.robot import PyBulletRobot
+from da3c_opt.bullet.world import ObjectState, PyBulletWorld
 from da3c_opt.errors import InvalidInputError
-from da3c_opt.sim.pybullet_robot import PyBulletRobot
-from da3c_opt.sim.pybullet_world import ObjectState, PyBulletWorld
 
 PAPER_STIFFNESS = 5000.0  # [N/m]
 PAPER_DAMPING = 500.0  # [N·s/m]

@@ -28,9 +28,9 @@ from typing import Any
 import numpy as np
 
 from da3c_opt._validate import FloatArray, as_vector
+from da3c_opt.bullet.world import import_pybullet, stdout_to_stderr
 from da3c_opt.errors import InvalidInputError, UnknownNameError
 from da3c_opt.robots.model import RobotModel
-from da3c_opt.sim.pybullet_world import import_pybullet, stdout_to_stderr
 
 
 @dataclass(frozen=True)

@@ -17,9 +17,9 @@ from da3c_opt._validate import FloatArray, as_spd
 from da3c_opt.capability.box import max_box_unchecked
 from da3c_opt.control.admittance import damped_pinv
 from da3c_opt.errors import Da3cError, InvalidInputError
+from da3c_opt.experiments.e5_config import E5Config, RobotSpec
 from da3c_opt.geometry.polytopes import torque_bounds
 from da3c_opt.manipulability.tracking import gain_vector, tracking_velocity_step_unchecked
-from da3c_opt.sim.e5_config import E5Config, RobotSpec
 
 
 def solve_position_ik(
@@ -72,13 +72,13 @@ class RobotStack:
     def __init__(self, spec: RobotSpec, cfg: E5Config, world: Any, bus: Any, n_team: int) -> None:
         import pinocchio as pin
 
+        from da3c_opt.bullet.coupling import SpringDamperCoupling
+        from da3c_opt.bullet.robot import PyBulletRobot
         from da3c_opt.control.adaptive import AdaptiveConfig, AdaptiveController, Observation
         from da3c_opt.control.admittance import AdmittanceController, AdmittanceGains
         from da3c_opt.control.computed_torque import ComputedTorqueController, ComputedTorqueGains
         from da3c_opt.control.object_model import ObjectParams
         from da3c_opt.robots import load
-        from da3c_opt.sim.coupling import SpringDamperCoupling
-        from da3c_opt.sim.pybullet_robot import PyBulletRobot
 
         self.spec = spec
         self.cfg = cfg

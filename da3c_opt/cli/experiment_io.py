@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from da3c_opt.errors import InvalidInputError
-from da3c_opt.sim.scenario import Scenario, load_scenario
+from da3c_opt.team.scenario import Scenario, load_scenario
 
 
 def add_common_arguments(parser: argparse.ArgumentParser, name: str) -> None:
@@ -44,7 +44,7 @@ def scenario_from_args(args: argparse.Namespace, name: str) -> Scenario:
     """Load the scenario and apply ``--drop`` / ``--delay``."""
     import dataclasses
 
-    from da3c_opt.sim.scenario import BusSpec
+    from da3c_opt.team.scenario import BusSpec
 
     sc = load_scenario(getattr(args, "scenario", None) or name)
     drop = getattr(args, "drop", None)

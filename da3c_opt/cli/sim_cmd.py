@@ -12,11 +12,11 @@ from typing import Any
 
 #: experiment id -> module implementing it
 EXPERIMENTS: dict[str, str] = {
-    "e1": "da3c_opt.sim.e1",
-    "e2": "da3c_opt.sim.e2",
-    "e3": "da3c_opt.sim.e3",
-    "e4": "da3c_opt.sim.e4",
-    "e5": "da3c_opt.sim.e5",
+    "e1": "da3c_opt.cli.sim_e1",
+    "e2": "da3c_opt.cli.sim_e2",
+    "e3": "da3c_opt.cli.sim_e3",
+    "e4": "da3c_opt.cli.sim_e4",
+    "e5": "da3c_opt.experiments.e5",
 }
 
 _HELP = {

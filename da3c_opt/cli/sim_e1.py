@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 if TYPE_CHECKING:
-    from da3c_opt.sim.planar_team import E1Result
+    from da3c_opt.experiments.e1 import E1Result
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -87,7 +87,7 @@ def format_summary(summary: dict[str, Any]) -> str:
 
 def run(args: Any) -> int:
     """Run E1 and write its outputs; returns the exit code."""
-    from da3c_opt.sim.planar_team import load_e1_scenario, run_e1  # heavy: keep `da3c -h` fast
+    from da3c_opt.experiments.e1 import load_e1_scenario, run_e1  # heavy: keep `da3c -h` fast
 
     sc = load_e1_scenario(getattr(args, "scenario", None))
     if getattr(args, "duration", None) is not None:
@@ -102,7 +102,7 @@ def run(args: Any) -> int:
     write_timeseries(result, out)
     (out / "e1_summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     if not getattr(args, "no_plot", False):
-        from da3c_opt.sim.plots_e1 import e1_figure, e1_timeseries_figure
+        from da3c_opt.plots.e1 import e1_figure, e1_timeseries_figure
 
         e1_figure(result, out / "e1_fig7.png")
         e1_timeseries_figure(result, out / "e1_timeseries.png")

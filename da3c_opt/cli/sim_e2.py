@@ -12,7 +12,7 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from da3c_opt.sim.experiment_io import (
+from da3c_opt.cli.experiment_io import (
     add_common_arguments,
     add_engine_argument,
     duration_from_args,
@@ -39,8 +39,8 @@ def run_e2(
     engine: str = "python",
 ) -> dict[str, Any]:
     """Run both variants; returns ``{"aware": TeamRun, "agnostic": TeamRun}``."""
-    from da3c_opt.sim.scenario import Scenario, load_scenario
-    from da3c_opt.sim.team import simulate
+    from da3c_opt.team.loop import simulate
+    from da3c_opt.team.scenario import Scenario, load_scenario
 
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
     return {
@@ -58,13 +58,13 @@ def run_e2(
 
 
 def summarise(runs: dict[str, Any]) -> dict[str, Any]:
-    from da3c_opt.sim.metrics import run_summary
+    from da3c_opt.team.metrics import run_summary
 
     return {k: run_summary(r) for k, r in runs.items()}
 
 
 def run(args: argparse.Namespace) -> int:
-    from da3c_opt.sim.logging import write_csv, write_npz
+    from da3c_opt.team.io import write_csv, write_npz
 
     sc = scenario_from_args(args, "e2")
     dur = duration_from_args(args, sc)
@@ -81,7 +81,7 @@ def run(args: argparse.Namespace) -> int:
         write_npz(r, out / f"e2_{k}.npz")
         write_csv(r, out / f"e2_{k}.csv")
     if not getattr(args, "no_plot", False):
-        from da3c_opt.sim.plots_team import plot_e2_state, plot_inputs
+        from da3c_opt.plots.team import plot_e2_state, plot_inputs
 
         plot_e2_state(runs["aware"], runs["agnostic"], out / "e2_state.png")
         plot_inputs(

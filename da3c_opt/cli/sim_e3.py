@@ -3,7 +3,7 @@
 The planar arms planar4_a/b/c hold E2's object and move it on the circle
 v_x = −0.1·π/6·sin(πt/6), v_y = 0.1·π/6·cos(πt/6) m/s, ω = 0. Each arm's per-axis force limit
 is the largest box inside its force polytope in its current configuration and motion
-(:mod:`da3c_opt.sim.arms`); ``with`` adds the null-space tracking of a spherical nominal
+(:mod:`da3c_opt.team.arms`); ``with`` adds the null-space tracking of a spherical nominal
 ellipsoid (``eqn:null_space_geometry_tracking``). Paper: mean tracking error (0.0138, 0.0143) m/s
 with, (0.0138, 0.0301) m/s without.
 """
@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from da3c_opt.sim.experiment_io import (
+from da3c_opt.cli.experiment_io import (
     add_common_arguments,
     duration_from_args,
     out_dir,
@@ -40,8 +40,8 @@ def run_e3(
     progress: bool = False,
 ) -> dict[str, Any]:
     """Run both variants; returns ``{"with": TeamRun, "without": TeamRun}``."""
-    from da3c_opt.sim.scenario import Scenario, load_scenario
-    from da3c_opt.sim.team import simulate
+    from da3c_opt.team.loop import simulate
+    from da3c_opt.team.scenario import Scenario, load_scenario
 
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
     return {
@@ -64,7 +64,7 @@ def torque_ratio(run: Any) -> float:
 
 
 def summarise(runs: dict[str, Any]) -> dict[str, Any]:
-    from da3c_opt.sim.metrics import run_summary
+    from da3c_opt.team.metrics import run_summary
 
     out = {}
     for k, r in runs.items():
@@ -78,7 +78,7 @@ def summarise(runs: dict[str, Any]) -> dict[str, Any]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from da3c_opt.sim.logging import write_csv, write_npz
+    from da3c_opt.team.io import write_csv, write_npz
 
     sc = scenario_from_args(args, "e3")
     dur = duration_from_args(args, sc)
@@ -89,7 +89,7 @@ def run(args: argparse.Namespace) -> int:
         write_npz(r, out / f"e3_{k}.npz")
         write_csv(r, out / f"e3_{k}.csv")
     if not getattr(args, "no_plot", False):
-        from da3c_opt.sim.plots_team import plot_e3
+        from da3c_opt.plots.team import plot_e3
 
         plot_e3(runs["with"], runs["without"], out / "e3_errors_inputs.png")
     if getattr(args, "json", False):

@@ -4,7 +4,7 @@ E3's circle; the true mass goes 20 → 30 kg at 30 s, the friction coefficient 0
 robot B's force limit drops to 1/3 and robot C is switched off at 70 s. The controllers are never
 told. Reported per region ①–④ of the paper's Fig. 9: mean |e| (x, y) against the modified
 reference and each robot's RMS input ‖F_applied‖; and the recovery time after each event
-(:func:`da3c_opt.sim.metrics.recovery_times`).
+(:func:`da3c_opt.team.metrics.recovery_times`).
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from da3c_opt.sim.experiment_io import (
+from da3c_opt.cli.experiment_io import (
     add_common_arguments,
     add_engine_argument,
     duration_from_args,
@@ -38,9 +38,9 @@ def run_e4(
     progress: bool = False,
     engine: str = "python",
 ) -> Any:
-    """One DA3C run of the scenario (a :class:`~da3c_opt.sim.team.TeamRun`)."""
-    from da3c_opt.sim.scenario import Scenario, load_scenario
-    from da3c_opt.sim.team import simulate
+    """One DA3C run of the scenario (a :class:`~da3c_opt.team.logs.TeamRun`)."""
+    from da3c_opt.team.loop import simulate
+    from da3c_opt.team.scenario import Scenario, load_scenario
 
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
     return simulate(
@@ -55,7 +55,7 @@ def event_times(run: Any) -> list[float]:
 
 def summarise(run: Any) -> dict[str, Any]:
     """``{"phases": [...], "recovery_time": [...], "events": [...], "messages": n}``."""
-    from da3c_opt.sim.metrics import mean_abs, recovery_times, rms
+    from da3c_opt.team.metrics import mean_abs, recovery_times, rms
 
     ev = event_times(run)
     edges = [float(run.t[0]), *ev, float(run.t[-1]) + run.dt]
@@ -95,7 +95,7 @@ def summarise(run: Any) -> dict[str, Any]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from da3c_opt.sim.logging import write_csv, write_npz
+    from da3c_opt.team.io import write_csv, write_npz
 
     sc = scenario_from_args(args, "e4")
     dur = duration_from_args(args, sc)
@@ -111,7 +111,7 @@ def run(args: argparse.Namespace) -> int:
     write_npz(r, out / "e4.npz")
     write_csv(r, out / "e4.csv")
     if not getattr(args, "no_plot", False):
-        from da3c_opt.sim.plots_team import plot_e4
+        from da3c_opt.plots.team import plot_e4
 
         plot_e4(r, event_times(r), out / "e4_state_inputs.png")
     if getattr(args, "json", False):

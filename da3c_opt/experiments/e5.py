@@ -2,7 +2,7 @@
 
 Robots (defaults): A = KUKA iiwa 14 (torque control), B = Franka Panda (torque control),
 C = mobile manipulator (position-based admittance control). Each end effector is tied to its
-grasp point on the object by a spring-damper (5000 N/m, 500 N·s/m, :mod:`da3c_opt.sim.coupling`)
+grasp point on the object by a spring-damper (5000 N/m, 500 N·s/m, :mod:`da3c_opt.bullet.coupling`)
 so the force each robot exerts is measured. The object's mass and friction are unknown to the
 controllers, which start from wrong estimates. Per robot and per 2 ms step (500 Hz):
 
@@ -38,7 +38,7 @@ import numpy as np
 
 from da3c_opt._validate import FloatArray
 from da3c_opt.errors import InvalidInputError
-from da3c_opt.sim.e5_config import (
+from da3c_opt.experiments.e5_config import (
     CONTROL_MODES,
     E5Config,
     RobotSpec,
@@ -47,7 +47,7 @@ from da3c_opt.sim.e5_config import (
     default_world,
     load_config,
 )
-from da3c_opt.sim.e5_result import E5Result, RobotLog
+from da3c_opt.experiments.e5_result import E5Result, RobotLog
 
 
 def desired_velocity(t: float, radius: float, period: float) -> tuple[FloatArray, FloatArray]:
@@ -92,11 +92,11 @@ def run_e5(
         InvalidInputError / UnknownNameError: bad configuration (names the field);
         PyBulletMissingError: PyBullet is not installed (says how to install it).
     """
+    from da3c_opt.bullet.stack import RobotStack
+    from da3c_opt.bullet.world import PyBulletWorld
     from da3c_opt.control.bus import CommunicationBus
     from da3c_opt.control.object_model import ObjectParams
     from da3c_opt.control.reference import ReferenceModel
-    from da3c_opt.sim.e5_stack import RobotStack
-    from da3c_opt.sim.pybullet_world import PyBulletWorld
 
     cfg = E5Config() if config is None else config
     if not isinstance(cfg, E5Config):
@@ -229,7 +229,7 @@ def write_outputs(
 ) -> dict[str, str]:
     """Figure (``e5.png``), logs (``e5.npz``, ``e5.csv``), summary (``e5_summary.json``) and,
     when frames are given, ``e5.gif`` in ``out_dir``. Returns {kind: path}."""
-    from da3c_opt.sim.plots_e5 import plot_e5, save_gif
+    from da3c_opt.plots.e5 import plot_e5, save_gif
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -358,10 +358,10 @@ def run(args: argparse.Namespace) -> int:
 
 
 def __getattr__(name: str) -> Any:
-    """``RobotStack`` and ``solve_position_ik`` (:mod:`da3c_opt.sim.e5_stack`), imported on
+    """``RobotStack`` and ``solve_position_ik`` (:mod:`da3c_opt.bullet.stack`), imported on
     first use so that ``da3c --help`` does not load pinocchio."""
     if name in ("RobotStack", "solve_position_ik"):
-        from da3c_opt.sim import e5_stack
+        from da3c_opt.bullet import stack as e5_stack
 
         return getattr(e5_stack, name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

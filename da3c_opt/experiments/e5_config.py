@@ -84,7 +84,7 @@ class E5Config:
 
     Attributes:
         duration: simulated time [s].
-        world: :class:`~da3c_opt.sim.pybullet_world.WorldConfig` (true object: 8 kg, Coulomb
+        world: :class:`~da3c_opt.bullet.world.WorldConfig` (true object: 8 kg, Coulomb
             0.02 + viscous 400 N·s/m, 6 N·m·s/rad).
         robots: the team.
         circle_radius, circle_period: desired circle [m], [s]
@@ -138,7 +138,7 @@ class E5Config:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        from da3c_opt.sim.pybullet_world import WorldConfig
+        from da3c_opt.bullet.world import WorldConfig
 
         if self.world is None:
             object.__setattr__(self, "world", default_world())
@@ -180,7 +180,7 @@ class E5Config:
 
 def default_world() -> Any:
     """The built-in world of E5 (true object parameters, unknown to the controllers)."""
-    from da3c_opt.sim.pybullet_world import WorldConfig
+    from da3c_opt.bullet.world import WorldConfig
 
     return WorldConfig(
         object_mass=8.0, lateral_friction=0.02, viscous_linear=400.0, viscous_angular=6.0
@@ -245,7 +245,7 @@ def config_from_dict(data: Mapping[str, Any]) -> E5Config:
         ScenarioError: unknown section or key (names it).
         InvalidInputError: a bad value (names the field).
     """
-    from da3c_opt.sim.pybullet_world import WorldConfig
+    from da3c_opt.bullet.world import WorldConfig
 
     known = set(_SECTIONS) | {"world", "robots", "shutdown"}
     for sec in data:

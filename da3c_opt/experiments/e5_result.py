@@ -11,7 +11,7 @@ import numpy as np
 
 from da3c_opt._validate import FloatArray
 from da3c_opt.errors import UnknownNameError
-from da3c_opt.sim.e5_config import E5Config
+from da3c_opt.experiments.e5_config import E5Config
 
 
 @dataclass(frozen=True)

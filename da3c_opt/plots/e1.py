@@ -11,12 +11,12 @@ import numpy as np
 
 from da3c_opt._validate import FloatArray
 from da3c_opt.capability import max_force_along
+from da3c_opt.experiments.e1 import ArmRun, E1Result, object_motion
 from da3c_opt.geometry.ellipsoids import ellipsoid_from_matrix, wfme_matrix
 from da3c_opt.geometry.polytopes import force_polytope
 from da3c_opt.geometry.task_ellipsoid import nominal_task_ellipsoid
 from da3c_opt.manipulability.tracking import scale_target
 from da3c_opt.robots import RobotModel, load
-from da3c_opt.sim.planar_team import ArmRun, E1Result, object_motion
 
 FORCE_SCALE = 0.03  # [m/N] drawing scale of forces (ellipses, polytopes, arrows)
 COLOURS = {"A": "tab:blue", "B": "tab:green", "C": "tab:purple"}

@@ -25,7 +25,7 @@ from da3c_opt.errors import InvalidInputError
 
 
 def plot_e5(result: Any, path: str | Path, title: str | None = None) -> Path:
-    """Write the Fig.-11-like figure of an :class:`~da3c_opt.sim.e5.E5Result` to ``path``
+    """Write the Fig.-11-like figure of an :class:`~da3c_opt.experiments.e5.E5Result` to ``path``
     (format from the suffix, e.g. ``.png``)."""
     import matplotlib
 

@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from da3c_opt.sim.team import TeamRun
+from da3c_opt.team.logs import TeamRun
 
 _AXES = ("x", "y")
 _REGION_COLOURS = ("white", "#d8f0d0", "#d0e4f7", "#e6d8f2")

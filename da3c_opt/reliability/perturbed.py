@@ -20,7 +20,7 @@ Two things are measured here (issue 6, items 1 and 2):
    and after the fault, the largest force and torque ratios and whether the run stayed bounded
    (:class:`FaultResult`).
 
-The loop (:func:`simulate_perturbed`) is the one of :func:`da3c_opt.sim.team.simulate` —
+The loop (:func:`simulate_perturbed`) is the one of :func:`da3c_opt.team.loop.simulate` —
 :func:`~da3c_opt.control.exchange.step_team` with the bus, the RK4 plant, the arms and the
 scenario's events — with three hooks that simulator does not have: noise on the velocity the
 controllers measure, controllers whose grasp-point estimate differs from the true grasp point,
@@ -45,8 +45,11 @@ import numpy as np
 
 from da3c_opt._validate import FloatArray, as_array, as_positive_scalar, as_vector
 from da3c_opt.errors import Da3cError, InvalidInputError, UnknownNameError
-from da3c_opt.sim.scenario import EventSpec, Scenario
-from da3c_opt.sim.team import TeamLogs, TeamRun, apply_due_events
+from da3c_opt.team.logs import TeamRun
+from da3c_opt.team.loop import TeamHooks, torque_force_set
+from da3c_opt.team.loop import run as run_team
+from da3c_opt.team.scenario import EventSpec, Scenario
+from da3c_opt.team.setup import TeamSetup, build_setup
 
 #: relative tolerance of the limit checks (floating-point rounding of the projections)
 REL_TOL = 1e-9
@@ -95,9 +98,7 @@ class FixedLimit:
 
     def polytope(self, scale: float = 1.0) -> tuple[FloatArray, FloatArray]:
         """(A (2n, 2), b (2n,)) of the set shrunk about F = 0 by ``scale`` (a capability drop)."""
-        JT = self.J.T
-        tau, bias = self.tau_max, self.bias
-        return np.vstack([JT, -JT]), scale * np.concatenate([tau - bias, tau + bias])
+        return torque_force_set(self.J, self.tau_max, self.bias, scale)
 
 
 # --------------------------------------------------------------------------- cases and hooks
@@ -173,7 +174,7 @@ class Perturbation:
 
 @dataclass(frozen=True)
 class PerturbedRun:
-    """A :class:`~da3c_opt.sim.team.TeamRun` plus what the safety check needs.
+    """A :class:`~da3c_opt.team.logs.TeamRun` plus what the safety check needs.
 
     Attributes:
         run: the logs (``xdot`` is the true object velocity).
@@ -198,10 +199,71 @@ class PerturbedRun:
     error: str = ""
 
 
-def _arm_polytope(sample: Any, scale: float) -> tuple[FloatArray, FloatArray]:
-    JT = sample.J.T
-    tau = sample.tau_max
-    return np.vstack([JT, -JT]), scale * np.concatenate([tau - sample.bias, tau + sample.bias])
+class BusChange(TeamHooks):
+    """At ``bus_from`` the bus changes to ``bus_drop`` / ``bus_delay``."""
+
+    def __init__(self, pert: Perturbation) -> None:
+        self.pert = pert
+        self.changed = pert.bus_from is None
+
+    def before_step(self, k: int, t: float, setup: TeamSetup) -> None:
+        p = self.pert
+        if not self.changed and p.bus_from is not None and t >= p.bus_from - 1e-12:
+            setup.bus.drop_probability = float(p.bus_drop)
+            setup.bus.delay = float(p.bus_delay)
+            self.changed = True
+
+
+class MeasurementNoise(TeamHooks):
+    """White Gaussian noise on the object velocity the controllers measure (from
+    ``noise_from``); logs what they measured."""
+
+    def __init__(self, pert: Perturbation, N: int) -> None:
+        self.pert = pert
+        self.rng = np.random.default_rng(pert.seed)
+        self.std = np.asarray(pert.noise_std, dtype=float)
+        self.noisy = bool(np.any(self.std > 0))
+        self.measured = np.empty((N, 3))
+
+    def measure(self, k: int, t: float, xdot: FloatArray) -> FloatArray:
+        xm = xdot
+        if self.noisy and t >= self.pert.noise_from - 1e-12:
+            xm = xdot + self.std * self.rng.standard_normal(3)
+        self.measured[k] = xm
+        return xm
+
+
+class SafetyProbes(TeamHooks):
+    """What :func:`~da3c_opt.reliability.check_safety` needs: each active robot's largest
+    (A F_applied)_i / b_i over its current force set and, for fixed sets, the virtual arm's
+    largest |bias + Jᵀ F| / τmax; with ``truncate``, a controller error ends the run."""
+
+    needs_force_sets = True
+
+    def __init__(self, case: TeamCase, N: int, truncate: bool) -> None:
+        K = case.scenario.n_robots
+        self.limits = case.limits
+        self.truncate = truncate
+        self.poly_ratio = np.zeros((N, K))
+        self.virtual_tau_ratio = np.zeros((N, K)) if case.limits is not None else None
+        self.error = ""
+
+    def after_robot(
+        self, k: int, j: int, out: Any, force_set: tuple[FloatArray, FloatArray] | None
+    ) -> None:
+        assert force_set is not None
+        A, b = force_set
+        self.poly_ratio[k, j] = float(np.max((A @ out.F_applied) / b))
+        if self.virtual_tau_ratio is not None and self.limits is not None:
+            lim = self.limits[j]
+            self.virtual_tau_ratio[k, j] = float(
+                np.max(np.abs(lim.bias + lim.J.T @ out.F_applied) / lim.tau_max)
+            )
+
+    def stop_on_error(self, k: int, t: float, exc: Da3cError) -> bool:
+        if self.truncate:
+            self.error = f"t = {t:.3f} s: " + " ".join(str(exc).split())[:200]
+        return self.truncate
 
 
 def simulate_perturbed(
@@ -211,7 +273,8 @@ def simulate_perturbed(
     optimise: bool = False,
     truncate: bool = False,
 ) -> PerturbedRun:
-    """Simulate ``case`` (the loop of :func:`da3c_opt.sim.team.simulate`, module docstring).
+    """Simulate ``case``: the team loop :func:`da3c_opt.team.loop.run` with the hooks
+    :class:`BusChange`, :class:`MeasurementNoise` and :class:`SafetyProbes` (module docstring).
 
     Args:
         case: the team.
@@ -226,196 +289,37 @@ def simulate_perturbed(
         InvalidInputError: a perturbation that does not fit the team.
         Da3cError: from the controllers (e.g. diverged gains) or the capability of an arm.
     """
-    from da3c_opt.control import CommunicationBus, Observation
-    from da3c_opt.control.exchange import step_team
-    from da3c_opt.sim.controllers import make_controller
-    from da3c_opt.sim.plant import PlanarObjectPlant
-    from da3c_opt.sim.references import desired_reference
-
     t_cpu = time.process_time()
-    sc = case.scenario
     pert = perturbation or Perturbation()
-    dur = sc.duration if duration is None else float(duration)
-    if not np.isfinite(dur) or dur < sc.dt:
-        raise InvalidInputError("duration", f"a duration >= dt = {sc.dt} s", duration)
-    dt = sc.dt
-    N = int(round(dur / dt)) + 1
-    K = sc.n_robots
-    names = sc.team.names
-    ref = desired_reference(sc.reference, sc.nominal_object, dt, N, sc.object.xdot0)
-    xdot0 = sc.object.xdot0 if sc.reference.kind == "force" else ref.xdot_des[0]
-    plant = PlanarObjectPlant(sc.object, sc.team.grasp_points, xdot0=xdot0)
-
-    arms = None
-    samples = None
-    if sc.arms is not None:
-        from da3c_opt.sim.arms import PlanarArmTeam
-
-        arms = PlanarArmTeam(sc.arms, sc.team.grasp_points, plant.pose, optimise=optimise)
-        if case.arm_tau_max is not None:
-            for k, tau in enumerate(case.arm_tau_max):
-                arms.robots[k] = arms.robots[k].with_tau_max(tau)
-        samples = arms.sample(plant.pose, plant.xdot, dt)
-        F_lim0 = np.array([s.F_kmax for s in samples])
-    elif case.limits is not None:
-        F_lim0 = np.array([lim.F_max for lim in case.limits])
-    else:
-        assert sc.team.F_max is not None
-        F_lim0 = np.array(sc.team.F_max, dtype=float)
-    delta = None if arms is not None else sc.team.delta_fraction * F_lim0
-
-    sc_ctrl = sc
-    if pert.grasp_error is not None:
-        ge = np.asarray(pert.grasp_error)
-        if ge.shape != (K, 2):
-            raise InvalidInputError("grasp_error", f"shape ({K}, 2)", ge.shape)
-        team = dataclasses.replace(sc.team, grasp_points=sc.team.grasp_points + ge)
-        sc_ctrl = dataclasses.replace(sc, team=team)
-    ctrls = [
-        make_controller(
-            sc_ctrl,
-            k,
-            aware=True,
-            saturation=case.saturation,
-            xdot0=xdot0,
-            delta=None if delta is None else delta[k],
-        )
-        for k in range(K)
-    ]
-    bus = CommunicationBus(
-        drop_probability=sc.bus.drop, delay=sc.bus.delay, seed=sc.bus.seed, receivers=names
+    setup = build_setup(
+        case.scenario,
+        case.saturation,
+        aware=True,
+        optimise=optimise,
+        saturation=case.saturation,
+        duration=duration,
+        force_sets=case.limits,
+        arm_tau_max=case.arm_tau_max,
+        grasp_error=pert.grasp_error,
     )
-    rng = np.random.default_rng(pert.seed)
-    std = np.asarray(pert.noise_std, dtype=float)
-    noisy = bool(np.any(std > 0))
-
-    logs = TeamLogs.allocate(N, K)
-    pose_l, xdot_l, xref_l, Fn_l, Fb_l, Fa_l, dF_l, Fm_l, act_l, sent_l = logs.arrays()
-    meas_l = np.empty((N, 3))
-    poly_l = np.zeros((N, K))
-    vtau_l = np.zeros((N, K)) if case.limits is not None else None
-    q_l = tau_l = None
-    if arms is not None:
-        n = arms.robots[0].n
-        q_l = np.empty((N, K, n))
-        tau_l = np.empty((N, K, n))
-
-    scale = np.ones(K)
-    on = np.ones(K, dtype=bool)
-    use_poly = case.saturation == "polytope"
-    events = list(sc.events)
-    ev_i = 0
-    bus_changed = pert.bus_from is None
-    last_ref = np.tile(np.asarray(xdot0, dtype=float), (K, 1))
-    F_app = np.zeros((K, 2))
-    error = ""
-    for k in range(N):
-        tk = k * dt
-        ev_i = apply_due_events(events, ev_i, tk, plant, names, scale, on)
-        if not bus_changed and pert.bus_from is not None and tk >= pert.bus_from - 1e-12:
-            bus.drop_probability = float(pert.bus_drop)
-            bus.delay = float(pert.bus_delay)
-            bus_changed = True
-        F_lim = np.array([s.F_kmax for s in samples]) if samples is not None else F_lim0
-        F_lim = F_lim * scale[:, None]
-        xo = plant.xdot.copy()
-        xm = xo
-        if noisy and tk >= pert.noise_from - 1e-12:
-            xm = xo + std * rng.standard_normal(3)
-        F_app[:] = 0.0
-        idx: list[int] = []
-        obs_list = []
-        polys: dict[int, tuple[FloatArray, FloatArray]] = {}
-        for j in range(K):
-            if not on[j]:
-                bus.deliver(tk, names[j])
-                xref_l[k, j] = last_ref[j]
-                continue
-            if samples is not None:
-                polys[j] = _arm_polytope(samples[j], scale[j])
-            elif case.limits is not None:
-                polys[j] = case.limits[j].polytope(scale[j])
-            else:
-                eye = np.eye(2)
-                polys[j] = (np.vstack([eye, -eye]), np.concatenate([F_lim[j], F_lim[j]]))
-            idx.append(j)
-            obs_list.append(
-                Observation(
-                    t=tk,
-                    xdot_o=xm,
-                    F_ref=ref.F_ref[k],
-                    F_max=F_lim[j],
-                    polytope=polys[j] if use_poly else None,
-                )
-            )
-        try:
-            outs = step_team([ctrls[j] for j in idx], obs_list, bus, dt)
-        except Da3cError as exc:
-            if not truncate or k == 0:
-                raise
-            error = f"t = {tk:.3f} s: " + " ".join(str(exc).split())[:200]
-            N = k  # keep the k steps done
-            break
-        for j, out in zip(idx, outs, strict=True):
-            sent_l[k, j] = out.message is not None
-            F_app[j] = out.F_applied
-            Fn_l[k, j] = out.F_nominal
-            Fb_l[k, j] = out.F_bar
-            Fa_l[k, j] = out.F_applied
-            dF_l[k, j] = out.deficiency
-            xref_l[k, j] = out.xdot_ref
-            last_ref[j] = out.xdot_ref
-            A, b = polys[j]
-            poly_l[k, j] = float(np.max((A @ out.F_applied) / b))
-            if vtau_l is not None and case.limits is not None:
-                lim = case.limits[j]
-                vtau_l[k, j] = float(
-                    np.max(np.abs(lim.bias + lim.J.T @ out.F_applied) / lim.tau_max)
-                )
-        pose_l[k] = plant.pose
-        xdot_l[k] = xo
-        meas_l[k] = xm
-        Fm_l[k] = F_lim
-        act_l[k] = on
-        if samples is not None:
-            assert q_l is not None and tau_l is not None
-            for j, s in enumerate(samples):
-                q_l[k, j] = s.q
-                tau_l[k, j] = s.bias + s.J.T @ F_app[j]
-        plant.step(F_app, dt)
-        if arms is not None and samples is not None:
-            arms.advance(samples, dt)
-            if k + 1 < N:
-                samples = arms.sample(plant.pose, plant.xdot, dt)
-
-    if error:  # the run's logs (TeamLogs.to_run below) and these are cut to the N steps done
-        meas_l, poly_l = meas_l[:N], poly_l[:N]
-        if vtau_l is not None:
-            vtau_l = vtau_l[:N]
+    noise = MeasurementNoise(pert, setup.N)
+    probes = SafetyProbes(case, setup.N, truncate)
+    run = run_team(setup, [BusChange(pert), noise, probes])
+    n = run.t.size
+    vtau = probes.virtual_tau_ratio
     gains_finite = all(
         all(np.isfinite(g).all() for g in c.gains.as_tuple()) and np.isfinite(c.xdot_ref).all()
-        for c in ctrls
-    )
-    run = logs.to_run(
-        sc,
-        case.saturation,
-        ref,
-        bus.messages,
-        bus.bytes,
-        n=N,
-        q=q_l,
-        tau=tau_l,
-        tau_max=None if arms is None else np.array(arms.tau_max),
+        for c in setup.controllers
     )
     return PerturbedRun(
         run=run,
         saturation=case.saturation,
-        poly_ratio=poly_l,
-        virtual_tau_ratio=vtau_l,
+        poly_ratio=probes.poly_ratio[:n],
+        virtual_tau_ratio=None if vtau is None else vtau[:n],
         gains_finite=bool(gains_finite),
-        xdot_measured=meas_l,
+        xdot_measured=noise.measured[:n],
         cpu_time=time.process_time() - t_cpu,
-        error=error,
+        error=probes.error,
     )
 
 
@@ -579,7 +483,7 @@ def random_case(
         arms: force arms (True) / fixed sets (False); None: arms with probability 1/3.
         delays: bus delays to draw from [s] (default 0 and 50 ms).
     """
-    from da3c_opt.sim.scenario import scenario_from_dict
+    from da3c_opt.team.scenario import scenario_from_dict
 
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise InvalidInputError("seed", "a non-negative integer", seed)
@@ -926,7 +830,7 @@ ERROR_BOUND = 2.0
 
 def fault_case(base: Scenario | str, spec: FaultSpec, saturation: str = "box") -> TeamCase:
     """The base scenario (default the E3 arm team) with the fault's events added."""
-    from da3c_opt.sim.scenario import load_scenario
+    from da3c_opt.team.scenario import load_scenario
 
     sc = load_scenario(base) if isinstance(base, str) else base
     events = tuple(sorted((*sc.events, *spec.events), key=lambda e: e.t))
@@ -956,7 +860,7 @@ def run_fault(
         reference_error: for ``"grasp_offset"``, the fault-free run's error after t_fault
             (its ``error_before``); computed when None.
     """
-    from da3c_opt.sim.metrics import moving_mean
+    from da3c_opt.team.metrics import moving_mean
 
     dur = as_positive_scalar(duration, "duration")
     if dur <= t_fault:

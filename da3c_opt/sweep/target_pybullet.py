@@ -1,8 +1,9 @@
-"""Sweep target ``e5``: the heterogeneous PyBullet team (paper Sec. V-C, :mod:`da3c_opt.sim.e5`).
+"""Sweep target ``e5``: the heterogeneous PyBullet team (paper Sec. V-C,
+:mod:`da3c_opt.experiments.e5`).
 
 A run reads the built-in scenario file ``da3c_opt/scenarios/e5.toml``, writes its parameters
-into the parsed TOML, builds the configuration with :func:`da3c_opt.sim.e5.config_from_dict`
-(so every E5 check applies) and runs :func:`da3c_opt.sim.e5.run_e5`. The bus randomness is
+into the parsed TOML, builds the configuration with :func:`da3c_opt.experiments.e5.config_from_dict`
+(so every E5 check applies) and runs :func:`da3c_opt.experiments.e5.run_e5`. The bus randomness is
 seeded with the run seed (``bus.seed = seed mod 2**31``).
 
 Parameters (defaults: the scenario file): ``duration`` [s] (simulation.duration),
@@ -101,7 +102,7 @@ def apply_config(data: dict[str, Any], config: dict[str, Any], seed: int) -> dic
 def run_e5_target(config: dict[str, Any], seed: int) -> dict[str, float]:
     """One E5 run (see the module docstring)."""
     from da3c_opt.errors import Da3cError
-    from da3c_opt.sim.e5 import config_from_dict, run_e5
+    from da3c_opt.experiments.e5 import config_from_dict, run_e5
 
     cfg = config_from_dict(apply_config(scenario_dict(), config, seed))
     res = run_e5(cfg)
@@ -129,7 +130,7 @@ def _check(config: dict[str, Any]) -> None:
 
     try:
         with stdout_to_stderr():  # importing pybullet prints a banner on fd 1
-            from da3c_opt.sim.e5 import config_from_dict
+            from da3c_opt.experiments.e5 import config_from_dict
 
             config_from_dict(apply_config(scenario_dict(), config, 0))
     except ScenarioError:

@@ -1,10 +1,10 @@
 """Sweep targets ``e2``, ``e3``, ``e4``: the numeric team experiments (paper Sec. V-A, V-B).
 
 Each target starts from the built-in scenario file (``da3c_opt/scenarios/<name>.toml``, read by
-:mod:`da3c_opt.sim.scenario`), writes the run's parameters into the parsed TOML (flat parameter
+:mod:`da3c_opt.team.scenario`), writes the run's parameters into the parsed TOML (flat parameter
 names mapped to scenario fields below), validates the result with the scenario loader
-(:func:`~da3c_opt.sim.scenario.scenario_from_dict`, so every scenario check applies), and runs
-one variant with :func:`da3c_opt.sim.team.simulate`. The bus drop/delay randomness is seeded with
+(:func:`~da3c_opt.team.scenario.scenario_from_dict`, so every scenario check applies), and runs
+one variant with :func:`da3c_opt.team.loop.simulate`. The bus drop/delay randomness is seeded with
 the run seed (``bus.seed = seed mod 2**31``), so repeated samples of a lossy bus differ.
 
 Parameters (defaults: the scenario file's values):
@@ -31,7 +31,7 @@ engine         —                       simulator engine (default ``auto``: the
                                        ``docs/fast_sim.md``; ``python`` for the reference)
 ============== ======================= ==========================================
 
-Metrics (:func:`da3c_opt.sim.metrics.run_summary`): mean |error| per axis against the reference
+Metrics (:func:`da3c_opt.team.metrics.run_summary`): mean |error| per axis against the reference
 the team tracks [m/s], mean |deviation| from the desired reference [m/s], the largest
 |F_applied| / F_max, bus messages; arm scenarios add the largest |τ| / τmax over the run.
 """
@@ -101,7 +101,7 @@ METRIC_UNITS = {m: "m/s" for m in BASE_METRICS[:4]}
 
 def scenario_dict(name: str) -> dict[str, Any]:
     """The parsed TOML of a built-in scenario."""
-    from da3c_opt.sim.scenario import builtin_scenario_text
+    from da3c_opt.team.scenario import builtin_scenario_text
 
     return tomllib.loads(builtin_scenario_text(name))
 
@@ -123,9 +123,9 @@ def run_team(scenario: str, config: dict[str, Any], seed: int) -> dict[str, floa
     """One run of the team experiment ``scenario`` (see the module docstring)."""
     import numpy as np
 
-    from da3c_opt.sim.metrics import run_summary
-    from da3c_opt.sim.scenario import scenario_from_dict
-    from da3c_opt.sim.team import simulate
+    from da3c_opt.team.loop import simulate
+    from da3c_opt.team.metrics import run_summary
+    from da3c_opt.team.scenario import scenario_from_dict
 
     data = apply_config(scenario_dict(scenario), config, seed)
     sc = scenario_from_dict(data, source=f"sweep:{scenario}")
@@ -175,7 +175,7 @@ def team_target(scenario: str) -> SweepTarget:
     metrics = BASE_METRICS + (("max_torque_ratio",) if has_arms else ())
     return SweepTarget(
         name=scenario,
-        description=f"numeric team experiment {scenario.upper()} (da3c_opt.sim.team), one variant",
+        description=f"numeric team experiment {scenario.upper()} (da3c_opt.team.loop), one variant",
         defaults=defaults,
         parameters=params,
         metrics=metrics,
@@ -185,7 +185,7 @@ def team_target(scenario: str) -> SweepTarget:
 
 
 def _register() -> None:
-    from da3c_opt.sim.scenario import BUILTIN_SCENARIOS, SCENARIO_DIR
+    from da3c_opt.team.scenario import BUILTIN_SCENARIOS, SCENARIO_DIR
 
     for name in BUILTIN_SCENARIOS:
         if (SCENARIO_DIR / f"{name}.toml").is_file():

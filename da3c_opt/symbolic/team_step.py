@@ -1,7 +1,7 @@
 """CasADi expression of one step of the planar team simulator, and of a chunk of steps.
 
 One step at t_k (the same operations, in the same order, as the Python path of
-:func:`da3c_opt.sim.team.simulate` with box saturation and a lossless, zero-delay bus):
+:func:`da3c_opt.team.loop.simulate` with box saturation and a lossless, zero-delay bus):
 
 1. every robot k computes (:meth:`~da3c_opt.control.AdaptiveController.compute`):
    z = [ẋ_o, F_t*, N_cg = 0, Φ(ẋ_o)], e = ẋ_o − ẋ_o*_k, the semi-implicit gains
@@ -13,7 +13,7 @@ One step at t_k (the same operations, in the same order, as the Python path of
    forward Euler) with F_t* + its own term + the other active robots' terms, in robot order
    (the order in which the bus delivers them);
 3. the true object (``eqn:target_dynamic_equation``) takes one RK4 step under the applied
-   forces (zero-order hold), exactly as :meth:`da3c_opt.sim.plant.PlanarObjectPlant.step`.
+   forces (zero-order hold), exactly as :meth:`da3c_opt.team.plant.PlanarObjectPlant.step`.
 
 The branches of the Python path collapse to arithmetic: inside the δ-box the per-axis formula
 gives ΔF = 0 exactly, so a robot is "saturated" (publishes) iff some ΔF_j ≠ 0; a robot that is

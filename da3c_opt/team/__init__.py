@@ -1,1 +1,2 @@
-"""Simulation: numeric team simulator, paper scenarios, PyBullet team, metrics and plots."""
+"""Numeric planar team simulator: scenario, plant, desired signals, arms, setup, the loop and
+its engines, metrics, logs."""

@@ -37,7 +37,7 @@ from da3c_opt.capability import max_box
 from da3c_opt.capability.closed_form import max_force_along_batch
 from da3c_opt.errors import InvalidInputError
 from da3c_opt.robots import RobotModel, load
-from da3c_opt.sim.scenario import ArmsSpec
+from da3c_opt.team.scenario import ArmsSpec
 
 _DIRS = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
 

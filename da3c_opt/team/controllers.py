@@ -10,7 +10,7 @@ import numpy as np
 
 from da3c_opt._validate import FloatArray
 from da3c_opt.control import AdaptiveConfig, AdaptiveController, ObjectParams, RBFConfig
-from da3c_opt.sim.scenario import Scenario
+from da3c_opt.team.scenario import Scenario
 
 
 def nominal_params(sc: Scenario) -> ObjectParams:

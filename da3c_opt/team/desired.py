@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from da3c_opt._validate import FloatArray
-from da3c_opt.sim.scenario import PhysicalParams, ReferenceSpec
+from da3c_opt.team.scenario import PhysicalParams, ReferenceSpec
 
 
 @dataclass(frozen=True)

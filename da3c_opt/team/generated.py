@@ -4,12 +4,12 @@ Covers what :mod:`da3c_opt.symbolic.team_step` expresses: fixed per-axis limits 
 saturation (Appendix A µ-modification and deficiency, or the agnostic clipping), a lossless
 zero-delay bus (the two-phase exchange of :func:`da3c_opt.control.exchange.step_team`), the RBF
 term, the semi-implicit adaptive laws of :mod:`da3c_opt.control.adaptive` without leakage, and
-the RK4 plant of :mod:`da3c_opt.sim.plant`; events (mass, inertia, friction, force-limit scale,
+the RK4 plant of :mod:`da3c_opt.team.plant`; events (mass, inertia, friction, force-limit scale,
 robot off) are applied between chunks. Anything else — polytope saturation, a lossy or delayed
 bus, arms (E3) — stays on the Python path (:func:`applicable` says why).
 
 The controllers are built exactly as the Python path builds them
-(:func:`da3c_opt.sim.controllers.make_controller`) and their initial gains, reference state and
+(:func:`da3c_opt.team.controllers.make_controller`) and their initial gains, reference state and
 constants (P B̂_k, P B*, A*, B*, Γ, RBF centres) are read from them, so both engines start from
 the same numbers. A chunk of ``chunk`` steps (default 100 = 0.2 s at 500 Hz) is one call of a
 compiled CasADi function through ``Function.buffer()`` (no per-call conversions): the Python
@@ -23,6 +23,7 @@ no C compiler); ``"casadi"`` evaluates the same function interpreted (slow; for 
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -30,8 +31,11 @@ import numpy as np
 
 from da3c_opt._validate import FloatArray
 from da3c_opt.errors import Da3cError, InvalidInputError
-from da3c_opt.sim.scenario import BusSpec, Scenario
+from da3c_opt.team.logs import TeamLogs, TeamRun, apply_due_events
+from da3c_opt.team.scenario import BusSpec, Scenario
+from da3c_opt.team.setup import TeamSetup, build_setup
 
+#: the engines of :func:`da3c_opt.team.loop.simulate`
 ENGINES = ("python", "generated", "casadi", "auto")
 #: default steps per call of the chunk function
 DEFAULT_CHUNK = 100
@@ -140,10 +144,10 @@ def simulate_generated(
     progress: bool = False,
     engine: str = "generated",
     chunk: int = DEFAULT_CHUNK,
-) -> Any:
-    """Run one scenario variant on the generated path; the same :class:`~da3c_opt.sim.team.
+) -> TeamRun:
+    """Run one scenario variant on the generated path; the same :class:`~da3c_opt.team.logs.
     TeamRun` as the Python path (module docstring). ``duration`` [s] is already validated by
-    :func:`da3c_opt.sim.team.simulate`, which calls this.
+    :func:`da3c_opt.team.loop.simulate`, which calls this.
 
     Raises:
         InvalidInputError: ``engine`` not ``"generated"``/``"casadi"``, ``chunk`` not a
@@ -151,13 +155,6 @@ def simulate_generated(
             δ >= F_max after a force-limit event (names ``delta``, as the controller does).
         Da3cError: the adaptive gains diverged (as the controller).
     """
-    from da3c_opt.control.bus import DeficiencyMessage
-    from da3c_opt.sim.controllers import make_controller
-    from da3c_opt.sim.plant import PlanarObjectPlant
-    from da3c_opt.sim.references import desired_reference
-    from da3c_opt.sim.team import TeamLogs, apply_due_events
-    from da3c_opt.symbolic.team_step import ROBOT_OUT, TeamStepLayout
-
     if engine not in ("generated", "casadi"):
         raise InvalidInputError("engine", "'generated' or 'casadi'", engine)
     if isinstance(chunk, bool) or not isinstance(chunk, int) or chunk < 1:
@@ -165,145 +162,182 @@ def simulate_generated(
     why = applicable(sc, aware, saturation, bus)
     if why is not None:
         raise InvalidInputError("engine", f"'python' for this run ({why})", engine)
-    assert sc.team.F_max is not None
-    dt = sc.dt
-    N = int(round(duration / dt)) + 1
-    K = sc.n_robots
-    nominal = sc.nominal_object
-    ref = desired_reference(sc.reference, nominal, dt, N, sc.object.xdot0)
-    xdot0 = sc.object.xdot0 if sc.reference.kind == "force" else ref.xdot_des[0]
-    plant = PlanarObjectPlant(sc.object, sc.team.grasp_points, xdot0=xdot0)  # parameters only
-    F_lim0 = np.array(sc.team.F_max, dtype=float)
-    delta = sc.team.delta_fraction * F_lim0
-    ctrls = [
-        make_controller(sc, k, aware=aware, saturation=saturation, xdot0=xdot0, delta=delta[k])
-        for k in range(K)
-    ]
-    cfg = ctrls[0].config
-    why = _config_reason(cfg)
+    setup = build_setup(sc, variant, aware, False, saturation, bus, duration)
+    why = _config_reason(setup.controllers[0].config)
     if why is not None:
         raise InvalidInputError("engine", f"'python' for this run ({why})", engine)
-    rbf = cfg.rbf
-    layout = TeamStepLayout(
-        n_robots=K,
+    return run_generated(setup, engine == "generated", chunk, progress)
+
+
+def _layout(setup: TeamSetup) -> Any:
+    from da3c_opt.symbolic.team_step import TeamStepLayout
+
+    rbf = setup.controllers[0].config.rbf
+    return TeamStepLayout(
+        n_robots=setup.scenario.n_robots,
         n_centres=0 if rbf is None else int(rbf.centres.shape[0]),
         rbf_input=(0, 1, 2) if rbf is None or rbf.input_indices is None else rbf.input_indices,
         rbf_bias=True if rbf is None else bool(rbf.bias),
-        aware=bool(aware),
+        aware=setup.aware,
     )
-    ev = _Evaluator.of(chunk_function(layout, chunk, engine == "generated"))
-    x_in, U_in, p_in, n_in = ev.ins
-    x_out, Y_out = ev.outs
-    Y = Y_out.reshape(chunk, layout.n_out)  # column-major (ny, n) = row-major (n, ny)
 
-    # initial state and constant parameters, read from the controllers
-    x_in[0:3] = plant.pose
-    x_in[3:6] = plant.xdot
-    grasp = np.asarray(sc.team.grasp_points, dtype=float)
-    for k, c in enumerate(ctrls):
+
+def _initial_state(setup: TeamSetup, layout: Any, x_in: FloatArray, p_in: FloatArray) -> None:
+    """Initial state and constant parameters, read from the controllers."""
+    x_in[0:3] = setup.plant.pose
+    x_in[3:6] = setup.plant.xdot
+    grasp = np.asarray(setup.scenario.team.grasp_points, dtype=float)
+    for k, c in enumerate(setup.controllers):
         ss = layout.state_slices(k)
         g = c.gains
         x_in[ss["xref"]] = c.xdot_ref
         x_in[ss["theta"]] = np.vstack([g.K_x, g.K_r, g.K_n, g.W_phi]).ravel()
         x_in[ss["K_f"]] = g.K_f.ravel()
         _robot_params(layout, c, k, p_in, grasp[k])
-    p_in[0] = dt
+    p_in[0] = setup.dt
 
+
+def _chunk_params(
+    setup: TeamSetup, pslices: list[Any], p_in: FloatArray, F_lim: FloatArray, on: Any
+) -> None:
+    """The parameters of the next chunk: plant, robots on, limits; δ < F_max checked as the
+    controller does."""
+    assert setup.delta is not None
+    pp = setup.plant.params
+    p_in[1:5] = (1.0 / pp.mass, 1.0 / pp.inertia, pp.mu_l, pp.mu_r)
+    for j, ps in enumerate(pslices):
+        p_in[ps["on"]] = 1.0 if on[j] else 0.0
+        p_in[ps["F_max"]] = F_lim[j]
+        if on[j]:
+            if not F_lim[j].min() > 0.0:
+                raise InvalidInputError(
+                    "obs.F_max", "(2,) finite, strictly positive limits [N]", F_lim[j]
+                )
+            if setup.aware and (setup.delta[j] >= F_lim[j]).any():
+                raise InvalidInputError(
+                    "delta",
+                    f"delta < F_max on every axis (F_max = {F_lim[j].tolist()})",
+                    setup.delta[j],
+                )
+        p_in[ps["F_delta"]] = F_lim[j] - setup.delta[j]
+
+
+def _chunk_length(setup: TeamSetup, k: int, chunk: int, ev_i: int) -> int:
+    """Steps until the next event (it applies at the first step k' with t <= k' dt + 1e-12)."""
+    n = min(chunk, setup.N - k)
+    events = setup.scenario.events
+    if ev_i < len(events):
+        t_ev = events[ev_i].t
+        for m in range(1, n):
+            if t_ev <= (k + m) * setup.dt + 1e-12:
+                return m
+    return n
+
+
+def _check_forces(R: FloatArray, on: Any, names: Sequence[str]) -> None:
+    """Raise when a robot's nominal force is non-finite or absurd (as the controller does)."""
+    FF = R[:, :, 12]
+    for j in range(len(names)):
+        if on[j] and not (FF[:, j] < 1e200).all():
+            i = int(np.argmin(FF[:, j] < 1e200))
+            raise Da3cError(
+                f"{names[j]}: the control law produced a non-finite or absurd force "
+                f"{R[i, j, 3:5]} (the adaptive gains diverged; lower the adaptation gains "
+                "or the time step)"
+            )
+
+
+def _store_chunk(
+    logs: TeamLogs, sl: slice, Yn: FloatArray, R: FloatArray, on: Any, last_ref: FloatArray
+) -> None:
+    """Copy one chunk's outputs into the logs (robots off: nothing computed, reference kept)."""
+    logs.pose[sl] = Yn[:, 0:3]
+    logs.xdot[sl] = Yn[:, 3:6]
+    logs.xdot_ref[sl] = R[:, :, 0:3]
+    logs.F_nominal[sl] = R[:, :, 3:5]
+    logs.F_bar[sl] = R[:, :, 5:7]
+    logs.F_applied[sl] = R[:, :, 7:9]
+    logs.deficiency[sl] = R[:, :, 9:11]
+    logs.sent[sl] = R[:, :, 11] != 0.0
+    for j in range(R.shape[1]):
+        if on[j]:
+            last_ref[j] = R[-1, j, 0:3]
+        else:  # as the Python path: nothing computed, the last reference kept
+            logs.xdot_ref[sl, j] = last_ref[j]
+            logs.F_nominal[sl, j] = logs.F_bar[sl, j] = 0.0
+            logs.F_applied[sl, j] = logs.deficiency[sl, j] = 0.0
+            logs.sent[sl, j] = False
+
+
+def run_generated(
+    setup: TeamSetup, compiled: bool = True, chunk: int = DEFAULT_CHUNK, progress: bool = False
+) -> TeamRun:
+    """Run ``setup`` (one the generated path covers: :func:`applicable`) in chunks of
+    ``chunk`` steps of the compiled (or interpreted) chunk function; the logs."""
+    from da3c_opt.control.bus import DeficiencyMessage
+    from da3c_opt.symbolic.team_step import ROBOT_OUT
+
+    sc = setup.scenario
+    N, K, names = setup.N, sc.n_robots, setup.names
+    layout = _layout(setup)
+    ev = _Evaluator.of(chunk_function(layout, chunk, compiled))
+    x_in, U_in, p_in, n_in = ev.ins
+    x_out, Y_out = ev.outs
+    Y = Y_out.reshape(chunk, layout.n_out)  # column-major (ny, n) = row-major (n, ny)
+    _initial_state(setup, layout, x_in, p_in)
     logs = TeamLogs.allocate(N, K)
-    pose_l, xdot_l, xref_l, Fn_l, Fb_l, Fa_l, dF_l, Fm_l, act_l, sent_l = logs.arrays()
-
-    names = sc.team.names
     scale = np.ones(K)
     on = np.ones(K, dtype=bool)
     events = list(sc.events)
     ev_i = 0
-    last_ref = np.tile(np.asarray(xdot0, dtype=float), (K, 1))
+    last_ref = np.tile(setup.xdot0, (K, 1))
     bar = None
     if progress:
         from tqdm import tqdm
 
-        bar = tqdm(total=N, desc=f"{sc.name} {variant}", unit="step", leave=False, mininterval=0.5)
+        bar = tqdm(
+            total=N, desc=f"{sc.name} {setup.variant}", unit="step", leave=False, mininterval=0.5
+        )
     pslices = [layout.param_slices(j) for j in range(K)]
     k = 0
     while k < N:
-        tk = k * dt
-        ev_i = apply_due_events(events, ev_i, tk, plant, names, scale, on)
-        F_lim = F_lim0 * scale[:, None]
-        pp = plant.params
-        p_in[1:5] = (1.0 / pp.mass, 1.0 / pp.inertia, pp.mu_l, pp.mu_r)
-        for j in range(K):
-            ps = pslices[j]
-            p_in[ps["on"]] = 1.0 if on[j] else 0.0
-            p_in[ps["F_max"]] = F_lim[j]
-            if on[j]:
-                if not F_lim[j].min() > 0.0:
-                    raise InvalidInputError(
-                        "obs.F_max", "(2,) finite, strictly positive limits [N]", F_lim[j]
-                    )
-                if aware and (delta[j] >= F_lim[j]).any():
-                    raise InvalidInputError(
-                        "delta",
-                        f"delta < F_max on every axis (F_max = {F_lim[j].tolist()})",
-                        delta[j],
-                    )
-            p_in[ps["F_delta"]] = F_lim[j] - delta[j]
-        # steps until the next event (it applies at the first step k' with t <= k' dt + 1e-12)
-        n = min(chunk, N - k)
-        if ev_i < len(events):
-            t_ev = events[ev_i].t
-            for m in range(1, n):
-                if t_ev <= (k + m) * dt + 1e-12:
-                    n = m
-                    break
-        U_in[: 3 * n] = ref.F_ref[k : k + n].ravel()
+        ev_i = apply_due_events(events, ev_i, k * setup.dt, setup.plant, names, scale, on)
+        F_lim = setup.F_lim0 * scale[:, None]
+        _chunk_params(setup, pslices, p_in, F_lim, on)
+        n = _chunk_length(setup, k, chunk, ev_i)
+        U_in[: 3 * n] = setup.ref.F_ref[k : k + n].ravel()
         n_in[0] = float(n)
         ev.trigger()
         Yn = Y[:n]
         R = Yn[:, 6:].reshape(n, K, ROBOT_OUT)
-        FF = R[:, :, 12]
-        for j in range(K):
-            if on[j] and not (FF[:, j] < 1e200).all():
-                i = int(np.argmin(FF[:, j] < 1e200))
-                raise Da3cError(
-                    f"{names[j]}: the control law produced a non-finite or absurd force "
-                    f"{R[i, j, 3:5]} (the adaptive gains diverged; lower the adaptation gains "
-                    "or the time step)"
-                )
+        _check_forces(R, on, names)
         sl = slice(k, k + n)
-        pose_l[sl] = Yn[:, 0:3]
-        xdot_l[sl] = Yn[:, 3:6]
-        xref_l[sl] = R[:, :, 0:3]
-        Fn_l[sl] = R[:, :, 3:5]
-        Fb_l[sl] = R[:, :, 5:7]
-        Fa_l[sl] = R[:, :, 7:9]
-        dF_l[sl] = R[:, :, 9:11]
-        sent_l[sl] = R[:, :, 11] != 0.0
-        for j in range(K):
-            if on[j]:
-                last_ref[j] = R[n - 1, j, 0:3]
-            else:  # as the Python path: nothing computed, the last reference kept
-                xref_l[sl, j] = last_ref[j]
-                Fn_l[sl, j] = Fb_l[sl, j] = Fa_l[sl, j] = dF_l[sl, j] = 0.0
-                sent_l[sl, j] = False
-        Fm_l[sl] = F_lim
-        act_l[sl] = on
+        _store_chunk(logs, sl, Yn, R, on, last_ref)
+        logs.F_max[sl] = F_lim
+        logs.active[sl] = on
         x_in[:] = x_out
         k += n
         if bar is not None:
             bar.update(n)
     if bar is not None:
         bar.close()
-
-    counts = sent_l.sum(axis=0)
+    counts = logs.sent.sum(axis=0)
     zeros2, zeros3 = np.zeros(2), np.zeros(3)
     size = [len(DeficiencyMessage(nm, 0.0, zeros2, zeros3).encode()) for nm in names]
     return logs.to_run(
         sc,
-        variant,
-        ref,
+        setup.variant,
+        setup.ref,
         int(counts.sum()),
         sum(int(c) * sz for c, sz in zip(counts, size, strict=True)),
     )
 
 
-__all__ = ["DEFAULT_CHUNK", "ENGINES", "applicable", "chunk_function", "simulate_generated"]
+__all__ = [
+    "DEFAULT_CHUNK",
+    "ENGINES",
+    "applicable",
+    "chunk_function",
+    "run_generated",
+    "simulate_generated",
+]

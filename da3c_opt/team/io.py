@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from da3c_opt.sim.team import TeamRun
+from da3c_opt.team.logs import TeamRun
 
 
 def write_npz(run: TeamRun, path: str | Path) -> Path:

@@ -126,7 +126,7 @@ def run_summary(run: object, t_from: float = 0.0) -> dict[str, object]:
     (largest |F_applied| / F_max over time, robots, axes), ``messages`` and ``bytes`` on the bus.
     Samples with t >= ``t_from`` [s] are used.
     """
-    from da3c_opt.sim.team import TeamRun
+    from da3c_opt.team.logs import TeamRun
 
     assert isinstance(run, TeamRun)
     sel = run.t >= t_from - 1e-12

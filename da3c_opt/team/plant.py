@@ -18,7 +18,7 @@ import numpy as np
 
 from da3c_opt._validate import FloatArray, as_array, as_positive_scalar, as_vector
 from da3c_opt.errors import InvalidInputError
-from da3c_opt.sim.scenario import ObjectSpec, PhysicalParams
+from da3c_opt.team.scenario import ObjectSpec, PhysicalParams
 
 
 class PlanarObjectPlant:

@@ -1,0 +1,1 @@
+"""PyBullet heterogeneous team (E5): world, robot, coupling and the per-robot control stack."""
