@@ -7,7 +7,7 @@ Usage::
                                [--t-fault 10] [--fault-duration 30] [--saturations box,polytope]
                                [--docs docs/reliability.md]
 
-Thin wrapper around :mod:`da3c_opt.reliability.perturbed`. Writes ``safety.csv`` (one row per random
+Thin wrapper around :mod:`da3c_opt.reliability`. Writes ``safety.csv`` (one row per random
 scenario), ``faults.csv`` (one row per fault and saturation mode), ``summary.json`` and
 ``tables.md`` to ``--out``; with ``--docs`` it also replaces the generated section of that
 Markdown file (between ``<!-- BEGIN GENERATED -->`` and ``<!-- END GENERATED -->``).
@@ -32,7 +32,7 @@ END = "<!-- END GENERATED -->"
 
 
 def _one(job: tuple[int, float, tuple[float, ...]]) -> Any:
-    from da3c_opt.reliability.perturbed import run_random_scenario
+    from da3c_opt.reliability import run_random_scenario
 
     seed, duration, delays = job
     return run_random_scenario(seed, duration, delays=delays)
@@ -76,7 +76,7 @@ def _write_csv(rows: Sequence[dict[str, Any]], path: Path) -> None:
 
 
 def _groups(outcomes: Sequence[Any]) -> list[tuple[str, Any]]:
-    from da3c_opt.reliability.perturbed import summarise_campaign
+    from da3c_opt.reliability import summarise_campaign
 
     groups: list[tuple[str, Any]] = [("all", summarise_campaign(outcomes))]
     keys = [
@@ -185,7 +185,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.scenarios < 1:
         p.error("--scenarios must be a positive integer")
 
-    from da3c_opt.reliability.perturbed import run_faults, summarise_campaign
+    from da3c_opt.reliability import run_faults, summarise_campaign
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from da3c_opt.errors import InvalidInputError, UnknownNameError
-from da3c_opt.reliability.perturbed import (
+from da3c_opt.reliability import (
     FAULTS,
     check_safety,
     fault_case,

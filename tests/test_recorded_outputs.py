@@ -93,7 +93,7 @@ def _team_run_arrays(run: Any, prefix: str = "") -> dict[str, np.ndarray]:
 
 
 def _run_reliability(out: Path) -> None:
-    from da3c_opt.reliability.perturbed import (
+    from da3c_opt.reliability import (
         Perturbation,
         random_case,
         run_faults,

@@ -16,7 +16,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from da3c_opt.errors import Da3cError, InvalidInputError
-from da3c_opt.reliability.perturbed import (
+from da3c_opt.reliability import (
     FixedLimit,
     Perturbation,
     TeamCase,

@@ -33,10 +33,6 @@ class CapabilityResult:
     solver: str | None
     solve_time: float
 
-    def is_optimal(self) -> bool:
-        """True when the solver reported an optimal solution."""
-        return self.status == "optimal"
-
     def to_dict(self) -> dict[str, object]:
         """JSON-ready dictionary."""
         return {

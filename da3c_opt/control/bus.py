@@ -21,11 +21,10 @@ import struct
 from collections import deque
 from collections.abc import Iterable
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
-from da3c_opt._validate import FloatArray, as_positive_scalar, as_vector
+from da3c_opt._validate import FloatArray, as_positive_scalar
 from da3c_opt.errors import InvalidInputError
 
 #: slack when comparing delivery times [s] (float rounding of t = i·dt)
@@ -155,19 +154,5 @@ class CommunicationBus:
         self.delivered += len(out)
         return tuple(out)
 
-    def pending(self, receiver: str) -> int:
-        """Number of messages still in flight to ``receiver``."""
-        return len(self._queues.get(receiver, ()))
 
-
-def make_message(sender: str, t: float, deficiency: Any, wrench: Any) -> DeficiencyMessage:
-    """Validated :class:`DeficiencyMessage`."""
-    return DeficiencyMessage(
-        sender=str(sender),
-        t=float(t),
-        deficiency=as_vector(deficiency, "deficiency"),
-        wrench=as_vector(wrench, "wrench"),
-    )
-
-
-__all__ = ["CommunicationBus", "DeficiencyMessage", "make_message"]
+__all__ = ["CommunicationBus", "DeficiencyMessage"]

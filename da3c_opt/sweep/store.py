@@ -52,17 +52,6 @@ def format_value(value: Any) -> str:
     return str(value)
 
 
-def parse_value(text: str, kind: type) -> Any:
-    """Inverse of :func:`format_value` for a cell of type ``kind``."""
-    if kind is bool:
-        return text == "true"
-    if kind is int:
-        return int(text)
-    if kind is float:
-        return float(text)
-    return text
-
-
 @dataclass(frozen=True)
 class Row:
     """A row read back from a table (cells as strings, see :func:`read_table`)."""
@@ -240,7 +229,6 @@ __all__ = [
     "Row",
     "columns",
     "format_value",
-    "parse_value",
     "read_table",
     "record_cells",
 ]

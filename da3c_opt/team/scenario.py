@@ -536,13 +536,6 @@ def builtin_scenario_text(name: str) -> str:
     return (SCENARIO_DIR / f"{name}.toml").read_text(encoding="utf-8")
 
 
-def with_overrides(sc: Scenario, **changes: Any) -> Scenario:
-    """A copy of ``sc`` with top-level fields replaced (e.g. ``duration=10.0``)."""
-    import dataclasses
-
-    return dataclasses.replace(sc, **changes)
-
-
 __all__ = [
     "BUILTIN_SCENARIOS",
     "ArmsSpec",
@@ -557,5 +550,4 @@ __all__ = [
     "builtin_scenario_text",
     "load_scenario",
     "scenario_from_dict",
-    "with_overrides",
 ]
