@@ -110,6 +110,16 @@ def _force_set(
     return np.vstack([eye, -eye]), np.concatenate([F_lim[j], F_lim[j]])
 
 
+def _store_output(logs: TeamLogs, k: int, j: int, out: Any) -> None:
+    """Log robot j's control output of step k."""
+    logs.sent[k, j] = out.message is not None
+    logs.F_nominal[k, j] = out.F_nominal
+    logs.F_bar[k, j] = out.F_bar
+    logs.F_applied[k, j] = out.F_applied
+    logs.deficiency[k, j] = out.deficiency
+    logs.xdot_ref[k, j] = out.xdot_ref
+
+
 def run(setup: TeamSetup, hooks: Sequence[TeamHooks] = ()) -> TeamRun:
     """Run the team loop (module docstring) on ``setup``, calling ``hooks``; the logs.
 
@@ -126,7 +136,6 @@ def run(setup: TeamSetup, hooks: Sequence[TeamHooks] = ()) -> TeamRun:
     ref, plant, arms, samples = setup.ref, setup.plant, setup.arms, setup.samples
     ctrls, bus, names = setup.controllers, setup.bus, setup.names
     logs = TeamLogs.allocate(N, K)
-    pose_l, xdot_l, xref_l, Fn_l, Fb_l, Fa_l, dF_l, Fm_l, act_l, sent_l = logs.arrays()
     q_l = tau_l = None
     if arms is not None:
         n = arms.robots[0].n
@@ -159,7 +168,7 @@ def run(setup: TeamSetup, hooks: Sequence[TeamHooks] = ()) -> TeamRun:
         for j in range(K):
             if not on[j]:
                 bus.deliver(tk, names[j])  # a switched-off robot's inbox is discarded
-                xref_l[k, j] = last_ref[j]
+                logs.xdot_ref[k, j] = last_ref[j]
                 continue
             if want_sets:
                 sets[j] = _force_set(setup, samples, j, F_lim, scale)
@@ -177,33 +186,22 @@ def run(setup: TeamSetup, hooks: Sequence[TeamHooks] = ()) -> TeamRun:
         # delivers at t (da3c_opt.control.exchange.step_team); the observations are built here
         # from validated scenario data, so the controllers trust them
         try:
-            outs = step_team(
-                [ctrls[j] for j in idx],  # type: ignore[misc]
-                obs_list,
-                bus,
-                dt,
-                checked=False,
-            )
+            outs = step_team([ctrls[j] for j in idx], obs_list, bus, dt, checked=False)
         except Da3cError as exc:
             if k == 0 or not any(h.stop_on_error(k, tk, exc) for h in hooks):
                 raise
             steps = k  # keep the k steps done
             break
         for j, out in zip(idx, outs, strict=True):
-            sent_l[k, j] = out.message is not None
+            _store_output(logs, k, j, out)
             F_app[j] = out.F_applied
-            Fn_l[k, j] = out.F_nominal
-            Fb_l[k, j] = out.F_bar
-            Fa_l[k, j] = out.F_applied
-            dF_l[k, j] = out.deficiency
-            xref_l[k, j] = out.xdot_ref
             last_ref[j] = out.xdot_ref
             for h in hooks:
                 h.after_robot(k, j, out, sets.get(j))
-        pose_l[k] = plant.pose
-        xdot_l[k] = xo
-        Fm_l[k] = F_lim
-        act_l[k] = on
+        logs.pose[k] = plant.pose
+        logs.xdot[k] = xo
+        logs.F_max[k] = F_lim
+        logs.active[k] = on
         if arms is not None and samples is not None:
             assert q_l is not None and tau_l is not None
             for j, s in enumerate(samples):
