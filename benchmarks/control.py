@@ -12,7 +12,8 @@ on a fresh :class:`Observation` each call, as a simulator would call it. Cases:
 * spatial (d = 6, f = 3) box, and polytope of the iiwa14 force polytope (14 half-spaces).
 
 Then the real-time factor of a minimal 3-robot E2 loop written here (controllers + bus + Euler
-plant, no logging), and of the project's simulator ``da3c_opt.cli.sim_e2.run_e2`` when importable.
+plant, no logging), and of the project's simulator ``da3c_opt.experiments.e2.run_e2`` when
+importable.
 Timings are wall-clock medians on a shared machine: noisy. Target: < 100 µs per step.
 """
 
@@ -286,7 +287,7 @@ def e2_variants(duration: float) -> dict[str, Any]:
 
 def project_sim_e2(duration: float) -> dict[str, Any] | None:
     try:
-        from da3c_opt.cli.sim_e2 import run_e2
+        from da3c_opt.experiments.e2 import run_e2
     except ImportError:
         return None
     try:

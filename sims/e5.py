@@ -12,8 +12,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+from da3c_opt.cli import sim_e5 as e5
 from da3c_opt.errors import Da3cError
-from da3c_opt.experiments import e5
 
 
 def main(argv: list[str] | None = None) -> int:

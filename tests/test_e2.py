@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import pytest
 
-from da3c_opt.cli.sim_e2 import run_e2, summarise
+from da3c_opt.experiments.e2 import run_e2, summarise
 
 DUR = 20.0  # [s] covers one and a half periods of sin(0.4 t) and saturation on both axes
 

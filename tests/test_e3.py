@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from da3c_opt.cli.sim_e3 import run_e3, summarise
+from da3c_opt.experiments.e3 import run_e3, summarise
 
 DUR = 12.0
 

@@ -7,7 +7,7 @@ import dataclasses
 
 import pytest
 
-from da3c_opt.cli.sim_e4 import run_e4, summarise
+from da3c_opt.experiments.e4 import run_e4, summarise
 from da3c_opt.team.scenario import load_scenario
 
 SHIFT = {30.0: 12.0, 50.0: 24.0, 70.0: 36.0}

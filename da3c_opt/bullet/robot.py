@@ -215,13 +215,7 @@ class PyBulletRobot:
         """World position and velocity of the end-effector point as six floats
         (x, y, z [m], vx, vy, vz [m/s]): :meth:`ee_world` without arrays, one ``getLinkState``
         call (for the coupling's 500 Hz loop; the same arithmetic)."""
-        ls = self._p.getLinkState(
-            self.body,
-            self.ee_link,
-            computeLinkVelocity=1,
-            computeForwardKinematics=1,
-            physicsClientId=self.client,
-        )
+        ls = self._ee_link_state()
         px, py, pz = ls[4]  # URDF link frame origin
         cx, cy, cz = ls[0]  # link COM
         dx, dy, dz = px - cx, py - cy, pz - cz  # COM -> origin
@@ -236,15 +230,19 @@ class PyBulletRobot:
             vz + wx * dy - wy * dx,
         )
 
-    def ee_world(self) -> tuple[FloatArray, FloatArray]:
-        """World position (3,) [m] and velocity (3,) [m/s] of the end-effector point."""
-        ls = self._p.getLinkState(
+    def _ee_link_state(self) -> Any:
+        """``getLinkState`` of the end-effector link with velocity and forward kinematics."""
+        return self._p.getLinkState(
             self.body,
             self.ee_link,
             computeLinkVelocity=1,
             computeForwardKinematics=1,
             physicsClientId=self.client,
         )
+
+    def ee_world(self) -> tuple[FloatArray, FloatArray]:
+        """World position (3,) [m] and velocity (3,) [m/s] of the end-effector point."""
+        ls = self._ee_link_state()
         pos = np.array(ls[4], dtype=float)  # URDF link frame origin
         d = pos - np.array(ls[0], dtype=float)  # COM -> origin
         w = ls[7]

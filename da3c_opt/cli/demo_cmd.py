@@ -39,7 +39,8 @@ def register(sub: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from da3c_opt.experiments.e5 import config_from_args, format_summary, run_with_outputs
+    from da3c_opt.cli.sim_e5 import config_from_args, format_summary
+    from da3c_opt.experiments.e5 import run_with_outputs
 
     cfg = config_from_args(args, default_duration=DEFAULT_DURATION)
     result, paths = run_with_outputs(cfg, args.out, progress=True, gif=args.gif)

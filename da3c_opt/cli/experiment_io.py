@@ -75,6 +75,19 @@ def duration_from_args(args: argparse.Namespace, sc: Scenario) -> float:
     return float(d)
 
 
+def team_inputs(args: argparse.Namespace, name: str) -> tuple[Scenario, float, dict[str, Any]]:
+    """The scenario, the duration [s] and the keyword arguments (``saturation``, ``progress``
+    and, for the experiments with ``--engine``, ``engine``) of ``run_<name>``."""
+    sc = scenario_from_args(args, name)
+    kw: dict[str, Any] = {
+        "saturation": getattr(args, "saturation", None),
+        "progress": show_progress(args),
+    }
+    if hasattr(args, "engine"):
+        kw["engine"] = args.engine
+    return sc, duration_from_args(args, sc), kw
+
+
 def out_dir(args: argparse.Namespace, name: str) -> Path:
     """``<--out>/<name>``, created."""
     p = Path(getattr(args, "out", "da3c_out")) / name

@@ -16,7 +16,7 @@ EXPERIMENTS: dict[str, str] = {
     "e2": "da3c_opt.cli.sim_e2",
     "e3": "da3c_opt.cli.sim_e3",
     "e4": "da3c_opt.cli.sim_e4",
-    "e5": "da3c_opt.experiments.e5",
+    "e5": "da3c_opt.cli.sim_e5",
 }
 
 _HELP = {

@@ -1,90 +1,24 @@
-"""Experiment E3 (paper Sec. V-A-3): DA3C with and without null-space manipulability optimisation.
-
-The planar arms planar4_a/b/c hold E2's object and move it on the circle
-v_x = −0.1·π/6·sin(πt/6), v_y = 0.1·π/6·cos(πt/6) m/s, ω = 0. Each arm's per-axis force limit
-is the largest box inside its force polytope in its current configuration and motion
-(:mod:`da3c_opt.team.arms`); ``with`` adds the null-space tracking of a spherical nominal
-ellipsoid (``eqn:null_space_geometry_tracking``). Paper: mean tracking error (0.0138, 0.0143) m/s
-with, (0.0138, 0.0301) m/s without.
-"""
+"""``da3c sim e3``: options and output files of :mod:`da3c_opt.experiments.e3`."""
 
 from __future__ import annotations
 
 import argparse
-from typing import Any
 
-import numpy as np
-
-from da3c_opt.cli.experiment_io import (
-    add_common_arguments,
-    duration_from_args,
-    out_dir,
-    print_json,
-    print_table,
-    scenario_from_args,
-    show_progress,
-)
-
-PAPER = {"with": [0.0138, 0.0143], "without": [0.0138, 0.0301]}
-VARIANTS = ("with", "without")
+from da3c_opt.cli import experiment_io as xio
+from da3c_opt.experiments.e3 import PAPER, VARIANTS, run_e3, summarise
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    add_common_arguments(parser, "e3")
-
-
-def run_e3(
-    scenario: Any = "e3",
-    duration: float | None = None,
-    saturation: str | None = None,
-    progress: bool = False,
-) -> dict[str, Any]:
-    """Run both variants; returns ``{"with": TeamRun, "without": TeamRun}``."""
-    from da3c_opt.team.loop import simulate
-    from da3c_opt.team.scenario import Scenario, load_scenario
-
-    sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
-    return {
-        v: simulate(
-            sc,
-            v,
-            aware=True,
-            optimise=(v == "with"),
-            saturation=saturation,
-            duration=duration,
-            progress=progress,
-        )
-        for v in VARIANTS
-    }
-
-
-def torque_ratio(run: Any) -> float:
-    """Largest |τ_i| / τmax_i over time, arms and joints, τ = bias + Jᵀ F_applied."""
-    return float(np.max(np.abs(run.tau) / run.tau_max[None, :, :]))
-
-
-def summarise(runs: dict[str, Any]) -> dict[str, Any]:
-    from da3c_opt.team.metrics import run_summary
-
-    out = {}
-    for k, r in runs.items():
-        s = run_summary(r)
-        s["max_torque_ratio"] = torque_ratio(r)
-        s["mean_F_kmax"] = {
-            name: [float(v) for v in r.F_max[:, j].mean(axis=0)] for j, name in enumerate(r.robots)
-        }
-        out[k] = s
-    return out
+    xio.add_common_arguments(parser, "e3")
 
 
 def run(args: argparse.Namespace) -> int:
     from da3c_opt.team.io import write_csv, write_npz
 
-    sc = scenario_from_args(args, "e3")
-    dur = duration_from_args(args, sc)
-    runs = run_e3(sc, dur, getattr(args, "saturation", None), show_progress(args))
+    sc, dur, kw = xio.team_inputs(args, "e3")
+    runs = run_e3(sc, dur, **kw)
     summary = summarise(runs)
-    out = out_dir(args, "e3")
+    out = xio.out_dir(args, "e3")
     for k, r in runs.items():
         write_npz(r, out / f"e3_{k}.npz")
         write_csv(r, out / f"e3_{k}.csv")
@@ -93,7 +27,7 @@ def run(args: argparse.Namespace) -> int:
 
         plot_e3(runs["with"], runs["without"], out / "e3_errors_inputs.png")
     if getattr(args, "json", False):
-        print_json(summary)
+        xio.print_json(summary)
         return 0
     rows = [
         [
@@ -107,7 +41,7 @@ def run(args: argparse.Namespace) -> int:
         ]
         for k in VARIANTS
     ]
-    print_table(
+    xio.print_table(
         f"E3 ({dur:g} s; errors [m/s] per axis x, y) -> {out}",
         [
             "optimisation",

@@ -29,10 +29,10 @@ class AgnosticController(AdaptiveController):
         grasp: Any,
         nominal: ObjectParams,
         config: AdaptiveConfig,
-        n_robots: int,
-        xdot0: Any = None,
+        *args: Any,
+        **kwargs: Any,
     ) -> None:
-        super().__init__(name, grasp, nominal, agnostic_config(config), n_robots, xdot0)
+        super().__init__(name, grasp, nominal, agnostic_config(config), *args, **kwargs)
 
 
 __all__ = ["AgnosticController", "agnostic_config"]

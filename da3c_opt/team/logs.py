@@ -74,6 +74,21 @@ class TeamRun:
         return float(self.t[1] - self.t[0]) if self.t.size > 1 else 0.0
 
 
+#: the per-step buffers of :class:`TeamLogs`, in the order of :meth:`TeamLogs.arrays`
+LOGGED = (
+    "pose",
+    "xdot",
+    "xdot_ref",
+    "F_nominal",
+    "F_bar",
+    "F_applied",
+    "deficiency",
+    "F_max",
+    "active",
+    "sent",
+)
+
+
 @dataclass
 class TeamLogs:
     """Per-step log buffers of one team run, filled in place by a simulation loop.
@@ -110,19 +125,8 @@ class TeamLogs:
         )
 
     def arrays(self) -> tuple[Any, ...]:
-        """(pose, xdot, xdot_ref, F_nominal, F_bar, F_applied, deficiency, F_max, active, sent)."""
-        return (
-            self.pose,
-            self.xdot,
-            self.xdot_ref,
-            self.F_nominal,
-            self.F_bar,
-            self.F_applied,
-            self.deficiency,
-            self.F_max,
-            self.active,
-            self.sent,
-        )
+        """The buffers in the order of :data:`LOGGED`."""
+        return tuple(getattr(self, f) for f in LOGGED)
 
     def to_run(
         self,
@@ -143,18 +147,9 @@ class TeamLogs:
             variant=variant,
             robots=tuple(sc.team.names),
             t=ref.t[cut],
-            pose=self.pose[cut],
-            xdot=self.xdot[cut],
             xdot_des=ref.xdot_des[cut],
             F_ref=ref.F_ref[cut],
-            xdot_ref=self.xdot_ref[cut],
-            F_nominal=self.F_nominal[cut],
-            F_bar=self.F_bar[cut],
-            F_applied=self.F_applied[cut],
-            deficiency=self.deficiency[cut],
-            F_max=self.F_max[cut],
-            active=self.active[cut],
-            sent=self.sent[cut],
+            **{f: a[cut] for f, a in zip(LOGGED, self.arrays(), strict=True)},
             messages=int(messages),
             bytes=int(n_bytes),
             q=None if q is None else q[cut],
