@@ -95,6 +95,15 @@ def out_dir(args: argparse.Namespace, name: str) -> Path:
     return p
 
 
+def write_logs(runs: dict[str, Any], out: Path) -> None:
+    """``<stem>.npz`` and ``<stem>.csv`` in ``out`` of every ``{stem: TeamRun}``."""
+    from da3c_opt.team.io import write_csv, write_npz
+
+    for stem, r in runs.items():
+        write_npz(r, out / f"{stem}.npz")
+        write_csv(r, out / f"{stem}.csv")
+
+
 def show_progress(args: argparse.Namespace) -> bool:
     return not getattr(args, "no_progress", False) and sys.stderr.isatty()
 

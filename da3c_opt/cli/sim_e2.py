@@ -14,15 +14,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from da3c_opt.team.io import write_csv, write_npz
-
     sc, dur, kw = xio.team_inputs(args, "e2")
     runs = run_e2(sc, dur, **kw)
     summary = summarise(runs)
     out = xio.out_dir(args, "e2")
-    for k, r in runs.items():
-        write_npz(r, out / f"e2_{k}.npz")
-        write_csv(r, out / f"e2_{k}.csv")
+    xio.write_logs({f"e2_{k}": r for k, r in runs.items()}, out)
     if not getattr(args, "no_plot", False):
         from da3c_opt.plots.team import plot_e2_state, plot_inputs
 

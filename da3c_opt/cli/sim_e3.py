@@ -13,15 +13,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from da3c_opt.team.io import write_csv, write_npz
-
     sc, dur, kw = xio.team_inputs(args, "e3")
     runs = run_e3(sc, dur, **kw)
     summary = summarise(runs)
     out = xio.out_dir(args, "e3")
-    for k, r in runs.items():
-        write_npz(r, out / f"e3_{k}.npz")
-        write_csv(r, out / f"e3_{k}.csv")
+    xio.write_logs({f"e3_{k}": r for k, r in runs.items()}, out)
     if not getattr(args, "no_plot", False):
         from da3c_opt.plots.team import plot_e3
 

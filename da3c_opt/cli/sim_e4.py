@@ -16,14 +16,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from da3c_opt.team.io import write_csv, write_npz
-
     sc, dur, kw = xio.team_inputs(args, "e4")
     r = run_e4(sc, dur, **kw)
     summary = summarise(r)
     out = xio.out_dir(args, "e4")
-    write_npz(r, out / "e4.npz")
-    write_csv(r, out / "e4.csv")
+    xio.write_logs({"e4": r}, out)
     if not getattr(args, "no_plot", False):
         from da3c_opt.plots.team import plot_e4
 
