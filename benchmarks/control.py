@@ -405,12 +405,12 @@ def main(argv: list[str] | None = None) -> int:
     for variant, r in result["sim_realtime"].items():
         if isinstance(r, dict) and "controller_share" in r:
             print(
-                f"  sim.team E2 {variant:<15s} real-time factor {r['real_time_factor']:7.1f}x "
+                f"  team.loop E2 {variant:<15s} real-time factor {r['real_time_factor']:7.1f}x "
                 f"(target 100x; {100 * r['controller_share']:.0f} % of wall time in controllers)"
             )
         elif isinstance(r, dict):
             print(
-                f"  sim.team E2 {variant:<20s} real-time factor {r['real_time_factor']:7.1f}x "
+                f"  team.loop E2 {variant:<20s} real-time factor {r['real_time_factor']:7.1f}x "
                 f"(target 100x; build + compile {r['build_s']:.2f} s, once)"
             )
     print(

@@ -401,7 +401,7 @@ def section_control(quick: bool) -> tuple[dict[str, Any], list[Row]]:
 
 
 def section_sim(quick: bool) -> tuple[dict[str, Any], list[Row]]:
-    """``control.py``: real-time factor of ``sim.team.simulate`` on E2 (and a bare loop)."""
+    """``control.py``: real-time factor of ``team.loop.simulate`` on E2 (and a bare loop)."""
     import control as ctl  # benchmarks/control.py
 
     duration = 4.0 if quick else 30.0

@@ -772,7 +772,7 @@ def _entries_sim() -> list[Entry]:
 
     return [
         Entry(
-            "sim.scenario.load_scenario",
+            "team.scenario.load_scenario",
             scenario.load_scenario,
             lambda: {"path_or_name": "e2"},
             {"path_or_name": ("unknown", "int_name")},
@@ -780,7 +780,7 @@ def _entries_sim() -> list[Entry]:
             argument={"path_or_name": "scenario"},
         ),
         Entry(
-            "sim.e5.E5Config",
+            "experiments.e5.E5Config",
             e5.E5Config,
             lambda: {"duration": 1.0, "circle_radius": 0.1, "bus_drop": 0.0},
             {
@@ -856,7 +856,7 @@ def _entries_more() -> list[Entry]:
             {"true_params": ("str",), "grasps": ("nan", "empty", "str")},
         ),
         Entry(
-            "sim.team.simulate",
+            "team.loop.simulate",
             team.simulate,
             lambda: {
                 "sc": scenario.load_scenario("e2"),
@@ -866,13 +866,13 @@ def _entries_more() -> list[Entry]:
             {"sc": ("str",), "duration": ("scalar_nan", "negative", "zero", "str")},
         ),
         Entry(
-            "sim.pybullet_world.WorldConfig",
+            "bullet.world.WorldConfig",
             lambda **k: __import__("da3c_opt.bullet.world", fromlist=["x"]).WorldConfig(**k),
             lambda: {"dt": 0.002, "object_mass": 4.0, "lateral_friction": 0.05},
             {"dt": POS, "object_mass": POS, "lateral_friction": NONNEG},
         ),
         Entry(
-            "sim.planar_team.load_e1_scenario",
+            "experiments.e1.load_e1_scenario",
             lambda **k: __import__("da3c_opt.experiments.e1", fromlist=["x"]).load_e1_scenario(**k),
             lambda: {"path": None},
             {"path": ("unknown",)},
@@ -1119,7 +1119,7 @@ CASES: list[Case] = [
     ),
     # scenarios, sweep specs, E5 config files
     Case(
-        "sim.scenario.load_scenario: malformed TOML",
+        "team.scenario.load_scenario: malformed TOML",
         lambda **k: __import__("da3c_opt.team.scenario", fromlist=["x"]).load_scenario(**k),
         lambda: {"path_or_name": _tmp_file(MALFORMED_TOML)},
         ScenarioError,
@@ -1127,21 +1127,21 @@ CASES: list[Case] = [
         contains=True,
     ),
     Case(
-        "sim.scenario.scenario_from_dict: negative duration",
+        "team.scenario.scenario_from_dict: negative duration",
         lambda **k: _scenario_with(simulation={"name": "e2", "dt": 0.002, "duration": -5.0}),
         lambda: {},
         ScenarioError,
         "duration",
     ),
     Case(
-        "sim.e5.load_config: malformed TOML",
+        "experiments.e5.load_config: malformed TOML",
         lambda **k: __import__("da3c_opt.experiments.e5", fromlist=["x"]).load_config(**k),
         lambda: {"path": _tmp_file(MALFORMED_TOML)},
         ScenarioError,
         "scenario",
     ),
     Case(
-        "sim.e5.load_config: nonexistent file",
+        "experiments.e5.load_config: nonexistent file",
         lambda **k: __import__("da3c_opt.experiments.e5", fromlist=["x"]).load_config(**k),
         lambda: {"path": "/nonexistent/e5.toml"},
         InvalidInputError,

@@ -76,6 +76,34 @@ def _ik_seed(model: str, base: FloatArray, target: FloatArray, s: float) -> Floa
     return np.asarray(q, dtype=float)
 
 
+def _layout(
+    rng: np.random.Generator, K: int, angles: FloatArray, use_arms: bool, seed: int
+) -> tuple[FloatArray, list[str], FloatArray, list[FloatArray]]:
+    """Grasp points (K, 2) [m] and, with arms, models, bases (K, 2) [m] and initial
+    configurations from which every arm reaches its grasp point (up to 50 draws)."""
+    models: list[str] = []
+    bases = np.zeros((K, 2))
+    q0: list[FloatArray] = []
+    for _attempt in range(50):
+        radii = rng.uniform(0.1, 0.3, K)
+        grasp = np.stack([radii * np.cos(angles), radii * np.sin(angles)], axis=1)
+        if not use_arms:
+            return grasp, models, bases, q0
+        models = [str(m) for m in rng.choice(ARM_MODELS, K)]
+        dists = rng.uniform(0.4, 0.6, K)
+        bases = grasp + dists[:, None] * np.stack([np.cos(angles), np.sin(angles)], axis=1)
+        q0 = []
+        for k in range(K):
+            qk = _ik_seed(models[k], bases[k], grasp[k], float(rng.choice([-1.0, 1.0])))
+            if qk is None:
+                break
+            q0.append(qk)
+        if len(q0) == K:
+            return grasp, models, bases, q0
+        angles = _grasp_angles(rng, K)
+    raise Da3cError(f"random_case({seed}): no reachable arm layout in 50 draws")
+
+
 def random_case(
     seed: int,
     duration: float = 2.0,
@@ -148,25 +176,7 @@ def random_case(
     angles = _grasp_angles(rng, K)
     limits: tuple[FixedLimit, ...] | None = None
     arm_tau: tuple[FloatArray, ...] | None = None
-    for _attempt in range(50):
-        radii = rng.uniform(0.1, 0.3, K)
-        grasp = np.stack([radii * np.cos(angles), radii * np.sin(angles)], axis=1)
-        if not use_arms:
-            break
-        models = [str(m) for m in rng.choice(ARM_MODELS, K)]
-        dists = rng.uniform(0.4, 0.6, K)
-        bases = grasp + dists[:, None] * np.stack([np.cos(angles), np.sin(angles)], axis=1)
-        q0 = []
-        for k in range(K):
-            qk = _ik_seed(models[k], bases[k], grasp[k], float(rng.choice([-1.0, 1.0])))
-            if qk is None:
-                break
-            q0.append(qk)
-        if len(q0) == K:
-            break
-        angles = _grasp_angles(rng, K)
-    else:
-        raise Da3cError(f"random_case({seed}): no reachable arm layout in 50 draws")
+    grasp, models, bases, q0 = _layout(rng, K, angles, use_arms, seed)
     data["team"] = {
         "names": names,
         "grasp_points": grasp.tolist(),

@@ -32,12 +32,10 @@ import numpy as np
 
 from da3c_opt._validate import FloatArray
 from da3c_opt.errors import Da3cError, InvalidInputError
-from da3c_opt.team import generated
+from da3c_opt.team.generated import ENGINES, applicable, simulate_generated
 from da3c_opt.team.logs import TeamLogs, TeamRun, apply_due_events
 from da3c_opt.team.scenario import BusSpec, Scenario
 from da3c_opt.team.setup import TeamSetup, build_setup, check_duration
-
-ENGINES = generated.ENGINES
 
 
 class TeamHooks:
@@ -260,12 +258,10 @@ def simulate(
         if engine not in ENGINES:
             raise InvalidInputError("engine", f"one of {ENGINES}", engine)
         if engine == "auto":
-            ok = generated.applicable(sc, aware, saturation, bus) is None
+            ok = applicable(sc, aware, saturation, bus) is None
             engine = "generated" if ok else "python"
         if engine != "python":
-            return generated.simulate_generated(
-                sc, variant, aware, saturation, bus, dur, progress, engine
-            )
+            return simulate_generated(sc, variant, aware, saturation, bus, dur, progress, engine)
     setup = build_setup(sc, variant, aware, optimise, saturation, bus, dur)
     return run(setup, [ProgressHook(setup)] if progress else ())
 
