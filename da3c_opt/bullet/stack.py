@@ -50,6 +50,34 @@ def solve_position_ik(
     return q
 
 
+def _da3c_controller(spec: RobotSpec, cfg: E5Config, grasp: FloatArray, n_team: int) -> Any:
+    """The robot's DA3C controller: nominal object, gains, δ and box saturation of ``cfg``."""
+    from da3c_opt.control.adaptive import AdaptiveConfig, AdaptiveController
+    from da3c_opt.control.object_model import ObjectParams
+
+    nominal = ObjectParams(
+        mass=cfg.nominal_mass,
+        inertia=cfg.nominal_inertia,
+        mu_l=cfg.nominal_mu_l,
+        mu_r=cfg.nominal_mu_r,
+    )
+    acfg = AdaptiveConfig(
+        gamma_x=cfg.gamma_x,
+        gamma_r=cfg.gamma_r,
+        gamma_n=cfg.gamma_n,
+        gamma_phi=cfg.gamma_phi,
+        gamma_f=cfg.gamma_f,
+        Q=cfg.Q,
+        mu=cfg.mu,
+        delta=np.full(2, spec.delta),
+        saturation="box",
+        aware=True,
+    )
+    # the grasp point relative to the object's centre, world frame (the object starts
+    # unrotated and the reference keeps ω_z = 0)
+    return AdaptiveController(spec.label, grasp[:2], nominal, acfg, n_team)
+
+
 class RobotStack:
     """One robot's full stack in the E5 loop.
 
@@ -74,10 +102,9 @@ class RobotStack:
 
         from da3c_opt.bullet.coupling import SpringDamperCoupling
         from da3c_opt.bullet.robot import PyBulletRobot
-        from da3c_opt.control.adaptive import AdaptiveConfig, AdaptiveController, Observation
+        from da3c_opt.control.adaptive import Observation
         from da3c_opt.control.admittance import AdmittanceController, AdmittanceGains
         from da3c_opt.control.computed_torque import ComputedTorqueController, ComputedTorqueGains
-        from da3c_opt.control.object_model import ObjectParams
         from da3c_opt.robots import load
 
         self.spec = spec
@@ -118,27 +145,7 @@ class RobotStack:
                 self.dt,
                 self.q0,
             )
-        nominal = ObjectParams(
-            mass=cfg.nominal_mass,
-            inertia=cfg.nominal_inertia,
-            mu_l=cfg.nominal_mu_l,
-            mu_r=cfg.nominal_mu_r,
-        )
-        acfg = AdaptiveConfig(
-            gamma_x=cfg.gamma_x,
-            gamma_r=cfg.gamma_r,
-            gamma_n=cfg.gamma_n,
-            gamma_phi=cfg.gamma_phi,
-            gamma_f=cfg.gamma_f,
-            Q=cfg.Q,
-            mu=cfg.mu,
-            delta=np.full(2, spec.delta),
-            saturation="box",
-            aware=True,
-        )
-        # the grasp point relative to the object's centre, world frame (the object starts
-        # unrotated and the reference keeps ω_z = 0)
-        self.ctl = AdaptiveController(spec.label, self.grasp[:2], nominal, acfg, n_team)
+        self.ctl = _da3c_controller(spec, cfg, self.grasp, n_team)
         self._Observation = Observation
         self.bus = bus
         self.active = True

@@ -73,6 +73,55 @@ def reference_inputs(
 
 
 # ---------------------------------------------------------------------------------- runner
+def _robots_step(
+    members: list[Any],
+    i: int,
+    t: float,
+    obj: Any,
+    xdot_o: FloatArray,
+    F_ref: FloatArray,
+    shutdown: tuple[str | None, float],
+    notes: list[str],
+) -> tuple[list[FloatArray], int]:
+    """Step i at t [s] of every robot (the shutdown applied first): both phases of the
+    controllers. Returns the active robots' reference copies and the torque-limit excesses."""
+    off_label, off_time = shutdown
+    refs = []
+    violations = 0
+    for m in members:
+        if m.active and t >= off_time and m.spec.label == off_label:
+            m.switch_off()
+            notes.append(f"t={t:.3f} s: robot {off_label} switched off")
+        if not m.active:
+            m.hold()
+            continue
+        ratio = m.step(i, t, obj, xdot_o, F_ref)
+        refs.append(m._out.xdot_ref)
+        if ratio > 1.0 and m.ct is not None:
+            violations += 1
+            if len(notes) < 50:
+                notes.append(
+                    f"t={t:.3f} s: robot {m.spec.label} torque at "
+                    f"{ratio:.3f} x tau_max (not clipped)"
+                )
+    for m in members:
+        if m.active:
+            m.finish(t)
+    return refs, violations
+
+
+def _mean_reference(refs: list[FloatArray]) -> tuple[float, float, float]:
+    """The mean of the active robots' reference copies, in floats (= sum(refs) / len)."""
+    sx = sy = sw = 0.0
+    for r in refs:
+        rx, ry, rw = r.tolist()
+        sx += rx
+        sy += ry
+        sw += rw
+    nr = len(refs)
+    return (sx / nr, sy / nr, sw / nr)
+
+
 def run_e5(
     config: E5Config | None = None,
     progress: bool = False,
@@ -140,40 +189,13 @@ def run_e5(
             t = i * dt
             obj = world.object_state()
             xdot_o = obj.planar_velocity
-            F_ref = F_refs[i]
             pos[i] = (obj.position[0], obj.position[1], obj.yaw)
             vel[i] = xdot_o
-            refs = []
-            for m in members:
-                if m.active and t >= off_time and m.spec.label == off_label:
-                    m.switch_off()
-                    notes.append(f"t={t:.3f} s: robot {off_label} switched off")
-                if not m.active:
-                    m.hold()
-                    continue
-                ratio = m.step(i, t, obj, xdot_o, F_ref)
-                refs.append(m._out.xdot_ref)
-                if ratio > 1.0 and m.ct is not None:
-                    violations += 1
-                    if len(notes) < 50:
-                        notes.append(
-                            f"t={t:.3f} s: robot {m.spec.label} torque at "
-                            f"{ratio:.3f} x tau_max (not clipped)"
-                        )
-            for m in members:
-                if m.active:
-                    m.finish(t)
-            if refs:  # the mean of the active robots' copies, in floats (= sum(refs) / len)
-                sx = sy = sw = 0.0
-                for r in refs:
-                    rx, ry, rw = r.tolist()
-                    sx += rx
-                    sy += ry
-                    sw += rw
-                nr = len(refs)
-                vref[i] = (sx / nr, sy / nr, sw / nr)
-            else:
-                vref[i] = V_des[i]
+            refs, n_viol = _robots_step(
+                members, i, t, obj, xdot_o, F_refs[i], (off_label, off_time), notes
+            )
+            violations += n_viol
+            vref[i] = _mean_reference(refs) if refs else V_des[i]
             for m in members:
                 m.couple(i, obj)
             world.apply_viscous_friction(obj)
@@ -186,7 +208,25 @@ def run_e5(
         cpu = time.process_time() - c0
     if bar is not None:
         bar.close()
-    tt = np.arange(T) * dt
+    return _result(cfg, pos, vel, vdes, vref, logs, bus, (wall, cpu), violations, notes)
+
+
+def _result(
+    cfg: E5Config,
+    pos: FloatArray,
+    vel: FloatArray,
+    vdes: FloatArray,
+    vref: FloatArray,
+    logs: dict[str, dict[str, FloatArray]],
+    bus: Any,
+    times: tuple[float, float],
+    violations: int,
+    notes: list[str],
+) -> E5Result:
+    """The :class:`E5Result` of a run: logs, integrated desired and reference positions."""
+    wall, cpu = times
+    dt = cfg.world.dt
+    tt = np.arange(pos.shape[0]) * dt
     p0 = pos[0, :2]
     pos_des = p0 + np.vstack([np.zeros(2), np.cumsum(vdes[:-1, :2] * dt, axis=0)])
     pos_ref = p0 + np.vstack([np.zeros(2), np.cumsum(vref[:-1, :2] * dt, axis=0)])
