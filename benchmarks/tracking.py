@@ -94,8 +94,10 @@ def _bench_robot(
     except Exception as exc:  # generated backend unavailable here
         out["law_generated_s"] = None
         out["law_generated_error"] = str(exc)
-    out["qp_build_s"] = _median_time(lambda: build_tracking_qp(robot, q0, xd0, Mt, dt, 1.0), 50)
-    problems = [build_tracking_qp(robot, q, xd, Mt, dt, 1.0) for q, xd in zip(qs, xds, strict=True)]
+    out["qp_build_s"] = _median_time(lambda: build_tracking_qp(robot, q0, xd0, Mt, 1.0, dt=dt), 50)
+    problems = [
+        build_tracking_qp(robot, q, xd, Mt, 1.0, dt=dt) for q, xd in zip(qs, xds, strict=True)
+    ]
     n_active = 0
     times: dict[str, list[float]] = {s: [] for s in solvers}
     fails: dict[str, int] = {s: 0 for s in solvers}
@@ -123,7 +125,7 @@ def _bench_robot(
         for s in solvers
     }
     out["qp_step_daqp_s"] = _median_time(
-        lambda: nullspace_tracking_qp(robot, q0, xd0, Mt, dt, 1.0), 50
+        lambda: nullspace_tracking_qp(robot, q0, xd0, Mt, 1.0, dt=dt), 50
     )
     return out
 

@@ -43,10 +43,10 @@ def test_unconstrained_qp_matches_kkt(solver):
     q = robot.q_home
     xd = np.array([0.05, 0.0, -0.02])
     Mt = nominal_task_ellipsoid([0.0, 0.0, 1.0], 0.5, 3)
-    prob = build_tracking_qp(robot, q, xd, Mt, dt=0.1, gain=0.5)
+    prob = build_tracking_qp(robot, q, xd, Mt, gain=0.5, dt=0.1)
     x_ref = _kkt(prob.data)
     assert np.all(x_ref > prob.data.lb) and np.all(x_ref < prob.data.ub)  # no bound active
-    res = nullspace_tracking_qp(robot, q, xd, Mt, 0.1, 0.5, solver=solver)
+    res = nullspace_tracking_qp(robot, q, xd, Mt, 0.5, dt=0.1, solver=solver)
     assert res.status == "optimal"
     assert np.allclose(res.dq, x_ref, atol=1e-6)
     assert res.task_residual < 1e-6
@@ -57,7 +57,7 @@ def test_qp_without_limits_descends_like_the_velocity_law():
     """With no active bound the QP step is the task-priority least-squares step: it lowers the
     shape distance to first order, like the velocity law."""
     robot = load("planar4_a")
-    res = nullspace_tracking_qp(robot, Q0, np.zeros(2), MT, 1.0, 1.0, damping_weight=1e-6)
+    res = nullspace_tracking_qp(robot, Q0, np.zeros(2), MT, 1.0, dt=1.0, damping_weight=1e-6)
     law = tracking_velocity_step(robot, Q0, np.zeros(2), MT, 1.0)
     cos = res.dq @ law.dq / (np.linalg.norm(res.dq) * np.linalg.norm(law.dq))
     assert cos > 0.9
@@ -91,7 +91,7 @@ def test_velocity_law_violates_limit_qp_keeps_inside():
         return st.dq, st.task_residual, "law"
 
     def qp(q, xd):
-        r = nullspace_tracking_qp(robot, q, xd, MT, DT, 3.0, margin=0.02)
+        r = nullspace_tracking_qp(robot, q, xd, MT, 3.0, dt=DT, margin=0.02)
         return r.dq, r.task_residual, r.status
 
     _, qmin_law, _, _, _ = _run(robot, law)
@@ -107,7 +107,7 @@ def test_velocity_law_violates_limit_qp_keeps_inside():
 
 def test_velocity_limits_respected_and_reported():
     robot = dataclasses.replace(load("planar4_a"), v_max=np.full(4, 0.3))
-    res = nullspace_tracking_qp(robot, Q0, np.zeros(2), MT, DT, 50.0)
+    res = nullspace_tracking_qp(robot, Q0, np.zeros(2), MT, 50.0, dt=DT)
     assert np.all(np.abs(res.dq) <= 0.3 + 1e-9)
     assert res.active_limits and all(a.kind == "velocity" for a in res.active_limits)
     assert res.task_residual < 1e-6
@@ -116,7 +116,7 @@ def test_velocity_limits_respected_and_reported():
 def test_infeasible_task_is_relaxed_within_limits():
     robot = dataclasses.replace(load("planar4_a"), v_max=np.full(4, 0.05))
     xd = np.array([1.0, 0.0])  # 1 m/s is not reachable with 0.05 rad/s per joint
-    res = nullspace_tracking_qp(robot, Q0, xd, MT, DT, 1.0)
+    res = nullspace_tracking_qp(robot, Q0, xd, MT, 1.0, dt=DT)
     assert res.status == "task_relaxed"
     assert np.all(np.abs(res.dq) <= 0.05 + 1e-9)
     # the relaxed step still moves the end effector as far along xd as the box allows
@@ -139,7 +139,7 @@ def test_solvers_agree_on_a_limited_step():
     robot = _limited_robot()
     q = Q0.copy()
     q[2] = -0.97
-    prob = build_tracking_qp(robot, q, np.array([0.01, -0.02]), MT, DT, 3.0)
+    prob = build_tracking_qp(robot, q, np.array([0.01, -0.02]), MT, 3.0, dt=DT)
     sols = {s: solve_qp(prob.data, s) for s in RELIABLE}
     ref = sols["daqp"].x if "daqp" in sols else next(iter(sols.values())).x
     assert ref is not None
@@ -172,9 +172,9 @@ def test_bad_input(kwargs, argument):
 def test_unknown_solver_and_option():
     robot = load("planar4_a")
     with pytest.raises(UnknownNameError):
-        nullspace_tracking_qp(robot, Q0, np.zeros(2), MT, DT, solver="gurobi")
+        nullspace_tracking_qp(robot, Q0, np.zeros(2), MT, dt=DT, solver="gurobi")
     with pytest.raises(InvalidInputError):
-        nullspace_tracking_qp(robot, Q0, np.zeros(2), MT, DT, colour="red")
+        nullspace_tracking_qp(robot, Q0, np.zeros(2), MT, dt=DT, colour="red")
     assert set(available_qp_solvers()) <= set(QP_SOLVERS)
 
 
@@ -183,7 +183,7 @@ def test_default_solver_is_the_first_installed():
 
     first = next(s for s in FALLBACK_SOLVERS if s in available_qp_solvers())
     assert default_qp_solver() == first
-    res = nullspace_tracking_qp(load("planar4_a"), Q0, np.zeros(2), MT, DT, 1.0)
+    res = nullspace_tracking_qp(load("planar4_a"), Q0, np.zeros(2), MT, 1.0, dt=DT)
     assert res.solver == first
 
 
@@ -191,6 +191,6 @@ def test_zero_tracking_weight_is_minimum_norm():
     robot = load("panda")
     xd = np.array([0.05, -0.02, 0.01])
     Mt = nominal_task_ellipsoid([1.0, 0.0, 0.0], 0.5, 3)
-    res = nullspace_tracking_qp(robot, robot.q_home, xd, Mt, 0.1, 1.0, tracking_weight=0.0)
+    res = nullspace_tracking_qp(robot, robot.q_home, xd, Mt, 1.0, dt=0.1, tracking_weight=0.0)
     J = robot.task_jacobian(robot.q_home)
     assert np.allclose(res.dq, np.linalg.pinv(J) @ xd, atol=1e-9)

@@ -308,14 +308,7 @@ def simulate_arm(sc: E1Scenario, arm: ArmSetup, optimise: bool, record_every: in
         xdot = v + sc.feedback * e
         if sc.method == "qp":
             dq = nullspace_tracking_qp(
-                robot,
-                q,
-                xdot,
-                Mt,
-                sc.dt,
-                gain,
-                damping=sc.damping,
-                tracking_weight=1.0 if optimise else 0.0,
+                robot, q, xdot, Mt, gain, dt=sc.dt, tracking_weight=1.0 if optimise else 0.0
             ).dq
         elif optimise:
             dq = tracking_velocity_step(robot, q, xdot, Mt, gain, sc.damping).dq

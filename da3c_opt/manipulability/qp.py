@@ -42,9 +42,16 @@ from typing import Any
 
 import numpy as np
 
-from da3c_opt._validate import FloatArray, as_positive_scalar, as_vector
+from da3c_opt._validate import FloatArray, as_positive_scalar, as_spd, as_vector
 from da3c_opt.errors import InvalidInputError, SolverError, UnknownNameError
-from da3c_opt.manipulability.tracking import _check_robot, gain_vector, tracking_terms
+from da3c_opt.manipulability.tracking import (
+    METRICS,
+    WFME_DAMPING,
+    _check_robot,
+    _check_scale,
+    _tracking_terms,
+    gain_vector,
+)
 from da3c_opt.robots.model import RobotModel
 
 BIG = 1e6  # [rad/s] stand-in for an unbounded limit inside the solver interface
@@ -331,15 +338,14 @@ def build_tracking_qp(
     q: Any,
     xdot_task: Any,
     M_target: Any,
-    dt: float,
     gain: Any = 1.0,
+    rows: Sequence[int] | None = None,
     *,
+    dt: float,
     damping_weight: float = 1e-4,  # [1/(rad/s)²] weight of ‖q̇‖² (w_d)
     margin: float = 0.02,  # [rad] distance kept from each position limit
     task_weight: float = 1e6,  # weight of ‖J q̇ − ẋ‖² when the equality is relaxed
     tracking_weight: float = 1.0,  # weight of ‖𝒥 q̇ − K_M v‖² (0: minimum-norm q̇ with limits)
-    damping: float = 1e-3,  # [m] damping of J in the WFME (singular J stays finite)
-    rows: Sequence[int] | None = None,
     scale: str | float = "volume",
     metric: str = "affine",
     jacobian_backend: str = "numeric",
@@ -353,15 +359,12 @@ def build_tracking_qp(
     mg = as_positive_scalar(margin, "margin", allow_zero=True)
     tw = as_positive_scalar(task_weight, "task_weight")
     wt = as_positive_scalar(tracking_weight, "tracking_weight", allow_zero=True)
-    terms = tracking_terms(
-        rb,
-        qv,
-        M_target,
-        damping,
-        rows,
-        scale=scale,
-        metric=metric,
-        jacobian_backend=jacobian_backend,
+    if metric not in METRICS:
+        raise UnknownNameError("metric", str(metric), list(METRICS))
+    r = rb.rows(rows)
+    Mt0 = as_spd(M_target, "M_target", len(r))
+    terms = _tracking_terms(
+        rb, qv, Mt0, None, r, _check_scale(scale), metric, jacobian_backend, WFME_DAMPING
     )
     xd = as_vector(xdot_task, "xdot_task", terms.J.shape[0])
     g = gain_vector(gain, terms.error.size)
@@ -471,25 +474,29 @@ def nullspace_tracking_qp(
     q: Any,
     xdot_task: Any,
     M_target: Any,
-    dt: float,
     gain: Any = 1.0,
+    rows: Sequence[int] | None = None,
     *,
+    dt: float,
     solver: str | None = None,
     **options: Any,
 ) -> TrackingQPResult:
     """One null-space tracking step as a QP with joint limits (module docstring).
+
+    The same leading arguments, in the same order, as
+    :func:`da3c_opt.manipulability.tracking.nullspace_tracking_velocity`.
 
     Args:
         robot: the robot.
         q: (n,) joint positions [rad].
         xdot_task: (m,) task velocity ẋ [m/s] (rows ``rows``).
         M_target: (m, m) SPD nominal task ellipsoid (``eqn:nominal_task_ellipsoid``).
-        dt: step over which the position limits must hold [s].
         gain: K_M, scalar or (k,) >= 0 [1/s with ``metric="affine"``].
+        rows: task rows of the 6×n Jacobian (default ``robot.task_rows``).
+        dt: step over which the position limits must hold [s].
         solver: one of :data:`QP_SOLVERS` (default: :func:`default_qp_solver`, daqp when
             installed, else clarabel).
         options: ``damping_weight``, ``margin`` [rad], ``task_weight``, ``tracking_weight``,
-            ``damping`` [m], ``rows``,
             ``scale``, ``metric``, ``jacobian_backend`` (see :func:`build_tracking_qp`).
 
     Raises:
@@ -503,15 +510,13 @@ def nullspace_tracking_qp(
         "margin",
         "task_weight",
         "tracking_weight",
-        "damping",
-        "rows",
         "scale",
         "metric",
         "jacobian_backend",
     }
     if unknown:
         raise InvalidInputError("options", f"known keyword arguments, got {sorted(unknown)}")
-    problem = build_tracking_qp(robot, q, xdot_task, M_target, dt, gain, **options)
+    problem = build_tracking_qp(robot, q, xdot_task, M_target, gain, rows, dt=dt, **options)
     return solve_tracking_qp(problem, solver)
 
 

@@ -59,6 +59,10 @@ METRICS = ("affine", "euclidean")
 PROJECTIONS = ("projected", "paper")
 
 
+#: default λ_f [1/N] of the WFME M^f = (J W² Jᵀ + λ_f² I)⁻¹ (singular J stays finite)
+WFME_DAMPING = 1e-4
+
+
 def damped_pinv(A: FloatArray, damping: float) -> FloatArray:
     """Damped pseudo-inverse V diag(σ / (σ² + λ²)) Uᵀ of A (p, r) → (r, p); finite for any A."""
     U, s, Vt = np.linalg.svd(A, full_matrices=False)
@@ -150,8 +154,8 @@ class TrackingTerms:
 
     Attributes:
         J: (m, n) task Jacobian [m/rad].
-        J_pinv: (n, m) damped pseudo-inverse of J.
-        null_projector: (n, n) I − J⁺J.
+        J_pinv: (n, m) damped pseudo-inverse of J (``None`` when not asked for: the QP).
+        null_projector: (n, n) I − J⁺J (``None`` with it).
         M: (m, m) WFME M^f [N²].
         M_target: (m, m) scaled target [N²] (see :func:`scale_target`).
         manip_jacobian: (k, n) force-manipulability Jacobian in the chosen metric
@@ -162,8 +166,8 @@ class TrackingTerms:
     """
 
     J: FloatArray
-    J_pinv: FloatArray
-    null_projector: FloatArray
+    J_pinv: FloatArray | None
+    null_projector: FloatArray | None
     M: FloatArray
     M_target: FloatArray
     manip_jacobian: FloatArray
@@ -182,7 +186,7 @@ def tracking_terms(
     scale: str | float = "volume",
     metric: str = "affine",
     jacobian_backend: str = "numeric",
-    wfme_damping: float = 1e-4,
+    wfme_damping: float = WFME_DAMPING,
 ) -> TrackingTerms:
     """Evaluate J, J⁺, I − J⁺J, M^f, the scaled target, 𝒥 and the error at q.
 
@@ -213,7 +217,7 @@ def _tracking_terms(
     rb: RobotModel,
     qv: FloatArray,
     Mt0: FloatArray,
-    lam: float,
+    lam: float | None,
     r: tuple[int, ...],
     scale: str | float,
     metric: str,
@@ -222,12 +226,15 @@ def _tracking_terms(
 ) -> TrackingTerms:
     """:func:`tracking_terms` on validated arguments (Mt0 symmetrised SPD, as ``as_spd``
     returns it; ``scale`` from :func:`_check_scale`), with unchecked SPD handling of the
-    matrices built here (M^f, the scaled target)."""
+    matrices built here (M^f, the scaled target). ``lam=None``: no pseudo-inverse (and no SVD),
+    for callers that do not read it (the QP)."""
     m = len(r)
     fm = force_manipulability(rb, qv, rows=r, backend=jacobian_backend, damping=lam_f)
     J = np.asarray(fm.task_jacobian, dtype=float)
-    Jp = damped_pinv(J, lam)
-    N = np.eye(rb.n) - Jp @ J
+    Jp = N = None
+    if lam is not None:
+        Jp = damped_pinv(J, lam)
+        N = np.eye(rb.n) - Jp @ J
     M = np.asarray(fm.matrix, dtype=float)
     Ms = _sym(M)  # as_spd(M), once
     Mt = _scale_target_unchecked(Mt0, Ms, scale)
@@ -303,6 +310,7 @@ def null_space_step(
 ) -> FloatArray:
     """The null-space term q̇_N of ``eqn:null_space_geometry_tracking`` (see module docstring)."""
     N = terms.null_projector
+    assert N is not None
     jac = terms.manip_jacobian
     v = gain_k * terms.error
     if projection == "projected":
@@ -331,7 +339,7 @@ def tracking_velocity_step(
     projection: str = "projected",
     manip_damping: float = 0.05,
     jacobian_backend: str = "numeric",
-    wfme_damping: float = 1e-4,
+    wfme_damping: float = WFME_DAMPING,
 ) -> TrackingStep:
     """Velocity law ``eqn:null_space_geometry_tracking`` with its diagnostics.
 
@@ -387,7 +395,7 @@ def tracking_velocity_step_unchecked(
     projection: str = "projected",
     manip_damping: float = 0.05,
     jacobian_backend: str = "numeric",
-    wfme_damping: float = 1e-4,
+    wfme_damping: float = WFME_DAMPING,
 ) -> TrackingStep:
     """:func:`tracking_velocity_step` (``eqn:null_space_geometry_tracking``) for trusted
     callers that validated their arguments once (the E5 loop): nothing is checked and the
@@ -415,6 +423,7 @@ def tracking_velocity_step_unchecked(
 def _velocity_step(
     terms: TrackingTerms, xd: FloatArray, g: FloatArray, projection: str, md: float
 ) -> TrackingStep:
+    assert terms.J_pinv is not None
     dq_task = terms.J_pinv @ xd
     dq_null = null_space_step(terms, g, projection, md)
     dq = dq_task + dq_null
@@ -434,15 +443,19 @@ def nullspace_tracking_velocity(
     q: Any,
     xdot_task: Any,
     M_target: Any,
-    gain: Any,
-    damping: float = 1e-3,
+    gain: Any = 1.0,
     rows: Sequence[int] | None = None,
+    *,
+    damping: float = 1e-3,
     **options: Any,
 ) -> FloatArray:
     """Joint velocity q̇ (n,) [rad/s] of ``eqn:null_space_geometry_tracking``.
 
-    Same arguments as :func:`tracking_velocity_step` (``options``: ``scale``, ``metric``,
-    ``projection``, ``manip_damping``, ``jacobian_backend``, ``wfme_damping``); returns only q̇.
+    The same leading arguments, in the same order, as
+    :func:`da3c_opt.manipulability.qp.nullspace_tracking_qp`; ``damping`` [m] is λ of
+    J⁺ = Jᵀ(J Jᵀ + λ² I)⁻¹ and ``options`` are those of :func:`tracking_velocity_step`
+    (``scale``, ``metric``, ``projection``, ``manip_damping``, ``jacobian_backend``,
+    ``wfme_damping``); returns only q̇.
     """
     return tracking_velocity_step(robot, q, xdot_task, M_target, gain, damping, rows, **options).dq
 
