@@ -23,7 +23,6 @@ scenario file ``da3c_opt/scenarios/e1.toml`` (copy in ``sims/e1.toml``), read by
 
 from __future__ import annotations
 
-import sys
 from collections.abc import Mapping
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -31,6 +30,7 @@ from typing import Any
 
 import numpy as np
 
+from da3c_opt._toml import strict_table, tomllib
 from da3c_opt._validate import FloatArray
 from da3c_opt.capability import max_force_along
 from da3c_opt.errors import InvalidInputError, ScenarioError
@@ -40,11 +40,6 @@ from da3c_opt.geometry.task_ellipsoid import nominal_task_ellipsoid
 from da3c_opt.manipulability.qp import nullspace_tracking_qp
 from da3c_opt.manipulability.tracking import damped_pinv, scale_target, tracking_velocity_step
 from da3c_opt.robots import RobotModel, load
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
 
 METHODS = ("law", "qp")
 SCENARIO_PATH = Path(__file__).resolve().parent.parent / "scenarios" / "e1.toml"
@@ -135,12 +130,7 @@ def _pos(table: Mapping[str, Any], key: str, path: str, allow_zero: bool = False
 
 
 def _keys(table: Any, allowed: set[str], path: str) -> Mapping[str, Any]:
-    if not isinstance(table, Mapping):
-        raise ScenarioError(path, "a table", table)
-    extra = set(table) - allowed
-    if extra:
-        raise ScenarioError(path, f"only the keys {sorted(allowed)}, got unknown {sorted(extra)}")
-    return table
+    return strict_table(table, allowed, path, ScenarioError)
 
 
 def e1_scenario_from_dict(data: Mapping[str, Any]) -> E1Scenario:

@@ -8,7 +8,6 @@ The paper (Sec. V-C) gives 500 Hz, F_max = 10 N, δ = 1, 2, 3 N, the arms' K_p, 
 
 from __future__ import annotations
 
-import sys
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -287,10 +286,8 @@ def config_from_dict(data: Mapping[str, Any]) -> E5Config:
 
 def load_config(path: str | Path | None = None) -> E5Config:
     """The E5 scenario from a TOML file (default: the built-in ``scenarios/e5.toml``)."""
-    if sys.version_info >= (3, 11):
-        import tomllib
-    else:  # pragma: no cover
-        import tomli as tomllib
+    from da3c_opt._toml import tomllib
+
     if path is None:
         # located from this file, not importlib.resources: with an editable install
         # resources.files("da3c_opt") fails outside the repo ("MultiplexedPath ...")

@@ -26,16 +26,11 @@ exploratory sweeps.
 from __future__ import annotations
 
 import copy
-import sys
 from pathlib import Path
 from typing import Any
 
+from da3c_opt._toml import tomllib
 from da3c_opt.sweep.targets import Param, SweepTarget, register_target
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover - Python 3.10
-    import tomli as tomllib
 
 SCENARIO_FILE = Path(__file__).resolve().parent.parent / "scenarios" / "e5.toml"
 

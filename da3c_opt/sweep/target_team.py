@@ -39,16 +39,11 @@ the team tracks [m/s], mean |deviation| from the desired reference [m/s], the la
 from __future__ import annotations
 
 import copy
-import sys
 from functools import partial
 from typing import Any
 
+from da3c_opt._toml import tomllib
 from da3c_opt.sweep.targets import Param, SweepTarget, register_target
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover - Python 3.10
-    import tomli as tomllib
 
 #: flat parameter name -> (table, key) of the scenario file
 FIELDS: dict[str, tuple[str, str]] = {

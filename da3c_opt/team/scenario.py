@@ -23,7 +23,6 @@ Layout (see ``da3c_opt/scenarios/e2.toml`` for a commented example)::
 
 from __future__ import annotations
 
-import sys
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -31,13 +30,9 @@ from typing import Any
 
 import numpy as np
 
+from da3c_opt._toml import strict_table, tomllib
 from da3c_opt._validate import FloatArray
 from da3c_opt.errors import InvalidInputError, ScenarioError, UnknownNameError
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
 
 #: directory of the built-in scenario files (package data)
 SCENARIO_DIR = Path(__file__).resolve().parent.parent / "scenarios"
@@ -231,13 +226,7 @@ def _take(table: Mapping[str, Any], key: str, path: str, default: Any = ...) -> 
 
 
 def _check_keys(table: Any, allowed: set[str], path: str) -> Mapping[str, Any]:
-    if not isinstance(table, Mapping):
-        raise _err(path, "a table", table)
-    unknown = sorted(set(table) - allowed)
-    if unknown:
-        key = unknown[0]
-        raise _err(f"{path}.{key}" if path else key, f"a known key (one of {sorted(allowed)})", key)
-    return table
+    return strict_table(table, allowed, path, ScenarioError)
 
 
 def _num(value: Any, path: str, lo: float | None = None, strict: bool = True) -> float:
