@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from da3c_opt._toml import check_keys, strict_table
 from da3c_opt._validate import as_positive_scalar, as_vector
 from da3c_opt.errors import InvalidInputError, ScenarioError, UnknownNameError
 
@@ -246,31 +247,19 @@ def config_from_dict(data: Mapping[str, Any]) -> E5Config:
     """
     from da3c_opt.bullet.world import WorldConfig
 
-    known = set(_SECTIONS) | {"world", "robots", "shutdown"}
-    for sec in data:
-        if sec not in known:
-            raise ScenarioError(sec, f"a section among {sorted(known)}", sec)
+    check_keys(data, set(_SECTIONS) | {"world", "robots", "shutdown"}, "", ScenarioError)
     kw: dict[str, Any] = {}
     for sec, keys in _SECTIONS.items():
-        table = data.get(sec, {})
-        if not isinstance(table, Mapping):
-            raise ScenarioError(sec, "a table", table)
+        table = strict_table(data.get(sec, {}), set(keys), sec, ScenarioError)
         for k, v in table.items():
-            if k not in keys:
-                raise ScenarioError(f"{sec}.{k}", f"a key among {sorted(keys)}", k)
             kw[keys[k]] = _tuple(v)
     if "world" in data:
-        wt = data["world"]
-        for k in wt:
-            if k not in _WORLD_KEYS:
-                raise ScenarioError(f"world.{k}", f"a key among {sorted(_WORLD_KEYS)}", k)
+        wt = strict_table(data["world"], set(_WORLD_KEYS), "world", ScenarioError)
         kw["world"] = WorldConfig(**{k: _tuple(v) for k, v in wt.items()})
     if "robots" in data:
         specs = []
         for i, rt in enumerate(data["robots"]):
-            for k in rt:
-                if k not in _ROBOT_KEYS:
-                    raise ScenarioError(f"robots[{i}].{k}", f"a key among {list(_ROBOT_KEYS)}", k)
+            check_keys(rt, set(_ROBOT_KEYS), f"robots[{i}]", ScenarioError)
             missing = [k for k in _ROBOT_KEYS if k not in rt and k != "f_max"]
             if missing:
                 raise ScenarioError(f"robots[{i}].{missing[0]}", "a value (missing)")
