@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -102,6 +102,33 @@ def write_logs(runs: dict[str, Any], out: Path) -> None:
     for stem, r in runs.items():
         write_npz(r, out / f"{stem}.npz")
         write_csv(r, out / f"{stem}.csv")
+
+
+def run_team_experiment(
+    args: argparse.Namespace,
+    name: str,
+    run: Callable[..., Any],
+    summarise: Callable[[Any], dict[str, Any]],
+    logs: Callable[[Any], dict[str, Any]],
+    plots: Callable[[Any, Path], None],
+    table: Callable[[Scenario, float, Path, Any, dict[str, Any]], None],
+    to_json: Callable[[dict[str, Any]], dict[str, Any]] | None = None,
+) -> int:
+    """The body of ``da3c sim e2|e3|e4``: ``run_<name>`` on the options, the logs
+    (``logs(runs)``: ``{stem: TeamRun}``) and, unless ``--no-plot``, the figures in
+    ``<--out>/<name>``; then one JSON object (``--json``) or the table. Returns the exit code."""
+    sc, dur, kw = team_inputs(args, name)
+    runs = run(sc, dur, **kw)
+    summary = summarise(runs)
+    out = out_dir(args, name)
+    write_logs(logs(runs), out)
+    if not getattr(args, "no_plot", False):
+        plots(runs, out)
+    if getattr(args, "json", False):
+        print_json(summary if to_json is None else to_json(summary))
+    else:
+        table(sc, dur, out, runs, summary)
+    return 0
 
 
 def show_progress(args: argparse.Namespace) -> bool:

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
+from typing import Any
 
 from da3c_opt.cli import experiment_io as xio
 from da3c_opt.experiments.e2 import PAPER, run_e2, summarise
@@ -14,22 +16,28 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    sc, dur, kw = xio.team_inputs(args, "e2")
-    runs = run_e2(sc, dur, **kw)
-    summary = summarise(runs)
-    out = xio.out_dir(args, "e2")
-    xio.write_logs({f"e2_{k}": r for k, r in runs.items()}, out)
-    if not getattr(args, "no_plot", False):
-        from da3c_opt.plots.team import plot_e2_state, plot_inputs
+    return xio.run_team_experiment(
+        args,
+        "e2",
+        run_e2,
+        summarise,
+        lambda runs: {f"e2_{k}": r for k, r in runs.items()},
+        _plots,
+        _table,
+    )
 
-        plot_e2_state(runs["aware"], runs["agnostic"], out / "e2_state.png")
-        plot_inputs(
-            runs["agnostic"], out / "e2_inputs_agnostic.png", "E2: ability-agnostic inputs (Fig. 5)"
-        )
-        plot_inputs(runs["aware"], out / "e2_inputs_aware.png", "E2: ability-aware inputs (Fig. 6)")
-    if getattr(args, "json", False):
-        xio.print_json(summary)
-        return 0
+
+def _plots(runs: Any, out: Path) -> None:
+    from da3c_opt.plots.team import plot_e2_state, plot_inputs
+
+    plot_e2_state(runs["aware"], runs["agnostic"], out / "e2_state.png")
+    plot_inputs(
+        runs["agnostic"], out / "e2_inputs_agnostic.png", "E2: ability-agnostic inputs (Fig. 5)"
+    )
+    plot_inputs(runs["aware"], out / "e2_inputs_aware.png", "E2: ability-aware inputs (Fig. 6)")
+
+
+def _table(sc: Any, dur: float, out: Path, runs: Any, summary: dict[str, Any]) -> None:
     rows = []
     for k in ("aware", "agnostic"):
         s = summary[k]
@@ -49,4 +57,3 @@ def run(args: argparse.Namespace) -> int:
         ["variant", "mean |e| (ours)", "paper", "mean |dev from desired|", "max |F|/F_max", "msgs"],
         rows,
     )
-    return 0

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
+from typing import Any
 
 from da3c_opt.cli import experiment_io as xio
 from da3c_opt.experiments.e3 import PAPER, VARIANTS, run_e3, summarise
@@ -13,18 +15,24 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    sc, dur, kw = xio.team_inputs(args, "e3")
-    runs = run_e3(sc, dur, **kw)
-    summary = summarise(runs)
-    out = xio.out_dir(args, "e3")
-    xio.write_logs({f"e3_{k}": r for k, r in runs.items()}, out)
-    if not getattr(args, "no_plot", False):
-        from da3c_opt.plots.team import plot_e3
+    return xio.run_team_experiment(
+        args,
+        "e3",
+        run_e3,
+        summarise,
+        lambda runs: {f"e3_{k}": r for k, r in runs.items()},
+        _plots,
+        _table,
+    )
 
-        plot_e3(runs["with"], runs["without"], out / "e3_errors_inputs.png")
-    if getattr(args, "json", False):
-        xio.print_json(summary)
-        return 0
+
+def _plots(runs: Any, out: Path) -> None:
+    from da3c_opt.plots.team import plot_e3
+
+    plot_e3(runs["with"], runs["without"], out / "e3_errors_inputs.png")
+
+
+def _table(sc: Any, dur: float, out: Path, runs: Any, summary: dict[str, Any]) -> None:
     rows = [
         [
             k,
@@ -50,4 +58,3 @@ def run(args: argparse.Namespace) -> int:
         ],
         rows,
     )
-    return 0

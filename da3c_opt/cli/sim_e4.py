@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -16,19 +18,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    sc, dur, kw = xio.team_inputs(args, "e4")
-    r = run_e4(sc, dur, **kw)
-    summary = summarise(r)
-    out = xio.out_dir(args, "e4")
-    xio.write_logs({"e4": r}, out)
-    if not getattr(args, "no_plot", False):
-        from da3c_opt.plots.team import plot_e4
+    return xio.run_team_experiment(
+        args, "e4", run_e4, summarise, lambda r: {"e4": r}, _plots, _table, _to_json
+    )
 
-        plot_e4(r, event_times(r), out / "e4_state_inputs.png")
-    if getattr(args, "json", False):
-        summary["recovery_time"] = [v if np.isfinite(v) else None for v in summary["recovery_time"]]
-        xio.print_json(summary)
-        return 0
+
+def _plots(r: Any, out: Path) -> None:
+    from da3c_opt.plots.team import plot_e4
+
+    plot_e4(r, event_times(r), out / "e4_state_inputs.png")
+
+
+def _table(sc: Any, dur: float, out: Path, r: Any, summary: dict[str, Any]) -> None:
     rows = []
     for i, ph in enumerate(summary["phases"]):
         rows.append(
@@ -50,4 +51,8 @@ def run(args: argparse.Namespace) -> int:
         ],
         rows,
     )
-    return 0
+
+
+def _to_json(summary: dict[str, Any]) -> dict[str, Any]:
+    summary["recovery_time"] = [v if np.isfinite(v) else None for v in summary["recovery_time"]]
+    return summary

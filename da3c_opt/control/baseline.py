@@ -12,7 +12,6 @@ from dataclasses import replace
 from typing import Any
 
 from da3c_opt.control.adaptive import AdaptiveConfig, AdaptiveController
-from da3c_opt.control.object_model import ObjectParams
 
 
 def agnostic_config(config: AdaptiveConfig) -> AdaptiveConfig:
@@ -23,16 +22,13 @@ def agnostic_config(config: AdaptiveConfig) -> AdaptiveConfig:
 class AgnosticController(AdaptiveController):
     """:class:`AdaptiveController` forced to ``aware=False`` (same arguments)."""
 
-    def __init__(
-        self,
-        name: str,
-        grasp: Any,
-        nominal: ObjectParams,
-        config: AdaptiveConfig,
-        *args: Any,
-        **kwargs: Any,
-    ) -> None:
-        super().__init__(name, grasp, nominal, agnostic_config(config), *args, **kwargs)
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        """The arguments of :class:`AdaptiveController`; its ``config`` gets ``aware=False``."""
+        if "config" in kwargs:
+            kwargs["config"] = agnostic_config(kwargs["config"])
+        elif len(args) > 3:
+            args = (*args[:3], agnostic_config(args[3]), *args[4:])
+        super().__init__(*args, **kwargs)
 
 
 __all__ = ["AgnosticController", "agnostic_config"]
