@@ -162,7 +162,7 @@ def simulate_generated(
     why = applicable(sc, aware, saturation, bus)
     if why is not None:
         raise InvalidInputError("engine", f"'python' for this run ({why})", engine)
-    setup = build_setup(sc, variant, aware, False, saturation, bus, duration)
+    setup = build_setup(sc, variant, duration=duration, aware=aware, saturation=saturation, bus=bus)
     why = _config_reason(setup.controllers[0].config)
     if why is not None:
         raise InvalidInputError("engine", f"'python' for this run ({why})", engine)

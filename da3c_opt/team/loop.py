@@ -262,7 +262,9 @@ def simulate(
             engine = "generated" if ok else "python"
         if engine != "python":
             return simulate_generated(sc, variant, aware, saturation, bus, dur, progress, engine)
-    setup = build_setup(sc, variant, aware, optimise, saturation, bus, dur)
+    setup = build_setup(
+        sc, variant, duration=dur, aware=aware, saturation=saturation, bus=bus, optimise=optimise
+    )
     return run(setup, [ProgressHook(setup)] if progress else ())
 
 

@@ -98,12 +98,12 @@ def check_duration(sc: Scenario, duration: float | None) -> float:
 def build_setup(
     sc: Scenario,
     variant: str,
+    *,
+    duration: float | None = None,
     aware: bool = True,
-    optimise: bool = False,
     saturation: str | None = None,
     bus: BusSpec | None = None,
-    duration: float | None = None,
-    *,
+    optimise: bool = False,
     force_sets: Sequence[FixedForceSet] | None = None,
     arm_tau_max: Sequence[Any] | None = None,
     grasp_error: Any = None,
@@ -112,11 +112,11 @@ def build_setup(
 
     Args:
         sc: the scenario; variant: label of the result.
+        duration: override the scenario's duration [s].
         aware: DA3C (True) or the ability-agnostic baseline (clipped, no deficiency feedback).
-        optimise: arms only — null-space manipulability optimisation on.
         saturation: ``"box"`` / ``"polytope"`` (default: the scenario's).
         bus: override the scenario's bus (drop, delay, seed).
-        duration: override the scenario's duration [s].
+        optimise: arms only — null-space manipulability optimisation on.
         force_sets: robots without arms — one fixed force set per robot (default: the scenario's
             box ``team.F_max``).
         arm_tau_max: arms — (K, n) torque limits [N m] replacing the models' own.
