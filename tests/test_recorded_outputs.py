@@ -29,6 +29,8 @@ RECORD = os.environ.get("DA3C_RECORD") == "1"
 #: keys that hold measured run times, not results
 TIMING = frozenset({"real_time_factor", "cpu_real_time_factor", "cpu_time", "wall_time"})
 
+#: E4 on a copy of its scenario with the events at 0.1, 0.2 and 0.3 s
+E4 = ["sim", "e4", "--scenario", str(DATA / "e4_short.toml"), "--no-plot"]
 #: name -> ``da3c`` arguments (``--out`` and ``--json`` are added)
 CASES: dict[str, list[str]] = {
     "e1": ["sim", "e1", "--duration", "0.4", "--no-plot", "--record-every", "3"],
@@ -36,30 +38,10 @@ CASES: dict[str, list[str]] = {
     "e2_python": ["sim", "e2", "--duration", "0.5", "--no-plot", "--engine", "python"],
     "e2_generated": ["sim", "e2", "--duration", "0.5", "--no-plot", "--engine", "generated"],
     "e3": ["sim", "e3", "--duration", "0.3", "--no-plot"],
-    "e4_python": [
-        "sim",
-        "e4",
-        "--scenario",
-        str(DATA / "e4_short.toml"),
-        "--no-plot",
-        "--engine",
-        "python",
-    ],  # fmt: skip
-    "e4_generated": [
-        "sim",
-        "e4",
-        "--scenario",
-        str(DATA / "e4_short.toml"),
-        "--no-plot",
-        "--engine",
-        "generated",
-    ],  # fmt: skip
+    "e4_python": [*E4, "--engine", "python"],
+    "e4_generated": [*E4, "--engine", "generated"],
     "e4_bus": [
-        "sim",
-        "e4",
-        "--scenario",
-        str(DATA / "e4_short.toml"),
-        "--no-plot",
+        *E4,
         "--engine",
         "python",
         "--drop",
@@ -68,7 +50,7 @@ CASES: dict[str, list[str]] = {
         "0.01",
         "--saturation",
         "polytope",
-    ],  # fmt: skip
+    ],
     "e5": ["sim", "e5", "--duration", "1.0", "--shutdown", "C@0.5"],
 }
 
