@@ -1,5 +1,5 @@
 """Bad inputs over the whole public API: every case raises the documented ``Da3cError`` subclass
-with a message naming the argument (issue 6, item 3).
+with a message naming the argument.
 
 The suite is a table of :class:`Entry` rows: a callable, a factory of good keyword arguments and,
 per argument, the kinds of bad value to try (``KINDS``: NaN, inf, wrong shape, strings, objects,
@@ -10,7 +10,7 @@ directions, infeasible biases, malformed files) are :class:`Case` rows.
 
 Every entry's good call is also run (``test_good_call_succeeds``): a bad variant only counts
 because the same call with the good value passes. ``test_count`` prints the number of cases and
-entry points (for the closing note).
+entry points.
 
 To extend: add an ``Entry`` (or ``Case``) to ``ENTRIES`` / ``CASES``.
 """
@@ -1364,7 +1364,7 @@ def test_bad_case(case: Case) -> None:
 
 
 def test_count(capsys: pytest.CaptureFixture[str]) -> None:
-    """Count the bad inputs and public entry points tried (for the closing note)."""
+    """Count the bad inputs and public entry points tried."""
     entry_points = {e.name.split("[")[0] for e in ENTRIES} | {c.name.split(":")[0] for c in CASES}
     n = len(VARIANTS) + len(CASES)
     with capsys.disabled():

@@ -1,5 +1,5 @@
 """Every ``da3c`` subcommand with bad arguments or files exits non-zero with exactly one readable
-line on stderr and no traceback (issue 6, item 3).
+line on stderr and no traceback.
 
 Most cases run in-process through :func:`da3c_opt.cli.main` (stderr captured with capsys); a few
 run the installed command through ``subprocess`` to check the real process (exit code, no

@@ -1,4 +1,4 @@
-"""Faults survived (issue 6, item 2) on the E3 arm team, short horizons: every fault stays
+"""Faults survived on the E3 arm team, short horizons: every fault stays
 bounded and within the force and torque limits, and each fault really acts on the run."""
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Safety property over random teams (issue 6, item 1): applied forces inside the capability the
+"""Safety property over random teams: applied forces inside the capability the
 controller saturates against, arm torques within ±τmax, nothing NaN.
 
 The limits are re-checked here from the raw logs (forces, the per-step limits, the arms'

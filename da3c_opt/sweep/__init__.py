@@ -1,5 +1,5 @@
 """Parameter sweeps: Monte-Carlo campaigns of a registered target on a local process pool or
-on Ray (issue 7).
+on Ray.
 
     from da3c_opt.sweep import load_spec, run_sweep
     summary = run_sweep(load_spec("sweeps/capability_planar.toml"), "out/cap", workers=2)
