@@ -171,93 +171,98 @@ def _mat_vec(M: Any, v: list[Any], rows: int, cols: int) -> list[Any]:
     return out
 
 
+def _robot_step(
+    layout: TeamStepLayout, k: int, x: Any, p: Any, xo: list[Any], F_ref: list[Any]
+) -> dict[str, Any]:
+    """Robot k's terms of one step: features z, semi-implicit gains, control law, saturation
+    (µ-modification, clipping), deficiency and its broadcast term K_f⁺ᵀ ΔF (module docstring)."""
+    nz = layout.nz
+    dt = p[0]
+    zero = ca.SX(0.0)
+    ps = layout.param_slices(k)
+    ss = layout.state_slices(k)
+    xref = [x[ss["xref"]][i] for i in range(D)]
+    theta = _mat(x[ss["theta"]], nz, F)
+    K_f = _mat(x[ss["K_f"]], F, D)
+    # z = [ẋ_o, F_t*, N_cg = 0 (planar), Φ]
+    z: list[Any] = [*xo, *F_ref, zero, zero, zero]
+    if layout.n_centres:
+        q = len(layout.rbf_input)
+        C = _mat(p[ps["centres"]], layout.n_centres, q)
+        inv2s2 = p[ps["inv2s2"]]
+        zin = [xo[i] for i in layout.rbf_input]
+        for c in range(layout.n_centres):
+            s = (C[c, 0] - zin[0]) * (C[c, 0] - zin[0])
+            for j in range(1, q):
+                s = s + (C[c, j] - zin[j]) * (C[c, j] - zin[j])
+            z.append(ca.exp(-s * inv2s2[c]))
+        if layout.rbf_bias:
+            z.append(ca.SX(1.0))
+    e = [xo[i] - xref[i] for i in range(D)]
+    w = _row_vec_times(e, _mat(p[ps["PB"]], D, F), D, F)  # eᵀ P B̂_k (2,)
+    gam = p[ps["gamma"]]
+    th_new = ca.SX.zeros(nz, F)
+    for i in range(nz):
+        for j in range(F):
+            th_new[i, j] = theta[i, j] - dt * (gam[i] * (z[i] * w[j]))
+    Fk = _row_vec_times(z, th_new, nz, F)
+    Fmax = p[ps["F_max"]]
+    if layout.aware:
+        Fd = p[ps["F_delta"]]
+        mu, mu_k = p[ps["mu"]], p[ps["mu_k"]]
+        bar = []
+        for j in range(F):
+            v = Fk[j]
+            up = (v + mu * Fd[j]) * mu_k
+            lo = (v - mu * Fd[j]) * mu_k
+            bar.append(ca.if_else(v > Fd[j], up, ca.if_else(v < -Fd[j], lo, v)))
+    else:
+        bar = list(Fk)
+    app = [ca.fmin(ca.fmax(bar[j], -Fmax[j]), Fmax[j]) for j in range(F)]
+    dF = [app[j] - Fk[j] for j in range(F)]
+    sat = ca.logic_or(dF[0] != 0.0, dF[1] != 0.0) if layout.aware else ca.SX(0.0)
+    if layout.aware:
+        ws = _row_vec_times(e, _mat(p[ps["PBs"]], D, D), D, D)  # eᵀ P B* (3,)
+        Gf = _mat(p[ps["gamma_f"]], F, F)
+        Kf_new = ca.SX.zeros(F, D)
+        for i in range(F):
+            for j in range(D):
+                g = Gf[i, 0] * (dF[0] * ws[j])
+                for m in range(1, F):
+                    g = g + Gf[i, m] * (dF[m] * ws[j])
+                Kf_new[i, j] = ca.if_else(sat, K_f[i, j] + dt * g, K_f[i, j])
+        own = _row_vec_times(dF, Kf_new, F, D)  # K_f⁺ᵀ ΔF (3,)
+    else:
+        Kf_new = K_f
+        own = [zero, zero, zero]
+    return {
+        "ps": ps,
+        "xref": xref,
+        "theta": theta,
+        "K_f": K_f,
+        "th_new": th_new,
+        "Kf_new": Kf_new,
+        "F": Fk,
+        "bar": bar,
+        "app": app,
+        "dF": dF,
+        "sat": sat,
+        "own": own,
+        "on": p[ps["on"]][0],
+    }
+
+
 def build_step(layout: TeamStepLayout) -> ca.Function:
     """The one-step function ``team_step(x, u, p) -> (x_next, y)`` (module docstring)."""
     K = layout.n_robots
-    nz = layout.nz
     x = ca.SX.sym("x", layout.n_state)
     u = ca.SX.sym("u", D)
     p = ca.SX.sym("p", layout.n_param)
     dt, inv_m, inv_i, mu_l, mu_r = (p[i] for i in range(5))
     xo = [x[3 + i] for i in range(D)]
     F_ref = [u[i] for i in range(D)]
-    zero = ca.SX(0.0)
 
-    robots = []
-    for k in range(K):
-        ps = layout.param_slices(k)
-        ss = layout.state_slices(k)
-        xref = [x[ss["xref"]][i] for i in range(D)]
-        theta = _mat(x[ss["theta"]], nz, F)
-        K_f = _mat(x[ss["K_f"]], F, D)
-        # z = [ẋ_o, F_t*, N_cg = 0 (planar), Φ]
-        z: list[Any] = [*xo, *F_ref, zero, zero, zero]
-        if layout.n_centres:
-            q = len(layout.rbf_input)
-            C = _mat(p[ps["centres"]], layout.n_centres, q)
-            inv2s2 = p[ps["inv2s2"]]
-            zin = [xo[i] for i in layout.rbf_input]
-            for c in range(layout.n_centres):
-                s = (C[c, 0] - zin[0]) * (C[c, 0] - zin[0])
-                for j in range(1, q):
-                    s = s + (C[c, j] - zin[j]) * (C[c, j] - zin[j])
-                z.append(ca.exp(-s * inv2s2[c]))
-            if layout.rbf_bias:
-                z.append(ca.SX(1.0))
-        e = [xo[i] - xref[i] for i in range(D)]
-        w = _row_vec_times(e, _mat(p[ps["PB"]], D, F), D, F)  # eᵀ P B̂_k (2,)
-        gam = p[ps["gamma"]]
-        th_new = ca.SX.zeros(nz, F)
-        for i in range(nz):
-            for j in range(F):
-                th_new[i, j] = theta[i, j] - dt * (gam[i] * (z[i] * w[j]))
-        Fk = _row_vec_times(z, th_new, nz, F)
-        Fmax = p[ps["F_max"]]
-        if layout.aware:
-            Fd = p[ps["F_delta"]]
-            mu, mu_k = p[ps["mu"]], p[ps["mu_k"]]
-            bar = []
-            for j in range(F):
-                v = Fk[j]
-                up = (v + mu * Fd[j]) * mu_k
-                lo = (v - mu * Fd[j]) * mu_k
-                bar.append(ca.if_else(v > Fd[j], up, ca.if_else(v < -Fd[j], lo, v)))
-        else:
-            bar = list(Fk)
-        app = [ca.fmin(ca.fmax(bar[j], -Fmax[j]), Fmax[j]) for j in range(F)]
-        dF = [app[j] - Fk[j] for j in range(F)]
-        sat = ca.logic_or(dF[0] != 0.0, dF[1] != 0.0) if layout.aware else ca.SX(0.0)
-        if layout.aware:
-            ws = _row_vec_times(e, _mat(p[ps["PBs"]], D, D), D, D)  # eᵀ P B* (3,)
-            Gf = _mat(p[ps["gamma_f"]], F, F)
-            Kf_new = ca.SX.zeros(F, D)
-            for i in range(F):
-                for j in range(D):
-                    g = Gf[i, 0] * (dF[0] * ws[j])
-                    for m in range(1, F):
-                        g = g + Gf[i, m] * (dF[m] * ws[j])
-                    Kf_new[i, j] = ca.if_else(sat, K_f[i, j] + dt * g, K_f[i, j])
-            own = _row_vec_times(dF, Kf_new, F, D)  # K_f⁺ᵀ ΔF (3,)
-        else:
-            Kf_new = K_f
-            own = [zero, zero, zero]
-        robots.append(
-            {
-                "ps": ps,
-                "xref": xref,
-                "theta": theta,
-                "K_f": K_f,
-                "th_new": th_new,
-                "Kf_new": Kf_new,
-                "F": Fk,
-                "bar": bar,
-                "app": app,
-                "dF": dF,
-                "sat": sat,
-                "own": own,
-                "on": p[ps["on"]][0],
-            }
-        )
+    robots = [_robot_step(layout, k, x, p, xo, F_ref) for k in range(K)]
 
     x_next = []
     y: list[Any] = [x[i] for i in range(6)]
