@@ -112,3 +112,42 @@ def test_cli_json_is_one_object(tmp_path: Path) -> None:
         assert len(v["mean_abs_error"]) == 2
     assert (tmp_path / "e2" / "e2_aware.npz").exists()
     assert (tmp_path / "e2" / "e2_aware.csv").exists()
+
+
+def test_hooks_are_called_once_per_step_and_robot_and_change_nothing(e2) -> None:
+    """``run(setup, hooks)`` with observing hooks (and the progress bar) gives the plain run bit
+    for bit, and every hook method is called once per step (per active robot)."""
+    from da3c_opt.team import TeamHooks, build_setup, run
+
+    class Count(TeamHooks):
+        def __init__(self) -> None:
+            self.before = self.measured = self.robots = self.after = self.finished = 0
+
+        def before_step(self, k, t, setup):  # type: ignore[no-untyped-def]
+            assert t == k * setup.dt
+            self.before += 1
+
+        def measure(self, k, t, xdot):  # type: ignore[no-untyped-def]
+            self.measured += 1
+            return xdot
+
+        def after_robot(self, k, j, out, force_set):  # type: ignore[no-untyped-def]
+            self.robots += 1
+
+        def after_step(self, k, setup):  # type: ignore[no-untyped-def]
+            self.after += 1
+
+        def finish(self, setup, steps):  # type: ignore[no-untyped-def]
+            self.finished += steps
+
+    plain = simulate(e2, "aware", duration=0.5)
+    shown = simulate(e2, "aware", duration=0.5, progress=True)
+    setup = build_setup(e2, "aware", duration=0.5)
+    count = Count()
+    hooked = run(setup, [count])
+    N, K = plain.t.size, len(plain.robots)
+    assert (count.before, count.measured, count.after, count.finished) == (N, N, N, N)
+    assert count.robots == N * K  # no robot switched off in E2
+    for r in (shown, hooked):
+        for f in ("pose", "xdot", "xdot_ref", "F_nominal", "F_applied", "deficiency", "sent"):
+            assert np.array_equal(getattr(r, f), getattr(plain, f)), f
