@@ -109,19 +109,21 @@ def run_team_experiment(
     name: str,
     run: Callable[..., Any],
     summarise: Callable[[Any], dict[str, Any]],
-    logs: Callable[[Any], dict[str, Any]],
     plots: Callable[[Any, Path], None],
     table: Callable[[Scenario, float, Path, Any, dict[str, Any]], None],
+    *,
+    logs: Callable[[Any], dict[str, Any]] | None = None,
     to_json: Callable[[dict[str, Any]], dict[str, Any]] | None = None,
 ) -> int:
     """The body of ``da3c sim e2|e3|e4``: ``run_<name>`` on the options, the logs
-    (``logs(runs)``: ``{stem: TeamRun}``) and, unless ``--no-plot``, the figures in
-    ``<--out>/<name>``; then one JSON object (``--json``) or the table. Returns the exit code."""
+    (``logs(runs)``: ``{stem: TeamRun}``, default ``<name>_<variant>`` of ``{variant: TeamRun}``)
+    and, unless ``--no-plot``, the figures in ``<--out>/<name>``; then one JSON object
+    (``--json``) or the table. Returns the exit code."""
     sc, dur, kw = team_inputs(args, name)
     runs = run(sc, dur, **kw)
     summary = summarise(runs)
     out = out_dir(args, name)
-    write_logs(logs(runs), out)
+    write_logs(logs(runs) if logs else {f"{name}_{k}": r for k, r in runs.items()}, out)
     if not getattr(args, "no_plot", False):
         plots(runs, out)
     if getattr(args, "json", False):

@@ -16,15 +16,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    return xio.run_team_experiment(
-        args,
-        "e2",
-        run_e2,
-        summarise,
-        lambda runs: {f"e2_{k}": r for k, r in runs.items()},
-        _plots,
-        _table,
-    )
+    return xio.run_team_experiment(args, "e2", run_e2, summarise, _plots, _table)
 
 
 def _plots(runs: Any, out: Path) -> None:

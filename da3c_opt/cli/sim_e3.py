@@ -15,15 +15,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    return xio.run_team_experiment(
-        args,
-        "e3",
-        run_e3,
-        summarise,
-        lambda runs: {f"e3_{k}": r for k, r in runs.items()},
-        _plots,
-        _table,
-    )
+    return xio.run_team_experiment(args, "e3", run_e3, summarise, _plots, _table)
 
 
 def _plots(runs: Any, out: Path) -> None:

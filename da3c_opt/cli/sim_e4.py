@@ -19,7 +19,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     return xio.run_team_experiment(
-        args, "e4", run_e4, summarise, lambda r: {"e4": r}, _plots, _table, _to_json
+        args, "e4", run_e4, summarise, _plots, _table, logs=lambda r: {"e4": r}, to_json=_to_json
     )
 
 
