@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from scipy.spatial import ConvexHull, HalfspaceIntersection
+from scipy.spatial import ConvexHull, HalfspaceIntersection, QhullError
 
 from da3c_opt.errors import InfeasibleError, InvalidInputError, UnboundedError
 from da3c_opt.geometry import force_polytope, wfme, wfme_matrix
@@ -42,7 +42,10 @@ def test_vertices_equal_qhull(seed, m, extra):
     J, tau, bias = random_problem(rng, m, n)
     P = force_polytope(J, tau, bias)
     V = P.vertices
-    W = qhull_vertices(P.A, P.b)
+    try:
+        W = qhull_vertices(P.A, P.b)
+    except QhullError:  # qhull gives up on some nearly degenerate sets: cddlib is the reference
+        W = cdd_vertices(P.A, P.b)
     scale = max(1.0, np.abs(W).max())
     assert same_point_sets(V, W, 1e-6 * scale), (V.shape, W.shape)
     # every vertex satisfies the torque limits, and at least m of them are active
