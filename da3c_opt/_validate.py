@@ -14,6 +14,48 @@ from da3c_opt.errors import InvalidInputError
 FloatArray = NDArray[np.float64]
 
 
+#: dtype kinds that are not real numbers: complex, strings, void, booleans, datetimes, timedeltas
+_NOT_NUMERIC = "cUSVbMm"
+#: what a finite value too large for the computation gets told
+OUT_OF_RANGE = "values in range (finite, but so large that the computation overflows)"
+#: element types refused inside object arrays and nested sequences
+_NOT_NUMBER_TYPES = (complex, str, bytes, bool, np.bool_, np.datetime64, np.timedelta64)
+
+
+def not_finite_error(arr: Any, name: str, value: Any) -> InvalidInputError:
+    """The error for an array whose sum is not finite: NaN/inf entries, or finite entries so
+    large that sums over them overflow float64 ("out of range")."""
+    if bool(np.isfinite(np.asarray(arr, dtype=float)).all()):
+        return InvalidInputError(name, OUT_OF_RANGE, value)
+    return InvalidInputError(name, "finite values (no NaN or inf)", value)
+
+
+def _to_float_array(value: Any, name: str) -> FloatArray:
+    if isinstance(value, (str, bytes, bool, np.bool_)):
+        raise InvalidInputError(name, "a numeric array", value)
+    try:
+        raw = np.asarray(value)
+        # complex parts would be dropped, strings parsed, booleans and datetimes counted by a
+        # float cast: reject them
+        if raw.dtype.kind in _NOT_NUMERIC or (
+            raw.dtype.kind == "O" and any(isinstance(x, _NOT_NUMBER_TYPES) for x in raw.flat)
+        ):
+            raise TypeError(f"dtype {raw.dtype} is not real numeric")
+        if raw.dtype.kind == "f" and isinstance(value, (list, tuple)) and _has_bool(value):
+            raise TypeError("booleans are not numbers")
+        return raw.astype(np.float64, copy=False)
+    except (TypeError, ValueError, OverflowError) as exc:
+        raise InvalidInputError(name, f"a real numeric array ({exc})", value) from None
+
+
+def _has_bool(seq: Any) -> bool:
+    """Whether a nested list/tuple holds a bool (numpy casts [True, 2.0] to floats silently)."""
+    for x in seq:
+        if isinstance(x, (bool, np.bool_)) or (isinstance(x, (list, tuple)) and _has_bool(x)):
+            return True
+    return False
+
+
 def as_array(
     value: Any,
     name: str,
@@ -23,24 +65,13 @@ def as_array(
 ) -> FloatArray:
     """Convert ``value`` to a finite float64 array, checking its dimension and shape.
 
-    ``shape`` entries that are ``None`` match any length.
+    ``shape`` entries that are ``None`` match any length. Booleans, complex numbers, strings and
+    datetimes/timedeltas are not numbers and are refused.
     """
     if type(value) is np.ndarray and value.dtype == np.float64:
         arr = value  # fast path: already a float array
     else:
-        if isinstance(value, (str, bytes)):
-            raise InvalidInputError(name, "a numeric array", value)
-        try:
-            raw = np.asarray(value)
-            # complex parts would be dropped and strings parsed by a float cast: reject them
-            if raw.dtype.kind in "cUSVM" or (
-                raw.dtype.kind == "O"
-                and any(isinstance(x, (complex, str, bytes)) for x in raw.flat)
-            ):
-                raise TypeError(f"dtype {raw.dtype} is not real numeric")
-            arr = raw.astype(np.float64, copy=False)
-        except (TypeError, ValueError) as exc:
-            raise InvalidInputError(name, f"a real numeric array ({exc})", value) from None
+        arr = _to_float_array(value, name)
     if ndim is not None and arr.ndim != ndim:
         raise InvalidInputError(name, f"a {ndim}-D array, got shape {arr.shape}", value)
     if shape is not None:
@@ -51,11 +82,60 @@ def as_array(
             raise InvalidInputError(name, f"shape {want}, got {arr.shape}", value)
     if arr.size == 0 and not allow_empty:
         raise InvalidInputError(name, "a non-empty array", value)
-    # one reduction instead of isfinite + all: any NaN/inf makes the sum non-finite
-    # (finite values above ~1e308 that overflow the sum are rejected too)
+    # one reduction instead of isfinite + all: any NaN/inf makes the sum non-finite (finite
+    # values whose sum overflows are refused too, as out of range)
     if not math.isfinite(float(np.add.reduce(arr, axis=None))):
-        raise InvalidInputError(name, "finite values (no NaN or inf)", value)
+        raise not_finite_error(arr, name, value)
     return arr
+
+
+def as_flag(value: Any, name: str) -> bool:
+    """A real boolean (``bool`` or ``numpy.bool_``); 0/1, strings and arrays are refused."""
+    if type(value) is bool:
+        return value
+    if isinstance(value, np.bool_):
+        return bool(value)
+    raise InvalidInputError(name, f"a boolean (True or False), got {type(value).__name__}", value)
+
+
+def float_list(value: Any, name: str, size: int, column: bool = False) -> list[float]:
+    """A finite vector of ``size`` entries as a list of Python floats, with the checks and
+    messages of :func:`as_vector` at the cost of a few Python operations for small vectors.
+
+    With ``column``, an (size, 1) column is accepted too and flattened (pycapacity's convention
+    for limits).
+    """
+    if type(value) is np.ndarray and value.dtype == np.float64 and value.ndim == 1:
+        lst = value.tolist()
+    elif type(value) is list and all(type(x) is float or type(x) is int for x in value):
+        try:
+            lst = [float(x) for x in value]
+        except OverflowError:
+            raise InvalidInputError(name, OUT_OF_RANGE, value) from None
+    else:
+        arr = _to_float_array(value, name)
+        if column and arr.ndim == 2 and arr.shape[1] == 1:
+            arr = arr[:, 0]
+        lst = as_array(arr, name, ndim=1, shape=(size,)).tolist()
+    if len(lst) != size:
+        raise InvalidInputError(name, f"shape ({size},), got {np.shape(value)}", value)
+    if not math.isfinite(sum(lst)):
+        raise not_finite_error(lst, name, value)
+    return lst
+
+
+def unit_floats(value: Any, name: str, size: int, tol: float = 1e-12) -> list[float]:
+    """A finite non-zero direction of ``size`` entries, normalised to unit length, as floats.
+
+    The norm is :func:`math.hypot`, which scales by the largest |entry| first, so no square
+    overflows or underflows (``[1e200, 1e200]`` is a valid direction). Norm <= ``tol`` is refused
+    as zero.
+    """
+    lst = float_list(value, name, size)
+    norm = math.hypot(*lst)  # scaled internally: neither overflows nor underflows
+    if norm > tol:
+        return [x / norm for x in lst]
+    raise InvalidInputError(name, "a non-zero direction", value)
 
 
 def as_vector(value: Any, name: str, size: int | None = None) -> FloatArray:
@@ -73,7 +153,7 @@ def as_positive_vector(value: Any, name: str, size: int | None = None) -> FloatA
 
 def as_positive_scalar(value: Any, name: str, allow_zero: bool = False) -> float:
     """A finite float > 0 (or >= 0 with ``allow_zero``)."""
-    if isinstance(value, bool):
+    if isinstance(value, (bool, np.bool_, np.datetime64, np.timedelta64)):
         raise InvalidInputError(name, "a number", value)
     try:
         x = float(value)
@@ -89,12 +169,10 @@ def as_positive_scalar(value: Any, name: str, allow_zero: bool = False) -> float
 
 
 def as_direction(value: Any, name: str, size: int | None = None, tol: float = 1e-12) -> FloatArray:
-    """A finite non-zero vector, returned normalised to unit length."""
+    """A finite non-zero vector, returned normalised to unit length (overflow-free, see
+    :func:`unit_floats`)."""
     arr = as_vector(value, name, size)
-    norm = math.sqrt(float(arr @ arr))
-    if norm <= tol:
-        raise InvalidInputError(name, "a non-zero direction", value)
-    return arr / norm
+    return np.array(unit_floats(arr, name, arr.shape[0], tol))
 
 
 def as_spd(value: Any, name: str, size: int | None = None, tol: float = 1e-12) -> FloatArray:

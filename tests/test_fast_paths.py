@@ -205,7 +205,7 @@ def test_max_box_unchecked_equals_max_box():
         lo_, hi_, _ = torque_bounds(n, tau, None, tau_min)
         bias = rng.uniform(0.9 * lo_, 0.9 * hi_)
         w = None if trial % 3 == 0 else rng.uniform(0.1, 3.0, size=m)
-        r1 = max_box(J, tau, bias, w, tau_min)
+        r1 = max_box(J, tau, bias, tau_min, weights=w)
         lo, hi, b = torque_bounds(n, tau, bias, tau_min)
         r2 = max_box_unchecked(J, lo, hi, b, np.ones(m) if w is None else w)
         assert _same(r1.half_widths, r2.half_widths)
@@ -333,7 +333,7 @@ def test_e5_stack_fast_paths_equal_checked_run(monkeypatch):
 
     def checked_box(J, lo, hi, bias, w):
         calls["box"] += 1
-        return public_max_box(J, hi, bias, w, lo)
+        return public_max_box(J, hi, bias, lo, weights=w)
 
     def checked_track(robot, q, xd, Mt, g, damping, rows, **kw):
         calls["track"] += 1

@@ -36,16 +36,18 @@ class BoxResult:
 
 
 def max_box(
-    J: Any, tau_max: Any, bias: Any = None, weights: Any = None, tau_min: Any = None
+    J: Any, tau_max: Any, bias: Any = None, tau_min: Any = None, *, weights: Any = None
 ) -> BoxResult:
     """Largest centred box {|F_j| <= t w_j} inside {tau_lo <= Jᵀ F + bias <= tau_hi}.
 
     Args:
         J: (m, n) task Jacobian.
-        tau_max: (n,) [N·m]; bias: (n,) [N·m]; tau_min: (n,) (default −tau_max).
+        tau_max: (n,) [N·m] (an (n, 1) column is accepted); bias: (n,) [N·m];
+        tau_min: (n,) [N·m] (default −tau_max).
         weights: (m,) positive box aspect (default all ones: a cube).
 
     Raises:
+        InvalidInputError: bad shapes, non-finite or out-of-range values, non-positive limits.
         InfeasibleError: the bias already exceeds the limits.
         UnboundedError: every torque is independent of F (J = 0).
     """
@@ -77,8 +79,10 @@ def max_box_unchecked(
     slack = np.minimum(hi - bias, bias - lo)
     if slack.min() < 0.0:  # bias > hi or bias < lo somewhere (the sign of hi − b is exact)
         check_bias_feasible(lo, hi, bias)  # raises, naming the joints
-    ok = a > 1e-15
-    t = np.where(ok, slack / np.where(ok, a, 1.0), np.inf)  # (no division by zero)
+    # exact for any scale of J: a joint limits the box iff its torque depends on F (a > 0)
+    t = np.full(a.shape, np.inf)
+    with np.errstate(over="ignore"):
+        np.divide(slack, a, out=t, where=a > 0.0)
     i = int(np.argmin(t))
     if not math.isfinite(t[i]):
         raise UnboundedError(

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from da3c_opt._validate import FloatArray, as_array
+from da3c_opt._validate import OUT_OF_RANGE, FloatArray, as_array, as_flag
 from da3c_opt.capability.problem import DirectionalProblem, directional_problem
 from da3c_opt.capability.result import CapabilityResult
 from da3c_opt.errors import InfeasibleError, InvalidInputError, UnboundedError
@@ -33,14 +33,11 @@ def _ratio_numpy(g: FloatArray, lo: FloatArray, hi: FloatArray, b: FloatArray) -
     return float(bound[i]), i
 
 
-def _ratio(g: FloatArray, lo: FloatArray, hi: FloatArray, b: FloatArray) -> tuple[float, int]:
+def _ratio(g: list[float], lo: list[float], hi: list[float], b: list[float]) -> tuple[float, int]:
     """Smallest upper bound on α over the joints and its joint (first on ties)."""
-    if g.shape[0] > _PY_LOOP_MAX_N:
-        return _ratio_numpy(g, lo, hi, b)
     best = math.inf
     j = 0
-    rows = zip(g.tolist(), lo.tolist(), hi.tolist(), b.tolist(), strict=True)
-    for i, (gi, li, hi_i, bi) in enumerate(rows):
+    for i, (gi, li, hi_i, bi) in enumerate(zip(g, lo, hi, b, strict=True)):
         if gi > 0.0:
             r = (hi_i - bi) / gi
         elif gi < 0.0:
@@ -53,13 +50,37 @@ def _ratio(g: FloatArray, lo: FloatArray, hi: FloatArray, b: FloatArray) -> tupl
     return best, j
 
 
+def _ratio_sided(p: DirectionalProblem, sign: float) -> tuple[float, int]:
+    if p.n > _PY_LOOP_MAX_N:
+        return _ratio_numpy(sign * p.g, p.lo, p.hi, p.bias)
+    g = p.g_list if sign > 0 else [-x for x in p.g_list]
+    return _ratio(g, p.lo_list, p.hi_list, p.bias_list)
+
+
 def solve_closed_form(p: DirectionalProblem, two_sided: bool = False) -> tuple[float, int]:
-    """(α*, limiting joint) of a validated problem; with ``two_sided`` α* may be negative."""
-    a_pos, j_pos = _ratio(p.g, p.lo, p.hi, p.bias)
-    if not two_sided:
-        return a_pos, j_pos
-    a_neg, j_neg = _ratio(-p.g, p.lo, p.hi, p.bias)
-    return (a_pos, j_pos) if a_pos >= a_neg else (-a_neg, j_neg)
+    """(α*, limiting joint) of a validated problem; with ``two_sided`` α* may be negative.
+
+    Raises:
+        InvalidInputError: α* overflows float64 (limits far beyond the gains Jᵀ d).
+    """
+    alpha, j = _ratio_sided(p, 1.0)
+    if two_sided:
+        a_neg, j_neg = _ratio_sided(p, -1.0)
+        if a_neg > alpha:
+            alpha, j = -a_neg, j_neg
+    if not math.isfinite(alpha):
+        raise InvalidInputError("tau_max", OUT_OF_RANGE + ": the maximum force overflows")
+    return alpha, j
+
+
+def closed_form_result(p: DirectionalProblem, two_sided: bool) -> CapabilityResult:
+    """The :class:`CapabilityResult` of the ratio test on a validated problem."""
+    t0 = time.perf_counter()
+    alpha, j = solve_closed_form(p, two_sided)
+    dt = time.perf_counter() - t0
+    return CapabilityResult.fast(
+        np.multiply(p.d_list, alpha), abs(alpha), j, "closed_form", None, dt
+    )
 
 
 def max_force_closed_form(
@@ -68,23 +89,16 @@ def max_force_closed_form(
     direction: Any,
     bias: Any = None,
     tau_min: Any = None,
+    *,
     two_sided: bool = False,
 ) -> CapabilityResult:
-    """Maximum force along ``direction`` by the exact ratio test (see module doc)."""
-    p = directional_problem(J, tau_max, direction, bias, tau_min)
-    t0 = time.perf_counter()
-    alpha, j = solve_closed_form(p, two_sided)
-    dt = time.perf_counter() - t0
-    F = alpha * p.d
-    return CapabilityResult(
-        force=F,
-        magnitude=abs(alpha),
-        limiting_joint=j,
-        status="optimal",
-        backend="closed_form",
-        solver=None,
-        solve_time=dt,
-    )
+    """Maximum force along ``direction`` by the exact ratio test (see module doc).
+
+    Args: as :func:`~da3c_opt.capability.max_force_along` (J (m, n), tau_max (n,) [N·m],
+    direction (m,), bias (n,) [N·m], tau_min (n,) [N·m], two_sided a boolean).
+    """
+    two = as_flag(two_sided, "two_sided")
+    return closed_form_result(directional_problem(J, tau_max, direction, bias, tau_min), two)
 
 
 def max_force_along_batch(

@@ -2,15 +2,19 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Any
 
-from da3c_opt._validate import FloatArray, as_direction
+import numpy as np
+
+from da3c_opt._validate import FloatArray, unit_floats
 from da3c_opt.errors import UnboundedError
-from da3c_opt.geometry.polytopes import check_bias_feasible, check_jacobian, torque_bounds
+from da3c_opt.geometry.polytopes import bias_feasible, jacobian_and_scale, torque_limits
+
+#: Jᵀ d counts as zero when max |Jᵀ d| <= this times max |J| (a relative test: a tiny but
+#: non-degenerate J is fine)
+ZERO_GAIN_RTOL = 1e-12
 
 
-@dataclass(frozen=True)
 class DirectionalProblem:
     """max α  s.t.  tau_lo <= Jᵀ (α d) + bias <= tau_hi,  α >= 0   (``eq:maximum_force``).
 
@@ -19,15 +23,57 @@ class DirectionalProblem:
     the task direction. ``two_sided`` problems also allow α <= 0 and return the larger of the two.
 
     Attributes:
-        J: (m, n); d: (m,) unit direction; g = Jᵀ d: (n,); lo, hi, bias: (n,) [N·m].
+        J: (m, n); g = Jᵀ d: (n,); d: (m,) unit direction; lo, hi, bias: (n,) [N·m] (arrays,
+        built on first use). ``d_list``, ``g_list``, ``lo_list``, ``hi_list``, ``bias_list``: the
+        same as Python floats (what the closed form reads).
     """
 
-    J: FloatArray
-    d: FloatArray
-    g: FloatArray
-    lo: FloatArray
-    hi: FloatArray
-    bias: FloatArray
+    __slots__ = ("J", "g", "d_list", "g_list", "lo_list", "hi_list", "bias_list", "_arr")
+
+    def __init__(
+        self,
+        J: FloatArray,
+        g: FloatArray,
+        d: list[float],
+        lo: list[float],
+        hi: list[float],
+        bias: list[float],
+        g_list: list[float] | None = None,
+    ) -> None:
+        self.J = J
+        self.g = g
+        self.d_list = d
+        self.g_list: list[float] = g.tolist() if g_list is None else g_list
+        self.lo_list = lo
+        self.hi_list = hi
+        self.bias_list = bias
+        self._arr: dict[str, FloatArray] = {}
+
+    def _array(self, key: str, values: list[float]) -> FloatArray:
+        arr = self._arr.get(key)
+        if arr is None:
+            arr = self._arr[key] = np.array(values)
+        return arr
+
+    @property
+    def d(self) -> FloatArray:
+        """(m,) unit direction."""
+        return self._array("d", self.d_list)
+
+    @property
+    def lo(self) -> FloatArray:
+        """(n,) lower torque limits [N·m]."""
+        return self._array("lo", self.lo_list)
+
+    @property
+    def hi(self) -> FloatArray:
+        """(n,) upper torque limits [N·m]."""
+        return self._array("hi", self.hi_list)
+
+    @property
+    def bias(self) -> FloatArray:
+        """(n,) dynamics bias [N·m]."""
+        return self._array("bias", self.bias_list)
 
     @property
     def m(self) -> int:
@@ -43,22 +89,26 @@ def directional_problem(
 ) -> DirectionalProblem:
     """Validate the inputs of a directional-capability problem.
 
+    Small vectors are checked as Python floats (a few list operations instead of numpy
+    reductions); the checks and messages are those of :mod:`da3c_opt._validate`.
+
     Raises:
-        InvalidInputError: shapes, NaN/inf, non-positive limits, a zero direction.
+        InvalidInputError: shapes, NaN/inf, out-of-range or non-positive limits, a zero direction.
         InfeasibleError: the bias already exceeds the torque limits.
         UnboundedError: Jᵀ d = 0 — the force along d costs no torque.
     """
-    Jm = check_jacobian(J)
+    Jm, scale = jacobian_and_scale(J)
     m, n = Jm.shape
-    d = as_direction(direction, "direction", m)
-    lo, hi, b = torque_bounds(n, tau_max, bias, tau_min)
-    check_bias_feasible(lo, hi, b)
-    g = Jm.T @ d
-    if max(g.max(), -g.min()) <= 1e-12 * max(1.0, Jm.max(), -Jm.min()):
+    d = unit_floats(direction, "direction", m)
+    lo, hi, b = torque_limits(n, tau_max, bias, tau_min)
+    bias_feasible(lo, hi, b)
+    g = np.dot(d, Jm)  # Jᵀ d, (n,)
+    gl = g.tolist()
+    if max(map(abs, gl)) <= ZERO_GAIN_RTOL * scale:
         raise UnboundedError(
             "J",
             "Jᵀ d = 0: the force along this direction costs no joint torque (rank-deficient J), "
             "the capability is unbounded",
-            direction=d,
+            direction=np.array(d),
         )
-    return DirectionalProblem(J=Jm, d=d, g=g, lo=lo, hi=hi, bias=b)
+    return DirectionalProblem(Jm, g, d, lo, hi, b, gl)

@@ -33,6 +33,30 @@ class CapabilityResult:
     solver: str | None
     solve_time: float
 
+    @classmethod
+    def fast(
+        cls,
+        force: FloatArray,
+        magnitude: float,
+        limiting_joint: int | None,
+        backend: str,
+        solver: str | None,
+        solve_time: float,
+    ) -> CapabilityResult:
+        """An optimal result built without the frozen dataclass's per-field ``__setattr__``
+        (≈ 1 µs of a ≈ 10 µs closed-form call); the same object as the constructor's."""
+        out = object.__new__(cls)
+        out.__dict__.update(
+            force=force,
+            magnitude=magnitude,
+            limiting_joint=limiting_joint,
+            status="optimal",
+            backend=backend,
+            solver=solver,
+            solve_time=solve_time,
+        )
+        return out
+
     def is_optimal(self) -> bool:
         """True when the solver reported an optimal solution."""
         return self.status == "optimal"

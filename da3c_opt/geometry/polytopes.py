@@ -17,6 +17,7 @@ are exactly the vertex set.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from functools import cache
 from itertools import combinations, product
@@ -24,34 +25,80 @@ from typing import Any
 
 import numpy as np
 
-from da3c_opt._validate import FloatArray, as_array, as_direction, as_positive_vector, as_vector
+from da3c_opt._validate import (
+    OUT_OF_RANGE,
+    FloatArray,
+    as_array,
+    as_direction,
+    as_vector,
+    float_list,
+    not_finite_error,
+)
 from da3c_opt.errors import InfeasibleError, InvalidInputError, UnboundedError
 
 #: relative tolerance used for rank decisions, feasibility of candidate vertices and deduplication
 RTOL = 1e-9
 
 
-def check_jacobian(J: Any, name: str = "J") -> FloatArray:
-    """A finite (m, n) task Jacobian with 1 <= m <= 6."""
-    arr = as_array(J, name, ndim=2)
+def jacobian_and_scale(J: Any, name: str = "J") -> tuple[FloatArray, float]:
+    """A finite (m, n) task Jacobian with 1 <= m <= 6, and its Frobenius norm ‖J‖_F (the scale
+    of relative rank tests). One reduction (JᵀJ's trace) checks finiteness and gives the scale."""
+    if type(J) is np.ndarray and J.dtype == np.float64 and J.ndim == 2 and J.size:
+        arr = J
+    else:
+        arr = as_array(J, name, ndim=2)
+    norm = math.sqrt(float(np.vdot(arr, arr)))  # NaN and inf propagate
+    if not math.isfinite(norm):
+        if not np.isfinite(arr).all():
+            raise not_finite_error(arr, name, J)
+        big = float(np.abs(arr).max())  # finite but |J|² overflows: scale first
+        norm = big * math.sqrt(float(np.square(arr / big).sum()))
     if not 1 <= arr.shape[0] <= 6:
         raise InvalidInputError(name, f"a (m, n) Jacobian with 1 <= m <= 6, got {arr.shape}", J)
-    return arr
+    return arr, norm
+
+
+def check_jacobian(J: Any, name: str = "J") -> FloatArray:
+    """A finite (m, n) task Jacobian with 1 <= m <= 6."""
+    return jacobian_and_scale(J, name)[0]
+
+
+def torque_limits(
+    n: int, tau_max: Any, bias: Any = None, tau_min: Any = None
+) -> tuple[list[float], list[float], list[float]]:
+    """Validated (tau_lo, tau_hi, bias) as lists of n floats [N·m]; tau_lo defaults to −tau_max.
+
+    Limits may be (n,) vectors or (n, 1) columns (pycapacity's convention). Limits so large
+    that tau_hi − tau_lo overflows are refused as out of range.
+    """
+    hi = float_list(tau_max, "tau_max", n, column=True)
+    if min(hi) <= 0.0:
+        raise InvalidInputError("tau_max", "strictly positive entries", tau_max)
+    if tau_min is None:
+        lo = [-h for h in hi]
+    else:
+        lo = float_list(tau_min, "tau_min", n, column=True)
+        if any(lo_i >= hi_i for lo_i, hi_i in zip(lo, hi, strict=True)):
+            raise InvalidInputError("tau_min", "tau_min < tau_max on every joint", tau_min)
+    if not math.isfinite(sum(hi) - sum(lo)):  # >= every tau_hi_i − tau_lo_i
+        raise InvalidInputError("tau_max" if tau_min is None else "tau_min", OUT_OF_RANGE, tau_max)
+    b = [0.0] * n if bias is None else float_list(bias, "bias", n)
+    return lo, hi, b
 
 
 def torque_bounds(
     n: int, tau_max: Any, bias: Any = None, tau_min: Any = None
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Validated (tau_lo, tau_hi, bias), each (n,) [N·m]; tau_lo defaults to −tau_max."""
-    hi = as_positive_vector(tau_max, "tau_max", n)
-    if tau_min is None:
-        lo = -hi
-    else:
-        lo = as_vector(tau_min, "tau_min", n)
-        if np.any(lo >= hi):
-            raise InvalidInputError("tau_min", "tau_min < tau_max on every joint", tau_min)
-    b = np.zeros(n) if bias is None else as_vector(bias, "bias", n)
-    return lo, hi, b
+    """:func:`torque_limits` as arrays (tau_lo, tau_hi, bias), each (n,) [N·m]."""
+    lo, hi, b = torque_limits(n, tau_max, bias, tau_min)
+    return np.array(lo), np.array(hi), np.array(b)
+
+
+def bias_feasible(lo: list[float], hi: list[float], bias: list[float]) -> None:
+    """:func:`check_bias_feasible` on lists of floats (the same error, a Python-level test)."""
+    for lo_i, hi_i, b_i in zip(lo, hi, bias, strict=True):
+        if b_i > hi_i or b_i < lo_i:
+            check_bias_feasible(np.array(lo), np.array(hi), np.array(bias))
 
 
 def check_bias_feasible(lo: FloatArray, hi: FloatArray, bias: FloatArray) -> None:
@@ -73,24 +120,92 @@ def check_bias_feasible(lo: FloatArray, hi: FloatArray, bias: FloatArray) -> Non
         )
 
 
+@dataclass(frozen=True)
+class _ActiveSets:
+    """Index tables of the active-set enumeration for n joints, m of them at a bound."""
+
+    combos: np.ndarray  # (C, m) the joints at a bound
+    free: np.ndarray  # (C, n − m) the other joints
+    patterns: np.ndarray  # (m, 2^m) 0 = lower, 1 = upper bound
+    shift1: np.ndarray  # (C, m) combos cyclically shifted by 1 and 2 (3×3 adjugate, m = 3)
+    shift2: np.ndarray
+
+
 @cache
-def _active_sets(n: int, m: int) -> tuple[np.ndarray, np.ndarray]:
+def _active_sets(n: int, m: int) -> _ActiveSets:
     combos = np.array(list(combinations(range(n), m)), dtype=np.intp).reshape(-1, m)
-    patterns = np.array(list(product((0, 1), repeat=m)), dtype=np.intp).reshape(-1, m)
-    return combos, patterns
+    free = np.array(
+        [[i for i in range(n) if i not in c] for c in combos.tolist()], dtype=np.intp
+    ).reshape(combos.shape[0], n - m)
+    patterns = np.array(list(product((0.0, 1.0), repeat=m))).reshape(-1, m).T.copy()
+    roll = np.roll(np.arange(m), -1)
+    return _ActiveSets(combos, free, patterns, combos[:, roll], combos[:, roll[roll]])
+
+
+def _inverses(JT: FloatArray, sets: _ActiveSets) -> tuple[FloatArray, np.ndarray]:
+    """(M⁻¹ (C, m, m) with singular M replaced by I, mask (C,) of the regular M = Jᵀ[combo]).
+
+    A choice is regular when its Hadamard ratio |det M| / prod(row norms), a scale-invariant
+    measure in [0, 1] of the rows' linear independence, exceeds 1e-10.
+    """
+    m = JT.shape[1]
+    M = JT[sets.combos]  # (C, m, m): rows of Jᵀ of the chosen joints
+    sq = np.einsum("cij,cij->ci", M, M).prod(axis=1)  # prod of squared row norms
+    if m == 3:  # adjugate by cross products: column k of M⁻¹ = r_{k+1} × r_{k+2} / det
+        Ja, Jb = JT[:, [1, 2, 0]], JT[:, [2, 0, 1]]
+        i1, i2 = sets.shift1, sets.shift2
+        cof = Ja[i1] * Jb[i2] - Jb[i1] * Ja[i2]  # (C, 3, 3), row k = r_{k+1} × r_{k+2}
+        det = np.einsum("ij,ij->i", M[:, 0], cof[:, 0])
+        ok = det * det > 1e-20 * sq
+        return cof.transpose(0, 2, 1) / np.where(ok, det, 1.0)[:, None, None], ok
+    ok = np.linalg.det(M) ** 2 > 1e-20 * sq
+    if not ok.all():
+        M = np.where(ok[:, None, None], M, np.eye(m))
+    return np.linalg.inv(M), ok  # inv + matmul beats a batched solve here
+
+
+def _close_pairs(pts: FloatArray, tol: float) -> tuple[np.ndarray, np.ndarray] | None:
+    """Index pairs (i, j), i < j, of rows within ``tol`` (inf-norm); ``None`` when there are none.
+
+    The candidates come from the coordinate whose sorted values have the fewest neighbours
+    within ``tol`` (a pair within tol in inf-norm is within tol in every coordinate); the other
+    coordinates then filter the candidate list one at a time. Memory O(k·m + pairs): no (k, k)
+    or (k, k, m) temporaries.
+    """
+    k, m = pts.shape
+    best: tuple[int, np.ndarray, np.ndarray] | None = None
+    for c in range(m):
+        order = np.argsort(pts[:, c], kind="stable")
+        s = pts[order, c]
+        if c == 0 and bool((np.diff(s) > tol).all()):
+            return None  # the first coordinate alone separates every row
+        reach = np.searchsorted(s, s + tol, side="right") - np.arange(1, k + 1)
+        if best is None or reach.sum() < best[1].sum():
+            best = (c, reach, order)
+            if not reach.any():
+                return None
+    assert best is not None
+    _, reach, order = best
+    first = np.repeat(np.arange(k), reach)  # positions in sorted order
+    offset = np.arange(first.size) - np.repeat(np.cumsum(reach) - reach, reach) + 1
+    i, j = order[first], order[first + offset]
+    for c in range(m):
+        keep = np.abs(pts[i, c] - pts[j, c]) <= tol
+        i, j = i[keep], j[keep]
+    return (np.minimum(i, j), np.maximum(i, j)) if i.size else None
 
 
 def dedupe_rows(points: FloatArray, tol: float) -> FloatArray:
-    """Remove rows within ``tol`` (inf-norm) of an earlier row; keeps the first of each cluster."""
-    pts = points
-    if pts.shape[0] <= 1:
-        return pts
-    if pts.shape[0] > 2000:  # coarse pass first to bound the pairwise matrix
-        _, idx = np.unique(np.round(pts / tol), axis=0, return_index=True)
-        pts = pts[np.sort(idx)]
-    close = np.max(np.abs(pts[:, None, :] - pts[None, :, :]), axis=2) <= tol
-    # keep row j iff the first row within tol of it is j itself (no earlier near-duplicate)
-    return pts[close.argmax(axis=0) == np.arange(pts.shape[0])]
+    """Remove every row within ``tol`` (inf-norm) of an earlier row; keeps the first of each
+    cluster. Exact for any input; costs one sort when the first coordinate separates the rows."""
+    if points.shape[0] <= 1:
+        return points
+    pairs = _close_pairs(points, tol)
+    if pairs is None:
+        return points
+    drop = np.zeros(points.shape[0], dtype=bool)
+    drop[pairs[1]] = True
+    return points[~drop]
 
 
 def enumerate_vertices(
@@ -98,29 +213,30 @@ def enumerate_vertices(
 ) -> FloatArray:
     """Exact vertices (k, m) of {F : lo <= Jᵀ F + bias <= hi} by active-set enumeration.
 
-    Assumes validated inputs, rank(J) = m and a non-empty polytope.
+    For each choice S of m joints with linearly independent rows of Jᵀ and each bound pattern,
+    F = (J_Sᵀ)⁻¹ (bound_S − b_S) puts the joints of S exactly at their bounds, so only the
+    n − m free joints are tested: τ_free = J_freeᵀ F + b_free within their limits. Assumes
+    validated inputs, rank(J) = m and a non-empty polytope.
     """
     m, n = J.shape
-    combos, patterns = _active_sets(n, m)
+    sets = _active_sets(n, m)
     JT = J.T  # (n, m)
-    M = JT[combos]  # (C, m, m): rows of Jᵀ of the chosen joints
-    # reject (near-)singular choices by the Hadamard ratio |det M| / prod(row norms) in [0, 1],
-    # a scale-invariant measure of the rows' linear independence (cheaper than an SVD)
-    rown = np.sqrt(np.einsum("cij,cij->ci", M, M)).prod(axis=1)
-    det = np.linalg.det(M)
-    ok = np.abs(det) > 1e-10 * rown
-    combos = combos[ok]
-    if combos.shape[0] == 0:
-        return np.zeros((0, m))
-    # B[c, :, p] = bound pattern p for combo c: lo - bias where the pattern is 0, hi - bias at 1
-    B = (lo - bias)[combos][:, :, None] + (hi - lo)[combos][:, :, None] * patterns.T[None]
-    F = np.linalg.inv(M[ok]) @ B  # (C, m, P); inv + matmul beats batched solve here
-    F = np.transpose(F, (0, 2, 1)).reshape(-1, m)  # (C*P, m)
-    tau = F @ J + bias  # (K, n)
-    tol = 1e-8 * max(1.0, float(np.abs(hi).max()), float(np.abs(lo).max()))
-    feas = (np.abs(tau - 0.5 * (hi + lo)) <= 0.5 * (hi - lo) + tol).all(axis=1)
-    V = F[feas]
-    fscale = max(1.0, float(np.max(np.abs(V)))) if V.size else 1.0
+    Minv, ok = _inverses(JT, sets)
+    combos, free = sets.combos, sets.free
+    # B[c, :, p] = bound pattern p of combo c: lo − bias where the pattern is 0, hi − bias at 1
+    B = (lo - bias)[combos][:, :, None] + (hi - lo)[combos][:, :, None] * sets.patterns
+    FF = Minv @ B  # (C, m, P): the candidate forces
+    tol = 1e-8 * max(1.0, float(hi.max()), -float(lo.min()))  # max |limit| (lo < hi)
+    if n > m:
+        half = 0.5 * (hi - lo)
+        # |τ_free − mid| <= half + tol with τ_free = J_freeᵀ F + bias
+        dev = JT[free] @ FF + (bias - 0.5 * (hi + lo))[free][:, :, None]  # (C, n − m, P)
+        feas = (np.abs(dev) <= (half + tol)[free][:, :, None]).all(axis=1)
+    else:  # square J: every pattern of the one choice is a vertex
+        feas = np.ones((combos.shape[0], sets.patterns.shape[1]), dtype=bool)
+    c, p = np.nonzero(feas & ok[:, None])
+    V = FF[c, :, p]  # (k, m), in (combo, pattern) order
+    fscale = max(1.0, float(np.abs(V).max())) if V.size else 1.0
     return dedupe_rows(V, 1e-7 * fscale)
 
 
@@ -188,9 +304,10 @@ def force_polytope(J: Any, tau_max: Any, bias: Any = None, tau_min: Any = None) 
     """
     Jm = check_jacobian(J)
     m, n = Jm.shape
-    lo, hi, b = torque_bounds(n, tau_max, bias, tau_min)
+    lo_l, hi_l, b_l = torque_limits(n, tau_max, bias, tau_min)
     s = np.linalg.svd(Jm, compute_uv=False)
-    if s.size < m or s[-1] <= RTOL * max(1.0, s[0]):
+    # relative rank test: a tiny but well-conditioned J is full rank, J = 0 is not
+    if s.size < m or s[-1] <= RTOL * s[0]:
         _, _, vt = np.linalg.svd(Jm.T)
         raise UnboundedError(
             "J",
@@ -198,19 +315,15 @@ def force_polytope(J: Any, tau_max: Any, bias: Any = None, tau_min: Any = None) 
             "torque)",
             direction=vt[-1],
         )
-    if np.any((b > hi) | (b < lo)):
+    lo, hi, b = np.array(lo_l), np.array(hi_l), np.array(b_l)
+    JT = Jm.T
+    A = np.concatenate((JT, -JT))
+    bb = np.concatenate((hi - b, b - lo))
+    if any(b_i > h or b_i < l for l, h, b_i in zip(lo_l, hi_l, b_l, strict=True)):
         # origin infeasible: the polytope may still be non-empty; decide with an LP
         from scipy.optimize import linprog
 
-        res = linprog(
-            np.zeros(m),
-            A_ub=np.vstack([Jm.T, -Jm.T]),
-            b_ub=np.concatenate([hi - b, b - lo]),
-            bounds=[(None, None)] * m,
-            method="highs",
-        )
+        res = linprog(np.zeros(m), A_ub=A, b_ub=bb, bounds=[(None, None)] * m, method="highs")
         if res.status == 2:
             check_bias_feasible(lo, hi, b)
-    A = np.vstack([Jm.T, -Jm.T])
-    bb = np.concatenate([hi - b, b - lo])
     return ForcePolytope(J=Jm, tau_lo=lo, tau_hi=hi, bias=b, A=A, b=bb)
