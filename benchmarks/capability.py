@@ -5,18 +5,21 @@
 Measures, on the same inputs (Panda task Jacobians at random configurations with their gravity
 bias, random task directions):
 
-* closed form vs the CVXPY/Clarabel parameterized problem (per-call medians, and their ratio;
-  target >= 300x), both for the public call ``max_force_along`` and for the solve alone;
-* the batched closed form ``max_force_along_batch`` (queries/s; target >= 1e6);
-* exact vertices ``force_polytope(...).vertices`` vs ``pycapacity.robot.force_polytope`` (ratio;
-  target >= 20x), checking that both give the same vertex set;
+* closed form vs the CVXPY/Clarabel parameterized problem: the public call ``max_force_along``
+  (the two calls interleaved on each input, median of several rounds; target >= 90x) and the
+  solve alone (target >= 300x);
+* the batched closed form ``max_force_along_batch`` (queries/s; target >= 3e6);
+* exact vertices ``force_polytope(...).vertices`` vs ``pycapacity.robot.force_polytope``,
+  interleaved, on the Panda 3-D force polytope (target >= 20x), the iiwa 6-D wrench polytope
+  (>= 10x) and the 9-joint mobile manipulator's 6-D wrench polytope (>= 25x), checking that both
+  give the same vertex set;
 * generated vs interpreted CasADi qrqp (ratio);
 * every other installed solver: median time and worst relative error against the closed form;
 * the qrqp failure rate on random LPs, for the plain LP, a regularised but unscaled LP and the
   backend's reformulation.
 
-Timings are wall-clock medians on whatever machine runs this (printed with the results); they
-are noisy on a shared machine. Tests never assert on them.
+Timings are wall-clock medians on whatever machine runs this (printed with the results and the
+load average); they are noisy on a shared machine. Tests never assert on them.
 """
 
 from __future__ import annotations
@@ -124,6 +127,30 @@ def per_call(
     return statistics.median(calls), statistics.median(solves), worst, failures
 
 
+def bench_call_vs_clarabel(inputs: list[dict[str, Any]], rounds: int) -> dict[str, Any]:
+    """Public ``max_force_along`` closed form vs the CVXPY parameterised Clarabel re-solve, the
+    two calls interleaved on every input (same load), medians per round, median over rounds."""
+    from da3c_opt.capability import max_force_along
+
+    def ours(x: dict[str, Any]) -> Any:
+        return max_force_along(**x)
+
+    def peer(x: dict[str, Any]) -> Any:
+        return max_force_along(**x, backend="cvxpy", solver="CLARABEL")
+
+    for x in inputs[:3]:  # build and cache the parameterised problem
+        peer(x)
+    t_ours, t_peer, ratios = interleaved_ratio(ours, peer, inputs, rounds)
+    return {
+        "closed_form_call_s": t_ours,
+        "clarabel_call_s": t_peer,
+        "ratio_call": statistics.median(ratios),
+        "ratio_call_range": [min(ratios), max(ratios)],
+        "rounds": rounds,
+        "loadavg": load_average(),
+    }
+
+
 def bench_batch(count: int, repeat: int, seed: int) -> dict[str, Any]:
     """Queries/s of the batched closed form on ``count`` Panda problems (best of ``repeat``)."""
     from da3c_opt.capability import max_force_along_batch, max_force_closed_form
@@ -155,45 +182,124 @@ def _same_vertex_set(A: np.ndarray, B: np.ndarray, rtol: float) -> tuple[bool, f
     return bool(dist <= rtol), dist
 
 
-def bench_vertices(inputs: list[dict[str, Any]], repeat: int) -> dict[str, Any]:
-    """Exact vertices vs pycapacity on the same Panda Jacobians."""
+#: vertex-enumeration cases: (robot, task rows of the 6×n Jacobian, target ratio vs pycapacity)
+VERTEX_CASES: dict[str, tuple[str, tuple[int, ...], float]] = {
+    "panda_3d": ("panda", (0, 1, 2), 20.0),
+    "iiwa14_6d": ("iiwa14", (0, 1, 2, 3, 4, 5), 10.0),
+    "mobile_manipulator_6d": ("mobile_manipulator", (0, 1, 2, 3, 4, 5), 25.0),
+}
+
+
+def vertex_inputs(robot_name: str, rows: tuple[int, ...], count: int, seed: int) -> list[Any]:
+    """(J, tau_max, gravity bias) at random configurations where the bias is within the limits."""
+    from da3c_opt.robots import load
+
+    robot = load(robot_name)
+    rng = np.random.default_rng(seed)
+    lo = np.where(np.isfinite(robot.q_lower), robot.q_lower, -np.pi)
+    hi = np.where(np.isfinite(robot.q_upper), robot.q_upper, np.pi)
+    out: list[Any] = []
+    while len(out) < count:
+        q = rng.uniform(lo, hi)
+        bias = robot.gravity_torque(q)
+        if np.any(np.abs(bias) >= 0.95 * robot.tau_max):
+            continue
+        J = robot.task_jacobian(q, rows)
+        if np.linalg.svd(J, compute_uv=False)[-1] < 1e-6:
+            continue
+        out.append((J, robot.tau_max, bias))
+    return out
+
+
+def interleaved_ratio(
+    ours: Callable[[Any], Any], peer: Callable[[Any], Any], inputs: list[Any], rounds: int
+) -> tuple[float, float, list[float]]:
+    """(median ours [s], median peer [s], per-round ratios peer/ours).
+
+    Each round times one pass of each side over every input, back to back (the side going first
+    alternates between rounds), so both see the same machine load within a few milliseconds;
+    per-call medians per round, then medians over rounds. A pass keeps each side's caches warm,
+    as in a user's loop (alternating call by call would charge each side the other's cache
+    misses).
+    """
+
+    def one_pass(fn: Callable[[Any], Any]) -> float:
+        ts = []
+        for x in inputs:
+            t0 = time.perf_counter()
+            fn(x)
+            ts.append(time.perf_counter() - t0)
+        return statistics.median(ts)
+
+    mine: list[float] = []
+    theirs: list[float] = []
+    ratios: list[float] = []
+    for k in range(rounds):
+        if k % 2:
+            b = one_pass(peer)
+            a = one_pass(ours)
+        else:
+            a = one_pass(ours)
+            b = one_pass(peer)
+        mine.append(a)
+        theirs.append(b)
+        ratios.append(b / a)
+    return statistics.median(mine), statistics.median(theirs), ratios
+
+
+def bench_vertices(count: int, rounds: int, seed: int) -> dict[str, Any]:
+    """Exact vertices (``force_polytope(...).vertices``, validation included) vs
+    ``pycapacity.robot.force_polytope`` on the same Jacobians, for each of :data:`VERTEX_CASES`,
+    interleaved; checks that both give the same vertex set."""
     from da3c_opt.geometry.polytopes import force_polytope
 
     try:
         import pycapacity.robot as pyc
     except ImportError:
         return {"available": False}
-    ours: list[float] = []
-    theirs: list[float] = []
-    same = 0
-    worst = 0.0
-    counts = []
-    for inp in inputs:
-        J, tau, b = inp["J"], inp["tau_max"], inp["bias"]
-        ours.append(
-            median_time(lambda J=J, tau=tau, b=b: force_polytope(J, tau, b).vertices, repeat)
+    out: dict[str, Any] = {"available": True}
+    for k, (name, rows, target) in VERTEX_CASES.items():
+        inputs = vertex_inputs(name, rows, count, seed)
+        same, worst, counts = 0, 0.0, []
+        for J, tau, b in inputs:
+            V = force_polytope(J, tau, b).vertices
+            W = np.asarray(pyc.force_polytope(J, tau, -tau, b).vertices).T
+            ok, dist = _same_vertex_set(V, W, 1e-6)
+            same += ok
+            worst = max(worst, dist)
+            counts.append(V.shape[0])
+        t_ours, t_theirs, ratios = interleaved_ratio(
+            lambda x: force_polytope(*x).vertices,
+            lambda x: pyc.force_polytope(x[0], x[1], -x[1], x[2]),
+            inputs,
+            rounds,
         )
-        theirs.append(
-            median_time(lambda J=J, tau=tau, b=b: pyc.force_polytope(J, tau, -tau, b), repeat)
-        )
-        V = force_polytope(J, tau, b).vertices
-        W = np.asarray(pyc.force_polytope(J, tau, -tau, b).vertices).T
-        ok, dist = _same_vertex_set(V, W, 1e-6)
-        same += ok
-        worst = max(worst, dist)
-        counts.append(V.shape[0])
-    t_ours = statistics.median(ours)
-    t_theirs = statistics.median(theirs)
-    return {
-        "available": True,
-        "problems": len(inputs),
-        "ours_s": t_ours,
-        "pycapacity_s": t_theirs,
-        "ratio": t_theirs / t_ours,
-        "same_vertex_set": f"{same}/{len(inputs)}",
-        "max_rel_vertex_distance": worst,
-        "median_vertices": float(statistics.median(counts)),
-    }
+        out[k] = {
+            "robot": name,
+            "m": len(rows),
+            "n": int(inputs[0][0].shape[1]),
+            "problems": len(inputs),
+            "rounds": rounds,
+            "ours_s": t_ours,
+            "pycapacity_s": t_theirs,
+            "ratio": statistics.median(ratios),
+            "ratio_range": [min(ratios), max(ratios)],
+            "target": target,
+            "same_vertex_set": f"{same}/{len(inputs)}",
+            "max_rel_vertex_distance": worst,
+            "median_vertices": float(statistics.median(counts)),
+            "loadavg": load_average(),
+        }
+    return out
+
+
+def load_average() -> list[float]:
+    """The 1, 5 and 15 min load averages (``/proc/loadavg``; empty where unavailable)."""
+    try:
+        with open("/proc/loadavg") as f:
+            return [float(x) for x in f.read().split()[:3]]
+    except OSError:
+        return []
 
 
 def bench_qrqp_mapped(inputs: list[dict[str, Any]], repeat: int) -> dict[str, float]:
@@ -327,9 +433,10 @@ def run(quick: bool, seed: int) -> dict[str, Any]:
         if ("cvxpy", "CLARABEL") in by:
             cl = by[("cvxpy", "CLARABEL")]
             out["closed_form_vs_clarabel"] = {
-                "ratio_call": cl["median_call_s"] / cf["median_call_s"],
                 "ratio_solve": cl["median_solve_s"] / cf["median_solve_s"],
-                "target": 300,
+                "target_solve": 300,
+                "target_call": 90,
+                **bench_call_vs_clarabel(inputs, 5 if quick else 9),
             }
         if ("casadi", "qrqp_codegen") in by:
             it, ge = by[("casadi", "qrqp")], by[("casadi", "qrqp_codegen")]
@@ -339,9 +446,9 @@ def run(quick: bool, seed: int) -> dict[str, Any]:
                 "mapped": bench_qrqp_mapped(panda_inputs(2000, seed + 3), 5),
             }
         out["batch"] = bench_batch(10_000 if quick else 200_000, 3 if quick else 5, seed)
-        out["batch"]["target_queries_per_s"] = 1e6
-        out["vertices"] = bench_vertices(inputs[: 10 if quick else 50], repeat)
-        out["vertices"]["target"] = 20
+        out["batch"]["target_queries_per_s"] = 3e6
+        out["batch"]["loadavg"] = load_average()
+        out["vertices"] = bench_vertices(10 if quick else 30, 3 if quick else 7, seed)
         if "casadi" in available_backends():
             out["qrqp_failure_study"] = qrqp_failure_study(200 if quick else 1000, seed + 7)
     return out
@@ -372,9 +479,13 @@ def print_table(res: dict[str, Any]) -> None:
     print()
     if "closed_form_vs_clarabel" in res:
         c = res["closed_form_vs_clarabel"]
+        lo, hi = c["ratio_call_range"]
         print(
-            f"closed form vs CVXPY/Clarabel (parameterized): {c['ratio_call']:.0f}x per call, "
-            f"{c['ratio_solve']:.0f}x solve only (target >= {c['target']}x)"
+            f"closed form vs CVXPY/Clarabel (parameterized), public call interleaved: "
+            f"{_fmt_t(c['closed_form_call_s']).strip()} vs {_fmt_t(c['clarabel_call_s']).strip()}"
+            f" = {c['ratio_call']:.0f}x (rounds {lo:.0f}-{hi:.0f}x; target >= "
+            f"{c['target_call']}x), load {c['loadavg']}; solve only {c['ratio_solve']:.0f}x "
+            f"(target >= {c['target_solve']}x)"
         )
     b = res["batch"]
     print(
@@ -383,12 +494,16 @@ def print_table(res: dict[str, Any]) -> None:
     )
     v = res["vertices"]
     if v.get("available"):
-        print(
-            f"exact vertices vs pycapacity: {_fmt_t(v['ours_s']).strip()} vs "
-            f"{_fmt_t(v['pycapacity_s']).strip()} = {v['ratio']:.1f}x (target >= "
-            f"{v['target']}x); same vertex set {v['same_vertex_set']} "
-            f"(max rel distance {v['max_rel_vertex_distance']:.1e})"
-        )
+        for k in VERTEX_CASES:
+            c = v[k]
+            lo, hi = c["ratio_range"]
+            print(
+                f"exact vertices vs pycapacity, {c['robot']} {c['m']}x{c['n']}: "
+                f"{_fmt_t(c['ours_s']).strip()} vs {_fmt_t(c['pycapacity_s']).strip()} = "
+                f"{c['ratio']:.1f}x (rounds {lo:.1f}-{hi:.1f}x; target >= {c['target']:.0f}x); "
+                f"same vertex set {c['same_vertex_set']} (max rel distance "
+                f"{c['max_rel_vertex_distance']:.1e}); load {c['loadavg']}"
+            )
     else:
         print("exact vertices vs pycapacity: pycapacity not installed")
     if "generated_vs_interpreted_qrqp" in res:

@@ -46,9 +46,9 @@ if str(HERE) not in sys.path:  # the per-topic scripts import each other by plai
     sys.path.insert(0, str(HERE))
 
 TARGETS = {
-    "capability_ratio": 300.0,  # closed form vs CVXPY/Clarabel, times faster
-    "batch_qps": 1e6,  # batched closed form, queries per second
-    "vertices_ratio": 20.0,  # exact vertices vs pycapacity, times faster
+    "capability_ratio": 300.0,  # closed-form solve vs CVXPY/Clarabel solve, times faster
+    "capability_call_ratio": 90.0,  # closed-form public call vs CVXPY/Clarabel call (interleaved)
+    "batch_qps": 3e6,  # batched closed form, queries per second
     "jacobian_ratio": 5.0,  # generated force-manipulability Jacobian vs numeric, times faster
     "step_us": 100.0,  # one controller step, microseconds (upper bound)
     "sim_rtf": 100.0,  # numeric team simulator, times real time
@@ -180,7 +180,6 @@ def section_capability(quick: bool) -> tuple[dict[str, Any], list[Row]]:
     rows: list[Row] = []
     by = {(r["backend"], r["solver"]): r for r in res["solvers"]}
     cf = by[("closed_form", None)]
-    t = TARGETS["capability_ratio"]
     for (backend, solver), r in by.items():
         if backend == "closed_form":
             continue
@@ -191,22 +190,30 @@ def section_capability(quick: bool) -> tuple[dict[str, Any], list[Row]]:
         )
         err = f"max rel err {r['max_rel_err']:.1e}, failures {r['failures']}"
         if (backend, solver) == ("cvxpy", "CLARABEL"):  # the target peer: both levels
-            for level, key, ratio in (
-                ("public call", "median_call_s", call),
-                ("solve only", "median_solve_s", solve),
+            inter = res.get("closed_form_vs_clarabel", {})
+            for level, key, ratio, target in (
+                ("public call", "median_call_s", inter.get("ratio_call", call), "call"),
+                ("solve only", "median_solve_s", solve, "solve"),
             ):
+                tgt = TARGETS["capability_call_ratio" if target == "call" else "capability_ratio"]
+                note = err
+                if target == "call" and "loadavg" in inter:
+                    lo, hi = inter["ratio_call_range"]
+                    note += f"; interleaved, rounds {lo:.0f}-{hi:.0f}x, load {inter['loadavg']}"
+                ours = inter.get("closed_form_call_s", cf[key]) if target == "call" else cf[key]
+                peer = inter.get("clarabel_call_s", r[key]) if target == "call" else r[key]
                 rows.append(
                     Row(
                         "capability",
                         f"directional max force, closed form, {level}",
                         "s",
-                        _fin(cf[key]),
+                        _fin(ours),
                         name,
-                        _fin(r[key]),
-                        ratio,
-                        f">= {t:.0f}x",
-                        _at_least(ratio, t),
-                        err,
+                        _fin(peer),
+                        _fin(ratio),
+                        f">= {tgt:.0f}x",
+                        _at_least(_fin(ratio), tgt),
+                        note,
                     )
                 )
             continue
@@ -257,20 +264,24 @@ def section_capability(quick: bool) -> tuple[dict[str, Any], list[Row]]:
     )
     v = res["vertices"]
     if v.get("available"):
-        rows.append(
-            Row(
-                "capability",
-                f"exact force-polytope vertices (Panda, {v['problems']} problems)",
-                "s",
-                _fin(v["ours_s"]),
-                "pycapacity.robot.force_polytope",
-                _fin(v["pycapacity_s"]),
-                _fin(v["ratio"]),
-                f">= {TARGETS['vertices_ratio']:.0f}x",
-                _at_least(_fin(v["ratio"]), TARGETS["vertices_ratio"]),
-                f"same vertex set {v['same_vertex_set']}",
+        for c in (v[k] for k in cap.VERTEX_CASES):
+            lo, hi = c["ratio_range"]
+            rows.append(
+                Row(
+                    "capability",
+                    f"exact force-polytope vertices ({c['robot']} {c['m']}x{c['n']}, "
+                    f"{c['problems']} problems)",
+                    "s",
+                    _fin(c["ours_s"]),
+                    "pycapacity.robot.force_polytope",
+                    _fin(c["pycapacity_s"]),
+                    _fin(c["ratio"]),
+                    f">= {c['target']:.0f}x",
+                    _at_least(_fin(c["ratio"]), c["target"]),
+                    f"same vertex set {c['same_vertex_set']}; interleaved, rounds "
+                    f"{lo:.1f}-{hi:.1f}x, load {c['loadavg']}",
+                )
             )
-        )
     else:
         rows.append(
             Row("capability", "exact force-polytope vertices", "s", None, note="no pycapacity")

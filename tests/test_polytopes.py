@@ -137,3 +137,101 @@ def test_vertices_equal_cdd(m, n):
         P = force_polytope(J, tau, bias)
         W = cdd_vertices(P.A, P.b)
         assert same_point_sets(P.vertices, W, 1e-6 * max(1.0, np.abs(W).max()))
+
+
+# ------------------------------------------------------------------ degenerate polytopes
+
+
+def _degenerate_problem(seed: int, m: int, n: int, kind: str):
+    """A random problem with coinciding torque constraints: a joint copying another (same
+    column, limits and bias), a positively scaled copy, a sign-flipped copy, or a zero column.
+    Vertices then lie on more than m active constraints and several active sets produce them."""
+    rng = np.random.default_rng(seed)
+    J, tau, bias = random_problem(rng, m, n)
+    j, k = 0, n - 1
+    if kind == "copy":
+        J[:, k], tau[k], bias[k] = J[:, j], tau[j], bias[j]
+    elif kind == "scaled":
+        c = rng.uniform(0.2, 5.0)
+        J[:, k], tau[k], bias[k] = c * J[:, j], c * tau[j], c * bias[j]
+    elif kind == "flipped":
+        J[:, k], tau[k], bias[k] = -J[:, j], tau[j], -bias[j]
+    else:  # zero column: joint k carries no force; keep rank(J) = m with the others
+        J[:, k] = 0.0
+    return J, tau, bias
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    seed=st.integers(0, 2**31 - 1),
+    m=st.sampled_from([2, 3, 6]),
+    kind=st.sampled_from(["copy", "scaled", "flipped", "zero"]),
+)
+def test_degenerate_vertices_equal_qhull_and_cdd(seed, m, kind):
+    n = m + 2
+    J, tau, bias = _degenerate_problem(seed, m, n, kind)
+    P = force_polytope(J, tau, bias)
+    V = P.vertices
+    scale = max(1.0, np.abs(V).max())
+    # no vertex twice (the enumeration meets each degenerate vertex from several active sets)
+    d = np.max(np.abs(V[:, None, :] - V[None, :, :]), axis=2) + np.eye(len(V)) * 1e300
+    assert d.min() > 1e-6 * scale
+    assert same_point_sets(V, qhull_vertices(P.A, P.b), 1e-6 * scale)
+    assert same_point_sets(V, cdd_vertices(P.A, P.b), 1e-6 * scale)
+
+
+def test_degenerate_copy_has_duplicate_candidates():
+    """The copied joint really makes the enumeration meet vertices twice (so the dedupe is
+    exercised): without it the candidate list holds repeated rows."""
+    from da3c_opt.geometry.polytopes import _close_pairs
+
+    J, tau, bias = _degenerate_problem(7, 3, 5, "copy")
+    P = force_polytope(J, tau, bias)
+    m, n = J.shape
+    # all feasible active-set solutions before the dedupe, by brute force
+    from itertools import combinations, product
+
+    cands = []
+    for S in combinations(range(n), m):
+        M = J[:, S].T
+        if abs(np.linalg.det(M)) < 1e-9:
+            continue
+        for pat in product((0, 1), repeat=m):
+            rhs = np.where(np.array(pat) == 1, tau[list(S)], -tau[list(S)]) - bias[list(S)]
+            F = np.linalg.solve(M, rhs)
+            t = F @ J + bias
+            if np.all(np.abs(t) <= tau + 1e-9):
+                cands.append(F)
+    C = np.array(cands)
+    assert len(C) > len(P.vertices)
+    assert _close_pairs(C, 1e-7) is not None
+
+
+def _naive_dedupe(P: np.ndarray, tol: float) -> np.ndarray:
+    """Reference: keep a row iff no earlier row is within tol (inf-norm), all pairs compared."""
+    keep = [
+        i for i in range(len(P)) if not any(np.max(np.abs(P[i] - P[j])) <= tol for j in range(i))
+    ]
+    return P[keep]
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    seed=st.integers(0, 2**31 - 1),
+    k=st.integers(1, 60),
+    m=st.integers(1, 6),
+    grid=st.sampled_from([0, 2, 5]),
+)
+def test_dedupe_rows_equals_pairwise(seed, k, m, grid):
+    """Exact dedupe against the all-pairs definition, on rows with planted duplicates, ties in
+    single coordinates (``grid``: values on a coarse grid) and near-duplicates within tol."""
+    from da3c_opt.geometry.polytopes import dedupe_rows
+
+    rng = np.random.default_rng(seed)
+    P = rng.normal(size=(k, m))
+    if grid:
+        P = np.round(P * grid) / grid
+    idx = rng.integers(0, k, size=k // 3)
+    P = np.vstack([P, P[idx] + rng.uniform(-0.5e-7, 0.5e-7, size=(len(idx), m))])
+    P = P[rng.permutation(len(P))]
+    np.testing.assert_array_equal(dedupe_rows(P, 1e-7), _naive_dedupe(P, 1e-7))

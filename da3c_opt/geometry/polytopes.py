@@ -127,6 +127,7 @@ class _ActiveSets:
     combos: np.ndarray  # (C, m) the joints at a bound
     free: np.ndarray  # (C, n − m) the other joints
     patterns: np.ndarray  # (m, 2^m) 0 = lower, 1 = upper bound
+    bound_index: np.ndarray  # (C, m, 2^m) into [lower bounds (n), upper bounds (n)]
     shift1: np.ndarray  # (C, m) combos cyclically shifted by 1 and 2 (3×3 adjugate, m = 3)
     shift2: np.ndarray
 
@@ -139,7 +140,8 @@ def _active_sets(n: int, m: int) -> _ActiveSets:
     ).reshape(combos.shape[0], n - m)
     patterns = np.array(list(product((0.0, 1.0), repeat=m))).reshape(-1, m).T.copy()
     roll = np.roll(np.arange(m), -1)
-    return _ActiveSets(combos, free, patterns, combos[:, roll], combos[:, roll[roll]])
+    bound_index = combos[:, :, None] + n * patterns.astype(np.intp)[None]
+    return _ActiveSets(combos, free, patterns, bound_index, combos[:, roll], combos[:, roll[roll]])
 
 
 def _inverses(JT: FloatArray, sets: _ActiveSets) -> tuple[FloatArray, np.ndarray]:
@@ -167,30 +169,27 @@ def _inverses(JT: FloatArray, sets: _ActiveSets) -> tuple[FloatArray, np.ndarray
 def _close_pairs(pts: FloatArray, tol: float) -> tuple[np.ndarray, np.ndarray] | None:
     """Index pairs (i, j), i < j, of rows within ``tol`` (inf-norm); ``None`` when there are none.
 
-    The candidates come from the coordinate whose sorted values have the fewest neighbours
-    within ``tol`` (a pair within tol in inf-norm is within tol in every coordinate); the other
-    coordinates then filter the candidate list one at a time. Memory O(k·m + pairs): no (k, k)
-    or (k, k, m) temporaries.
+    One sort of every column decides the common case: when some coordinate's sorted values are
+    more than ``tol`` apart, no two rows are within ``tol``. Otherwise the candidates are the
+    neighbours within ``tol`` in the coordinate with the fewest such gaps (a pair within tol in
+    inf-norm is within tol in every coordinate), filtered by the other coordinates one at a time.
+    Memory O(k·m + pairs): no (k, k) or (k, k, m) temporaries.
     """
     k, m = pts.shape
-    best: tuple[int, np.ndarray, np.ndarray] | None = None
-    for c in range(m):
-        order = np.argsort(pts[:, c], kind="stable")
-        s = pts[order, c]
-        if c == 0 and bool((np.diff(s) > tol).all()):
-            return None  # the first coordinate alone separates every row
-        reach = np.searchsorted(s, s + tol, side="right") - np.arange(1, k + 1)
-        if best is None or reach.sum() < best[1].sum():
-            best = (c, reach, order)
-            if not reach.any():
-                return None
-    assert best is not None
-    _, reach, order = best
+    srt = np.sort(pts, axis=0)
+    close = (srt[1:] - srt[:-1]) <= tol  # (k − 1, m)
+    counts = close.sum(axis=0)
+    c = int(counts.argmin())
+    if counts[c] == 0:
+        return None
+    order = np.argsort(pts[:, c], kind="stable")
+    s = pts[order, c]
+    reach = np.searchsorted(s, s + tol, side="right") - np.arange(1, k + 1)
     first = np.repeat(np.arange(k), reach)  # positions in sorted order
     offset = np.arange(first.size) - np.repeat(np.cumsum(reach) - reach, reach) + 1
     i, j = order[first], order[first + offset]
-    for c in range(m):
-        keep = np.abs(pts[i, c] - pts[j, c]) <= tol
+    for col in range(m):
+        keep = np.abs(pts[i, col] - pts[j, col]) <= tol
         i, j = i[keep], j[keep]
     return (np.minimum(i, j), np.maximum(i, j)) if i.size else None
 
@@ -224,14 +223,16 @@ def enumerate_vertices(
     Minv, ok = _inverses(JT, sets)
     combos, free = sets.combos, sets.free
     # B[c, :, p] = bound pattern p of combo c: lo − bias where the pattern is 0, hi − bias at 1
-    B = (lo - bias)[combos][:, :, None] + (hi - lo)[combos][:, :, None] * sets.patterns
-    FF = Minv @ B  # (C, m, P): the candidate forces
+    bounds = np.concatenate((lo, hi)) - np.concatenate((bias, bias))  # (2n,)
+    FF = Minv @ bounds[sets.bound_index]  # (C, m, P): the candidate forces
     tol = 1e-8 * max(1.0, float(hi.max()), -float(lo.min()))  # max |limit| (lo < hi)
     if n > m:
-        half = 0.5 * (hi - lo)
-        # |τ_free − mid| <= half + tol with τ_free = J_freeᵀ F + bias
-        dev = JT[free] @ FF + (bias - 0.5 * (hi + lo))[free][:, :, None]  # (C, n − m, P)
-        feas = (np.abs(dev) <= (half + tol)[free][:, :, None]).all(axis=1)
+        # |τ_free − mid| <= half + tol with τ_free = J_freeᵀ F + bias, mid and half-width of
+        # the torque interval measured from the bias
+        mid = 0.5 * (bounds[:n] + bounds[n:])
+        half = 0.5 * (hi - lo) + tol
+        dev = JT[free] @ FF - mid[free][:, :, None]  # (C, n − m, P)
+        feas = (np.abs(dev) <= half[free][:, :, None]).all(axis=1)
     else:  # square J: every pattern of the one choice is a vertex
         feas = np.ones((combos.shape[0], sets.patterns.shape[1]), dtype=bool)
     c, p = np.nonzero(feas & ok[:, None])
