@@ -62,6 +62,7 @@ def capability_from_robot(
     ddq: Any,
     direction: Any,
     rows: Any = None,
+    *,
     backend: str = "closed_form",
     solver: str | None = None,
     two_sided: bool = False,

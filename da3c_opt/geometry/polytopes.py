@@ -225,7 +225,7 @@ def enumerate_vertices(
     # B[c, :, p] = bound pattern p of combo c: lo − bias where the pattern is 0, hi − bias at 1
     bounds = np.concatenate((lo, hi)) - np.concatenate((bias, bias))  # (2n,)
     FF = Minv @ bounds[sets.bound_index]  # (C, m, P): the candidate forces
-    tol = 1e-8 * max(1.0, float(hi.max()), -float(lo.min()))  # max |limit| (lo < hi)
+    tol = 1e-8 * max(float(hi.max()), -float(lo.min()))  # relative to max |limit| (lo < hi)
     if n > m:
         # |τ_free − mid| <= half + tol with τ_free = J_freeᵀ F + bias, mid and half-width of
         # the torque interval measured from the bias
@@ -237,8 +237,8 @@ def enumerate_vertices(
         feas = np.ones((combos.shape[0], sets.patterns.shape[1]), dtype=bool)
     c, p = np.nonzero(feas & ok[:, None])
     V = FF[c, :, p]  # (k, m), in (combo, pattern) order
-    fscale = max(1.0, float(np.abs(V).max())) if V.size else 1.0
-    return dedupe_rows(V, 1e-7 * fscale)
+    # relative to the polytope's size (a huge J gives vertices of size 1e-6 that are distinct)
+    return dedupe_rows(V, 1e-7 * float(np.abs(V).max())) if V.size else V
 
 
 @dataclass(frozen=True)
