@@ -130,8 +130,11 @@ def max_force_along_batch(
     d = as_array(direction, "direction")
     if d.shape not in ((m,), (N, m)):
         raise InvalidInputError("direction", f"shape ({m},) or ({N}, {m}), got {d.shape}")
-    big = np.abs(d).max(axis=-1, keepdims=True)  # scale first: no overflow of the squares
-    dn = big * np.linalg.norm(d / np.where(big > 0.0, big, 1.0), axis=-1, keepdims=True)
+    with np.errstate(over="ignore"):
+        dn = np.linalg.norm(d, axis=-1, keepdims=True)
+    if not np.isfinite(dn).all():  # a square overflowed: scale by the largest |entry| first
+        big = np.abs(d).max(axis=-1, keepdims=True)
+        dn = big * np.linalg.norm(d / np.where(big > 0.0, big, 1.0), axis=-1, keepdims=True)
     if np.any(dn <= 1e-12):
         raise InvalidInputError("direction", "non-zero directions")
     d = d / dn
