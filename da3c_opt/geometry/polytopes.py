@@ -128,6 +128,9 @@ class _ActiveSets:
     free: np.ndarray  # (C, n − m) the other joints
     patterns: np.ndarray  # (m, 2^m) 0 = lower, 1 = upper bound
     bound_index: np.ndarray  # (C, m, 2^m) into [lower bounds (n), upper bounds (n)]
+    free_lo: np.ndarray  # (C, n − m, 1) index of the free joints' lower bounds in the same
+    free_hi: np.ndarray  # and of their upper bounds
+    widen: np.ndarray  # (2n,) −1 at lower, +1 at upper bounds (the feasibility tolerance)
     shift1: np.ndarray  # (C, m) combos cyclically shifted by 1 and 2 (3×3 adjugate, m = 3)
     shift2: np.ndarray
 
@@ -141,7 +144,18 @@ def _active_sets(n: int, m: int) -> _ActiveSets:
     patterns = np.array(list(product((0.0, 1.0), repeat=m))).reshape(-1, m).T.copy()
     roll = np.roll(np.arange(m), -1)
     bound_index = combos[:, :, None] + n * patterns.astype(np.intp)[None]
-    return _ActiveSets(combos, free, patterns, bound_index, combos[:, roll], combos[:, roll[roll]])
+    widen = np.concatenate((-np.ones(n), np.ones(n)))
+    return _ActiveSets(
+        combos,
+        free,
+        patterns,
+        bound_index,
+        free[:, :, None],
+        free[:, :, None] + n,
+        widen,
+        combos[:, roll],
+        combos[:, roll[roll]],
+    )
 
 
 def _inverses(JT: FloatArray, sets: _ActiveSets) -> tuple[FloatArray, np.ndarray]:
@@ -176,12 +190,13 @@ def _close_pairs(pts: FloatArray, tol: float) -> tuple[np.ndarray, np.ndarray] |
     Memory O(k·m + pairs): no (k, k) or (k, k, m) temporaries.
     """
     k, m = pts.shape
-    srt = np.sort(pts, axis=0)
-    close = (srt[1:] - srt[:-1]) <= tol  # (k − 1, m)
-    counts = close.sum(axis=0)
-    c = int(counts.argmin())
-    if counts[c] == 0:
+    if k < 2:
         return None
+    srt = np.sort(pts, axis=0)
+    gaps = srt[1:] - srt[:-1]  # (k − 1, m)
+    if gaps.min(axis=0).max() > tol:
+        return None
+    c = int((gaps <= tol).sum(axis=0).argmin())
     order = np.argsort(pts[:, c], kind="stable")
     s = pts[order, c]
     reach = np.searchsorted(s, s + tol, side="right") - np.arange(1, k + 1)
@@ -225,14 +240,11 @@ def enumerate_vertices(
     # B[c, :, p] = bound pattern p of combo c: lo − bias where the pattern is 0, hi − bias at 1
     bounds = np.concatenate((lo, hi)) - np.concatenate((bias, bias))  # (2n,)
     FF = Minv @ bounds[sets.bound_index]  # (C, m, P): the candidate forces
-    tol = 1e-8 * max(float(hi.max()), -float(lo.min()))  # relative to max |limit| (lo < hi)
     if n > m:
-        # |τ_free − mid| <= half + tol with τ_free = J_freeᵀ F + bias, mid and half-width of
-        # the torque interval measured from the bias
-        mid = 0.5 * (bounds[:n] + bounds[n:])
-        half = 0.5 * (hi - lo) + tol
-        dev = JT[free] @ FF - mid[free][:, :, None]  # (C, n − m, P)
-        feas = (np.abs(dev) <= half[free][:, :, None]).all(axis=1)
+        # bound − bias widened by a tolerance relative to max |limit| (lo < hi)
+        wide = bounds + (1e-8 * max(float(hi.max()), -float(lo.min()))) * sets.widen
+        tau = JT[free] @ FF  # (C, n − m, P): τ_free − bias of the free joints
+        feas = ((tau >= wide[sets.free_lo]) & (tau <= wide[sets.free_hi])).all(axis=1)
     else:  # square J: every pattern of the one choice is a vertex
         feas = np.ones((combos.shape[0], sets.patterns.shape[1]), dtype=bool)
     c, p = np.nonzero(feas & ok[:, None])
