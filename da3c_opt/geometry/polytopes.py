@@ -158,8 +158,9 @@ def _active_sets(n: int, m: int) -> _ActiveSets:
     )
 
 
-def _inverses(JT: FloatArray, sets: _ActiveSets) -> tuple[FloatArray, np.ndarray]:
-    """(M⁻¹ (C, m, m) with singular M replaced by I, mask (C,) of the regular M = Jᵀ[combo]).
+def _inverses(JT: FloatArray, sets: _ActiveSets) -> tuple[FloatArray, np.ndarray | None]:
+    """(M⁻¹ (C, m, m) with singular M replaced by I, mask (C,) of the regular M = Jᵀ[combo],
+    ``None`` when all are regular).
 
     A choice is regular when its Hadamard ratio |det M| / prod(row norms), a scale-invariant
     measure in [0, 1] of the rows' linear independence, exceeds 1e-10.
@@ -173,11 +174,13 @@ def _inverses(JT: FloatArray, sets: _ActiveSets) -> tuple[FloatArray, np.ndarray
         cof = Ja[i1] * Jb[i2] - Jb[i1] * Ja[i2]  # (C, 3, 3), row k = r_{k+1} × r_{k+2}
         det = np.einsum("ij,ij->i", M[:, 0], cof[:, 0])
         ok = det * det > 1e-20 * sq
+        if ok.all():
+            return cof.transpose(0, 2, 1) / det[:, None, None], None
         return cof.transpose(0, 2, 1) / np.where(ok, det, 1.0)[:, None, None], ok
     ok = np.linalg.det(M) ** 2 > 1e-20 * sq
-    if not ok.all():
-        M = np.where(ok[:, None, None], M, np.eye(m))
-    return np.linalg.inv(M), ok  # inv + matmul beats a batched solve here
+    if ok.all():
+        return np.linalg.inv(M), None  # inv + matmul beats a batched solve here
+    return np.linalg.inv(np.where(ok[:, None, None], M, np.eye(m))), ok
 
 
 def _close_pairs(pts: FloatArray, tol: float) -> tuple[np.ndarray, np.ndarray] | None:
@@ -247,7 +250,7 @@ def enumerate_vertices(
         feas = ((tau >= wide[sets.free_lo]) & (tau <= wide[sets.free_hi])).all(axis=1)
     else:  # square J: every pattern of the one choice is a vertex
         feas = np.ones((combos.shape[0], sets.patterns.shape[1]), dtype=bool)
-    c, p = np.nonzero(feas & ok[:, None])
+    c, p = np.nonzero(feas if ok is None else feas & ok[:, None])
     V = FF[c, :, p]  # (k, m), in (combo, pattern) order
     # relative to the polytope's size (a huge J gives vertices of size 1e-6 that are distinct)
     return dedupe_rows(V, 1e-7 * float(np.abs(V).max())) if V.size else V
@@ -301,6 +304,24 @@ class ForcePolytope:
         return float(vals[i]), V[i].copy()
 
 
+def _clearly_full_rank(J: FloatArray, norm: float) -> bool:
+    """Cheap sufficient test for rank(J) = m with s_min / s_max > 1e-6 (>> :data:`RTOL`).
+
+    With G = J Jᵀ, s_max² <= trace G = ‖J‖_F² and s_min² >= det G / s_max^(2(m−1)), so
+    (s_min / s_max)² >= det G / ‖J‖_F^(2m); at that conditioning det G is accurate. When it
+    fails (or over/underflows) the SVD decides.
+    """
+    m = J.shape[0]
+    return m <= J.shape[1] and float(np.linalg.det(J @ J.T)) > 1e-12 * norm ** (2 * m)
+
+
+def _rank_deficient(J: FloatArray) -> bool:
+    """rank(J) < m by the relative test s_min <= RTOL · s_max (a tiny but well-conditioned J is
+    full rank, J = 0 is not)."""
+    s = np.linalg.svd(J, compute_uv=False)
+    return bool(s.size < J.shape[0] or s[-1] <= RTOL * s[0])
+
+
 def force_polytope(J: Any, tau_max: Any, bias: Any = None, tau_min: Any = None) -> ForcePolytope:
     """Build the force polytope of ``eqn:torque_limit`` / ``eqn:dynamics_constraint``.
 
@@ -315,12 +336,10 @@ def force_polytope(J: Any, tau_max: Any, bias: Any = None, tau_min: Any = None) 
         UnboundedError: rank(J) < m — some force costs no joint torque.
         InfeasibleError: the polytope is empty (the bias leaves no feasible force).
     """
-    Jm = check_jacobian(J)
+    Jm, scale = jacobian_and_scale(J)
     m, n = Jm.shape
     lo_l, hi_l, b_l = torque_limits(n, tau_max, bias, tau_min)
-    s = np.linalg.svd(Jm, compute_uv=False)
-    # relative rank test: a tiny but well-conditioned J is full rank, J = 0 is not
-    if s.size < m or s[-1] <= RTOL * s[0]:
+    if not _clearly_full_rank(Jm, scale) and _rank_deficient(Jm):
         _, _, vt = np.linalg.svd(Jm.T)
         raise UnboundedError(
             "J",
