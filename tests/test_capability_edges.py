@@ -226,3 +226,21 @@ def test_batch_direction_scale_free(prob):
         ref = max_force_along(J, tau, unit, bias)
         assert mags[k] == pytest.approx(ref.magnitude, rel=1e-12)
         assert joints[k] == ref.limiting_joint
+
+
+def test_rank_decision_on_random_products():
+    """J = W A with A (m − 1, n) has rank m − 1 (exactly, up to rounding) at any scale: always
+    refused; a random full J at the same scales is always accepted (the SVD agrees with both)."""
+    rng = np.random.default_rng(11)
+    for _ in range(300):
+        m = int(rng.choice([2, 3, 6]))
+        n = m + int(rng.integers(0, 3))
+        c = 10.0 ** rng.uniform(-10, 10)
+        tau = rng.uniform(0.5, 5.0, n)
+        Jd = c * rng.normal(size=(m, m - 1)) @ rng.normal(size=(m - 1, n))
+        with pytest.raises(UnboundedError, match="J"):
+            force_polytope(Jd, tau)
+        Jf = c * rng.normal(size=(m, n))
+        s = np.linalg.svd(Jf, compute_uv=False)
+        assert s[-1] > 1e-9 * s[0]
+        assert force_polytope(Jf, tau).dim == m
