@@ -15,6 +15,26 @@ from da3c_opt.geometry.polytopes import bias_feasible, jacobian_and_scale, torqu
 ZERO_GAIN_RTOL = 1e-12
 
 
+class _ArrayOf:
+    """Read-only attribute: the float list attribute ``source`` as an array, built on first use
+    and kept in the instance's ``_arr`` cache."""
+
+    def __init__(self, source: str, doc: str) -> None:
+        self.source = source
+        self.__doc__ = doc
+
+    def __set_name__(self, owner: type, name: str) -> None:
+        self.name = name
+
+    def __get__(self, obj: Any, owner: Any = None) -> Any:
+        if obj is None:
+            return self
+        arr = obj._arr.get(self.name)
+        if arr is None:
+            arr = obj._arr[self.name] = np.array(getattr(obj, self.source))
+        return arr
+
+
 class DirectionalProblem:
     """max α  s.t.  tau_lo <= Jᵀ (α d) + bias <= tau_hi,  α >= 0   (``eq:maximum_force``).
 
@@ -49,31 +69,10 @@ class DirectionalProblem:
         self.bias_list = bias
         self._arr: dict[str, FloatArray] = {}
 
-    def _array(self, key: str, values: list[float]) -> FloatArray:
-        arr = self._arr.get(key)
-        if arr is None:
-            arr = self._arr[key] = np.array(values)
-        return arr
-
-    @property
-    def d(self) -> FloatArray:
-        """(m,) unit direction."""
-        return self._array("d", self.d_list)
-
-    @property
-    def lo(self) -> FloatArray:
-        """(n,) lower torque limits [N·m]."""
-        return self._array("lo", self.lo_list)
-
-    @property
-    def hi(self) -> FloatArray:
-        """(n,) upper torque limits [N·m]."""
-        return self._array("hi", self.hi_list)
-
-    @property
-    def bias(self) -> FloatArray:
-        """(n,) dynamics bias [N·m]."""
-        return self._array("bias", self.bias_list)
+    d = _ArrayOf("d_list", "(m,) unit direction.")
+    lo = _ArrayOf("lo_list", "(n,) lower torque limits [N·m].")
+    hi = _ArrayOf("hi_list", "(n,) upper torque limits [N·m].")
+    bias = _ArrayOf("bias_list", "(n,) dynamics bias [N·m].")
 
     @property
     def m(self) -> int:
