@@ -41,7 +41,7 @@ def _to_float_array(value: Any, name: str) -> FloatArray:
             raw.dtype.kind == "O" and any(isinstance(x, _NOT_NUMBER_TYPES) for x in raw.flat)
         ):
             raise TypeError(f"dtype {raw.dtype} is not real numeric")
-        if raw.dtype.kind == "f" and isinstance(value, (list, tuple)) and _has_bool(value):
+        if raw.dtype.kind in "fiu" and isinstance(value, (list, tuple)) and _has_bool(value):
             raise TypeError("booleans are not numbers")
         return raw.astype(np.float64, copy=False)
     except (TypeError, ValueError, OverflowError) as exc:

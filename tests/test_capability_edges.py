@@ -137,6 +137,7 @@ NOT_NUMBERS = {
     "bool_array": lambda v: np.ones(np.shape(v), dtype=bool),
     "bool_list": lambda v: [True] * len(v),
     "bool_in_list": lambda v: [True, *np.asarray(v)[1:].tolist()],
+    "bool_in_int_list": lambda v: [True, *np.ones(len(v) - 1, dtype=int).tolist()],
     "timedelta": lambda v: np.ones(np.shape(v)).astype("timedelta64[s]"),
     "datetime": lambda v: np.full(np.shape(v), np.datetime64("2020-01-01")),
 }

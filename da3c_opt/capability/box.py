@@ -79,10 +79,10 @@ def max_box_unchecked(
     slack = np.minimum(hi - bias, bias - lo)
     if slack.min() < 0.0:  # bias > hi or bias < lo somewhere (the sign of hi − b is exact)
         check_bias_feasible(lo, hi, bias)  # raises, naming the joints
-    # exact for any scale of J: a joint limits the box iff its torque depends on F (a > 0)
+    # relative, for any scale of J: joint i limits the box unless slack_i / a_i would exceed
+    # 1e300 (a_i = 0 included), so the division never overflows
     t = np.full(a.shape, np.inf)
-    with np.errstate(over="ignore"):
-        np.divide(slack, a, out=t, where=a > 0.0)
+    np.divide(slack, a, out=t, where=a > 1e-300 * slack)
     i = int(np.argmin(t))
     if not math.isfinite(t[i]):
         raise UnboundedError(
