@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import os
-import tempfile
 
 import numpy as np
 import pytest
@@ -14,9 +13,22 @@ settings.register_profile("ci", derandomize=True, print_blob=True)
 if os.environ.get("CI"):
     settings.load_profile("ci")
 
-# generated C code goes to a per-run cache unless the user set one
-os.environ.setdefault("DA3C_CACHE", os.path.join(tempfile.gettempdir(), "da3c_test_cache"))
 os.environ.setdefault("MPLBACKEND", "Agg")
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _private_codegen_cache(tmp_path_factory: pytest.TempPathFactory):
+    """Generated C code goes to a private cache of this test run (never a fixed shared path);
+    subprocesses started by the tests inherit it through the environment."""
+    old = os.environ.get("DA3C_CACHE")
+    path = tmp_path_factory.mktemp("codegen_cache")
+    path.chmod(0o700)
+    os.environ["DA3C_CACHE"] = str(path)
+    yield path
+    if old is None:
+        os.environ.pop("DA3C_CACHE", None)
+    else:
+        os.environ["DA3C_CACHE"] = old
 
 
 def random_problem(rng: np.random.Generator, m: int, n: int, bias_frac: float = 0.6):
