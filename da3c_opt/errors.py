@@ -94,6 +94,21 @@ class CodegenError(Da3cError):
         super().__init__(message)
 
 
+class OutputError(Da3cError):
+    """An output file or directory cannot be written safely or at all (a symbolic link, a file
+    where a directory is expected, permission denied, disk full, read-only file system).
+
+    Attributes:
+        path: the path concerned.
+        reason: what went wrong, in words.
+    """
+
+    def __init__(self, path: Any, reason: str) -> None:
+        self.path = path
+        self.reason = reason
+        super().__init__(f"{path}: {reason}")
+
+
 class UnknownNameError(InvalidInputError):
     """A name (robot, backend, solver, scenario ...) is not known.
 
@@ -117,6 +132,7 @@ __all__ = [
     "Da3cError",
     "InfeasibleError",
     "InvalidInputError",
+    "OutputError",
     "ScenarioError",
     "SolverError",
     "UnboundedError",

@@ -38,6 +38,12 @@ sys.path.insert(0, str(HERE))  # the helper target module, for the spawned worke
 
 from test_sweep_targets_helper import echo_metrics  # noqa: E402
 
+
+def _spec(data, **kw):
+    """A spec of the test target (its ``imports`` are trusted here)."""
+    return spec_from_dict(data, allow_imports=True, **kw)
+
+
 ECHO = {
     "target": "slow_echo",
     "imports": ["test_sweep_targets_helper"],
@@ -76,7 +82,7 @@ def _echo_expected(spec):
 
 
 def test_local_sweep_matches_direct_calls_and_records_failures(tmp_path):
-    spec = spec_from_dict(ECHO)
+    spec = _spec(ECHO)
     s = run_sweep(spec, tmp_path, workers=2, progress=False)
     expected = _echo_expected(spec)
     rows = read_table(tmp_path / "results.csv")
@@ -107,7 +113,7 @@ def test_local_sweep_matches_direct_calls_and_records_failures(tmp_path):
 
 
 def test_worker_count_does_not_change_the_table(tmp_path):
-    spec = spec_from_dict(CAPABILITY)
+    spec = _spec(CAPABILITY)
     run_sweep(spec, tmp_path / "w1", workers=1, progress=False, plot=False)
     run_sweep(spec, tmp_path / "w2", workers=2, progress=False, plot=False)
     a = read_table(tmp_path / "w1" / "results.csv")
@@ -126,7 +132,7 @@ def test_capability_rows_satisfy_the_torque_limits(tmp_path):
     maximum and for the F_kmax box corners; an infeasible bias is a recorded failure."""
     from da3c_opt.robots import load
 
-    spec = spec_from_dict(CAPABILITY)
+    spec = _spec(CAPABILITY)
     run_sweep(spec, tmp_path, workers=2, progress=False, plot=False)
     rows = read_table(tmp_path / "results.csv")
     assert len(rows) == 24
@@ -167,7 +173,7 @@ def test_capability_rows_satisfy_the_torque_limits(tmp_path):
 
 
 def test_rerun_skips_done_runs_and_extends(tmp_path):
-    spec = spec_from_dict(ECHO)
+    spec = _spec(ECHO)
     first = run_sweep(spec, tmp_path, workers=1, progress=False, plot=False)
     again = run_sweep(spec, tmp_path, workers=1, progress=False, plot=False)
     assert again.n_executed == 0 and again.n_skipped == 24
@@ -182,15 +188,13 @@ def test_rerun_skips_done_runs_and_extends(tmp_path):
 
 def test_more_samples_extend_a_sweep_without_grid(tmp_path):
     d = dict(ECHO, parameters={"x": {"dist": "uniform", "low": -1.0, "high": 1.0}}, samples=10)
-    run_sweep(spec_from_dict(d), tmp_path, workers=1, progress=False, plot=False)
-    bigger = run_sweep(
-        spec_from_dict(dict(d, samples=15)), tmp_path, workers=1, progress=False, plot=False
-    )
+    run_sweep(_spec(d), tmp_path, workers=1, progress=False, plot=False)
+    bigger = run_sweep(_spec(dict(d, samples=15)), tmp_path, workers=1, progress=False, plot=False)
     assert (bigger.n_skipped, bigger.n_executed, bigger.n_runs) == (10, 5, 15)
 
 
 def test_partial_last_line_is_cut_and_redone(tmp_path):
-    spec = spec_from_dict(ECHO)
+    spec = _spec(ECHO)
     run_sweep(spec, tmp_path, workers=1, progress=False, plot=False)
     path = tmp_path / "results.csv"
     lines = path.read_text().splitlines(keepends=True)
@@ -203,18 +207,23 @@ def test_partial_last_line_is_cut_and_redone(tmp_path):
 
 
 def test_table_killed_while_writing_its_header_is_restarted(tmp_path):
-    spec = spec_from_dict(ECHO)
+    spec = _spec(ECHO)
     (tmp_path / "results.csv").write_text("run_id,index,se")  # no newline: a partial header
     s = run_sweep(spec, tmp_path, workers=1, progress=False, plot=False)
     assert s.n_executed == 24 and len(read_table(tmp_path / "results.csv")) == 24
 
 
 def test_table_of_another_sweep_and_concurrent_writer_are_refused(tmp_path):
-    spec = spec_from_dict(ECHO)
+    spec = _spec(ECHO)
     run_sweep(spec, tmp_path, workers=1, progress=False, plot=False)
-    other = spec_from_dict(dict(ECHO, metrics=["y"]))
-    with pytest.raises(ScenarioError, match="results table of this sweep"):
+    other = _spec(dict(ECHO, metrics=["y"]))
+    with pytest.raises(ScenarioError, match="changed: metrics"):
         run_sweep(other, tmp_path, workers=1, progress=False, plot=False)
+    (tmp_path / "sweep.json").unlink()  # a table without its spec record is refused too
+    with pytest.raises(ScenarioError, match="no spec record"):
+        run_sweep(other, tmp_path, workers=1, progress=False, plot=False)
+    run_sweep(spec, tmp_path, workers=1, progress=False, plot=False, new=True)  # -> tmp_path-2
+    (tmp_path / "results.csv").unlink()
     header = columns(spec.parameter_names, spec.metrics)
     with ResultsTable(tmp_path / "results.csv", header):
         with pytest.raises(Da3cError, match="another sweep is writing"):
@@ -228,7 +237,7 @@ def test_a_dying_worker_fails_its_run_only(tmp_path):
         parameters={"crash": {"grid": [False, True, False]}, "x": ECHO["parameters"]["x"]},
         base={},
     )
-    spec = spec_from_dict(d)
+    spec = _spec(d)
     s = run_sweep(spec, tmp_path, workers=2, progress=False, plot=False)
     rows = read_table(tmp_path / "results.csv")
     assert len(rows) == 6
@@ -241,7 +250,7 @@ def test_a_dying_worker_fails_its_run_only(tmp_path):
 
 
 def test_bad_executor_settings_fail_before_any_run(tmp_path):
-    spec = spec_from_dict(ECHO)
+    spec = _spec(ECHO)
     with pytest.raises(UnknownNameError):
         run_sweep(spec, tmp_path / "a", backend="dask", progress=False)
     with pytest.raises(SweepBackendError, match="workers"):
@@ -259,7 +268,7 @@ def test_unreachable_ray_address_fails_before_any_run(tmp_path):
     with socket.socket() as s:  # a port nobody listens on
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
-    spec = spec_from_dict(ECHO)
+    spec = _spec(ECHO)
     with pytest.raises(SweepBackendError, match="cannot reach a Ray cluster"):
         run_sweep(spec, tmp_path, backend="ray", address=f"127.0.0.1:{port}", progress=False)
     assert not (tmp_path / "results.csv").exists()
@@ -269,7 +278,7 @@ def test_ray_address_auto_is_resolved_and_probed(tmp_path, monkeypatch):
     import socket
     import tempfile
 
-    spec = spec_from_dict(ECHO)
+    spec = _spec(ECHO)
     monkeypatch.delenv("RAY_ADDRESS", raising=False)
     monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))  # no ray/ray_current_cluster here
     with pytest.raises(SweepBackendError, match="no Ray cluster found"):
@@ -319,6 +328,7 @@ def test_killed_sweep_resumes_without_loss_or_repeat(tmp_path, capsys):
         os.environ, PYTHONPATH=os.pathsep.join([str(HERE), os.environ.get("PYTHONPATH", "")])
     )
     cmd = [sys.executable, "-m", "da3c_opt", "sweep", str(spec_file), "--workers", "2"]
+    cmd += ["--allow-imports"]
     cmd += ["--out", str(out), "--no-plot", "--no-progress"]
     proc = subprocess.Popen(
         cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True
@@ -341,7 +351,7 @@ def test_killed_sweep_resumes_without_loss_or_repeat(tmp_path, capsys):
     after_lines = table.read_text().splitlines()[1:]
     ids = [line.split(",")[0] for line in after_lines]
     assert len(ids) == len(set(ids)) == 40  # nothing done twice, nothing lost
-    spec = spec_from_dict(tomllib.loads(spec_file.read_text()))
+    spec = _spec(tomllib.loads(spec_file.read_text()))
     assert set(ids) == {r.run_id for r in expand(spec)}
     after = {r.run_id: r for r in read_table(table)}
     for row in before:  # finished rows are kept as they were
@@ -362,6 +372,7 @@ def test_cli_json_and_bad_spec(tmp_path, capsys):
             str(tmp_path / "o"),
             "--json",
             "--no-progress",
+            "--allow-imports",
         ]
     )
     assert rc == 0

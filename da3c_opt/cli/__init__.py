@@ -2,19 +2,57 @@
 
 Each subcommand lives in its own module under :mod:`da3c_opt.cli` and exposes
 ``register(subparsers)``, which adds its parser and sets ``func`` (called with the parsed
-arguments, returning the exit code). Errors of the toolkit (:class:`Da3cError`) end the command
-with one readable line on stderr and exit code 2, never a traceback.
+arguments, returning the exit code).
+
+Every failure ends the command with exactly one line on stderr and a non-zero exit, never a
+traceback; control characters of user strings echoed in the line are escaped
+(:func:`escape_control`):
+
+- a toolkit error (:class:`Da3cError`), or an argument the parser refuses: exit 2;
+- a file-system error (read-only or full disk, permission denied, a file where a directory is
+  expected): ``error: cannot ... PATH: reason``, exit 1;
+- any other exception (a bug): ``internal error: Type: message``, exit 1 (``DA3C_DEBUG=1`` shows
+  the traceback instead);
+- SIGINT: ``interrupted``, exit 130; SIGTERM: ``terminated``, exit 143 (both unwind, so sweep
+  workers and a local Ray instance are stopped).
+
+Python warnings raised while the command runs (e.g. numpy RuntimeWarnings) are held back: on
+success each is printed as one ``da3c: warning:`` line, on failure they are dropped so that the
+error stays the only line.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
+import os
+import re
+import signal
 import sys
-from collections.abc import Sequence
-from typing import NoReturn
+import threading
+import warnings
+from collections.abc import Iterator, Sequence
+from typing import Any, NoReturn
 
 from da3c_opt.errors import Da3cError
+
+#: characters escaped in messages: C0/C1 controls, DEL, Unicode line/paragraph separators
+_CONTROL = re.compile(r"[\x00-\x1f\x7f-\x9f\u2028\u2029]")
+#: longest error line printed [characters]
+MAX_LINE = 2000
+
+
+def escape_control(text: str) -> str:
+    """``text`` on one line: control characters as ``\\n``, ``\\t``, ``\\xNN``, ``\\uNNNN``; cut
+    to :data:`MAX_LINE` characters."""
+
+    def esc(m: re.Match[str]) -> str:
+        return m.group().encode("unicode_escape").decode("ascii")
+
+    out = _CONTROL.sub(esc, str(text))
+    return out if len(out) <= MAX_LINE else out[: MAX_LINE - 3] + "..."
+
 
 #: subcommand modules, in the order they appear in ``da3c --help``
 COMMAND_MODULES = [
@@ -31,7 +69,8 @@ class _Parser(argparse.ArgumentParser):
     the class (``add_subparsers`` defaults to ``type(self)``)."""
 
     def error(self, message: str) -> NoReturn:
-        self.exit(2, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
+        line = escape_control(f"{self.prog}: error: {message} (see '{self.prog} --help')")
+        self.exit(2, line + "\n")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -50,20 +89,80 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class _Terminated(BaseException):
+    """SIGTERM, raised in the main thread so that the command unwinds (finally blocks run)."""
+
+
+@contextlib.contextmanager
+def _sigterm_unwinds() -> Iterator[None]:
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum: int, frame: Any) -> None:
+        raise _Terminated()
+
+    old = signal.signal(signal.SIGTERM, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, old)
+
+
+def _say(line: str) -> None:
+    with contextlib.suppress(OSError, ValueError):
+        print(escape_control(line), file=sys.stderr, flush=True)
+
+
+def _os_error(exc: OSError) -> str:
+    what = exc.strerror or str(exc) or type(exc).__name__
+    path = exc.filename if exc.filename is not None else ""
+    return f"{type(exc).__name__}: {path}{': ' if path else ''}{what}"
+
+
+def _run_command(args: argparse.Namespace) -> tuple[int, str | None]:
+    """(exit code, error line or None)."""
+    cmd = f"da3c {args.command}"
+    try:
+        return int(args.func(args) or 0), None
+    except Da3cError as exc:
+        return 2, f"{cmd}: error: {type(exc).__name__}: {exc}"
+    except KeyboardInterrupt:
+        return 130, "da3c: interrupted"
+    except _Terminated:
+        return 143, "da3c: terminated"
+    except BrokenPipeError:  # stdout closed by the reader (da3c ... | head)
+        with contextlib.suppress(OSError, ValueError):
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, sys.stdout.fileno())
+        return 1, None
+    except OSError as exc:
+        return 1, f"{cmd}: error: {_os_error(exc)}"
+    except RecursionError:
+        return 1, f"{cmd}: error: input nested too deeply"
+    except MemoryError:
+        return 1, f"{cmd}: error: out of memory"
+    except Exception as exc:
+        if os.environ.get("DA3C_DEBUG"):
+            raise
+        return 1, f"{cmd}: internal error: {type(exc).__name__}: {exc} (DA3C_DEBUG=1 shows more)"
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
         parser.print_help()
         return 1
-    try:
-        return int(args.func(args) or 0)
-    except Da3cError as exc:
-        print(f"da3c {args.command}: error: {type(exc).__name__}: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("da3c: interrupted", file=sys.stderr)
-        return 130
+    with _sigterm_unwinds(), warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("default")
+        code, error = _run_command(args)
+    if error is not None:
+        _say(error)
+        return code
+    for w in caught:
+        _say(f"da3c: warning: {w.category.__name__}: {w.message}")
+    return code
 
 
 if __name__ == "__main__":  # pragma: no cover

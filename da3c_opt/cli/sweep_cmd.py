@@ -3,6 +3,9 @@
 Output: ``OUT/results.csv`` (one row per run, appended as runs finish), ``OUT/summary.json``,
 ``OUT/sweep.png``; re-running the same command resumes (runs already in the table are skipped).
 With ``--json`` exactly one JSON object is printed on stdout (the summary with the paths).
+A resume with a changed spec is refused (``--new`` starts a separate run); a spec's ``imports``
+run code and are honoured only with ``--allow-imports``, never with ``--dry-run``, which streams
+its listing (a spec of millions of runs is never held in memory).
 """
 
 from __future__ import annotations
@@ -38,6 +41,17 @@ def register(sub: Any) -> None:
     )
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.add_argument("--retry-failed", action="store_true", help="run failed runs again")
+    p.add_argument(
+        "--new",
+        action="store_true",
+        help="start a separate run in a fresh directory (OUT-2, OUT-3, ...) instead of resuming",
+    )
+    p.add_argument(
+        "--allow-imports",
+        action="store_true",
+        help="honour the spec's imports (imports RUN CODE: only for specs you trust; never "
+        "with --dry-run)",
+    )
     p.add_argument("--no-plot", action="store_true", help="do not draw the figure")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument(
@@ -74,36 +88,43 @@ def _list_targets(as_json: bool) -> int:
     return 0
 
 
+def _dry_run(spec: Any, as_json: bool) -> int:
+    """List the runs, streaming (one run in memory at a time)."""
+    import itertools
+    import sys
+
+    from da3c_opt.sweep.spec import iter_runs
+
+    n = spec.n_runs
+    if not as_json:
+        print(f"sweep {spec.name}: target {spec.target}, {n} runs")
+        for r in itertools.islice(iter_runs(spec), 20):
+            print(f"  {r.index:>5} {r.run_id} {r.params}")
+        if n > 20:
+            print(f"  ... {n - 20} more")
+        return 0
+    head = json.dumps({"name": spec.name, "target": spec.target, "n_runs": n})
+    out = sys.stdout
+    out.write(head[:-1] + ', "runs": [')
+    for r in iter_runs(spec):
+        item = {"index": r.index, "run_id": r.run_id, "seed": r.seed, "params": r.params}
+        out.write(("" if r.index == 0 else ", ") + json.dumps(item))
+    out.write("]}\n")
+    return 0
+
+
 def run(args: argparse.Namespace) -> int:
     from da3c_opt.errors import ScenarioError
-    from da3c_opt.sweep import expand, load_spec, run_sweep
+    from da3c_opt.sweep import load_spec, run_sweep
 
     if args.list_targets:
         return _list_targets(args.json)
     if not args.spec:
         raise ScenarioError("spec", "a sweep spec file (da3c sweep SPEC)")
-    spec = load_spec(args.spec)
+    spec = load_spec(args.spec, allow_imports=args.allow_imports and not args.dry_run)
     out = Path(args.out) if args.out else Path("da3c_out") / "sweeps" / spec.name
     if args.dry_run:
-        runs = expand(spec)
-        payload = {
-            "name": spec.name,
-            "target": spec.target,
-            "n_runs": len(runs),
-            "runs": [
-                {"index": r.index, "run_id": r.run_id, "seed": r.seed, "params": r.params}
-                for r in runs
-            ],
-        }
-        if args.json:
-            print(json.dumps(payload))
-        else:
-            print(f"sweep {spec.name}: target {spec.target}, {len(runs)} runs")
-            for r in runs[:20]:
-                print(f"  {r.index:>5} {r.run_id} {r.params}")
-            if len(runs) > 20:
-                print(f"  ... {len(runs) - 20} more")
-        return 0
+        return _dry_run(spec, args.json)
     summary = run_sweep(
         spec,
         out,
@@ -113,6 +134,7 @@ def run(args: argparse.Namespace) -> int:
         progress=not args.no_progress,
         retry_failed=args.retry_failed,
         plot=not args.no_plot,
+        new=args.new,
     )
     if args.json:
         print(json.dumps(summary.to_dict()))

@@ -97,6 +97,45 @@ def worker_stdout_to_stderr() -> None:
     sys.stdout = sys.stderr
 
 
+#: seconds between two checks of the parent by a worker's watchdog thread
+WATCH_INTERVAL = 0.5
+
+
+def watch_parent(parent_pid: int) -> None:
+    """End this worker process as soon as the driver ``parent_pid`` is gone.
+
+    On Linux the kernel kills the worker when its parent dies (``prctl(PR_SET_PDEATHSIG,
+    SIGKILL)``, set through ctypes); everywhere, a daemon thread polls ``os.getppid()`` every
+    :data:`WATCH_INTERVAL` s and exits the process when the worker has been re-parented. A driver
+    killed by SIGKILL therefore leaves no worker running its run to the end.
+    """
+    if sys.platform.startswith("linux"):
+        with contextlib.suppress(Exception):
+            import ctypes
+            import signal
+
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(1, int(signal.SIGKILL), 0, 0, 0)  # PR_SET_PDEATHSIG = 1
+    if os.getppid() != parent_pid:  # the driver died before the prctl took effect
+        os._exit(1)
+
+    def _watch() -> None:
+        while True:
+            time.sleep(WATCH_INTERVAL)
+            if os.getppid() != parent_pid:
+                os._exit(1)
+
+    import threading
+
+    threading.Thread(target=_watch, name="da3c-watch-parent", daemon=True).start()
+
+
+def pool_worker_init(parent_pid: int) -> None:
+    """Initializer of a local pool worker: stdout to stderr, and die with the driver."""
+    worker_stdout_to_stderr()
+    watch_parent(parent_pid)
+
+
 @contextlib.contextmanager
 def stdout_to_stderr() -> Iterator[None]:
     """Within the block, fd 1 (and ``sys.stdout``) write to stderr; restored afterwards."""
@@ -179,6 +218,8 @@ __all__ = [
     "execute_run",
     "failed_record",
     "one_line",
+    "pool_worker_init",
     "stdout_to_stderr",
+    "watch_parent",
     "worker_stdout_to_stderr",
 ]

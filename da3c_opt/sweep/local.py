@@ -12,10 +12,16 @@ A worker that dies (a segfault in native code, an out-of-memory kill) breaks the
 task in flight with it. Those tasks are then run again one at a time in a one-worker pool: the
 one whose worker dies again is recorded as failed ("worker process died"), the others get their
 real results; then the sweep goes on with a fresh pool.
+
+Workers die with the driver: each watches its parent (:func:`~da3c_opt.sweep.execute.watch_parent`:
+``PR_SET_PDEATHSIG`` on Linux, and a polling thread), so a driver killed even by SIGKILL leaves
+no worker behind; on an exception in the driver (SIGINT, and SIGTERM in the ``da3c`` command)
+the workers are terminated at once, not left to finish their runs.
 """
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing
 import os
 from collections import deque
@@ -30,7 +36,7 @@ from da3c_opt.sweep.execute import (
     SweepBackendError,
     execute_run,
     failed_record,
-    worker_stdout_to_stderr,
+    pool_worker_init,
 )
 
 #: tasks in flight per worker
@@ -77,9 +83,29 @@ def _suspects(
     return sorted(rest, key=lambda t: t.index)
 
 
+def _new_pool(ctx: Any, workers: int) -> ProcessPoolExecutor:
+    return ProcessPoolExecutor(
+        max_workers=workers, mp_context=ctx, initializer=pool_worker_init, initargs=(os.getpid(),)
+    )
+
+
+def _kill_pool(pool: ProcessPoolExecutor) -> None:
+    """Stop a pool now: cancel queued runs and terminate the workers (running runs included)."""
+    processes = list((getattr(pool, "_processes", None) or {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for p in processes:
+        with contextlib.suppress(Exception):
+            p.terminate()
+    for p in processes:
+        with contextlib.suppress(Exception):
+            p.join(timeout=5.0)
+            if p.is_alive():  # pragma: no cover - ignores SIGTERM
+                p.kill()
+
+
 def _isolate(ctx: Any, suspects: list[RunTask], on_record: Callable[[RunRecord], None]) -> None:
     """Run each suspect alone; a task whose worker dies is recorded as failed."""
-    pool = ProcessPoolExecutor(max_workers=1, mp_context=ctx, initializer=worker_stdout_to_stderr)
+    pool = _new_pool(ctx, 1)
     try:
         for task in suspects:
             fut = pool.submit(execute_run, task)
@@ -88,12 +114,12 @@ def _isolate(ctx: Any, suspects: list[RunTask], on_record: Callable[[RunRecord],
             except BrokenProcessPool:
                 record = failed_record(task, "worker process died while running this run")
                 pool.shutdown(wait=True)
-                pool = ProcessPoolExecutor(
-                    max_workers=1, mp_context=ctx, initializer=worker_stdout_to_stderr
-                )
+                pool = _new_pool(ctx, 1)
             on_record(record)
-    finally:
-        pool.shutdown(wait=True, cancel_futures=True)
+    except BaseException:
+        _kill_pool(pool)
+        raise
+    pool.shutdown(wait=True, cancel_futures=True)
 
 
 def run_local(
@@ -112,9 +138,7 @@ def run_local(
     ctx = multiprocessing.get_context("spawn")
     queue = deque(tasks)
     while queue:
-        pool = ProcessPoolExecutor(
-            max_workers=n_workers, mp_context=ctx, initializer=worker_stdout_to_stderr
-        )
+        pool = _new_pool(ctx, n_workers)
         in_flight: dict[Future[RunRecord], RunTask] = {}
         suspects: list[RunTask] = []
         try:
@@ -142,7 +166,7 @@ def run_local(
                     suspects = _suspects(in_flight, on_record)
                     break
         except BaseException:
-            pool.shutdown(wait=False, cancel_futures=True)
+            _kill_pool(pool)
             raise
         pool.shutdown(wait=True)
         if suspects:

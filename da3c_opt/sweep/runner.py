@@ -7,13 +7,17 @@ backend, write each row as it finishes, then summarise and plot.
     OUT/summary.json    counts, per-metric statistics, throughput, paths
     OUT/sweep.png       metric histograms and metric-vs-parameter scatter plots
     OUT/spec.toml       a copy of the spec file (when the spec came from a file)
+    OUT/sweep.json      the normalised spec and its SHA-256 (a resume must match it)
+
+Every file is written without following a symbolic link (:mod:`da3c_opt.sweep.outdir`); a resume
+with a changed spec is refused naming the changed fields, and ``new=True`` starts a separate run
+in a fresh directory (``OUT-2``, ``OUT-3``, …).
 """
 
 from __future__ import annotations
 
 import json
 import math
-import shutil
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -23,6 +27,13 @@ from typing import Any
 
 from da3c_opt.errors import UnknownNameError
 from da3c_opt.sweep.execute import RunRecord, RunTask
+from da3c_opt.sweep.outdir import (
+    check_spec_record,
+    fresh_run_dir,
+    prepare_out_dir,
+    write_atomic,
+    write_spec_record,
+)
 from da3c_opt.sweep.spec import SweepSpec, expand
 from da3c_opt.sweep.store import ResultsTable, Row, columns
 
@@ -157,6 +168,7 @@ def run_sweep(
     progress: bool = True,
     retry_failed: bool = False,
     plot: bool = True,
+    new: bool = False,
 ) -> SweepSummary:
     """Run (or resume) ``spec``; every finished run is appended to ``OUT/results.csv`` at once.
 
@@ -169,11 +181,15 @@ def run_sweep(
         progress: show a tqdm bar on stderr.
         retry_failed: run again the runs recorded as failed (default: they count as done).
         plot: draw ``OUT/sweep.png``.
+        new: start a separate run in a fresh directory (``out_dir``, else ``out_dir-2``, …)
+            instead of resuming the one in ``out_dir``.
 
     Raises:
         UnknownNameError: unknown backend. SweepBackendError: the executor cannot start (bad
         worker count, Ray missing or unreachable) — before any run. ScenarioError: the table
-        in ``out_dir`` belongs to another sweep. Da3cError: another sweep holds the table.
+        in ``out_dir`` belongs to another sweep or to another version of this spec (the
+        message names the changed fields). OutputError: ``out_dir`` or one of its files is a
+        symbolic link, or cannot be written. Da3cError: another sweep holds the table.
     """
     execute = _executor(backend)
     if address is not None and backend != "ray":
@@ -188,11 +204,16 @@ def run_sweep(
         from da3c_opt.sweep.ray_backend import probe_address
 
         probe_address(address)
-    out = Path(out_dir)
+    out = fresh_run_dir(Path(out_dir)) if new else Path(out_dir)
+    table_path = out / "results.csv"
+    prepare_out_dir(out)
+    check_spec_record(out, spec, table_path)
     runs = expand(spec)
     header = columns(spec.parameter_names, spec.metrics)
     ids = {r.run_id for r in runs}
-    with ResultsTable(out / "results.csv", header) as table:
+    with ResultsTable(table_path, header) as table:
+        check_spec_record(out, spec, table_path)  # again, under the table's lock
+        write_spec_record(out, spec)
         done = table.done(include_failed=not retry_failed)
         todo = [r for r in runs if r.run_id not in done]
         tasks = [
@@ -242,11 +263,11 @@ def run_sweep(
     if plot and rows:
         from da3c_opt.sweep.plots import plot_sweep
 
-        figure = str(plot_sweep(spec, rows, out / "sweep.png"))
+        figure = str(write_atomic(out / "sweep.png", lambda p: plot_sweep(spec, rows, p)))
     if spec.source is not None and spec.source.is_file():
         dest = out / "spec.toml"
         if dest.resolve() != spec.source.resolve():
-            shutil.copyfile(spec.source, dest)
+            write_atomic(dest, spec.source.read_bytes())
     steady = (len(stamps) - 1) / (stamps[-1] - stamps[0]) if len(stamps) >= 2 else 0.0
     summary = SweepSummary(
         name=spec.name,
@@ -267,7 +288,7 @@ def run_sweep(
         figure=figure,
         summary_file=str(out / "summary.json"),
     )
-    (out / "summary.json").write_text(json.dumps(summary.to_dict(), indent=2) + "\n")
+    write_atomic(out / "summary.json", (json.dumps(summary.to_dict(), indent=2) + "\n").encode())
     return summary
 
 

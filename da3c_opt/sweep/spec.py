@@ -9,7 +9,8 @@ defaults (``[base]``), and sweeps parameters over grids or distributions::
     seed = 7                          # root seed of the sweep (integer >= 0)
     samples = 40                      # runs per grid point (default 1 when a grid exists)
     metrics = ["magnitude"]           # metrics to keep (default: all the target's metrics)
-    imports = ["my_pkg.my_targets"]   # optional modules that register extra targets
+    imports = ["my_pkg.my_targets"]   # optional modules that register extra targets (runs
+                                      #   their code: honoured only with allow_imports=True)
 
     [base]                            # fixed overrides of the target's defaults
     robot = "planar4_a"
@@ -34,6 +35,10 @@ base overrides, the run's parameters and its run seed (JSON, sorted keys). Inclu
 overrides (the issue mentions target + parameters + seed) means that editing ``[base]`` never
 lets a resumed sweep skip runs that were done under other settings.
 
+The ``name`` names the default output directory, so it must be one plain path component
+(:func:`da3c_opt.sweep.outdir.check_name`). ``imports`` executes the listed modules: a spec is
+data, so it is refused unless the caller passes ``allow_imports=True`` (``--allow-imports``).
+
 Every check runs here, before any run starts: unknown keys, target, parameter and metric names,
 wrong types, empty grids and ranges, bad distributions, a non-positive sample count →
 :class:`~da3c_opt.errors.ScenarioError` / :class:`~da3c_opt.errors.UnknownNameError` naming the
@@ -47,7 +52,7 @@ import importlib
 import json
 import math
 import sys
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -55,6 +60,7 @@ from typing import Any
 import numpy as np
 
 from da3c_opt.errors import Da3cError, ScenarioError, UnknownNameError
+from da3c_opt.sweep.outdir import check_name
 from da3c_opt.sweep.targets import SweepTarget, get_target
 
 if sys.version_info >= (3, 11):
@@ -201,14 +207,26 @@ def _is_number(x: Any) -> bool:
 
 
 def _number(raw: Any, name: str) -> float:
-    if not _is_number(raw) or not math.isfinite(float(raw)):
-        raise _fail(name, f"a finite number, got {raw!r}", raw)
-    return float(raw)
+    if not _is_number(raw):
+        raise _fail(name, f"a finite number, got {_short(raw)}", raw)
+    try:
+        value = float(raw)
+    except OverflowError:  # an integer beyond the float range
+        value = math.inf
+    if not math.isfinite(value):
+        raise _fail(name, f"a number within the float range, got {_short(raw)}", None)
+    return value
 
 
-def _integer(raw: Any, name: str, minimum: int) -> int:
-    if isinstance(raw, bool) or not isinstance(raw, int) or raw < minimum:
-        raise _fail(name, f"an integer >= {minimum}, got {raw!r}", raw)
+def _short(value: Any) -> str:
+    """``repr`` of a value, cut to 60 characters (a 400-digit integer stays readable)."""
+    text = repr(value) if not isinstance(value, int) or abs(value) < 10**50 else "a huge integer"
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def _integer(raw: Any, name: str, minimum: int, maximum: int = 2**63 - 1) -> int:
+    if isinstance(raw, bool) or not isinstance(raw, int) or not minimum <= raw <= maximum:
+        raise _fail(name, f"an integer in [{minimum}, {maximum}], got {_short(raw)}", None)
     return raw
 
 
@@ -282,6 +300,8 @@ def _parameter(name: str, raw: Any, target: SweepTarget) -> ParameterSpec:
         high = _number(raw["high"], f"{where}.high")
         if not low < high:
             raise _fail(f"{where}.high", f"high > low (the range [{low}, {high}) is empty)", high)
+        if not math.isfinite(high - low):
+            raise _fail(f"{where}.high", "a range whose width high - low is a finite float", high)
         target.check_value(name, low, f"{where}.low")
         target.check_value(name, high, f"{where}.high")
         return ParameterSpec(name, "uniform", low=low, high=high)
@@ -289,6 +309,8 @@ def _parameter(name: str, raw: Any, target: SweepTarget) -> ParameterSpec:
     std = _number(raw["std"], f"{where}.std")
     if std <= 0.0:
         raise _fail(f"{where}.std", f"a positive standard deviation, got {std}", std)
+    if not (math.isfinite(mean + 40.0 * std) and math.isfinite(mean - 40.0 * std)):
+        raise _fail(f"{where}.std", "a normal whose draws stay finite (|mean| + 40 std < 1.8e308)")
     nlow = _number(raw["low"], f"{where}.low") if "low" in raw else None
     nhigh = _number(raw["high"], f"{where}.high") if "high" in raw else None
     return _normal(name, where, target, mean, std, nlow, nhigh)
@@ -328,22 +350,41 @@ def _normal(
 
 
 def spec_from_dict(
-    data: Mapping[str, Any], name: str = "sweep", source: Path | None = None
+    data: Mapping[str, Any],
+    name: str = "sweep",
+    source: Path | None = None,
+    allow_imports: bool = False,
 ) -> SweepSpec:
-    """Validate a spec given as a dictionary (the parsed TOML); see the module docstring."""
+    """Validate a spec given as a dictionary (the parsed TOML); see the module docstring.
+
+    Args:
+        data: the parsed spec.
+        name: default name (the file stem).
+        source: the file it was read from.
+        allow_imports: import the modules of ``imports`` (runs their code); without it a spec
+            with ``imports`` is refused.
+
+    Raises:
+        ScenarioError, UnknownNameError: naming the field.
+    """
     if not isinstance(data, Mapping):
         raise _fail("spec", "a table", data)
     _check_keys(data, _TOP_KEYS, "")
     imports = data.get("imports", [])
     if not isinstance(imports, list) or not all(isinstance(m, str) for m in imports):
         raise _fail("imports", "a list of module names", imports)
+    if imports and not allow_imports:
+        raise _fail(
+            "imports",
+            "no imports: importing a module runs its code, so a spec's imports are honoured "
+            "only with --allow-imports (allow_imports=True), never in a dry run",
+            imports,
+        )
     import_modules(imports)
     if "target" not in data:
         raise _fail("target", "a target name (see da3c_opt.sweep.available_targets())")
     target = get_target(data["target"])
-    sweep_name = data.get("name", name)
-    if not isinstance(sweep_name, str) or not sweep_name:
-        raise _fail("name", "a non-empty string", sweep_name)
+    sweep_name = check_name(data.get("name", name))
     description = data.get("description", "")
     if not isinstance(description, str):
         raise _fail("description", "a string", description)
@@ -443,14 +484,36 @@ def resolve_spec_path(spec: str | Path) -> Path:
     raise ScenarioError("spec", f"an existing TOML file or a shipped spec {known}", str(spec))
 
 
-def load_spec(spec: str | Path) -> SweepSpec:
-    """Read and validate a sweep spec file (or a shipped spec by name)."""
+def load_spec(spec: str | Path, allow_imports: bool = False) -> SweepSpec:
+    """Read and validate a sweep spec file (or a shipped spec by name); ``allow_imports`` as in
+    :func:`spec_from_dict`."""
     path = resolve_spec_path(spec)
+    data = read_toml(path, "spec")
+    return spec_from_dict(data, name=path.stem, source=path, allow_imports=allow_imports)
+
+
+#: largest spec file read [bytes]
+MAX_SPEC_BYTES = 1 << 24
+
+
+def read_toml(path: Path, argument: str) -> dict[str, Any]:
+    """Parse a TOML file; unreadable, oversized, undecodable, invalid or absurdly nested files
+    raise :class:`ScenarioError` on ``argument``."""
     try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
+        with open(path, "rb") as f:
+            raw = f.read(MAX_SPEC_BYTES + 1)
+    except OSError as exc:
+        raise _fail(argument, f"a readable file; {path}: {exc.strerror}", str(path)) from None
+    if len(raw) > MAX_SPEC_BYTES:
+        raise _fail(argument, f"a file of at most {MAX_SPEC_BYTES} bytes", str(path))
+    try:
+        return tomllib.loads(raw.decode("utf-8"))
+    except UnicodeDecodeError as exc:
+        raise _fail(argument, f"UTF-8 text in {path} ({exc.reason})", str(path)) from None
     except tomllib.TOMLDecodeError as exc:
-        raise _fail("spec", f"valid TOML in {path} ({exc})", str(path)) from None
-    return spec_from_dict(data, name=path.stem, source=path)
+        raise _fail(argument, f"valid TOML in {path} ({exc})", str(path)) from None
+    except RecursionError:
+        raise _fail(argument, f"TOML in {path} nested less deeply", str(path)) from None
 
 
 # --------------------------------------------------------------------------- expansion
@@ -495,9 +558,15 @@ def make_run(spec: SweepSpec, index: int) -> RunSpec:
     return RunSpec(index, run_id_of(spec.target, spec.base, params, seed), seed, params)
 
 
+def iter_runs(spec: SweepSpec) -> Iterator[RunSpec]:
+    """The runs of the sweep one at a time, in index order (memory independent of the size)."""
+    for i in range(spec.n_runs):
+        yield make_run(spec, i)
+
+
 def expand(spec: SweepSpec) -> list[RunSpec]:
     """All runs of the sweep, in index order."""
-    runs = [make_run(spec, i) for i in range(spec.n_runs)]
+    runs = list(iter_runs(spec))
     ids = {r.run_id for r in runs}
     if len(ids) != len(runs):  # pragma: no cover - a 64-bit hash collision
         raise Da3cError("two runs of the sweep have the same run_id")
@@ -512,8 +581,10 @@ __all__ = [
     "SweepSpec",
     "expand",
     "import_modules",
+    "iter_runs",
     "load_spec",
     "make_run",
+    "read_toml",
     "resolve_spec_path",
     "run_id_of",
     "spec_from_dict",

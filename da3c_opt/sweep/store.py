@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import csv
 import io
+import os
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -28,6 +29,7 @@ from typing import Any
 
 from da3c_opt.errors import Da3cError, ScenarioError
 from da3c_opt.sweep.execute import RunRecord
+from da3c_opt.sweep.outdir import open_nofollow, prepare_out_dir
 
 BASE_COLUMNS = ("run_id", "index", "seed", "status", "error", "elapsed_s")
 PARAM_PREFIX = "param."
@@ -107,7 +109,7 @@ def record_cells(record: RunRecord, header: Sequence[str]) -> list[str]:
 
 
 def _read_rows(path: Path, header: Sequence[str] | None = None) -> Iterator[Row]:
-    with path.open("r", newline="", encoding="utf-8") as f:
+    with open_nofollow(path, "r") as f:
         reader = csv.reader(f)
         file_header = next(reader, None)
         if file_header is None:
@@ -142,24 +144,37 @@ class ResultsTable:
     def __init__(self, path: str | Path, header: Sequence[str]) -> None:
         self.path = Path(path)
         self.header = list(header)
-        self._file: io.TextIOWrapper | None = None
+        self._file: Any = None
         self._lock: Any = None
         self._rows: dict[str, Row] = {}
 
     # ------------------------------------------------------------------ lifecycle
     def open(self) -> ResultsTable:
-        self.path.parent.mkdir(parents=True, exist_ok=True)
+        """Lock and open the table (files opened without following symbolic links).
+
+        Raises:
+            OutputError: the table or its lock is a symbolic link or cannot be written.
+            ScenarioError: the table's header is another sweep's. Da3cError: it is locked.
+        """
+        prepare_out_dir(self.path.parent)
         self._acquire_lock()
-        if self.path.exists() and self.path.stat().st_size > 0:
-            self._repair_tail()
-        if self.path.exists() and self.path.stat().st_size > 0:
-            for row in _read_rows(self.path, self.header):
-                self._rows[row.run_id] = row
-            self._file = self.path.open("a", newline="", encoding="utf-8")
-        else:
-            self._file = self.path.open("w", newline="", encoding="utf-8")
-            self._write(self.header)
+        try:
+            self._file = open_nofollow(self.path, "a")
+            if self._size() > 0:
+                self._repair_tail()
+            if self._size() > 0:
+                for row in _read_rows(self.path, self.header):
+                    self._rows[row.run_id] = row
+            else:
+                self._write(self.header)
+        except BaseException:
+            self.close()
+            raise
         return self
+
+    def _size(self) -> int:
+        assert self._file is not None
+        return os.fstat(self._file.fileno()).st_size
 
     def close(self) -> None:
         if self._file is not None:
@@ -186,7 +201,7 @@ class ResultsTable:
             import fcntl
         except ImportError:  # pragma: no cover - not POSIX: no lock
             return
-        lock = (self.path.parent / (self.path.name + ".lock")).open("a")
+        lock = open_nofollow(self.path.parent / (self.path.name + ".lock"), "a")
         try:
             fcntl.flock(lock.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError:
@@ -198,7 +213,7 @@ class ResultsTable:
 
     def _repair_tail(self) -> None:
         """Cut a partial last line left by a kill in the middle of a write."""
-        with self.path.open("rb+") as f:
+        with open_nofollow(self.path, "rb+") as f:
             data = f.read()
             if data.endswith(b"\n"):
                 return

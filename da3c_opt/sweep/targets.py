@@ -139,6 +139,8 @@ class SweepTarget:
                 raise ScenarioError(
                     where, f"a{'n integer' if p.type is int else ' number'}, got {value!r}", value
                 )
+            if isinstance(value, int) and abs(value) > 2**63 - 1:
+                raise ScenarioError(where, "a number of at most 19 digits, got a huge integer")
             out = p.type(value)
             if not math.isfinite(float(out)):
                 raise ScenarioError(where, f"a finite number, got {value!r}", value)
