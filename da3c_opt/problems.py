@@ -416,7 +416,7 @@ def load(source: str | Path) -> CapabilityProblem:
         raise ScenarioError(where, "an existing problem file", where)
     try:
         raw = tomllib.loads(path.read_text(encoding="utf-8"))
-    except tomllib.TOMLDecodeError as exc:
+    except (tomllib.TOMLDecodeError, RecursionError) as exc:
         raise ScenarioError(where, f"valid TOML ({exc})") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise ScenarioError(where, f"a readable UTF-8 text file ({exc})") from None

@@ -172,17 +172,31 @@ def vertex_reference(p: DirectionalProblem, two_sided: bool = False) -> ExactRef
     Raises:
         Da3cError: the closed form and the vertex method disagree by more than
             :data:`REFERENCE_RTOL` (a bug, not a property of the problem).
+        SolverError: qhull cannot build the hull of the vertex set (``solver="qhull"``).
     """
-    from scipy.spatial import ConvexHull
+    from scipy.spatial import ConvexHull, QhullError
 
     from da3c_opt.geometry.polytopes import force_polytope
 
-    poly = force_polytope(p.J, p.hi, p.bias, p.lo)
+    # α* is linear in (hi, bias, lo): solve at unit scale (a power of two, so exactly) and scale
+    # back, so that limits far from 1 N·m neither collapse the vertex set nor upset qhull
+    top = float(max(np.max(np.abs(p.hi)), np.max(np.abs(p.lo))))
+    scale = 2.0 ** float(np.round(np.log2(top))) if top > 0.0 else 1.0
+    poly = force_polytope(p.J, p.hi / scale, p.bias / scale, p.lo / scale)
     V = poly.vertices
     if p.m == 1:
         eq = np.array([[1.0, -float(V.max())], [-1.0, float(V.min())]])
     else:
-        eq = ConvexHull(V).equations  # (f, m + 1): n·F + c <= 0 inside
+        try:
+            eq = ConvexHull(V).equations  # (f, m + 1): n·F + c <= 0 inside
+        except (QhullError, ValueError) as exc:
+            first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+            raise SolverError(
+                f"qhull cannot build the hull of the {V.shape[0]} polytope vertices ({first})",
+                backend="vertex_reference",
+                solver="qhull",
+            ) from None
+    eq = eq * np.r_[np.ones(p.m), scale]  # n·F + c·scale <= 0 at the true scale
     a_pos = _ray_exit(eq, p.d)
     alpha = a_pos
     a_neg: float | None = None

@@ -18,7 +18,10 @@ traceback; control characters of user strings echoed in the line are escaped
 
 Python warnings raised while the command runs (e.g. numpy RuntimeWarnings) are held back: on
 success each is printed as one ``da3c: warning:`` line, on failure they are dropped so that the
-error stays the only line.
+error stays the only line. When stderr is not a terminal (scripts, CI), everything else the
+command writes to stderr (progress lines, solver chatter of C libraries, worker output) is held
+back the same way (file descriptor 2 goes to a temporary file) and replayed only on success; on
+a terminal it is shown live.
 """
 
 from __future__ import annotations
@@ -30,6 +33,7 @@ import os
 import re
 import signal
 import sys
+import tempfile
 import threading
 import warnings
 from collections.abc import Iterator, Sequence
@@ -109,6 +113,43 @@ def _sigterm_unwinds() -> Iterator[None]:
         signal.signal(signal.SIGTERM, old)
 
 
+@contextlib.contextmanager
+def _held_stderr(enabled: bool) -> Iterator[list[bytes]]:
+    """While enabled, stderr (Python and fd 2) goes to a temporary file; its content is put in
+    the yielded list when the block ends."""
+    held: list[bytes] = []
+    if not enabled:
+        yield held
+        return
+    try:
+        sys.stderr.flush()
+        saved = os.dup(2)
+    except (OSError, ValueError, AttributeError):
+        yield held
+        return
+    old = sys.stderr
+    with tempfile.TemporaryFile() as tmp:
+        os.dup2(tmp.fileno(), 2)
+        sys.stderr = open(2, "w", closefd=False, errors="backslashreplace")  # noqa: SIM115
+        try:
+            yield held
+        finally:
+            with contextlib.suppress(Exception):
+                sys.stderr.flush()
+            sys.stderr = old
+            os.dup2(saved, 2)
+            os.close(saved)
+            tmp.seek(0)
+            held.append(tmp.read())
+
+
+def _stderr_is_terminal() -> bool:
+    try:
+        return os.isatty(2)
+    except OSError:  # pragma: no cover
+        return False
+
+
 def _say(line: str) -> None:
     with contextlib.suppress(OSError, ValueError):
         print(escape_control(line), file=sys.stderr, flush=True)
@@ -154,12 +195,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 1
-    with _sigterm_unwinds(), warnings.catch_warnings(record=True) as caught:
+    with (
+        _sigterm_unwinds(),
+        warnings.catch_warnings(record=True) as caught,
+        _held_stderr(not _stderr_is_terminal()) as held,
+    ):
         warnings.simplefilter("default")
         code, error = _run_command(args)
     if error is not None:
         _say(error)
         return code
+    for chunk in held:
+        with contextlib.suppress(OSError, ValueError):
+            sys.stderr.write(chunk.decode("utf-8", "backslashreplace"))
+            sys.stderr.flush()
     for w in caught:
         _say(f"da3c: warning: {w.category.__name__}: {w.message}")
     return code

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from da3c_opt._validate import FloatArray, as_positive_scalar, as_positive_vector
-from da3c_opt.errors import UnboundedError
+from da3c_opt.errors import InvalidInputError, UnboundedError
 from da3c_opt.geometry.polytopes import check_jacobian
 
 
@@ -64,27 +64,49 @@ def ellipsoid_from_matrix(M: FloatArray) -> Ellipsoid:
 def wfme_matrix(J: Any, tau_max: Any, damping: float = 0.0) -> FloatArray:
     """M^f = (J Wᵀ W Jᵀ + damping² I)⁻¹, shape (m, m) [N²] (paper ``M^f_k``).
 
+    Computed scaled, so that limits far from 1 N·m neither overflow nor underflow on the way:
+    with c = min(tau_max) and W_c = diag(c / tau_max) (entries in (0, 1]),
+    M^f = c² (J W_c² Jᵀ + (c·damping)² I)⁻¹. Singularity is a relative test on that scaled
+    matrix (smallest singular value <= 1e-14 × largest), so a tiny but full-rank problem is not
+    called singular.
+
     Args:
         J: (m, n) task Jacobian.
         tau_max: (n,) torque limits [N·m].
         damping: Tikhonov damping [1/N] that keeps M^f finite at singularities (default 0).
 
     Raises:
-        UnboundedError: J J-weighted is singular and ``damping`` is 0.
+        UnboundedError: J W² Jᵀ is singular and ``damping`` is 0.
+        InvalidInputError: ``tau_max``: M^f itself (entries ~ tau_max² [N²]) is outside the float
+            range (limits below ~1e-150 or above ~1e150 N·m).
     """
     Jm = check_jacobian(J)
     m, n = Jm.shape
     tau = as_positive_vector(tau_max, "tau_max", n)
     lam = as_positive_scalar(damping, "damping", allow_zero=True)
-    JW = Jm / tau  # J Wᵀ (W diagonal)
-    Minv = JW @ JW.T + lam**2 * np.eye(m)
-    s = np.linalg.svd(Minv, compute_uv=False)
-    if s[-1] <= 1e-14 * max(1.0, s[0]):
+    c = float(np.min(tau))
+    with np.errstate(under="ignore"):
+        JWc = Jm * (c / tau)  # c J Wᵀ, entries <= |J|
+        A = JWc @ JWc.T + (c * lam) ** 2 * np.eye(m)
+    if not np.all(np.isfinite(A)):
+        raise InvalidInputError("damping", "a damping whose square times tau_max² is finite", lam)
+    s = np.linalg.svd(A, compute_uv=False)
+    if not s[0] > 0.0 or s[-1] <= 1e-14 * s[0]:
         raise UnboundedError(
             "J", "J W² Jᵀ is singular: the WFME is unbounded (pass damping > 0 to regularise)"
         )
-    M = np.linalg.inv(Minv)
-    return 0.5 * (M + M.T)
+    with np.errstate(over="ignore", under="ignore"):
+        M = (c * np.linalg.inv(A)) * c
+        M = 0.5 * (M + M.T)
+        w = np.linalg.eigvalsh(M) if np.all(np.isfinite(M)) else np.array([np.nan])
+    if not (np.all(np.isfinite(w)) and w[0] >= np.finfo(float).tiny):
+        raise InvalidInputError(
+            "tau_max",
+            f"limits whose squares are within the float range: the WFME matrix (~ tau_max² "
+            f"[N²], min(tau_max) = {c:.3g}) {'overflows' if c > 1.0 else 'underflows'}",
+            None,
+        )
+    return M
 
 
 def wfme(J: Any, tau_max: Any, damping: float = 0.0) -> Ellipsoid:

@@ -302,6 +302,6 @@ def load_config(path: str | Path | None = None) -> E5Config:
         text = p.read_text()
     try:
         data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
+    except (tomllib.TOMLDecodeError, RecursionError) as exc:
         raise ScenarioError("scenario", f"valid TOML ({exc})") from None
     return config_from_dict(data)

@@ -204,7 +204,7 @@ def load_e1_scenario(path: str | Path | None = None) -> E1Scenario:
         raise InvalidInputError("scenario", f"an existing TOML file, got {str(p)!r}", str(p))
     try:
         data = tomllib.loads(p.read_text())
-    except tomllib.TOMLDecodeError as exc:
+    except (tomllib.TOMLDecodeError, RecursionError) as exc:
         raise ScenarioError("scenario", f"valid TOML ({exc})", str(p)) from None
     return e1_scenario_from_dict(data)
 

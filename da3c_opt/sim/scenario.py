@@ -508,7 +508,7 @@ def load_scenario(path_or_name: str | Path) -> Scenario:
     text, source = _read(path_or_name)
     try:
         data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
+    except (tomllib.TOMLDecodeError, RecursionError) as exc:
         raise ScenarioError(source, f"valid TOML ({exc})") from None
     return scenario_from_dict(data, source=source)
 
