@@ -44,3 +44,86 @@ def test_ray_and_local_tables_agree_row_by_row(tmp_path, monkeypatch):
     # resuming with the other backend finds everything done
     again = run_sweep(spec, tmp_path / "ray", workers=1, progress=False, plot=False)
     assert again.n_executed == 0 and again.n_skipped == 24
+
+
+def test_local_instance_uses_token_authentication(monkeypatch):
+    """What docs/security.md says of a local instance: Ray's token authentication is on."""
+    from ray._private.authentication.authentication_utils import is_token_auth_enabled
+
+    from da3c_opt.sweep.ray_backend import connect
+
+    monkeypatch.delenv("RAY_AUTH_MODE", raising=False)
+    assert not ray.is_initialized()
+    assert connect(None, 1)
+    try:
+        assert is_token_auth_enabled()
+
+        @ray.remote
+        def plus_one(x: int) -> int:
+            return x + 1
+
+        assert ray.get(plus_one.remote(41)) == 42  # tasks still run with auth on
+    finally:
+        ray.shutdown()
+
+
+def test_killed_driver_leaves_no_ray_process(tmp_path):
+    """SIGKILL of a driver running a local Ray instance: every process below it is gone soon."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+
+    from da3c_opt.sweep.reaper import descendants
+
+    here = Path(__file__).resolve().parent
+    spec = tmp_path / "slow.toml"
+    spec.write_text(
+        'target = "slow_echo"\nimports = ["test_sweep_targets_helper"]\nsamples = 4\n'
+        "[base]\ndelay = 60.0\n"
+    )
+    env = dict(
+        os.environ, PYTHONPATH=os.pathsep.join([str(here), os.environ.get("PYTHONPATH", "")])
+    )
+    cmd = [sys.executable, "-m", "da3c_opt", "sweep", str(spec), "--backend", "ray"]
+    cmd += ["--workers", "2", "--allow-imports", "--out", str(tmp_path / "o"), "--no-progress"]
+    proc = subprocess.Popen(
+        cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True
+    )
+    try:
+        deadline = time.monotonic() + 120
+        below: dict[int, int] = {}
+        while time.monotonic() < deadline and proc.poll() is None:
+            below = descendants(proc.pid)
+            names = [_name(p) for p in below]
+            if sum("_ray_task" in n for n in names) >= 2:  # both runs are running
+                break
+            time.sleep(0.5)
+        assert len(below) >= 4, below
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=30)
+        deadline = time.monotonic() + 20
+        while time.monotonic() < deadline and _live(below):
+            time.sleep(0.2)
+        assert not _live(below), [_name(p) for p in _live(below)]
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
+def _name(pid: int) -> str:
+    from pathlib import Path
+
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode()
+    except OSError:
+        return ""
+
+
+def _live(processes: dict[int, int]) -> list[int]:
+    from da3c_opt.sweep.reaper import _stat
+
+    return [p for p, start in processes.items() if (st := _stat(p)) is not None and st[1] == start]

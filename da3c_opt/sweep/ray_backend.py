@@ -13,6 +13,15 @@ Python that Ray runs. Each task reserves one CPU; at most ``2 × workers`` tasks
 finish. A task whose worker dies is recorded as failed with Ray's message (Ray's own retry is
 disabled so that no run is done twice).
 
+Exposure (see ``docs/security.md``): a local instance listens on several TCP ports on all
+interfaces (GCS, raylet, object manager, workers; Ray replaces a loopback node address by a
+reachable one, so it cannot be bound to 127.0.0.1), and anyone who reaches a Ray port can run
+code. Ray (2.61, the version tested) protects its ports with token authentication by default
+(token in ``~/.ray/auth_token``, mode 0600; ``RAY_AUTH_MODE=disabled`` turns it off: don't).
+The local instance runs without dashboard and lives only as long as the sweep: it is shut down
+at the end and on an exception (SIGINT, and SIGTERM in the ``da3c`` command), and a detached
+reaper (:mod:`da3c_opt.sweep.reaper`) kills what is left of it when the driver is killed.
+
 Ray is an optional dependency: ``pip install da3c_opt[ray]``.
 """
 
@@ -179,6 +188,11 @@ def run_ray(
         raise SweepBackendError(f"workers: expected an integer >= 1, got {workers!r}", "ray")
     ray = _import_ray()
     started = connect(address, workers)
+    reaper = None
+    if started and address is None:
+        from da3c_opt.sweep.reaper import descendants, start_reaper
+
+        reaper = start_reaper(os.getpid(), descendants(os.getpid()))
     try:
         if not tasks:
             return
@@ -206,6 +220,9 @@ def run_ray(
     finally:
         if started and shutdown:
             ray.shutdown()
+            from da3c_opt.sweep.reaper import stop_reaper
+
+            stop_reaper(reaper)
 
 
 __all__ = [
