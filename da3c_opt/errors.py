@@ -109,6 +109,22 @@ class OutputError(Da3cError):
         super().__init__(f"{path}: {reason}")
 
 
+class DivergenceError(Da3cError):
+    """A simulation or controller produced a physically absurd value (it diverged).
+
+    Attributes:
+        robot: the robot (or object) concerned.
+        quantity: what diverged (``"nominal force"``, ``"object speed"`` ...).
+        t: simulated time [s].
+    """
+
+    def __init__(self, robot: str, quantity: str, t: float, detail: str) -> None:
+        self.robot = robot
+        self.quantity = quantity
+        self.t = t
+        super().__init__(f"{robot}: {quantity} at t = {t:.6g} s: {detail}")
+
+
 class UnknownNameError(InvalidInputError):
     """A name (robot, backend, solver, scenario ...) is not known.
 
@@ -130,6 +146,7 @@ class ScenarioError(InvalidInputError):
 __all__ = [
     "CodegenError",
     "Da3cError",
+    "DivergenceError",
     "InfeasibleError",
     "InvalidInputError",
     "OutputError",

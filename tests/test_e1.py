@@ -99,7 +99,8 @@ def test_e1_cli_json_and_outputs(tmp_path, capsys):
     args = parser.parse_args(["--json", "--out", str(tmp_path), "--duration", "0.1", "--no-plot"])
     assert e1.run(args) == 0
     data = json.loads(capsys.readouterr().out)
-    assert set(data) == {"arms"} and set(data["arms"]) == {"A", "B", "C"}
+    assert set(data) == {"arms", "converged", "task_error_tolerance"} and data["converged"]
+    assert set(data["arms"]) == {"A", "B", "C"}
     keys = {"capability_with", "capability_without", "distance_start", "distance_end"}
     for a in data["arms"].values():
         assert set(a) == keys | {"task_error_max"}

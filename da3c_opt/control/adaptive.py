@@ -50,6 +50,7 @@ import numpy as np
 
 from da3c_opt._validate import FloatArray, as_array, as_positive_scalar, as_spd, as_vector
 from da3c_opt.control.bus import DeficiencyMessage
+from da3c_opt.control.guards import check_force
 from da3c_opt.control.lyapunov import solve_lyapunov, trace_term
 from da3c_opt.control.object_model import (
     ObjectParams,
@@ -68,7 +69,7 @@ from da3c_opt.control.saturation import (
     _mu_box,
     _mu_polytope,
 )
-from da3c_opt.errors import Da3cError, InvalidInputError
+from da3c_opt.errors import InvalidInputError
 
 SATURATIONS = ("box", "polytope")
 INTEGRATIONS = ("semi_implicit", "explicit")
@@ -660,12 +661,10 @@ class AdaptiveController:
             step_dt = self._check_dt(dt) if checked else float(dt)
             theta = theta - step_dt * self._theta_rate(z, e)
         F = z @ theta  # (f,)
-        if not float(F @ F) < 1e200:  # |F| >= 1e100, or NaN
-            raise Da3cError(
-                f"{self.name}: the control law produced a non-finite or absurd force {F} "
-                "(the adaptive gains diverged; lower the adaptation gains or the time step)"
-            )
+        check_force(self.name, float(obs.t), F, None)  # NaN, or |F| >= 1e100
         sat = self._saturate(F, obs, checked)
+        if obs.F_max is not None:  # validated by _saturate: beyond 1e3 x F_max is diverged
+            check_force(self.name, float(obs.t), F, np.asarray(obs.F_max, dtype=float))
         message = None
         K_f_new = None
         if step_dt is not None and self.config.aware and (sat.saturated or self._sigma > 0.0):

@@ -8,7 +8,12 @@ with the plain pseudo-inverse and with the null-space tracking law
 without / with), ``e1_timeseries.png``, ``e1_timeseries.csv`` and ``.npz`` (capability along F_t
 [N], ellipsoid distance and task error [m] of every arm, both runs) and ``e1_summary.json``.
 ``--json`` prints only ``{"arms": {"A"|"B"|"C": {capability_with, capability_without,
-distance_start, distance_end, task_error_max}}}``.
+distance_start, distance_end, task_error_max}}, "converged": bool, "task_error_tolerance": m}``.
+
+A run converged when every arm's largest task error ‖p_k − x_ee‖ stays within
+:data:`TASK_TOLERANCE`; otherwise (a goal out of reach, a diverging tracking) the outputs are
+still written, ``"converged": false`` is in the JSON, and the command fails with one line
+(:class:`~da3c_opt.errors.DivergenceError`, non-zero exit).
 """
 
 from __future__ import annotations
@@ -22,6 +27,17 @@ import numpy as np
 
 if TYPE_CHECKING:
     from da3c_opt.sim.planar_team import E1Result
+
+
+#: largest task error [m] of a converged E1 run (the default run stays below 1.4e-4 m) [ours]
+TASK_TOLERANCE = 1e-3
+
+
+def convergence(summary: dict[str, Any], tolerance: float = TASK_TOLERANCE) -> dict[str, Any]:
+    """``summary`` with ``"converged"`` and ``"task_error_tolerance"`` added."""
+    errors = [float(a["task_error_max"]) for a in summary["arms"].values()]
+    ok = all(np.isfinite(e) and e <= tolerance for e in errors)
+    return {**summary, "converged": bool(ok), "task_error_tolerance": tolerance}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -96,7 +112,7 @@ def run(args: Any) -> int:
         sc = sc.with_method(args.method)
     every = max(1, int(getattr(args, "record_every", 5)))
     result = run_e1(sc, record_every=every)
-    summary = result.summary()
+    summary = convergence(result.summary())
     out = Path(getattr(args, "out", "da3c_out"))
     out.mkdir(parents=True, exist_ok=True)
     write_timeseries(result, out)
@@ -111,7 +127,25 @@ def run(args: Any) -> int:
     else:
         print(format_summary(summary))
         print(f"outputs in {out}/")
+    if not summary["converged"]:
+        from da3c_opt.errors import DivergenceError
+
+        name, arm = max(summary["arms"].items(), key=lambda kv: kv[1]["task_error_max"])
+        raise DivergenceError(
+            name,
+            "task error",
+            float(sc.duration),
+            f"{arm['task_error_max']:.3g} m > tolerance {TASK_TOLERANCE:g} m: E1 did not "
+            f"converge (goal out of reach, or a step too large); outputs in {out}/",
+        )
     return 0
 
 
-__all__ = ["add_arguments", "format_summary", "run", "write_timeseries"]
+__all__ = [
+    "TASK_TOLERANCE",
+    "add_arguments",
+    "convergence",
+    "format_summary",
+    "run",
+    "write_timeseries",
+]

@@ -182,11 +182,13 @@ def e1_scenario_from_dict(data: Mapping[str, Any]) -> E1Scenario:
     F_t = _vec(task, "F_t", "task", 2)
     if np.linalg.norm(F_t) == 0:
         raise ScenarioError("task.F_t", "a non-zero direction", task["F_t"])
+    dt = _pos(sim, "dt", "simulation")
+    check_e1_step(dt, _pos(trk, "feedback", "tracking", allow_zero=True), trk.get("gain", 0.0))
     return E1Scenario(
         start=_vec(obj, "start", "object", 2),
         goal=_vec(obj, "goal", "object", 2),
         duration=_pos(sim, "duration", "simulation"),
-        dt=_pos(sim, "dt", "simulation"),
+        dt=dt,
         F_t=F_t,
         c_f=c_f,
         gain=_pos(trk, "gain", "tracking", allow_zero=True),
@@ -195,6 +197,20 @@ def e1_scenario_from_dict(data: Mapping[str, Any]) -> E1Scenario:
         arms=tuple(arms),
         method=method,
     )
+
+
+def check_e1_step(dt: float, feedback: float, gain: Any) -> None:
+    """Forward Euler of the drift feedback (K_p [1/s]) and of the tracking law (K_M [1/s]) is
+    stable for dt < 2/K_p and dt < 2/K_M (:mod:`da3c_opt.control.guards`)."""
+    from da3c_opt.control.guards import EULER_LIMIT, check_step
+
+    rates = (("feedback K_p", feedback), ("gain K_M", gain))
+    bounds = [
+        (f"1/{what} (the tracking time constant)", 1.0 / float(k), EULER_LIMIT)
+        for what, k in rates
+        if isinstance(k, (int, float)) and not isinstance(k, bool) and k > 0
+    ]
+    check_step(dt, bounds, "simulation.dt")
 
 
 def load_e1_scenario(path: str | Path | None = None) -> E1Scenario:

@@ -494,7 +494,27 @@ def scenario_from_dict(data: Mapping[str, Any], source: str = "") -> Scenario:
         events=_events(data.get("events", []), team.names),
         source=source,
     )
+    check_scenario_step(sc)
     return sc
+
+
+def check_scenario_step(sc: Scenario) -> None:
+    """Refuse a ``simulation.dt`` the integrators cannot handle stably: RK4 of the true object,
+    forward Euler of the reference model (nominal object), and the reference's frequencies
+    (bounds and their derivation in :mod:`da3c_opt.control.guards`)."""
+    from da3c_opt.control.guards import (
+        EULER_LIMIT,
+        RK4_LIMIT,
+        check_step,
+        decay_bounds,
+        nyquist_bounds,
+    )
+
+    o, n, r = sc.object.params, sc.nominal_object, sc.reference
+    omegas = list(r.omega) if r.kind == "force" else [r.rate]
+    bounds = decay_bounds("object", o.mass, o.inertia, o.mu_l, o.mu_r, RK4_LIMIT)
+    bounds += decay_bounds("reference model", n.mass, n.inertia, n.mu_l, n.mu_r, EULER_LIMIT)
+    check_step(sc.dt, bounds + nyquist_bounds("reference", omegas), "simulation.dt")
 
 
 def load_scenario(path_or_name: str | Path) -> Scenario:
