@@ -21,7 +21,7 @@ from da3c_opt.sweep import spec as spec_module
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
-import test_sweep_targets_helper  # noqa: E402,F401  (registers slow_echo in this process)
+from test_sweep_targets_helper import start_slow_sweep  # noqa: E402  (registers slow_echo)
 
 ECHO = {
     "target": "slow_echo",
@@ -88,13 +88,19 @@ def test_cli_spec_name_stays_under_the_output_root(tmp_path, monkeypatch, capsys
 
 
 # ------------------------------------------------------------------ symbolic links
-@pytest.mark.parametrize("victim_name", ["results.csv", "results.csv.lock", "sweep.json"])
-def test_results_are_never_written_through_a_symlink(tmp_path, victim_name):
+def _planted_link(tmp_path: Path, name: str) -> tuple[Path, Path]:
+    """(output dir, victim file) with OUT/name a symbolic link to the victim."""
     victim = tmp_path / "victim.txt"
     victim.write_text("precious\n")
     out = tmp_path / "out"
     out.mkdir()
-    (out / victim_name).symlink_to(victim)
+    (out / name).symlink_to(victim)
+    return out, victim
+
+
+@pytest.mark.parametrize("victim_name", ["results.csv", "results.csv.lock", "sweep.json"])
+def test_results_are_never_written_through_a_symlink(tmp_path, victim_name):
+    out, victim = _planted_link(tmp_path, victim_name)
     with pytest.raises((OutputError, ScenarioError)):
         _run(spec_from_dict(ECHO), out)
     assert victim.read_text() == "precious\n"
@@ -102,11 +108,7 @@ def test_results_are_never_written_through_a_symlink(tmp_path, victim_name):
 
 @pytest.mark.parametrize("victim_name", ["summary.json", "sweep.png"])
 def test_replaced_outputs_replace_a_link_never_its_target(tmp_path, victim_name):
-    victim = tmp_path / "victim.txt"
-    victim.write_text("precious\n")
-    out = tmp_path / "out"
-    out.mkdir()
-    (out / victim_name).symlink_to(victim)
+    out, victim = _planted_link(tmp_path, victim_name)
     run_sweep(spec_from_dict(ECHO), out, workers=1, progress=False, plot=True)
     assert victim.read_text() == "precious\n"
     assert not (out / victim_name).is_symlink() and (out / victim_name).stat().st_size > 0
@@ -206,19 +208,7 @@ def _alive(pid: int) -> bool:
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT, signal.SIGKILL])
 def test_killing_the_driver_leaves_no_worker(tmp_path, sig):
-    spec = tmp_path / "slow.toml"
-    spec.write_text(
-        'target = "slow_echo"\nimports = ["test_sweep_targets_helper"]\nsamples = 6\n'
-        "[base]\ndelay = 60.0\n"
-    )
-    env = dict(
-        os.environ, PYTHONPATH=os.pathsep.join([str(HERE), os.environ.get("PYTHONPATH", "")])
-    )
-    cmd = [sys.executable, "-m", "da3c_opt", "sweep", str(spec), "--workers", "2"]
-    cmd += ["--allow-imports", "--out", str(tmp_path / "o"), "--no-plot", "--no-progress"]
-    proc = subprocess.Popen(
-        cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True
-    )
+    proc = start_slow_sweep(tmp_path, stderr=subprocess.PIPE)
     try:
         deadline = time.monotonic() + 120
         workers: set[int] = set()

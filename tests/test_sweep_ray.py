@@ -71,27 +71,16 @@ def test_killed_driver_leaves_no_ray_process(tmp_path):
     """SIGKILL of a driver running a local Ray instance: every process below it is gone soon."""
     import os
     import signal
-    import subprocess
     import sys
     import time
     from pathlib import Path
 
     from da3c_opt.sweep.reaper import descendants
 
-    here = Path(__file__).resolve().parent
-    spec = tmp_path / "slow.toml"
-    spec.write_text(
-        'target = "slow_echo"\nimports = ["test_sweep_targets_helper"]\nsamples = 4\n'
-        "[base]\ndelay = 60.0\n"
-    )
-    env = dict(
-        os.environ, PYTHONPATH=os.pathsep.join([str(here), os.environ.get("PYTHONPATH", "")])
-    )
-    cmd = [sys.executable, "-m", "da3c_opt", "sweep", str(spec), "--backend", "ray"]
-    cmd += ["--workers", "2", "--allow-imports", "--out", str(tmp_path / "o"), "--no-progress"]
-    proc = subprocess.Popen(
-        cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True
-    )
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from test_sweep_targets_helper import start_slow_sweep
+
+    proc = start_slow_sweep(tmp_path, "--backend", "ray")
     try:
         deadline = time.monotonic() + 120
         below: dict[int, int] = {}

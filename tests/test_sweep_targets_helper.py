@@ -46,3 +46,27 @@ SLOW_ECHO = register_target(
     ),
     replace=True,
 )
+
+
+def start_slow_sweep(tmp_path: Any, *options: str, stderr: Any = None) -> Any:
+    """``da3c sweep`` of slow_echo runs (60 s each) as a subprocess in its own session."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    here = str(Path(__file__).resolve().parent)
+    spec = Path(tmp_path) / "slow.toml"
+    spec.write_text(
+        'target = "slow_echo"\nimports = ["test_sweep_targets_helper"]\nsamples = 6\n'
+        "[base]\ndelay = 60.0\n"
+    )
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([here, os.environ.get("PYTHONPATH", "")]))
+    cmd = [sys.executable, "-m", "da3c_opt", "sweep", str(spec), "--workers", "2", *options]
+    cmd += ["--allow-imports", "--out", str(Path(tmp_path) / "o"), "--no-plot", "--no-progress"]
+    return subprocess.Popen(
+        cmd,
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL if stderr is None else stderr,
+        start_new_session=True,
+    )
