@@ -88,10 +88,10 @@ def test_cli_spec_name_stays_under_the_output_root(tmp_path, monkeypatch, capsys
 
 
 # ------------------------------------------------------------------ symbolic links
-def _planted_link(tmp_path: Path, name: str) -> tuple[Path, Path]:
+def _planted_link(tmp_path: Path, name: str, content: str = "precious\n") -> tuple[Path, Path]:
     """(output dir, victim file) with OUT/name a symbolic link to the victim."""
     victim = tmp_path / "victim.txt"
-    victim.write_text("precious\n")
+    victim.write_text(content)
     out = tmp_path / "out"
     out.mkdir()
     (out / name).symlink_to(victim)
@@ -99,11 +99,12 @@ def _planted_link(tmp_path: Path, name: str) -> tuple[Path, Path]:
 
 
 @pytest.mark.parametrize("victim_name", ["results.csv", "results.csv.lock", "sweep.json"])
-def test_results_are_never_written_through_a_symlink(tmp_path, victim_name):
-    out, victim = _planted_link(tmp_path, victim_name)
+@pytest.mark.parametrize("content", ["", "precious\n"])
+def test_results_are_never_written_through_a_symlink(tmp_path, victim_name, content):
+    out, victim = _planted_link(tmp_path, victim_name, content)
     with pytest.raises((OutputError, ScenarioError)):
         _run(spec_from_dict(ECHO), out)
-    assert victim.read_text() == "precious\n"
+    assert victim.read_text() == content
 
 
 @pytest.mark.parametrize("victim_name", ["summary.json", "sweep.png"])
