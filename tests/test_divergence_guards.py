@@ -83,24 +83,35 @@ def _with_dt_e1(tmp_path: Path, dt: float) -> Path:
     return p
 
 
-def test_diverging_controller_is_stopped_at_the_plausibility_bound(monkeypatch):
+@pytest.mark.parametrize("engine", ["python", "generated"])
+def test_diverging_controller_is_stopped_at_the_plausibility_bound(monkeypatch, engine):
     # dt = 0.25 s passes the step bounds (they concern the object and the reference model) but
     # the adaptation diverges; the run must stop once |F| > 1e3 F_max, naming robot and time
     sc = dataclasses.replace(load_scenario("e2"), dt=0.25)
+    if engine == "generated":
+        from da3c_opt.symbolic.codegen import find_compiler
+
+        if find_compiler() is None:
+            pytest.skip("no C compiler")
     with pytest.raises(DivergenceError) as info:
-        simulate(sc, "aware", duration=20.0, engine="python")
+        simulate(sc, "aware", duration=20.0, engine=engine)
     err = info.value
     assert err.quantity == "nominal force" and err.robot in sc.team.names
     assert "1000 x F_max" in str(err) and f"t = {err.t:.6g} s" in str(err)
     # ground truth: up to the step before, every nominal force is within the bound ...
-    before = simulate(sc, "aware", duration=err.t - sc.dt, engine="python")
+    before = simulate(sc, "aware", duration=err.t - sc.dt, engine=engine)
     F_max = float(np.max(sc.team.F_max))
     assert np.max(np.abs(before.F_nominal)) <= guards.FORCE_FACTOR * F_max
     # ... and the old guard (|F| >= 1e100 only) would have integrated on, to a later time
-    monkeypatch.setattr(guards, "FORCE_FACTOR", np.inf)
-    with pytest.raises(DivergenceError) as late:
-        simulate(sc, "aware", duration=20.0, engine="python")
-    assert late.value.t > err.t
+    if engine == "python":
+        monkeypatch.setattr(guards, "FORCE_FACTOR", np.inf)
+        with pytest.raises(DivergenceError) as late:
+            simulate(sc, "aware", duration=20.0, engine="python")
+        assert late.value.t > err.t
+    else:  # the generated engine stops at the same step, on the same robot, as the reference
+        with pytest.raises(DivergenceError) as ref:
+            simulate(sc, "aware", duration=20.0, engine="python")
+        assert (ref.value.robot, ref.value.t) == (err.robot, err.t)
 
 
 def test_check_force_units():

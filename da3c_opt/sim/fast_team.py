@@ -29,7 +29,8 @@ from typing import Any
 import numpy as np
 
 from da3c_opt._validate import FloatArray
-from da3c_opt.errors import Da3cError, InvalidInputError
+from da3c_opt.control.guards import ABSURD_FORCE_SQ, FORCE_FACTOR, check_force
+from da3c_opt.errors import InvalidInputError
 from da3c_opt.sim.scenario import BusSpec, Scenario
 
 ENGINES = ("python", "generated", "casadi", "auto")
@@ -261,14 +262,13 @@ def simulate_generated(
         Yn = Y[:n]
         R = Yn[:, 6:].reshape(n, K, ROBOT_OUT)
         FF = R[:, :, 12]
-        for j in range(K):
-            if on[j] and not (FF[:, j] < 1e200).all():
-                i = int(np.argmin(FF[:, j] < 1e200))
-                raise Da3cError(
-                    f"{names[j]}: the control law produced a non-finite or absurd force "
-                    f"{R[i, j, 3:5]} (the adaptive gains diverged; lower the adaptation gains "
-                    "or the time step)"
-                )
+        for j in range(K):  # the plausibility guard of the controller (control/guards.py)
+            ok = (FF[:, j] < ABSURD_FORCE_SQ) & (
+                np.max(np.abs(R[:, j, 3:5]), axis=1) <= FORCE_FACTOR * float(np.max(F_lim[j]))
+            )
+            if on[j] and not ok.all():
+                i = int(np.argmin(ok))
+                check_force(names[j], (k + i) * dt, R[i, j, 3:5], F_lim[j])
         sl = slice(k, k + n)
         pose_l[sl] = Yn[:, 0:3]
         xdot_l[sl] = Yn[:, 3:6]
