@@ -94,6 +94,37 @@ class CodegenError(Da3cError):
         super().__init__(message)
 
 
+class OutputError(Da3cError):
+    """An output file or directory cannot be written safely or at all (a symbolic link, a file
+    where a directory is expected, permission denied, disk full, read-only file system).
+
+    Attributes:
+        path: the path concerned.
+        reason: what went wrong, in words.
+    """
+
+    def __init__(self, path: Any, reason: str) -> None:
+        self.path = path
+        self.reason = reason
+        super().__init__(f"{path}: {reason}")
+
+
+class DivergenceError(Da3cError):
+    """A simulation or controller produced a physically absurd value (it diverged).
+
+    Attributes:
+        robot: the robot (or object) concerned.
+        quantity: what diverged (``"nominal force"``, ``"object speed"`` ...).
+        t: simulated time [s].
+    """
+
+    def __init__(self, robot: str, quantity: str, t: float, detail: str) -> None:
+        self.robot = robot
+        self.quantity = quantity
+        self.t = t
+        super().__init__(f"{robot}: {quantity} at t = {t:.6g} s: {detail}")
+
+
 class UnknownNameError(InvalidInputError):
     """A name (robot, backend, solver, scenario ...) is not known.
 
@@ -115,8 +146,10 @@ class ScenarioError(InvalidInputError):
 __all__ = [
     "CodegenError",
     "Da3cError",
+    "DivergenceError",
     "InfeasibleError",
     "InvalidInputError",
+    "OutputError",
     "ScenarioError",
     "SolverError",
     "UnboundedError",
