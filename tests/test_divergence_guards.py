@@ -14,9 +14,9 @@ import pytest
 from da3c_opt.cli import main
 from da3c_opt.control import guards
 from da3c_opt.errors import DivergenceError, ScenarioError
-from da3c_opt.sim.planar_team import SCENARIO_PATH, load_e1_scenario
-from da3c_opt.sim.scenario import load_scenario
-from da3c_opt.sim.team import simulate
+from da3c_opt.experiments.e1 import SCENARIO_PATH, load_e1_scenario
+from da3c_opt.team.loop import simulate
+from da3c_opt.team.scenario import load_scenario
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "da3c_opt" / "scenarios"
 
