@@ -98,12 +98,15 @@ def as_flag(value: Any, name: str) -> bool:
     raise InvalidInputError(name, f"a boolean (True or False), got {type(value).__name__}", value)
 
 
-def float_list(value: Any, name: str, size: int, column: bool = False) -> list[float]:
+def float_list(
+    value: Any, name: str, size: int, column: bool = False, huge_ok: bool = False
+) -> list[float]:
     """A finite vector of ``size`` entries as a list of Python floats, with the checks and
     messages of :func:`as_vector` at the cost of a few Python operations for small vectors.
 
     With ``column``, an (size, 1) column is accepted too and flattened (pycapacity's convention
-    for limits).
+    for limits). Finite entries whose sum overflows are refused as out of range, unless
+    ``huge_ok`` (for values that are only rescaled, such as directions).
     """
     if type(value) is np.ndarray and value.dtype == np.float64 and value.ndim == 1:
         lst = value.tolist()
@@ -119,7 +122,7 @@ def float_list(value: Any, name: str, size: int, column: bool = False) -> list[f
         lst = as_array(arr, name, ndim=1, shape=(size,)).tolist()
     if len(lst) != size:
         raise InvalidInputError(name, f"shape ({size},), got {np.shape(value)}", value)
-    if not math.isfinite(sum(lst)):
+    if not math.isfinite(sum(lst)) and not (huge_ok and all(map(math.isfinite, lst))):
         raise not_finite_error(lst, name, value)
     return lst
 
@@ -131,7 +134,7 @@ def unit_floats(value: Any, name: str, size: int, tol: float = 1e-12) -> list[fl
     overflows or underflows (``[1e200, 1e200]`` is a valid direction). Norm <= ``tol`` is refused
     as zero.
     """
-    lst = float_list(value, name, size)
+    lst = float_list(value, name, size, huge_ok=True)
     norm = math.hypot(*lst)  # scaled internally: neither overflows nor underflows
     if norm > tol:
         return [x / norm for x in lst]

@@ -237,9 +237,15 @@ def _numbers(raw: dict[str, Any], key: str, where: str) -> tuple[float, ...]:
     for i, v in enumerate(value):
         if isinstance(v, bool) or not isinstance(v, (int, float)):
             raise ScenarioError(f"{where}: {key}[{i}]", "a number", v)
-        if not math.isfinite(float(v)):
+        try:
+            x = float(v)
+        except OverflowError:  # a TOML integer beyond the float range
+            raise ScenarioError(
+                f"{where}: {key}[{i}]", "a number within the float range", v
+            ) from None
+        if not math.isfinite(x):
             raise ScenarioError(f"{where}: {key}[{i}]", "a finite number", v)
-        out.append(float(v))
+        out.append(x)
     return tuple(out)
 
 

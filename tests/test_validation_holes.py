@@ -1,6 +1,5 @@
-"""Validation holes in files another branch is rewriting (capability/api.py, _validate.py,
-geometry/polytopes.py). Each test states the wanted behaviour and is expected to fail (strict
-xfail) until that rewrite lands; then the marker must go."""
+"""Inputs at the edges of the capability calls: huge directions, real booleans, non-numeric
+arrays, tiny but full-rank Jacobians, tiny limits and huge integers in problem files."""
 
 from __future__ import annotations
 
@@ -15,14 +14,12 @@ J = np.array([[1.0, 0.5, 0.2], [0.1, 1.0, 0.3]])
 T = np.ones(3)
 
 
-@pytest.mark.xfail(strict=True, reason="direction normalised by its norm, which overflows")
 def test_huge_direction_is_a_valid_direction():
     ref = max_force_along(J, T, [1.0, 1.0]).magnitude
     assert max_force_along(J, T, [1e200, 1e200]).magnitude == pytest.approx(ref, rel=1e-14)
     assert max_force_along(J, T, [1e308, 1e308]).magnitude == pytest.approx(ref, rel=1e-14)
 
 
-@pytest.mark.xfail(strict=True, reason="two_sided accepts any truthy value (1, 'no')")
 @pytest.mark.parametrize("flag", [1, 0, "no", None, 2.0])
 def test_two_sided_must_be_a_real_boolean(flag):
     with pytest.raises(InvalidInputError) as info:
@@ -30,7 +27,6 @@ def test_two_sided_must_be_a_real_boolean(flag):
     assert info.value.argument == "two_sided"
 
 
-@pytest.mark.xfail(strict=True, reason="boolean and time arrays pass as numbers")
 @pytest.mark.parametrize(
     "tau",
     [np.array([True, True, True]), np.array([1, 1, 1], dtype="timedelta64[s]")],
@@ -42,15 +38,14 @@ def test_boolean_and_time_arrays_are_not_numbers(tau):
     assert info.value.argument == "tau_max"
 
 
-@pytest.mark.xfail(strict=True, reason="absolute rank test: a tiny but full-rank J is refused")
 def test_tiny_full_rank_jacobian_has_a_bounded_polytope():
-    Jd = np.array([[1.0, 0.0], [0.0, 1e-9]])
+    Jd = 1e-12 * np.array([[1.0, 0.0], [0.0, 0.5]])
     V = force_polytope(Jd, np.ones(2)).vertices
-    # Jᵀ F within ±1 per joint: the box |F_x| <= 1, |F_y| <= 1e9
-    assert np.allclose(np.sort(np.abs(V[:, 1])), 1e9)
+    # Jᵀ F within ±1 per joint: the box |F_x| <= 1e12, |F_y| <= 2e12
+    np.testing.assert_allclose(np.sort(np.abs(V[:, 0])), 1e12, rtol=1e-12)
+    np.testing.assert_allclose(np.sort(np.abs(V[:, 1])), 2e12, rtol=1e-12)
 
 
-@pytest.mark.xfail(strict=True, reason="absolute vertex tolerance collapses small polytopes")
 @pytest.mark.parametrize("scale", [1e-100, 1e-20])
 def test_polytope_vertices_scale_with_the_limits(scale):
     ref = force_polytope(J, T).vertices
@@ -59,7 +54,6 @@ def test_polytope_vertices_scale_with_the_limits(scale):
     np.testing.assert_allclose(np.sort(got, axis=0) / scale, np.sort(ref, axis=0), rtol=1e-12)
 
 
-@pytest.mark.xfail(strict=True, reason="a 400-digit integer in a problem file: OverflowError")
 def test_huge_integer_in_a_problem_file_is_a_scenario_error(tmp_path):
     from pathlib import Path
 
