@@ -34,7 +34,7 @@ E4 = ["sim", "e4", "--scenario", str(DATA / "e4_short.toml"), "--no-plot"]
 #: name -> ``da3c`` arguments (``--out`` and ``--json`` are added)
 CASES: dict[str, list[str]] = {
     "e1": ["sim", "e1", "--duration", "0.4", "--no-plot", "--record-every", "3"],
-    "e1_qp": ["sim", "e1", "--duration", "0.2", "--no-plot", "--method", "qp"],
+    "e1_qp": ["sim", "e1", "--duration", "0.5", "--no-plot", "--method", "qp"],
     "e2_python": ["sim", "e2", "--duration", "0.5", "--no-plot", "--engine", "python"],
     "e2_generated": ["sim", "e2", "--duration", "0.5", "--no-plot", "--engine", "generated"],
     "e3": ["sim", "e3", "--duration", "0.3", "--no-plot"],
