@@ -15,6 +15,13 @@ from da3c_opt.capability.registry import (
     register_lazy_backend,
 )
 from da3c_opt.capability.result import CapabilityResult
+from da3c_opt.capability.team import (
+    TeamCapabilityResult,
+    TeamPolytope,
+    team_max_box,
+    team_max_wrench_along,
+    team_wrench_polytope,
+)
 
 # optional backends, imported on first use (see registry.register_lazy_backend)
 register_lazy_backend("cvxpy", "da3c_opt.capability.cvxpy_backend", "cvxpy")
@@ -23,6 +30,8 @@ register_lazy_backend("casadi", "da3c_opt.capability.casadi_backend", "casadi")
 __all__ = [
     "BoxResult",
     "CapabilityResult",
+    "TeamCapabilityResult",
+    "TeamPolytope",
     "agreement",
     "available_backends",
     "available_solvers",
@@ -32,4 +41,7 @@ __all__ = [
     "max_force_along",
     "max_force_along_batch",
     "max_force_closed_form",
+    "team_max_box",
+    "team_max_wrench_along",
+    "team_wrench_polytope",
 ]
