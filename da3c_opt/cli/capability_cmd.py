@@ -69,6 +69,11 @@ def register(sub: Any) -> None:
         "--strict", action="store_true", help="exit 1 if any entry failed or is outside tolerance"
     )
     c.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    c.add_argument(
+        "--deficiency",
+        action="store_true",
+        help="compare the control-deficiency backends instead (da3c_opt.control.deficiency)",
+    )
     c.set_defaults(func=run_compare)
 
     g = sub.add_parser(
@@ -255,6 +260,10 @@ def run_compare(args: argparse.Namespace) -> int:
         else:
             print("\n".join(names))
         return 0
+    if getattr(args, "deficiency", False):
+        from da3c_opt.cli.deficiency_cmd import run_compare_deficiency
+
+        return run_compare_deficiency(args)
     if args.repeat < 1:
         raise InvalidInputError("--repeat", "an integer >= 1", args.repeat)
     specs = args.problems or builtin_problems()

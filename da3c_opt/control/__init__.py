@@ -12,6 +12,7 @@ from da3c_opt.control.adaptive import (
 )
 from da3c_opt.control.baseline import AgnosticController, agnostic_config
 from da3c_opt.control.bus import CommunicationBus, DeficiencyMessage
+from da3c_opt.control.deficiency_problem import DeficiencyResult, deficiency
 from da3c_opt.control.exchange import step_team
 from da3c_opt.control.ideal_gains import ideal_gains, ideal_gains_for_team, team_matrices
 from da3c_opt.control.lyapunov import lyapunov_function, solve_lyapunov
@@ -44,6 +45,7 @@ __all__ = [
     "ControlOutput",
     "ControllerState",
     "DeficiencyMessage",
+    "DeficiencyResult",
     "Gains",
     "ObjectParams",
     "Observation",
@@ -54,6 +56,7 @@ __all__ = [
     "agnostic_config",
     "clip_box",
     "clip_polytope",
+    "deficiency",
     "erode_polytope",
     "generalized_mass",
     "grasp_wrench_map",
