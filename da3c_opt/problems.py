@@ -21,6 +21,7 @@ File format (see ``docs/problems.md``)::
     direction = [0.0, 0.0, -1.0]          # task direction, len(rows) values, non-zero
     rows = [0, 1, 2]                      # optional rows of the 6×n J (default robot.task_rows)
     tau_max = [...]                       # optional torque-limit override [N·m], n values
+    tau_min = [...]                       # optional lower limits [N·m] (default −tau_max)
     two_sided = false                     # optional (default false: same-sense reading)
 
 Built-in problems ship inside the package (``da3c_opt/data/problems``); the top-level
@@ -61,8 +62,11 @@ _ALLOWED = {
     "direction",
     "rows",
     "tau_max",
+    "tau_min",
     "two_sided",
 }
+#: keys of the robot-and-state part of a problem (shared with the team format)
+ROBOT_KEYS = {"robot", "urdf", "ee_frame", "q", "dq", "ddq", "rows", "tau_max", "tau_min"}
 
 
 @dataclass(frozen=True)
@@ -75,6 +79,7 @@ class CapabilityInputs:
         bias: (n,) dynamics bias H q̈ + C q̇ + G [N·m].
         direction: (m,) task direction as written in the file (not normalised).
         two_sided: whether the force may point against ``direction``.
+        tau_min: (n,) lower torque limits [N·m], or ``None`` for −tau_max.
     """
 
     J: FloatArray
@@ -82,6 +87,7 @@ class CapabilityInputs:
     bias: FloatArray
     direction: FloatArray
     two_sided: bool
+    tau_min: FloatArray | None = None
 
 
 @dataclass(frozen=True)
@@ -101,6 +107,7 @@ class CapabilityProblem:
         tau_max: (n,) torque-limit override [N·m], or ``None`` for the robot's own limits.
         two_sided: allow the force against the direction too (default ``False``).
         description: free text.
+        tau_min: (n,) lower torque limits [N·m], or ``None`` for −tau_max.
         source: the file the problem was read from (``None`` when built in code).
     """
 
@@ -117,6 +124,7 @@ class CapabilityProblem:
     two_sided: bool = False
     description: str = ""
     source: str | None = None
+    tau_min: tuple[float, ...] | None = None
 
     @property
     def robot_label(self) -> str:
@@ -169,6 +177,7 @@ class CapabilityProblem:
             bias=np.asarray(bias, dtype=float),
             direction=np.asarray(self.direction, dtype=float),
             two_sided=self.two_sided,
+            tau_min=None if self.tau_min is None else np.asarray(self.tau_min, dtype=float),
         )
 
     def solve(self, backend: str = "closed_form", solver: str | None = None) -> Any:
@@ -187,6 +196,7 @@ class CapabilityProblem:
             x.bias,
             backend=backend,
             solver=solver,
+            tau_min=x.tau_min,
             two_sided=x.two_sided,
         )
 
@@ -203,6 +213,7 @@ class CapabilityProblem:
             "direction": list(self.direction),
             "rows": None if self.rows is None else list(self.rows),
             "tau_max": None if self.tau_max is None else list(self.tau_max),
+            "tau_min": None if self.tau_min is None else list(self.tau_min),
             "two_sided": self.two_sided,
             "description": self.description,
             "source": self.source,
@@ -250,6 +261,115 @@ def _string(raw: dict[str, Any], key: str, where: str) -> str:
     return value
 
 
+@dataclass(frozen=True)
+class RobotState:
+    """The robot-and-state part of a problem table (see :func:`parse_robot_state`)."""
+
+    robot: str | None
+    urdf: str | None
+    ee_frame: str | None
+    model: Any
+    q: tuple[float, ...]
+    dq: tuple[float, ...]
+    ddq: tuple[float, ...]
+    rows: tuple[int, ...] | None
+    tau_max: tuple[float, ...] | None
+    tau_min: tuple[float, ...] | None
+
+
+def _parse_robot(
+    raw: dict[str, Any], where: str, base_dir: Path | None
+) -> tuple[str | None, str | None, str | None]:
+    if ("robot" in raw) == ("urdf" in raw):
+        raise ScenarioError(
+            f"{where}: robot", "exactly one of 'robot' (a built-in name) or 'urdf' (a file)", None
+        )
+    if "robot" in raw:
+        from da3c_opt.robots import builtin_names
+
+        robot = _string(raw, "robot", where)
+        if robot not in builtin_names():
+            raise UnknownNameError(f"{where}: robot", robot, builtin_names())
+        if "ee_frame" in raw:
+            raise ScenarioError(
+                f"{where}: ee_frame", "no ee_frame for a built-in robot (only with 'urdf')", None
+            )
+        return robot, None, None
+    urdf_s = _string(raw, "urdf", where)
+    if "ee_frame" not in raw:
+        raise ScenarioError(f"{where}: ee_frame", "an end-effector frame with 'urdf'", None)
+    ee_frame = _string(raw, "ee_frame", where)
+    p = Path(urdf_s).expanduser()
+    if not p.is_absolute():
+        p = (base_dir or Path.cwd()) / p
+    if not p.is_file():
+        raise ScenarioError(f"{where}: urdf", f"an existing URDF file, got {str(p)!r}", urdf_s)
+    return None, str(p.resolve()), ee_frame
+
+
+def _parse_rows(raw: dict[str, Any], where: str) -> tuple[int, ...] | None:
+    if "rows" not in raw:
+        return None
+    r = raw["rows"]
+    if (
+        not isinstance(r, list)
+        or not r
+        or any(isinstance(i, bool) or not isinstance(i, int) for i in r)
+    ):
+        raise ScenarioError(f"{where}: rows", "a non-empty array of integers in 0..5", r)
+    if len(set(r)) != len(r) or any(i < 0 or i > 5 for i in r):
+        raise ScenarioError(f"{where}: rows", "distinct row indices in 0..5", r)
+    return tuple(int(i) for i in r)
+
+
+def parse_robot_state(
+    raw: dict[str, Any], where: str = "<problem>", base_dir: Path | None = None
+) -> RobotState:
+    """Validate the robot and state keys (:data:`ROBOT_KEYS`) of a problem table.
+
+    Raises:
+        ScenarioError: missing or malformed keys, lengths that do not fit the robot.
+        UnknownNameError: an unknown built-in robot.
+    """
+    if "q" not in raw:
+        raise ScenarioError(f"{where}: q", "this required key to be present", None)
+    robot, urdf, ee_frame = _parse_robot(raw, where, base_dir)
+    # the robot decides n: load it first, so that lengths are checked against it
+    try:
+        model = _robot_model(robot, urdf, ee_frame, None)
+    except UnknownNameError as exc:
+        raise UnknownNameError(f"{where}: {exc.argument}", str(exc.value), exc.known) from None
+    except Da3cError as exc:
+        field = "robot" if robot else "urdf"
+        raise ScenarioError(f"{where}: {field}", f"a loadable robot ({exc})") from None
+    n = int(model.n)
+    label = robot if robot is not None else str(urdf)
+
+    def vector(key: str, default: float | None = None) -> tuple[float, ...] | None:
+        if key not in raw:
+            return None if default is None else (default,) * n
+        v = _numbers(raw, key, where)
+        if len(v) != n:
+            raise ScenarioError(
+                f"{where}: {key}", f"{n} values for robot {label!r} (n = {n}), got {len(v)}", v
+            )
+        return v
+
+    tau_max = vector("tau_max")
+    if tau_max is not None and any(t <= 0 for t in tau_max):
+        raise ScenarioError(f"{where}: tau_max", "strictly positive limits [N·m]", tau_max)
+    tau_min = vector("tau_min")
+    if tau_min is not None:
+        hi = tau_max if tau_max is not None else tuple(float(t) for t in model.tau_max)
+        if any(lo >= h for lo, h in zip(tau_min, hi, strict=True)):
+            raise ScenarioError(f"{where}: tau_min", "tau_min < tau_max on every joint", tau_min)
+    q, dq, ddq = vector("q"), vector("dq", 0.0), vector("ddq", 0.0)
+    assert q is not None and dq is not None and ddq is not None
+    return RobotState(
+        robot, urdf, ee_frame, model, q, dq, ddq, _parse_rows(raw, where), tau_max, tau_min
+    )
+
+
 def parse(
     raw: dict[str, Any], where: str = "<problem>", base_dir: Path | None = None
 ) -> CapabilityProblem:
@@ -275,89 +395,22 @@ def parse(
     for key in ("q", "direction"):
         if key not in raw:
             raise ScenarioError(f"{where}: {key}", "this required key to be present", None)
-    if ("robot" in raw) == ("urdf" in raw):
-        raise ScenarioError(
-            f"{where}: robot", "exactly one of 'robot' (a built-in name) or 'urdf' (a file)", None
-        )
-
-    robot: str | None = None
-    urdf: str | None = None
-    ee_frame: str | None = None
-    if "robot" in raw:
-        from da3c_opt.robots import builtin_names
-
-        robot = _string(raw, "robot", where)
-        if robot not in builtin_names():
-            raise UnknownNameError(f"{where}: robot", robot, builtin_names())
-        if "ee_frame" in raw:
-            raise ScenarioError(
-                f"{where}: ee_frame", "no ee_frame for a built-in robot (only with 'urdf')", None
-            )
-    else:
-        urdf_s = _string(raw, "urdf", where)
-        if "ee_frame" not in raw:
-            raise ScenarioError(f"{where}: ee_frame", "an end-effector frame with 'urdf'", None)
-        ee_frame = _string(raw, "ee_frame", where)
-        p = Path(urdf_s).expanduser()
-        if not p.is_absolute():
-            p = (base_dir or Path.cwd()) / p
-        if not p.is_file():
-            raise ScenarioError(f"{where}: urdf", f"an existing URDF file, got {str(p)!r}", urdf_s)
-        urdf = str(p.resolve())
-
-    # the robot decides n: load it first, so that lengths are checked against it
-    try:
-        model = _robot_model(robot, urdf, ee_frame, None)
-    except UnknownNameError as exc:
-        raise UnknownNameError(f"{where}: {exc.argument}", str(exc.value), exc.known) from None
-    except Da3cError as exc:
-        field = "robot" if robot else "urdf"
-        raise ScenarioError(f"{where}: {field}", f"a loadable robot ({exc})") from None
-    n = int(model.n)
-    label = robot if robot is not None else str(urdf)
-
-    def check_length(key: str, v: tuple[float, ...]) -> None:
-        if len(v) != n:
-            raise ScenarioError(
-                f"{where}: {key}", f"{n} values for robot {label!r} (n = {n}), got {len(v)}", v
-            )
-
-    q = _numbers(raw, "q", where)
-    check_length("q", q)
-    dq = _numbers(raw, "dq", where) if "dq" in raw else (0.0,) * n
-    check_length("dq", dq)
-    ddq = _numbers(raw, "ddq", where) if "ddq" in raw else (0.0,) * n
-    check_length("ddq", ddq)
+    st = parse_robot_state(raw, where, base_dir)
     direction = _numbers(raw, "direction", where)
     if math.sqrt(sum(x * x for x in direction)) <= 1e-12:
         raise ScenarioError(f"{where}: direction", "a non-zero direction", list(direction))
-
-    rows: tuple[int, ...] | None = None
-    if "rows" in raw:
-        r = raw["rows"]
-        if (
-            not isinstance(r, list)
-            or not r
-            or any(isinstance(i, bool) or not isinstance(i, int) for i in r)
-        ):
-            raise ScenarioError(f"{where}: rows", "a non-empty array of integers in 0..5", r)
-        if len(set(r)) != len(r) or any(i < 0 or i > 5 for i in r):
-            raise ScenarioError(f"{where}: rows", "distinct row indices in 0..5", r)
-        rows = tuple(int(i) for i in r)
-        if len(direction) != len(rows):
-            raise ScenarioError(
-                f"{where}: direction",
-                f"{len(rows)} values (one per row of 'rows'), got {len(direction)}",
-                list(direction),
-            )
-
-    tau_max: tuple[float, ...] | None = None
-    if "tau_max" in raw:
-        tau_max = _numbers(raw, "tau_max", where)
-        check_length("tau_max", tau_max)
-        if any(t <= 0 for t in tau_max):
-            raise ScenarioError(f"{where}: tau_max", "strictly positive limits [N·m]", tau_max)
-
+    rows = st.rows if st.rows is not None else tuple(st.model.task_rows)
+    if len(direction) != len(rows):
+        which = (
+            "one per row of 'rows'"
+            if st.rows is not None
+            else (f"the robot's task rows {list(rows)}")
+        )
+        raise ScenarioError(
+            f"{where}: direction",
+            f"{len(rows)} values ({which}), got {len(direction)}",
+            list(direction),
+        )
     two_sided = raw.get("two_sided", False)
     if not isinstance(two_sided, bool):
         raise ScenarioError(f"{where}: two_sided", "true or false", two_sided)
@@ -366,28 +419,21 @@ def parse(
         raise ScenarioError(f"{where}: description", "a string", description)
     default_name = Path(where).stem if where.endswith(".toml") else where
     name = _string(raw, "name", where) if "name" in raw else default_name
-
-    if rows is None and len(direction) != len(model.task_rows):
-        raise ScenarioError(
-            f"{where}: direction",
-            f"{len(model.task_rows)} values (the robot's task rows {list(model.task_rows)}), "
-            f"got {len(direction)}",
-            list(direction),
-        )
     return CapabilityProblem(
         name=name,
-        robot=robot,
-        urdf=urdf,
-        ee_frame=ee_frame,
-        q=q,
-        dq=dq,
-        ddq=ddq,
+        robot=st.robot,
+        urdf=st.urdf,
+        ee_frame=st.ee_frame,
+        q=st.q,
+        dq=st.dq,
+        ddq=st.ddq,
         direction=direction,
-        rows=rows,
-        tau_max=tau_max,
+        rows=st.rows,
+        tau_max=st.tau_max,
         two_sided=two_sided,
         description=description,
         source=where,
+        tau_min=st.tau_min,
     )
 
 
@@ -445,6 +491,9 @@ __all__ = [
     "CapabilityProblem",
     "builtin_problem_path",
     "builtin_problems",
+    "ROBOT_KEYS",
+    "RobotState",
     "load",
     "parse",
+    "parse_robot_state",
 ]

@@ -19,6 +19,7 @@ from da3c_opt.errors import Da3cError
 #: subcommand modules, in the order they appear in ``da3c --help``
 COMMAND_MODULES = [
     "da3c_opt.cli.capability_cmd",
+    "da3c_opt.cli.team_capability_cmd",
     "da3c_opt.cli.sim_cmd",
     "da3c_opt.cli.demo_cmd",
     "da3c_opt.cli.sweep_cmd",

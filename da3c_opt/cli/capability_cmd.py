@@ -171,6 +171,7 @@ def run_capability(args: argparse.Namespace) -> int:
             backend=args.backend,
             solver=args.solver,
             two_sided=two_sided,
+            tau_min=x.tau_min,
         )
         rows = prob.task_rows()
         joints = prob.robot_model().joint_names
@@ -278,7 +279,7 @@ def run_compare(args: argparse.Namespace) -> int:
         )
         for prob in problems:
             x = prob.build()
-            p = directional_problem(x.J, x.tau_max, x.direction, x.bias)
+            p = directional_problem(x.J, x.tau_max, x.direction, x.bias, x.tau_min)
             ref = vertex_reference(p, x.two_sided)
             refs[prob.name] = ref
             _info(
@@ -328,7 +329,7 @@ def run_polytope(args: argparse.Namespace) -> int:
         prob = load(args.problem)
         x = prob.build()
         rows = prob.task_rows()
-        poly = force_polytope(x.J, x.tau_max, x.bias)
+        poly = force_polytope(x.J, x.tau_max, x.bias, x.tau_min)
         V = poly.vertices
         try:
             ell = wfme(x.J, x.tau_max)
@@ -339,7 +340,9 @@ def run_polytope(args: argparse.Namespace) -> int:
             }
         except UnboundedError:
             ell_out = None
-        res = max_force_along(x.J, x.tau_max, x.direction, x.bias, two_sided=x.two_sided)
+        res = max_force_along(
+            x.J, x.tau_max, x.direction, x.bias, two_sided=x.two_sided, tau_min=x.tau_min
+        )
         plot_info = None
         if args.plot is not None:
             from da3c_opt.plots.polytope import plot_problem
