@@ -21,10 +21,87 @@ from da3c_opt.errors import InvalidInputError, UnknownNameError
 ROW_NAMES = ("x", "y", "z", "rx", "ry", "rz")
 
 
+class UnknownFrameError(UnknownNameError):
+    """An end-effector frame the URDF does not have; the message names the closest frames
+    (``known`` still holds all of them)."""
+
+    def __init__(self, value: str, known: list[str]) -> None:
+        import difflib
+
+        close = difflib.get_close_matches(value, known, n=5, cutoff=0.3)
+        InvalidInputError.__init__(
+            self,
+            "ee_frame",
+            f"a frame of the URDF, got {value!r}; closest: {close} ({len(known)} frames, see "
+            "RobotModel.frame_names)",
+            value,
+        )
+        self.known = list(known)
+
+
 def _frame_id(model: pin.Model, name: str) -> int:
     if not model.existFrame(name):
-        raise UnknownNameError("ee_frame", name, [f.name for f in model.frames])
+        raise UnknownFrameError(name, [f.name for f in model.frames])
     return int(model.getFrameId(name))
+
+
+@dataclass(frozen=True)
+class ConfigMap:
+    """Map from one coordinate per joint (n,) to pinocchio's configuration (nq,).
+
+    Revolute joints without limits ("continuous") are parameterised by pinocchio as (cos θ, sin θ);
+    the API takes θ [rad]. Their velocity coordinate is θ̇, so Jacobians and dynamics in terms of
+    (θ, θ̇) need no change.
+
+    Attributes:
+        nq: pinocchio configuration size; direct_q, direct_v: index pairs of the 1:1 joints;
+        cont_q, cont_v: configuration index of cos θ (sin θ follows) and velocity index of θ.
+    """
+
+    nq: int
+    direct_q: Any
+    direct_v: Any
+    cont_q: Any
+    cont_v: Any
+
+    def __call__(self, q: FloatArray) -> FloatArray:
+        out = np.empty(self.nq)
+        out[self.direct_q] = q[self.direct_v]
+        out[self.cont_q] = np.cos(q[self.cont_v])
+        out[self.cont_q + 1] = np.sin(q[self.cont_v])
+        return out
+
+
+def config_map(model: Any) -> ConfigMap | None:
+    """The :class:`ConfigMap` of a pinocchio model (``None`` when nq == nv: the identity).
+
+    Raises:
+        InvalidInputError: a joint with another parameterisation (free-flyer, planar, spherical
+            joints): model such a base as a chain of prismatic and revolute joints instead.
+    """
+    if model.nq == model.nv:
+        return None
+    dq: list[int] = []
+    dv: list[int] = []
+    cq: list[int] = []
+    cv: list[int] = []
+    for jid in range(1, model.njoints):
+        j = model.joints[jid]
+        if j.nq == j.nv:
+            dq += range(j.idx_q, j.idx_q + j.nq)
+            dv += range(j.idx_v, j.idx_v + j.nv)
+        elif j.nq == 2 and j.nv == 1:
+            cq.append(j.idx_q)
+            cv.append(j.idx_v)
+        else:
+            raise InvalidInputError(
+                "urdf",
+                f"revolute, continuous or prismatic joints; joint {model.names[jid]!r} is "
+                f"{j.shortname()} (nq {j.nq}, nv {j.nv}): model a mobile or floating base as a "
+                "chain of prismatic and revolute joints",
+            )
+    ix = (np.array(v, dtype=np.intp) for v in (dq, dv, cq, cv))
+    return ConfigMap(int(model.nq), *ix)
 
 
 @dataclass
@@ -61,6 +138,7 @@ class RobotModel:
     base_position: FloatArray = field(default_factory=lambda: np.zeros(3))
     _data: Any = field(default=None, repr=False)
     _fid: int = field(default=-1, repr=False)
+    _cmap: ConfigMap | None = field(default=None, repr=False)
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -119,10 +197,7 @@ class RobotModel:
             model = pin.buildModelFromXML(text)
         except Exception as exc:  # pinocchio raises bare RuntimeError / ValueError
             raise InvalidInputError("urdf", f"a URDF that pinocchio can load ({exc})") from None
-        if model.nq != model.nv:
-            raise InvalidInputError(
-                "urdf", "only revolute/prismatic joints (nq == nv); continuous joints unsupported"
-            )
+        cmap = config_map(model)
         n = int(model.nv)
         fid = _frame_id(model, ee_frame)
         if tau_max is None:
@@ -132,6 +207,10 @@ class RobotModel:
             tau = as_positive_vector(tau_max, "tau_max", n)
         lo = np.asarray(model.lowerPositionLimit, dtype=float).copy()
         hi = np.asarray(model.upperPositionLimit, dtype=float).copy()
+        if cmap is not None:  # continuous joints: no position limits
+            lo_n, hi_n = np.full(n, -np.inf), np.full(n, np.inf)
+            lo_n[cmap.direct_v], hi_n[cmap.direct_v] = lo[cmap.direct_q], hi[cmap.direct_q]
+            lo, hi = lo_n, hi_n
         if v_max is None:
             vm = np.asarray(model.velocityLimit, dtype=float).copy()
             vm[~(vm > 0)] = np.inf
@@ -145,7 +224,9 @@ class RobotModel:
             raise InvalidInputError("task_rows", "distinct row indices in 0..5", task_rows)
         if q_home is None:
             finite = np.isfinite(lo) & np.isfinite(hi) & (hi - lo < 1e3)
-            qh = np.where(finite, 0.5 * (lo + hi), 0.0)
+            qh = np.where(
+                finite, 0.5 * (np.where(finite, lo, 0.0) + np.where(finite, hi, 0.0)), 0.0
+            )
         else:
             qh = as_vector(q_home, "q_home", n)
         return cls(
@@ -161,6 +242,7 @@ class RobotModel:
             q_home=qh,
             _data=model.createData(),
             _fid=fid,
+            _cmap=cmap,
         )
 
     def with_tau_max(self, tau_max: Sequence[float] | FloatArray) -> RobotModel:
@@ -181,6 +263,7 @@ class RobotModel:
             base_position=self.base_position,
             _data=self.model.createData(),
             _fid=self._fid,
+            _cmap=self._cmap,
         )
 
     # ------------------------------------------------------------------ properties
@@ -203,6 +286,20 @@ class RobotModel:
     def _q(self, q: Any, name: str = "q") -> FloatArray:
         return as_vector(q, name, self.n)
 
+    def _cfg(self, q: Any) -> FloatArray:
+        """Validated q (n,) as pinocchio's configuration (cos, sin for continuous joints)."""
+        qv = as_vector(q, "q", self.n)
+        return qv if self._cmap is None else self._cmap(qv)
+
+    def pinocchio_configuration(self, q: Any) -> FloatArray:
+        """pinocchio's configuration vector (nq,) for joint coordinates q (n,) [rad] / [m]."""
+        return self._cfg(q)
+
+    @property
+    def frame_names(self) -> list[str]:
+        """Names of every frame of the model (candidates for ``ee_frame``)."""
+        return [str(f.name) for f in self.model.frames]
+
     def rows(self, rows: Sequence[int] | None = None) -> tuple[int, ...]:
         """Validated task rows (default: :attr:`task_rows`)."""
         if rows is None:
@@ -220,7 +317,7 @@ class RobotModel:
     # ------------------------------------------------------------------ kinematics
     def frame_pose(self, q: Any) -> tuple[FloatArray, FloatArray]:
         """End-effector position (3,) [m] and rotation (3, 3) in the world frame."""
-        qv = self._q(q)
+        qv = self._cfg(q)
         pin.framesForwardKinematics(self.model, self._data, qv)
         oMf = self._data.oMf[self._fid]
         return np.array(oMf.translation, dtype=float), np.array(oMf.rotation, dtype=float)
@@ -232,7 +329,7 @@ class RobotModel:
     def jacobian(self, q: Any) -> FloatArray:
         """End-effector Jacobian (6, n), world-aligned (``LOCAL_WORLD_ALIGNED``): rows
         (vx, vy, vz, wx, wy, wz) of the end-effector frame's origin."""
-        qv = self._q(q)
+        qv = self._cfg(q)
         pin.computeJointJacobians(self.model, self._data, qv)
         pin.updateFramePlacements(self.model, self._data)
         J = pin.getFrameJacobian(self.model, self._data, self._fid, pin.LOCAL_WORLD_ALIGNED)
@@ -244,7 +341,7 @@ class RobotModel:
 
     def jacobian_dot(self, q: Any, dq: Any) -> FloatArray:
         """Time derivative dJ/dt (6, n) of the world-aligned Jacobian along joint velocity dq."""
-        qv = self._q(q)
+        qv = self._cfg(q)
         dqv = self._q(dq, "dq")
         pin.computeJointJacobiansTimeVariation(self.model, self._data, qv, dqv)
         pin.updateFramePlacements(self.model, self._data)
@@ -259,7 +356,7 @@ class RobotModel:
         Entry [j] = dJ/dq_j, exact: since dJ/dt = Σ_j (dJ/dq_j) q̇_j, pinocchio's Jacobian time
         variation evaluated at q̇ = e_j is dJ/dq_j.
         """
-        qv = self._q(q)
+        qv = self._cfg(q)
         n = self.n
         out = np.empty((n, 6, n))
         for j in range(n):
@@ -275,7 +372,7 @@ class RobotModel:
     # ------------------------------------------------------------------ dynamics
     def mass_matrix(self, q: Any) -> FloatArray:
         """Joint-space inertia matrix H(q) (n, n) [kg·m²]."""
-        qv = self._q(q)
+        qv = self._cfg(q)
         H = pin.crba(self.model, self._data, qv)
         H = np.array(H, dtype=float)
         return np.triu(H) + np.triu(H, 1).T
@@ -285,25 +382,25 @@ class RobotModel:
 
         This is the dynamics bias of the force polytope (``eqn:dynamics_constraint``).
         """
-        qv = self._q(q)
+        qv = self._cfg(q)
         dqv = self._q(dq, "dq")
         ddqv = self._q(ddq, "ddq")
         return np.array(pin.rnea(self.model, self._data, qv, dqv, ddqv), dtype=float)
 
     def gravity_torque(self, q: Any) -> FloatArray:
         """G(q): shape (n,) [N·m]."""
-        qv = self._q(q)
+        qv = self._cfg(q)
         return np.array(pin.computeGeneralizedGravity(self.model, self._data, qv), dtype=float)
 
     def nonlinear_effects(self, q: Any, dq: Any) -> FloatArray:
         """C(q, q̇) q̇ + G(q): shape (n,) [N·m]."""
-        qv = self._q(q)
+        qv = self._cfg(q)
         dqv = self._q(dq, "dq")
         return np.array(pin.nle(self.model, self._data, qv, dqv), dtype=float)
 
     def forward_dynamics(self, q: Any, dq: Any, tau: Any) -> FloatArray:
         """q̈ = H⁻¹ (τ − C q̇ − G): shape (n,) [rad/s²] (ABA)."""
-        qv = self._q(q)
+        qv = self._cfg(q)
         dqv = self._q(dq, "dq")
         tv = self._q(tau, "tau")
         return np.array(pin.aba(self.model, self._data, qv, dqv, tv), dtype=float)
