@@ -1,6 +1,12 @@
 """Geometry: force polytopes, ellipsoids and SPD-manifold maps."""
 
 from da3c_opt.geometry.ellipsoids import Ellipsoid, wfme, wfme_matrix
+from da3c_opt.geometry.motion_polytopes import (
+    acceleration_ellipsoid,
+    acceleration_polytope,
+    velocity_ellipsoid,
+    velocity_polytope,
+)
 from da3c_opt.geometry.polytope_ops import (
     Polytope,
     chebyshev_ball,
@@ -18,6 +24,10 @@ from da3c_opt.geometry.task_ellipsoid import (
 )
 
 __all__ = [
+    "acceleration_ellipsoid",
+    "acceleration_polytope",
+    "velocity_ellipsoid",
+    "velocity_polytope",
     "Ellipsoid",
     "ForcePolytope",
     "NominalTaskEllipsoid",
