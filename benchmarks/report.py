@@ -476,9 +476,30 @@ def section_pybullet(quick: bool) -> tuple[dict[str, Any], list[Row]]:
     return out, rows
 
 
+def section_team(quick: bool) -> tuple[dict[str, Any], list[Row]]:
+    """``capability_team.py``: team polytope / maximum, motion polytopes, deficiency backends."""
+    import capability_team as ct  # benchmarks/capability_team.py
+
+    res = ct.run(quick)
+    rows = [
+        Row(
+            "team",
+            r["metric"],
+            "s",
+            r.get("ours"),
+            r.get("peer_name", ""),
+            r.get("peer"),
+            r.get("ratio"),
+        )
+        for r in res["rows"]
+    ]
+    return res, rows
+
+
 #: name -> section function(quick) -> (raw result, rows); the order of the report
 SECTIONS: dict[str, Callable[[bool], tuple[dict[str, Any], list[Row]]]] = {
     "capability": section_capability,
+    "team": section_team,
     "manipulability": section_manipulability,
     "tracking": section_tracking,
     "control": section_control,

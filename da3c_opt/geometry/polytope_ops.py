@@ -138,7 +138,9 @@ def hull(points: Any) -> Polytope:
         V = P[:1].copy()
         A = np.vstack([np.eye(m), -np.eye(m)])
         return Polytope(V, A, np.concatenate([V[0], -V[0]]), 0)
-    _, s, vt = np.linalg.svd(X, full_matrices=True)
+    # thin SVD when k >= m: vt is then (m, m) without building a (k, k) U
+    _, s, vt = np.linalg.svd(X, full_matrices=k < m)
+    s = np.concatenate([s, np.zeros(m - s.size)])
     r = int(np.sum(s > RANK_TOL * max(s[0], scale)))
     U = vt[:r].T  # (m, r) basis of the affine hull's directions
     idx, Ar, br = _facets(X @ U)
