@@ -105,6 +105,113 @@ def _polygon(V: FloatArray) -> FloatArray:
     return np.vstack([P, P[:1]])
 
 
+def _draw_2d(ax: Any, V: FloatArray, free: FloatArray | None, ell: Any, style: str) -> None:
+    """Polygon (filled), the bias-free outline, the vertices and the WFME."""
+    if free is not None:
+        Pf = _polygon(free)
+        ax.plot(Pf[:, 0], Pf[:, 1], "--", color=_FREE_EDGE, lw=1.2, label="force polytope, no bias")
+    P = _polygon(V)
+    ax.fill(P[:, 0], P[:, 1], color=_POLY_FACE, alpha=0.45, zorder=1)
+    label = "force polytope" + (" (with bias)" if free is not None else "")
+    ax.plot(P[:, 0], P[:, 1], "-", color=_POLY_EDGE, lw=1.8, zorder=2, label=label)
+    ax.plot(V[:, 0], V[:, 1], "o", color=_POLY_EDGE, ms=3.5, zorder=3)
+    if style != "none":
+        E = ell.boundary(200)
+        if style == "translucent":
+            ax.fill(E[:, 0], E[:, 1], color=_WFME, alpha=0.2, zorder=2)
+        ax.plot(E[:, 0], E[:, 1], "-", color="#d94801", lw=1.4, zorder=3, label="WFME")
+
+
+def _draw_3d(ax: Any, V: FloatArray, free: FloatArray | None, ell: Any, style: str) -> None:
+    """Hull faces (translucent), the bias-free wireframe and the WFME (wireframe by default)."""
+    from mpl_toolkits.mplot3d.art3d import Line3DCollection, Poly3DCollection
+
+    ax.computed_zorder = False  # draw in this order: faces, WFME, then the arrow on top
+    ax.add_collection3d(
+        Poly3DCollection(
+            _ordered_faces(V),
+            facecolor=_POLY_FACE,
+            edgecolor=_POLY_EDGE,
+            linewidths=0.9,
+            alpha=0.18,
+        )
+    )
+    if free is not None:
+        segs = [np.vstack([f, f[:1]]) for f in _ordered_faces(free)]
+        ax.add_collection3d(
+            Line3DCollection(segs, colors=_FREE_EDGE, linewidths=0.7, linestyles="dashed")
+        )
+    if style == "none":
+        return
+    L = ell.directions * ell.axes
+    u, v = np.meshgrid(np.linspace(0, 2 * np.pi, 25), np.linspace(0, np.pi, 13))
+    S = np.stack([np.cos(u) * np.sin(v), np.sin(u) * np.sin(v), np.cos(v)], axis=-1) @ L.T
+    if style == "wireframe":  # hides nothing behind it
+        ax.plot_wireframe(S[..., 0], S[..., 1], S[..., 2], color="#d94801", lw=0.4, alpha=0.7)
+    else:
+        ax.plot_surface(S[..., 0], S[..., 1], S[..., 2], color=_WFME, alpha=0.2, linewidth=0)
+
+
+def _draw_direction(ax: Any, d: Any, fmax: FloatArray, mag: float, reach: float, lo: float) -> None:
+    """The task direction (dashed), the arrow to α* d and its hit point, drawn last."""
+    dim = fmax.shape[0]
+    seg = np.array([lo * d, reach * d])
+    label = rf"max force $\alpha^* d$, {mag:.4g} N"
+    if dim == 2:
+        ax.plot(
+            seg[:, 0], seg[:, 1], "--", color=_DIR, lw=1.0, zorder=4, label="task direction $d$"
+        )
+        ax.annotate(
+            "",
+            xy=(fmax[0], fmax[1]),
+            xytext=(0.0, 0.0),
+            arrowprops={"arrowstyle": "-|>", "color": _ARROW, "lw": 2.2, "mutation_scale": 16},
+            zorder=5,
+        )
+        ax.plot([fmax[0]], [fmax[1]], "o", color=_ARROW, mec="white", ms=7, zorder=6, label=label)
+        return
+    ax.plot(seg[:, 0], seg[:, 1], seg[:, 2], "--", color=_DIR, lw=1.0)
+    ax.quiver(0, 0, 0, *fmax, color=_ARROW, lw=2.4, arrow_length_ratio=0.12)
+    ax.scatter(*fmax, color=_ARROW, edgecolors="white", s=45, depthshade=False)
+
+
+def _limits_3d(ax: Any, pts: FloatArray) -> None:
+    """Tight limits around pts, true scale unless a range is tiny (then 30 % of the largest)."""
+    c = 0.5 * (pts.max(axis=0) + pts.min(axis=0))
+    span = pts.max(axis=0) - pts.min(axis=0)
+    span = np.maximum(span, 0.3 * float(np.max(span)))
+    half = 0.52 * span
+    ax.set_xlim(c[0] - half[0], c[0] + half[0])
+    ax.set_ylim(c[1] - half[1], c[1] + half[1])
+    ax.set_zlim(c[2] - half[2], c[2] + half[2])
+    ax.set_box_aspect(tuple(span / float(np.max(span))))
+
+
+def _legend_3d(ax: Any, biased: bool, style: str, d: Any, mag: float) -> None:
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
+    label = "force polytope" + (" (with bias)" if biased else "")
+    handles: list[Any] = [Patch(facecolor=_POLY_FACE, edgecolor=_POLY_EDGE, label=label)]
+    if biased:
+        handles.append(Line2D([], [], ls="--", color=_FREE_EDGE, label="force polytope, no bias"))
+    if style != "none":
+        handles.append(Line2D([], [], color="#d94801", lw=1.0, label="WFME"))
+    if d is not None:
+        handles.append(Line2D([], [], ls="--", color=_DIR, label="task direction $d$"))
+        handles.append(
+            Line2D(
+                [],
+                [],
+                color=_ARROW,
+                lw=2.4,
+                marker="o",
+                label=rf"max force $\alpha^* d$, {mag:.4g} N",
+            )
+        )
+    ax.legend(handles=handles, loc="upper left", fontsize=8, framealpha=0.9)
+
+
 def plot_force_polytope(
     J: Any,
     tau_max: Any,
@@ -116,19 +223,29 @@ def plot_force_polytope(
     title: str | None = None,
     path: str | Path | None = None,
     dpi: int = 150,
+    ax: Any = None,
+    view: tuple[float, float] | None = None,
+    ellipsoid: str = "wireframe",
+    section: tuple[int, int] | None = None,
+    tau_min: Any = None,
 ) -> tuple[Any, PolytopePlot]:
     """Draw the force polytope, the WFME, the direction and the directional maximum.
 
     Args:
         J: (m, n) task Jacobian, m in 2..6 (m > 3 is sliced to its first three rows).
-        tau_max: (n,) torque limits [N·m].
+        tau_max: (n,) torque limits [N·m]; tau_min: (n,) lower limits (default −tau_max).
         bias: (n,) dynamics bias H q̈ + C q̇ + G [N·m] (default 0).
         direction: (m,) task direction (default: none drawn, no maximum).
         rows: task-row indices of J's rows, for axis labels (default 0, 1, ...).
         two_sided: draw the two-sided maximum (``eq:maximum_force`` with α of either sign).
-        title: figure title.
+        title: axis title (default none: captions belong to the paper).
         path: write the figure there as PNG (the parent directory must exist).
         dpi: resolution of the PNG.
+        ax: a matplotlib axis to draw into (2-D, or 3-D with ``projection="3d"``).
+        view: (elevation, azimuth) [deg] of a 3-D drawing (default (22, −58)).
+        ellipsoid: ``"wireframe"`` (default), ``"translucent"`` or ``"none"``.
+        section: two positions (i, j) of J's rows: the 2-D section of the polytope at zero of
+            the other rows (the force polytope of those two rows), drawn flat.
 
     Returns:
         (the matplotlib Figure, :class:`PolytopePlot`).
@@ -139,12 +256,14 @@ def plot_force_polytope(
     """
     import matplotlib
 
-    if path is not None:
+    if path is not None and ax is None:
         matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
 
     from da3c_opt.capability.api import max_force_along
 
+    if ellipsoid not in ("wireframe", "translucent", "none"):
+        raise InvalidInputError("ellipsoid", "'wireframe', 'translucent' or 'none'", ellipsoid)
     Jm = check_jacobian(J)
     m, n = Jm.shape
     if m < 2:
@@ -152,185 +271,79 @@ def plot_force_polytope(
     row_ids = tuple(range(m)) if rows is None else tuple(int(r) for r in rows)
     if len(row_ids) != m:
         raise InvalidInputError("rows", f"{m} row indices (one per row of J)", rows)
-    sliced = m > 3
-    dim = min(m, 3)
-    Jd = Jm[:dim]
-    row_ids = row_ids[:dim]
+    if section is not None:
+        sel = [int(i) for i in section]
+        if len(sel) != 2 or len(set(sel)) != 2 or not all(0 <= i < m for i in sel):
+            raise InvalidInputError("section", f"two distinct row positions in 0..{m - 1}", section)
+    else:
+        sel = list(range(min(m, 3)))
+    sliced = len(sel) < m
+    dim = len(sel)
+    Jd = Jm[sel]
+    row_ids = tuple(row_ids[i] for i in sel)
     d = None
     if direction is not None:
         dfull = as_vector(direction, "direction", m)
-        if not np.any(dfull[:dim]):
+        if not np.any(dfull[sel]):
             raise InvalidInputError(
                 "direction",
                 f"a direction with a non-zero component in the drawn rows {list(row_ids)} "
-                "(the slice plot draws the pure-force part)",
+                "(the section plot draws that part)",
                 direction,
             )
-        d = as_direction(dfull[:dim], "direction")
-    poly = force_polytope(Jd, tau_max, bias)
+        d = as_direction(dfull[sel], "direction")
+    poly = force_polytope(Jd, tau_max, bias, tau_min)
     V = poly.vertices
-    free = force_polytope(Jd, tau_max)
-    biased = bool(np.any(poly.bias != 0.0))
+    biased = bool(np.any(poly.bias != 0.0)) or tau_min is not None
+    free = force_polytope(Jd, tau_max).vertices if biased else None
     ell = wfme(Jd, tau_max)
     fmax = np.zeros(dim)
     mag = 0.0
     if d is not None:
-        res = max_force_along(Jd, tau_max, d, poly.bias, two_sided=two_sided)
+        res = max_force_along(Jd, tau_max, d, poly.bias, two_sided=two_sided, tau_min=tau_min)
         fmax = np.asarray(res.force, dtype=float)
         mag = float(res.magnitude)
     labels = [_ROW_LABELS[r] if 0 <= r < 6 else f"row {r}" for r in row_ids]
-
+    if ax is None:
+        fig = plt.figure(figsize=(6.0, 5.4) if dim == 2 else (7.0, 6.2))
+        ax = fig.add_subplot(projection="3d") if dim == 3 else fig.add_subplot()
+    else:
+        fig = ax.figure
+        if (getattr(ax, "name", "") == "3d") != (dim == 3):
+            raise InvalidInputError("ax", f"a {'3-D' if dim == 3 else '2-D'} axis for {dim}-D", ax)
+    allv = np.vstack([V] + ([free] if free is not None else []) + [ell.boundary(4)])
     if dim == 2:
-        fig, ax = plt.subplots(figsize=(6.0, 5.4))
-        if biased:
-            Pf = _polygon(free.vertices)
-            ax.plot(
-                Pf[:, 0], Pf[:, 1], "--", color=_FREE_EDGE, lw=1.2, label="force polytope, no bias"
-            )
-        P = _polygon(V)
-        ax.fill(P[:, 0], P[:, 1], color=_POLY_FACE, alpha=0.55, zorder=1)
-        ax.plot(
-            P[:, 0],
-            P[:, 1],
-            "-",
-            color=_POLY_EDGE,
-            lw=1.8,
-            zorder=2,
-            label="force polytope" + (" (with bias)" if biased else ""),
-        )
-        ax.plot(V[:, 0], V[:, 1], "o", color=_POLY_EDGE, ms=4, zorder=3)
-        E = ell.boundary(200)
-        ax.fill(E[:, 0], E[:, 1], color=_WFME, alpha=0.45, zorder=2)
-        ax.plot(E[:, 0], E[:, 1], "-", color="#d94801", lw=1.5, zorder=3, label="WFME")
-        if d is not None:
-            reach = 1.15 * float(np.max(np.abs(np.vstack([V, free.vertices]) @ d)))
-            lo = -reach if two_sided else 0.0
-            ax.plot(
-                [lo * d[0], reach * d[0]],
-                [lo * d[1], reach * d[1]],
-                "--",
-                color=_DIR,
-                lw=1.0,
-                zorder=4,
-                label="task direction $d$",
-            )
-            ax.annotate(
-                "",
-                xy=(fmax[0], fmax[1]),
-                xytext=(0.0, 0.0),
-                arrowprops={"arrowstyle": "-|>", "color": _ARROW, "lw": 2.2, "mutation_scale": 16},
-                zorder=5,
-            )
-            ax.plot(
-                [fmax[0]],
-                [fmax[1]],
-                "o",
-                color=_ARROW,
-                ms=6,
-                zorder=6,
-                label=rf"max force $\alpha^* d$, {mag:.4g} N",
-            )
+        _draw_2d(ax, V, free, ell, ellipsoid)
+    else:
+        _draw_3d(ax, V, free, ell, ellipsoid)
+    if d is not None:
+        reach = 1.12 * float(np.max(np.abs(allv @ d)))
+        _draw_direction(ax, d, fmax, mag, reach, -reach if two_sided else 0.0)
+    if dim == 2:
         ax.plot([0.0], [0.0], "+", color="k", ms=10, zorder=6)
-        ax.set_xlabel(labels[0])
-        ax.set_ylabel(labels[1])
         ax.set_aspect("equal", adjustable="datalim")
         ax.grid(True, lw=0.4, alpha=0.5)
         ax.legend(loc="best", fontsize=8, framealpha=0.9)
-    else:
-        from mpl_toolkits.mplot3d.art3d import Line3DCollection, Poly3DCollection
-
-        fig = plt.figure(figsize=(7.0, 6.2))
-        ax = fig.add_subplot(projection="3d")
-        ax.computed_zorder = False  # draw in the order below: faces, WFME, then the arrow on top
-        faces = _ordered_faces(V)
-        ax.add_collection3d(
-            Poly3DCollection(
-                faces, facecolor=_POLY_FACE, edgecolor=_POLY_EDGE, linewidths=0.9, alpha=0.22
-            )
-        )
-        pts = [V, ell.boundary(4)]
-        if biased:
-            ffaces = _ordered_faces(free.vertices)
-            segs = [np.vstack([f, f[:1]]) for f in ffaces]
-            ax.add_collection3d(
-                Line3DCollection(segs, colors=_FREE_EDGE, linewidths=0.7, linestyles="dashed")
-            )
-            pts.append(free.vertices)
-        # the WFME as a surface
-        L = ell.directions * ell.axes
-        u, v = np.meshgrid(np.linspace(0, 2 * np.pi, 40), np.linspace(0, np.pi, 20))
-        S = np.stack([np.cos(u) * np.sin(v), np.sin(u) * np.sin(v), np.cos(v)], axis=-1) @ L.T
-        ax.plot_surface(
-            S[..., 0], S[..., 1], S[..., 2], color=_WFME, alpha=0.5, linewidth=0, shade=True
-        )
-        if d is not None:
-            allv = np.vstack(pts)
-            reach = 1.15 * float(np.max(np.abs(allv @ d)))
-            lo = -reach if two_sided else 0.0
-            seg = np.array([lo * d, reach * d])
-            ax.plot(seg[:, 0], seg[:, 1], seg[:, 2], "--", color=_DIR, lw=1.0)
-            ax.quiver(
-                0, 0, 0, fmax[0], fmax[1], fmax[2], color=_ARROW, lw=2.4, arrow_length_ratio=0.12
-            )
-            ax.scatter([fmax[0]], [fmax[1]], [fmax[2]], color=_ARROW, s=25, depthshade=False)
-        allp = np.vstack(pts + [np.zeros((1, 3))])
-        c = 0.5 * (allp.max(axis=0) + allp.min(axis=0))
-        # true scale on every axis unless one range is tiny (then at least 30 % of the largest)
-        span = allp.max(axis=0) - allp.min(axis=0)
-        span = np.maximum(span, 0.3 * float(np.max(span)))
-        half = 0.55 * span
-        ax.set_xlim(c[0] - half[0], c[0] + half[0])
-        ax.set_ylim(c[1] - half[1], c[1] + half[1])
-        ax.set_zlim(c[2] - half[2], c[2] + half[2])
-        ax.set_box_aspect(tuple(span / float(np.max(span))))
         ax.set_xlabel(labels[0])
         ax.set_ylabel(labels[1])
-        ax.set_zlabel(labels[2])
-        ax.view_init(elev=22, azim=-58)
+    else:
         from matplotlib.ticker import MaxNLocator
 
+        _limits_3d(ax, np.vstack([allv, np.zeros((1, 3))]))
+        for setter, lab in zip((ax.set_xlabel, ax.set_ylabel, ax.set_zlabel), labels, strict=True):
+            setter(lab)
         for axis in (ax.xaxis, ax.yaxis, ax.zaxis):
             axis.set_major_locator(MaxNLocator(5))
-        from matplotlib.lines import Line2D
-        from matplotlib.patches import Patch
-
-        handles: list[Any] = [
-            Patch(
-                facecolor=_POLY_FACE,
-                edgecolor=_POLY_EDGE,
-                label="force polytope" + (" (with bias)" if biased else ""),
-            ),
-            Patch(facecolor=_WFME, edgecolor="#d94801", label="WFME"),
-        ]
-        if biased:
-            handles.insert(
-                1, Line2D([], [], ls="--", color=_FREE_EDGE, label="force polytope, no bias")
-            )
-        if d is not None:
-            handles.append(Line2D([], [], ls="--", color=_DIR, label="task direction $d$"))
-            handles.append(
-                Line2D(
-                    [],
-                    [],
-                    color=_ARROW,
-                    lw=2.4,
-                    marker="o",
-                    label=rf"max force $\alpha^* d$, {mag:.4g} N",
-                )
-            )
-        ax.legend(handles=handles, loc="upper left", fontsize=8, framealpha=0.9)
-    if title is None:
-        title = "Force polytope and WFME"
-    if sliced:
-        title += f"\n(slice at zero of rows {list(range(3, m))}: pure-force part)"
-    ax.set_title(title, fontsize=10)
-    fig.tight_layout()
+        ax.view_init(*(view or (22.0, -58.0)))
+        _legend_3d(ax, biased, ellipsoid, d, mag)
+    if title is not None:
+        ax.set_title(title, fontsize=10)
     out: Path | None = None
     if path is not None:
         out = Path(path)
         if not out.parent.exists():
             raise InvalidInputError("path", f"a file in an existing directory, got {str(out)!r}")
-        fig.savefig(out, dpi=dpi)
+        fig.savefig(out, dpi=dpi, bbox_inches="tight")
     return fig, PolytopePlot(
         path=out,
         dim=dim,
@@ -354,8 +367,6 @@ def plot_problem(problem: Any, path: str | Path | None = None, dpi: int = 150) -
 
     p = problem if isinstance(problem, CapabilityProblem) else load(problem)
     x = p.build()
-    robot = Path(p.robot_label).name if p.urdf else p.robot_label
-    title = p.name if robot == p.name else f"{p.name} (robot {robot})"
     fig, info = plot_force_polytope(
         x.J,
         x.tau_max,
@@ -363,9 +374,10 @@ def plot_problem(problem: Any, path: str | Path | None = None, dpi: int = 150) -
         x.direction,
         rows=p.task_rows(),
         two_sided=x.two_sided,
-        title=title,
+        title=p.name,
         path=path,
         dpi=dpi,
+        tau_min=x.tau_min,
     )
     plt.close(fig)
     return info
