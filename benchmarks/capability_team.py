@@ -5,8 +5,9 @@
 Rows (median wall-clock times of the same inputs for both sides; the machine is whatever runs
 this, so print the load average next to them):
 
-* team wrench polytope of ``problems/team/planar_trio.toml``: ours (Minkowski sum reduced after
-  each summand) vs the brute-force sum of every vertex combination, then one qhull;
+* team wrench polytope of ``problems/team/planar_trio.toml`` (and of five arms: two more
+  copies at other grasps): ours (Minkowski sum reduced to a hull whenever the candidate sums
+  exceed 4096) vs the brute-force sum of every vertex combination, then one qhull;
 * team directional maximum: the exact HiGHS LP vs the facet ray test (polytope built each call)
   and vs CVXPY/CLARABEL;
 * velocity polytope of the Panda (7 joints, 3-D): ours vs ``pycapacity.velocity_polytope``;
@@ -68,6 +69,25 @@ def run(quick: bool = False) -> dict[str, Any]:
             "ours": _median(lambda: team_wrench_polytope(members), rep),
             "peer_name": "brute-force vertex sums + qhull",
             "peer": _median(brute, rep),
+        }
+    )
+    # a larger team: the same three arms plus two more copies at other grasps
+    from da3c_opt.control.object_model import grasp_wrench_map
+
+    big = members + [
+        (P, grasp_wrench_map(np.array(r), True))
+        for (P, _), r in zip(members[:2], ([0.0, 0.3], [0.0, -0.3]), strict=True)
+    ]
+    big_imgs = [P.vertices @ G.T for P, G in big]
+    rows.append(
+        {
+            "metric": "team wrench polytope (5 planar arms)",
+            "ours": _median(lambda: team_wrench_polytope(big), max(1, rep // 4)),
+            "peer_name": "brute-force vertex sums + qhull",
+            "peer": _median(
+                lambda: ConvexHull(np.array([sum(c) for c in itertools.product(*big_imgs)])),
+                max(1, rep // 4),
+            ),
         }
     )
     d = [1.0, 0.3, 0.1]

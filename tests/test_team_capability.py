@@ -9,7 +9,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from scipy.optimize import linprog
-from scipy.spatial import ConvexHull
+from scipy.spatial import ConvexHull, QhullError
 
 from da3c_opt.capability.team import (
     team_max_box,
@@ -51,11 +51,16 @@ def test_team_polytope_equals_brute_force_sum(seed: int, spatial: bool) -> None:
     members, _ = _team(seed, spatial)
     T = team_wrench_polytope(members)
     sums = np.array([sum(c) for c in itertools.product(*[P.vertices @ G.T for P, G in members])])
-    h = ConvexHull(sums)  # brute force: every vertex sum, then one hull
+    rel = 1e-9
+    try:
+        h = ConvexHull(sums)  # brute force: every vertex sum, then one hull
+    except QhullError:  # nearly degenerate 6-D input: qhull needs Q12 (wide facets allowed)
+        h = ConvexHull(sums - sums.mean(axis=0), qhull_options="Qx Q12")
+        rel = 1e-5  # wide merges: qhull's own volume is good to ~1e-6 only
     ref = sums[h.vertices]
     scale = 1.0 + np.abs(ref).max()
     assert _vertex_sets_equal(T.vertices, ref, 1e-7 * scale)
-    assert T.volume == pytest.approx(h.volume, rel=1e-9)
+    assert T.volume == pytest.approx(h.volume, rel=rel)
     # H-rep: every brute-force point inside, every facet touched by a vertex
     assert np.all(T.A @ sums.T <= T.b[:, None] + 1e-9 * scale)
     assert np.allclose(np.max(T.A @ T.vertices.T, axis=1), T.b, atol=1e-9 * scale)
@@ -165,4 +170,18 @@ def test_two_spatial_robots_give_a_5d_set_with_exact_support() -> None:
         assert T.polytope.support(d)[0] == pytest.approx(
             np.max(sums @ d) / np.linalg.norm(d), rel=1e-10
         )
+    assert np.all(T.A @ sums.T <= T.b[:, None] + 1e-9)
+
+
+def test_nearly_degenerate_6d_sum_is_handled() -> None:
+    """A case where qhull's default options fail (found by hypothesis): the retry with Q12
+    gives the same directional maximum as the LP, and every vertex sum satisfies the H-rep."""
+    members, raw = _team(1239, True)
+    rng = np.random.default_rng(1240)
+    d = rng.normal(size=6)
+    d /= np.linalg.norm(d)
+    a = team_max_wrench_along(members, d, backend="polytope").magnitude
+    assert a == pytest.approx(_reference_lp(raw, d), rel=1e-9)
+    T = team_wrench_polytope(members)
+    sums = np.array([sum(c) for c in itertools.product(*[P.vertices @ G.T for P, G in members])])
     assert np.all(T.A @ sums.T <= T.b[:, None] + 1e-9)

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -94,11 +94,19 @@ class TeamPolytope:
 
     Attributes:
         polytope: W (vertices (k, d), irredundant A (p, d), b (p,)) [N, N·m].
-        images: each robot's share G_k P_k as a :class:`Polytope` in wrench space.
+        image_vertices: per robot, G_k V_k (the images of its vertices) in wrench space.
     """
 
     polytope: Polytope
-    images: tuple[Polytope, ...]
+    image_vertices: tuple[FloatArray, ...]
+    _images: list[tuple[Polytope, ...]] = field(default_factory=list, repr=False, compare=False)
+
+    @property
+    def images(self) -> tuple[Polytope, ...]:
+        """Each robot's share G_k P_k as a :class:`Polytope` (computed on first use)."""
+        if not self._images:
+            self._images.append(tuple(hull(V) for V in self.image_vertices))
+        return self._images[0]
 
     @property
     def vertices(self) -> FloatArray:
@@ -127,8 +135,8 @@ def team_wrench_polytope(members: Any) -> TeamPolytope:
         InvalidInputError: bad members (see :func:`team_members`).
     """
     ms = team_members(members)
-    images = tuple(hull(m.vertices @ m.G.T) for m in ms)
-    return TeamPolytope(polytope=minkowski_sum(*images), images=images)
+    images = tuple(m.vertices @ m.G.T for m in ms)
+    return TeamPolytope(polytope=minkowski_sum(*images), image_vertices=images)
 
 
 @dataclass(frozen=True)

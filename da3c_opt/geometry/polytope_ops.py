@@ -26,10 +26,13 @@ from typing import Any
 import numpy as np
 
 from da3c_opt._validate import FloatArray, as_array, as_direction, as_vector
-from da3c_opt.errors import InfeasibleError, InvalidInputError, UnboundedError
+from da3c_opt.errors import InfeasibleError, InvalidInputError, SolverError, UnboundedError
 
 #: relative tolerance of rank decisions and of merging coplanar facets
 RANK_TOL = 1e-9
+#: candidate vertex sums kept before a Minkowski sum reduces them to a hull (qhull per call
+#: ~0.3 ms; 4096 points of 3-D cost about as much)
+REDUCE_ABOVE = 4096
 
 
 @dataclass(frozen=True)
@@ -59,9 +62,7 @@ class Polytope:
             return 0.0
         if self.dim == 1:
             return float(self.vertices.max() - self.vertices.min())
-        from scipy.spatial import ConvexHull
-
-        return float(ConvexHull(self.vertices).volume)
+        return float(_qhull(self.vertices - self.vertices.mean(axis=0)).volume)
 
     def contains(self, x: Any, tol: float = 1e-9) -> bool:
         """Whether x (m,) satisfies A x <= b + tol · (1 + |b|)."""
@@ -101,6 +102,27 @@ def _points(points: Any, name: str) -> FloatArray:
     return P
 
 
+def _qhull(Y: FloatArray) -> Any:
+    """scipy's ConvexHull of Y; on a qhull precision error (nearly degenerate 5-D/6-D input:
+    "wide merge" / "dupridge") retried with ``Q12``, which accepts the wide facets."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    try:
+        return ConvexHull(Y)
+    except QhullError:
+        pass
+    try:
+        return ConvexHull(Y, qhull_options="Qx Q12")
+    except QhullError as exc:
+        msg = str(exc).strip().splitlines()[0]
+        raise SolverError(
+            f"qhull failed on {Y.shape[0]} points in {Y.shape[1]}-D: {msg}",
+            "qhull",
+            None,
+            "qhull_error",
+        ) from None
+
+
 def _facets(Y: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
     """(vertex indices, A, b) of the full-dimensional hull of Y (k, r), r >= 1."""
     r = Y.shape[1]
@@ -108,9 +130,7 @@ def _facets(Y: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
         lo, hi = int(np.argmin(Y[:, 0])), int(np.argmax(Y[:, 0]))
         A = np.array([[1.0], [-1.0]])
         return np.array(sorted({lo, hi})), A, np.array([Y[hi, 0], -Y[lo, 0]])
-    from scipy.spatial import ConvexHull
-
-    h = ConvexHull(Y)
+    h = _qhull(Y)
     A = h.equations[:, :-1]
     b = -h.equations[:, -1]
     nrm = np.linalg.norm(A, axis=1)
@@ -157,8 +177,10 @@ def hull(points: Any) -> Polytope:
 def minkowski_sum(*polytopes: Any) -> Polytope:
     """P_1 ⊕ P_2 ⊕ ... (each a :class:`Polytope`, a ``ForcePolytope`` or a (k, m) vertex array).
 
-    Exact: the hull of all sums of vertices, reduced to its vertices after each summand (so the
-    candidate set stays |V(S)| · |V(P_i)| instead of the product of all vertex counts).
+    Exact: the hull of all sums of vertices. Candidate sums are accumulated while there are at
+    most :data:`REDUCE_ABOVE` of them and reduced to their hull's vertices before the next
+    summand otherwise (so the set stays |V(S)| · |V(P_i)| instead of the product of all vertex
+    counts; one qhull call costs more than a few thousand extra points).
 
     Raises:
         InvalidInputError: no summand, or summands of different dimensions.
@@ -170,10 +192,12 @@ def minkowski_sum(*polytopes: Any) -> Polytope:
     for i, V in enumerate(sets):
         if V.shape[1] != m:
             raise InvalidInputError(f"polytopes[{i}]", f"dimension {m}, got {V.shape[1]}")
-    S = hull(sets[0])
+    S = sets[0]
     for V in sets[1:]:
-        S = hull((S.vertices[:, None, :] + V[None, :, :]).reshape(-1, m))
-    return S
+        if S.shape[0] * V.shape[0] > REDUCE_ABOVE:  # reduce to the hull's vertices first
+            S = hull(S).vertices
+        S = (S[:, None, :] + V[None, :, :]).reshape(-1, m)
+    return hull(S)
 
 
 def _vertices_of(p: Any, name: str) -> FloatArray:
