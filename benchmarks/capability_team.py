@@ -20,9 +20,7 @@ from __future__ import annotations
 import argparse
 import itertools
 import json
-import statistics
 import sys
-import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -30,16 +28,16 @@ from typing import Any
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT / "benchmarks") not in sys.path:  # the scripts import each other by plain name
+    sys.path.insert(0, str(ROOT / "benchmarks"))
 
 
 def _median(fn: Callable[[], Any], repeat: int) -> float:
+    """Median wall time [s] after one warm-up call (``capability.median_time``)."""
+    from capability import median_time  # benchmarks/capability.py
+
     fn()
-    ts = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        ts.append(time.perf_counter() - t0)
-    return statistics.median(ts)
+    return median_time(fn, repeat)
 
 
 def run(quick: bool = False) -> dict[str, Any]:

@@ -264,7 +264,7 @@ def run_compare(args: argparse.Namespace) -> int:
     if getattr(args, "deficiency", False):
         from da3c_opt.cli.deficiency_cmd import run_compare_deficiency
 
-        return run_compare_deficiency(args)
+        return run_compare_deficiency(args, _quiet_stdout, _emit_json, _info)
     if args.repeat < 1:
         raise InvalidInputError("--repeat", "an integer >= 1", args.repeat)
     specs = args.problems or builtin_problems()

@@ -7,30 +7,37 @@ stdout, otherwise an aligned table.
 from __future__ import annotations
 
 import argparse
+from collections.abc import Callable
+from typing import Any
 
 from da3c_opt.errors import InvalidInputError
 
 
-def run_compare_deficiency(args: argparse.Namespace) -> int:
+def run_compare_deficiency(
+    args: argparse.Namespace,
+    quiet: Callable[[bool], Any],
+    emit_json: Callable[[dict[str, Any]], None],
+    info: Callable[[str], None],
+) -> int:
     """Solve the deficiency cases of every problem with every backend; exit 1 with ``--strict``
-    when an entry failed or is outside its tolerance."""
-    from da3c_opt.cli.capability_cmd import _emit_json, _info, _quiet_stdout
+    when an entry failed or is outside its tolerance. ``quiet``, ``emit_json`` and ``info`` are
+    the output helpers of the calling command (stdout to stderr, one JSON object, a note)."""
     from da3c_opt.control.deficiency_compare import compare_case, deficiency_cases
     from da3c_opt.problems import builtin_problems, load
 
     if args.repeat < 1:
         raise InvalidInputError("--repeat", "an integer >= 1", args.repeat)
     rows = []
-    with _quiet_stdout(True):
+    with quiet(True):
         problems = [load(s) for s in (args.problems or builtin_problems())]
         for prob in problems:
             x = prob.build()
             P, delta, commands = deficiency_cases(x.J, x.tau_max, x.bias, x.direction)
-            _info(f"  {prob.name}: m = {P.dim}, {P.A.shape[0]} polytope rows")
+            info(f"  {prob.name}: m = {P.dim}, {P.A.shape[0]} polytope rows")
             rows.extend(compare_case(prob.name, P, delta, commands, args.repeat))
     failed = [r for r in rows if not r.ok]
     if args.json:
-        _emit_json(
+        emit_json(
             {"repeat": args.repeat, "rows": [r.to_dict() for r in rows], "n_failed": len(failed)}
         )
     else:
