@@ -110,11 +110,13 @@ def test_team_max_along_matches_linprog(seed: int, spatial: bool) -> None:
             assert P.contains(F, tol=1e-7)
 
 
-@pytest.mark.parametrize("solver", ["CLARABEL", "HIGHS"])
-def test_team_max_along_cvxpy(solver: str) -> None:
+@pytest.mark.parametrize(
+    ("backend", "solver"), [("cvxpy", "CLARABEL"), ("cvxpy", "HIGHS"), ("casadi", "highs")]
+)
+def test_team_max_along_solver_backends(backend: str, solver: str) -> None:
     members, raw = _team(3, False)
     d = np.array([0.3, -1.0, 0.2]) / np.linalg.norm([0.3, -1.0, 0.2])
-    r = team_max_wrench_along(members, d, backend="cvxpy", solver=solver)
+    r = team_max_wrench_along(members, d, backend=backend, solver=solver)
     assert r.magnitude == pytest.approx(_reference_lp(raw, d), rel=1e-6)
 
 

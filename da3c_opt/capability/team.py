@@ -13,8 +13,8 @@ Minkowski sum
 - :func:`team_max_wrench_along` — the largest object wrench α d (α >= 0) in W, with each robot's
   share F_k: the LP  max α  s.t.  Σ_k G_k F_k = α d,  A_k F_k <= b_k, by HiGHS' simplex
   (``exact``), by the ray test on W's facets (``polytope``), by CVXPY with any installed LP
-  solver (``cvxpy``), or by the closed-form ratio test for one robot with a square grasp map
-  (``closed_form``);
+  solver (``cvxpy``), by CasADi's ``conic`` with HiGHS (``casadi``), or by the closed-form
+  ratio test for one robot with a square grasp map (``closed_form``);
 - :func:`team_max_box` — the largest centred box {|w_j| <= t ω_j} inside W (exact from W's facets).
 """
 
@@ -32,7 +32,9 @@ from da3c_opt.errors import InfeasibleError, InvalidInputError, SolverError, Unk
 from da3c_opt.geometry.polytope_ops import Polytope, hull, minkowski_sum
 
 #: team directional-maximum backends
-TEAM_BACKENDS = ("exact", "polytope", "cvxpy", "closed_form")
+TEAM_BACKENDS = ("exact", "polytope", "cvxpy", "casadi", "closed_form")
+#: CasADi conic plugins that take the team LP (zero Hessian): HiGHS' simplex
+CASADI_LP_PLUGINS = ("highs",)
 
 
 @dataclass(frozen=True)
@@ -250,6 +252,34 @@ def _solve_cvxpy(
     return float(alpha.value) * scale, x
 
 
+def _solve_casadi(
+    ms: list[TeamMember], d: FloatArray, solver: str | None
+) -> tuple[float, FloatArray]:
+    """The team LP through ``casadi.conic`` (plugin ``solver``, default highs)."""
+    import casadi as ca
+
+    name = solver or "highs"
+    if name not in CASADI_LP_PLUGINS or not ca.has_conic(name):
+        raise UnknownNameError("solver", name, [p for p in CASADI_LP_PLUGINS if ca.has_conic(p)])
+    data = _lp_data(ms, d, None)
+    A = np.vstack([data["A_ub"], data["A_eq"]])
+    lba = np.concatenate([np.full(data["A_ub"].shape[0], -np.inf), data["b_eq"]])
+    uba = np.concatenate([data["b_ub"], data["b_eq"]])
+    nx = A.shape[1]
+    lbx = np.full(nx, -np.inf)
+    lbx[-1] = 0.0
+    opts: dict[str, Any] = {"error_on_fail": False, "highs": {"output_flag": False}}
+    qp = ca.conic("da3c_team_lp", name, {"a": ca.DM(A).sparsity()}, opts)
+    r = qp(g=data["c"], a=A, lba=lba, uba=uba, lbx=lbx, ubx=np.full(nx, np.inf))
+    if not qp.stats().get("success", False):
+        status = qp.stats().get("return_status")
+        if "nfeasible" in str(status):
+            raise InfeasibleError("members", "the zero object wrench is outside the team's set")
+        raise SolverError(f"casadi/{name} returned {status!r}", "casadi", name, status)
+    x = np.asarray(r["x"], dtype=float).reshape(-1)
+    return float(x[-1]), x[:-1]
+
+
 def _solve_closed_form(ms: list[TeamMember], d: FloatArray) -> tuple[float, FloatArray]:
     m = ms[0]
     if len(ms) != 1 or m.G.shape[0] != m.G.shape[1]:
@@ -282,7 +312,8 @@ def team_max_wrench_along(
         direction: (d,) object-wrench direction (normalised; mixed units for wrenches).
         backend: ``"exact"`` (HiGHS simplex LP, default), ``"polytope"`` (ray test on the
             facets of :func:`team_wrench_polytope`), ``"cvxpy"`` (any installed LP solver,
-            ``solver``, default CLARABEL), ``"closed_form"`` (one robot, square G).
+            ``solver``, default CLARABEL), ``"casadi"`` (``casadi.conic`` with HiGHS),
+            ``"closed_form"`` (one robot, square G).
 
     Raises:
         InvalidInputError, UnknownNameError, InfeasibleError (the zero wrench is infeasible),
@@ -304,6 +335,9 @@ def team_max_wrench_along(
     elif backend == "cvxpy":
         alpha, x = _solve_cvxpy(ms, d, solver)
         used = (solver or "CLARABEL").upper()
+    elif backend == "casadi":
+        alpha, x = _solve_casadi(ms, d, solver)
+        used = solver or "highs"
     else:
         alpha, x = _solve_closed_form(ms, d)
         used = None
