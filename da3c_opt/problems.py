@@ -12,7 +12,9 @@ File format (see ``docs/problems.md``)::
 
     name = "iiwa14_reach"                 # optional, default: the file stem
     description = "..."                   # optional
-    robot = "iiwa14"                      # a built-in robot (da3c_opt.robots.builtin_names()) ...
+    robot = "iiwa14"                      # a built-in robot (da3c_opt.robots.builtin_names()),
+                                          # or "erd:<name>" / "pybullet:<path>" (optional
+                                          # ee_frame) ...
     # urdf = "my_arm.urdf"                # ... or a URDF (relative to this file) with
     # ee_frame = "tool0"                  #     its end-effector frame
     q = [0.0, 0.6, 0.0, -1.4, 0.0, 1.1, 0.0]       # [rad] / [m], n values
@@ -228,7 +230,7 @@ def _robot_model(
     from da3c_opt.robots import load as load_robot
 
     if robot is not None:
-        model = load_robot(robot)
+        model = load_robot(robot, ee_frame) if ":" in robot else load_robot(robot)
     else:
         assert urdf is not None and ee_frame is not None
         model = RobotModel.from_urdf(urdf, ee_frame)
@@ -288,6 +290,9 @@ def _parse_robot(
         from da3c_opt.robots import builtin_names
 
         robot = _string(raw, "robot", where)
+        if robot.startswith(("erd:", "pybullet:")):  # an installed collection's URDF
+            frame = _string(raw, "ee_frame", where) if "ee_frame" in raw else None
+            return robot, None, frame
         if robot not in builtin_names():
             raise UnknownNameError(f"{where}: robot", robot, builtin_names())
         if "ee_frame" in raw:

@@ -80,3 +80,25 @@ def test_floating_base_is_refused_with_the_joint_named() -> None:
     <joint name="float" type="floating"><parent link="a"/><child link="b"/></joint></robot>"""
     with pytest.raises(InvalidInputError, match="'float'"):
         RobotModel.from_urdf_text(urdf, "b", [1.0] * 6)
+
+
+def test_problem_file_with_an_erd_robot_matches_an_lp() -> None:
+    from pathlib import Path
+
+    from scipy.optimize import linprog
+
+    from da3c_opt.problems import load as load_problem
+
+    f = Path(__file__).resolve().parents[1] / "problems" / "any_urdf" / "kinova_erd.toml"
+    prob = load_problem(f)
+    x = prob.build()
+    g = x.J.T @ (x.direction / np.linalg.norm(x.direction))
+    lp = linprog(
+        [-1.0],
+        A_ub=np.vstack([g[:, None], -g[:, None]]),
+        b_ub=np.concatenate([x.tau_max - x.bias, x.tau_max + x.bias]),
+        bounds=[(0, None)],
+        method="highs",
+    )
+    assert prob.solve().magnitude == pytest.approx(-lp.fun, rel=1e-12)
+    assert prob.robot_model().ee_frame == "j2s6s200_end_effector"
