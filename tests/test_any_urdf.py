@@ -102,3 +102,11 @@ def test_problem_file_with_an_erd_robot_matches_an_lp() -> None:
     )
     assert prob.solve().magnitude == pytest.approx(-lp.fun, rel=1e-12)
     assert prob.robot_model().ee_frame == "j2s6s200_end_effector"
+
+
+def test_problem_ee_frame_reaches_an_erd_robot() -> None:
+    from da3c_opt.problems import parse_robot_state
+
+    raw = {"robot": "erd:kinova", "ee_frame": "j2s6s200_link_6", "q": [0.0] * 6}
+    st = parse_robot_state(raw, "t.toml")
+    assert st.model.ee_frame == "j2s6s200_link_6"
