@@ -30,9 +30,27 @@ def _same_set(V: np.ndarray, W: np.ndarray, tol: float) -> bool:
     return bool(np.all(D.min(axis=1) <= tol) and np.all(D.min(axis=0) <= tol))
 
 
+def _extreme(V: np.ndarray) -> np.ndarray:
+    """The points of V not in the convex hull of the others (one feasibility LP each)."""
+    keep = []
+    for i in range(V.shape[0]):
+        others = np.delete(V, i, axis=0)
+        res = linprog(
+            np.zeros(others.shape[0]),
+            A_eq=np.vstack([others.T, np.ones(others.shape[0])]),
+            b_eq=np.r_[V[i], 1.0],
+            bounds=[(0, None)] * others.shape[0],
+            method="highs",
+        )
+        keep.append(res.status == 2)
+    return V[np.array(keep)]
+
+
 def _pyc_vertices(P) -> np.ndarray:
+    """pycapacity's points reduced to the extreme ones (qhull's list, then an LP check: it
+    keeps points on edges and faces of degenerate polytopes)."""
     V = np.asarray(P.vertices, dtype=float).T
-    return V[ConvexHull(V).vertices]  # pycapacity may return non-vertex points
+    return _extreme(V[ConvexHull(V).vertices])
 
 
 @SETTINGS
@@ -120,3 +138,31 @@ def test_box_corners_brute_force() -> None:
     P = velocity_polytope(J, [1.0, 2.0, 0.5])
     corners = np.array(list(itertools.product((-1, 1), (-2, 2), (-0.5, 0.5)))) @ J.T
     assert _same_set(P.vertices, corners[ConvexHull(corners).vertices], 1e-12)
+
+
+@pytest.mark.parametrize("name", ["panda", "iiwa14", "planar4_a"])
+def test_builtin_robots_match_pycapacity(name: str) -> None:
+    r = load(name)
+    q = r.q_home
+    J = r.task_jacobian(q)
+    dq = np.where(np.isfinite(r.v_max), r.v_max, 2.0)
+    ours = velocity_polytope(J, dq)
+    ref = _pyc_vertices(pycapacity.velocity_polytope(J, dq[:, None], -dq[:, None]))
+    assert _same_set(ours.vertices, ref, 1e-8 * (1 + np.abs(ref).max()))
+    M = r.mass_matrix(q)
+    g = r.gravity_torque(q)
+    acc = acceleration_polytope(J, M, r.tau_max, bias=g)
+    pyc = pycapacity.acceleration_polytope(
+        J, M, r.tau_max[:, None], -r.tau_max[:, None], t_bias=g[:, None]
+    )
+    ref_a = _pyc_vertices(pyc)
+    assert _same_set(acc.vertices, ref_a, 1e-8 * (1 + np.abs(ref_a).max()))
+    assert acc.volume == pytest.approx(ConvexHull(ref_a).volume, rel=1e-9)
+
+
+def test_hull_drops_points_on_edges_and_faces() -> None:
+    cube = np.array(list(itertools.product((-1.0, 1.0), repeat=3)))
+    extra = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 1.0], [0.0, 1.0, 0.0], [0.2, -1.0, 0.3]])
+    H = hull(np.vstack([cube, extra]))
+    assert _same_set(H.vertices, cube, 1e-12)
+    assert H.A.shape == (6, 3) and H.volume == pytest.approx(8.0)

@@ -140,7 +140,14 @@ def _facets(Y: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
     key = np.round(np.hstack([A, (b / scale)[:, None]]) / 1e-7)
     _, idx = np.unique(key, axis=0, return_index=True)
     idx = np.sort(idx)
-    return np.asarray(h.vertices), A[idx], b[idx]
+    A, b = A[idx], b[idx]
+    # keep only extreme points: qhull also lists points in the middle of an edge or a face of
+    # a degenerate input (aligned joints) as hull vertices; a point is a vertex iff the normals
+    # of the facets through it span the space
+    vi = np.asarray(h.vertices)
+    act = np.abs(Y[vi] @ A.T - b) <= 1e-9 * scale  # (k, p)
+    ranks = np.array([np.linalg.matrix_rank(A[a], tol=1e-7) for a in act])
+    return vi[ranks == r], A, b
 
 
 def hull(points: Any) -> Polytope:
