@@ -110,3 +110,31 @@ def test_problem_ee_frame_reaches_an_erd_robot() -> None:
     raw = {"robot": "erd:kinova", "ee_frame": "j2s6s200_link_6", "q": [0.0] * 6}
     st = parse_robot_state(raw, "t.toml")
     assert st.model.ee_frame == "j2s6s200_link_6"
+
+
+def test_chosen_mobile_base_moves_the_fixed_arm_rigidly() -> None:
+    tau = [400.0, 400.0, 200.0] + [150.0] * 3 + [28.0] * 3
+    mob = load("erd:ur5_robot", base=("x", "y", "yaw"), tau_max=tau)
+    arm = load("erd:ur5_robot")
+    assert mob.n == arm.n + 3 and mob.joint_names[:3] == ["base_x", "base_y", "base_yaw"]
+    rng = np.random.default_rng(4)
+    for _ in range(3):
+        qa = rng.uniform(-2, 2, arm.n)
+        x, y, yaw = rng.uniform(-1, 1, 3)
+        q = np.r_[x, y, yaw, qa]
+        c, s = np.cos(yaw), np.sin(yaw)
+        Rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        p_ref = Rz @ arm.ee_position(qa) + np.array([x, y, 0.0])
+        assert np.allclose(mob.ee_position(q), p_ref, atol=1e-12)
+        J = mob.jacobian(q)
+        h = 1e-6
+        for j in range(mob.n):
+            e = np.zeros(mob.n)
+            e[j] = h
+            fd = (mob.ee_position(q + e) - mob.ee_position(q - e)) / (2 * h)
+            assert np.allclose(fd, J[:3, j], atol=1e-8)
+        assert np.allclose(mob.gravity_torque(q)[:3], 0.0, atol=1e-9)  # gravity is vertical
+    with pytest.raises(InvalidInputError, match="tau_max"):
+        load("erd:ur5_robot", base=("x", "y", "yaw"))
+    with pytest.raises(InvalidInputError, match="base"):
+        load("erd:ur5_robot", base=("x", "x"), tau_max=tau[:8])

@@ -113,11 +113,14 @@ def _load_cached(name: str) -> RobotModel:
     return BUILTIN[name]()
 
 
-def load(name: str, ee_frame: str | None = None, tau_max: Any = None) -> RobotModel:
+def load(
+    name: str, ee_frame: str | None = None, tau_max: Any = None, base: Any = None
+) -> RobotModel:
     """A built-in robot by name (a fresh copy each call; models are parsed once and cached), or
     a URDF of an installed collection: ``"erd:<name>"`` (example-robot-data) or
     ``"pybullet:<path>"`` (pybullet_data), see :mod:`da3c_opt.robots.external`; ``ee_frame``
-    and ``tau_max`` apply to those only (defaults: the deepest frame, the URDF's effort limits).
+    ``tau_max`` and ``base`` (a mobile base as chosen joints, :meth:`RobotModel.from_urdf`)
+    apply to those only (defaults: the deepest frame, the URDF's effort limits, a fixed base).
 
     Raises:
         UnknownNameError: for an unknown name (the message lists the known ones).
@@ -125,7 +128,7 @@ def load(name: str, ee_frame: str | None = None, tau_max: Any = None) -> RobotMo
     if isinstance(name, str) and name.startswith(("erd:", "pybullet:")):
         from da3c_opt.robots.external import load_external
 
-        return load_external(name, ee_frame, tau_max)
+        return load_external(name, ee_frame, tau_max, base)
     if not isinstance(name, str) or name not in BUILTIN:
         raise UnknownNameError("robot", str(name), builtin_names())
     return _load_cached(name).with_tau_max(_load_cached(name).tau_max)

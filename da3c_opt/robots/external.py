@@ -110,8 +110,11 @@ def default_ee_frame(model: Any) -> str:
     return names[-1] if names else str(model.frames[len(model.frames) - 1].name)
 
 
-def load_external(spec: str, ee_frame: str | None = None, tau_max: Any = None) -> RobotModel:
-    """A robot from ``erd:<name>`` or ``pybullet:<path>`` (module doc).
+def load_external(
+    spec: str, ee_frame: str | None = None, tau_max: Any = None, base: Any = None
+) -> RobotModel:
+    """A robot from ``erd:<name>`` or ``pybullet:<path>`` (module doc); ``base``: chosen base
+    joints (:meth:`RobotModel.from_urdf`).
 
     Raises:
         UnknownNameError, InvalidInputError (e.g. URDF effort limits that are not positive:
@@ -128,7 +131,7 @@ def load_external(spec: str, ee_frame: str | None = None, tau_max: Any = None) -
             msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
             raise InvalidInputError("urdf", f"a URDF that pinocchio can load ({msg})") from None
         ee_frame = default_ee_frame(model)
-    return RobotModel.from_urdf(path, ee_frame, tau_max, name=spec)
+    return RobotModel.from_urdf(path, ee_frame, tau_max, name=spec, base=base)
 
 
 __all__ = [

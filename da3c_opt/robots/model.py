@@ -104,6 +104,36 @@ def config_map(model: Any) -> ConfigMap | None:
     return ConfigMap(int(model.nq), *ix)
 
 
+#: axes a chosen mobile/floating base can have: prismatic x, y, z and revolute roll, pitch, yaw
+BASE_AXES = {
+    "x": "JointModelPX",
+    "y": "JointModelPY",
+    "z": "JointModelPZ",
+    "roll": "JointModelRX",
+    "pitch": "JointModelRY",
+    "yaw": "JointModelRZ",
+}
+
+
+def _build_model(text: str, base: Sequence[str] | None) -> tuple[Any, tuple[str, ...]]:
+    """pinocchio model of the URDF text, with the chosen base joints (in this order) at its
+    root: e.g. ("x", "y", "yaw") for a planar mobile base."""
+    axes: tuple[str, ...] = ()
+    root = None
+    if base is not None:
+        axes = tuple(str(a) for a in base)
+        if not axes or len(set(axes)) != len(axes) or any(a not in BASE_AXES for a in axes):
+            raise InvalidInputError("base", f"distinct axes among {list(BASE_AXES)}", base)
+        root = pin.JointModelComposite()
+        for a in axes:
+            root.addJoint(getattr(pin, BASE_AXES[a])())
+    try:
+        model = pin.buildModelFromXML(text) if root is None else pin.buildModelFromXML(text, root)
+    except Exception as exc:  # pinocchio raises bare RuntimeError / ValueError
+        raise InvalidInputError("urdf", f"a URDF that pinocchio can load ({exc})") from None
+    return model, axes
+
+
 @dataclass
 class RobotModel:
     """A fixed-base (or holonomic-base) serial robot, evaluated by pinocchio.
@@ -122,6 +152,7 @@ class RobotModel:
         task_rows: default task-space rows of the 6xn Jacobian (x, y for planar arms,
             x, y, z otherwise); the same default everywhere a task space is implied.
         q_home: (n,) a sensible default configuration.
+        base: the chosen base joints at the root (``()`` for a fixed base).
     """
 
     name: str
@@ -139,6 +170,7 @@ class RobotModel:
     _data: Any = field(default=None, repr=False)
     _fid: int = field(default=-1, repr=False)
     _cmap: ConfigMap | None = field(default=None, repr=False)
+    base: tuple[str, ...] = ()
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -152,6 +184,7 @@ class RobotModel:
         task_rows: Sequence[int] = (0, 1, 2),
         q_home: Sequence[float] | FloatArray | None = None,
         v_max: Sequence[float] | FloatArray | None = None,
+        base: Sequence[str] | None = None,
     ) -> RobotModel:
         """Read a robot from a URDF file.
 
@@ -163,6 +196,9 @@ class RobotModel:
             task_rows: default task-space rows of the 6xn Jacobian.
             q_home: (n,) default configuration (default: middle of the joint range, or 0).
             v_max: (n,) velocity limits (default: the URDF's ``velocity`` limits).
+            base: a mobile or floating base as chosen joints at the root, in order, among
+                :data:`BASE_AXES` (e.g. ``("x", "y", "yaw")``); their coordinates come first in
+                q, and ``tau_max`` must then be given (n values, base first) [N] / [N·m].
         """
         p = Path(path)
         if not p.is_file():
@@ -176,6 +212,7 @@ class RobotModel:
             task_rows=task_rows,
             q_home=q_home,
             v_max=v_max,
+            base=base,
         )
         robot.urdf_path = p.resolve()
         return robot
@@ -191,15 +228,17 @@ class RobotModel:
         task_rows: Sequence[int] = (0, 1, 2),
         q_home: Sequence[float] | FloatArray | None = None,
         v_max: Sequence[float] | FloatArray | None = None,
+        base: Sequence[str] | None = None,
     ) -> RobotModel:
         """Like :meth:`from_urdf` but from URDF text."""
-        try:
-            model = pin.buildModelFromXML(text)
-        except Exception as exc:  # pinocchio raises bare RuntimeError / ValueError
-            raise InvalidInputError("urdf", f"a URDF that pinocchio can load ({exc})") from None
+        model, axes = _build_model(text, base)
         cmap = config_map(model)
         n = int(model.nv)
         fid = _frame_id(model, ee_frame)
+        if tau_max is None and axes:
+            raise InvalidInputError(
+                "tau_max", f"{n} limits: the URDF has none for the base joints {list(axes)}"
+            )
         if tau_max is None:
             tau = np.asarray(model.effortLimit, dtype=float).copy()
             tau = as_positive_vector(tau, "tau_max (URDF effort limits)", n)
@@ -207,13 +246,14 @@ class RobotModel:
             tau = as_positive_vector(tau_max, "tau_max", n)
         lo = np.asarray(model.lowerPositionLimit, dtype=float).copy()
         hi = np.asarray(model.upperPositionLimit, dtype=float).copy()
+        lo[lo <= -1e300], hi[hi >= 1e300] = -np.inf, np.inf  # pinocchio's "no limit"
         if cmap is not None:  # continuous joints: no position limits
             lo_n, hi_n = np.full(n, -np.inf), np.full(n, np.inf)
             lo_n[cmap.direct_v], hi_n[cmap.direct_v] = lo[cmap.direct_q], hi[cmap.direct_q]
             lo, hi = lo_n, hi_n
         if v_max is None:
             vm = np.asarray(model.velocityLimit, dtype=float).copy()
-            vm[~(vm > 0)] = np.inf
+            vm[~(vm > 0) | (vm >= 1e300)] = np.inf
         else:
             vm = as_positive_vector(v_max, "v_max", n)
         try:
@@ -243,6 +283,7 @@ class RobotModel:
             _data=model.createData(),
             _fid=fid,
             _cmap=cmap,
+            base=axes,
         )
 
     def with_tau_max(self, tau_max: Sequence[float] | FloatArray) -> RobotModel:
@@ -264,6 +305,7 @@ class RobotModel:
             _data=self.model.createData(),
             _fid=self._fid,
             _cmap=self._cmap,
+            base=self.base,
         )
 
     # ------------------------------------------------------------------ properties
@@ -280,7 +322,8 @@ class RobotModel:
     @property
     def joint_names(self) -> list[str]:
         """Names of the n actuated joints, in order."""
-        return [str(nm) for nm in list(self.model.names)[1:]]
+        names = [str(nm) for nm in list(self.model.names)[1:]]
+        return [f"base_{a}" for a in self.base] + names[1:] if self.base else names
 
     # ------------------------------------------------------------------ validation
     def _q(self, q: Any, name: str = "q") -> FloatArray:
