@@ -166,3 +166,14 @@ def test_hull_drops_points_on_edges_and_faces() -> None:
     H = hull(np.vstack([cube, extra]))
     assert _same_set(H.vertices, cube, 1e-12)
     assert H.A.shape == (6, 3) and H.volume == pytest.approx(8.0)
+
+
+def test_section_through_the_origin() -> None:
+    from da3c_opt.geometry.polytope_ops import section
+
+    cube = hull(np.array(list(itertools.product((-1.0, 2.0), (-1.0, 1.0), (-3.0, 1.0)))))
+    S = section(cube, (0, 1))
+    assert S.volume == pytest.approx(3.0 * 2.0)
+    octa = hull(np.vstack([np.eye(3), -np.eye(3)]))
+    assert section(octa, (0, 2)).volume == pytest.approx(2.0)  # the diamond |x| + |z| <= 1
+    assert section(octa, (1,)).volume == pytest.approx(2.0)

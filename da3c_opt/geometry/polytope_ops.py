@@ -305,6 +305,33 @@ def intersection(P: Polytope, Q: Polytope) -> Polytope:
     return hull(hs.intersections)
 
 
+def section(P: Polytope, keep: Any) -> Polytope:
+    """The section of P through the origin along the coordinates ``keep`` (the others zero):
+    {y : A[:, keep] y <= b}, e.g. the (fx, fy) section at zero moment of a planar wrench set.
+
+    Raises:
+        InfeasibleError: the section is empty or has no interior.
+    """
+    from scipy.spatial import HalfspaceIntersection
+
+    idx = [int(i) for i in keep]
+    if len(idx) < 1 or len(set(idx)) != len(idx) or not all(0 <= i < P.dim for i in idx):
+        raise InvalidInputError("keep", f"distinct coordinates in 0..{P.dim - 1}", keep)
+    A, b = P.A[:, idx], P.b
+    c, r = chebyshev_ball(A, b)
+    if r <= 1e-9 * (1.0 + float(np.abs(b).max())):
+        raise InfeasibleError("keep", "the section has no interior")
+    if len(idx) == 1:
+        return hull(np.array([[c[0] - _reach(A, b, c, -1.0)], [c[0] + _reach(A, b, c, 1.0)]]))
+    return hull(HalfspaceIntersection(np.hstack([A, -b[:, None]]), c).intersections)
+
+
+def _reach(A: FloatArray, b: FloatArray, c: FloatArray, sign: float) -> float:
+    a = sign * A[:, 0]
+    pos = a > 0
+    return float(np.min((b[pos] - A[pos] @ c) / a[pos]))
+
+
 __all__ = [
     "Polytope",
     "chebyshev_ball",
@@ -312,4 +339,5 @@ __all__ = [
     "intersection",
     "minimal_hrep",
     "minkowski_sum",
+    "section",
 ]

@@ -49,6 +49,7 @@ def plot_team_polytope(
     planar: bool = True,
     names: list[str] | None = None,
     ax: Any = None,
+    section: bool = True,
     view: tuple[float, float] = (28.0, -52.0),
     title: str | None = None,
     path: str | Path | None = None,
@@ -62,6 +63,8 @@ def plot_team_polytope(
         planar: d = 3 (fx, fy, mz) or spatial d = 6 (drawn in fx, fy, fz).
         names: one label per robot (default "robot 1", ...).
         ax: a 3-D matplotlib axis to draw into (default: a new figure).
+        section: planar teams drawn in a new figure: a second panel with the (fx, fy) section
+            at zero moment, the team maximum and the shares (tip to tail).
         view: (elevation, azimuth) [deg].
         title, path (PNG, parent must exist), dpi.
 
@@ -83,10 +86,14 @@ def plot_team_polytope(
         raise InvalidInputError("planar", f"{'3' if planar else '6'}-D object wrenches", planar)
     labels = ["$f_x$ [N]", "$f_y$ [N]", "$m_z$ [N m]" if planar else "$f_z$ [N]"]
     names = names or [f"robot {k + 1}" for k in range(len(T.images))]
+    ax2 = None
     if ax is None:
-        fig = plt.figure(figsize=(7.5, 5.6))
-        ax = fig.add_subplot(projection="3d")
-        fig.subplots_adjust(left=0.0, right=0.93, bottom=0.02, top=0.95)
+        two = section and planar
+        fig = plt.figure(figsize=(12.0, 4.8) if two else (7.5, 5.6))
+        gs = fig.add_gridspec(1, 2, width_ratios=(1.25, 1.0), wspace=0.3) if two else None
+        ax = fig.add_subplot(gs[0] if gs is not None else 111, projection="3d")
+        if gs is not None:
+            ax2 = fig.add_subplot(gs[1])
     else:
         fig = ax.figure
     ax.computed_zorder = False
@@ -137,13 +144,56 @@ def plot_team_polytope(
         setter(lab)
     ax.view_init(elev=view[0], azim=view[1])
     ax.legend(loc="upper left", fontsize=8, framealpha=0.9)
-    ax.set_title(title or "Team wrench polytope", fontsize=10)
+    ax.xaxis.labelpad = ax.yaxis.labelpad = 8
+    if title is not None:
+        ax.set_title(title, fontsize=10)
+    if ax2 is not None:
+        _draw_section(ax2, T.polytope, res, names)
     if path is not None:
         out = Path(path)
         if not out.parent.exists():
             raise InvalidInputError("path", f"a file in an existing directory, got {str(out)!r}")
         fig.savefig(out, dpi=dpi, bbox_inches="tight")
     return fig, res
+
+
+def _draw_section(ax: Any, W: Any, res: Any, names: list[str]) -> None:
+    """(fx, fy) section of W at zero moment, with the team maximum and the shares if mz = 0."""
+    from da3c_opt.geometry.polytope_ops import section
+
+    S = section(W, (0, 1))
+    c = S.vertices.mean(axis=0)
+    P = S.vertices[np.argsort(np.arctan2(*(S.vertices - c).T[::-1]))]
+    P = np.vstack([P, P[:1]])
+    ax.fill(P[:, 0], P[:, 1], color=_TEAM_FACE, alpha=0.5)
+    ax.plot(P[:, 0], P[:, 1], color=_TEAM_EDGE, lw=1.4, label="team set at $m_z = 0$")
+    if res is not None:
+        tail = np.zeros(2)
+        for k, s in enumerate(res.shares):
+            ax.annotate(
+                "",
+                xy=tail + s[:2],
+                xytext=tail,
+                arrowprops={"arrowstyle": "-|>", "color": _ROBOT_COLOURS[k % 6], "lw": 1.6},
+            )
+            ax.plot([], [], color=_ROBOT_COLOURS[k % 6], label=f"{names[k]}: $G_k F_k$")
+            tail = tail + s[:2]
+        w = res.wrench[:2]
+        ax.plot(
+            [w[0]],
+            [w[1]],
+            "o",
+            color=_ARROW,
+            mec="white",
+            ms=7,
+            label=f"team max ($m_z$ = {res.wrench[2]:.2g})",
+        )
+    ax.plot([0.0], [0.0], "+", color="k", ms=9)
+    ax.set_aspect("equal", adjustable="box")
+    ax.grid(True, lw=0.4, alpha=0.5)
+    ax.set_xlabel("$f_x$ [N]")
+    ax.set_ylabel("$f_y$ [N]")
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.3), ncol=2, fontsize=8, frameon=False)
 
 
 __all__ = ["plot_team_polytope"]
