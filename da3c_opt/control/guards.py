@@ -44,7 +44,7 @@ def check_force(name: str, t: float, F: np.ndarray, F_max: np.ndarray | None) ->
         DivergenceError: NaN/inf, |F|² >= :data:`ABSURD_FORCE_SQ`, or (with ``F_max``)
             max|F| > :data:`FORCE_FACTOR` × max(F_max).
     """
-    sq = float(F @ F)
+    sq = sum(x * x for x in F.tolist())  # Python floats overflow to inf without a warning
     limit = None if F_max is None else FORCE_FACTOR * float(np.max(F_max))
     if sq < ABSURD_FORCE_SQ and (limit is None or float(np.max(np.abs(F))) <= limit):
         return
