@@ -179,8 +179,12 @@ def test_degenerate_vertices_equal_qhull_and_cdd(seed, m, kind):
     # no vertex twice (the enumeration meets each degenerate vertex from several active sets)
     d = np.max(np.abs(V[:, None, :] - V[None, :, :]), axis=2) + np.eye(len(V)) * 1e300
     assert d.min() > 1e-6 * scale
-    assert same_point_sets(V, qhull_vertices(P.A, P.b), 1e-6 * scale)
     assert same_point_sets(V, cdd_vertices(P.A, P.b), 1e-6 * scale)
+    try:
+        W = qhull_vertices(P.A, P.b)
+    except QhullError:  # qhull gives up on some degenerate sets ("wide merge"): cdd decided
+        return
+    assert same_point_sets(V, W, 1e-6 * scale)
 
 
 def test_degenerate_copy_has_duplicate_candidates():
