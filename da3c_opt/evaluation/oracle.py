@@ -1,0 +1,296 @@
+"""The optimal-control lower bound ("oracle"): the best any controller can do with the limits.
+
+For a scenario and its *true* plant (mass, inertia, friction and their events known), the oracle
+solves, over the whole horizon at the simulator's own rate,
+
+    min_F  Σ_k ℓ(ẋ_k − ẋ_des,k)     over k = 0 … N−1 (the samples the metrics use)
+    s.t.   v_{k+1} = φ_k v_k + γ_k Σ_j f_jk          (per axis x, y; v_0 given)
+           |f_jk| <= F_max,jk  per axis              (every robot's box at every step)
+
+with ℓ = |·| (an LP, bounding ``deviation_from_desired.mean_abs``) or (·)² (a QP, bounding
+``rms``). Why this is exact and convex:
+
+* The translational part of ``eqn:target_dynamic_equation`` on the plane is
+  m v̇ = Σ_j f_j − µ_l v: linear, and independent of θ and ω because the robots' forces are in
+  the world frame and the friction is viscous. Rotation never enters the x, y deviation.
+* The simulator holds each step's forces constant (zero-order hold) and integrates with RK4;
+  for this linear ODE one RK4 step is the exact linear map v ↦ φ v + γ f. φ_k, γ_k are taken
+  from the simulator's own plant (:class:`~da3c_opt.sim.plant.PlanarObjectPlant`), per step,
+  after the mass/friction events due by t_k (exactly as the team loop applies them).
+* Every controller run in that simulator applies piecewise-constant forces on the same grid,
+  each robot inside its box, so its applied forces are a feasible point of this problem: the
+  oracle's optimum is a lower bound on its deviation (same metric, same samples). A coarser
+  control grid would *restrict* the oracle (an upper bound on the optimum, not a lower bound),
+  so the problem is solved at full rate (E2: 30 000 steps; sparse, Clarabel).
+* The sum of boxes is a box, so the problem decouples per axis into the total force
+  u_k ∈ [−Σ_j F_max,jk, Σ_j F_max,jk]. Sharing u_k in proportion to the robots' limits keeps
+  every robot in its box: the bound is *achieved* by feasible forces (the orientation is left
+  free). ``hold_orientation=True`` adds the two linear constraints Σ_j r_j × f_j = 0 and
+  Σ_j r_j · f_j = 0 (zero moment at every θ), so θ stays at 0: an achievable trajectory of the
+  full plant that also holds the desired orientation; its cost minus the bound's is the price
+  of the orientation (zero when all robots have equal limits and the grasp points are centred).
+
+The solution is re-simulated through the true plant (RK4, the same events) and its velocities
+checked against the solver's (feasibility), and the limits against the forces. The solver's
+optimality tolerance (Clarabel: duality gap ≤ 1e-8 absolute + 1e-8 relative, on the problem it
+is given, whose errors are in mm/s and summed over the samples) is reported as ``gap_tol``; the
+certified bound is ``value − gap_tol``.
+
+Not covered: polytope force sets (``saturation = "polytope"``: the forces of a polytope run may
+leave the box, so the box oracle is no bound for it), and arms whose limits depend on the
+trajectory — for those the oracle takes the per-step limits *logged in the run it is compared
+with* (``limits_from_run``), i.e. it answers "the best with this run's limit schedule".
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from da3c_opt._validate import FloatArray, as_array
+from da3c_opt.errors import InfeasibleError, InvalidInputError, SolverError
+
+OBJECTIVES = ("abs", "rms")
+#: Clarabel's default absolute and relative duality-gap tolerances
+_GAP_ABS = 1e-8
+_GAP_REL = 1e-8
+#: [m/s] velocity unit inside the solver (mm/s)
+_SCALE = 1e-3
+
+
+@dataclass(frozen=True)
+class OracleResult:
+    """One oracle solve.
+
+    Attributes:
+        objective: ``"abs"`` (mean |·|) or ``"rms"``.
+        hold_orientation: zero-moment constraints on (θ held at 0) or off (orientation free).
+        status: the solver's status (``"optimal"``).
+        value: the optimal objective, mean over the N samples of Σ_axes ℓ [m/s] or [m²/s²].
+        gap_tol: [same unit] the solver's duality-gap tolerance at this value.
+        forces: (N, K, 2) [N] per-robot forces (last row zero: it acts after the last sample).
+        xdot: (N, 3) true object velocity re-simulated under ``forces``; pose: (N, 3).
+        t: (N,) [s]; xdot_des: (N, 3); F_max: (N, K, 2) the limits used.
+        solve_time: [s] wall clock of the solver (machine-dependent).
+    """
+
+    objective: str
+    hold_orientation: bool
+    status: str
+    value: float
+    gap_tol: float
+    forces: FloatArray
+    xdot: FloatArray
+    pose: FloatArray
+    t: FloatArray
+    xdot_des: FloatArray
+    F_max: FloatArray
+    solve_time: float
+
+    # the fields controller_metrics reads, so the oracle is scored like any controller
+    @property
+    def xdot_team_ref(self) -> FloatArray:
+        return self.xdot_des
+
+    @property
+    def F_nominal(self) -> FloatArray:
+        return self.forces
+
+    @property
+    def F_applied(self) -> FloatArray:
+        return self.forces
+
+    @property
+    def active(self) -> Any:
+        return np.ones(self.forces.shape[:2], dtype=bool)
+
+    messages = 0  # centralised: no bus (it knows everything in advance)
+    bytes = 0
+
+
+def _plant_params_per_step(sc: Any, n: int) -> list[Any]:
+    """The true plant's PhysicalParams in force during each step k = 0 … n−1 (events at t_k)."""
+    from da3c_opt.sim.plant import PlanarObjectPlant
+
+    plant = PlanarObjectPlant(sc.object, sc.team.grasp_points)
+    events = [e for e in sc.events if e.kind in ("mass", "inertia", "friction")]
+    out, i = [], 0
+    for k in range(n):
+        while i < len(events) and events[i].t <= k * sc.dt + 1e-12:
+            plant.set_param(events[i].kind, events[i].value)
+            i += 1
+        out.append(plant.params)
+    return out
+
+
+def translational_maps(sc: Any, n_steps: int) -> tuple[FloatArray, FloatArray]:
+    """Per-step (φ_k, γ_k) (n_steps − 1,) of v_{k+1} = φ_k v_k + γ_k u_k on either axis.
+
+    Probed from the simulator's own plant step (RK4, zero-order hold) with v = 1, u = 0 and
+    v = 0, u = 1: exact for the linear translational dynamics (not a re-derivation).
+    """
+    from dataclasses import replace
+
+    from da3c_opt.sim.plant import PlanarObjectPlant
+
+    params = _plant_params_per_step(sc, n_steps - 1)
+    cache: dict[Any, tuple[float, float]] = {}
+    phi = np.empty(n_steps - 1)
+    gam = np.empty(n_steps - 1)
+    zero = np.zeros((2, 2))  # two robots at the object origin (no moment)
+    for k, p in enumerate(params):
+        if p not in cache:
+            plant = PlanarObjectPlant(sc.object, np.zeros((2, 2)))
+            plant.params = replace(p)
+            plant.xdot = np.array([1.0, 0.0, 0.0])
+            plant.step(zero, sc.dt)
+            f_phi = float(plant.xdot[0])
+            plant.xdot = np.zeros(3)
+            plant.pose = np.zeros(3)
+            plant.step(np.array([[0.5, 0.0], [0.5, 0.0]]), sc.dt)
+            cache[p] = (f_phi, float(plant.xdot[0]))
+        phi[k], gam[k] = cache[p]
+    return phi, gam
+
+
+def limits_from_run(run: Any) -> FloatArray:
+    """(N, K, 2) [N] per-step limits of a run: its logged F_max, zero where a robot is off."""
+    act = np.asarray(run.active, dtype=bool)[:, :, None]
+    return np.where(act, np.asarray(run.F_max, dtype=float), 0.0)
+
+
+def solve_oracle(
+    sc: Any,
+    xdot_des: FloatArray,
+    F_max: FloatArray,
+    xdot0: FloatArray,
+    objective: str = "abs",
+    hold_orientation: bool = False,
+    solver: str = "CLARABEL",
+) -> OracleResult:
+    """Solve the oracle problem (module docstring) for scenario ``sc``.
+
+    Args:
+        sc: the scenario (true object, events, dt, grasp points).
+        xdot_des: (N, 3) desired velocity on the run's samples t_k = k dt.
+        F_max: (N, K, 2) [N] per-robot, per-axis limits at each step (0: robot off).
+        xdot0: (3,) initial object velocity (the run's ``xdot[0]``).
+        objective: ``"abs"`` (LP, mean |·|) or ``"rms"`` (QP, mean square).
+        hold_orientation: add the zero-moment constraints (θ ≡ 0).
+        solver: a CVXPY solver name (default Clarabel).
+
+    Raises:
+        InvalidInputError: bad objective or shapes. SolverError: the solver did not reach
+        optimality. InfeasibleError: the re-simulated plant disagrees with the solver's model.
+    """
+    import cvxpy as cp
+
+    if objective not in OBJECTIVES:
+        raise InvalidInputError("objective", f"one of {OBJECTIVES}", objective)
+    d_full = as_array(xdot_des, "xdot_des", ndim=2, shape=(None, 3))
+    N = d_full.shape[0]
+    L = as_array(F_max, "F_max", ndim=3, shape=(N, None, 2))
+    if np.any(L < 0.0):
+        raise InvalidInputError("F_max", "non-negative limits")
+    v0 = as_array(xdot0, "xdot0", ndim=1, shape=(3,))
+    K = L.shape[1]
+    g = np.asarray(sc.team.grasp_points, dtype=float)
+    if g.shape != (K, 2):
+        raise InvalidInputError("F_max", f"{g.shape[0]} robots (the scenario's), got {K}")
+    phi, gam = translational_maps(sc, N)
+    d = d_full[:, :2]
+    v = cp.Variable((N, 2))
+    cons = [v[0] == v0[:2]]
+    if hold_orientation:
+        fx, fy = cp.Variable((N - 1, K)), cp.Variable((N - 1, K))
+        u = cp.hstack([cp.sum(fx, axis=1, keepdims=True), cp.sum(fy, axis=1, keepdims=True)])
+        cons += [
+            cp.abs(fx) <= L[:-1, :, 0],
+            cp.abs(fy) <= L[:-1, :, 1],
+            fy @ g[:, 0] - fx @ g[:, 1] == 0.0,
+            fx @ g[:, 0] + fy @ g[:, 1] == 0.0,
+        ]
+    else:
+        u = cp.Variable((N - 1, 2))
+        cons.append(cp.abs(u) <= L[:-1].sum(axis=1))
+    cons.append(v[1:] == cp.multiply(phi[:, None], v[:-1]) + cp.multiply(gam[:, None], u))
+    e = (v - d) / _SCALE  # in mm/s inside the solver: its absolute tolerance 1e-8 is then tiny
+    cost = cp.sum(cp.abs(e)) if objective == "abs" else cp.sum_squares(e)
+    prob = cp.Problem(cp.Minimize(cost), cons)
+    t0 = time.perf_counter()
+    try:
+        prob.solve(solver=solver)
+    except cp.error.SolverError as exc:
+        raise SolverError(f"oracle: {exc}", backend="cvxpy", solver=solver) from None
+    dt_solve = time.perf_counter() - t0
+    if prob.status != cp.OPTIMAL or prob.value is None:
+        raise SolverError(
+            f"oracle: solver status {prob.status}",
+            backend="cvxpy",
+            solver=solver,
+            status=prob.status,
+        )
+    forces = np.zeros((N, K, 2))
+    if hold_orientation:
+        forces[:-1, :, 0] = np.asarray(fx.value)
+        forces[:-1, :, 1] = np.asarray(fy.value)
+    else:
+        tot = np.maximum(L[:-1].sum(axis=1), 1e-300)
+        share = L[:-1] / tot[:, None, :]
+        forces[:-1] = share * np.asarray(u.value)[:, None, :]
+    # the solver's bounds hold to its tolerance: project onto the boxes before re-simulating
+    forces = np.clip(forces, -L, L)
+    xdot, pose = _resimulate(sc, forces, v0)
+    err = float(np.max(np.abs(xdot[:, :2] - np.asarray(v.value))))
+    if err > 1e-6:
+        raise InfeasibleError("oracle", f"re-simulated velocity differs by {err:.3g} m/s")
+    unit = (_SCALE if objective == "abs" else _SCALE**2) / N
+    value = float(prob.value) * unit
+    return OracleResult(
+        objective=objective,
+        hold_orientation=hold_orientation,
+        status=str(prob.status),
+        value=value,
+        gap_tol=(_GAP_ABS + _GAP_REL * abs(float(prob.value))) * unit,
+        forces=forces,
+        xdot=xdot,
+        pose=pose,
+        t=np.arange(N) * sc.dt,
+        xdot_des=d_full,
+        F_max=L,
+        solve_time=dt_solve,
+    )
+
+
+def _resimulate(sc: Any, forces: FloatArray, xdot0: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """True-plant velocity and pose (N, 3) under the forces (N, K, 2), events as in the run."""
+    from da3c_opt.sim.plant import PlanarObjectPlant
+
+    N = forces.shape[0]
+    plant = PlanarObjectPlant(sc.object, sc.team.grasp_points, xdot0=xdot0)
+    params = _plant_params_per_step(sc, N)
+    xdot = np.empty((N, 3))
+    pose = np.empty((N, 3))
+    for k in range(N):
+        plant.params = params[k]
+        xdot[k] = plant.xdot
+        pose[k] = plant.pose
+        plant.step(forces[k], sc.dt)
+    return xdot, pose
+
+
+def oracle_for_run(
+    sc: Any, run: Any, objective: str = "abs", hold_orientation: bool = False
+) -> OracleResult:
+    """The oracle on the same samples, desired reference, start and limits as ``run``."""
+    return solve_oracle(
+        sc,
+        run.xdot_des,
+        limits_from_run(run),
+        run.xdot[0],
+        objective=objective,
+        hold_orientation=hold_orientation,
+    )

@@ -1,0 +1,123 @@
+"""Evaluation metrics on synthetic logs with hand-computed answers."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import pytest
+
+from da3c_opt.errors import InvalidInputError
+from da3c_opt.evaluation.metrics import (
+    controller_metrics,
+    desired_path,
+    optimality_ratio,
+    path_error,
+    saturated_fraction,
+    windup,
+)
+
+
+@dataclass
+class FakeRun:
+    t: Any
+    pose: Any
+    xdot: Any
+    xdot_des: Any
+    xdot_team_ref: Any
+    F_nominal: Any
+    F_applied: Any
+    F_max: Any
+    active: Any
+    messages: int = 7
+    bytes: int = 99
+    tau: Any = None
+    tau_max: Any = None
+
+
+def _run() -> FakeRun:
+    # 4 samples, dt = 0.5 s, 2 robots
+    t = np.arange(4) * 0.5
+    xdot_des = np.zeros((4, 3))
+    xdot = np.array([[0.0, 0, 0], [1.0, -1, 0], [-1.0, 0, 0], [2.0, 1, 0]])
+    ref = xdot.copy()
+    ref[3, 0] = 0.0  # own reference differs only at the last sample, by 2 on x
+    pose = np.zeros((4, 3))
+    pose[:, 0] = [0.0, 0.3, 0.0, -0.4]
+    pose[:, 1] = [0.0, 0.4, 0.0, 0.0]
+    F_max = np.ones((4, 2, 2))
+    F_nom = np.zeros((4, 2, 2))
+    F_nom[1, 0, 0] = 3.0  # 2 N beyond the limit for one step
+    F_nom[2, 1, 1] = -1.5  # 0.5 N beyond, but robot 1 is off at step 2
+    F_app = np.clip(F_nom, -1.0, 1.0)
+    active = np.ones((4, 2), dtype=bool)
+    active[2, 1] = False
+    return FakeRun(t, pose, xdot, xdot_des, ref, F_nom, F_app, F_max, active)
+
+
+def test_controller_metrics_hand_computed() -> None:
+    m = controller_metrics(_run())
+    dev = m["deviation_from_desired"]
+    np.testing.assert_allclose(dev["mean_abs"], [1.0, 0.5])
+    np.testing.assert_allclose(dev["rms"], [np.sqrt(6 / 4), np.sqrt(2 / 4)])
+    own = m["error_vs_own_reference"]
+    np.testing.assert_allclose(own["mean_abs"], [0.5, 0.0])
+    assert m["commanded_force_ratio_max"] == pytest.approx(3.0)  # the inactive 1.5 not counted
+    assert m["applied_force_ratio_max"] == pytest.approx(1.0)
+    # active robot-steps: 7; at the limit: one (step 1, robot 0)
+    assert m["saturated_fraction"] == pytest.approx(1 / 7)
+    assert m["windup"] == pytest.approx(2.0 * 0.5)
+    # desired path stays at the origin: offsets 0, 0.5, 0, 0.4
+    assert m["path_error"] == pytest.approx({"mean": 0.225, "max": 0.5, "final": 0.4})
+    assert m["messages"] == 7 and m["bytes"] == 99
+    assert m["torque_ratio_max"] is None
+
+
+def test_window_and_torque() -> None:
+    run = _run()
+    run.tau = np.full((4, 2, 1), 0.5)
+    run.tau[3, 1, 0] = -1.2
+    run.tau_max = np.array([[1.0], [2.0]])
+    m = controller_metrics(run, t_from=1.0)
+    np.testing.assert_allclose(m["deviation_from_desired"]["mean_abs"], [1.5, 0.5])
+    assert m["path_error"]["mean"] == pytest.approx(0.2)
+    assert m["torque_ratio_max"] == pytest.approx(0.6)
+    assert m["windup"] == 0.0  # the only excess of an active robot was at t = 0.5
+    with pytest.raises(InvalidInputError, match="t_from"):
+        controller_metrics(run, t_from=5.0)
+
+
+def test_desired_path_integrates_circle() -> None:
+    t = np.linspace(0.0, 12.0, 6001)
+    r, w = 0.1, np.pi / 6
+    v = np.stack([-r * w * np.sin(w * t), r * w * np.cos(w * t)], axis=1)
+    p = desired_path(t, v, np.zeros(3))
+    exact = np.stack([r * (np.cos(w * t) - 1), r * np.sin(w * t)], axis=1)
+    # trapezoid error bound T h^2 max|v''| / 12 = 12 * 0.002^2 * r w^3 / 12 < 6e-8 m
+    np.testing.assert_allclose(p, exact, rtol=0, atol=6e-8)
+    # a run exactly on the path has no path error; shifted by 3 cm it has 3 cm everywhere
+    pose = np.zeros((t.size, 3))
+    pose[:, :2] = exact
+    assert path_error(t, pose, v)["max"] < 6e-8
+    pose[1:, 1] += 0.03
+    e = path_error(t, pose, v)
+    assert e["final"] == pytest.approx(0.03, abs=1e-7)
+    assert e["mean"] == pytest.approx(0.03 * (t.size - 1) / t.size, abs=1e-7)
+
+
+def test_saturation_windup_units() -> None:
+    F = np.array([[[1.0, 0.2]], [[-0.5, 0.0]]])
+    Fm = np.ones((2, 1, 2))
+    act = np.ones((2, 1), dtype=bool)
+    assert saturated_fraction(F, Fm, act) == 0.5
+    assert saturated_fraction(F, Fm, np.zeros((2, 1), dtype=bool)) == 0.0
+    assert windup(3 * F, Fm, act, 0.1) == pytest.approx((2.0 + 0.5) * 0.1)
+
+
+def test_optimality_ratio() -> None:
+    c = {"deviation_from_desired": {"mean_abs": [0.02, 0.0], "rms": [0.03, 0.01]}}
+    o = {"deviation_from_desired": {"mean_abs": [0.01, 0.0], "rms": [0.03, 0.0]}}
+    r = optimality_ratio(c, o)
+    assert r["mean_abs"] == [2.0, 1.0]
+    assert r["rms"][0] == 1.0 and np.isinf(r["rms"][1])
