@@ -206,7 +206,7 @@ def solve_oracle(
     cons = [v[0] == v0[:2]]
     if hold_orientation:
         fx, fy = cp.Variable((N - 1, K)), cp.Variable((N - 1, K))
-        u = cp.hstack([cp.sum(fx, axis=1, keepdims=True), cp.sum(fy, axis=1, keepdims=True)])
+        u: Any = cp.hstack([cp.sum(fx, axis=1, keepdims=True), cp.sum(fy, axis=1, keepdims=True)])
         cons += [
             cp.abs(fx) <= L[:-1, :, 0],
             cp.abs(fy) <= L[:-1, :, 1],
