@@ -111,14 +111,14 @@ class OracleResult:
     bytes = 0
 
 
-def _plant_params_per_step(sc: Any, n: int) -> list[Any]:
-    """The true plant's PhysicalParams in force during each step k = 0 … n−1 (events at t_k)."""
+def _plant_params_per_step(sc: Any, n: int, k0: int = 0) -> list[Any]:
+    """The true plant's PhysicalParams in force during steps k0 … k0+n−1 (events due by t_k)."""
     from da3c_opt.sim.plant import PlanarObjectPlant
 
     plant = PlanarObjectPlant(sc.object, sc.team.grasp_points)
     events = [e for e in sc.events if e.kind in ("mass", "inertia", "friction")]
     out, i = [], 0
-    for k in range(n):
+    for k in range(k0, k0 + n):
         while i < len(events) and events[i].t <= k * sc.dt + 1e-12:
             plant.set_param(events[i].kind, events[i].value)
             i += 1
@@ -126,8 +126,8 @@ def _plant_params_per_step(sc: Any, n: int) -> list[Any]:
     return out
 
 
-def translational_maps(sc: Any, n_steps: int) -> tuple[FloatArray, FloatArray]:
-    """Per-step (φ_k, γ_k) (n_steps − 1,) of v_{k+1} = φ_k v_k + γ_k u_k on either axis.
+def translational_maps(sc: Any, n_steps: int, k0: int = 0) -> tuple[FloatArray, FloatArray]:
+    """Per-step (φ_k, γ_k) (n_steps − 1,) of v_{k+1} = φ_k v_k + γ_k u_k, k = k0 …, either axis.
 
     Probed from the simulator's own plant step (RK4, zero-order hold) with v = 1, u = 0 and
     v = 0, u = 1: exact for the linear translational dynamics (not a re-derivation).
@@ -136,7 +136,7 @@ def translational_maps(sc: Any, n_steps: int) -> tuple[FloatArray, FloatArray]:
 
     from da3c_opt.sim.plant import PlanarObjectPlant
 
-    params = _plant_params_per_step(sc, n_steps - 1)
+    params = _plant_params_per_step(sc, n_steps - 1, k0)
     cache: dict[Any, tuple[float, float]] = {}
     phi = np.empty(n_steps - 1)
     gam = np.empty(n_steps - 1)
@@ -166,10 +166,11 @@ def solve_oracle(
     sc: Any,
     xdot_des: FloatArray,
     F_max: FloatArray,
-    xdot0: FloatArray,
+    xdot0: FloatArray | None,
     objective: str = "abs",
     hold_orientation: bool = False,
     solver: str = "CLARABEL",
+    k0: int = 0,
 ) -> OracleResult:
     """Solve the oracle problem (module docstring) for scenario ``sc``.
 
@@ -177,7 +178,10 @@ def solve_oracle(
         sc: the scenario (true object, events, dt, grasp points).
         xdot_des: (N, 3) desired velocity on the run's samples t_k = k dt.
         F_max: (N, K, 2) [N] per-robot, per-axis limits at each step (0: robot off).
-        xdot0: (3,) initial object velocity (the run's ``xdot[0]``).
+        xdot0: (3,) initial object velocity (the run's ``xdot[0]``); ``None``: free (the
+            oracle picks it too — a lower bound for a window that starts mid-run, whatever
+            state a controller reaches it in).
+        k0: index of the first sample (t = k0 dt; the events are at absolute times).
         objective: ``"abs"`` (LP, mean |·|) or ``"rms"`` (QP, mean square).
         hold_orientation: add the zero-moment constraints (θ ≡ 0).
         solver: a CVXPY solver name (default Clarabel).
@@ -195,15 +199,15 @@ def solve_oracle(
     L = as_array(F_max, "F_max", ndim=3, shape=(N, None, 2))
     if np.any(L < 0.0):
         raise InvalidInputError("F_max", "non-negative limits")
-    v0 = as_array(xdot0, "xdot0", ndim=1, shape=(3,))
+    v0 = None if xdot0 is None else as_array(xdot0, "xdot0", ndim=1, shape=(3,))
     K = L.shape[1]
     g = np.asarray(sc.team.grasp_points, dtype=float)
     if g.shape != (K, 2):
         raise InvalidInputError("F_max", f"{g.shape[0]} robots (the scenario's), got {K}")
-    phi, gam = translational_maps(sc, N)
+    phi, gam = translational_maps(sc, N, k0)
     d = d_full[:, :2]
     v = cp.Variable((N, 2))
-    cons = [v[0] == v0[:2]]
+    cons = [] if v0 is None else [v[0] == v0[:2]]
     if hold_orientation:
         fx, fy = cp.Variable((N - 1, K)), cp.Variable((N - 1, K))
         u: Any = cp.hstack([cp.sum(fx, axis=1, keepdims=True), cp.sum(fy, axis=1, keepdims=True)])
@@ -243,7 +247,11 @@ def solve_oracle(
         forces[:-1] = share * np.asarray(u.value)[:, None, :]
     # the solver's bounds hold to its tolerance: project onto the boxes before re-simulating
     forces = np.clip(forces, -L, L)
-    xdot, pose = _resimulate(sc, forces, v0)
+    start = np.zeros(3)
+    start[:2] = np.asarray(v.value)[0] if v0 is None else v0[:2]
+    if v0 is not None:
+        start[2] = v0[2]
+    xdot, pose = _resimulate(sc, forces, start, k0)
     err = float(np.max(np.abs(xdot[:, :2] - np.asarray(v.value))))
     if err > 1e-6:
         raise InfeasibleError("oracle", f"re-simulated velocity differs by {err:.3g} m/s")
@@ -258,20 +266,23 @@ def solve_oracle(
         forces=forces,
         xdot=xdot,
         pose=pose,
-        t=np.arange(N) * sc.dt,
+        t=(k0 + np.arange(N)) * sc.dt,
         xdot_des=d_full,
         F_max=L,
         solve_time=dt_solve,
     )
 
 
-def _resimulate(sc: Any, forces: FloatArray, xdot0: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """True-plant velocity and pose (N, 3) under the forces (N, K, 2), events as in the run."""
+def _resimulate(
+    sc: Any, forces: FloatArray, xdot0: FloatArray, k0: int = 0
+) -> tuple[FloatArray, FloatArray]:
+    """True-plant velocity and pose (N, 3) under the forces (N, K, 2) from step k0, events as
+    in the run (the pose starts at 0: only its offsets are used)."""
     from da3c_opt.sim.plant import PlanarObjectPlant
 
     N = forces.shape[0]
     plant = PlanarObjectPlant(sc.object, sc.team.grasp_points, xdot0=xdot0)
-    params = _plant_params_per_step(sc, N)
+    params = _plant_params_per_step(sc, N, k0)
     xdot = np.empty((N, 3))
     pose = np.empty((N, 3))
     for k in range(N):
@@ -283,14 +294,38 @@ def _resimulate(sc: Any, forces: FloatArray, xdot0: FloatArray) -> tuple[FloatAr
 
 
 def oracle_for_run(
-    sc: Any, run: Any, objective: str = "abs", hold_orientation: bool = False
+    sc: Any,
+    run: Any,
+    objective: str = "abs",
+    hold_orientation: bool = False,
+    t_from: float | None = None,
+    t_to: float | None = None,
 ) -> OracleResult:
-    """The oracle on the same samples, desired reference, start and limits as ``run``."""
+    """The oracle on the same samples, desired reference, start and limits as ``run``.
+
+    With a window [t_from, t_to) [s] the oracle covers only those samples and its start
+    velocity is free: a lower bound on any controller's deviation over that window.
+    """
+    if t_from is None and t_to is None:
+        return solve_oracle(
+            sc,
+            run.xdot_des,
+            limits_from_run(run),
+            run.xdot[0],
+            objective=objective,
+            hold_orientation=hold_orientation,
+        )
+    t = np.asarray(run.t)
+    sel = np.flatnonzero((t >= (t_from or 0.0) - 1e-12) & (t < (t_to or np.inf) - 1e-12))
+    if sel.size < 2:
+        raise InvalidInputError("t_from", "a window of at least two samples", t_from)
+    a, b = int(sel[0]), int(sel[-1]) + 1
     return solve_oracle(
         sc,
-        run.xdot_des,
-        limits_from_run(run),
-        run.xdot[0],
+        run.xdot_des[a:b],
+        limits_from_run(run)[a:b],
+        None,
         objective=objective,
         hold_orientation=hold_orientation,
+        k0=a,
     )

@@ -1,0 +1,137 @@
+"""One experiment, every controller, one set of metrics: the ``--json`` structure of E2–E4.
+
+``{"scenario", "preset", "duration", "controllers": {"aware", "agnostic", "oracle"}, ...}``:
+each controller holds the metrics of :func:`~da3c_opt.evaluation.metrics.controller_metrics`
+and its ``optimality_ratio`` (deviation / the oracle's). Arm scenarios (E3) hold one entry per
+arm variant (``"with"`` / ``"without"`` null-space optimisation) inside each controller; with
+``windows`` (E4's phases) each controller holds ``"phases"``, one entry per window, and the
+oracle of a window is solved over that window alone with a free start (a lower bound whatever
+state a controller enters it in).
+
+The oracle's ``deviation_from_desired.mean_abs`` comes from the |·| solve and ``rms`` from the
+squared solve (each is the bound on its own metric); its other metrics are those of the |·|
+solve. With arms the limits depend on the trajectory: each controller run is compared with the
+oracle on *its own* logged limit schedule, and ``controllers.oracle`` is the one on the aware
+run's schedule.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+from da3c_opt.evaluation.metrics import controller_metrics, optimality_ratio
+from da3c_opt.evaluation.oracle import oracle_for_run
+
+CONTROLLERS = ("aware", "agnostic")
+
+
+def oracle_metrics(
+    sc: Any, run: Any, t_from: float | None = None, t_to: float | None = None
+) -> dict[str, Any]:
+    """Metrics of the oracle for ``run``'s limits and samples (both objectives, see module)."""
+    o_abs = oracle_for_run(sc, run, "abs", t_from=t_from, t_to=t_to)
+    o_rms = oracle_for_run(sc, run, "rms", t_from=t_from, t_to=t_to)
+    m = controller_metrics(o_abs)
+    m["deviation_from_desired"]["rms"] = controller_metrics(o_rms)["deviation_from_desired"]["rms"]
+    m["solver"] = {
+        "status": [o_abs.status, o_rms.status],
+        "objective": [o_abs.value, o_rms.value],
+        "gap_tol": [o_abs.gap_tol, o_rms.gap_tol],
+        "solve_time_s": [o_abs.solve_time, o_rms.solve_time],
+        "free_start": t_from is not None or t_to is not None,
+    }
+    return m
+
+
+def _scored(sc: Any, run: Any, windows: Sequence[tuple[float, float]] | None) -> dict[str, Any]:
+    """Controller metrics with their optimality ratios (whole run, or per window)."""
+    if windows is None:
+        m = controller_metrics(run)
+        o = oracle_metrics(sc, run)
+        m["optimality_ratio"] = optimality_ratio(m, o)
+        return {"metrics": m, "oracle": o}
+    phases, oracles = [], []
+    for a, b in windows:
+        m = controller_metrics(run, a, b)
+        o = oracle_metrics(sc, run, a, b)
+        m["optimality_ratio"] = optimality_ratio(m, o)
+        m["window"] = [a, b]
+        o["window"] = [a, b]
+        phases.append(m)
+        oracles.append(o)
+    return {"metrics": {"phases": phases}, "oracle": {"phases": oracles}}
+
+
+def compare_runs(
+    sc: Any,
+    runs: dict[str, Any],
+    windows: Sequence[tuple[float, float]] | None = None,
+) -> dict[str, Any]:
+    """The ``controllers`` table of already simulated runs.
+
+    Args:
+        sc: the scenario the runs used (true plant for the oracle).
+        runs: ``{"aware": run, "agnostic": run}`` or, for arm scenarios,
+            ``{"aware": {"with": run, "without": run}, "agnostic": {...}}``.
+        windows: E4-style phases [(t_from, t_to)] [s], or ``None`` for the whole run.
+    """
+    out: dict[str, Any] = {}
+    oracle: dict[str, Any] = {}
+    for ctrl, r in runs.items():
+        if isinstance(r, dict):
+            out[ctrl] = {}
+            for variant, run in r.items():
+                s = _scored(sc, run, windows)
+                out[ctrl][variant] = s["metrics"]
+                if ctrl == "aware":
+                    oracle[variant] = s["oracle"]
+        else:
+            s = _scored(sc, r, windows)
+            out[ctrl] = s["metrics"]
+            if ctrl == "aware":
+                oracle = s["oracle"]
+    out["oracle"] = oracle
+    return out
+
+
+def evaluate(
+    sc: Any,
+    preset: str = "tuned",
+    duration: float | None = None,
+    saturation: str | None = None,
+    windows: Sequence[tuple[float, float]] | None = None,
+    engine: str = "auto",
+) -> dict[str, Any]:
+    """Simulate aware and agnostic on scenario ``sc`` under ``preset`` and compare them with the
+    oracle: the JSON structure of the module docstring."""
+    from da3c_opt.evaluation.presets import apply_preset
+    from da3c_opt.sim.team import simulate
+
+    scp = apply_preset(sc, preset)
+    runs: dict[str, Any] = {}
+    for ctrl in CONTROLLERS:
+        aware = ctrl == "aware"
+        if scp.arms is not None:
+            runs[ctrl] = {
+                v: simulate(
+                    scp,
+                    v,
+                    aware=aware,
+                    optimise=v == "with",
+                    saturation=saturation,
+                    duration=duration,
+                )
+                for v in ("with", "without")
+            }
+        else:
+            runs[ctrl] = simulate(
+                scp, ctrl, aware=aware, saturation=saturation, duration=duration, engine=engine
+            )
+    return {
+        "scenario": sc.name,
+        "preset": preset,
+        "duration": float(scp.duration if duration is None else duration),
+        "saturation": saturation or scp.controller.saturation,
+        "controllers": compare_runs(scp, runs, windows),
+    }

@@ -1,0 +1,120 @@
+"""Sweep targets ``eval_e2``, ``eval_e4``: aware, agnostic and oracle on one configuration.
+
+One run simulates both controllers on the same scenario and solves the oracle
+(:mod:`da3c_opt.evaluation.oracle`) for its limits, so each table row is one cell of the
+sensitivity heat maps (``docs/evaluation.md``). Parameters:
+
+============== ===============================================================
+gamma_scale    Γx = Γr = Γφ = Γf = gamma_scale (0: keep the scenario's, the tuned gains)
+friction_model ``"load"`` (µ_l = c g m, the tuned reading) or ``"viscous"`` (µ_l = c)
+delay          bus delay [s]
+drop           bus drop probability
+duration       simulated time [s]
+engine         simulator engine (``auto``: generated code where it applies)
+============== ===============================================================
+
+Metrics: per axis x, y the mean |deviation from the desired velocity| of aware, agnostic and
+oracle [m/s], the optimality ratios (deviation / oracle's), the agnostic-over-aware deviation
+ratio, the aware windup [N s] and saturated fraction, aware messages, aware final path error [m].
+"""
+
+from __future__ import annotations
+
+from functools import partial
+from typing import Any
+
+from da3c_opt.sweep.targets import Param, SweepTarget, register_target
+
+AXES = ("x", "y")
+METRICS = (
+    *(f"dev_{c}_{a}" for c in ("aware", "agnostic", "oracle") for a in AXES),
+    *(f"ratio_{c}_{a}" for c in ("aware", "agnostic") for a in AXES),
+    *(f"agnostic_over_aware_{a}" for a in AXES),
+    "windup_aware",
+    "windup_agnostic",
+    "saturated_aware",
+    "messages_aware",
+    "path_final_aware",
+    "path_final_agnostic",
+)
+UNITS = {m: "m/s" for m in METRICS if m.startswith("dev_")}
+UNITS.update(windup_aware="N s", windup_agnostic="N s", path_final_aware="m")
+UNITS["path_final_agnostic"] = "m"
+
+
+def _scenario(name: str, config: dict[str, Any], seed: int) -> Any:
+    import dataclasses
+
+    from da3c_opt.evaluation.presets import scale_gains
+    from da3c_opt.sim.scenario import BusSpec, load_scenario
+
+    sc = load_scenario(name)
+    if config["gamma_scale"] > 0.0:
+        sc = scale_gains(sc, float(config["gamma_scale"]))
+    obj = dataclasses.replace(sc.object, friction_model=str(config["friction_model"]))
+    bus = BusSpec(drop=float(config["drop"]), delay=float(config["delay"]), seed=seed % 2**31)
+    return dataclasses.replace(sc, object=obj, bus=bus, duration=float(config["duration"]))
+
+
+def run_eval(name: str, config: dict[str, Any], seed: int) -> dict[str, float]:
+    """One cell: aware, agnostic and the oracle on the configured scenario."""
+    from da3c_opt.evaluation.compare import compare_runs
+    from da3c_opt.sim.team import simulate
+
+    sc = _scenario(name, config, seed)
+    eng = str(config["engine"])
+    runs = {c: simulate(sc, c, aware=c == "aware", engine=eng) for c in ("aware", "agnostic")}
+    table = compare_runs(sc, runs)
+    out: dict[str, float] = {}
+    for c in ("aware", "agnostic", "oracle"):
+        dev = table[c]["deviation_from_desired"]["mean_abs"]
+        for i, a in enumerate(AXES):
+            out[f"dev_{c}_{a}"] = float(dev[i])
+    for c in ("aware", "agnostic"):
+        r = table[c]["optimality_ratio"]["mean_abs"]
+        for i, a in enumerate(AXES):
+            out[f"ratio_{c}_{a}"] = float(r[i])
+    for a in AXES:
+        out[f"agnostic_over_aware_{a}"] = out[f"dev_agnostic_{a}"] / max(
+            out[f"dev_aware_{a}"], 1e-300
+        )
+    out["windup_aware"] = float(table["aware"]["windup"])
+    out["windup_agnostic"] = float(table["agnostic"]["windup"])
+    out["saturated_aware"] = float(table["aware"]["saturated_fraction"])
+    out["messages_aware"] = float(table["aware"]["messages"])
+    out["path_final_aware"] = float(table["aware"]["path_error"]["final"])
+    out["path_final_agnostic"] = float(table["agnostic"]["path_error"]["final"])
+    return out
+
+
+def eval_target(name: str) -> SweepTarget:
+    """The evaluation target of built-in scenario ``name`` (E2 or E4: fixed force limits)."""
+    params = {
+        "gamma_scale": Param(float, low=0.0, doc="all adaptation gains (0: the scenario's)"),
+        "friction_model": Param(str, choices=("load", "viscous"), doc="friction reading"),
+        "delay": Param(float, low=0.0, unit="s", doc="bus delay"),
+        "drop": Param(float, low=0.0, high=0.999, doc="bus drop probability"),
+        "duration": Param(float, low=0.0, low_open=True, unit="s", doc="simulated time"),
+        "engine": Param(str, choices=("auto", "python", "generated"), doc="simulator engine"),
+    }
+    defaults = {
+        "gamma_scale": 0.0,
+        "friction_model": "load",
+        "delay": 0.0,
+        "drop": 0.0,
+        "duration": 60.0 if name == "e2" else 90.0,
+        "engine": "auto",
+    }
+    return SweepTarget(
+        name=f"eval_{name}",
+        description=f"{name.upper()}: aware, agnostic and the optimal-control oracle, same metrics",
+        defaults=defaults,
+        parameters=params,
+        metrics=METRICS,
+        run=partial(run_eval, name),
+        metric_units=UNITS,
+    )
+
+
+for _name in ("e2", "e4"):
+    register_target(eval_target(_name), replace=True)

@@ -1,0 +1,63 @@
+"""The evaluation table (aware / agnostic / oracle, same metrics) and the presets."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from da3c_opt.errors import InvalidInputError
+from da3c_opt.evaluation.compare import evaluate
+from da3c_opt.evaluation.presets import apply_preset, preset_table, preset_value, scale_gains
+from da3c_opt.sim.scenario import load_scenario
+
+
+def test_presets_paper_and_tuned() -> None:
+    for name in ("e2", "e3", "e4"):
+        sc = load_scenario(name)
+        tuned = apply_preset(sc, "tuned")
+        assert tuned.controller == sc.controller  # "tuned" is what the scenario files hold
+        assert tuned.object == sc.object
+        paper = apply_preset(sc, "paper")
+        c = paper.controller
+        assert (c.gamma_x, c.gamma_r, c.gamma_phi, c.gamma_f) == (1.0, 1.0, 1.0, 1.0)
+        assert paper.object.params.mu_l == pytest.approx(0.2)  # read literally
+        assert paper.team == sc.team and paper.reference == sc.reference
+    assert preset_value("paper", "path_feedback") == 0.0
+    assert all(src in ("paper", "ours") for _, src, _ in preset_table("paper").values())
+    with pytest.raises(InvalidInputError, match="preset"):
+        apply_preset(load_scenario("e2"), "fast")
+    with pytest.raises(InvalidInputError, match="scale"):
+        scale_gains(load_scenario("e2"), 0.0)
+
+
+def test_e2_table_same_metrics_and_oracle_bound() -> None:
+    sc = dataclasses.replace(load_scenario("e2"), duration=3.0)
+    out = evaluate(sc, "tuned", engine="python")
+    ctrl = out["controllers"]
+    assert set(ctrl) == {"aware", "agnostic", "oracle"}
+    keys = set(ctrl["oracle"]) - {"solver"}
+    for c in ("aware", "agnostic"):
+        assert keys <= set(ctrl[c])
+        for k in ("mean_abs", "rms"):
+            # the invariant: nobody beats the oracle on its own metric (solver tolerance aside)
+            assert np.all(np.asarray(ctrl[c]["optimality_ratio"][k]) >= 1.0 - 1e-6)
+    assert ctrl["oracle"]["solver"]["status"] == ["optimal", "optimal"]
+    assert ctrl["oracle"]["messages"] == 0
+    # the aware controller talks on the bus when it saturates; the baseline never does
+    assert ctrl["aware"]["messages"] > 0 and ctrl["agnostic"]["messages"] == 0
+    assert out["preset"] == "tuned" and out["scenario"] == "e2"
+
+
+def test_e4_phases_have_windowed_oracles() -> None:
+    sc = load_scenario("e4")
+    ev = tuple(dataclasses.replace(e, t=e.t / 10) for e in sc.events)  # 3, 5, 7 s
+    sc = dataclasses.replace(sc, events=ev, duration=9.0)
+    windows = [(0.0, 3.0), (3.0, 5.0), (5.0, 7.0), (7.0, 9.0)]
+    out = evaluate(sc, "tuned", windows=windows, engine="python")["controllers"]
+    assert len(out["aware"]["phases"]) == 4 and len(out["oracle"]["phases"]) == 4
+    for c in ("aware", "agnostic"):
+        for ph in out[c]["phases"]:
+            assert np.all(np.asarray(ph["optimality_ratio"]["mean_abs"]) >= 1.0 - 1e-6)
+    assert all(o["solver"]["free_start"] for o in out["oracle"]["phases"])
