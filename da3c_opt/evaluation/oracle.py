@@ -253,7 +253,9 @@ def solve_oracle(
         start[2] = v0[2]
     xdot, pose = _resimulate(sc, forces, start, k0)
     err = float(np.max(np.abs(xdot[:, :2] - np.asarray(v.value))))
-    if err > 1e-6:
+    # the solver meets its equality constraints to ~1e-8 (relative); over tens of thousands of
+    # steps of a slow plant (viscous friction: time constant 100 s) that adds up to ~1e-6
+    if err > 1e-6 + 1e-5 * float(np.max(np.abs(xdot[:, :2]))):
         raise InfeasibleError("oracle", f"re-simulated velocity differs by {err:.3g} m/s")
     unit = (_SCALE if objective == "abs" else _SCALE**2) / N
     value = float(prob.value) * unit
