@@ -121,3 +121,28 @@ def test_optimality_ratio() -> None:
     r = optimality_ratio(c, o)
     assert r["mean_abs"] == [2.0, 1.0]
     assert r["rms"][0] == 1.0 and np.isinf(r["rms"][1])
+
+
+def test_heatmap_grid_from_table(tmp_path) -> None:
+    from da3c_opt.evaluation.figures import PANELS, grid, heatmaps, read_rows
+
+    p = tmp_path / "results.csv"
+    cols = [c for pair in PANELS.values() for c in pair]
+    extra = ",".join(f"metric.{c}" for c in cols)
+    fill = ",".join("1.5" for _ in cols)
+    head = f"status,param.g,param.f,metric.a_x,metric.a_y,{extra}\n"
+    body = "".join(
+        f"{r},{fill}\n" for r in ("ok,1.0,load,1,3", "ok,0.0,load,5,5", "ok,1.0,viscous,2,2")
+    )
+    body += "failed,10.0,load,,," + ",".join("" for _ in cols) + "\n"
+    p.write_text(head + body)
+    rows = read_rows(p)
+    assert len(rows) == 3
+    rl, cl, val = grid(rows, "g", "f", ("a_x", "a_y"))
+    assert rl == ["1", "tuned"] and cl == ["load", "viscous"]  # the tuned gains (0) last
+    np.testing.assert_array_equal(val[0], [2.0, 2.0])
+    assert val[1, 0] == 5.0 and np.isnan(val[1, 1])
+    with pytest.raises(InvalidInputError, match="row_param"):
+        grid(rows, "nope", "f", ("a_x",))
+    png = heatmaps(p, "g", "f", tmp_path / "h.png")
+    assert png.stat().st_size > 1000
