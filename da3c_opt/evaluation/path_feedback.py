@@ -69,3 +69,36 @@ def path_feedback_input(
     lim = np.maximum(np.abs(F[:2]), rho * C)
     out[:2] = np.clip(F[:2] + mass_nom * dw + mu_nom * w, -lim, lim)
     return out
+
+
+class PathFeedback:
+    """Team-loop hook: the reference input of step k with position feedback (module docstring).
+
+    ``reference(k, t, F_ref, setup)`` returns F_r from the true object's pose and velocity, the
+    desired pose and velocity of the setup's reference and the team's initial per-axis
+    capability Σ_k F_kmax(0) (``setup.F_lim0``); the nominal m*, µ_l* are the controllers'.
+    """
+
+    def __init__(self, gain: float, v_max: float = 0.05, rho: float = 0.9) -> None:
+        if not gain >= 0.0:
+            raise InvalidInputError("gain", "a non-negative position gain [1/s]", gain)
+        self.gain = float(gain)
+        self.v_max = float(v_max)
+        self.rho = float(rho)
+
+    def reference(self, k: int, t: float, F_ref: FloatArray, setup: object) -> FloatArray:
+        ref = setup.ref  # type: ignore[attr-defined]
+        plant = setup.plant  # type: ignore[attr-defined]
+        nominal = setup.scenario.nominal_object  # type: ignore[attr-defined]
+        cap = np.asarray(setup.F_lim0, dtype=float).sum(axis=0)  # type: ignore[attr-defined]
+        return path_feedback_input(
+            F_ref,
+            ref.pos_des[k, :2] - plant.pose[:2],
+            ref.xdot_des[k, :2] - plant.xdot[:2],
+            nominal.mass,
+            nominal.mu_l,
+            self.gain,
+            cap,
+            self.v_max,
+            self.rho,
+        )
