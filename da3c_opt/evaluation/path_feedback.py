@@ -22,6 +22,8 @@ and |w| <= v_max.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from da3c_opt._validate import FloatArray, as_array
@@ -86,11 +88,10 @@ class PathFeedback:
         self.v_max = float(v_max)
         self.rho = float(rho)
 
-    def reference(self, k: int, t: float, F_ref: FloatArray, setup: object) -> FloatArray:
-        ref = setup.ref  # type: ignore[attr-defined]
-        plant = setup.plant  # type: ignore[attr-defined]
-        nominal = setup.scenario.nominal_object  # type: ignore[attr-defined]
-        cap = np.asarray(setup.F_lim0, dtype=float).sum(axis=0)  # type: ignore[attr-defined]
+    def reference(self, k: int, t: float, F_ref: FloatArray, setup: Any) -> FloatArray:
+        ref, plant = setup.ref, setup.plant
+        nominal = setup.scenario.nominal_object
+        cap = np.sum(setup.F_lim0, axis=0)
         return path_feedback_input(
             F_ref,
             ref.pos_des[k, :2] - plant.pose[:2],
