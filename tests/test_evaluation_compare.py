@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import dataclasses
 
-import numpy as np
 import pytest
 
 from da3c_opt.errors import InvalidInputError
@@ -42,7 +41,7 @@ def test_e2_table_same_metrics_and_oracle_bound() -> None:
         assert keys <= set(ctrl[c])
         for k in ("mean_abs", "rms"):
             # the invariant: nobody beats the oracle on its own metric (solver tolerance aside)
-            assert np.all(np.asarray(ctrl[c]["optimality_ratio"][k]) >= 1.0 - 1e-6)
+            assert all(r >= 1.0 - 1e-6 for r in ctrl[c]["optimality_ratio"][k])
     assert ctrl["oracle"]["solver"]["status"] == ["optimal", "optimal"]
     assert ctrl["oracle"]["messages"] == 0
     # the aware controller talks on the bus when it saturates; the baseline never does
@@ -59,5 +58,7 @@ def test_e4_phases_have_windowed_oracles() -> None:
     assert len(out["aware"]["phases"]) == 4 and len(out["oracle"]["phases"]) == 4
     for c in ("aware", "agnostic"):
         for ph in out[c]["phases"]:
-            assert np.all(np.asarray(ph["optimality_ratio"]["mean_abs"]) >= 1.0 - 1e-6)
+            # no ratio where the oracle tracks exactly (limits not binding: the first phase)
+            assert all(r is None or r >= 1.0 - 1e-6 for r in ph["optimality_ratio"]["mean_abs"])
+        assert out[c]["phases"][0]["optimality_ratio"]["mean_abs"] == [None, None]
     assert all(o["solver"]["free_start"] for o in out["oracle"]["phases"])

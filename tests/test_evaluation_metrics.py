@@ -116,11 +116,11 @@ def test_saturation_windup_units() -> None:
 
 
 def test_optimality_ratio() -> None:
-    c = {"deviation_from_desired": {"mean_abs": [0.02, 0.0], "rms": [0.03, 0.01]}}
-    o = {"deviation_from_desired": {"mean_abs": [0.01, 0.0], "rms": [0.03, 0.0]}}
+    c = {"deviation_from_desired": {"mean_abs": [0.02, 0.001], "rms": [0.03, 0.01]}}
+    o = {"deviation_from_desired": {"mean_abs": [0.01, 2e-6], "rms": [0.03, 1e-12]}}
     r = optimality_ratio(c, o)
-    assert r["mean_abs"] == [2.0, 1.0]
-    assert r["rms"][0] == 1.0 and np.isinf(r["rms"][1])
+    assert r["mean_abs"] == [2.0, pytest.approx(500.0)]
+    assert r["rms"] == [1.0, None]  # the oracle tracks exactly there: no ratio
 
 
 def test_heatmap_grid_from_table(tmp_path) -> None:

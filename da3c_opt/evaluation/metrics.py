@@ -26,6 +26,8 @@ from da3c_opt.errors import InvalidInputError
 
 #: relative tolerance of "at the limit" in :func:`saturated_fraction`
 AT_LIMIT_RTOL = 1e-9
+#: [m/s] oracle deviations below this are "exact tracking": no optimality ratio
+ORACLE_FLOOR = 1e-6
 
 
 def _window(t: FloatArray, t_from: float, t_to: float | None) -> Any:
@@ -142,18 +144,22 @@ def controller_metrics(run: Any, t_from: float = 0.0, t_to: float | None = None)
     return out
 
 
-def optimality_ratio(metrics: dict[str, Any], oracle: dict[str, Any]) -> dict[str, list[float]]:
+def optimality_ratio(
+    metrics: dict[str, Any], oracle: dict[str, Any]
+) -> dict[str, list[float | None]]:
     """Controller deviation / oracle deviation per axis, for ``mean_abs`` and ``rms`` [-].
 
     Both arguments are :func:`controller_metrics` dicts (the oracle's from its own run). A ratio
-    of 1 is the physical limit; an oracle deviation of 0 (limits never bind) gives ``inf`` for a
-    controller with any deviation (JSON ``null``) and 1 for one with none.
+    of 1 is the physical limit. Where the oracle's deviation is below :data:`ORACLE_FLOOR` (the
+    limits never bind, so the oracle tracks exactly up to the solver's tolerance) the ratio is
+    ``None`` (JSON ``null``): compare the absolute deviations there.
     """
-    out: dict[str, list[float]] = {}
+    out: dict[str, list[float | None]] = {}
     for key in ("mean_abs", "rms"):
-        c = np.asarray(metrics["deviation_from_desired"][key], dtype=float)
-        o = np.asarray(oracle["deviation_from_desired"][key], dtype=float)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            r = np.where(o > 0.0, c / np.where(o > 0.0, o, 1.0), np.where(c > 0.0, np.inf, 1.0))
-        out[key] = [float(v) for v in r]
+        c = metrics["deviation_from_desired"][key]
+        o = oracle["deviation_from_desired"][key]
+        out[key] = [
+            None if oi < ORACLE_FLOOR else float(ci) / float(oi)
+            for ci, oi in zip(c, o, strict=True)
+        ]
     return out

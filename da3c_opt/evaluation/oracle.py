@@ -33,7 +33,8 @@ with ℓ = |·| (an LP, bounding ``deviation_from_desired.mean_abs``) or (·)² 
 The solution is re-simulated through the true plant (RK4, the same events) and its velocities
 checked against the solver's (feasibility), and the limits against the forces. The solver's
 optimality tolerance (Clarabel: duality gap ≤ 1e-8 absolute + 1e-8 relative, on the problem it
-is given, whose errors are in mm/s and summed over the samples) is reported as ``gap_tol``; the
+is given, whose errors are in units of max(1 mm/s, max|ẋ_des|/10) and summed over the samples)
+is reported as ``gap_tol``; the
 certified bound is ``value − gap_tol``.
 
 Not covered: polytope force sets (``saturation = "polytope"``: the forces of a polytope run may
@@ -57,7 +58,7 @@ OBJECTIVES = ("abs", "rms")
 #: Clarabel's default absolute and relative duality-gap tolerances
 _GAP_ABS = 1e-8
 _GAP_REL = 1e-8
-#: [m/s] velocity unit inside the solver (mm/s)
+#: [m/s] smallest velocity unit inside the solver (mm/s)
 _SCALE = 1e-3
 
 
@@ -221,7 +222,10 @@ def solve_oracle(
         u = cp.Variable((N - 1, 2))
         cons.append(cp.abs(u) <= L[:-1].sum(axis=1))
     cons.append(v[1:] == cp.multiply(phi[:, None], v[:-1]) + cp.multiply(gam[:, None], u))
-    e = (v - d) / _SCALE  # in mm/s inside the solver: its absolute tolerance 1e-8 is then tiny
+    # velocity unit inside the solver: mm/s, or a tenth of the largest desired speed if larger,
+    # so the objective is neither tiny (against the absolute tolerance) nor huge (conditioning)
+    scale = max(_SCALE, 0.1 * float(np.max(np.abs(d))))
+    e = (v - d) / scale
     cost = cp.sum(cp.abs(e)) if objective == "abs" else cp.sum_squares(e)
     prob = cp.Problem(cp.Minimize(cost), cons)
     t0 = time.perf_counter()
@@ -257,7 +261,7 @@ def solve_oracle(
     # steps of a slow plant (viscous friction: time constant 100 s) that adds up to ~1e-6
     if err > 1e-6 + 1e-5 * float(np.max(np.abs(xdot[:, :2]))):
         raise InfeasibleError("oracle", f"re-simulated velocity differs by {err:.3g} m/s")
-    unit = (_SCALE if objective == "abs" else _SCALE**2) / N
+    unit = (scale if objective == "abs" else scale**2) / N
     value = float(prob.value) * unit
     return OracleResult(
         objective=objective,

@@ -14,7 +14,8 @@ engine         simulator engine (``auto``: generated code where it applies)
 ============== ===============================================================
 
 Metrics: per axis x, y the mean |deviation from the desired velocity| of aware, agnostic and
-oracle [m/s], the optimality ratios (deviation / oracle's), the agnostic-over-aware deviation
+oracle [m/s], the optimality ratios (deviation / oracle's, the oracle's floored at
+``ORACLE_FLOOR`` = 1e-6 m/s where it tracks exactly), the agnostic-over-aware deviation
 ratio, the aware windup [N s] and saturated fraction, aware messages, aware final path error [m].
 """
 
@@ -23,6 +24,7 @@ from __future__ import annotations
 from functools import partial
 from typing import Any
 
+from da3c_opt.evaluation.metrics import ORACLE_FLOOR
 from da3c_opt.sweep.targets import Param, SweepTarget, register_target
 
 AXES = ("x", "y")
@@ -71,9 +73,9 @@ def run_eval(name: str, config: dict[str, Any], seed: int) -> dict[str, float]:
         for i, a in enumerate(AXES):
             out[f"dev_{c}_{a}"] = float(dev[i])
     for c in ("aware", "agnostic"):
-        r = table[c]["optimality_ratio"]["mean_abs"]
-        for i, a in enumerate(AXES):
-            out[f"ratio_{c}_{a}"] = float(r[i])
+        for a in AXES:
+            floor = max(out[f"dev_oracle_{a}"], ORACLE_FLOOR)
+            out[f"ratio_{c}_{a}"] = out[f"dev_{c}_{a}"] / floor
     for a in AXES:
         out[f"agnostic_over_aware_{a}"] = out[f"dev_agnostic_{a}"] / max(
             out[f"dev_aware_{a}"], 1e-300
