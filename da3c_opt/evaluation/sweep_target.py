@@ -58,15 +58,25 @@ def _scenario(name: str, config: dict[str, Any], seed: int) -> Any:
     return dataclasses.replace(sc, object=obj, bus=bus, duration=float(config["duration"]))
 
 
+#: oracle metrics of this worker process, by (scenario, friction model, duration): the oracle
+#: depends on the true plant, the limits and the horizon only, not on gains or the bus
+_ORACLES: dict[tuple[str, str, float], dict[str, Any]] = {}
+
+
 def run_eval(name: str, config: dict[str, Any], seed: int) -> dict[str, float]:
     """One cell: aware, agnostic and the oracle on the configured scenario."""
-    from da3c_opt.evaluation.compare import compare_runs
+    from da3c_opt.evaluation.compare import oracle_metrics
+    from da3c_opt.evaluation.metrics import controller_metrics
     from da3c_opt.sim.team import simulate
 
     sc = _scenario(name, config, seed)
     eng = str(config["engine"])
     runs = {c: simulate(sc, c, aware=c == "aware", engine=eng) for c in ("aware", "agnostic")}
-    table = compare_runs(sc, runs)
+    table = {c: controller_metrics(r) for c, r in runs.items()}
+    key = (name, str(config["friction_model"]), float(config["duration"]))
+    if key not in _ORACLES:
+        _ORACLES[key] = oracle_metrics(sc, runs["aware"])
+    table["oracle"] = _ORACLES[key]
     out: dict[str, float] = {}
     for c in ("aware", "agnostic", "oracle"):
         dev = table[c]["deviation_from_desired"]["mean_abs"]
