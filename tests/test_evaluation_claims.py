@@ -16,9 +16,9 @@ import pytest
 
 from da3c_opt.control.adaptive import AdaptiveController
 from da3c_opt.evaluation.compare import compare_runs
-from da3c_opt.sim import controllers as sim_controllers
-from da3c_opt.sim.scenario import load_scenario
-from da3c_opt.sim.team import simulate
+from da3c_opt.team import controllers as team_controllers
+from da3c_opt.team.loop import simulate
+from da3c_opt.team.scenario import load_scenario
 
 DURATION = 12.0
 
@@ -26,15 +26,15 @@ DURATION = 12.0
 def _aware_run(sc: Any, sabotage: str | None, monkeypatch: pytest.MonkeyPatch) -> Any:
     """DA3C on ``sc``, optionally sabotaged."""
     if sabotage == "adaptation_off":
-        orig = sim_controllers.adaptive_config
+        orig = team_controllers.adaptive_config
         monkeypatch.setattr(
-            sim_controllers,
+            team_controllers,
             "adaptive_config",
             lambda *a, **k: dataclasses.replace(orig(*a, **k), adapt=False),
         )
     elif sabotage == "limits_ignored":
         # the controller believes it has 1000× its limits; the robots still clip to the true ones
-        from da3c_opt.sim.plant import PlanarObjectPlant
+        from da3c_opt.team.plant import PlanarObjectPlant
 
         Fm = np.asarray(sc.team.F_max, dtype=float)
         big = dataclasses.replace(sc, team=dataclasses.replace(sc.team, F_max=Fm * 1000.0))

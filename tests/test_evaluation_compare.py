@@ -9,7 +9,7 @@ import pytest
 from da3c_opt.errors import InvalidInputError
 from da3c_opt.evaluation.compare import evaluate
 from da3c_opt.evaluation.presets import apply_preset, preset_table, preset_value, scale_gains
-from da3c_opt.sim.scenario import load_scenario
+from da3c_opt.team.scenario import load_scenario
 
 
 def test_presets_paper_and_tuned() -> None:

@@ -12,9 +12,9 @@ from scipy.optimize import linprog, lsq_linear
 from da3c_opt.errors import InvalidInputError
 from da3c_opt.evaluation.metrics import controller_metrics, velocity_stats
 from da3c_opt.evaluation.oracle import oracle_for_run, solve_oracle, translational_maps
-from da3c_opt.sim.plant import PlanarObjectPlant
-from da3c_opt.sim.scenario import EventSpec, load_scenario
-from da3c_opt.sim.team import simulate
+from da3c_opt.team.loop import simulate
+from da3c_opt.team.plant import PlanarObjectPlant
+from da3c_opt.team.scenario import EventSpec, load_scenario
 
 
 def _rk4_map(mass: float, mu: float, dt: float) -> tuple[float, float]:

@@ -106,7 +106,7 @@ def evaluate(
     """Simulate aware and agnostic on scenario ``sc`` under ``preset`` and compare them with the
     oracle: the JSON structure of the module docstring."""
     from da3c_opt.evaluation.presets import apply_preset
-    from da3c_opt.sim.team import simulate
+    from da3c_opt.team.loop import simulate
 
     scp = apply_preset(sc, preset)
     runs: dict[str, Any] = {}

@@ -3,7 +3,7 @@
 Every controller (DA3C "aware", the ability-agnostic baseline, the optimal-control oracle of
 :mod:`da3c_opt.evaluation.oracle`) is scored with the same functions on the same signals, so a
 table compares one quantity. The run is read through its attributes only (a
-:class:`~da3c_opt.sim.team.TeamRun` or anything with the same fields):
+:class:`~da3c_opt.team.logs.TeamRun` or anything with the same fields):
 
 * ``t`` (N,) [s]; ``pose`` (N, 3) [m, m, rad]; ``xdot`` (N, 3) true object velocity;
 * ``xdot_des`` (N, 3) desired velocity; ``xdot_team_ref`` (N, 3) the reference the team tracks

@@ -15,7 +15,7 @@ with ℓ = |·| (an LP, bounding ``deviation_from_desired.mean_abs``) or (·)² 
   the world frame and the friction is viscous. Rotation never enters the x, y deviation.
 * The simulator holds each step's forces constant (zero-order hold) and integrates with RK4;
   for this linear ODE one RK4 step is the exact linear map v ↦ φ v + γ f. φ_k, γ_k are taken
-  from the simulator's own plant (:class:`~da3c_opt.sim.plant.PlanarObjectPlant`), per step,
+  from the simulator's own plant (:class:`~da3c_opt.team.plant.PlanarObjectPlant`), per step,
   after the mass/friction events due by t_k (exactly as the team loop applies them).
 * Every controller run in that simulator applies piecewise-constant forces on the same grid,
   each robot inside its box, so its applied forces are a feasible point of this problem: the
@@ -114,7 +114,7 @@ class OracleResult:
 
 def _plant_params_per_step(sc: Any, n: int, k0: int = 0) -> list[Any]:
     """The true plant's PhysicalParams in force during steps k0 … k0+n−1 (events due by t_k)."""
-    from da3c_opt.sim.plant import PlanarObjectPlant
+    from da3c_opt.team.plant import PlanarObjectPlant
 
     plant = PlanarObjectPlant(sc.object, sc.team.grasp_points)
     events = [e for e in sc.events if e.kind in ("mass", "inertia", "friction")]
@@ -135,7 +135,7 @@ def translational_maps(sc: Any, n_steps: int, k0: int = 0) -> tuple[FloatArray, 
     """
     from dataclasses import replace
 
-    from da3c_opt.sim.plant import PlanarObjectPlant
+    from da3c_opt.team.plant import PlanarObjectPlant
 
     params = _plant_params_per_step(sc, n_steps - 1, k0)
     cache: dict[Any, tuple[float, float]] = {}
@@ -284,7 +284,7 @@ def _resimulate(
 ) -> tuple[FloatArray, FloatArray]:
     """True-plant velocity and pose (N, 3) under the forces (N, K, 2) from step k0, events as
     in the run (the pose starts at 0: only its offsets are used)."""
-    from da3c_opt.sim.plant import PlanarObjectPlant
+    from da3c_opt.team.plant import PlanarObjectPlant
 
     N = forces.shape[0]
     plant = PlanarObjectPlant(sc.object, sc.team.grasp_points, xdot0=xdot0)

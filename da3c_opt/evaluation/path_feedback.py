@@ -11,7 +11,7 @@ without touching the controllers: the reference input that makes the nominal ref
 
     F_r = F_t* + M* ẇ + D* w,    ẇ = K_p (ẋ_des − ẋ) while w is not saturated (else 0),
 
-because F_t* = M* ẍ_des + D* ẋ_des for both reference kinds (``sim.references``). The reference
+because F_t* = M* ẍ_des + D* ẋ_des for both reference kinds (``team.desired``). The reference
 generator needs the object's position, which the paper's controllers do not use.
 
 Bounded so the modified reference respects the team's capability: on each axis j,

@@ -48,7 +48,7 @@ def _scenario(name: str, config: dict[str, Any], seed: int) -> Any:
     import dataclasses
 
     from da3c_opt.evaluation.presets import scale_gains
-    from da3c_opt.sim.scenario import BusSpec, load_scenario
+    from da3c_opt.team.scenario import BusSpec, load_scenario
 
     sc = load_scenario(name)
     if config["gamma_scale"] > 0.0:
@@ -67,7 +67,7 @@ def run_eval(name: str, config: dict[str, Any], seed: int) -> dict[str, float]:
     """One cell: aware, agnostic and the oracle on the configured scenario."""
     from da3c_opt.evaluation.compare import oracle_metrics
     from da3c_opt.evaluation.metrics import controller_metrics
-    from da3c_opt.sim.team import simulate
+    from da3c_opt.team.loop import simulate
 
     sc = _scenario(name, config, seed)
     eng = str(config["engine"])
