@@ -4,7 +4,10 @@ Each cell is one run: the optimality ratio of a controller (its mean |deviation|
 oracle's, averaged over x and y; 1 = the physical limit) or the agnostic-over-aware deviation
 ratio (> 1: DA3C deviates less than the baseline).
 
-    python -m da3c_opt.evaluation.figures RESULTS.csv ROW_PARAM COL_PARAM OUT.png
+    python -m da3c_opt.evaluation.figures RESULTS.csv ROW_PARAM COL_PARAM OUT.png [PARAM=VALUE ...]
+
+Optimality-ratio cells where the oracle tracks exactly (deviation below ``ORACLE_FLOOR``) are
+left blank.
 """
 
 from __future__ import annotations
@@ -17,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from da3c_opt.errors import InvalidInputError
+from da3c_opt.evaluation.metrics import ORACLE_FLOOR
 
 #: panel title → metric columns averaged over x and y
 PANELS = {
@@ -58,6 +62,10 @@ def grid(
     out = np.full((len(rv), len(cv)), np.nan)
     for r in rows:
         vals = [float(r[f"metric.{c}"]) for c in columns]
+        if any(c.startswith("ratio_") for c in columns) and "metric.dev_oracle_x" in r:
+            oracle = min(float(r["metric.dev_oracle_x"]), float(r["metric.dev_oracle_y"]))
+            if oracle < ORACLE_FLOOR:
+                continue  # the oracle tracks exactly: no optimality ratio (blank cell)
         out[rv.index(r[rk]), cv.index(r[ck])] = float(np.mean(vals))
     return [_label(v) for v in rv], [_label(v) for v in cv], out
 
@@ -70,14 +78,26 @@ def _sortable(v: str) -> float:
     return np.inf if x == 0.0 else x  # "tuned" (0) last
 
 
-def heatmaps(csv_path: str | Path, row_param: str, col_param: str, out: str | Path) -> Path:
-    """One PNG with a heat map per panel of :data:`PANELS`; returns its path."""
+def heatmaps(
+    csv_path: str | Path,
+    row_param: str,
+    col_param: str,
+    out: str | Path,
+    where: dict[str, str] | None = None,
+) -> Path:
+    """One PNG with a heat map per panel of :data:`PANELS`; returns its path.
+
+    ``where``: only the rows whose parameters have these values (e.g. ``{"gamma_scale": "1.0"}``
+    when the table sweeps a third parameter).
+    """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     rows = read_rows(csv_path)
+    for k, v in (where or {}).items():
+        rows = [r for r in rows if r.get(f"param.{k}") == v]
     fig, axes = plt.subplots(1, len(PANELS), figsize=(4.2 * len(PANELS), 0.45 * 12 + 1.5))
     for ax, (title, cols) in zip(axes, PANELS.items(), strict=True):
         rl, cl, val = grid(rows, row_param, col_param, cols)
@@ -86,7 +106,10 @@ def heatmaps(csv_path: str | Path, row_param: str, col_param: str, out: str | Pa
         ax.set_yticks(range(len(rl)), rl)
         ax.set_xlabel(col_param)
         ax.set_ylabel(row_param)
-        ax.set_title(title)
+        ax.set_title(
+            title
+            + ("" if not where else f" ({', '.join(f'{k}={_label(v)}' for k, v in where.items())})")
+        )
         for i in range(val.shape[0]):
             for j in range(val.shape[1]):
                 if np.isfinite(val[i, j]):
@@ -103,7 +126,8 @@ def heatmaps(csv_path: str | Path, row_param: str, col_param: str, out: str | Pa
 
 
 if __name__ == "__main__":  # pragma: no cover - command-line use
-    if len(sys.argv) != 5:
-        sys.stderr.write(__doc__.strip().splitlines()[-1].strip() + "\n")
+    if len(sys.argv) < 5 or any("=" not in a for a in sys.argv[5:]):
+        sys.stderr.write("usage: python -m da3c_opt.evaluation.figures CSV ROW COL OUT [P=V ...]\n")
         raise SystemExit(2)
-    print(heatmaps(*sys.argv[1:5]))
+    filt = dict(a.split("=", 1) for a in sys.argv[5:])
+    print(heatmaps(sys.argv[1], sys.argv[2], sys.argv[3], sys.argv[4], filt))
