@@ -50,3 +50,33 @@ def test_zero_gain_and_bad_args() -> None:
         path_feedback_input(F, np.ones(2), np.ones(2), 16.0, 30.0, -1.0, np.ones(2))
     with pytest.raises(InvalidInputError, match="capability"):
         path_feedback_input(F, np.ones(2), np.ones(2), 16.0, 30.0, 1.0, np.ones(3))
+
+
+def _e4_short():
+    import dataclasses
+
+    from da3c_opt.team.scenario import load_scenario
+
+    sc = load_scenario("e4")
+    ev = tuple(dataclasses.replace(e, t=e.t / 10) for e in sc.events)  # 3, 5, 7 s
+    return dataclasses.replace(sc, events=ev, duration=12.0)
+
+
+def test_hook_in_the_team_loop_brings_da3c_back_towards_the_path() -> None:
+    """E4 with the events at 3, 5, 7 s: DA3C's final offset from the desired path, measured
+    0.037 m without and 0.016 m with K_p = 2 1/s (the team is saturated after 7 s, so it cannot
+    fully catch up by 12 s); a zero gain leaves every log unchanged."""
+    from da3c_opt.evaluation.metrics import controller_metrics
+    from da3c_opt.evaluation.path_feedback import PathFeedback
+    from da3c_opt.team.loop import simulate
+
+    sc = _e4_short()
+    off = simulate(sc, "aware", aware=True)
+    zero = simulate(sc, "aware", aware=True, hooks=[PathFeedback(0.0)])
+    np.testing.assert_array_equal(off.xdot, zero.xdot)
+    on = simulate(sc, "aware", aware=True, hooks=[PathFeedback(2.0)])
+    p_off = controller_metrics(off)["path_error"]["final"]
+    p_on = controller_metrics(on)["path_error"]["final"]
+    assert p_on <= 0.6 * p_off
+    with pytest.raises(InvalidInputError, match="engine"):
+        simulate(sc, "aware", engine="generated", hooks=[PathFeedback(2.0)])

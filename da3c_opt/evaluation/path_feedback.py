@@ -28,6 +28,7 @@ import numpy as np
 
 from da3c_opt._validate import FloatArray, as_array
 from da3c_opt.errors import InvalidInputError
+from da3c_opt.team.loop import TeamHooks
 
 
 def path_feedback_input(
@@ -73,11 +74,11 @@ def path_feedback_input(
     return out
 
 
-class PathFeedback:
+class PathFeedback(TeamHooks):
     """Team-loop hook: the reference input of step k with position feedback (module docstring).
 
-    ``reference(k, t, F_ref, setup)`` returns F_r from the true object's pose and velocity, the
-    desired pose and velocity of the setup's reference and the team's initial per-axis
+    ``reference_input(k, t, F_ref, setup)`` returns F_r from the true object's pose and
+    velocity, the desired pose and velocity of the setup's reference and the team's initial per-axis
     capability Σ_k F_kmax(0) (``setup.F_lim0``); the nominal m*, µ_l* are the controllers'.
     """
 
@@ -88,7 +89,7 @@ class PathFeedback:
         self.v_max = float(v_max)
         self.rho = float(rho)
 
-    def reference(self, k: int, t: float, F_ref: FloatArray, setup: Any) -> FloatArray:
+    def reference_input(self, k: int, t: float, F_ref: FloatArray, setup: Any) -> FloatArray:
         ref, plant = setup.ref, setup.plant
         nominal = setup.scenario.nominal_object
         cap = np.sum(setup.F_lim0, axis=0)
