@@ -20,8 +20,10 @@ def run_e2(
     saturation: str | None = None,
     progress: bool = False,
     engine: str = "python",
+    hooks: Any = (),
 ) -> dict[str, Any]:
-    """Run both variants; returns ``{"aware": TeamRun, "agnostic": TeamRun}``."""
+    """Run both variants; returns ``{"aware": TeamRun, "agnostic": TeamRun}`` (``hooks``: extra
+    team-loop hooks, e.g. :class:`~da3c_opt.evaluation.path_feedback.PathFeedback`)."""
     from da3c_opt.team.loop import simulate
     from da3c_opt.team.scenario import Scenario, load_scenario
 
@@ -35,6 +37,7 @@ def run_e2(
             duration=duration,
             progress=progress,
             engine=engine,
+            hooks=hooks,
         )
         for v in ("aware", "agnostic")
     }

@@ -23,8 +23,11 @@ def run_e3(
     duration: float | None = None,
     saturation: str | None = None,
     progress: bool = False,
+    hooks: Any = (),
+    aware: bool = True,
 ) -> dict[str, Any]:
-    """Run both variants; returns ``{"with": TeamRun, "without": TeamRun}``."""
+    """Run both variants; returns ``{"with": TeamRun, "without": TeamRun}`` (``hooks``: extra
+    team-loop hooks; ``aware=False``: the ability-agnostic baseline on the same arms)."""
     from da3c_opt.team.loop import simulate
     from da3c_opt.team.scenario import Scenario, load_scenario
 
@@ -33,11 +36,12 @@ def run_e3(
         v: simulate(
             sc,
             v,
-            aware=True,
+            aware=aware,
             optimise=(v == "with"),
             saturation=saturation,
             duration=duration,
             progress=progress,
+            hooks=hooks,
         )
         for v in VARIANTS
     }

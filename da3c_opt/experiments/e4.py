@@ -20,14 +20,24 @@ def run_e4(
     saturation: str | None = None,
     progress: bool = False,
     engine: str = "python",
+    hooks: Any = (),
+    aware: bool = True,
 ) -> Any:
-    """One DA3C run of the scenario (a :class:`~da3c_opt.team.logs.TeamRun`)."""
+    """One DA3C run of the scenario (a :class:`~da3c_opt.team.logs.TeamRun`); ``hooks``: extra
+    team-loop hooks; ``aware=False``: the ability-agnostic baseline instead."""
     from da3c_opt.team.loop import simulate
     from da3c_opt.team.scenario import Scenario, load_scenario
 
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
     return simulate(
-        sc, "e4", saturation=saturation, duration=duration, progress=progress, engine=engine
+        sc,
+        "e4" if aware else "e4_agnostic",
+        aware=aware,
+        saturation=saturation,
+        duration=duration,
+        progress=progress,
+        engine=engine,
+        hooks=hooks,
     )
 
 

@@ -50,6 +50,10 @@ class TeamHooks:
     def before_step(self, k: int, t: float, setup: TeamSetup) -> None:
         """Step k at time t [s], after the scenario events due at t."""
 
+    def reference_input(self, k: int, t: float, F_ref: FloatArray, setup: TeamSetup) -> FloatArray:
+        """The reference input F_t* (3,) every robot receives at step k (default: the desired)."""
+        return F_ref
+
     def measure(self, k: int, t: float, xdot: FloatArray) -> FloatArray:
         """The object velocity the controllers measure at step k (default: the true one)."""
         return xdot
@@ -159,6 +163,9 @@ def run(setup: TeamSetup, hooks: Sequence[TeamHooks] = ()) -> TeamRun:
         xm = xo
         for h in hooks:
             xm = h.measure(k, tk, xm)
+        F_ref_k = ref.F_ref[k]
+        for h in hooks:
+            F_ref_k = h.reference_input(k, tk, F_ref_k, setup)
         F_app[:] = 0.0
         idx: list[int] = []
         obs_list = []
@@ -175,7 +182,7 @@ def run(setup: TeamSetup, hooks: Sequence[TeamHooks] = ()) -> TeamRun:
                 Observation(
                     t=tk,
                     xdot_o=xm,
-                    F_ref=ref.F_ref[k],
+                    F_ref=F_ref_k,
                     F_max=F_lim[j],
                     polytope=sets[j] if use_poly else None,
                 )
@@ -237,6 +244,7 @@ def simulate(
     duration: float | None = None,
     progress: bool = False,
     engine: str = "python",
+    hooks: Sequence[TeamHooks] = (),
 ) -> TeamRun:
     """Run one scenario variant.
 
@@ -252,8 +260,14 @@ def simulate(
         engine: ``"python"`` (default, the reference: :func:`run`), ``"generated"`` (compiled
             CasADi chunks, :mod:`da3c_opt.team.generated`; raises for runs it does not cover),
             ``"casadi"`` (the same, interpreted) or ``"auto"`` (generated when it covers the run).
+        hooks: extra :class:`TeamHooks` (e.g. a reference-input shaper); only the Python loop
+            runs them (``"auto"`` then picks it, ``"generated"`` raises).
     """
     dur = check_duration(sc, duration)
+    if hooks and engine == "auto":
+        engine = "python"
+    if hooks and engine != "python":
+        raise InvalidInputError("engine", "'python' or 'auto' with hooks", engine)
     if engine != "python":
         if engine not in ENGINES:
             raise InvalidInputError("engine", f"one of {ENGINES}", engine)
@@ -265,7 +279,7 @@ def simulate(
     setup = build_setup(
         sc, variant, duration=dur, aware=aware, saturation=saturation, bus=bus, optimise=optimise
     )
-    return run(setup, [ProgressHook(setup)] if progress else ())
+    return run(setup, [*hooks, *([ProgressHook(setup)] if progress else [])])
 
 
 def torque_force_set(
