@@ -25,6 +25,21 @@ def add_common_arguments(parser: argparse.ArgumentParser, name: str) -> None:
     )
     parser.add_argument("--drop", type=float, default=None, help="bus drop probability")
     parser.add_argument("--delay", type=float, default=None, help="bus delay [s]")
+    parser.add_argument(
+        "--preset",
+        choices=("paper", "tuned"),
+        default=None,
+        help="gains and friction reading: 'paper' (the paper's values, Γ = 1 where it gives "
+        "none) or 'tuned' (default: the scenario file's values; docs/evaluation.md)",
+    )
+    parser.add_argument(
+        "--path-feedback",
+        type=float,
+        default=None,
+        metavar="KP",
+        help="feed the position error into the reference, gain KP [1/s] (beyond the paper; "
+        "default off)",
+    )
     parser.add_argument("--no-plot", action="store_true", help="skip the PNG figures")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
@@ -47,6 +62,11 @@ def scenario_from_args(args: argparse.Namespace, name: str) -> Scenario:
     from da3c_opt.team.scenario import BusSpec
 
     sc = load_scenario(getattr(args, "scenario", None) or name)
+    preset = getattr(args, "preset", None)
+    if preset is not None:
+        from da3c_opt.evaluation.presets import apply_preset
+
+        sc = apply_preset(sc, preset)
     drop = getattr(args, "drop", None)
     delay = getattr(args, "delay", None)
     if drop is not None or delay is not None:
@@ -85,6 +105,13 @@ def team_inputs(args: argparse.Namespace, name: str) -> tuple[Scenario, float, d
     }
     if hasattr(args, "engine"):
         kw["engine"] = args.engine
+    gain = getattr(args, "path_feedback", None)
+    if gain is not None:
+        from da3c_opt.evaluation.path_feedback import PathFeedback
+
+        if not gain >= 0.0:
+            raise InvalidInputError("--path-feedback", "a non-negative gain [1/s]", gain)
+        kw["hooks"] = [PathFeedback(gain)]
     return sc, duration_from_args(args, sc), kw
 
 
@@ -118,7 +145,12 @@ def run_team_experiment(
     """The body of ``da3c sim e2|e3|e4``: ``run_<name>`` on the options, the logs
     (``logs(runs)``: ``{stem: TeamRun}``, default ``<name>_<variant>`` of ``{variant: TeamRun}``)
     and, unless ``--no-plot``, the figures in ``<--out>/<name>``; then one JSON object
-    (``--json``) or the table. Returns the exit code."""
+    (``--json``) or the tables. Both hold the same-metric comparison of aware, agnostic and the
+    oracle (:func:`da3c_opt.evaluation.compare.experiment_table`): JSON keys ``scenario``,
+    ``preset``, ``path_feedback``, ``duration`` and ``controllers`` next to the experiment's own
+    summary. Returns the exit code."""
+    from da3c_opt.evaluation.compare import experiment_table, print_same_metric_table
+
     sc, dur, kw = team_inputs(args, name)
     runs = run(sc, dur, **kw)
     summary = summarise(runs)
@@ -126,10 +158,20 @@ def run_team_experiment(
     write_logs(logs(runs) if logs else {f"{name}_{k}": r for k, r in runs.items()}, out)
     if not getattr(args, "no_plot", False):
         plots(runs, out)
+    controllers = experiment_table(name, sc, dur, runs, run, kw)
     if getattr(args, "json", False):
-        print_json(summary if to_json is None else to_json(summary))
+        obj = summary if to_json is None else to_json(summary)
+        obj.update(
+            scenario=sc.name,
+            preset=getattr(args, "preset", None) or "file",
+            path_feedback=getattr(args, "path_feedback", None) or 0.0,
+            duration=dur,
+            controllers=controllers,
+        )
+        print_json(obj)
     else:
         table(sc, dur, out, runs, summary)
+        print_same_metric_table(controllers)
     return 0
 
 

@@ -135,3 +135,56 @@ def evaluate(
         "saturation": saturation or scp.controller.saturation,
         "controllers": compare_runs(scp, runs, windows),
     }
+
+
+def phase_windows(run: Any) -> list[tuple[float, float]]:
+    """E4-style phases [(t_from, t_to)] [s]: from the start, event to event, to the end."""
+    t_end = float(run.t[-1]) + float(run.t[1] - run.t[0])
+    cuts = sorted({float(e[0]) for e in run.events if 0.0 < e[0] < run.t[-1]})
+    edges = [0.0, *cuts, t_end]
+    return list(zip(edges[:-1], edges[1:], strict=True))
+
+
+def experiment_table(
+    name: str,
+    sc: Any,
+    duration: float,
+    runs: Any,
+    run_fn: Any,
+    kw: dict[str, Any],
+) -> dict[str, Any]:
+    """The ``controllers`` table of ``da3c sim e2|e3|e4``: the runs the experiment made plus the
+    baseline runs it lacks (E3: the agnostic controller on the same arms; E4: the agnostic run),
+    made with the same scenario, duration and options (``run_fn(sc, duration, aware=False,
+    **kw)``); E4 is scored per phase."""
+    if name == "e2":
+        return compare_runs(sc, runs)
+    if name == "e3":
+        agnostic = run_fn(sc, duration, aware=False, **kw)
+        return compare_runs(sc, {"aware": runs, "agnostic": agnostic})
+    agnostic = run_fn(sc, duration, aware=False, **kw)
+    return compare_runs(sc, {"aware": runs, "agnostic": agnostic}, phase_windows(runs))
+
+
+def print_same_metric_table(table: dict[str, Any]) -> None:
+    """Deviation from the desired trajectory and optimality ratio of every controller (stdout)."""
+
+    def rows(prefix: str, m: dict[str, Any]) -> list[str]:
+        if "phases" in m:
+            return [
+                line for i, ph in enumerate(m["phases"]) for line in rows(f"{prefix} ({i + 1})", ph)
+            ]
+        if "deviation_from_desired" not in m:
+            return [line for k, v in m.items() for line in rows(f"{prefix} {k}", v)]
+        dev = m["deviation_from_desired"]["mean_abs"]
+        ratio = m.get("optimality_ratio", {}).get("mean_abs", [1.0, 1.0])
+        r = ", ".join("-" if v is None else f"{v:.2f}" for v in ratio)
+        return [
+            f"  {prefix:<28} {dev[0]:.4f}, {dev[1]:.4f}   x oracle {r:<12} "
+            f"wind-up {m['windup']:.1f} N s   path {m['path_error']['final']:.3f} m"
+        ]
+
+    print("same metric for every controller: mean |xdot - xdot_des| (x, y) [m/s]")
+    for c in ("aware", "agnostic", "oracle"):
+        for line in rows(c, table[c]):
+            print(line)
