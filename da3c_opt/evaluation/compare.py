@@ -38,7 +38,7 @@ def oracle_metrics(
         "status": [o_abs.status, o_rms.status],
         "objective": [o_abs.value, o_rms.value],
         "gap_tol": [o_abs.gap_tol, o_rms.gap_tol],
-        "solve_time_s": [o_abs.solve_time, o_rms.solve_time],
+        "wall_time": [o_abs.solve_time, o_rms.solve_time],
         "free_start": t_from is not None or t_to is not None,
     }
     return m
@@ -158,12 +158,16 @@ def experiment_table(
     made with the same scenario, duration and options (``run_fn(sc, duration, aware=False,
     **kw)``); E4 is scored per phase."""
     if name == "e2":
-        return compare_runs(sc, runs)
-    if name == "e3":
+        out = compare_runs(sc, runs)
+    elif name == "e3":
         agnostic = run_fn(sc, duration, aware=False, **kw)
-        return compare_runs(sc, {"aware": runs, "agnostic": agnostic})
-    agnostic = run_fn(sc, duration, aware=False, **kw)
-    return compare_runs(sc, {"aware": runs, "agnostic": agnostic}, phase_windows(runs))
+        out = compare_runs(sc, {"aware": runs, "agnostic": agnostic})
+    else:
+        agnostic = run_fn(sc, duration, aware=False, **kw)
+        out = compare_runs(sc, {"aware": runs, "agnostic": agnostic}, phase_windows(runs))
+    # the oracle bounds runs whose forces stay in the per-axis boxes (module oracle: not polytopes)
+    out["oracle_is_bound"] = (kw.get("saturation") or sc.controller.saturation) == "box"
+    return out
 
 
 def print_same_metric_table(table: dict[str, Any]) -> None:
