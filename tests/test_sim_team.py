@@ -106,10 +106,17 @@ def test_cli_json_is_one_object(tmp_path: Path) -> None:
         check=True,
     )
     data = json.loads(out.stdout)
-    assert set(data) == {"aware", "agnostic"}
-    for v in data.values():
+    assert set(data) == {
+        "aware", "agnostic", "scenario", "preset", "path_feedback", "duration", "controllers"
+    }  # fmt: skip
+    assert set(data["controllers"]) == {"aware", "agnostic", "oracle", "oracle_is_bound"}
+    for k in ("aware", "agnostic"):
+        v = data[k]
         assert {"mean_abs_error", "mean_abs_deviation", "max_force_ratio", "messages"} <= set(v)
         assert len(v["mean_abs_error"]) == 2
+        # the same deviation in the experiment's summary and in the evaluation table
+        dev = data["controllers"][k]["deviation_from_desired"]["mean_abs"]
+        assert dev == v["mean_abs_deviation"]
     assert (tmp_path / "e2" / "e2_aware.npz").exists()
     assert (tmp_path / "e2" / "e2_aware.csv").exists()
 
