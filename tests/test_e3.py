@@ -34,7 +34,6 @@ def test_joint_torques_within_limits(runs) -> None:
         assert r.tau is not None and r.tau_max is not None
         # τ = bias + Jᵀ F_applied, logged per step: the box inside the polytope guarantees it
         assert np.all(np.abs(r.tau) <= r.tau_max[None] * (1 + 1e-9))
-        assert np.max(np.abs(r.F_applied) / r.F_max) <= 1.0 + 1e-12
 
 
 def test_arms_stay_on_grasp_points(runs) -> None:

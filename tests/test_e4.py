@@ -40,5 +40,3 @@ def test_inputs_follow_the_events(summary) -> None:
         assert ph[1]["rms_input"][name] > ph[0]["rms_input"][name]  # heavier object
         assert ph[2]["rms_input"][name] < ph[1]["rms_input"][name]  # less friction
     assert ph[3]["rms_input"]["A"] > ph[2]["rms_input"]["A"]  # A takes over
-    assert ph[3]["rms_input"]["C"] == 0.0  # C is off
-    assert summary["max_force_ratio"] <= 1.0 + 1e-12

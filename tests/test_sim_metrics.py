@@ -47,3 +47,20 @@ def test_recovery_time_of_exponential_transient() -> None:
     assert rec2.recovery_time == pytest.approx(np.log(0.05 / 1e-4), abs=2 * dt)
     (rec3,) = recovery_times(t, np.full_like(t, base), [20.0])
     assert rec3.recovery_time == 0.0
+
+
+def test_recovery_against_a_clean_pre_event_window() -> None:
+    """A previous event's transient inflates the whole-region level; the clean window does not."""
+    dt = 0.01
+    t = np.arange(0, 40, dt)
+    e = np.full_like(t, 0.001)
+    first = (t >= 10.0) & (t < 15.0)
+    e[first] = 0.02  # the first event's transient, over before the second event at 20 s
+    second = t >= 20.0
+    e[second] = 0.001 + 0.004 * np.exp(-(t[second] - 20.0))
+    whole = recovery_times(t, e, [10.0, 20.0], window_s=dt)[1]
+    clean = recovery_times(t, e, [10.0, 20.0], window_s=dt, pre_window_s=5.0)[1]
+    assert whole.pre_level == pytest.approx(0.001 + 0.019 * 0.5)  # half the region at 0.02
+    assert clean.pre_level == pytest.approx(0.001)
+    assert whole.recovery_time == 0.0  # the transient never exceeds the inflated level
+    assert np.isinf(clean.recovery_time)  # decays towards the clean level, never below it

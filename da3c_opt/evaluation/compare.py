@@ -165,6 +165,8 @@ def experiment_table(
     else:
         agnostic = run_fn(sc, duration, aware=False, **kw)
         out = compare_runs(sc, {"aware": runs, "agnostic": agnostic}, phase_windows(runs))
+        for ctrl, r in (("aware", runs), ("agnostic", agnostic)):
+            out[ctrl]["recovery_time"] = clean_recovery(r)
     # the oracle bounds runs whose forces stay in the per-axis boxes (module oracle: not polytopes)
     out["oracle_is_bound"] = (kw.get("saturation") or sc.controller.saturation) == "box"
     return out
@@ -192,3 +194,22 @@ def print_same_metric_table(table: dict[str, Any]) -> None:
     for c in ("aware", "agnostic", "oracle"):
         for line in rows(c, table[c]):
             print(line)
+
+
+#: [s] the clean pre-event window of :func:`clean_recovery`
+PRE_WINDOW = 5.0
+
+
+def clean_recovery(run: Any) -> list[float | None]:
+    """Recovery time [s] after each event of the deviation from the desired trajectory, against
+    the mean over the last :data:`PRE_WINDOW` s before the event (``None``: not recovered)."""
+    import numpy as np
+
+    from da3c_opt.team.metrics import recovery_times
+
+    e = np.linalg.norm(np.asarray(run.xdot)[:, :2] - np.asarray(run.xdot_des)[:, :2], axis=1)
+    cuts = [a for a, _ in phase_windows(run)[1:]]
+    if not cuts:
+        return []
+    rec = recovery_times(run.t, e, cuts, pre_window_s=PRE_WINDOW)
+    return [r.recovery_time if np.isfinite(r.recovery_time) else None for r in rec]

@@ -79,11 +79,14 @@ def recovery_times(
     err_norm: FloatArray,  # (N,) ‖e‖ [m/s]
     events: Sequence[float],
     window_s: float = 1.0,
+    pre_window_s: float | None = None,
 ) -> list[Recovery]:
     """Recovery of the tracking error after each event time (see :class:`Recovery`).
 
     The region of event i runs from it to the next event (or the end of the run); the region
-    before it from the previous event (or the start).
+    before it from the previous event (or the start). ``pre_window_s`` [s]: the pre-event level
+    is taken over the last ``pre_window_s`` before the event only (a clean window, after the
+    previous event's transient), not over the whole region before it.
     """
     t = np.asarray(t, dtype=float)
     dt = float(t[1] - t[0]) if t.size > 1 else 1.0
@@ -93,6 +96,8 @@ def recovery_times(
     for i, te in enumerate(ev):
         start = ev[i - 1] if i > 0 else float(t[0])
         end = ev[i + 1] if i + 1 < len(ev) else float(t[-1]) + dt
+        if pre_window_s is not None:
+            start = max(start, te - pre_window_s)
         pre = (t >= start) & (t < te)
         post = (t >= te) & (t < end)
         if not np.any(pre) or not np.any(post):
