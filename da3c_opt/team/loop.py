@@ -122,6 +122,15 @@ def _store_output(logs: TeamLogs, k: int, j: int, out: Any) -> None:
     logs.xdot_ref[k, j] = out.xdot_ref
 
 
+def _reference_input(
+    hooks: Sequence[TeamHooks], k: int, t: float, F_ref: FloatArray, setup: TeamSetup
+) -> FloatArray:
+    """F_t* of step k after every hook's :meth:`TeamHooks.reference_input`."""
+    for h in hooks:
+        F_ref = h.reference_input(k, t, F_ref, setup)
+    return F_ref
+
+
 def run(setup: TeamSetup, hooks: Sequence[TeamHooks] = ()) -> TeamRun:
     """Run the team loop (module docstring) on ``setup``, calling ``hooks``; the logs.
 
@@ -163,9 +172,7 @@ def run(setup: TeamSetup, hooks: Sequence[TeamHooks] = ()) -> TeamRun:
         xm = xo
         for h in hooks:
             xm = h.measure(k, tk, xm)
-        F_ref_k = ref.F_ref[k]
-        for h in hooks:
-            F_ref_k = h.reference_input(k, tk, F_ref_k, setup)
+        F_ref_k = _reference_input(hooks, k, tk, ref.F_ref[k], setup)
         F_app[:] = 0.0
         idx: list[int] = []
         obs_list = []
