@@ -221,8 +221,13 @@ def test_cli_engine_flag_gives_the_same_summary(tmp_path):
             assert e2_cmd.run(args) == 0
         out[engine] = json.loads(buf.getvalue())
     a, b = out["generated"], out["python"]
-    assert set(a) == set(b) == {"aware", "agnostic"}
+    assert set(a) == set(b) >= {"aware", "agnostic", "controllers"}
     for v in ("aware", "agnostic"):
+        np.testing.assert_allclose(
+            a["controllers"][v]["deviation_from_desired"]["mean_abs"],
+            b["controllers"][v]["deviation_from_desired"]["mean_abs"],
+            rtol=1e-9,
+        )
         assert a[v]["messages"] == b[v]["messages"]
         assert a[v]["max_force_ratio"] == pytest.approx(b[v]["max_force_ratio"], rel=1e-12)
         np.testing.assert_allclose(a[v]["mean_abs_error"], b[v]["mean_abs_error"], rtol=1e-9)
