@@ -139,8 +139,8 @@ def test_force_feedforward_balances_the_external_reaction():
 
 
 @pytest.mark.parametrize("name", ["iiwa14", "mobile_manipulator"])
-def test_unchecked_command_equals_the_checked_one(name):
-    """command_unchecked (the E5 loop's path, J given by the caller) = command()."""
+def test_command_kernel_equals_command(name):
+    """_command (the E5 loop's path, J given by the caller) = command()."""
     robot = load(name)
     ctl = ComputedTorqueController(robot, critically_damped_gains(np.full(robot.n, 9.0)))
     rng = np.random.default_rng(5)
@@ -149,7 +149,7 @@ def test_unchecked_command_equals_the_checked_one(name):
     F = rng.normal(size=3)
     ref = ctl.command(q, dq, q_d, dq_d, ddq_d, F)
     J = robot.jacobian(q)[:3]
-    got = ctl.command_unchecked(q, dq, q_d, dq_d, ddq_d, F, J)
+    got = ctl._command(q, dq, q_d, dq_d, ddq_d, F, J)
     np.testing.assert_allclose(got.tau, ref.tau, rtol=1e-13, atol=1e-12)
     np.testing.assert_allclose(got.tau_force, ref.tau_force, rtol=1e-13, atol=1e-12)
     assert got.limit_ratio == pytest.approx(ref.limit_ratio, rel=1e-13)

@@ -347,32 +347,43 @@ def test_bad_construction(make, name):
 
 
 @pytest.mark.parametrize(
-    "config, observation, dt, name",
+    "config, kw, dt, name",
     [
-        (AdaptiveConfig(delta=[1.0, 0.1]), obs(), 0.002, "delta"),
-        (AdaptiveConfig(), obs(F_max=[1.0, 0.0]), 0.002, "obs.F_max"),
-        (AdaptiveConfig(), obs(F_max=None), 0.002, "obs.F_max"),
-        (AdaptiveConfig(), obs(xdot_o=np.zeros(2)), 0.002, "obs.xdot_o"),
-        (AdaptiveConfig(), obs(F_ref=[np.nan, 0.0, 0.0]), 0.002, "obs.F_ref"),
-        (AdaptiveConfig(), obs(F_ref=["a", "b", "c"]), 0.002, "obs.F_ref"),
-        (AdaptiveConfig(), obs(xdot_o=np.array([1j, 0, 0])), 0.002, "obs.xdot_o"),
-        (AdaptiveConfig(), obs(t=float("nan")), 0.002, "obs.t"),
-        (AdaptiveConfig(), obs(F_max="1,1"), 0.002, "obs.F_max"),
-        (AdaptiveConfig(saturation="polytope"), obs(), 0.002, "obs.polytope"),
+        (AdaptiveConfig(delta=[1.0, 0.1]), dict(), 0.002, "delta"),
+        (AdaptiveConfig(), dict(F_max=[1.0, 0.0]), 0.002, "obs.F_max"),
+        (AdaptiveConfig(), dict(F_max=None), 0.002, "obs.F_max"),
+        (AdaptiveConfig(), dict(xdot_o=np.zeros(2)), 0.002, "obs.F_ref"),  # F_ref (3,): mismatch
+        (AdaptiveConfig(), dict(xdot_o=np.zeros(2), F_ref=np.ones(2)), 0.002, "obs.xdot_o"),
+        (AdaptiveConfig(), dict(F_max=np.ones(3)), 0.002, "obs.F_max"),
+        (AdaptiveConfig(), dict(xdot_o=np.zeros((3, 1))), 0.002, "obs.xdot_o"),
+        (AdaptiveConfig(), dict(F_ref=[np.nan, 0.0, 0.0]), 0.002, "obs.F_ref"),
+        (AdaptiveConfig(), dict(F_ref=["a", "b", "c"]), 0.002, "obs.F_ref"),
+        (AdaptiveConfig(), dict(xdot_o=np.array([1j, 0, 0])), 0.002, "obs.xdot_o"),
+        (AdaptiveConfig(), dict(t=float("nan")), 0.002, "obs.t"),
+        (AdaptiveConfig(), dict(F_max="1,1"), 0.002, "obs.F_max"),
+        (AdaptiveConfig(saturation="polytope"), dict(), 0.002, "obs.polytope"),
         (
             AdaptiveConfig(saturation="polytope"),
-            obs(polytope=(np.eye(2), [1.0, -1.0])),
+            dict(polytope=(np.eye(2), [1.0, -1.0])),
             0.002,
             "obs.polytope",
         ),
-        (AdaptiveConfig(), obs(), 0.0, "dt"),
-        (AdaptiveConfig(), obs(), float("nan"), "dt"),
+        (
+            AdaptiveConfig(saturation="polytope"),
+            dict(polytope=(np.eye(3), np.ones(3))),
+            0.002,
+            "obs.polytope",
+        ),
+        (AdaptiveConfig(), dict(), 0.0, "dt"),
+        (AdaptiveConfig(), dict(), float("nan"), "dt"),
     ],
 )
-def test_bad_step_input(config, observation, dt, name):
+def test_bad_step_input(config, kw, dt, name):
+    """Bad values raise where the observation is built, shapes that do not fit the robot in
+    step(); either way the error names the field."""
     c = AdaptiveController("A", [0.1, 0.2], NOMINAL, config, 3)
     with pytest.raises(InvalidInputError) as info:
-        c.step(observation, dt)
+        c.step(obs(**kw), dt)
     assert info.value.argument == name
 
 

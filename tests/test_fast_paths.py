@@ -1,7 +1,8 @@
-"""Unchecked internal fast paths equal the validated public ones bit for bit, and the public
-functions still validate: the DA3C controller's ``compute``/``advance(checked=False)`` and
-``step_team(checked=False)``, ``capability.box.max_box_unchecked``,
-``manipulability.tracking.tracking_velocity_step_unchecked``, and the E5 stack wired to them."""
+"""The private kernels equal the validated public functions bit for bit, and the public
+functions still validate: observations built without validation (``Observation._trusted``)
+through the DA3C controller and ``step_team``, ``capability.box._max_box``,
+``manipulability.tracking._tracking_velocity_step`` and the SPD kernels, and the E5 stack
+wired to them."""
 
 from __future__ import annotations
 
@@ -11,7 +12,7 @@ import numpy as np
 import pytest
 
 from da3c_opt._validate import as_spd
-from da3c_opt.capability.box import max_box, max_box_unchecked
+from da3c_opt.capability.box import _max_box, max_box
 from da3c_opt.control import (
     AdaptiveConfig,
     AdaptiveController,
@@ -24,7 +25,7 @@ from da3c_opt.control import (
 from da3c_opt.control.bus import DeficiencyMessage
 from da3c_opt.errors import InfeasibleError, InvalidInputError, UnboundedError
 from da3c_opt.geometry.polytopes import torque_bounds
-from da3c_opt.geometry.spd import distance, log_map
+from da3c_opt.geometry.spd import _distance, _log_map, distance, log_map
 from da3c_opt.manipulability import tracking as trk
 from da3c_opt.robots import load
 
@@ -97,10 +98,10 @@ CASES = [
 
 
 @pytest.mark.parametrize("label, planar, cfg, f_lim", CASES, ids=[c[0] for c in CASES])
-def test_controller_unchecked_equals_checked(label, planar, cfg, f_lim):
-    """Two identical controllers on the same random observations (and foreign bus messages):
-    ``compute``/``advance`` with ``checked=False`` give the same outputs and states, bit for
-    bit, as the validated calls."""
+def test_controller_trusted_equals_validated(label, planar, cfg, f_lim):
+    """Two identical controllers on the same random observations (and foreign bus messages),
+    one validated from Python lists, one built with ``Observation._trusted`` from float64
+    arrays: the same outputs and states, bit for bit."""
     rng = np.random.default_rng(abs(hash(label)) % 2**32)
     grasp = np.array([0.3, -0.1]) if planar else np.array([0.3, -0.1, 0.05])
     c1 = AdaptiveController("A", grasp, NOMINAL, cfg, 3)
@@ -113,9 +114,16 @@ def test_controller_unchecked_equals_checked(label, planar, cfg, f_lim):
         x = 0.05 * np.sin(0.7 * t + np.arange(d)) + 0.01 * rng.normal(size=d)
         F_ref = 12.0 * np.sin(0.4 * t + np.arange(d)) + 0.5 * rng.normal(size=d)
         F_max = None if f_lim is None else f_lim * rng.uniform(0.8, 1.2, size=f)
-        obs = Observation(t, x, F_ref, (), F_max=F_max, polytope=poly)
+        obs = Observation(
+            t,
+            x.tolist(),
+            F_ref.tolist(),
+            (),
+            F_max=None if F_max is None else F_max.tolist(),
+            polytope=None if poly is None else (poly[0].tolist(), poly[1].tolist()),
+        )
         o1 = c1.compute(obs, DT)
-        o2 = c2.compute(obs, DT, checked=False)
+        o2 = c2.compute(Observation._trusted(t, x, F_ref, (), F_max=F_max, polytope=poly), DT)
         _assert_outputs_equal(o1, o2)
         saturated += bool((o1.deficiency != 0.0).any())
         msgs = ()
@@ -125,14 +133,14 @@ def test_controller_unchecked_equals_checked(label, planar, cfg, f_lim):
             if o1.message is not None:
                 msgs += (o1.message,)
         c1.advance(o1, msgs, DT)
-        c2.advance(o2, msgs, DT, checked=False)
+        c2.advance(o2, msgs, DT)
         _assert_states_equal(c1, c2)
     # the saturating cases went through the deficiency path, the inside case never did
     assert (saturated > 0) == (f_lim is None or f_lim < 10), saturated
 
 
-def test_step_team_unchecked_equals_checked():
-    """A 3-robot team on the bus: ``step_team(checked=False)`` = ``step_team``."""
+def test_step_team_trusted_equals_validated():
+    """A 3-robot team on the bus: ``step_team`` on trusted observations = on validated ones."""
     grasps = [np.array([0.4, 0.0]), np.array([-0.2, 0.35]), np.array([-0.2, -0.35])]
     cfg = AdaptiveConfig(gamma_x=3.0, gamma_r=3.0, gamma_f=2.0, delta_fraction=0.2)
     teams = [
@@ -147,9 +155,10 @@ def test_step_team_unchecked_equals_checked():
         t = k * DT
         x = np.array([0.03 * np.sin(t), 0.02 * np.cos(t), 0.0]) + 0.002 * rng.normal(size=3)
         F_ref = np.array([4 * np.sin(0.4 * t) + 2, 4 * np.sin(0.3 * t) + 2, 0.1])
-        obs = [Observation(t, x, F_ref, F_max=limits[c.name]) for c in teams[0]]
+        obs = [Observation(t, list(x), list(F_ref), F_max=list(limits[c.name])) for c in teams[0]]
+        trusted = [Observation._trusted(t, x, F_ref, F_max=limits[c.name]) for c in teams[1]]
         outs1 = step_team(teams[0], obs, buses[0], DT)
-        outs2 = step_team(teams[1], obs, buses[1], DT, checked=False)
+        outs2 = step_team(teams[1], trusted, buses[1], DT)
         for o1, o2 in zip(outs1, outs2, strict=True):
             _assert_outputs_equal(o1, o2)
             saturated += o1.message is not None
@@ -159,39 +168,42 @@ def test_step_team_unchecked_equals_checked():
 
 
 def test_controller_public_paths_still_validate():
-    """``compute``/``step`` validate by default; the unchecked path still refuses a missing
-    F_max, a δ >= F_max and an output that is not the last compute()'s."""
+    """Observations validate where they are built; ``compute``/``step`` check that the shapes
+    fit the robot; a trusted observation still refuses a missing F_max, a δ >= F_max, a
+    wrong shape; ``advance`` refuses another dt and an output that is not the last one."""
     c = AdaptiveController("A", [0.3, 0.0], NOMINAL, AdaptiveConfig(delta=[0.5, 0.5]), 3)
     good = Observation(0.0, np.zeros(3), np.ones(3), F_max=np.array([2.0, 2.0]))
     for bad in (
-        replace(good, xdot_o=np.array([np.nan, 0.0, 0.0])),
-        replace(good, F_ref=np.ones(2)),
-        replace(good, F_max=np.array([-1.0, 2.0])),
-        replace(good, t=float("inf")),
+        dict(xdot_o=np.array([np.nan, 0.0, 0.0])),
+        dict(F_ref=np.ones(2)),
+        dict(F_max=np.array([-1.0, 2.0])),
+        dict(t=float("inf")),
+        dict(polytope=(np.eye(2), np.array([1.0, np.inf]))),
     ):
         with pytest.raises(InvalidInputError):
-            c.compute(bad, DT)
-        with pytest.raises(InvalidInputError):
-            c.step(bad, DT)
+            replace(good, **bad)
     with pytest.raises(InvalidInputError, match="dt"):
         c.compute(good, -DT)
+    x, F = np.zeros(3), np.ones(3)
     with pytest.raises(InvalidInputError, match="F_max"):
-        c.compute(replace(good, F_max=None), DT, checked=False)
+        c.compute(Observation._trusted(0.0, x, F), DT)
     with pytest.raises(InvalidInputError, match="delta"):
-        c.compute(replace(good, F_max=np.array([0.4, 2.0])), DT, checked=False)
-    out = c.compute(good, DT, checked=False)
+        c.compute(Observation._trusted(0.0, x, F, F_max=np.array([0.4, 2.0])), DT)
+    with pytest.raises(InvalidInputError, match="xdot_o"):
+        c.compute(Observation._trusted(0.0, np.zeros(2), np.ones(2), F_max=np.ones(2)), DT)
+    out = c.compute(Observation._trusted(0.0, x, F, F_max=np.array([2.0, 2.0])), DT)
     with pytest.raises(InvalidInputError, match="dt"):
-        c.advance(out, (), 2 * DT)  # checked: dt must match compute()'s
+        c.advance(out, (), 2 * DT)  # dt must match compute()'s
     other = c.compute(good, DT)
     with pytest.raises(InvalidInputError, match="output"):
-        c.advance(out, (), DT, checked=False)  # not the last compute()'s output
-    c.advance(other, (), DT, checked=False)
+        c.advance(out, (), DT)  # not the last compute()'s output
+    c.advance(other, (), DT)
 
 
 # ----------------------------------------------------------------------------- max_box
 
 
-def test_max_box_unchecked_equals_max_box():
+def test_max_box_kernel_equals_max_box():
     """Random Jacobians, limits (symmetric and not), biases, weights: same result bit for bit;
     the same errors for an infeasible bias and J = 0."""
     rng = np.random.default_rng(3)
@@ -207,7 +219,7 @@ def test_max_box_unchecked_equals_max_box():
         w = None if trial % 3 == 0 else rng.uniform(0.1, 3.0, size=m)
         r1 = max_box(J, tau, bias, tau_min, weights=w)
         lo, hi, b = torque_bounds(n, tau, bias, tau_min)
-        r2 = max_box_unchecked(J, lo, hi, b, np.ones(m) if w is None else w)
+        r2 = _max_box(J, lo, hi, b, np.ones(m) if w is None else w)
         assert _same(r1.half_widths, r2.half_widths)
         assert r1.scale == r2.scale and r1.limiting_joint == r2.limiting_joint
         assert r1.scale > 0.0
@@ -216,13 +228,13 @@ def test_max_box_unchecked_equals_max_box():
     bad_bias = np.array([0.2, 1.5, 0.0])
     for call in (
         lambda: max_box(J, tau, bad_bias),
-        lambda: max_box_unchecked(J, -tau, tau, bad_bias, np.ones(2)),
+        lambda: _max_box(J, -tau, tau, bad_bias, np.ones(2)),
     ):
         with pytest.raises(InfeasibleError):
             call()
     for call in (
         lambda: max_box(np.zeros((2, 3)), tau),
-        lambda: max_box_unchecked(np.zeros((2, 3)), -tau, tau, np.zeros(3), np.ones(2)),
+        lambda: _max_box(np.zeros((2, 3)), -tau, tau, np.zeros(3), np.ones(2)),
     ):
         with pytest.raises(UnboundedError):
             call()
@@ -246,7 +258,7 @@ def _random_spd(rng, m: int, scale: float = 1.0) -> np.ndarray:
     return M
 
 
-def test_unchecked_spd_helpers_equal_geometry_functions():
+def test_spd_kernels_equal_geometry_functions():
     """log map, distance and scale_target on matrices symmetrised once = the validated ones."""
     rng = np.random.default_rng(11)
     for m in (2, 3):
@@ -254,16 +266,16 @@ def test_unchecked_spd_helpers_equal_geometry_functions():
             A, B = _random_spd(rng, m, 100.0), _random_spd(rng, m)
             As, Bs = trk._sym(A), trk._sym(B)
             assert _same(as_spd(A, "A"), As)
-            assert _same(log_map(A, B), trk._log_map_unchecked(As, Bs))
-            assert distance(A, B) == trk._distance_unchecked(As, Bs)
+            assert _same(log_map(A, B), _log_map(As, Bs))
+            assert distance(A, B) == _distance(As, Bs)
             for scale in ("volume", "none", 2.5):
                 ref = trk.scale_target(B, A, scale)
-                assert _same(ref, trk._scale_target_unchecked(Bs, As, scale))
+                assert _same(ref, trk._scale_target(Bs, As, scale))
 
 
 @pytest.mark.parametrize("robot_name", ["iiwa14", "panda"])
-def test_tracking_unchecked_equals_checked(robot_name):
-    """``tracking_velocity_step_unchecked`` = ``tracking_velocity_step`` on random
+def test_tracking_kernel_equals_public(robot_name):
+    """``_tracking_velocity_step`` = ``tracking_velocity_step`` on random
     configurations, targets and options (every field, bit for bit)."""
     robot = load(robot_name)
     rng = np.random.default_rng(5)
@@ -282,7 +294,7 @@ def test_tracking_unchecked_equals_checked(robot_name):
         opts = options[k % len(options)]
         gain = 0.5 if k % 3 else rng.uniform(0.0, 2.0, size=6)
         s1 = trk.tracking_velocity_step(robot, q, xd, Mt, gain, 1e-3, (0, 1, 2), **opts)
-        s2 = trk.tracking_velocity_step_unchecked(
+        s2 = trk._tracking_velocity_step(
             robot, q, xd, as_spd(Mt, "M"), trk.gain_vector(gain, 6), 1e-3, rows, **opts
         )
         for f in fields(s1):
@@ -310,26 +322,21 @@ def test_tracking_public_path_still_validates():
 
 
 def test_e5_stack_fast_paths_equal_checked_run(monkeypatch):
-    """A short E5 run through the stack's unchecked calls equals the same run with every
-    unchecked call replaced by its validated public counterpart (all logs bit for bit)."""
+    """A short E5 run through the stack's kernels and trusted observations equals the same run
+    with each of them replaced by its validated public counterpart (all logs bit for bit)."""
     pytest.importorskip("pybullet")
     from da3c_opt.bullet import stack as e5_stack
     from da3c_opt.capability import max_box as public_max_box
-    from da3c_opt.control.adaptive import AdaptiveController as AC
     from da3c_opt.experiments.e5 import E5Config, run_e5
 
     cfg = replace(E5Config(), duration=0.4, manipulability_every=25, capability_every=5)
     fast = run_e5(cfg)
 
-    compute, advance = AC.compute, AC.advance
-    calls = {"compute": 0, "box": 0, "track": 0}
+    calls = {"obs": 0, "box": 0, "track": 0}
 
-    def checked_compute(self, obs, dt=None, *, checked=True):
-        calls["compute"] += not checked
-        return compute(self, obs, dt)
-
-    def checked_advance(self, output, messages, dt, *, checked=True):
-        return advance(self, output, messages, dt)
+    def validated_observation(t, xdot_o, F_ref, messages=(), F_max=None, polytope=None):
+        calls["obs"] += 1
+        return Observation(t, xdot_o, F_ref, messages, F_max=F_max, polytope=polytope)
 
     def checked_box(J, lo, hi, bias, w):
         calls["box"] += 1
@@ -339,12 +346,11 @@ def test_e5_stack_fast_paths_equal_checked_run(monkeypatch):
         calls["track"] += 1
         return trk.tracking_velocity_step(robot, q, xd, Mt, g, damping, rows, **kw)
 
-    monkeypatch.setattr(AC, "compute", checked_compute)
-    monkeypatch.setattr(AC, "advance", checked_advance)
-    monkeypatch.setattr(e5_stack, "max_box_unchecked", checked_box)
-    monkeypatch.setattr(e5_stack, "tracking_velocity_step_unchecked", checked_track)
+    monkeypatch.setattr(Observation, "_trusted", staticmethod(validated_observation))
+    monkeypatch.setattr(e5_stack, "_max_box", checked_box)
+    monkeypatch.setattr(e5_stack, "_tracking_velocity_step", checked_track)
     slow = run_e5(cfg)
-    assert calls["compute"] == 3 * 200 and calls["box"] == 3 * 40 and calls["track"] == 2 * 8
+    assert calls["obs"] == 3 * 200 and calls["box"] == 3 * 40 and calls["track"] == 2 * 8
     for name in ("position", "velocity", "xdot_ref"):
         assert _same(getattr(fast, name), getattr(slow, name)), name
     for r1, r2 in zip(fast.robots, slow.robots, strict=True):

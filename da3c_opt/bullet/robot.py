@@ -256,15 +256,18 @@ class PyBulletRobot:
         return pos, v
 
     # ------------------------------------------------------------------ actuation
-    def apply_torques(self, tau: Any, check: bool = True) -> None:
-        """Send joint torques (n,) [N·m] for the next step (``TORQUE_CONTROL``); ``check=False``
-        skips the validation (a simulator loop that built tau itself)."""
-        t = as_vector(tau, "tau", self.n) if check else np.asarray(tau)
+    def apply_torques(self, tau: Any) -> None:
+        """Send joint torques (n,) [N·m] for the next step (``TORQUE_CONTROL``)."""
+        self._apply_torques(as_vector(tau, "tau", self.n))
+
+    def _apply_torques(self, tau: FloatArray) -> None:
+        """The kernel of :meth:`apply_torques` for a finite (n,) float64 array (a simulator
+        loop that built tau itself calls it directly)."""
         self._p.setJointMotorControlArray(
             self.body,
             self.joint_indices,
             self._p.TORQUE_CONTROL,
-            forces=t.tolist(),
+            forces=tau.tolist(),
             physicsClientId=self.client,
         )
 
@@ -275,18 +278,28 @@ class PyBulletRobot:
         max_force: Any = None,
         position_gain: float = 0.3,
         velocity_gain: float = 1.0,
-        check: bool = True,
     ) -> None:
         """PyBullet's joint position/velocity servo towards (q, dq), each joint's effort bounded
         by ``max_force`` (default the robot's τmax)."""
-        qv = self._check_q(q) if check else np.asarray(q)
-        dqv = self._check_q(dq, "dq") if check else np.asarray(dq)
-        if max_force is None:
+        qv = self._check_q(q)
+        dqv = self._check_q(dq, "dq")
+        forces = None if max_force is None else as_vector(max_force, "max_force", self.n).tolist()
+        self._position_control(qv, dqv, forces, position_gain, velocity_gain)
+
+    def _position_control(
+        self,
+        qv: FloatArray,
+        dqv: FloatArray,
+        forces: list[float] | None = None,
+        position_gain: float = 0.3,
+        velocity_gain: float = 1.0,
+    ) -> None:
+        """The kernel of :meth:`position_control` for finite (n,) float64 q, dq and the
+        effort bounds as a list (None: the robot's τmax)."""
+        if forces is None:
             if self._tau_max_list is None:
                 self._tau_max_list = np.asarray(self.robot.tau_max, dtype=float).tolist()
             forces = self._tau_max_list
-        else:
-            forces = as_vector(max_force, "max_force", self.n).tolist()
         self._p.setJointMotorControlArray(
             self.body,
             self.joint_indices,

@@ -14,12 +14,12 @@ from typing import Any
 import numpy as np
 
 from da3c_opt._validate import FloatArray, as_spd
-from da3c_opt.capability.box import max_box_unchecked
+from da3c_opt.capability.box import _max_box
 from da3c_opt.control.admittance import damped_pinv
 from da3c_opt.errors import Da3cError, InvalidInputError
 from da3c_opt.experiments.e5_config import E5Config, RobotSpec
 from da3c_opt.geometry.polytopes import torque_bounds
-from da3c_opt.manipulability.tracking import gain_vector, tracking_velocity_step_unchecked
+from da3c_opt.manipulability.tracking import _tracking_velocity_step, gain_vector
 
 
 def solve_position_ik(
@@ -89,12 +89,13 @@ class RobotStack:
     messages), then :meth:`couple` (the spring-damper force, measured and applied).
 
     Hot-path notes (same numbers as the straightforward code, to rounding): validation happens
-    once, at construction (the spec, the configuration, the IK); the loop uses the unchecked
-    fast paths of the controllers (the DA3C controller's ``checked=False``, ``max_box_unchecked``,
-    ``tracking_velocity_step_unchecked``), PyBullet and the coupling, one pinocchio
-    ``computeFrameJacobian`` per configuration (J and the end-effector placement together), 2-D
-    rotations and grasp-point kinematics in plain floats, and writes its log rows straight into
-    preallocated arrays.
+    once, at construction (the spec, the configuration, the IK); the loop builds its
+    observations with ``Observation._trusted`` and calls the private kernels of the validated
+    public functions (``_max_box``, ``_tracking_velocity_step``, the robot controllers' and
+    PyBullet robot's ``_command``, ``_step``, ``_apply_torques``, ``_position_control``), one
+    pinocchio ``computeFrameJacobian`` per configuration (J and the end-effector placement
+    together), 2-D rotations and grasp-point kinematics in plain floats, and writes its log
+    rows straight into preallocated arrays.
     """
 
     def __init__(self, spec: RobotSpec, cfg: E5Config, world: Any, bus: Any, n_team: int) -> None:
@@ -146,12 +147,12 @@ class RobotStack:
                 self.q0,
             )
         self.ctl = _da3c_controller(spec, cfg, self.grasp, n_team)
-        self._Observation = Observation
+        self._observation = Observation._trusted
         self.bus = bus
         self.active = True
         self.F_meas = np.zeros(3)
         self.M_target = np.eye(3)  # nominal task ellipsoid: a sphere (as in E3)
-        # validated once for the loop's unchecked tracking call (rows x, y, z of the base frame)
+        # validated once for the loop's tracking kernel call (rows x, y, z of the base frame)
         self._track_rows = self.model.rows((0, 1, 2))
         self._track_target = as_spd(self.M_target, "M_target", 3)
         self._track_gain = gain_vector(cfg.manipulability_gain, 6)
@@ -161,8 +162,8 @@ class RobotStack:
         self._lwa = pin.LOCAL_WORLD_ALIGNED
         self._frame_jacobian = pin.computeFrameJacobian
         self._rnea = pin.rnea
-        self._max_box = max_box_unchecked
-        # validated once for the loop's unchecked max_box: limits ±τmax, a cube (weights 1)
+        self._max_box = _max_box
+        # validated once for the loop's max_box kernel: limits ±τmax, a cube (weights 1)
         self._tau_lo, self._tau_hi, _ = torque_bounds(n, self.model.tau_max)
         self._box_w = np.ones(2)
         self._data_q = mdl.createData()
@@ -241,9 +242,9 @@ class RobotStack:
         # two-phase step: every robot computes and publishes first, then each one integrates its
         # reference with the messages of the same instant (:meth:`finish`)
         # the observation is built here from arrays this loop made (float64, right shapes,
-        # finite): the controller's unchecked path (bit-identical to the checked one)
-        obs = self._Observation(t, xdot_o, F_ref, (), F_max=F_kmax)
-        out = self.ctl.compute(obs, self.dt, checked=False)
+        # finite), so it is not validated again
+        obs = self._observation(t, xdot_o, F_ref, (), F_max=F_kmax)
+        out = self.ctl.compute(obs, self.dt)
         if out.message is not None:
             self.bus.publish(out.message)
         self._out = out
@@ -285,7 +286,7 @@ class RobotStack:
         """Second phase of the step: integrate the modified reference model and the adaptive
         laws with the deficiency messages the bus delivers at t."""
         msgs = self.bus.deliver(t, self.spec.label)
-        self.ctl.advance(self._out, msgs, self.dt, checked=False)
+        self.ctl.advance(self._out, msgs, self.dt)
 
     def couple(self, i: int, obj: Any) -> None:
         """Apply this step's coupling force (on the object at the grasp point, its opposite on
@@ -333,7 +334,7 @@ class RobotStack:
         )
         Jp = damped_pinv(J_d, 1e-3)
         if cfg.manipulability_gain > 0 and i % cfg.manipulability_every == 0:
-            self._dq_null_target = tracking_velocity_step_unchecked(
+            self._dq_null_target = _tracking_velocity_step(
                 self.model,
                 self.q_d,
                 xdot_task,
@@ -349,16 +350,16 @@ class RobotStack:
         # J⁺ ẋ + (I − J⁺J) q̇_N = J⁺ (ẋ − J q̇_N) + q̇_N
         dq_new = Jp @ (xdot_task - J_d @ dq_null) + dq_null
         self.ddq_d = (dq_new - self.dq_d) / self.dt
-        cmd = self.ct.command_unchecked(q, dq, self.q_d, self.dq_d, self.ddq_d, F_b, J_b)
-        self.pb.apply_torques(cmd.tau, check=False)
+        cmd = self.ct._command(q, dq, self.q_d, self.dq_d, self.ddq_d, F_b, J_b)
+        self.pb._apply_torques(cmd.tau)
         self.q_d = self.q_d + self.dt * dq_new
         self.dq_d = dq_new
         return float(cmd.limit_ratio)
 
     def _admittance_step(self, tau_applied: FloatArray, F_b: FloatArray) -> float:
         RT = self._RT
-        cmd = self.adm.step_unchecked(F_b, RT @ self.F_meas, RT @ np.array(self._v_g))
-        self.pb.position_control(cmd.q_cmd, cmd.dq_cmd, check=False)
+        cmd = self.adm._step(F_b, RT @ self.F_meas, RT @ np.array(self._v_g))
+        self.pb._position_control(cmd.q_cmd, cmd.dq_cmd)
         # max_i |τ_i| / τmax_i in floats (same IEEE operations as the NumPy expression)
         return max(abs(a) / b for a, b in zip(tau_applied.tolist(), self._tau_max_l, strict=True))
 

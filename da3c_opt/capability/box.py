@@ -55,15 +55,16 @@ def max_box(
     m, n = Jm.shape
     lo, hi, b = torque_bounds(n, tau_max, bias, tau_min)
     w = np.ones(m) if weights is None else as_positive_vector(weights, "weights", m)
-    return max_box_unchecked(Jm, lo, hi, b, w)
+    return _max_box(Jm, lo, hi, b, w)
 
 
-def max_box_unchecked(
+def _max_box(
     J: FloatArray, lo: FloatArray, hi: FloatArray, bias: FloatArray, weights: FloatArray
 ) -> BoxResult:
-    """:func:`max_box` without validating its inputs, for internal callers that built them
-    (the E5 loop: constant limits, its own Jacobian and RNEA bias). Same numbers and the same
-    errors for feasibility (Appendix A, F_kmax).
+    """The kernel of :func:`max_box` (Appendix A, F_kmax) on validated inputs: the public
+    function validates and calls it; internal callers that built the inputs themselves (the E5
+    loop: constant limits, its own Jacobian and RNEA bias) call it directly. Raises the same
+    feasibility errors.
 
     Args:
         J: (m, n) finite float64 task Jacobian, 1 <= m <= 6.

@@ -55,8 +55,6 @@ from da3c_opt.control.adaptive_types import (
     Gains,
     Observation,
     _gamma,
-    _real_array,
-    _real_vector,
 )
 from da3c_opt.control.bus import DeficiencyMessage
 from da3c_opt.control.lyapunov import solve_lyapunov, trace_term
@@ -204,6 +202,7 @@ class AdaptiveController:
         self._steps = 0
         self._pending: _Pending | None = None
         self._zero_d = np.zeros(d)
+        self._shape_d = (d,)
         # warm-start active sets of the two polytope projections (a cache: the output does not
         # depend on it, only the time to find it)
         self._hints: tuple[list[tuple[int, ...]], list[tuple[int, ...]]] = ([], [])
@@ -309,28 +308,22 @@ class AdaptiveController:
     # --------------------------------------------------------------------------- stepping
 
     def _check_obs(self, obs: Observation) -> tuple[FloatArray, FloatArray]:
+        """(ẋ_o, F_ref) of a validated observation, after checking they fit this robot (d,)."""
         if not isinstance(obs, Observation):
             raise InvalidInputError("obs", "an Observation", obs)
-        t = obs.t
-        if isinstance(t, bool) or not isinstance(t, (int, float, np.integer, np.floating)):
-            raise InvalidInputError("obs.t", "a finite time [s]", t)
-        if not np.isfinite(t):
-            raise InvalidInputError("obs.t", "a finite time [s]", t)
-        d = self.d
-        x = _real_vector(obs.xdot_o, "obs.xdot_o", d)
-        F_ref = _real_vector(obs.F_ref, "obs.F_ref", d)
-        return x, F_ref
+        x = obs.xdot_o
+        if x.shape != self._shape_d:  # F_ref has the shape of ẋ_o (Observation)
+            raise InvalidInputError("obs.xdot_o", f"shape ({self.d},), got {x.shape}", x)
+        return x, obs.F_ref
 
     def _f_max(self, obs: Observation, required: bool) -> FloatArray | None:
         if obs.F_max is None:
             if required:
                 raise InvalidInputError("obs.F_max", f"the ({self.f},) per-axis force limit [N]")
             return None
-        Fm = _real_vector(obs.F_max, "obs.F_max", self.f)
-        if not Fm.min() > 0.0:
-            raise InvalidInputError(
-                "obs.F_max", f"({self.f},) finite, strictly positive limits [N]", obs.F_max
-            )
+        Fm: FloatArray = obs.F_max
+        if Fm.shape != (self.f,):
+            raise InvalidInputError("obs.F_max", f"shape ({self.f},), got {Fm.shape}", Fm)
         return Fm
 
     def _delta_for(self, F_max: FloatArray) -> FloatArray:
@@ -342,23 +335,19 @@ class AdaptiveController:
             )
         return self._delta
 
-    def _saturate(self, F: FloatArray, obs: Observation, checked: bool = True) -> SaturationResult:
+    def _saturate(self, F: FloatArray, obs: Observation) -> SaturationResult:
         cfg = self.config
         if cfg.saturation == "box":
-            if checked or obs.F_max is None:  # (a missing limit raises in both modes)
-                F_max = self._f_max(obs, required=True)
-                assert F_max is not None
-            else:
-                F_max = obs.F_max
+            F_max = self._f_max(obs, required=True)
+            assert F_max is not None
             if not cfg.aware:
                 return _clip_box(F, F_max)
             return _mu_box(F, F_max, F_max - self._delta_for(F_max), cfg.mu)
         if obs.polytope is None:
             raise InvalidInputError("obs.polytope", "(A, b) of the robot's force polytope")
-        if checked:
-            A, b = self._check_polytope(obs.polytope)
-        else:
-            A, b = obs.polytope
+        A, b = obs.polytope
+        if A.shape[1] != self.f:
+            raise InvalidInputError("obs.polytope", f"(A (p, {self.f}), b (p,)), got {A.shape}")
         absA = np.abs(A)
         row = absA.sum(axis=1)
         if not row.min() > 0.0:  # 0·F <= b > 0: rows that never bind (e.g. a joint with Jᵀ = 0)
@@ -366,7 +355,7 @@ class AdaptiveController:
             A, b, row, absA = A[keep], b[keep], row[keep], absA[keep]
         if not cfg.aware:
             return _clip_polytope(F, A, b, self._hints[1])
-        F_max = self._f_max(obs, required=False) if checked else obs.F_max
+        F_max = self._f_max(obs, required=False)
         if F_max is None:
             # the largest centred cube inside the polytope scales delta_fraction
             F_max = np.full(self.f, float((b / row).min()))
@@ -375,26 +364,6 @@ class AdaptiveController:
         if not b_delta.min() > 0.0:
             _erode(A, b, delta)  # raises the documented error naming ``delta``
         return _mu_polytope(F, A, b, b_delta, cfg.mu, self._hints)
-
-    def _check_polytope(self, polytope: Any) -> tuple[FloatArray, FloatArray]:
-        try:
-            A, b = polytope
-        except (TypeError, ValueError):
-            raise InvalidInputError("obs.polytope", "a pair (A, b)", polytope) from None
-        if not (type(A) is np.ndarray and A.dtype == np.float64):
-            A = _real_array(A, "obs.polytope")
-        if not (type(b) is np.ndarray and b.dtype == np.float64):
-            b = _real_array(b, "obs.polytope")
-        if A.ndim != 2 or A.shape[1] != self.f or b.shape != (A.shape[0],):
-            raise InvalidInputError(
-                "obs.polytope", f"(A (p, {self.f}), b (p,)), got {A.shape}, {b.shape}"
-            )
-        # one reduction each: a NaN or inf anywhere makes the sum non-finite
-        if not (np.isfinite(A.sum() + b.sum()) and b.min() > 0.0):
-            raise InvalidInputError(
-                "obs.polytope", "finite (A, b) with b > 0 (zero force strictly inside)"
-            )
-        return A, b
 
     def _n_cg(self, x: FloatArray) -> FloatArray:
         if self.planar:
@@ -413,9 +382,7 @@ class AdaptiveController:
             raise InvalidInputError("dt", "a positive finite time step [s]", dt)
         return float(dt)
 
-    def compute(
-        self, obs: Observation, dt: float | None = None, *, checked: bool = True
-    ) -> ControlOutput:
+    def compute(self, obs: Observation, dt: float | None = None) -> ControlOutput:
         """The control output at obs.t from the current state; does not change the state.
 
         With ``integration="semi_implicit"`` (default) the output uses the gains already
@@ -423,18 +390,10 @@ class AdaptiveController:
         ``adapt=False``). Call :meth:`advance` with the returned output to move the state by the
         same dt, or use :meth:`step` for both.
 
-        ``checked=False`` is the unchecked fast path for observations built by trusted code
-        (the E5 loop, team simulators): ``obs`` must be an :class:`Observation` whose
-        ``xdot_o``, ``F_ref`` are finite float64 ndarrays of shape (d,), ``F_max`` (when given)
-        a finite float64 (f,) ndarray > 0, ``polytope`` (when given) finite float64 (A, b)
-        with b > 0, ``t`` a finite number and ``dt`` a positive finite float. Nothing of that
-        is checked (a missing F_max of the box variant and δ >= F_max still raise); the
-        output is bit-for-bit the one of the checked call (``tests/test_fast_paths.py``).
+        The observation's values were validated where it was built (:class:`Observation`);
+        here only their shapes are checked against this robot (d, f), with ``dt``.
         """
-        if checked:
-            x, F_ref = self._check_obs(obs)
-        else:
-            x, F_ref = obs.xdot_o, obs.F_ref
+        x, F_ref = self._check_obs(obs)
         d = self.d
         n_cg = self._n_cg(x)
         z = np.empty(self._nz)
@@ -451,11 +410,11 @@ class AdaptiveController:
                 raise InvalidInputError(
                     "dt", "the step [s] (compute() with integration='semi_implicit')"
                 )
-            step_dt = self._check_dt(dt) if checked else float(dt)
+            step_dt = self._check_dt(dt)
             theta = theta - step_dt * self._theta_rate(z, e)
         F = z @ theta  # (f,)
         self._check_force(F)
-        sat = self._saturate(F, obs, checked)
+        sat = self._saturate(F, obs)
         message = None
         K_f_new = None
         if step_dt is not None and self.config.aware and (sat.saturated or self._sigma > 0.0):
@@ -525,27 +484,17 @@ class AdaptiveController:
         output: ControlOutput,
         messages: tuple[DeficiencyMessage, ...],
         dt: float,
-        *,
-        checked: bool = True,
     ) -> None:
         """Integrate the modified reference model and the adaptive laws over dt [s], using the
         signals of ``output`` (from the last :meth:`compute`) and the other robots' deficiency
         messages delivered for this step (module docstring: integration).
-
-        ``checked=False`` (trusted callers, e.g. after ``compute(..., checked=False)``): dt is
-        not validated nor compared with the dt given to :meth:`compute` (it must be the same
-        positive float), the messages' wrench shapes are not checked; ``output`` must still be
-        the last compute()'s. Same state afterwards as the checked call, bit for bit.
         """
         pend = self._pending
         if pend is None or pend.output is not output:
             raise InvalidInputError("output", "the ControlOutput of the last compute() call")
-        if checked:
-            dt = self._check_dt(dt)
-            if pend.dt is not None and abs(pend.dt - dt) > 1e-12 * dt:
-                raise InvalidInputError("dt", f"the dt given to compute() ({pend.dt})", dt)
-        else:
-            dt = float(dt)
+        dt = self._check_dt(dt)
+        if pend.dt is not None and abs(pend.dt - dt) > 1e-12 * dt:
+            raise InvalidInputError("dt", f"the dt given to compute() ({pend.dt})", dt)
         self._pending = None
         d = self.d
         u = pend.F_ref - pend.n_cg
@@ -555,7 +504,7 @@ class AdaptiveController:
                 if msg.sender == self.name:
                     continue
                 w = msg.wrench
-                if checked and np.shape(w) != (d,):
+                if np.shape(w) != (d,):
                     raise InvalidInputError(
                         "messages", f"wrench of shape ({d},) from {msg.sender!r}", np.shape(w)
                     )

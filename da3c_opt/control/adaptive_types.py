@@ -1,8 +1,10 @@
 """Types of the DA3C adaptive controller (:mod:`da3c_opt.control.adaptive`): gains, the
 configuration, the observation a robot makes, the output it computes, its state.
 
-Values are validated here, where they enter (``AdaptiveConfig.__post_init__``); the controller's
-``checked=False`` path trusts an :class:`Observation` built by trusted code.
+Values are validated here, where they enter (``AdaptiveConfig.__post_init__``,
+``Observation.__post_init__``); the controller trusts these types and checks only that their
+shapes fit the robot. Loops that build observations from arrays they computed themselves use
+the private ``Observation._trusted`` (no validation, the same object otherwise).
 """
 
 from __future__ import annotations
@@ -143,6 +145,45 @@ class Observation:
     F_max: Any = None
     polytope: tuple[Any, Any] | None = None
 
+    def __post_init__(self) -> None:
+        t = self.t
+        if isinstance(t, bool) or not isinstance(t, (int, float, np.integer, np.floating)):
+            raise InvalidInputError("obs.t", "a finite time [s]", t)
+        if not np.isfinite(t):
+            raise InvalidInputError("obs.t", "a finite time [s]", t)
+        x = _real_vector(self.xdot_o, "obs.xdot_o")
+        object.__setattr__(self, "xdot_o", x)
+        object.__setattr__(self, "F_ref", _real_vector(self.F_ref, "obs.F_ref", x.size))
+        if self.F_max is not None:
+            Fm = _real_vector(self.F_max, "obs.F_max")
+            if not Fm.min() > 0.0:
+                raise InvalidInputError(
+                    "obs.F_max", "finite, strictly positive limits [N]", self.F_max
+                )
+            object.__setattr__(self, "F_max", Fm)
+        if self.polytope is not None:
+            object.__setattr__(self, "polytope", _check_polytope(self.polytope))
+
+    @classmethod
+    def _trusted(
+        cls,
+        t: float,
+        xdot_o: FloatArray,
+        F_ref: FloatArray,
+        messages: tuple[DeficiencyMessage, ...] = (),
+        F_max: FloatArray | None = None,
+        polytope: tuple[FloatArray, FloatArray] | None = None,
+    ) -> Observation:
+        """An observation built without validation, for loops that made its arrays
+        themselves: ``t`` finite, ``xdot_o``, ``F_ref`` finite float64 (d,) ndarrays,
+        ``F_max`` (when given) a finite float64 ndarray > 0, ``polytope`` (when given) finite
+        float64 (A, b) with b > 0. Equal to ``Observation(...)`` on such arguments."""
+        obs = object.__new__(cls)
+        obs.__dict__.update(
+            t=t, xdot_o=xdot_o, F_ref=F_ref, messages=messages, F_max=F_max, polytope=polytope
+        )
+        return obs
+
 
 @dataclass(frozen=True)
 class ControlOutput:
@@ -185,8 +226,9 @@ class ControllerState:
     steps: int
 
 
-def _real_vector(value: Any, name: str, size: int) -> FloatArray:
-    """A finite real (size,) float vector; fast path for float64 arrays (hot loop)."""
+def _real_vector(value: Any, name: str, size: int | None = None) -> FloatArray:
+    """A finite real (size,) float vector (any length when size is None); fast path for
+    float64 arrays."""
     if type(value) is np.ndarray and value.dtype == np.float64:
         arr = value
     else:
@@ -199,7 +241,10 @@ def _real_vector(value: Any, name: str, size: int) -> FloatArray:
         if raw.dtype.kind not in "fiu":
             raise InvalidInputError(name, f"a ({size},) real vector, got dtype {raw.dtype}", value)
         arr = raw.astype(np.float64)
-    if arr.shape != (size,):
+    if size is None:
+        if arr.ndim != 1:
+            raise InvalidInputError(name, f"a 1-D real vector, got shape {arr.shape}", value)
+    elif arr.shape != (size,):
         raise InvalidInputError(name, f"shape ({size},), got {arr.shape}", value)
     if not np.isfinite(arr).all():
         raise InvalidInputError(name, "finite values (no NaN or inf)", value)
@@ -217,6 +262,26 @@ def _real_array(value: Any, name: str) -> FloatArray:
     if raw.dtype.kind not in "fiu":
         raise InvalidInputError(name, f"a real array, got dtype {raw.dtype}", value)
     return raw.astype(np.float64)
+
+
+def _check_polytope(polytope: Any) -> tuple[FloatArray, FloatArray]:
+    """A force polytope (A (p, f), b (p,)), finite, with b > 0 (zero force strictly inside)."""
+    try:
+        A, b = polytope
+    except (TypeError, ValueError):
+        raise InvalidInputError("obs.polytope", "a pair (A, b)", polytope) from None
+    if not (type(A) is np.ndarray and A.dtype == np.float64):
+        A = _real_array(A, "obs.polytope")
+    if not (type(b) is np.ndarray and b.dtype == np.float64):
+        b = _real_array(b, "obs.polytope")
+    if A.ndim != 2 or b.shape != (A.shape[0],):
+        raise InvalidInputError("obs.polytope", f"(A (p, f), b (p,)), got {A.shape}, {b.shape}")
+    # one reduction each: a NaN or inf anywhere makes the sum non-finite
+    if not (np.isfinite(A.sum() + b.sum()) and b.min() > 0.0):
+        raise InvalidInputError(
+            "obs.polytope", "finite (A, b) with b > 0 (zero force strictly inside)"
+        )
+    return A, b
 
 
 def _check_gain(value: Any, name: str) -> Any:

@@ -171,17 +171,17 @@ class AdmittanceController:
         Fm = as_vector(F_meas, "F_meas", m)
         vff = np.zeros(m) if v_ff is None else as_vector(v_ff, "v_ff", m)
         sec = None if dq_null is None else as_vector(dq_null, "dq_null", self.robot.n)
-        return self.step_unchecked(Fd, Fm, vff, sec)
+        return self._step(Fd, Fm, vff, sec)
 
-    def step_unchecked(
+    def _step(
         self,
         F_des: FloatArray,
         F_meas: FloatArray,
         v_ff: FloatArray,
         dq_null: FloatArray | None = None,
     ) -> AdmittanceCommand:
-        """:meth:`step` without input validation (arrays of the right shapes, finite), for a
-        simulator's 500 Hz loop."""
+        """The kernel of :meth:`step` on validated arrays (the right shapes, finite float64):
+        the public method validates and calls it; a simulator's 500 Hz loop calls it directly."""
         r = self.robot
         dt = self.dt
         # the task-space updates on m <= 6 entries, in plain floats (the same operations, in

@@ -123,27 +123,21 @@ class ComputedTorqueController:
         robot's base frame."""
         r = self.robot
         n = r.n
+        m = len(self.rows)
         qv = as_vector(q, "q", n)
         dqv = as_vector(dq, "dq", n)
-        a = (
-            as_vector(ddq_d, "ddq_d", n)
-            + self.gains.kp * (as_vector(q_d, "q_d", n) - qv)
-            + self.gains.kv * (as_vector(dq_d, "dq_d", n) - dqv)
-        )
-        tau = np.array(pin.rnea(r.model, self._data, qv, dqv, a), dtype=float)
+        args = (as_vector(q_d, "q_d", n), as_vector(dq_d, "dq_d", n), as_vector(ddq_d, "ddq_d", n))
         if F_cmd is None:
-            tau_f = np.zeros(n)
+            F, J_rows = np.zeros(m), np.zeros((m, n))
         else:
-            F = as_vector(F_cmd, "F_cmd", len(self.rows))
+            F = as_vector(F_cmd, "F_cmd", m)
             pin.computeJointJacobians(r.model, self._data, qv)
             pin.updateFramePlacements(r.model, self._data)
             J = pin.getFrameJacobian(r.model, self._data, r._fid, pin.LOCAL_WORLD_ALIGNED)
-            tau_f = np.asarray(J)[self.rows, :].T @ F
-        tau = tau + tau_f
-        ratio = float(np.max(np.abs(tau) / r.tau_max))
-        return TorqueCommand(tau=tau, tau_force=tau_f, acceleration=a, limit_ratio=ratio)
+            J_rows = np.asarray(J)[self.rows, :]
+        return self._command(qv, dqv, *args, F, J_rows)
 
-    def command_unchecked(
+    def _command(
         self,
         q: FloatArray,
         dq: FloatArray,
@@ -153,9 +147,9 @@ class ComputedTorqueController:
         F_cmd: FloatArray,
         J_rows: FloatArray,
     ) -> TorqueCommand:
-        """:meth:`command` without input validation, with the task Jacobian J_rows (m, n) at q
-        given by the caller (for the 500 Hz loop of a simulator that already validated its
-        state; identical result)."""
+        """The kernel of :meth:`command` on validated arrays, with the task Jacobian J_rows
+        (m, n) at q given by the caller: the public method validates and calls it; the 500 Hz
+        loop of a simulator that validated its state once calls it directly."""
         r = self.robot
         a = ddq_d + self.gains.kp * (q_d - q) + self.gains.kv * (dq_d - dq)
         tau_f = J_rows.T @ F_cmd

@@ -27,8 +27,6 @@ def step_team(
     observations: Sequence[Observation],
     bus: CommunicationBus,
     dt: float,
-    *,
-    checked: bool = True,
 ) -> tuple[ControlOutput, ...]:
     """Advance a team by one control period dt [s] (module docstring).
 
@@ -38,9 +36,6 @@ def step_team(
             bus delivers them).
         bus: the communication bus.
         dt: control period [s].
-        checked: False for observations built by trusted code (finite float64 arrays of the
-            right shapes, see :meth:`AdaptiveController.compute`): the controllers skip their
-            input validation (same outputs bit for bit).
 
     Returns:
         Each robot's output at t, in order.
@@ -50,14 +45,12 @@ def step_team(
             "observations",
             f"one observation per controller ({len(controllers)}), got {len(observations)}",
         )
-    outs = tuple(
-        c.compute(o, dt, checked=checked) for c, o in zip(controllers, observations, strict=True)
-    )
+    outs = tuple(c.compute(o, dt) for c, o in zip(controllers, observations, strict=True))
     for out in outs:
         if out.message is not None:
             bus.publish(out.message)
     for c, o, out in zip(controllers, observations, outs, strict=True):
-        c.advance(out, bus.deliver(o.t, c.name), dt, checked=checked)
+        c.advance(out, bus.deliver(o.t, c.name), dt)
     return outs
 
 

@@ -97,11 +97,11 @@ def mandel(M: Any) -> FloatArray:
     scale = max(1.0, float(np.max(np.abs(arr))))
     if not np.allclose(arr, np.swapaxes(arr, -1, -2), atol=1e-9 * scale, rtol=0.0):
         raise InvalidInputError("M", "a symmetric matrix", M)
-    return mandel_unchecked(0.5 * (arr + np.swapaxes(arr, -1, -2)))
+    return _mandel(0.5 * (arr + np.swapaxes(arr, -1, -2)))
 
 
-def mandel_unchecked(M: FloatArray) -> FloatArray:
-    """:func:`mandel` without validation (upper triangle read), for inner loops. (..., m, m)."""
+def _mandel(M: FloatArray) -> FloatArray:
+    """The kernel of :func:`mandel` for a symmetric (..., m, m) array (upper triangle read)."""
     rows, cols, w = mandel_index_arrays(M.shape[-1])
     return M[..., rows, cols] * w
 
@@ -164,7 +164,11 @@ def log_map(base: Any, X: Any) -> FloatArray:
         InvalidInputError: a matrix is not SPD or the shapes differ.
     """
     A = as_spd(base, "base")
-    B = as_spd(X, "X", size=A.shape[0])
+    return _log_map(A, as_spd(X, "X", size=A.shape[0]))
+
+
+def _log_map(A: FloatArray, B: FloatArray) -> FloatArray:
+    """The kernel of :func:`log_map` for symmetric SPD A, B (as :func:`as_spd` returns them)."""
     s, si = _sqrt_and_isqrt(A)
     inner = _eig_fn(si @ B @ si, np.log)
     out = s @ inner @ s
@@ -204,9 +208,13 @@ def distance(A: Any, B: Any) -> float:
         InvalidInputError: a matrix is not SPD or the shapes differ.
     """
     Am = as_spd(A, "A")
-    Bm = as_spd(B, "B", size=Am.shape[0])
-    _, si = _sqrt_and_isqrt(Am)
-    lam = np.linalg.eigvalsh(si @ Bm @ si)
+    return _distance(Am, as_spd(B, "B", size=Am.shape[0]))
+
+
+def _distance(A: FloatArray, B: FloatArray) -> float:
+    """The kernel of :func:`distance` for symmetric SPD A, B (as :func:`as_spd` returns them)."""
+    _, si = _sqrt_and_isqrt(A)
+    lam = np.linalg.eigvalsh(si @ B @ si)
     return float(np.sqrt(np.sum(np.log(lam) ** 2)))
 
 
@@ -230,6 +238,5 @@ __all__ = [
     "mandel_index_arrays",
     "mandel_indices",
     "mandel_size",
-    "mandel_unchecked",
     "unmandel",
 ]

@@ -46,12 +46,7 @@ import numpy as np
 
 from da3c_opt._validate import FloatArray, as_array, as_positive_scalar, as_spd, as_vector
 from da3c_opt.errors import Da3cError, InvalidInputError, UnknownNameError
-from da3c_opt.geometry.spd import (
-    _eig_fn,
-    _sqrt_and_isqrt,
-    mandel_index_arrays,
-    mandel_unchecked,
-)
+from da3c_opt.geometry.spd import _distance, _log_map, _mandel, mandel_index_arrays
 from da3c_opt.manipulability.jacobian import force_manipulability
 from da3c_opt.robots.model import RobotModel
 
@@ -98,7 +93,7 @@ def scale_target(M_target: Any, M_current: Any, scale: str | float = "volume") -
     """
     Mc = as_spd(M_current, "M_current")
     Mt = as_spd(M_target, "M_target", Mc.shape[0])
-    return _scale_target_unchecked(Mt, Mc, _check_scale(scale))
+    return _scale_target(Mt, Mc, _check_scale(scale))
 
 
 def _check_scale(scale: Any) -> str | float:
@@ -110,18 +105,18 @@ def _check_scale(scale: Any) -> str | float:
     return as_positive_scalar(scale, "scale")
 
 
-# Unchecked SPD handling for matrices this module built itself: ``as_spd`` of a valid SPD
-# matrix returns its symmetrised copy 0.5 (A + Aᵀ); the helpers below take that copy as given
-# (computed once per step, ``_sym``) and skip the symmetry / eigenvalue checks, with the same
-# floating-point operations as the validated geometry functions (bit-identical results).
+# SPD handling for matrices this module built itself: ``as_spd`` of a valid SPD matrix returns
+# its symmetrised copy 0.5 (A + Aᵀ); the kernels (``_scale_target`` and the geometry module's
+# ``_log_map``, ``_distance``, ``_mandel``) take that copy as given (computed once per step,
+# ``_sym``) and skip the symmetry / eigenvalue checks.
 def _sym(A: FloatArray) -> FloatArray:
     """0.5 (A + Aᵀ): what :func:`as_spd` returns for a valid (m, m) SPD matrix A."""
     return 0.5 * (A + A.T)
 
 
-def _scale_target_unchecked(Mt: FloatArray, Mc: FloatArray, scale: str | float) -> FloatArray:
-    """:func:`scale_target` for symmetric SPD Mt, Mc (symmetrised, as ``as_spd`` returns them)
-    and a validated ``scale``."""
+def _scale_target(Mt: FloatArray, Mc: FloatArray, scale: str | float) -> FloatArray:
+    """The kernel of :func:`scale_target` for symmetric SPD Mt, Mc (symmetrised, as
+    ``as_spd`` returns them) and a validated ``scale``."""
     if scale == "volume":
         m = Mt.shape[0]
         _, ld_c = np.linalg.slogdet(Mc)
@@ -131,21 +126,6 @@ def _scale_target_unchecked(Mt: FloatArray, Mc: FloatArray, scale: str | float) 
         return Mt
     F = float(scale)
     return np.asarray(Mt * (F * F / np.linalg.eigvalsh(Mt)[-1]), dtype=float)
-
-
-def _log_map_unchecked(A: FloatArray, B: FloatArray) -> FloatArray:
-    """:func:`da3c_opt.geometry.spd.log_map` for symmetric SPD A, B (same operations)."""
-    s, si = _sqrt_and_isqrt(A)
-    inner = _eig_fn(si @ B @ si, np.log)
-    out = s @ inner @ s
-    return 0.5 * (out + out.T)
-
-
-def _distance_unchecked(A: FloatArray, B: FloatArray) -> float:
-    """:func:`da3c_opt.geometry.spd.distance` for symmetric SPD A, B (same operations)."""
-    _, si = _sqrt_and_isqrt(A)
-    lam = np.linalg.eigvalsh(si @ B @ si)
-    return float(np.sqrt(np.sum(np.log(lam) ** 2)))
 
 
 @dataclass(frozen=True)
@@ -225,7 +205,7 @@ def _tracking_terms(
     lam_f: float,
 ) -> TrackingTerms:
     """:func:`tracking_terms` on validated arguments (Mt0 symmetrised SPD, as ``as_spd``
-    returns it; ``scale`` from :func:`_check_scale`), with unchecked SPD handling of the
+    returns it; ``scale`` from :func:`_check_scale`), with no re-validation of the
     matrices built here (M^f, the scaled target). ``lam=None``: no pseudo-inverse (and no SVD),
     for callers that do not read it (the QP)."""
     m = len(r)
@@ -237,22 +217,22 @@ def _tracking_terms(
         N = np.eye(rb.n) - Jp @ J
     M = np.asarray(fm.matrix, dtype=float)
     Ms = _sym(M)  # as_spd(M), once
-    Mt = _scale_target_unchecked(Mt0, Ms, scale)
+    Mt = _scale_target(Mt0, Ms, scale)
     jac = np.asarray(fm.jacobian, dtype=float)
-    L = _log_map_unchecked(Ms, _sym(Mt))
+    L = _log_map(Ms, _sym(Mt))
     if metric == "affine":
         S = _sqrt_inv(M)
-        err = mandel_unchecked(S @ L @ S)  # = mandel(logm(M^-½ M_t M^-½))
+        err = _mandel(S @ L @ S)  # = mandel(logm(M^-½ M_t M^-½))
         rr, cc, w = mandel_index_arrays(m)
         dM = np.zeros((rb.n, m, m))  # ∂M/∂q_j, unmandel of every column at once
         vals = jac.T / w
         dM[:, rr, cc] = vals
         dM[:, cc, rr] = vals
-        jac = mandel_unchecked(S @ dM @ S).T
+        jac = _mandel(S @ dM @ S).T
         dist = float(np.linalg.norm(err))  # δ(M, M_t) = ‖logm(M^-½ M_t M^-½)‖_F
     else:
-        err = mandel_unchecked(_sym(L))  # = mandel(L)
-        dist = _distance_unchecked(Ms, _sym(Mt))
+        err = _mandel(_sym(L))  # = mandel(L)
+        dist = _distance(Ms, _sym(Mt))
     if not math.isfinite(float(err @ err)):  # an ill-conditioned M^f (never NaN downstream)
         raise Da3cError(
             f"force-manipulability tracking at q = {qv.tolist()}: the WFME is numerically "
@@ -381,7 +361,7 @@ def tracking_velocity_step(
     return _velocity_step(terms, xd, g, projection, md)
 
 
-def tracking_velocity_step_unchecked(
+def _tracking_velocity_step(
     robot: RobotModel,
     q: FloatArray,
     xdot_task: FloatArray,
@@ -397,9 +377,9 @@ def tracking_velocity_step_unchecked(
     jacobian_backend: str = "numeric",
     wfme_damping: float = WFME_DAMPING,
 ) -> TrackingStep:
-    """:func:`tracking_velocity_step` (``eqn:null_space_geometry_tracking``) for trusted
-    callers that validated their arguments once (the E5 loop): nothing is checked and the
-    SPD matrices built inside are not re-validated; same result bit for bit.
+    """The kernel of :func:`tracking_velocity_step` (``eqn:null_space_geometry_tracking``) on
+    validated arguments, for callers that validated them once (the E5 loop): nothing is
+    checked and the SPD matrices built inside are not re-validated.
 
     Args:
         robot: a :class:`RobotModel`.
@@ -470,5 +450,4 @@ __all__ = [
     "scale_target",
     "tracking_terms",
     "tracking_velocity_step",
-    "tracking_velocity_step_unchecked",
 ]

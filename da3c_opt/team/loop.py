@@ -172,7 +172,7 @@ def run(setup: TeamSetup, hooks: Sequence[TeamHooks] = ()) -> TeamRun:
                 sets[j] = _force_set(setup, samples, j, F_lim, scale)
             idx.append(j)
             obs_list.append(
-                Observation(
+                Observation._trusted(
                     t=tk,
                     xdot_o=xm,
                     F_ref=ref.F_ref[k],
@@ -182,9 +182,9 @@ def run(setup: TeamSetup, hooks: Sequence[TeamHooks] = ()) -> TeamRun:
             )
         # exact team step: all compute at t, messages published, all advance with what the bus
         # delivers at t (da3c_opt.control.exchange.step_team); the observations are built here
-        # from validated scenario data, so the controllers trust them
+        # from validated scenario data, without validating them again (Observation._trusted)
         try:
-            outs = step_team([ctrls[j] for j in idx], obs_list, bus, dt, checked=False)
+            outs = step_team([ctrls[j] for j in idx], obs_list, bus, dt)
         except Da3cError as exc:
             if k == 0 or not any(h.stop_on_error(k, tk, exc) for h in hooks):
                 raise
