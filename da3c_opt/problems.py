@@ -30,7 +30,6 @@ Built-in problems ship inside the package (``da3c_opt/data/problems``); the top-
 from __future__ import annotations
 
 import math
-import sys
 from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
@@ -38,13 +37,9 @@ from typing import Any
 
 import numpy as np
 
+from da3c_opt._toml import tomllib, unknown_key
 from da3c_opt._validate import FloatArray
 from da3c_opt.errors import Da3cError, ScenarioError, UnknownNameError
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover - Python 3.10
-    import tomli as tomllib
 
 #: directory of the problem files shipped with the package
 DATA_DIR = Path(__file__).resolve().parent / "data" / "problems"
@@ -250,6 +245,57 @@ def _string(raw: dict[str, Any], key: str, where: str) -> str:
     return value
 
 
+def _robot_source(
+    raw: dict[str, Any], where: str, base_dir: Path | None
+) -> tuple[str | None, str | None, str | None]:
+    """(robot, urdf, ee_frame) of a problem table: a built-in robot name, or a URDF file
+    (resolved against ``base_dir``, default the cwd) with its end-effector frame."""
+    if "robot" in raw:
+        from da3c_opt.robots import builtin_names
+
+        robot = _string(raw, "robot", where)
+        if robot not in builtin_names():
+            raise UnknownNameError(f"{where}: robot", robot, builtin_names())
+        if "ee_frame" in raw:
+            raise ScenarioError(
+                f"{where}: ee_frame", "no ee_frame for a built-in robot (only with 'urdf')", None
+            )
+        return robot, None, None
+    urdf_s = _string(raw, "urdf", where)
+    if "ee_frame" not in raw:
+        raise ScenarioError(f"{where}: ee_frame", "an end-effector frame with 'urdf'", None)
+    ee_frame = _string(raw, "ee_frame", where)
+    p = Path(urdf_s).expanduser()
+    if not p.is_absolute():
+        p = (base_dir or Path.cwd()) / p
+    if not p.is_file():
+        raise ScenarioError(f"{where}: urdf", f"an existing URDF file, got {str(p)!r}", urdf_s)
+    return None, str(p.resolve()), ee_frame
+
+
+def _rows(raw: dict[str, Any], where: str, direction: tuple[float, ...]) -> tuple[int, ...] | None:
+    """The optional ``rows`` (distinct task rows in 0..5, one per direction component)."""
+    if "rows" not in raw:
+        return None
+    r = raw["rows"]
+    if (
+        not isinstance(r, list)
+        or not r
+        or any(isinstance(i, bool) or not isinstance(i, int) for i in r)
+    ):
+        raise ScenarioError(f"{where}: rows", "a non-empty array of integers in 0..5", r)
+    if len(set(r)) != len(r) or any(i < 0 or i > 5 for i in r):
+        raise ScenarioError(f"{where}: rows", "distinct row indices in 0..5", r)
+    rows = tuple(int(i) for i in r)
+    if len(direction) != len(rows):
+        raise ScenarioError(
+            f"{where}: direction",
+            f"{len(rows)} values (one per row of 'rows'), got {len(direction)}",
+            list(direction),
+        )
+    return rows
+
+
 def parse(
     raw: dict[str, Any], where: str = "<problem>", base_dir: Path | None = None
 ) -> CapabilityProblem:
@@ -267,11 +313,9 @@ def parse(
     """
     if not isinstance(raw, dict):
         raise ScenarioError(where, "a TOML table", raw)
-    unknown = sorted(set(raw) - _ALLOWED)
-    if unknown:
-        raise ScenarioError(
-            f"{where}: {unknown[0]}", f"a known key (one of {sorted(_ALLOWED)})", unknown[0]
-        )
+    bad = unknown_key(raw, _ALLOWED)
+    if bad is not None:
+        raise ScenarioError(f"{where}: {bad[0]}", bad[1], bad[0])
     for key in ("q", "direction"):
         if key not in raw:
             raise ScenarioError(f"{where}: {key}", "this required key to be present", None)
@@ -280,31 +324,7 @@ def parse(
             f"{where}: robot", "exactly one of 'robot' (a built-in name) or 'urdf' (a file)", None
         )
 
-    robot: str | None = None
-    urdf: str | None = None
-    ee_frame: str | None = None
-    if "robot" in raw:
-        from da3c_opt.robots import builtin_names
-
-        robot = _string(raw, "robot", where)
-        if robot not in builtin_names():
-            raise UnknownNameError(f"{where}: robot", robot, builtin_names())
-        if "ee_frame" in raw:
-            raise ScenarioError(
-                f"{where}: ee_frame", "no ee_frame for a built-in robot (only with 'urdf')", None
-            )
-    else:
-        urdf_s = _string(raw, "urdf", where)
-        if "ee_frame" not in raw:
-            raise ScenarioError(f"{where}: ee_frame", "an end-effector frame with 'urdf'", None)
-        ee_frame = _string(raw, "ee_frame", where)
-        p = Path(urdf_s).expanduser()
-        if not p.is_absolute():
-            p = (base_dir or Path.cwd()) / p
-        if not p.is_file():
-            raise ScenarioError(f"{where}: urdf", f"an existing URDF file, got {str(p)!r}", urdf_s)
-        urdf = str(p.resolve())
-
+    robot, urdf, ee_frame = _robot_source(raw, where, base_dir)
     # the robot decides n: load it first, so that lengths are checked against it
     try:
         model = _robot_model(robot, urdf, ee_frame, None)
@@ -332,24 +352,7 @@ def parse(
     if math.sqrt(sum(x * x for x in direction)) <= 1e-12:
         raise ScenarioError(f"{where}: direction", "a non-zero direction", list(direction))
 
-    rows: tuple[int, ...] | None = None
-    if "rows" in raw:
-        r = raw["rows"]
-        if (
-            not isinstance(r, list)
-            or not r
-            or any(isinstance(i, bool) or not isinstance(i, int) for i in r)
-        ):
-            raise ScenarioError(f"{where}: rows", "a non-empty array of integers in 0..5", r)
-        if len(set(r)) != len(r) or any(i < 0 or i > 5 for i in r):
-            raise ScenarioError(f"{where}: rows", "distinct row indices in 0..5", r)
-        rows = tuple(int(i) for i in r)
-        if len(direction) != len(rows):
-            raise ScenarioError(
-                f"{where}: direction",
-                f"{len(rows)} values (one per row of 'rows'), got {len(direction)}",
-                list(direction),
-            )
+    rows = _rows(raw, where, direction)
 
     tau_max: tuple[float, ...] | None = None
     if "tau_max" in raw:

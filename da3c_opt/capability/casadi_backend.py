@@ -320,15 +320,7 @@ def solve(p: DirectionalProblem, solver: str | None, two_sided: bool) -> Capabil
     else:  # pragma: no cover - KKT guarantees a positive multiplier since ∂f/∂β < 0
         joint = int(np.argmin(data.uba[s * n : (s + 1) * n]))
     alpha = alphas[s] if s == 0 else -alphas[s]
-    return CapabilityResult(
-        force=alpha * p.d,
-        magnitude=float(abs(alpha)),
-        limiting_joint=joint,
-        status="optimal",
-        backend=BACKEND,
-        solver=name,
-        solve_time=dt,
-    )
+    return CapabilityResult.fast(alpha * p.d, float(abs(alpha)), joint, BACKEND, name, dt)
 
 
 register_backend(

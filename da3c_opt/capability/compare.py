@@ -236,6 +236,34 @@ def _failure(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {exc}"
 
 
+def _row(
+    key: tuple[str, str, str | None, float, float],
+    status: str,
+    repeats: int,
+    timed: tuple[list[float], list[float]] | None = None,
+    magnitude: float | None = None,
+    err: float | None = None,
+) -> ComparisonRow:
+    """A :class:`ComparisonRow` from (problem, backend, solver, reference |F*| [N], tolerance),
+    the status, the timed solves' (wall, reported) times [s] (None: the solver failed) and the
+    magnitude [N] and error ‖F − F*‖ [N] of a valid force."""
+    problem, backend, solver, reference, tol = key
+    return ComparisonRow(
+        problem=problem,
+        backend=backend,
+        solver=solver,
+        median_time=None if timed is None else statistics.median(timed[0]),
+        reported_time=None if timed is None else statistics.median(timed[1]),
+        magnitude=magnitude,
+        reference=reference,
+        abs_error=err,
+        rel_error=None if err is None else err / max(reference, 1e-300),
+        tolerance=tol,
+        status=status,
+        repeats=repeats,
+    )
+
+
 def compare_on(
     name: str,
     p: DirectionalProblem,
@@ -255,6 +283,7 @@ def compare_on(
             tol = float("inf")
         times: list[float] = []
         reported: list[float] = []
+        key = (name, backend, solver, ref.magnitude, tol)
         try:
             result = be.solve(p, solver, two_sided)  # warm-up: builds / compiles / caches
             for _ in range(repeat):
@@ -263,59 +292,16 @@ def compare_on(
                 times.append(time.perf_counter() - t0)
                 reported.append(float(result.solve_time))
         except Exception as exc:  # noqa: BLE001 - a failing solver is a row, never a crash
-            rows.append(
-                ComparisonRow(
-                    problem=name,
-                    backend=backend,
-                    solver=solver,
-                    median_time=None,
-                    reported_time=None,
-                    magnitude=None,
-                    reference=ref.magnitude,
-                    abs_error=None,
-                    rel_error=None,
-                    tolerance=tol,
-                    status=_failure(exc),
-                    repeats=len(times),
-                )
-            )
+            rows.append(_row(key, _failure(exc), len(times)))
             continue
         force = np.asarray(result.force, dtype=float)
         if force.shape != ref.force.shape or not np.all(np.isfinite(force)):
-            rows.append(
-                ComparisonRow(
-                    problem=name,
-                    backend=backend,
-                    solver=solver,
-                    median_time=statistics.median(times),
-                    reported_time=statistics.median(reported),
-                    magnitude=None,
-                    reference=ref.magnitude,
-                    abs_error=None,
-                    rel_error=None,
-                    tolerance=tol,
-                    status=f"invalid force {force.tolist()!r} (status {result.status})",
-                    repeats=repeat,
-                )
-            )
+            status = f"invalid force {force.tolist()!r} (status {result.status})"
+            rows.append(_row(key, status, repeat, (times, reported)))
             continue
         err = ref.error_of(force)
-        rows.append(
-            ComparisonRow(
-                problem=name,
-                backend=backend,
-                solver=solver,
-                median_time=statistics.median(times),
-                reported_time=statistics.median(reported),
-                magnitude=float(result.magnitude),
-                reference=ref.magnitude,
-                abs_error=err,
-                rel_error=err / max(ref.magnitude, 1e-300),
-                tolerance=tol,
-                status=str(result.status),
-                repeats=repeat,
-            )
-        )
+        timed = (times, reported)
+        rows.append(_row(key, str(result.status), repeat, timed, float(result.magnitude), err))
     return rows
 
 

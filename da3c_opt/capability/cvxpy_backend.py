@@ -229,15 +229,7 @@ def solve(p: DirectionalProblem, solver: str | None, two_sided: bool) -> Capabil
     else:  # no duals: the joint with the smallest torque slack at the answer
         joint = int(np.argmin(np.minimum(hi / c - tau_s, tau_s - lo / c)))
     alpha = sign * vals[k] * c / gs
-    return CapabilityResult(
-        force=alpha * p.d,
-        magnitude=abs(alpha),
-        limiting_joint=joint,
-        status="optimal",
-        backend=BACKEND,
-        solver=name,
-        solve_time=dt,
-    )
+    return CapabilityResult.fast(alpha * p.d, float(abs(alpha)), joint, BACKEND, name, dt)
 
 
 register_backend(

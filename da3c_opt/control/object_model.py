@@ -17,6 +17,7 @@ wrench at the grasp point to the object wrench at its centre of mass (ẋ_k = G_
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -167,6 +168,54 @@ def object_accel(params: ObjectParams, xdot: Any, wrench: Any, planar: bool) -> 
     if planar:
         return planar_object_accel(params, xdot, wrench)
     return spatial_object_accel(params, xdot, wrench)
+
+
+def planar_rk4_step(
+    state: Sequence[Any],
+    wrench: tuple[Any, Any, Any, Any],
+    coefficients: tuple[Any, Any, Any, Any],
+    dt: Any,
+    cos: Callable[[Any], Any],
+    sin: Callable[[Any], Any],
+) -> list[Any]:
+    """One RK4 step of the planar object under forces held over the step
+    (``eqn:target_dynamic_equation``, d = 3), generic over the number type (floats for the
+    numeric plant, CasADi expressions for the generated team step, with their ``cos``/``sin``).
+
+    Args:
+        state: (x, y, θ, v_x, v_y, ω) [m, m, rad, m/s, m/s, rad/s].
+        wrench: (Σf_x, Σf_y, a1, a2) with the moment of the world-fixed forces at grasp points
+            rotating with θ being τ(θ) = cos θ · a1 − sin θ · a2 [N, N, N·m, N·m].
+        coefficients: (1/m [1/kg], 1/I [1/(kg·m²)], µ_l [N·s/m], µ_r [N·m·s/rad]).
+        dt: the step [s].
+
+    Returns:
+        The state after dt, in the order of ``state``.
+    """
+    px, py, th, vx, vy, om = state
+    fsx, fsy, a1, a2 = wrench
+    inv_m, inv_i, mu_l, mu_r = coefficients
+    h = 0.5 * dt
+    ax1, ay1 = (fsx - mu_l * vx) * inv_m, (fsy - mu_l * vy) * inv_m
+    aw1 = (cos(th) * a1 - sin(th) * a2 - mu_r * om) * inv_i
+    vx2, vy2, w2, th2 = vx + h * ax1, vy + h * ay1, om + h * aw1, th + h * om
+    ax2, ay2 = (fsx - mu_l * vx2) * inv_m, (fsy - mu_l * vy2) * inv_m
+    aw2 = (cos(th2) * a1 - sin(th2) * a2 - mu_r * w2) * inv_i
+    vx3, vy3, w3, th3 = vx + h * ax2, vy + h * ay2, om + h * aw2, th + h * w2
+    ax3, ay3 = (fsx - mu_l * vx3) * inv_m, (fsy - mu_l * vy3) * inv_m
+    aw3 = (cos(th3) * a1 - sin(th3) * a2 - mu_r * w3) * inv_i
+    vx4, vy4, w4, th4 = vx + dt * ax3, vy + dt * ay3, om + dt * aw3, th + dt * w3
+    ax4, ay4 = (fsx - mu_l * vx4) * inv_m, (fsy - mu_l * vy4) * inv_m
+    aw4 = (cos(th4) * a1 - sin(th4) * a2 - mu_r * w4) * inv_i
+    s6 = dt / 6.0
+    return [
+        px + s6 * (vx + 2 * vx2 + 2 * vx3 + vx4),
+        py + s6 * (vy + 2 * vy2 + 2 * vy3 + vy4),
+        th + s6 * (om + 2 * w2 + 2 * w3 + w4),
+        vx + s6 * (ax1 + 2 * ax2 + 2 * ax3 + ax4),
+        vy + s6 * (ay1 + 2 * ay2 + 2 * ay3 + ay4),
+        om + s6 * (aw1 + 2 * aw2 + 2 * aw3 + aw4),
+    ]
 
 
 def grasp_point(r_k: Any, name: str = "grasp") -> tuple[FloatArray, bool]:

@@ -127,14 +127,21 @@ def one_line(message: str) -> str:
 
 def failed_record(task: RunTask, error: str, elapsed_s: float = 0.0) -> RunRecord:
     """The record of a run that failed with ``error``."""
+    return _record(task, "failed", one_line(error) or "failed (no message)", {}, elapsed_s)
+
+
+def _record(
+    task: RunTask, status: str, error: str, metrics: dict[str, float], elapsed_s: float
+) -> RunRecord:
+    """The record of ``task`` with its outcome (elapsed_s [s])."""
     return RunRecord(
         run_id=task.run_id,
         index=task.index,
         seed=task.seed,
         params=dict(task.params),
-        status="failed",
-        error=one_line(error) or "failed (no message)",
-        metrics={},
+        status=status,
+        error=error,
+        metrics=metrics,
         elapsed_s=elapsed_s,
     )
 
@@ -159,16 +166,7 @@ def execute_run(task: RunTask) -> RunRecord:
             metrics[name] = value
     except Exception as exc:  # a failed run is recorded, never raised
         return failed_record(task, f"{type(exc).__name__}: {exc}", time.perf_counter() - t0)
-    return RunRecord(
-        run_id=task.run_id,
-        index=task.index,
-        seed=task.seed,
-        params=dict(task.params),
-        status="ok",
-        error="",
-        metrics=metrics,
-        elapsed_s=time.perf_counter() - t0,
-    )
+    return _record(task, "ok", "", metrics, time.perf_counter() - t0)
 
 
 __all__ = [

@@ -46,7 +46,6 @@ import hashlib
 import importlib
 import json
 import math
-import sys
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -54,13 +53,9 @@ from typing import Any
 
 import numpy as np
 
+from da3c_opt._toml import check_keys, tomllib
 from da3c_opt.errors import Da3cError, ScenarioError, UnknownNameError
 from da3c_opt.sweep.targets import SweepTarget, get_target
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover - Python 3.10
-    import tomli as tomllib
 
 #: directory of the example specs shipped with the package
 SPECS_DIR = Path(__file__).resolve().parent / "specs"
@@ -212,13 +207,6 @@ def _integer(raw: Any, name: str, minimum: int) -> int:
     return raw
 
 
-def _check_keys(table: Mapping[str, Any], allowed: set[str], where: str) -> None:
-    unknown = sorted(set(table) - allowed)
-    if unknown:
-        prefix = f"{where}." if where else ""
-        raise _fail(f"{prefix}{unknown[0]}", f"one of the keys {sorted(allowed)}", unknown[0])
-
-
 def import_modules(modules: Sequence[str]) -> None:
     """Import target plug-in modules (they register targets when imported)."""
     for mod in modules:
@@ -237,7 +225,7 @@ def _parameter(name: str, raw: Any, target: SweepTarget) -> ParameterSpec:
     if ("grid" in raw) == ("dist" in raw):
         raise _fail(where, "exactly one of 'grid' or 'dist'", dict(raw))
     if "grid" in raw:
-        _check_keys(raw, {"grid"}, where)
+        check_keys(raw, {"grid"}, where, _fail)
         values = raw["grid"]
         if not isinstance(values, list) or not values:
             raise _fail(f"{where}.grid", "a non-empty list of values", values)
@@ -249,7 +237,7 @@ def _parameter(name: str, raw: Any, target: SweepTarget) -> ParameterSpec:
     if dist not in DISTRIBUTIONS:
         raise UnknownNameError(f"{where}.dist", str(dist), list(DISTRIBUTIONS))
     required, optional = _DIST_KEYS[dist]
-    _check_keys(raw, {"dist"} | required | optional, where)
+    check_keys(raw, {"dist"} | required | optional, where, _fail)
     missing = sorted(required - set(raw))
     if missing:
         raise _fail(f"{where}.{missing[0]}", f"a value ({dist} needs {sorted(required)})")
@@ -333,7 +321,7 @@ def spec_from_dict(
     """Validate a spec given as a dictionary (the parsed TOML); see the module docstring."""
     if not isinstance(data, Mapping):
         raise _fail("spec", "a table", data)
-    _check_keys(data, _TOP_KEYS, "")
+    check_keys(data, _TOP_KEYS, "", _fail)
     imports = data.get("imports", [])
     if not isinstance(imports, list) or not all(isinstance(m, str) for m in imports):
         raise _fail("imports", "a list of module names", imports)

@@ -45,6 +45,7 @@ from typing import Any
 
 import casadi as ca
 
+from da3c_opt.control.object_model import planar_rk4_step
 from da3c_opt.errors import InvalidInputError
 
 D = 3  # planar state dimension (v_x, v_y, ω)
@@ -297,30 +298,9 @@ def build_step(layout: TeamStepLayout) -> ca.Function:
     fsx, fsy = _sum(fx), _sum(fy)
     a1 = _sum([gx[k] * fy[k] for k in range(K)]) - _sum([gy[k] * fx[k] for k in range(K)])
     a2 = _sum([gx[k] * fx[k] for k in range(K)]) + _sum([gy[k] * fy[k] for k in range(K)])
-    px, py, th = x[0], x[1], x[2]
-    vx, vy, om = x[3], x[4], x[5]
-    h = 0.5 * dt
-    cos, sin = ca.cos, ca.sin
-    ax1, ay1 = (fsx - mu_l * vx) * inv_m, (fsy - mu_l * vy) * inv_m
-    aw1 = (cos(th) * a1 - sin(th) * a2 - mu_r * om) * inv_i
-    vx2, vy2, w2, th2 = vx + h * ax1, vy + h * ay1, om + h * aw1, th + h * om
-    ax2, ay2 = (fsx - mu_l * vx2) * inv_m, (fsy - mu_l * vy2) * inv_m
-    aw2 = (cos(th2) * a1 - sin(th2) * a2 - mu_r * w2) * inv_i
-    vx3, vy3, w3, th3 = vx + h * ax2, vy + h * ay2, om + h * aw2, th + h * w2
-    ax3, ay3 = (fsx - mu_l * vx3) * inv_m, (fsy - mu_l * vy3) * inv_m
-    aw3 = (cos(th3) * a1 - sin(th3) * a2 - mu_r * w3) * inv_i
-    vx4, vy4, w4, th4 = vx + dt * ax3, vy + dt * ay3, om + dt * aw3, th + dt * w3
-    ax4, ay4 = (fsx - mu_l * vx4) * inv_m, (fsy - mu_l * vy4) * inv_m
-    aw4 = (cos(th4) * a1 - sin(th4) * a2 - mu_r * w4) * inv_i
-    s6 = dt / 6.0
-    xn: list[Any] = [
-        px + s6 * (vx + 2 * vx2 + 2 * vx3 + vx4),
-        py + s6 * (vy + 2 * vy2 + 2 * vy3 + vy4),
-        th + s6 * (om + 2 * w2 + 2 * w3 + w4),
-        vx + s6 * (ax1 + 2 * ax2 + 2 * ax3 + ax4),
-        vy + s6 * (ay1 + 2 * ay2 + 2 * ay3 + ay4),
-        om + s6 * (aw1 + 2 * aw2 + 2 * aw3 + aw4),
-    ]
+    xn: list[Any] = planar_rk4_step(
+        [x[i] for i in range(6)], (fsx, fsy, a1, a2), (inv_m, inv_i, mu_l, mu_r), dt, ca.cos, ca.sin
+    )
     for r in robots:
         on = r["on"]
         new = [

@@ -17,6 +17,7 @@ import dataclasses
 import numpy as np
 
 from da3c_opt._validate import FloatArray, as_array, as_positive_scalar, as_vector
+from da3c_opt.control.object_model import planar_rk4_step
 from da3c_opt.errors import InvalidInputError
 from da3c_opt.team.scenario import ObjectSpec, PhysicalParams
 
@@ -90,34 +91,7 @@ class PlanarObjectPlant:
         a2 = float(np.dot(g[:, 0], fx) + np.dot(g[:, 1], fy))
         p = self.params
         im, ii, ml, mr = 1.0 / p.mass, 1.0 / p.inertia, p.mu_l, p.mu_r
-        cos, sin = np.cos, np.sin
-        x, y, th = (float(v) for v in self.pose)
-        vx, vy, w = (float(v) for v in self.xdot)
-        h = 0.5 * dt
-        # stage derivatives: (ẋ, ẏ, θ̇) = (vx, vy, w); accelerations below
-        ax1, ay1 = (fsx - ml * vx) * im, (fsy - ml * vy) * im
-        aw1 = (cos(th) * a1 - sin(th) * a2 - mr * w) * ii
-        vx2, vy2, w2, th2 = vx + h * ax1, vy + h * ay1, w + h * aw1, th + h * w
-        ax2, ay2 = (fsx - ml * vx2) * im, (fsy - ml * vy2) * im
-        aw2 = (cos(th2) * a1 - sin(th2) * a2 - mr * w2) * ii
-        vx3, vy3, w3, th3 = vx + h * ax2, vy + h * ay2, w + h * aw2, th + h * w2
-        ax3, ay3 = (fsx - ml * vx3) * im, (fsy - ml * vy3) * im
-        aw3 = (cos(th3) * a1 - sin(th3) * a2 - mr * w3) * ii
-        vx4, vy4, w4, th4 = vx + dt * ax3, vy + dt * ay3, w + dt * aw3, th + dt * w3
-        ax4, ay4 = (fsx - ml * vx4) * im, (fsy - ml * vy4) * im
-        aw4 = (cos(th4) * a1 - sin(th4) * a2 - mr * w4) * ii
-        s6 = dt / 6.0
-        self.pose = np.array(
-            [
-                x + s6 * (vx + 2 * vx2 + 2 * vx3 + vx4),
-                y + s6 * (vy + 2 * vy2 + 2 * vy3 + vy4),
-                th + s6 * (w + 2 * w2 + 2 * w3 + w4),
-            ]
-        )
-        self.xdot = np.array(
-            [
-                vx + s6 * (ax1 + 2 * ax2 + 2 * ax3 + ax4),
-                vy + s6 * (ay1 + 2 * ay2 + 2 * ay3 + ay4),
-                w + s6 * (aw1 + 2 * aw2 + 2 * aw3 + aw4),
-            ]
-        )
+        state = [float(v) for v in self.pose] + [float(v) for v in self.xdot]
+        out = planar_rk4_step(state, (fsx, fsy, a1, a2), (im, ii, ml, mr), dt, np.cos, np.sin)
+        self.pose = np.array(out[:3])
+        self.xdot = np.array(out[3:])
