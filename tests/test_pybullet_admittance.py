@@ -1,25 +1,14 @@
 """Position-based admittance controller (robot C of E5): the admittance law against its exact
-solution, the force loop against a stiff wall, the damped pseudo-inverse against numpy."""
+solution, the force loop against a stiff wall."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from da3c_opt.control.admittance import AdmittanceController, AdmittanceGains, damped_pinv
+from da3c_opt.control.admittance import AdmittanceController, AdmittanceGains
 from da3c_opt.errors import InvalidInputError
 from da3c_opt.robots import load
-
-
-@pytest.mark.parametrize("m", [2, 3, 6])
-def test_damped_pinv_matches_the_formula(m):
-    J = np.random.default_rng(m).normal(size=(m, 9))
-    lam = 0.05
-    expected = J.T @ np.linalg.inv(J @ J.T + lam**2 * np.eye(m))
-    np.testing.assert_allclose(damped_pinv(J, lam), expected, rtol=1e-10, atol=1e-12)
-    # finite at a singularity
-    J[1] = J[0]
-    assert np.all(np.isfinite(damped_pinv(J, lam)))
 
 
 def test_free_motion_follows_the_admittance_law():

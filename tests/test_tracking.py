@@ -14,8 +14,8 @@ from da3c_opt.errors import Da3cError, InvalidInputError, UnknownNameError
 from da3c_opt.geometry.ellipsoids import wfme_matrix
 from da3c_opt.geometry.spd import distance
 from da3c_opt.geometry.task_ellipsoid import nominal_task_ellipsoid
+from da3c_opt.linalg import damped_pinv
 from da3c_opt.manipulability.tracking import (
-    damped_pinv,
     nullspace_tracking_velocity,
     scale_target,
     tracking_terms,

@@ -15,11 +15,12 @@ import numpy as np
 
 from da3c_opt._validate import FloatArray, as_spd
 from da3c_opt.capability.box import _max_box
-from da3c_opt.control.admittance import damped_pinv
 from da3c_opt.errors import Da3cError, InvalidInputError
 from da3c_opt.experiments.e5_config import E5Config, RobotSpec
 from da3c_opt.geometry.polytopes import torque_bounds
+from da3c_opt.linalg import damped_pinv
 from da3c_opt.manipulability.tracking import _tracking_velocity_step, gain_vector
+from da3c_opt.robots.ik import position_ik
 
 
 def solve_position_ik(
@@ -31,16 +32,9 @@ def solve_position_ik(
     Raises:
         InvalidInputError: ``grasp``: the point is out of the robot's reach.
     """
-    q = np.array(q0, dtype=float)
-    for _ in range(iters):
-        err = target - robot.ee_position(q)
-        if float(np.linalg.norm(err)) < tol:
-            return q
-        J = robot.jacobian(q)[:3]
-        Jp = damped_pinv(J, 1e-3)
-        q = q + Jp @ err + 0.05 * (np.eye(robot.n) - Jp @ J) @ (q0 - q)
-        q = np.clip(q, robot.q_lower, robot.q_upper)
-    err = float(np.linalg.norm(target - robot.ee_position(q)))
+    q, err = position_ik(
+        robot, target, q0, rows=(0, 1, 2), tol=tol, max_iter=iters, rest_gain=0.05, clip=True
+    )
     if err > 1e-6:
         raise InvalidInputError(
             "grasp",

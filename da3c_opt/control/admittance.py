@@ -28,6 +28,7 @@ import pinocchio as pin
 
 from da3c_opt._validate import FloatArray, as_positive_scalar, as_positive_vector, as_vector
 from da3c_opt.errors import InvalidInputError
+from da3c_opt.linalg import damped_pinv
 from da3c_opt.robots.model import RobotModel
 
 
@@ -74,38 +75,6 @@ class AdmittanceCommand:
     x_cmd: FloatArray
     v_cmd: FloatArray
     v_admittance: FloatArray
-
-
-def _inv3(A: FloatArray, shift: float = 0.0) -> FloatArray:
-    """Inverse of the 3×3 matrix A + shift·I by the adjugate (cofactors from cross products of
-    the rows), in plain floats; several times faster than ``np.linalg.inv`` on one small
-    matrix."""
-    (a0, a1, a2), (b0, b1, b2), (c0, c1, c2) = A.tolist()
-    if shift:
-        a0 += shift
-        b1 += shift
-        c2 += shift
-    bc = (b1 * c2 - b2 * c1, b2 * c0 - b0 * c2, b0 * c1 - b1 * c0)
-    ca = (c1 * a2 - c2 * a1, c2 * a0 - c0 * a2, c0 * a1 - c1 * a0)
-    ab = (a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0)
-    det = a0 * bc[0] + a1 * bc[1] + a2 * bc[2]
-    # the transpose of the cofactor rows, each entry divided by det
-    return np.array(
-        [
-            [bc[0] / det, ca[0] / det, ab[0] / det],
-            [bc[1] / det, ca[1] / det, ab[1] / det],
-            [bc[2] / det, ca[2] / det, ab[2] / det],
-        ]
-    )
-
-
-def damped_pinv(J: FloatArray, damping: float) -> FloatArray:
-    """Jᵀ (J Jᵀ + λ² I)⁻¹ for J (m, n): shape (n, m); finite even at singularities (λ > 0)."""
-    A = J @ J.T
-    if A.shape == (3, 3) and damping > 0:  # SPD, well conditioned by the damping
-        return np.asarray(J.T @ _inv3(A, damping * damping))
-    A.flat[:: A.shape[0] + 1] += damping * damping
-    return np.asarray(J.T @ np.linalg.inv(A))
 
 
 class AdmittanceController:

@@ -37,9 +37,11 @@ from da3c_opt.errors import InvalidInputError, ScenarioError
 from da3c_opt.geometry.ellipsoids import wfme_matrix
 from da3c_opt.geometry.spd import distance
 from da3c_opt.geometry.task_ellipsoid import nominal_task_ellipsoid
+from da3c_opt.linalg import damped_pinv
 from da3c_opt.manipulability.qp import nullspace_tracking_qp
-from da3c_opt.manipulability.tracking import damped_pinv, scale_target, tracking_velocity_step
+from da3c_opt.manipulability.tracking import scale_target, tracking_velocity_step
 from da3c_opt.robots import RobotModel, load
+from da3c_opt.robots.ik import position_ik
 
 METHODS = ("law", "qp")
 SCENARIO_PATH = Path(__file__).resolve().parent.parent / "scenarios" / "e1.toml"
@@ -226,15 +228,12 @@ def solve_ik(
     Raises:
         InvalidInputError: the target is out of reach from this seed (error > 1e-10 m).
     """
-    q = np.array(seed, dtype=float)
-    for _ in range(500):
-        e = target - ee_world(robot, base, q)
-        if np.linalg.norm(e) < 1e-12:
-            break
-        q = q + damped_pinv(robot.task_jacobian(q), 1e-4) @ e
-    if np.linalg.norm(target - ee_world(robot, base, q)) > 1e-10:
+    q, residual = position_ik(
+        robot, target, seed, rows=(0, 1), offset=base, damping=1e-4, max_iter=500
+    )
+    if residual > 1e-10:
         raise InvalidInputError("arms.base", f"a base from which {robot.name} reaches its grasp")
-    return np.asarray(q, dtype=float)
+    return q
 
 
 @dataclass(frozen=True)

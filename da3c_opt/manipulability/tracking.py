@@ -47,6 +47,7 @@ import numpy as np
 from da3c_opt._validate import FloatArray, as_array, as_positive_scalar, as_spd, as_vector
 from da3c_opt.errors import Da3cError, InvalidInputError, UnknownNameError
 from da3c_opt.geometry.spd import _distance, _log_map, _mandel, mandel_index_arrays
+from da3c_opt.linalg import damped_pinv
 from da3c_opt.manipulability.jacobian import force_manipulability
 from da3c_opt.robots.model import RobotModel
 
@@ -56,15 +57,6 @@ PROJECTIONS = ("projected", "paper")
 
 #: default λ_f [1/N] of the WFME M^f = (J W² Jᵀ + λ_f² I)⁻¹ (singular J stays finite)
 WFME_DAMPING = 1e-4
-
-
-def damped_pinv(A: FloatArray, damping: float) -> FloatArray:
-    """Damped pseudo-inverse V diag(σ / (σ² + λ²)) Uᵀ of A (p, r) → (r, p); finite for any A."""
-    U, s, Vt = np.linalg.svd(A, full_matrices=False)
-    inv = (
-        s / (s * s + damping * damping) if damping > 0 else np.where(s > 1e-12 * s.max(), 1 / s, 0)
-    )
-    return np.asarray((Vt.T * inv) @ U.T, dtype=float)
 
 
 def _check_robot(robot: Any) -> RobotModel:
@@ -443,7 +435,6 @@ def nullspace_tracking_velocity(
 __all__ = [
     "TrackingStep",
     "TrackingTerms",
-    "damped_pinv",
     "gain_vector",
     "null_space_step",
     "nullspace_tracking_velocity",

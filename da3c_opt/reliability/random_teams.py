@@ -18,6 +18,7 @@ from da3c_opt.reliability.perturbed import (
     simulate_perturbed,
 )
 from da3c_opt.reliability.safety import SafetyReport, check_safety
+from da3c_opt.robots.ik import position_ik
 
 ARM_MODELS = ("planar4_a", "planar4_b", "planar4_c")
 #: nominal torque limits of the built-in planar arms [N m] (E1)
@@ -60,15 +61,9 @@ def _ik_seed(model: str, base: FloatArray, target: FloatArray, s: float) -> Floa
     robot = load(model)
     d = target - base
     psi = math.atan2(d[1], d[0])
-    q = np.array([psi + s * 1.01, -s * 1.11, -s * 1.24, s * 1.11])
-    for _ in range(300):
-        err = target - (base + robot.ee_position(q)[:2])
-        if np.linalg.norm(err) < 1e-13:
-            break
-        J = robot.task_jacobian(q)
-        q = q + J.T @ np.linalg.solve(J @ J.T + 1e-6 * np.eye(2), err)
-    err = target - (base + robot.ee_position(q)[:2])
-    if np.linalg.norm(err) > 1e-9:
+    seed = np.array([psi + s * 1.01, -s * 1.11, -s * 1.24, s * 1.11])
+    q, residual = position_ik(robot, target, seed, rows=(0, 1), offset=base, tol=1e-13)
+    if residual > 1e-9:
         return None
     sv = np.linalg.svd(robot.task_jacobian(q), compute_uv=False)
     if sv[-1] < 0.05:  # too close to a singular posture [m]

@@ -36,15 +36,12 @@ from da3c_opt._validate import FloatArray
 from da3c_opt.capability import max_box
 from da3c_opt.capability.closed_form import max_force_along_batch
 from da3c_opt.errors import InvalidInputError
+from da3c_opt.linalg import damped_pinv
 from da3c_opt.robots import RobotModel, load
+from da3c_opt.robots.ik import position_ik
 from da3c_opt.team.scenario import ArmsSpec
 
 _DIRS = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
-
-
-def _pinv(J: FloatArray, damping: float) -> FloatArray:
-    m = J.shape[0]
-    return J.T @ np.linalg.solve(J @ J.T + damping**2 * np.eye(m), np.eye(m))
 
 
 @dataclass(frozen=True)
@@ -109,16 +106,12 @@ class PlanarArmTeam:
 
     def _ik(self, k: int, q: FloatArray, pose: FloatArray) -> FloatArray:
         p, _ = self._targets(pose, np.zeros(3))
-        robot = self.robots[k]
-        for _ in range(200):
-            err = p[k] - self.ee_world(k, q)
-            if np.linalg.norm(err) < 1e-12:
-                break
-            q = q + _pinv(robot.task_jacobian(q), 1e-3) @ err
-        err = p[k] - self.ee_world(k, q)
-        if np.linalg.norm(err) > 1e-8:
+        q, residual = position_ik(
+            self.robots[k], p[k], q, rows=(0, 1), offset=self.bases[k], max_iter=200
+        )
+        if residual > 1e-8:
             raise InvalidInputError(
-                f"arms.bases[{k}]", f"a base from which arm {k} reaches its grasp point", err
+                f"arms.bases[{k}]", f"a base from which arm {k} reaches its grasp point", residual
             )
         return q
 
@@ -131,7 +124,7 @@ class PlanarArmTeam:
             J = robot.task_jacobian(q)
             ee_err = p[k] - self.ee_world(k, q)
             xt = v[k] + self.spec.position_gain * ee_err
-            Jp = _pinv(J, self.spec.damping)
+            Jp = damped_pinv(J, self.spec.damping)
             dq = Jp @ xt
             if self.optimise and self.spec.manipulability_gain > 0.0:
                 P = self.spec.null_space_period
