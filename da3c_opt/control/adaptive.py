@@ -57,6 +57,7 @@ from da3c_opt.control.adaptive_types import (
     _gamma,
 )
 from da3c_opt.control.bus import DeficiencyMessage
+from da3c_opt.control.guards import check_force
 from da3c_opt.control.lyapunov import solve_lyapunov, trace_term
 from da3c_opt.control.object_model import (
     ObjectParams,
@@ -75,7 +76,7 @@ from da3c_opt.control.saturation import (
     _mu_box,
     _mu_polytope,
 )
-from da3c_opt.errors import Da3cError, InvalidInputError
+from da3c_opt.errors import InvalidInputError
 
 
 @dataclass
@@ -413,8 +414,10 @@ class AdaptiveController:
             step_dt = self._check_dt(dt)
             theta = theta - step_dt * self._theta_rate(z, e)
         F = z @ theta  # (f,)
-        self._check_force(F)
+        check_force(self.name, float(obs.t), F, None)  # NaN, or |F| >= 1e100
         sat = self._saturate(F, obs)
+        if obs.F_max is not None:  # validated by the Observation: beyond 1e3 x F_max is diverged
+            check_force(self.name, float(obs.t), F, np.asarray(obs.F_max, dtype=float))
         message = None
         K_f_new = None
         if step_dt is not None and self.config.aware and (sat.saturated or self._sigma > 0.0):
@@ -453,14 +456,6 @@ class AdaptiveController:
             dt=step_dt,
         )
         return out
-
-    def _check_force(self, F: FloatArray) -> None:
-        """Raise when the nominal force F (f,) [N] is non-finite or absurd (diverged gains)."""
-        if not float(F @ F) < 1e200:  # |F| >= 1e100, or NaN
-            raise Da3cError(
-                f"{self.name}: the control law produced a non-finite or absurd force {F} "
-                "(the adaptive gains diverged; lower the adaptation gains or the time step)"
-            )
 
     def _theta_rate(self, z: FloatArray, e: FloatArray) -> FloatArray:
         """−d/dt [K_x; K_r; K_n; W_φ] = Γ (z eᵀ P B̂_k + σ (Θ − Θ_0)), (nz, f):

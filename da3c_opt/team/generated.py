@@ -30,7 +30,8 @@ from typing import Any
 import numpy as np
 
 from da3c_opt._validate import FloatArray
-from da3c_opt.errors import Da3cError, InvalidInputError
+from da3c_opt.control.guards import ABSURD_FORCE_SQ, FORCE_FACTOR, check_force
+from da3c_opt.errors import InvalidInputError
 from da3c_opt.team.logs import TeamLogs, TeamRun, apply_due_events
 from da3c_opt.team.scenario import BusSpec, Scenario
 from da3c_opt.team.setup import TeamSetup, build_setup
@@ -234,17 +235,19 @@ def _chunk_length(setup: TeamSetup, k: int, chunk: int, ev_i: int) -> int:
     return n
 
 
-def _check_forces(R: FloatArray, on: Any, names: Sequence[str]) -> None:
-    """Raise when a robot's nominal force is non-finite or absurd (as the controller does)."""
+def _check_forces(
+    R: FloatArray, on: Any, names: Sequence[str], F_lim: FloatArray, k: int, dt: float
+) -> None:
+    """The controller's plausibility guard (:func:`da3c_opt.control.guards.check_force`) on one
+    chunk: R (n, K, ROBOT_OUT) outputs, F_lim (K, 2) limits [N], first step k, step dt [s]."""
     FF = R[:, :, 12]
     for j in range(len(names)):
-        if on[j] and not (FF[:, j] < 1e200).all():
-            i = int(np.argmin(FF[:, j] < 1e200))
-            raise Da3cError(
-                f"{names[j]}: the control law produced a non-finite or absurd force "
-                f"{R[i, j, 3:5]} (the adaptive gains diverged; lower the adaptation gains "
-                "or the time step)"
-            )
+        ok = (FF[:, j] < ABSURD_FORCE_SQ) & (
+            np.max(np.abs(R[:, j, 3:5]), axis=1) <= FORCE_FACTOR * float(np.max(F_lim[j]))
+        )
+        if on[j] and not ok.all():
+            i = int(np.argmin(ok))
+            check_force(names[j], (k + i) * dt, R[i, j, 3:5], F_lim[j])
 
 
 def _store_chunk(
@@ -310,7 +313,7 @@ def run_generated(
         ev.trigger()
         Yn = Y[:n]
         R = Yn[:, 6:].reshape(n, K, ROBOT_OUT)
-        _check_forces(R, on, names)
+        _check_forces(R, on, names, F_lim, k, setup.dt)
         sl = slice(k, k + n)
         _store_chunk(logs, sl, Yn, R, on, last_ref)
         logs.F_max[sl] = F_lim
