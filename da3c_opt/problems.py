@@ -33,7 +33,6 @@ Built-in problems ship inside the package (``da3c_opt/data/problems``); the top-
 from __future__ import annotations
 
 import math
-import sys
 from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
@@ -41,13 +40,9 @@ from typing import Any
 
 import numpy as np
 
+from da3c_opt._toml import tomllib, unknown_key
 from da3c_opt._validate import FloatArray
 from da3c_opt.errors import Da3cError, ScenarioError, UnknownNameError
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover - Python 3.10
-    import tomli as tomllib
 
 #: directory of the problem files shipped with the package
 DATA_DIR = Path(__file__).resolve().parent / "data" / "problems"
@@ -398,11 +393,9 @@ def parse(
     """
     if not isinstance(raw, dict):
         raise ScenarioError(where, "a TOML table", raw)
-    unknown = sorted(set(raw) - _ALLOWED)
-    if unknown:
-        raise ScenarioError(
-            f"{where}: {unknown[0]}", f"a known key (one of {sorted(_ALLOWED)})", unknown[0]
-        )
+    bad = unknown_key(raw, _ALLOWED)
+    if bad is not None:
+        raise ScenarioError(f"{where}: {bad[0]}", bad[1], bad[0])
     for key in ("q", "direction"):
         if key not in raw:
             raise ScenarioError(f"{where}: {key}", "this required key to be present", None)

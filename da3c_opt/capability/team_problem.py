@@ -152,7 +152,7 @@ def load_team(path: str | Path) -> TeamProblem:
     Raises:
         ScenarioError: missing, unreadable, not TOML, or malformed (file and field named).
     """
-    from da3c_opt.problems import tomllib
+    from da3c_opt._toml import tomllib
 
     p = Path(path).expanduser()
     if not p.is_file():
