@@ -1,0 +1,88 @@
+"""The JSON of ``da3c team``: per node timing, per topic latency, the run's tracking metrics next
+to the in-process simulation of the same scenario, and the events."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from da3c_opt.team.logs import TeamRun
+
+
+def _quantiles_ms(samples: list[float]) -> dict[str, float]:
+    """p50, p99 and max [ms] of latencies [s] (zeros without samples)."""
+    if not samples:
+        return {"p50": 0.0, "p99": 0.0, "max": 0.0, "count": 0}
+    a = np.asarray(samples) * 1e3
+    p50, p99 = np.percentile(a, [50, 99])
+    return {"p50": float(p50), "p99": float(p99), "max": float(a.max()), "count": int(a.size)}
+
+
+def _node(recs: list[dict[str, Any]], killed: list[int]) -> dict[str, Any]:
+    """One node's numbers over the incarnations that ended normally (a restarted robot:
+    summed); ``pids`` lists every incarnation, the ``killed`` ones (no record) included."""
+    steps = sum(r["steps"] for r in recs)
+    wall = sum(r["wall_s"] for r in recs)
+    # jitter: the incarnations' RMS period errors weighted by their steps
+    jit = np.sqrt(sum(r["period_jitter_ms"] ** 2 * r["steps"] for r in recs) / max(steps, 1))
+    return {
+        "pid": recs[-1]["pid"],
+        "pids": sorted(killed + [r["pid"] for r in recs]),
+        "steps": steps,
+        "deadline_misses": sum(r["deadline_misses"] for r in recs),
+        "period_jitter_ms": float(jit),
+        "messages_sent": sum(r["messages_sent"] for r in recs),
+        "bytes_sent": sum(r["bytes_sent"] for r in recs),
+        "cpu_share": float(sum(r["cpu_s"] for r in recs) / wall) if wall > 0 else 0.0,
+        "rejected": {
+            k: sum(r["rejected"].get(k, 0) for r in recs)
+            for k in sorted({k for r in recs for k in r["rejected"]})
+        },
+    }
+
+
+def summarise(
+    transport: str,
+    run: TeamRun,
+    info: dict[str, Any],
+    reference: TeamRun | None,
+) -> dict[str, Any]:
+    """The JSON object (module docstring). ``reference``: the in-process run of the same
+    scenario and duration (``da3c sim``'s loop), or None."""
+    from da3c_opt.team.metrics import run_summary
+
+    records = info["records"]
+    by_topic: dict[str, list[float]] = {}
+    for recs in records.values():
+        for r in recs:
+            for topic, lat in r["latency"].items():
+                by_topic.setdefault(topic, []).extend(lat)
+    everything = [x for v in by_topic.values() for x in v]
+    mine: dict[str, Any] = run_summary(run)
+    controllers: dict[str, Any] = {"runtime": mine}
+    if reference is not None:
+        ref: dict[str, Any] = run_summary(reference)
+        controllers["in_process"] = ref
+        # per axis: the runtime's mean |ẋ − ẋ_d| over the in-process run's (target: within 20 %)
+        controllers["deviation_ratio"] = [
+            float(a / b) if b > 0 else 0.0
+            for a, b in zip(mine["mean_abs_deviation"], ref["mean_abs_deviation"], strict=True)
+        ]
+    return {
+        "transport": transport,
+        "nodes": {
+            name: _node(
+                recs,
+                [e["pid"] for e in info["events"] if e["kind"] == "killed" and e["node"] == name],
+            )
+            for name, recs in records.items()
+        },
+        "latency_ms": _quantiles_ms(everything),
+        "latency_by_topic_ms": {t: _quantiles_ms(v) for t, v in sorted(by_topic.items())},
+        "controllers": controllers,
+        "events": info["events"],
+    }
+
+
+__all__ = ["summarise"]

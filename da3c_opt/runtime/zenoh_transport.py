@@ -1,0 +1,74 @@
+"""The ``zenoh`` transport: an eclipse-zenoh session in peer mode.
+
+Defaults keep everything on the machine: the node listens on ``tcp/127.0.0.1:<port>``,
+connects to the endpoints it is given, and multicast scouting is off (no discovery traffic
+leaves loopback). Across machines, pass each node's own ``listen`` endpoint on its interface
+and the others' as ``connect``.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from collections.abc import Sequence
+from typing import Any
+
+from da3c_opt.errors import InvalidInputError
+from da3c_opt.runtime.transport import Callback
+
+#: what an endpoint looks like: tcp/<host>:<port> or udp/<host>:<port>
+ENDPOINT = re.compile(r"^(tcp|udp)/[A-Za-z0-9.\-\[\]:]+:\d{1,5}$")
+
+
+def check_endpoints(endpoints: Sequence[str], argument: str) -> list[str]:
+    """The endpoints as a list; raises InvalidInputError naming ``argument`` for a bad one."""
+    out = []
+    for e in endpoints:
+        if not isinstance(e, str) or not ENDPOINT.match(e) or int(e.rsplit(":", 1)[1]) > 65535:
+            raise InvalidInputError(argument, "endpoints like tcp/127.0.0.1:7447", e)
+        out.append(e)
+    return out
+
+
+class ZenohTransport:
+    """A zenoh peer session (module docstring).
+
+    Args:
+        listen: endpoints this node listens on (e.g. ``["tcp/127.0.0.1:7447"]``).
+        connect: endpoints of the other nodes.
+    """
+
+    def __init__(self, listen: Sequence[str], connect: Sequence[str] = ()) -> None:
+        import zenoh
+
+        conf = zenoh.Config()
+        conf.insert_json5("mode", '"peer"')
+        conf.insert_json5("listen/endpoints", json.dumps(check_endpoints(listen, "listen")))
+        conf.insert_json5("connect/endpoints", json.dumps(check_endpoints(connect, "connect")))
+        conf.insert_json5("scouting/multicast/enabled", "false")
+        self._session = zenoh.open(conf)
+        self._pubs: dict[str, Any] = {}
+        self._subs: list[Any] = []
+
+    def put(self, key: str, data: bytes) -> None:
+        pub = self._pubs.get(key)
+        if pub is None:
+            pub = self._pubs[key] = self._session.declare_publisher(key)
+        pub.put(data)
+
+    def subscribe(self, expr: str, callback: Callback) -> None:
+        def handler(sample: Any) -> None:
+            callback(str(sample.key_expr), sample.payload.to_bytes())
+
+        self._subs.append(self._session.declare_subscriber(expr, handler))
+
+    def close(self) -> None:
+        for s in self._subs:
+            s.undeclare()
+        for p in self._pubs.values():
+            p.undeclare()
+        self._subs, self._pubs = [], {}
+        self._session.close()
+
+
+__all__ = ["ENDPOINT", "ZenohTransport", "check_endpoints"]

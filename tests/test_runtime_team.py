@@ -1,0 +1,195 @@
+"""The team as separate nodes (da3c_opt.runtime): logs, kill and rejoin, orphans, bad input."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from da3c_opt.errors import InvalidInputError
+from da3c_opt.runtime.supervisor import TeamSpec, run_team
+from da3c_opt.team.plant import PlanarObjectPlant
+from da3c_opt.team.scenario import load_scenario
+
+E2 = Path(__file__).resolve().parents[1] / "da3c_opt" / "scenarios" / "e2.toml"
+
+
+def _replay_plant(run):
+    """The true object integrated again under the logged forces: it must pass through every
+    logged state (the plant node applies exactly what it logs)."""
+    sc = load_scenario("e2")
+    plant = PlanarObjectPlant(sc.object, sc.team.grasp_points, xdot0=sc.object.xdot0)
+    for k in range(len(run.t)):
+        np.testing.assert_allclose(plant.pose, run.pose[k], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(plant.xdot, run.xdot[k], rtol=0, atol=1e-12)
+        plant.step(run.F_applied[k], run.dt)
+
+
+def test_local_run_logs_like_sim():
+    run, info = run_team(TeamSpec("e2", 2.0, transport="local"))
+    N = int(round(2.0 / 0.002)) + 1
+    assert run.t.shape == (N,) and run.F_applied.shape == (N, 3, 2)
+    _replay_plant(run)
+    for name in ("plant", "A", "B", "C"):
+        (rec,) = info["records"][name]
+        assert rec["steps"] == N and rec["rejected"] == {}
+    # every robot's force reached the plant; |F| within each robot's limit
+    assert run.active[5:].all()
+    assert (np.abs(run.F_applied) <= run.F_max + 1e-12).all()
+    # the deficiency messages counted are the robots' sends
+    sent = sum(info["records"][n][0]["by_topic"].get("deficiency", [0])[0] for n in "ABC")
+    assert run.messages == sent > 0
+
+
+@pytest.mark.slow
+def test_zenoh_kill_and_rejoin():
+    pytest.importorskip("zenoh")
+    run, info = run_team(
+        TeamSpec("e2", 8.0, transport="zenoh", kills={"C": 1.0}, restarts={"C": 2.0})
+    )
+    _replay_plant(run)
+    kinds = [(e["kind"], e["node"]) for e in info["events"]]
+    for ev in ("killed", "peer_lost", "restarted", "rejoined", "peer_rejoined"):
+        assert (ev, "C") in kinds, kinds
+    t_lost = next(e["t"] for e in info["events"] if e["kind"] == "peer_lost")
+    t_back = next(e["t"] for e in info["events"] if e["kind"] == "peer_rejoined")
+    off = (run.t > t_lost + 0.01) & (run.t < t_back - 0.01)
+    back = run.t > t_back + 0.1
+    # C is off between lost and rejoined: no force of C; A and B stay on throughout
+    assert off.any() and not run.active[off, 2].any()
+    assert (run.F_applied[off, 2] == 0.0).all()
+    assert run.active[5:, :2].all()
+    # after the rejoin C contributes again
+    assert run.active[back, 2].all() and np.abs(run.F_applied[back, 2]).max() > 0.0
+    pids = {r["pid"] for r in info["records"]["C"]}
+    killed = next(e["pid"] for e in info["events"] if e["kind"] == "killed")
+    assert killed not in pids and len(pids) == 1  # the record is the new process's
+    lat = [x for r in info["records"]["plant"] for x in r["latency"]["force"]]
+    assert len(lat) > 0 and min(lat) > -0.01  # one clock on one machine
+
+
+def _marker_procs(marker: str) -> list[int]:
+    out = []
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            cmd = (d / "cmdline").read_bytes()
+        except OSError:
+            continue
+        if marker.encode() in cmd and b"da3c_opt.runtime.child" in cmd:
+            out.append(int(d.name))
+    return out
+
+
+def _wait(pred, timeout: float) -> bool:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if pred():
+            return True
+        time.sleep(0.1)
+    return pred()
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="/proc")
+def test_no_child_survives_a_killed_supervisor(tmp_path):
+    pytest.importorskip("zenoh")
+    sc = tmp_path / "orphan_probe_e2.toml"
+    shutil.copy(E2, sc)
+    sup = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "da3c_opt",
+            "team",
+            "e2",
+            "--scenario",
+            str(sc),
+            "--duration",
+            "30",
+            "--no-reference",
+        ],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    try:
+        assert _wait(lambda: len(_marker_procs(str(sc))) == 4, 90.0)
+        sup.send_signal(signal.SIGKILL)
+        sup.wait()
+        assert _wait(lambda: not _marker_procs(str(sc)), 15.0), _marker_procs(str(sc))
+    finally:
+        if sup.poll() is None:
+            sup.kill()
+        for pid in _marker_procs(str(sc)):
+            os.kill(pid, signal.SIGKILL)
+
+
+def _cli(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "da3c_opt", "team", "e2", *args],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+
+
+@pytest.mark.parametrize(
+    "args, words",
+    [
+        (["--transport", "carrier-pigeon"], "--transport"),
+        (["--kill", "C4"], "--kill"),
+        (["--host", "192.0.2.1"], "--host"),
+        (["--start-timeout", "0.001"], "peers not heard"),
+    ],
+)
+def test_bad_input_one_line_nothing_left(tmp_path, args, words):
+    sc = tmp_path / "bad_probe_e2.toml"
+    shutil.copy(E2, sc)
+    r = _cli("--scenario", str(sc), "--duration", "2", "--no-reference", *args)
+    assert r.returncode == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and words in lines[0], r.stderr
+    assert _wait(lambda: not _marker_procs(str(sc)), 10.0)
+
+
+@pytest.mark.parametrize(
+    "kw, option",
+    [
+        ({"kills": {"Z": 1.0}}, "--kill"),
+        ({"kills": {"C": 5.0}}, "--kill"),
+        ({"restarts": {"C": 0.5}}, "--restart"),
+        ({"kills": {"C": 0.5}, "restarts": {"C": 0.2}}, "--restart"),
+        ({"kills": {"C": 0.5}, "transport": "local"}, "--kill"),
+        ({"port": 70000}, "--port"),
+    ],
+)
+def test_bad_fault_plans(kw, option):
+    with pytest.raises(InvalidInputError, match=option):
+        run_team(TeamSpec("e2", 1.0, **kw))
+
+
+def test_parse_at():
+    from da3c_opt.cli.team_cmd import parse_at
+
+    assert parse_at(["C@4", "A@0.5"], "--kill") == {"C": 4.0, "A": 0.5}
+    for bad in (["C"], ["C@"], ["C@-1"], ["C@1", "C@2"]):
+        with pytest.raises(InvalidInputError, match="--kill"):
+            parse_at(bad, "--kill")
+
+
+def test_duplicate_robot_names(tmp_path):
+    text = E2.read_text().replace('names = ["A", "B", "C"]', 'names = ["A", "B", "A"]')
+    sc = tmp_path / "dup.toml"
+    sc.write_text(text)
+    with pytest.raises(Exception) as exc:  # the scenario loader or the supervisor
+        run_team(TeamSpec(str(sc), 1.0, transport="local"))
+    assert "names" in str(exc.value)
+    with pytest.raises(InvalidInputError, match="--duration"):
+        run_team(TeamSpec("e2", -1.0, transport="local"))

@@ -1,0 +1,189 @@
+"""The runtime's message layout, transports and inbox (da3c_opt.runtime)."""
+
+from __future__ import annotations
+
+import socket
+import struct
+import threading
+import time
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from da3c_opt.errors import InvalidInputError
+from da3c_opt.runtime import codec
+from da3c_opt.runtime.node import Endpoint, NodeStats
+from da3c_opt.runtime.transport import FaultyTransport, LocalHub, LocalTransport, key, matches
+
+
+@pytest.mark.parametrize("kind", list(codec.PAYLOAD))
+def test_round_trip_and_layout(kind):
+    rng = np.random.default_rng(1)
+    vals = rng.normal(size=codec.PAYLOAD[kind]) * 1e3
+    data = codec.encode(kind, 7, 2**32 + 5, 123456789012345, vals)
+    # the layout read independently of decode: 20-byte header, then float64s
+    assert len(data) == 20 + 8 * codec.PAYLOAD[kind]
+    magic, ver, k, sender, seq, t_ns = struct.unpack("<4sBBHIq", data[:20])
+    assert (magic, ver, k, sender, seq, t_ns) == (
+        b"DA3C",
+        1,
+        codec.KINDS[kind],
+        7,
+        5,
+        123456789012345,
+    )
+    assert struct.unpack(f"<{codec.PAYLOAD[kind]}d", data[20:]) == tuple(vals)
+    m = codec.decode(data)
+    assert isinstance(m, codec.Message)
+    assert (m.kind, m.sender, m.seq, m.t_send_ns) == (kind, 7, 5, 123456789012345)
+    np.testing.assert_array_equal(m.values, vals)
+
+
+def _good() -> bytes:
+    return codec.encode("state", 0, 1, 2, [0.5] * 7)
+
+
+@pytest.mark.parametrize(
+    "mutate, reason",
+    [
+        (lambda b: b[:10], "short"),
+        (lambda b: b"XXXX" + b[4:], "magic"),
+        (lambda b: b[:4] + bytes([2]) + b[5:], "version"),
+        (lambda b: b[:5] + bytes([9]) + b[6:], "kind"),
+        (lambda b: b + b"\x00", "length"),
+        (lambda b: b[:-8], "length"),
+        (lambda b: b[:-8] + struct.pack("<d", float("nan")), "nan"),
+    ],
+)
+def test_malformed_is_rejected_with_reason(mutate, reason):
+    r = codec.decode(mutate(_good()))
+    assert isinstance(r, codec.Rejected) and r.reason == reason
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.binary(max_size=200))
+def test_decode_never_raises(data):
+    r = codec.decode(data)
+    assert isinstance(r, (codec.Message, codec.Rejected))
+
+
+def test_encode_refuses_bad_arguments():
+    with pytest.raises(InvalidInputError, match="kind"):
+        codec.encode("pose", 0, 0, 0, [])
+    with pytest.raises(InvalidInputError, match="values"):
+        codec.encode("state", 0, 0, 0, [1.0])
+    with pytest.raises(InvalidInputError, match="sender"):
+        codec.encode("state", 70000, 0, 0, [1.0] * 7)
+
+
+def test_keys():
+    assert key("e2", "A", "force") == "da3c/e2/A/force"
+    assert matches("da3c/e2/*/force", "da3c/e2/A/force")
+    assert not matches("da3c/e2/*/force", "da3c/e2/A/state")
+    assert not matches("da3c/e2/*/force", "da3c/e3/A/force")
+    for bad in ("a/b", "*", ""):
+        with pytest.raises(InvalidInputError, match="node"):
+            key("e2", bad, "force")
+    with pytest.raises(InvalidInputError, match="topic"):
+        key("e2", "A", "pose")
+
+
+def test_inbox_counts_and_drops_foreign_messages():
+    hub = LocalHub()
+    a = Endpoint(LocalTransport(hub), "e2", "A", 0)
+    b = Endpoint(LocalTransport(hub), "e2", "B", 1)
+    a.listen("*", "force")
+    b.send("force", [1.0] * 15)
+    a.transport.put("da3c/e2/B/force", b"garbage")
+    a.transport.put("da3c/e2/B/force", b"DA3C" + bytes([2]) + _good()[5:])  # other version
+    a.send("force", [2.0] * 15)  # its own message: ignored
+    m = a.inbox.get("force", 1)
+    assert m is not None and m.values[0] == 1.0
+    assert a.inbox.get("force", 0) is None
+    assert a.stats.rejected == {"short": 1, "version": 1}
+    assert len(a.stats.latency["force"]) == 1
+    assert b.stats.by_topic == {"force": [1, 20 + 15 * 8]}
+
+
+def test_local_transport_delivers_to_matching_subscribers_only():
+    hub = LocalHub()
+    got: list[tuple[str, bytes]] = []
+    t1, t2 = LocalTransport(hub), LocalTransport(hub)
+    t1.subscribe("da3c/e2/*/deficiency", lambda k, d: got.append((k, d)))
+    t2.put("da3c/e2/B/deficiency", b"x")
+    t2.put("da3c/e2/B/force", b"y")
+    assert got == [("da3c/e2/B/deficiency", b"x")]
+    t1.close()
+    t2.put("da3c/e2/B/deficiency", b"z")
+    assert len(got) == 1
+
+
+def test_faulty_transport_drop_rate():
+    hub = LocalHub()
+    got: list[bytes] = []
+    LocalTransport(hub).subscribe("k/*", lambda k, d: got.append(d))
+    ft = FaultyTransport(LocalTransport(hub), drop=0.3, seed=4)
+    n = 4000
+    for i in range(n):
+        ft.put("k/a", bytes([i % 256]))
+    assert len(got) + ft.dropped == n
+    # binomial(n, 0.3): within 5 standard deviations
+    assert abs(ft.dropped - 0.3 * n) < 5 * np.sqrt(n * 0.3 * 0.7)
+
+
+def test_faulty_transport_delay_keeps_messages_back():
+    hub = LocalHub()
+    got = threading.Event()
+    LocalTransport(hub).subscribe("k/*", lambda k, d: got.set())
+    ft = FaultyTransport(LocalTransport(hub), delay=2.0)
+    t_put = time.monotonic()
+    ft.put("k/a", b"x")
+    assert not got.is_set()
+    assert got.wait(30.0)
+    assert time.monotonic() - t_put >= 2.0  # sent at its due time, never before
+    ft.close()
+    with pytest.raises(InvalidInputError, match="net_drop"):
+        FaultyTransport(LocalTransport(hub), drop=1.0)
+    with pytest.raises(InvalidInputError, match="net_delay"):
+        FaultyTransport(LocalTransport(hub), delay=-1.0)
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def test_zenoh_loopback_pub_sub():
+    pytest.importorskip("zenoh")
+    from da3c_opt.runtime.zenoh_transport import ZenohTransport
+
+    ep = f"tcp/127.0.0.1:{_free_port()}"
+    a = ZenohTransport(listen=[ep])
+    b = ZenohTransport(listen=[f"tcp/127.0.0.1:{_free_port()}"], connect=[ep])
+    try:
+        stats = NodeStats()
+        got: list[tuple[str, bytes]] = []
+        a.subscribe("da3c/e2/*/state", lambda k, d: got.append((k, d)))
+        data = codec.encode("state", codec.PLANT_ID, 0, time.time_ns(), [1.0] * 7)
+        end = time.monotonic() + 30.0
+        while not got and time.monotonic() < end:  # until the sessions have met
+            b.put("da3c/e2/plant/state", data)
+            time.sleep(0.05)
+        assert got and got[0] == ("da3c/e2/plant/state", data)
+        assert stats.rejected == {}
+    finally:
+        a.close()
+        b.close()
+
+
+def test_zenoh_refuses_bad_endpoints():
+    pytest.importorskip("zenoh")
+    from da3c_opt.runtime.zenoh_transport import ZenohTransport
+
+    with pytest.raises(InvalidInputError, match="listen"):
+        ZenohTransport(listen=["http://127.0.0.1:80"])
+    with pytest.raises(InvalidInputError, match="connect"):
+        ZenohTransport(listen=[f"tcp/127.0.0.1:{_free_port()}"], connect=["tcp/x:99999"])
