@@ -48,7 +48,7 @@ def register(sub: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from da3c_opt.cli.experiment_io import print_json, print_table
-    from da3c_opt.runtime.report import summarise
+    from da3c_opt.runtime.report import reference_scenario, summarise
     from da3c_opt.runtime.supervisor import TeamSpec, run_team
 
     spec = TeamSpec(
@@ -70,7 +70,7 @@ def run(args: argparse.Namespace) -> int:
         from da3c_opt.team.loop import simulate
         from da3c_opt.team.scenario import load_scenario
 
-        sc = load_scenario(spec.scenario)
+        sc = reference_scenario(load_scenario(spec.scenario), spec.kills)
         reference = simulate(sc, "aware", duration=spec.duration, engine="python")
     out = summarise(spec.transport, run_, info, reference)
     if args.json:

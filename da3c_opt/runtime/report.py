@@ -42,6 +42,38 @@ def _node(recs: list[dict[str, Any]], killed: list[int]) -> dict[str, Any]:
     }
 
 
+def phases(run: TeamRun, events: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Mean |ẋ − ẋ_d| (x, y) [m/s] and max |ẋ − ẋ_d| between consecutive plant events
+    (``peer_lost``, ``peer_rejoined``): [0, first), [first, second), ... [last, end]."""
+    cuts = [0.0] + [e["t"] for e in events if e.get("by") == "plant"] + [float(run.t[-1]) + 1.0]
+    out = []
+    dev = np.abs(run.xdot[:, :2] - run.xdot_des[:, :2])
+    for a, b in zip(cuts[:-1], cuts[1:], strict=True):
+        sel = (run.t >= a) & (run.t < b)
+        if sel.any():
+            out.append(
+                {
+                    "from": a,
+                    "to": min(b, float(run.t[-1])),
+                    "mean_abs_deviation": [float(v) for v in dev[sel].mean(axis=0)],
+                    "max_abs_deviation": float(dev[sel].max()),
+                }
+            )
+    return out
+
+
+def reference_scenario(sc: Any, kills: dict[str, float]) -> Any:
+    """``sc`` with a ``robot_off`` event at each kill time: the in-process run to compare a run
+    with kills against (the in-process simulator has no restart: it compares until then)."""
+    import dataclasses
+
+    from da3c_opt.team.scenario import EventSpec
+
+    extra = [EventSpec(t=t, kind="robot_off", robot=name) for name, t in kills.items()]
+    events = tuple(sorted([*sc.events, *extra], key=lambda e: e.t))
+    return dataclasses.replace(sc, events=events)
+
+
 def summarise(
     transport: str,
     run: TeamRun,
@@ -60,10 +92,11 @@ def summarise(
                 by_topic.setdefault(topic, []).extend(lat)
     everything = [x for v in by_topic.values() for x in v]
     mine: dict[str, Any] = run_summary(run)
-    controllers: dict[str, Any] = {"runtime": mine}
+    controllers: dict[str, Any] = {"runtime": mine, "phases": phases(run, info["events"])}
     if reference is not None:
         ref: dict[str, Any] = run_summary(reference)
         controllers["in_process"] = ref
+        controllers["phases_in_process"] = phases(reference, info["events"])
         # per axis: the runtime's mean |ẋ − ẋ_d| over the in-process run's (target: within 20 %)
         controllers["deviation_ratio"] = [
             float(a / b) if b > 0 else 0.0
@@ -85,4 +118,4 @@ def summarise(
     }
 
 
-__all__ = ["summarise"]
+__all__ = ["phases", "reference_scenario", "summarise"]
