@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import shutil
 import signal
+import socket
 import subprocess
 import sys
 import time
@@ -98,11 +99,37 @@ def _wait(pred, timeout: float) -> bool:
     return pred()
 
 
+def _free_port_block(n: int) -> int:
+    """A port p with p .. p+n-1 free now."""
+    for _ in range(50):
+        with socket.socket() as s:
+            s.bind(("127.0.0.1", 0))
+            p = int(s.getsockname()[1])
+        if p + n > 65535:
+            continue
+        try:
+            socks = []
+            for i in range(n):
+                t = socket.socket()
+                socks.append(t)
+                t.bind(("127.0.0.1", p + i))
+            return p
+        except OSError:
+            continue
+        finally:
+            for t in socks:
+                t.close()
+    raise RuntimeError("no free port block")
+
+
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="/proc")
 def test_no_child_survives_a_killed_supervisor(tmp_path):
     pytest.importorskip("zenoh")
+    from da3c_opt.runtime.zenoh_transport import ZenohTransport
+
     sc = tmp_path / "orphan_probe_e2.toml"
     shutil.copy(E2, sc)
+    port = _free_port_block(5)
     sup = subprocess.Popen(
         [
             sys.executable,
@@ -113,18 +140,26 @@ def test_no_child_survives_a_killed_supervisor(tmp_path):
             "--scenario",
             str(sc),
             "--duration",
-            "30",
+            "60",
             "--no-reference",
+            "--port",
+            str(port),
         ],
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
     )
+    # a listener of our own that connects to the plant: the nodes run once states arrive
+    probe = ZenohTransport(listen=[f"tcp/127.0.0.1:{port + 4}"], connect=[f"tcp/127.0.0.1:{port}"])
+    states: list[bytes] = []
+    probe.subscribe("da3c/e2/plant/state", lambda k, d: states.append(d))
     try:
-        assert _wait(lambda: len(_marker_procs(str(sc))) == 4, 90.0)
+        assert _wait(lambda: len(states) > 100, 120.0)
+        assert len(_marker_procs(str(sc))) == 4
         sup.send_signal(signal.SIGKILL)
         sup.wait()
         assert _wait(lambda: not _marker_procs(str(sc)), 15.0), _marker_procs(str(sc))
     finally:
+        probe.close()
         if sup.poll() is None:
             sup.kill()
         for pid in _marker_procs(str(sc)):

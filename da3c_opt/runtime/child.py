@@ -107,6 +107,7 @@ def run_node(cfg: NodeConfig, transport: Any, ready: Any, go: Any, stop: Any = N
     from da3c_opt.runtime import codec
     from da3c_opt.runtime.node import Endpoint, paced_loop, stats_record, wait_for_peers
     from da3c_opt.runtime.roles import ControllerRole, PlantRole
+    from da3c_opt.team.logs import LOGGED
     from da3c_opt.team.scenario import load_scenario
 
     sc = load_scenario(cfg.scenario)
@@ -144,23 +145,7 @@ def run_node(cfg: NodeConfig, transport: Any, ready: Any, go: Any, stop: Any = N
     arrays: dict[str, Any] = {"record": np.array(json.dumps(rec))}
     if cfg.index < 0:
         arrays["events"] = np.array(json.dumps(role.events))
-        for f, a in zip(
-            (
-                "pose",
-                "xdot",
-                "xdot_ref",
-                "F_nominal",
-                "F_bar",
-                "F_applied",
-                "deficiency",
-                "F_max",
-                "active",
-                "sent",
-            ),
-            role.logs.arrays(),
-            strict=True,
-        ):
-            arrays[f] = a
+        arrays.update(zip(LOGGED, role.logs.arrays(), strict=True))
     path = Path(cfg.out) / f"{cfg.name}-{cfg.incarnation}.npz"
     np.savez(path, **arrays)
     return path

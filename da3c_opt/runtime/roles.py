@@ -17,7 +17,7 @@ import numpy as np
 from da3c_opt.errors import InvalidInputError
 from da3c_opt.runtime import codec
 from da3c_opt.runtime.node import Endpoint
-from da3c_opt.team.logs import TeamLogs, TeamRun, apply_due_events
+from da3c_opt.team.logs import TeamLogs, apply_due_events
 from da3c_opt.team.scenario import Scenario
 from da3c_opt.team.setup import TeamSetup, build_setup
 
@@ -62,8 +62,6 @@ class PlantRole:
         self.lost = np.zeros(K, dtype=bool)
         self.last_ref = np.tile(self.setup.xdot0, (K, 1))
         self.events: list[dict[str, Any]] = []
-        self.messages = 0
-        self.bytes = 0
 
     def step(self, ep: Endpoint, k: int) -> None:
         s = self.setup
@@ -100,12 +98,6 @@ class PlantRole:
         logs.pose[k] = plant.pose
         logs.xdot[k] = plant.xdot
         plant.step(F, dt)
-
-    def run_result(self, steps: int) -> TeamRun:
-        """The :class:`TeamRun` of the first ``steps`` slots."""
-        s = self.setup
-        n = None if steps >= s.N else steps
-        return self.logs.to_run(s.scenario, "runtime", s.ref, self.messages, self.bytes, n=n)
 
 
 class ControllerRole:
