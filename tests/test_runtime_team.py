@@ -228,3 +228,23 @@ def test_duplicate_robot_names(tmp_path):
     assert "names" in str(exc.value)
     with pytest.raises(InvalidInputError, match="--duration"):
         run_team(TeamSpec("e2", -1.0, transport="local"))
+
+
+def test_cli_table_local(capsys):
+    from da3c_opt.cli import main
+
+    assert main(["team", "e2", "--transport", "local", "--duration", "0.5"]) == 0
+    out = capsys.readouterr().out
+    rows = {line.split()[0]: line.split() for line in out.splitlines()[1:] if line.strip()}
+    for name in ("plant", "A", "B", "C"):
+        assert rows[name][2] == "251"  # steps: 0.5 s at 500 Hz, both ends
+    assert "in-process" in out
+
+
+def test_net_drop_reaches_the_nodes():
+    run, info = run_team(TeamSpec("e2", 1.0, transport="local", net_drop=0.5))
+    sent = sum(info["records"][n][0]["by_topic"]["force"][0] for n in "ABC")
+    got = len(info["records"]["plant"][0]["latency"]["force"])
+    # each force message reaches the plant with probability 0.5: within 5 standard deviations
+    assert abs(got - 0.5 * sent) < 5 * np.sqrt(sent * 0.25)
+    _replay_plant(run)
