@@ -141,8 +141,9 @@ class ControllerRole:
             ep.send("force", [t] + [0.0] * 13 + [0.0])
             return
         F_max = s.F_lim0[j] * self.scale[j]
+        # built with the validating constructor: xo comes off the network
         obs = Observation(t=t, xdot_o=xo, F_ref=s.ref.F_ref[k], F_max=F_max)
-        out = self.ctrl.compute(obs, dt, checked=False)
+        out = self.ctrl.compute(obs, dt)
         if out.message is not None:
             ep.send("deficiency", [t, *out.deficiency_wrench, *out.deficiency])
         now = time.monotonic()
@@ -153,7 +154,7 @@ class ControllerRole:
             for m in ep.inbox.take_deficiency()
             if 0 <= m.sender < len(s.names) and m.sender != j and ep.inbox.alive(m.sender, now)
         )
-        self.ctrl.advance(out, msgs, dt, checked=False)
+        self.ctrl.advance(out, msgs, dt)
         flags = (1 if out.message is not None else 0) | 2
         ep.send(
             "force",
