@@ -445,7 +445,7 @@ def test_delayed_bus_keeps_reference_copies_close():
 
 def test_leakage_pulls_gains_back_at_the_exact_rate():
     """σ-modification: with e = 0 the gain deviation from the initial gains decays by
-    (1 − dt γ σ) per step; σ = 0 (the paper's law) leaves it unchanged."""
+    1 / (1 + dt γ σ) per step (implicit leak); σ = 0 (the paper's law) leaves it unchanged."""
     for sigma in (0.0, 0.5):
         cfg = AdaptiveConfig(gamma_x=2.0, gamma_r=2.0, gamma_f=2.0, leakage=sigma)
         c = AdaptiveController("A", GRASPS["A"], NOMINAL, cfg, 3)
@@ -460,7 +460,7 @@ def test_leakage_pulls_gains_back_at_the_exact_rate():
         for i in range(10):  # e = 0: the measured velocity equals the reference copy
             c.step(Observation(1.0 + i * 0.002, c.xdot_ref, np.zeros(3), F_max=[1.0, 1.0]), 0.002)
         after = c.gains
-        factor = (1.0 - 0.002 * 2.0 * sigma) ** 10
+        factor = (1.0 + 0.002 * 2.0 * sigma) ** -10
         np.testing.assert_allclose(after.K_r - g0.K_r, factor * (before.K_r - g0.K_r), atol=1e-14)
         np.testing.assert_allclose(after.K_x - g0.K_x, factor * (before.K_x - g0.K_x), atol=1e-14)
         np.testing.assert_allclose(after.K_f - g0.K_f, factor * (before.K_f - g0.K_f), atol=1e-14)

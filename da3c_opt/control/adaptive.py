@@ -48,6 +48,7 @@ from typing import Any
 import numpy as np
 
 from da3c_opt._validate import FloatArray, as_array, as_spd, as_vector
+from da3c_opt.control.adaptation import AdaptationLaw, GainUpdater
 from da3c_opt.control.adaptive_types import (
     AdaptiveConfig,
     ControllerState,
@@ -61,6 +62,7 @@ from da3c_opt.control.adaptive_types import (
 from da3c_opt.control.bus import DeficiencyMessage
 from da3c_opt.control.guards import check_force
 from da3c_opt.control.lyapunov import solve_lyapunov, trace_term
+from da3c_opt.control.message_age import LateMessages, MessagePolicy, receive
 from da3c_opt.control.object_model import (
     ObjectParams,
     cross3,
@@ -198,9 +200,14 @@ class AdaptiveController:
         self._theta = np.zeros((self._nz, f))
         self._K_f = np.zeros((f, d))
         self._set_gains(gains)
-        self._theta0 = self._theta.copy()
-        self._K_f0 = self._K_f.copy()
-        self._sigma = config.leakage
+        law: AdaptationLaw = config.adaptation  # robust adaptation (control.adaptation)
+        if law.bounds is not None:
+            law.bounds.check_contains(self.gains.as_tuple())
+        gamma = self._gamma_vec if self._gamma_scalar else self._gamma_mat
+        self._updater = GainUpdater(law, gamma, self._gamma_f, d, p)
+        self._updater.reset(self._theta, self._K_f)
+        policy: MessagePolicy = config.exchange
+        self._late = LateMessages(policy, self._A, self._B) if policy.mode != "paper" else None
         self._xref = np.zeros(d) if xdot0 is None else as_vector(xdot0, "xdot0", d).copy()
         self._steps = 0
         self._pending: _Pending | None = None
@@ -453,7 +460,7 @@ class AdaptiveController:
                     "dt", "the step [s] (compute() with integration='semi_implicit')"
                 )
             step_dt = self._check_dt(dt) if checked else float(dt)
-            theta = theta - step_dt * self._theta_rate(z, e)
+            theta = self._updater.theta_step(theta, z, e @ self._PB, step_dt, float(obs.t))
         F = z @ theta  # (f,)
         check_force(self.name, float(obs.t), F, None)  # NaN, or |F| >= 1e100
         sat = self._saturate(F, obs, checked)
@@ -461,9 +468,11 @@ class AdaptiveController:
             check_force(self.name, float(obs.t), F, np.asarray(obs.F_max, dtype=float))
         message = None
         K_f_new = None
-        if step_dt is not None and self.config.aware and (sat.saturated or self._sigma > 0.0):
+        leaking = self._updater.leaking(float(obs.t))
+        if step_dt is not None and self.config.aware and (sat.saturated or leaking):
             # semi-implicit: K_f(t + dt) first (``eqn:adaptive_law``)
-            K_f_new = self._K_f + step_dt * self._K_f_rate(sat.deficiency, e)
+            ePBs = e @ self._PBs
+            K_f_new = self._updater.K_f_step(self._K_f, sat.deficiency, ePBs, step_dt, leaking)
         if self.config.aware and sat.saturated:
             K_f = self._K_f if K_f_new is None else K_f_new
             own = sat.deficiency @ K_f  # K_fᵀ ΔF (d,)
@@ -498,23 +507,6 @@ class AdaptiveController:
         )
         return out
 
-    def _theta_rate(self, z: FloatArray, e: FloatArray) -> FloatArray:
-        """−d/dt [K_x; K_r; K_n; W_φ] = Γ (z eᵀ P B̂_k + σ (Θ − Θ_0)), (nz, f):
-        ``eqn:adaptive_law`` plus the optional σ-modification (``leakage`` σ, default 0)."""
-        G = np.outer(z, e @ self._PB)  # z eᵀ P B̂_k
-        if self._sigma > 0.0:
-            G += self._sigma * (self._theta - self._theta0)
-        if self._gamma_scalar:
-            return self._gamma_vec[:, None] * G
-        return self._gamma_mat @ G
-
-    def _K_f_rate(self, deficiency: FloatArray, e: FloatArray) -> FloatArray:
-        """d/dt K_f = Γ_f (ΔF eᵀ P B* − σ (K_f − K_f0)), (f, d)."""
-        G = np.outer(deficiency, e @ self._PBs)
-        if self._sigma > 0.0:
-            G -= self._sigma * (self._K_f - self._K_f0)
-        return self._gamma_f @ G
-
     def advance(
         self,
         output: ControlOutput,
@@ -542,30 +534,28 @@ class AdaptiveController:
         else:
             dt = float(dt)
         self._pending = None
-        d = self.d
         u = pend.F_ref - pend.n_cg
-        if self.config.aware:
-            u = u + pend.own_wrench
-            for msg in messages:
-                if msg.sender == self.name:
-                    continue
-                w = msg.wrench
-                if checked and np.shape(w) != (d,):
-                    raise InvalidInputError(
-                        "messages", f"wrench of shape ({d},) from {msg.sender!r}", np.shape(w)
-                    )
-                u = u + w
+        late, t, upd = None, pend.output.t, self._updater
+        if self.config.aware:  # message ages: control.message_age
+            u, late, age = receive(
+                messages, self.name, u + pend.own_wrench, t, dt, self._late, checked
+            )
+            if age > 0.5 * dt:
+                upd.saw_late(t)
         e = pend.e
         if self.config.adapt:
             if pend.theta is not None:
                 self._theta = pend.theta
             else:
-                self._theta -= dt * self._theta_rate(pend.z, e)
+                self._theta = upd.theta_step(self._theta, pend.z, e @ self._PB, dt, t)
             if pend.K_f is not None:
                 self._K_f = pend.K_f
-            elif self.config.aware and (pend.saturated or self._sigma > 0.0) and pend.dt is None:
-                self._K_f += dt * self._K_f_rate(pend.deficiency, e)
+            elif pend.dt is None and self.config.aware and (pend.saturated or upd.leaking(t)):
+                ePBs = e @ self._PBs
+                self._K_f = upd.K_f_step(self._K_f, pend.deficiency, ePBs, dt, upd.leaking(t))
         self._xref = self._xref + dt * (self._A @ self._xref + self._B @ u)
+        if late is not None:
+            self._xref = self._xref + late
         self._steps += 1
 
     def step(self, obs: Observation, dt: float) -> ControlOutput:
@@ -579,8 +569,7 @@ class AdaptiveController:
         """Reset the reference state (default zeros) and the gains (default initial gains)."""
         self._xref = np.zeros(self.d) if xdot0 is None else as_vector(xdot0, "xdot0", self.d)
         self._set_gains(gains or self.config.initial_gains or self.default_gains())
-        self._theta0 = self._theta.copy()
-        self._K_f0 = self._K_f.copy()
+        self._updater.reset(self._theta, self._K_f)
         self._steps = 0
         self._pending = None
 

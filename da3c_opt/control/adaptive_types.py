@@ -13,7 +13,9 @@ from typing import Any
 import numpy as np
 
 from da3c_opt._validate import FloatArray, as_positive_scalar, as_spd, as_vector
+from da3c_opt.control.adaptation import AdaptationLaw, as_adaptation
 from da3c_opt.control.bus import DeficiencyMessage
+from da3c_opt.control.message_age import as_policy
 from da3c_opt.control.rbf import RBFConfig
 from da3c_opt.errors import InvalidInputError
 
@@ -69,6 +71,14 @@ class AdaptiveConfig:
             likewise K_f) pulling the gains towards their initial values. 0 (default) is the
             paper's law; a small σ bounds the gains against drift when the bus delays
             deficiency messages (``docs/controller.md``), at the price of a small bias.
+            Kept as a shorthand of ``adaptation=AdaptationLaw.named("sigma", sigma=σ)``.
+        adaptation: the adaptation law, a name of
+            :data:`~da3c_opt.control.adaptation.ADAPTATIONS` or an
+            :class:`~da3c_opt.control.adaptation.AdaptationLaw` (default ``"paper"``:
+            ``eqn:adaptive_law`` unchanged); see ``docs/robust-adaptation.md``.
+        exchange: how received deficiency messages are used given their age, a name of
+            :data:`~da3c_opt.control.message_age.EXCHANGES` or a
+            :class:`~da3c_opt.control.message_age.MessagePolicy` (default ``"paper"``).
     """
 
     gamma_x: Any = 1.0
@@ -88,6 +98,8 @@ class AdaptiveConfig:
     adapt: bool = True
     integration: str = "semi_implicit"
     leakage: float = 0.0
+    adaptation: Any = "paper"
+    exchange: Any = "paper"
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "mu", as_positive_scalar(self.mu, "mu"))
@@ -96,6 +108,15 @@ class AdaptiveConfig:
         object.__setattr__(
             self, "leakage", as_positive_scalar(self.leakage, "leakage", allow_zero=True)
         )
+        law = as_adaptation(self.adaptation)
+        if self.leakage > 0.0:
+            if law.name != "paper":
+                raise InvalidInputError(
+                    "leakage", f"0 with adaptation {law.name!r} (set its sigma)", self.leakage
+                )
+            law = AdaptationLaw.named("sigma", sigma=self.leakage)
+        object.__setattr__(self, "adaptation", law)
+        object.__setattr__(self, "exchange", as_policy(self.exchange))
         if self.integration not in INTEGRATIONS:
             raise InvalidInputError("integration", f"one of {INTEGRATIONS}", self.integration)
         if self.saturation not in SATURATIONS:
