@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -25,6 +26,15 @@ def add_common_arguments(parser: argparse.ArgumentParser, name: str) -> None:
     )
     parser.add_argument("--drop", type=float, default=None, help="bus drop probability")
     parser.add_argument("--delay", type=float, default=None, help="bus delay [s]")
+    parser.add_argument(
+        "--adaptation",
+        default=None,
+        help="adaptation law of every controller: paper, projection, sigma, e_mod, normalized, "
+        "robust (default: the scenario's; see docs/robust-adaptation.md)",
+    )
+    parser.add_argument(
+        "--exchange", default=None, help="use of the messages' age: paper, discard, compensate"
+    )
     parser.add_argument("--no-plot", action="store_true", help="skip the PNG figures")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
@@ -41,20 +51,28 @@ def add_engine_argument(parser: argparse.ArgumentParser) -> None:
 
 
 def scenario_from_args(args: argparse.Namespace, name: str) -> Scenario:
-    """Load the scenario and apply ``--drop`` / ``--delay``."""
+    """Load the scenario and apply ``--drop`` / ``--delay`` / ``--adaptation`` /
+    ``--exchange``."""
     import dataclasses
 
+    from da3c_opt.team.controllers import with_adaptation
     from da3c_opt.team.scenario import BusSpec
 
     sc = load_scenario(getattr(args, "scenario", None) or name)
+    names = {"adaptation": getattr(args, "adaptation", None)}
+    names["exchange"] = getattr(args, "exchange", None)
+    try:
+        sc = with_adaptation(sc, names["adaptation"], names["exchange"])
+    except InvalidInputError as exc:
+        raise InvalidInputError(f"--{exc.argument}", exc.expected, exc.value) from None
     drop = getattr(args, "drop", None)
     delay = getattr(args, "delay", None)
     if drop is not None or delay is not None:
         b = sc.bus
         if drop is not None and not 0.0 <= drop < 1.0:
             raise InvalidInputError("--drop", "a probability in [0, 1)", drop)
-        if delay is not None and delay < 0.0:
-            raise InvalidInputError("--delay", "a non-negative delay [s]", delay)
+        if delay is not None and not (math.isfinite(delay) and delay >= 0.0):
+            raise InvalidInputError("--delay", "a finite, non-negative delay [s]", delay)
         sc = dataclasses.replace(
             sc,
             bus=BusSpec(

@@ -6,11 +6,16 @@ own grasp point and the team size (:class:`~da3c_opt.control.AdaptiveController`
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from da3c_opt._validate import FloatArray
 from da3c_opt.control import AdaptiveConfig, AdaptiveController, ObjectParams, RBFConfig
-from da3c_opt.team.scenario import Scenario
+from da3c_opt.control.adaptation import ADAPTATIONS, AdaptationLaw, GainBounds
+from da3c_opt.control.message_age import EXCHANGES, MessagePolicy
+from da3c_opt.errors import InvalidInputError
+from da3c_opt.team.scenario import ControllerSpec, Scenario
 
 
 def nominal_params(sc: Scenario) -> ObjectParams:
@@ -47,7 +52,37 @@ def adaptive_config(
         saturation=saturation or c.saturation,
         aware=aware,
         rbf=rbf,
+        adaptation=adaptation_law(c),
+        exchange=MessagePolicy(mode=c.exchange, max_age=c.max_message_age),
     )
+
+
+def adaptation_law(c: ControllerSpec) -> AdaptationLaw:
+    """The :class:`AdaptationLaw` of a ``[controller]`` table (name and overrides)."""
+    changes = dict(c.adaptation_params)
+    if "bounds" in changes:
+        base = AdaptationLaw.named(c.adaptation).bounds or GainBounds()
+        changes["bounds"] = dataclasses.replace(base, **dict(changes["bounds"]))
+    return AdaptationLaw.named(c.adaptation, **changes)
+
+
+def with_adaptation(sc: Scenario, adaptation: str | None, exchange: str | None) -> Scenario:
+    """``sc`` with every controller's adaptation law (its named defaults) and message exchange
+    replaced (None: kept).
+
+    Raises:
+        InvalidInputError: an unknown name (argument ``adaptation`` / ``exchange``).
+    """
+    c = sc.controller
+    if adaptation is not None:
+        if adaptation not in ADAPTATIONS:
+            raise InvalidInputError("adaptation", f"one of {list(ADAPTATIONS)}", adaptation)
+        c = dataclasses.replace(c, adaptation=adaptation, adaptation_params=())
+    if exchange is not None:
+        if exchange not in EXCHANGES:
+            raise InvalidInputError("exchange", f"one of {list(EXCHANGES)}", exchange)
+        c = dataclasses.replace(c, exchange=exchange)
+    return sc if c is sc.controller else dataclasses.replace(sc, controller=c)
 
 
 def make_controller(

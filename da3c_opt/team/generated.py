@@ -57,6 +57,8 @@ def applicable(
     b = sc.bus if bus is None else bus
     if b.drop != 0.0 or b.delay != 0.0:
         return "a lossy or delayed bus"
+    if sc.controller.adaptation != "paper":
+        return f"adaptation law {sc.controller.adaptation!r}"
     return None
 
 
@@ -67,6 +69,9 @@ def _config_reason(cfg: Any) -> str | None:
         return "frozen gains"
     if cfg.leakage != 0.0:
         return "leakage (sigma-modification)"
+    law = cfg.adaptation
+    if law.leaks or law.kappa != 0.0 or law.bounds is not None:
+        return f"adaptation law {law.name!r}"
     if cfg.delta is None:
         return "delta following the current limit"
     if any(np.ndim(getattr(cfg, g)) != 0 for g in ("gamma_x", "gamma_r", "gamma_n", "gamma_phi")):

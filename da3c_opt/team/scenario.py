@@ -143,6 +143,13 @@ class ControllerSpec:
     saturation: str
     rbf_centres: FloatArray | None  # (c, 3) [m/s] centres in velocity space, or None: no RBF
     rbf_width: float  # [m/s]
+    #: adaptation law (``control.adaptation.ADAPTATIONS``) and overrides of its parameters:
+    #: sigma [1/s], nu [-], kappa [-], leak_window [s], projection_bounds {block: bound}
+    adaptation: str = "paper"
+    adaptation_params: tuple[tuple[str, Any], ...] = ()
+    #: use of the deficiency messages' age (``control.message_age.EXCHANGES``), max age [s]
+    exchange: str = "paper"
+    max_message_age: float = float("inf")
 
 
 @dataclass(frozen=True)
@@ -356,7 +363,8 @@ def _team(t: Any, has_arms: bool) -> TeamSpec:
 def _controller(t: Any) -> ControllerSpec:
     p = "controller"
     keys = {"gamma_x", "gamma_r", "gamma_n", "gamma_phi", "gamma_f", "Q", "mu", "saturation"}
-    keys |= {"rbf_centres", "rbf_width"}
+    keys |= {"rbf_centres", "rbf_width", "adaptation", "exchange", "max_message_age"}
+    keys |= {"sigma", "nu", "kappa", "leak_window", "projection_bounds"}
     t = _check_keys(t, keys, p)
     centres = None
     if "rbf_centres" in t:
@@ -372,7 +380,42 @@ def _controller(t: Any) -> ControllerSpec:
         saturation=_str(_take(t, "saturation", p, "box"), f"{p}.saturation", SATURATIONS),
         rbf_centres=centres,
         rbf_width=_num(_take(t, "rbf_width", p, 1.0), f"{p}.rbf_width", 0.0),
+        **_adaptation(t),
     )
+
+
+def _adaptation(t: Mapping[str, Any]) -> dict[str, Any]:
+    """The robust-adaptation keys of ``[controller]`` (``docs/robust-adaptation.md``)."""
+    from da3c_opt.control.adaptation import ADAPTATIONS, BLOCKS
+    from da3c_opt.control.message_age import EXCHANGES
+
+    p = "controller"
+    params: list[tuple[str, Any]] = []
+    for key in ("sigma", "nu", "kappa", "leak_window"):
+        if key in t:
+            strict = key == "leak_window"
+            params.append((key, _num(t[key], f"{p}.{key}", 0.0, strict=strict)))
+    if "projection_bounds" in t:
+        raw = _check_keys(t["projection_bounds"], set(BLOCKS), f"{p}.projection_bounds")
+        bounds = tuple(
+            (k, _num(v, f"{p}.projection_bounds.{k}", 0.0)) for k, v in sorted(raw.items())
+        )
+        params.append(("bounds", bounds))
+    name = _str(_take(t, "adaptation", p, "paper"), f"{p}.adaptation", ADAPTATIONS)
+    if params and name == "paper":
+        raise _err(
+            f"{p}.{params[0][0] if params[0][0] != 'bounds' else 'projection_bounds'}",
+            "nothing with adaptation = 'paper' (the paper's law has no parameters)",
+        )
+    age = _take(t, "max_message_age", p, float("inf"))
+    if not (isinstance(age, (int, float)) and not isinstance(age, bool) and age > 0):
+        raise _err(f"{p}.max_message_age", "a positive age [s] (inf: no limit)", age)
+    return {
+        "adaptation": name,
+        "adaptation_params": tuple(params),
+        "exchange": _str(_take(t, "exchange", p, "paper"), f"{p}.exchange", EXCHANGES),
+        "max_message_age": float(age),
+    }
 
 
 def _bus(t: Any) -> BusSpec:
