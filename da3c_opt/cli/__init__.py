@@ -64,6 +64,7 @@ COMMAND_MODULES = [
     "da3c_opt.cli.sim_cmd",
     "da3c_opt.cli.demo_cmd",
     "da3c_opt.cli.sweep_cmd",
+    "da3c_opt.cli.reliability_cmd",
     "da3c_opt.cli.bench_cmd",
 ]
 

@@ -104,18 +104,36 @@ def _layout(
     raise Da3cError(f"random_case({seed}): no reachable arm layout in 50 draws")
 
 
+def _bus_values(values: Sequence[float], name: str, upper: float | None = None) -> FloatArray:
+    """A non-empty list of finite values >= 0 (and < ``upper``)."""
+    try:
+        arr = np.asarray(values, dtype=float).ravel()
+    except (TypeError, ValueError):
+        raise InvalidInputError(name, "a list of numbers", values) from None
+    ok = arr.size > 0 and bool(np.all(np.isfinite(arr))) and bool(np.all(arr >= 0.0))
+    if ok and upper is not None:
+        ok = bool(np.all(arr < upper))
+    if not ok:
+        rng_txt = f"in [0, {upper})" if upper is not None else "finite and >= 0"
+        raise InvalidInputError(name, f"a non-empty list of values {rng_txt}", values)
+    return arr
+
+
 def random_case(
     seed: int,
     duration: float = 2.0,
     arms: bool | None = None,
     delays: Sequence[float] = (0.0, 0.05),
+    drops: Sequence[float] = (0.0, 0.2, 0.5),
+    adaptation: str = "paper",
+    exchange: str = "paper",
 ) -> TeamCase:
     """A random team (module docstring), reproducible from ``seed``.
 
     Ranges (ours): K ∈ {2, …, 5}; object mass U(5, 40) kg, inertia U(1, 30) kg m², sliding
     friction coefficient U(0.02, 0.4) (load model, as E2); initial estimates
     ``nominal_fraction`` U(0.5, 1.5); grasp points at radius U(0.1, 0.3) m, at least 40° apart;
-    µ U(0.5, 2), δ = U(0.05, 0.3) · F_max; bus drop ∈ {0, 0.2, 0.5}, delay ∈ ``delays``;
+    µ U(0.5, 2), δ = U(0.05, 0.3) · F_max; bus drop ∈ ``drops``, delay ∈ ``delays``;
     box or polytope saturation.
     Without arms: reference force F_t* = a sin(ω t + φ), a U(0.5, 8) N per axis (and up to 0.5 N m),
     ω U(0.1, 1.5) rad/s; each robot's force set a random polygon of a virtual 2×4 Jacobian
@@ -129,6 +147,10 @@ def random_case(
         duration: simulated time [s].
         arms: force arms (True) / fixed sets (False); None: arms with probability 1/3.
         delays: bus delays to draw from [s] (default 0 and 50 ms).
+        drops: bus drop probabilities to draw from (default 0, 0.2, 0.5).
+        adaptation, exchange: every controller's adaptation law and use of message ages
+            (``[controller]`` keys; the draw does not depend on them, so the same seed gives
+            the same team for every law).
     """
     from da3c_opt.team.scenario import scenario_from_dict
 
@@ -145,8 +167,8 @@ def random_case(
     friction = float(rng.uniform(0.02, 0.4))
     frac = float(rng.uniform(0.5, 1.5))
     delta_fraction = float(rng.uniform(0.05, 0.3))
-    drop = float(rng.choice([0.0, 0.2, 0.5]))
-    delay = float(rng.choice(np.asarray(delays, dtype=float)))
+    drop = float(rng.choice(_bus_values(drops, "drops", upper=1.0)))
+    delay = float(rng.choice(_bus_values(delays, "delays")))
     params: dict[str, Any] = {
         "seed": int(seed),
         "n_robots": K,
@@ -169,7 +191,7 @@ def random_case(
             "friction_model": "load",
         },
         "nominal": {"fraction": frac},
-        "controller": _controller_table(rng),
+        "controller": {**_controller_table(rng), "adaptation": adaptation, "exchange": exchange},
         "bus": {"drop": drop, "delay": delay, "seed": int(seed) % (2**31)},
     }
     params["mu"] = data["controller"]["mu"]
@@ -260,11 +282,19 @@ class ScenarioOutcome:
 
 
 def run_random_scenario(
-    seed: int, duration: float = 2.0, delays: Sequence[float] = (0.0, 0.05)
+    seed: int,
+    duration: float = 2.0,
+    delays: Sequence[float] = (0.0, 0.05),
+    drops: Sequence[float] = (0.0, 0.2, 0.5),
+    adaptation: str = "paper",
+    exchange: str = "paper",
 ) -> ScenarioOutcome:
-    """Draw :func:`random_case` (seed), simulate it and check the safety property."""
+    """Draw :func:`random_case` (seed, same arguments), simulate it and check the safety
+    property."""
     t0 = time.process_time()
-    case = random_case(seed, duration, delays=delays)
+    case = random_case(
+        seed, duration, delays=delays, drops=drops, adaptation=adaptation, exchange=exchange
+    )
     try:
         pr = simulate_perturbed(case, truncate=True)
     except Da3cError as exc:

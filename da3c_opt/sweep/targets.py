@@ -37,6 +37,7 @@ BUILTIN_TARGET_MODULES = (
     "da3c_opt.sweep.target_capability",
     "da3c_opt.sweep.target_team",
     "da3c_opt.sweep.target_pybullet",
+    "da3c_opt.sweep.target_reliability",
 )
 
 
