@@ -30,9 +30,15 @@ from typing import Any
 
 import numpy as np
 
-from da3c_opt._toml import strict_table, tomllib
+from da3c_opt._toml import tomllib
 from da3c_opt._validate import FloatArray
 from da3c_opt.errors import InvalidInputError, ScenarioError, UnknownNameError
+from da3c_opt.team.scenario_fields import arr as _arr
+from da3c_opt.team.scenario_fields import check_keys as _check_keys
+from da3c_opt.team.scenario_fields import err as _err
+from da3c_opt.team.scenario_fields import num as _num
+from da3c_opt.team.scenario_fields import string as _str
+from da3c_opt.team.scenario_fields import take as _take
 
 #: directory of the built-in scenario files (package data)
 SCENARIO_DIR = Path(__file__).resolve().parent.parent / "scenarios"
@@ -219,65 +225,6 @@ class Scenario:
         return self.object.params.scaled(self.nominal_fraction)
 
 
-# --------------------------------------------------------------------------- field readers
-def _err(path: str, expected: str, value: Any = None) -> ScenarioError:
-    return ScenarioError(path, expected, value)
-
-
-def _take(table: Mapping[str, Any], key: str, path: str, default: Any = ...) -> Any:
-    if key in table:
-        return table[key]
-    if default is ...:
-        raise _err(f"{path}.{key}" if path else key, "a value (missing)")
-    return default
-
-
-def _check_keys(table: Any, allowed: set[str], path: str) -> Mapping[str, Any]:
-    return strict_table(table, allowed, path, ScenarioError)
-
-
-def _num(value: Any, path: str, lo: float | None = None, strict: bool = True) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise _err(path, "a number", value)
-    x = float(value)
-    if not np.isfinite(x):
-        raise _err(path, "a finite number", value)
-    if lo is not None and (x <= lo if strict else x < lo):
-        raise _err(path, f"a number {'>' if strict else '>='} {lo}", value)
-    return x
-
-
-def _arr(
-    value: Any, path: str, shape: tuple[int | None, ...], positive: bool = False
-) -> FloatArray:
-    if isinstance(value, (str, bytes, bool)):
-        raise _err(path, "a numeric array", value)
-    try:
-        arr = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise _err(path, "a numeric array (rectangular, numbers only)", value) from None
-    if arr.ndim != len(shape) or any(
-        s is not None and s != a for s, a in zip(shape, arr.shape, strict=True)
-    ):
-        want = "(" + ", ".join("*" if s is None else str(s) for s in shape) + ")"
-        raise _err(path, f"an array of shape {want}, got {arr.shape}", value)
-    if arr.size == 0:
-        raise _err(path, "a non-empty array", value)
-    if not np.all(np.isfinite(arr)):
-        raise _err(path, "finite values", value)
-    if positive and np.any(arr <= 0):
-        raise _err(path, "strictly positive entries", value)
-    return arr
-
-
-def _str(value: Any, path: str, choices: tuple[str, ...] | None = None) -> str:
-    if not isinstance(value, str):
-        raise _err(path, "a string", value)
-    if choices is not None and value not in choices:
-        raise _err(path, f"one of {list(choices)}", value)
-    return value
-
-
 # --------------------------------------------------------------------------- sections
 def _simulation(t: Any) -> tuple[str, float, float]:
     t = _check_keys(t, {"name", "dt", "duration"}, "simulation")
@@ -390,30 +337,33 @@ def _adaptation(t: Mapping[str, Any]) -> dict[str, Any]:
     from da3c_opt.control.message_age import EXCHANGES
 
     p = "controller"
-    params: list[tuple[str, Any]] = []
-    for key in ("sigma", "nu", "kappa", "leak_window"):
-        if key in t:
-            strict = key == "leak_window"
-            params.append((key, _num(t[key], f"{p}.{key}", 0.0, strict=strict)))
+    params: list[tuple[str, Any]] = [
+        (k, _num(t[k], f"{p}.{k}", 0.0, strict=k == "leak_window"))
+        for k in ("sigma", "nu", "kappa", "leak_window")
+        if k in t
+    ]
     if "projection_bounds" in t:
         raw = _check_keys(t["projection_bounds"], set(BLOCKS), f"{p}.projection_bounds")
-        bounds = tuple(
-            (k, _num(v, f"{p}.projection_bounds.{k}", 0.0)) for k, v in sorted(raw.items())
+        params.append(
+            (
+                "bounds",
+                tuple(
+                    (k, _num(v, f"{p}.projection_bounds.{k}", 0.0)) for k, v in sorted(raw.items())
+                ),
+            )
         )
-        params.append(("bounds", bounds))
     name = _str(_take(t, "adaptation", p, "paper"), f"{p}.adaptation", ADAPTATIONS)
     if params and name == "paper":
-        raise _err(
-            f"{p}.{params[0][0] if params[0][0] != 'bounds' else 'projection_bounds'}",
-            "nothing with adaptation = 'paper' (the paper's law has no parameters)",
-        )
+        key = "projection_bounds" if params[0][0] == "bounds" else params[0][0]
+        raise _err(f"{p}.{key}", "nothing with adaptation = 'paper' (it has no parameters)")
     age = _take(t, "max_message_age", p, float("inf"))
-    if not (isinstance(age, (int, float)) and not isinstance(age, bool) and age > 0):
+    if isinstance(age, bool) or not isinstance(age, (int, float)) or not age > 0:
         raise _err(f"{p}.max_message_age", "a positive age [s] (inf: no limit)", age)
+    exchange = _str(_take(t, "exchange", p, "paper"), f"{p}.exchange", EXCHANGES)
     return {
         "adaptation": name,
         "adaptation_params": tuple(params),
-        "exchange": _str(_take(t, "exchange", p, "paper"), f"{p}.exchange", EXCHANGES),
+        "exchange": exchange,
         "max_message_age": float(age),
     }
 
