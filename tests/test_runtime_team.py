@@ -22,6 +22,15 @@ from da3c_opt.team.scenario import load_scenario
 E2 = Path(__file__).resolve().parents[1] / "da3c_opt" / "scenarios" / "e2.toml"
 
 
+def _on_from_start(active: np.ndarray, t: np.ndarray, before: float) -> bool:
+    """Every robot in ``active`` (N, k) is on from its first force (the plant counts a robot on
+    once its first force arrived: a few steps after the start, more on a loaded machine) to
+    the end, and that first force came before ``before`` [s]."""
+    on = active.all(axis=1)
+    k0 = int(np.argmax(on))
+    return bool(on[k0:].all() and t[k0] < before)
+
+
 def _replay_plant(run):
     """The true object integrated again under the logged forces: it must pass through every
     logged state (the plant node applies exactly what it logs)."""
@@ -42,7 +51,7 @@ def test_local_run_logs_like_sim():
         (rec,) = info["records"][name]
         assert rec["steps"] == N and rec["rejected"] == {}
     # every robot's force reached the plant; |F| within each robot's limit
-    assert run.active[5:].all()
+    assert _on_from_start(run.active, run.t, 0.5)
     assert (np.abs(run.F_applied) <= run.F_max + 1e-12).all()
     # the deficiency messages counted are the robots' sends
     sent = sum(info["records"][n][0]["by_topic"].get("deficiency", [0])[0] for n in "ABC")
@@ -66,7 +75,7 @@ def test_zenoh_kill_and_rejoin():
     # C is off between lost and rejoined: no force of C; A and B stay on throughout
     assert off.any() and not run.active[off, 2].any()
     assert (run.F_applied[off, 2] == 0.0).all()
-    assert run.active[5:, :2].all()
+    assert _on_from_start(run.active[:, :2], run.t, 0.9)  # A and B, before C is killed
     # after the rejoin C contributes again
     assert run.active[back, 2].all() and np.abs(run.F_applied[back, 2]).max() > 0.0
     pids = {r["pid"] for r in info["records"]["C"]}

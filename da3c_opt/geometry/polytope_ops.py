@@ -21,7 +21,7 @@ Operations (all exact up to floating-point rounding, through qhull and HiGHS):
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -102,25 +102,45 @@ def _points(points: Any, name: str) -> FloatArray:
     return P
 
 
-def _qhull(Y: FloatArray) -> Any:
-    """scipy's ConvexHull of Y; on a qhull precision error (nearly degenerate 5-D/6-D input:
-    "wide merge" / "dupridge") retried with ``Q12``, which accepts the wide facets."""
+class _Hull(NamedTuple):
+    """What the callers read of a qhull result, in the input's coordinates."""
+
+    vertices: Any  # (k,) indices into the input points
+    equations: FloatArray  # (p, m + 1): [a, c] with a·y + c <= 0 inside
+    volume: float
+
+
+def _qhull(Y: FloatArray) -> _Hull:
+    """scipy's ConvexHull of Y (k, m); on a qhull precision error (nearly degenerate 5-D/6-D
+    input: "wide merge" / "dupridge") retried with ``Q12``, which accepts the wide facets, on
+    the points centred and scaled to unit size (the facets mapped back to Y's coordinates)."""
     from scipy.spatial import ConvexHull, QhullError
 
     try:
-        return ConvexHull(Y)
+        h = ConvexHull(Y)
+        return _Hull(h.vertices, h.equations, float(h.volume))
     except QhullError:
         pass
-    try:
-        return ConvexHull(Y, qhull_options="Qx Q12")
-    except QhullError as exc:
-        msg = str(exc).strip().splitlines()[0]
-        raise SolverError(
-            f"qhull failed on {Y.shape[0]} points in {Y.shape[1]}-D: {msg}",
-            "qhull",
-            None,
-            "qhull_error",
-        ) from None
+    mu = Y.mean(axis=0)
+    s = float(np.abs(Y - mu).max()) or 1.0
+    last = ""
+    for Z in (Y, (Y - mu) / s):
+        try:
+            h = ConvexHull(Z, qhull_options="Qx Q12")
+        except QhullError as exc:
+            last = str(exc).strip().splitlines()[0]
+            continue
+        if Z is Y:
+            return _Hull(h.vertices, h.equations, float(h.volume))
+        a, c = h.equations[:, :-1], h.equations[:, -1]  # a·(y − mu)/s + c <= 0
+        eq = np.hstack([a, (c * s - a @ mu)[:, None]])
+        return _Hull(h.vertices, eq, float(h.volume) * s ** Y.shape[1])
+    raise SolverError(
+        f"qhull failed on {Y.shape[0]} points in {Y.shape[1]}-D: {last}",
+        "qhull",
+        None,
+        "qhull_error",
+    ) from None
 
 
 def _facets(Y: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
