@@ -193,7 +193,8 @@ def test_demo_command_prints_only_json(tmp_path, capfd):
     out, _err = capfd.readouterr()
     assert rc == 0
     data = json.loads(out)  # nothing but one JSON object on stdout
-    assert set(data) == {"robots", "mean_abs_error", "real_time_factor", "messages"}
+    assert set(data) >= {"robots", "mean_abs_error", "real_time_factor", "messages"}
+    assert set(data["controllers"]) >= {"aware", "agnostic", "oracle"}
     assert set(data["robots"]) == {"A", "B", "C"}
     for v in data["robots"].values():
         assert set(v) == {"max_force", "force_limit"} and v["force_limit"] == 10.0

@@ -71,7 +71,7 @@ def _da3c_controller(spec: RobotSpec, cfg: E5Config, grasp: FloatArray, n_team: 
         mu=cfg.mu,
         delta=np.full(2, spec.delta),
         saturation="box",
-        aware=True,
+        aware=cfg.aware,
     )
     # the grasp point relative to the object's centre, world frame (the object starts
     # unrotated and the reference keeps ω_z = 0)

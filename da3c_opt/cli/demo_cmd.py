@@ -35,11 +35,14 @@ def register(sub: Any) -> None:
     p.add_argument(
         "--shutdown", default=None, metavar="LABEL@T", help="switch robot LABEL off at T [s]"
     )
+    from da3c_opt.cli.sim_e5 import add_compare_argument
+
+    add_compare_argument(p)
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    from da3c_opt.cli.sim_e5 import config_from_args, format_summary
+    from da3c_opt.cli.sim_e5 import config_from_args, evaluation_keys, format_summary
     from da3c_opt.experiments.e5 import run_with_outputs
 
     cfg = config_from_args(args, default_duration=DEFAULT_DURATION)
@@ -55,6 +58,7 @@ def run(args: argparse.Namespace) -> int:
             "real_time_factor": s["real_time_factor"],
             "messages": s["messages"],
         }
+        out.update(evaluation_keys(args, cfg, result))
         print(json.dumps(out))
     else:
         print(format_summary(result))

@@ -56,6 +56,28 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="LABEL@T",
         help="switch robot LABEL off at time T [s], e.g. C@10",
     )
+    add_compare_argument(parser)
+
+
+def add_compare_argument(parser: argparse.ArgumentParser) -> None:
+    """``--compare``: also run the ability-agnostic controller on the same world."""
+    parser.add_argument(
+        "--compare",
+        action="store_true",
+        help="also run the ability-agnostic controller on the same world (doubles the run "
+        "time) and report both with the same metrics",
+    )
+
+
+def evaluation_keys(args: argparse.Namespace, cfg: E5Config, result: E5Result) -> dict[str, Any]:
+    """The same-metric keys of the JSON (:func:`da3c_opt.evaluation.e5.e5_table`); with
+    ``--compare`` the agnostic run is made here (no outputs written for it)."""
+    from da3c_opt.evaluation.e5 import e5_table
+    from da3c_opt.experiments.e5 import run_e5
+
+    agnostic = run_e5(replace(cfg, aware=False)) if getattr(args, "compare", False) else None
+    name = getattr(args, "scenario", None) or "e5"
+    return e5_table(result, agnostic, scenario=str(name))
 
 
 def config_from_args(args: argparse.Namespace, default_duration: float | None = None) -> E5Config:
@@ -88,7 +110,9 @@ def run(args: argparse.Namespace) -> int:
         cfg, args.out, progress=not args.json, gif=bool(getattr(args, "gif", False))
     )
     if args.json:
-        print(json.dumps(result.summary()))
+        out = result.summary()
+        out.update(evaluation_keys(args, cfg, result))
+        print(json.dumps(out))
     else:
         print(format_summary(result))
         for kind, p in paths.items():
@@ -96,4 +120,11 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-__all__ = ["add_arguments", "config_from_args", "format_summary", "run"]
+__all__ = [
+    "add_arguments",
+    "add_compare_argument",
+    "config_from_args",
+    "evaluation_keys",
+    "format_summary",
+    "run",
+]

@@ -92,6 +92,8 @@ class E5Config:
         nominal_mass, nominal_inertia, nominal_mu_l, nominal_mu_r: the controllers' (wrong)
             estimates [kg], [kg·m²], [N·s/m], [N·m·s/rad].
         gamma_x, gamma_r, gamma_n, gamma_phi, gamma_f, Q, mu: adaptive controller parameters.
+        aware: ability-aware DA3C (default) or, ``False``, the ability-agnostic baseline (the
+            same controller without the deficiency exchange and the modified reference).
         kp, kv: computed-torque gains of the arms [1/s²], [1/s] (7 each).
         ik_gain: gain pulling the arms' desired joint trajectory onto the grasp point [1/s].
         manipulability_gain: null-space ellipsoid-tracking gain [1/s] (0: plain damped IK).
@@ -122,6 +124,7 @@ class E5Config:
     gamma_f: float = 1.0
     Q: float = 100.0
     mu: float = 1.0
+    aware: bool = True
     kp: tuple[float, ...] = (16.0, 16.0, 16.0, 12.0, 12.0, 12.0, 12.0)
     kv: tuple[float, ...] = (0.2, 0.2, 0.2, 0.1, 0.1, 0.1, 0.1)
     ik_gain: float = 10.0
@@ -171,6 +174,8 @@ class E5Config:
         p_drop = as_positive_scalar(self.bus_drop, "bus_drop", allow_zero=True)
         if p_drop >= 1.0:
             raise InvalidInputError("bus_drop", "a probability in [0, 1)", self.bus_drop)
+        if not isinstance(self.aware, bool):
+            raise InvalidInputError("aware", "true or false", self.aware)
         if self.shutdown is not None:
             lab, ts = self.shutdown
             if lab not in labels:
@@ -206,6 +211,7 @@ _SECTIONS: dict[str, dict[str, str]] = {
         "gamma_f": "gamma_f",
         "Q": "Q",
         "mu": "mu",
+        "aware": "aware",
     },
     "arms": {
         "kp": "kp",
