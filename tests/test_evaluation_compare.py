@@ -23,8 +23,8 @@ def test_presets_paper_and_tuned() -> None:
         assert (c.gamma_x, c.gamma_r, c.gamma_phi, c.gamma_f) == (1.0, 1.0, 1.0, 1.0)
         assert paper.object.params.mu_l == pytest.approx(0.2)  # read literally
         assert paper.team == sc.team and paper.reference == sc.reference
-    assert preset_value("paper", "path_feedback") == 0.0
-    assert all(src in ("paper", "ours") for _, src, _ in preset_table("paper").values())
+        assert preset_value(sc, "paper", "evaluation.path_feedback") == 0.0
+        assert all(e.source in ("paper", "ours") for e in preset_table(sc, "paper").values())
     with pytest.raises(InvalidInputError, match="preset"):
         apply_preset(load_scenario("e2"), "fast")
     with pytest.raises(InvalidInputError, match="scale"):
@@ -62,3 +62,55 @@ def test_e4_phases_have_windowed_oracles() -> None:
             assert all(r is None or r >= 1.0 - 1e-6 for r in ph["optimality_ratio"]["mean_abs"])
         assert out[c]["phases"][0]["optimality_ratio"]["mean_abs"] == [None, None]
     assert all(o["solver"]["free_start"] for o in out["oracle"]["phases"])
+
+
+@pytest.mark.parametrize(
+    ("entry", "field"),
+    [
+        (
+            '[presets.paper.controller]\ngamma_q = { value = 1.0, source = "ours", why = "x" }',
+            "presets.paper.controller.gamma_q",
+        ),
+        (
+            '[presets.paper.controller]\ngamma_x = { value = 1.0, source = "mine", why = "x" }',
+            "presets.paper.controller.gamma_x.source",
+        ),
+        (
+            '[presets.paper.controller]\ngamma_x = { value = -1.0, source = "ours", why = "x" }',
+            "presets.paper.controller.gamma_x.value",
+        ),
+        (
+            '[presets.paper.object]\nfriction_model = { value = "dry", source = "ours", why = "" }',
+            "presets.paper.object.friction_model.value",
+        ),
+        (
+            '[presets.paper.controller]\ngamma_x = { value = 1.0, source = "ours" }',
+            "presets.paper.controller.gamma_x.why",
+        ),
+        (
+            '[presets.fast.controller]\ngamma_x = { value = 1.0, source = "ours", why = "x" }',
+            "presets.fast",
+        ),
+    ],
+)
+def test_preset_tables_are_validated_where_they_are_read(tmp_path, entry, field) -> None:
+    from da3c_opt.errors import ScenarioError
+    from da3c_opt.team.scenario import builtin_scenario_text
+
+    text = builtin_scenario_text("e2").split("\n# Presets of")[0] + "\n" + entry + "\n"
+    p = tmp_path / "e2.toml"
+    p.write_text(text)
+    with pytest.raises(ScenarioError) as exc:
+        load_scenario(p)
+    assert exc.value.argument == field
+
+
+def test_a_file_without_presets_says_so(tmp_path) -> None:
+    from da3c_opt.team.scenario import builtin_scenario_text
+
+    p = tmp_path / "mine.toml"
+    p.write_text(builtin_scenario_text("e2").split("\n# Presets of")[0] + "\n")
+    sc = load_scenario(p)
+    assert sc.presets == {}
+    with pytest.raises(InvalidInputError, match=r"presets\.paper"):
+        apply_preset(sc, "paper")

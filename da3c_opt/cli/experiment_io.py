@@ -105,14 +105,28 @@ def team_inputs(args: argparse.Namespace, name: str) -> tuple[Scenario, float, d
     }
     if hasattr(args, "engine"):
         kw["engine"] = args.engine
-    gain = getattr(args, "path_feedback", None)
-    if gain is not None:
+    gain = path_feedback_gain(args, sc)
+    if gain > 0.0:
         from da3c_opt.evaluation.path_feedback import PathFeedback
 
-        if not gain >= 0.0:
-            raise InvalidInputError("--path-feedback", "a non-negative gain [1/s]", gain)
         kw["hooks"] = [PathFeedback(gain)]
     return sc, duration_from_args(args, sc), kw
+
+
+def path_feedback_gain(args: argparse.Namespace, sc: Scenario) -> float:
+    """K_p [1/s] of the position feedback: ``--path-feedback``, else the ``--preset``'s
+    ``evaluation.path_feedback`` in the scenario file, else 0 (off)."""
+    gain = getattr(args, "path_feedback", None)
+    if gain is not None:
+        if not gain >= 0.0:
+            raise InvalidInputError("--path-feedback", "a non-negative gain [1/s]", gain)
+        return float(gain)
+    preset = getattr(args, "preset", None)
+    if preset is None:
+        return 0.0
+    from da3c_opt.evaluation.presets import preset_value
+
+    return float(preset_value(sc, preset, "evaluation.path_feedback", 0.0))
 
 
 def out_dir(args: argparse.Namespace, name: str) -> Path:
@@ -164,7 +178,7 @@ def run_team_experiment(
         obj.update(
             scenario=sc.name,
             preset=getattr(args, "preset", None) or "file",
-            path_feedback=getattr(args, "path_feedback", None) or 0.0,
+            path_feedback=path_feedback_gain(args, sc),
             duration=dur,
             controllers=controllers,
         )

@@ -186,8 +186,19 @@ class EventSpec:
 
 
 @dataclass(frozen=True)
+class PresetEntry:
+    """One value of a preset (``[presets.<name>.<section>]``): the value, its source
+    (``"paper"``: stated in the paper, ``"ours"``: our choice) and the reason."""
+
+    value: Any
+    source: str
+    why: str
+
+
+@dataclass(frozen=True)
 class Scenario:
-    """A complete experiment description (see the module docstring)."""
+    """A complete experiment description (see the module docstring). ``presets``: preset name
+    → ``"<section>.<field>"`` → :class:`PresetEntry` (:mod:`da3c_opt.evaluation.presets`)."""
 
     name: str
     dt: float  # [s]
@@ -201,6 +212,7 @@ class Scenario:
     arms: ArmsSpec | None
     events: tuple[EventSpec, ...]
     source: str = ""
+    presets: Mapping[str, Mapping[str, PresetEntry]] = field(default_factory=dict)
 
     @property
     def n_robots(self) -> int:
@@ -456,8 +468,50 @@ def _events(raw: Any, names: tuple[str, ...]) -> tuple[EventSpec, ...]:
     return tuple(sorted(out, key=lambda e: e.t))
 
 
+PRESET_NAMES = ("paper", "tuned")
+PRESET_SOURCES = ("paper", "ours")
+
+
+def _gain(value: Any, path: str) -> float:
+    return _num(value, path, 0.0)
+
+
+#: the fields a preset may set, ``"<section>.<field>"`` → reader of the value (one line each)
+PRESET_FIELDS: dict[str, Any] = {
+    "controller.gamma_x": _gain,
+    "controller.gamma_r": _gain,
+    "controller.gamma_n": _gain,
+    "controller.gamma_phi": _gain,
+    "controller.gamma_f": _gain,
+    "controller.mu": _gain,
+    "controller.saturation": lambda v, p: _str(v, p, SATURATIONS),
+    "object.friction_model": lambda v, p: _str(v, p, FRICTION_MODELS),
+    "evaluation.path_feedback": lambda v, p: _num(v, p, 0.0, strict=False),
+}
+
+
+def _presets(raw: Any) -> dict[str, dict[str, PresetEntry]]:
+    """``[presets.<name>.<section>] <field> = {value, source, why}`` → name → field → entry."""
+    raw = _check_keys(raw, set(PRESET_NAMES), "presets")
+    sections = {k.split(".", 1)[0] for k in PRESET_FIELDS}
+    out: dict[str, dict[str, PresetEntry]] = {}
+    for name, tables in raw.items():
+        out[name] = {}
+        for sec, fields in _check_keys(tables, sections, f"presets.{name}").items():
+            allowed = {k.split(".", 1)[1] for k in PRESET_FIELDS if k.startswith(sec + ".")}
+            for key, entry in _check_keys(fields, allowed, f"presets.{name}.{sec}").items():
+                p = f"presets.{name}.{sec}.{key}"
+                e = _check_keys(entry, {"value", "source", "why"}, p)
+                out[name][f"{sec}.{key}"] = PresetEntry(
+                    value=PRESET_FIELDS[f"{sec}.{key}"](_take(e, "value", p), f"{p}.value"),
+                    source=_str(_take(e, "source", p), f"{p}.source", PRESET_SOURCES),
+                    why=_str(_take(e, "why", p), f"{p}.why"),
+                )
+    return out
+
+
 _TOP = {"simulation", "object", "nominal", "reference", "team", "controller", "bus", "arms"}
-_TOP |= {"events"}
+_TOP |= {"events", "presets"}
 
 
 def scenario_from_dict(data: Mapping[str, Any], source: str = "") -> Scenario:
@@ -482,6 +536,7 @@ def scenario_from_dict(data: Mapping[str, Any], source: str = "") -> Scenario:
         arms=arms,
         events=_events(data.get("events", []), team.names),
         source=source,
+        presets=_presets(data.get("presets", {})),
     )
     check_scenario_step(sc)
     return sc
@@ -552,6 +607,9 @@ __all__ = [
     "ControllerSpec",
     "EventSpec",
     "ObjectSpec",
+    "PRESET_FIELDS",
+    "PRESET_NAMES",
+    "PresetEntry",
     "PhysicalParams",
     "ReferenceSpec",
     "Scenario",
