@@ -114,3 +114,23 @@ def test_a_file_without_presets_says_so(tmp_path) -> None:
     assert sc.presets == {}
     with pytest.raises(InvalidInputError, match=r"presets\.paper"):
         apply_preset(sc, "paper")
+
+
+def test_e3_sweep_target_oracle_bounds_both_variants() -> None:
+    import math
+
+    import da3c_opt.evaluation.sweep_target  # noqa: F401  (registers the targets)
+    from da3c_opt.sweep.targets import get_target
+
+    t = get_target("eval_e3")
+    assert set(t.defaults) == set(t.parameters)
+    out = {}
+    for opt in ("with", "without"):
+        cfg = dict(t.defaults, duration=0.2, optimise=opt)
+        out[opt] = t.run(cfg, 1)
+        assert set(out[opt]) == set(t.metrics)
+        assert all(math.isfinite(v) for v in out[opt].values())
+        for a in ("x", "y"):  # the oracle is a lower bound on the aware run's limits
+            assert out[opt][f"dev_oracle_{a}"] <= out[opt][f"dev_aware_{a}"] + 1e-9
+    # the optimisation changes the arms' postures, hence the limits and the tracking
+    assert out["with"]["dev_aware_y"] != out["without"]["dev_aware_y"]

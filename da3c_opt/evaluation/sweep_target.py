@@ -1,4 +1,5 @@
-"""Sweep targets ``eval_e2``, ``eval_e4``: aware, agnostic and oracle on one configuration.
+"""Sweep targets ``eval_e2``, ``eval_e3``, ``eval_e4``: aware, agnostic and oracle on one
+configuration.
 
 One run simulates both controllers on the same scenario and solves the oracle
 (:mod:`da3c_opt.evaluation.oracle`) for its limits, so each table row is one cell of the
@@ -11,7 +12,11 @@ delay          bus delay [s]
 drop           bus drop probability
 duration       simulated time [s]
 engine         simulator engine (``auto``: generated code where it applies)
+optimise       E3 only: ``"with"`` / ``"without"`` null-space manipulability optimisation
 ============== ===============================================================
+
+E3's limits come from the arms' postures, so its oracle is solved on the aware run's own logged
+limit schedule (as in :func:`~da3c_opt.evaluation.compare.compare_runs`), per cell.
 
 Metrics: per axis x, y the mean |deviation from the desired velocity| of aware, agnostic and
 oracle [m/s], the optimality ratios (deviation / oracle's, the oracle's floored at
@@ -71,12 +76,18 @@ def run_eval(name: str, config: dict[str, Any], seed: int) -> dict[str, float]:
 
     sc = _scenario(name, config, seed)
     eng = str(config["engine"])
-    runs = {c: simulate(sc, c, aware=c == "aware", engine=eng) for c in ("aware", "agnostic")}
+    opt = {"optimise": config["optimise"] == "with"} if sc.arms is not None else {}
+    runs = {
+        c: simulate(sc, c, aware=c == "aware", engine=eng, **opt) for c in ("aware", "agnostic")
+    }
     table = {c: controller_metrics(r) for c, r in runs.items()}
-    key = (name, str(config["friction_model"]), float(config["duration"]))
-    if key not in _ORACLES:
-        _ORACLES[key] = oracle_metrics(sc, runs["aware"])
-    table["oracle"] = _ORACLES[key]
+    if sc.arms is not None:  # limits depend on the run: no cache
+        table["oracle"] = oracle_metrics(sc, runs["aware"])
+    else:
+        key = (name, str(config["friction_model"]), float(config["duration"]))
+        if key not in _ORACLES:
+            _ORACLES[key] = oracle_metrics(sc, runs["aware"])
+        table["oracle"] = _ORACLES[key]
     out: dict[str, float] = {}
     for c in ("aware", "agnostic", "oracle"):
         dev = table[c]["deviation_from_desired"]["mean_abs"]
@@ -100,7 +111,8 @@ def run_eval(name: str, config: dict[str, Any], seed: int) -> dict[str, float]:
 
 
 def eval_target(name: str) -> SweepTarget:
-    """The evaluation target of built-in scenario ``name`` (E2 or E4: fixed force limits)."""
+    """The evaluation target of built-in scenario ``name`` (E2, E4: fixed force limits; E3:
+    the arms' posture-dependent limits, with an ``optimise`` parameter)."""
     params = {
         "gamma_scale": Param(float, low=0.0, doc="all adaptation gains (0: the scenario's)"),
         "friction_model": Param(str, choices=("load", "viscous"), doc="friction reading"),
@@ -109,14 +121,19 @@ def eval_target(name: str) -> SweepTarget:
         "duration": Param(float, low=0.0, low_open=True, unit="s", doc="simulated time"),
         "engine": Param(str, choices=("auto", "python", "generated"), doc="simulator engine"),
     }
-    defaults = {
+    defaults: dict[str, Any] = {
         "gamma_scale": 0.0,
         "friction_model": "load",
         "delay": 0.0,
         "drop": 0.0,
-        "duration": 60.0 if name == "e2" else 90.0,
+        "duration": {"e2": 60.0, "e3": 36.0}.get(name, 90.0),
         "engine": "auto",
     }
+    if name == "e3":
+        params["optimise"] = Param(
+            str, choices=("with", "without"), doc="null-space manipulability optimisation"
+        )
+        defaults["optimise"] = "with"
     return SweepTarget(
         name=f"eval_{name}",
         description=f"{name.upper()}: aware, agnostic and the optimal-control oracle, same metrics",
@@ -128,5 +145,5 @@ def eval_target(name: str) -> SweepTarget:
     )
 
 
-for _name in ("e2", "e4"):
+for _name in ("e2", "e3", "e4"):
     register_target(eval_target(_name), replace=True)
