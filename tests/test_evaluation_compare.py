@@ -134,3 +134,22 @@ def test_e3_sweep_target_oracle_bounds_both_variants() -> None:
             assert out[opt][f"dev_oracle_{a}"] <= out[opt][f"dev_aware_{a}"] + 1e-9
     # the optimisation changes the arms' postures, hence the limits and the tracking
     assert out["with"]["dev_aware_y"] != out["without"]["dev_aware_y"]
+
+
+def test_preset_path_feedback_reaches_the_cli_unless_overridden() -> None:
+    import argparse
+
+    from da3c_opt.cli.experiment_io import path_feedback_gain, team_inputs
+
+    def ns(name: str, preset: str | None, kp: float | None) -> argparse.Namespace:
+        return argparse.Namespace(scenario=name, preset=preset, path_feedback=kp, duration=1.0)
+
+    e3 = load_scenario("e3")
+    assert path_feedback_gain(ns("e3", "tuned", None), e3) == 0.5  # the file's tuned preset
+    assert path_feedback_gain(ns("e3", "paper", None), e3) == 0.0
+    assert path_feedback_gain(ns("e3", "tuned", 0.0), e3) == 0.0  # the option wins
+    assert path_feedback_gain(ns("e3", None, None), e3) == 0.0  # no preset: off
+    _, _, kw = team_inputs(ns("e3", "tuned", None), "e3")
+    assert [h.gain for h in kw["hooks"]] == [0.5]
+    _, _, kw = team_inputs(ns("e2", "tuned", None), "e2")
+    assert "hooks" not in kw
