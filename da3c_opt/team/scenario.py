@@ -187,8 +187,7 @@ class EventSpec:
 
 @dataclass(frozen=True)
 class PresetEntry:
-    """One value of a preset (``[presets.<name>.<section>]``): the value, its source
-    (``"paper"``: stated in the paper, ``"ours"``: our choice) and the reason."""
+    """A preset's value, its source (``"paper"`` or ``"ours"``) and the reason."""
 
     value: Any
     source: str
@@ -478,12 +477,8 @@ def _gain(value: Any, path: str) -> float:
 
 #: the fields a preset may set, ``"<section>.<field>"`` → reader of the value (one line each)
 PRESET_FIELDS: dict[str, Any] = {
-    "controller.gamma_x": _gain,
-    "controller.gamma_r": _gain,
-    "controller.gamma_n": _gain,
-    "controller.gamma_phi": _gain,
-    "controller.gamma_f": _gain,
-    "controller.mu": _gain,
+    **{f"controller.{g}": _gain for g in ("gamma_x", "gamma_r", "gamma_n", "gamma_phi")},
+    **{f"controller.{g}": _gain for g in ("gamma_f", "mu")},
     "controller.saturation": lambda v, p: _str(v, p, SATURATIONS),
     "object.friction_model": lambda v, p: _str(v, p, FRICTION_MODELS),
     "evaluation.path_feedback": lambda v, p: _num(v, p, 0.0, strict=False),
