@@ -1,5 +1,5 @@
 """E5 (paper Sec. V-C): ``python sims/e5.py [--json] [--out DIR] [--duration S] [--scenario FILE]
-[--shutdown C@10] [--gif] [--gui]``.
+[--shutdown C@10] [--gif] [--gui] [--compare]``.
 
 Thin wrapper around :mod:`da3c_opt.experiments.e5` (the same runner as ``da3c demo``): a KUKA
 iiwa, a Franka Panda and a mobile manipulator push an object along a circle in PyBullet,
