@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 
 from da3c_opt._validate import FloatArray
-from da3c_opt.errors import Da3cError, InvalidInputError
+from da3c_opt.errors import Da3cError, InfeasibleError, InvalidInputError
 from da3c_opt.team.generated import ENGINES, applicable, simulate_generated
 from da3c_opt.team.logs import TeamLogs, TeamRun, apply_due_events
 from da3c_opt.team.scenario import BusSpec, Scenario
@@ -72,6 +72,26 @@ class TeamHooks:
 
     def finish(self, setup: TeamSetup, steps: int) -> None:
         """The run ended after ``steps`` steps."""
+
+
+def _advance_arms(
+    arms: Any, samples: Any, plant: Any, dt: float, k_n: tuple[int, int], hooks: Sequence[TeamHooks]
+) -> Any:
+    """Advance the arms past step k and sample them for step k + 1 (< n; else keep ``samples``).
+    ``None`` when no force is feasible any more and a hook's :meth:`TeamHooks.stop_on_error`
+    ends the run; else the :class:`InfeasibleError` says when."""
+    k, n = k_n
+    arms.advance(samples, dt)
+    if k + 1 >= n:
+        return samples
+    try:
+        return arms.sample(plant.pose, plant.xdot, dt)
+    except InfeasibleError as exc:
+        t = (k + 1) * dt
+        err = InfeasibleError(f"arms at t = {t:.3f} s", str(exc), exc.detail)
+        if not any(h.stop_on_error(k + 1, t, err) for h in hooks):
+            raise err from None
+        return None
 
 
 class ProgressHook(TeamHooks):
@@ -221,11 +241,12 @@ def run(setup: TeamSetup, hooks: Sequence[TeamHooks] = ()) -> TeamRun:
                 tau_l[k, j] = s.bias + s.J.T @ F_app[j]
         plant.step(F_app, dt)
         if arms is not None and samples is not None:
-            arms.advance(samples, dt)
-            if k + 1 < N:
-                samples = arms.sample(plant.pose, plant.xdot, dt)
+            if (samples := _advance_arms(arms, samples, plant, dt, (k, N), hooks)) is None:
+                steps = k + 1
         for h in hooks:
             h.after_step(k, setup)
+        if steps < N:
+            break
     for h in hooks:
         h.finish(setup, steps)
     return logs.to_run(
