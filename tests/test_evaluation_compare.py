@@ -23,8 +23,8 @@ def test_presets_paper_and_tuned() -> None:
         assert (c.gamma_x, c.gamma_r, c.gamma_phi, c.gamma_f) == (1.0, 1.0, 1.0, 1.0)
         assert paper.object.params.mu_l == pytest.approx(0.2)  # read literally
         assert paper.team == sc.team and paper.reference == sc.reference
-    assert preset_value("paper", "path_feedback") == 0.0
-    assert all(src in ("paper", "ours") for _, src, _ in preset_table("paper").values())
+        assert preset_value(sc, "paper", "evaluation.path_feedback") == 0.0
+        assert all(e.source in ("paper", "ours") for e in preset_table(sc, "paper").values())
     with pytest.raises(InvalidInputError, match="preset"):
         apply_preset(load_scenario("e2"), "fast")
     with pytest.raises(InvalidInputError, match="scale"):
@@ -62,3 +62,94 @@ def test_e4_phases_have_windowed_oracles() -> None:
             assert all(r is None or r >= 1.0 - 1e-6 for r in ph["optimality_ratio"]["mean_abs"])
         assert out[c]["phases"][0]["optimality_ratio"]["mean_abs"] == [None, None]
     assert all(o["solver"]["free_start"] for o in out["oracle"]["phases"])
+
+
+@pytest.mark.parametrize(
+    ("entry", "field"),
+    [
+        (
+            '[presets.paper.controller]\ngamma_q = { value = 1.0, source = "ours", why = "x" }',
+            "presets.paper.controller.gamma_q",
+        ),
+        (
+            '[presets.paper.controller]\ngamma_x = { value = 1.0, source = "mine", why = "x" }',
+            "presets.paper.controller.gamma_x.source",
+        ),
+        (
+            '[presets.paper.controller]\ngamma_x = { value = -1.0, source = "ours", why = "x" }',
+            "presets.paper.controller.gamma_x.value",
+        ),
+        (
+            '[presets.paper.object]\nfriction_model = { value = "dry", source = "ours", why = "" }',
+            "presets.paper.object.friction_model.value",
+        ),
+        (
+            '[presets.paper.controller]\ngamma_x = { value = 1.0, source = "ours" }',
+            "presets.paper.controller.gamma_x.why",
+        ),
+        (
+            '[presets.fast.controller]\ngamma_x = { value = 1.0, source = "ours", why = "x" }',
+            "presets.fast",
+        ),
+    ],
+)
+def test_preset_tables_are_validated_where_they_are_read(tmp_path, entry, field) -> None:
+    from da3c_opt.errors import ScenarioError
+    from da3c_opt.team.scenario import builtin_scenario_text
+
+    text = builtin_scenario_text("e2").split("\n# Presets of")[0] + "\n" + entry + "\n"
+    p = tmp_path / "e2.toml"
+    p.write_text(text)
+    with pytest.raises(ScenarioError) as exc:
+        load_scenario(p)
+    assert exc.value.argument == field
+
+
+def test_a_file_without_presets_says_so(tmp_path) -> None:
+    from da3c_opt.team.scenario import builtin_scenario_text
+
+    p = tmp_path / "mine.toml"
+    p.write_text(builtin_scenario_text("e2").split("\n# Presets of")[0] + "\n")
+    sc = load_scenario(p)
+    assert sc.presets == {}
+    with pytest.raises(InvalidInputError, match=r"presets\.paper"):
+        apply_preset(sc, "paper")
+
+
+def test_e3_sweep_target_oracle_bounds_both_variants() -> None:
+    import math
+
+    import da3c_opt.evaluation.sweep_target  # noqa: F401  (registers the targets)
+    from da3c_opt.sweep.targets import get_target
+
+    t = get_target("eval_e3")
+    assert set(t.defaults) == set(t.parameters)
+    out = {}
+    for opt in ("with", "without"):
+        cfg = dict(t.defaults, duration=0.2, optimise=opt)
+        out[opt] = t.run(cfg, 1)
+        assert set(out[opt]) == set(t.metrics)
+        assert all(math.isfinite(v) for v in out[opt].values())
+        for a in ("x", "y"):  # the oracle is a lower bound on the aware run's limits
+            assert out[opt][f"dev_oracle_{a}"] <= out[opt][f"dev_aware_{a}"] + 1e-9
+    # the optimisation changes the arms' postures, hence the limits and the tracking
+    assert out["with"]["dev_aware_y"] != out["without"]["dev_aware_y"]
+
+
+def test_preset_path_feedback_reaches_the_cli_unless_overridden() -> None:
+    import argparse
+
+    from da3c_opt.cli.experiment_io import path_feedback_gain, team_inputs
+
+    def ns(name: str, preset: str | None, kp: float | None) -> argparse.Namespace:
+        return argparse.Namespace(scenario=name, preset=preset, path_feedback=kp, duration=1.0)
+
+    e3 = load_scenario("e3")
+    assert path_feedback_gain(ns("e3", "tuned", None), e3) == 0.5  # the file's tuned preset
+    assert path_feedback_gain(ns("e3", "paper", None), e3) == 0.0
+    assert path_feedback_gain(ns("e3", "tuned", 0.0), e3) == 0.0  # the option wins
+    assert path_feedback_gain(ns("e3", None, None), e3) == 0.0  # no preset: off
+    _, _, kw = team_inputs(ns("e3", "tuned", None), "e3")
+    assert [h.gain for h in kw["hooks"]] == [0.5]
+    _, _, kw = team_inputs(ns("e2", "tuned", None), "e2")
+    assert "hooks" not in kw
