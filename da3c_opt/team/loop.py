@@ -132,6 +132,16 @@ def _force_set(
     return np.vstack([eye, -eye]), np.concatenate([F_lim[j], F_lim[j]])
 
 
+def _store_state(
+    logs: TeamLogs, k: int, pose: FloatArray, xdot: FloatArray, F_lim: FloatArray, on: Any
+) -> None:
+    """Log step k's object pose (3,) and velocity (3,), the limits (K, 2) and who is on (K,)."""
+    logs.pose[k] = pose
+    logs.xdot[k] = xdot
+    logs.F_max[k] = F_lim
+    logs.active[k] = on
+
+
 def _store_output(logs: TeamLogs, k: int, j: int, out: Any) -> None:
     """Log robot j's control output of step k."""
     logs.sent[k, j] = out.message is not None
@@ -230,10 +240,7 @@ def run(setup: TeamSetup, hooks: Sequence[TeamHooks] = ()) -> TeamRun:
             last_ref[j] = out.xdot_ref
             for h in hooks:
                 h.after_robot(k, j, out, sets.get(j))
-        logs.pose[k] = plant.pose
-        logs.xdot[k] = xo
-        logs.F_max[k] = F_lim
-        logs.active[k] = on
+        _store_state(logs, k, plant.pose, xo, F_lim, on)
         if arms is not None and samples is not None:
             assert q_l is not None and tau_l is not None
             for j, s in enumerate(samples):

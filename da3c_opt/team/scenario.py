@@ -33,12 +33,14 @@ import numpy as np
 from da3c_opt._toml import tomllib
 from da3c_opt._validate import FloatArray
 from da3c_opt.errors import InvalidInputError, ScenarioError, UnknownNameError
+from da3c_opt.team.scenario_fields import FRICTION_MODELS, SATURATIONS
 from da3c_opt.team.scenario_fields import arr as _arr
 from da3c_opt.team.scenario_fields import check_keys as _check_keys
 from da3c_opt.team.scenario_fields import err as _err
 from da3c_opt.team.scenario_fields import num as _num
 from da3c_opt.team.scenario_fields import string as _str
 from da3c_opt.team.scenario_fields import take as _take
+from da3c_opt.team.scenario_presets import PRESET_FIELDS, PRESET_NAMES, PresetEntry, read_presets
 
 #: directory of the built-in scenario files (package data)
 SCENARIO_DIR = Path(__file__).resolve().parent.parent / "scenarios"
@@ -47,10 +49,8 @@ SCENARIO_DIR = Path(__file__).resolve().parent.parent / "scenarios"
 BUILTIN_SCENARIOS = ("e2", "e3", "e4")
 
 EVENT_KINDS = ("mass", "inertia", "friction", "force_scale", "robot_off")
-FRICTION_MODELS = ("load", "viscous")
 GRAVITY = 9.81  # [m/s^2] normal load of the "load" friction model
 REFERENCE_KINDS = ("force", "circle")
-SATURATIONS = ("box", "polytope")
 
 
 # --------------------------------------------------------------------------- dataclasses
@@ -196,15 +196,6 @@ class EventSpec:
     kind: str
     value: float = 0.0
     robot: str | None = None
-
-
-@dataclass(frozen=True)
-class PresetEntry:
-    """A preset's value, its source (``"paper"`` or ``"ours"``) and the reason."""
-
-    value: Any
-    source: str
-    why: str
 
 
 @dataclass(frozen=True)
@@ -460,44 +451,6 @@ def _events(raw: Any, names: tuple[str, ...]) -> tuple[EventSpec, ...]:
     return tuple(sorted(out, key=lambda e: e.t))
 
 
-PRESET_NAMES = ("paper", "tuned")
-PRESET_SOURCES = ("paper", "ours")
-
-
-def _gain(value: Any, path: str) -> float:
-    return _num(value, path, 0.0)
-
-
-#: the fields a preset may set, ``"<section>.<field>"`` → reader of the value (one line each)
-PRESET_FIELDS: dict[str, Any] = {
-    **{f"controller.{g}": _gain for g in ("gamma_x", "gamma_r", "gamma_n", "gamma_phi")},
-    **{f"controller.{g}": _gain for g in ("gamma_f", "mu")},
-    "controller.saturation": lambda v, p: _str(v, p, SATURATIONS),
-    "object.friction_model": lambda v, p: _str(v, p, FRICTION_MODELS),
-    "evaluation.path_feedback": lambda v, p: _num(v, p, 0.0, strict=False),
-}
-
-
-def _presets(raw: Any) -> dict[str, dict[str, PresetEntry]]:
-    """``[presets.<name>.<section>] <field> = {value, source, why}`` → name → field → entry."""
-    raw = _check_keys(raw, set(PRESET_NAMES), "presets")
-    sections = {k.split(".", 1)[0] for k in PRESET_FIELDS}
-    out: dict[str, dict[str, PresetEntry]] = {}
-    for name, tables in raw.items():
-        out[name] = {}
-        for sec, fields in _check_keys(tables, sections, f"presets.{name}").items():
-            allowed = {k.split(".", 1)[1] for k in PRESET_FIELDS if k.startswith(sec + ".")}
-            for key, entry in _check_keys(fields, allowed, f"presets.{name}.{sec}").items():
-                p = f"presets.{name}.{sec}.{key}"
-                e = _check_keys(entry, {"value", "source", "why"}, p)
-                out[name][f"{sec}.{key}"] = PresetEntry(
-                    value=PRESET_FIELDS[f"{sec}.{key}"](_take(e, "value", p), f"{p}.value"),
-                    source=_str(_take(e, "source", p), f"{p}.source", PRESET_SOURCES),
-                    why=_str(_take(e, "why", p), f"{p}.why"),
-                )
-    return out
-
-
 _TOP = {"simulation", "object", "nominal", "reference", "team", "controller", "bus", "arms"}
 _TOP |= {"events", "presets"}
 
@@ -524,7 +477,7 @@ def scenario_from_dict(data: Mapping[str, Any], source: str = "") -> Scenario:
         arms=arms,
         events=_events(data.get("events", []), team.names),
         source=source,
-        presets=_presets(data.get("presets", {})),
+        presets=read_presets(data.get("presets", {})),
     )
     check_scenario_step(sc)
     return sc

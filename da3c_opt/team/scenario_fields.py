@@ -12,6 +12,9 @@ from da3c_opt._toml import strict_table
 from da3c_opt._validate import FloatArray
 from da3c_opt.errors import ScenarioError
 
+FRICTION_MODELS = ("load", "viscous")
+SATURATIONS = ("box", "polytope")
+
 
 def err(path: str, expected: str, value: Any = None) -> ScenarioError:
     return ScenarioError(path, expected, value)
