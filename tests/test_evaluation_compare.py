@@ -16,11 +16,14 @@ def test_presets_paper_and_tuned() -> None:
     for name in ("e2", "e3", "e4"):
         sc = load_scenario(name)
         tuned = apply_preset(sc, "tuned")
-        assert tuned.controller == sc.controller  # "tuned" is what the scenario files hold
+        # "tuned" is what the scenario files hold, with the robust adaptation law
+        assert sc.controller.adaptation == "paper"
+        assert tuned.controller == dataclasses.replace(sc.controller, adaptation="robust")
         assert tuned.object == sc.object
         paper = apply_preset(sc, "paper")
         c = paper.controller
         assert (c.gamma_x, c.gamma_r, c.gamma_phi, c.gamma_f) == (1.0, 1.0, 1.0, 1.0)
+        assert c.adaptation == "paper"
         assert paper.object.params.mu_l == pytest.approx(0.2)  # read literally
         assert paper.team == sc.team and paper.reference == sc.reference
         assert preset_value(sc, "paper", "evaluation.path_feedback") == 0.0

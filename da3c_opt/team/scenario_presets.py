@@ -8,6 +8,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
+from da3c_opt.control.adaptation import ADAPTATIONS
 from da3c_opt.team.scenario_fields import FRICTION_MODELS, SATURATIONS
 from da3c_opt.team.scenario_fields import check_keys as _check_keys
 from da3c_opt.team.scenario_fields import num as _num
@@ -37,6 +38,7 @@ PRESET_FIELDS: dict[str, Any] = {
     **{f"controller.{g}": _gain for g in ("gamma_x", "gamma_r", "gamma_n", "gamma_phi")},
     **{f"controller.{g}": _gain for g in ("gamma_f", "mu")},
     "controller.saturation": lambda v, p: _str(v, p, SATURATIONS),
+    "controller.adaptation": lambda v, p: _str(v, p, ADAPTATIONS),
     "object.friction_model": lambda v, p: _str(v, p, FRICTION_MODELS),
     "evaluation.path_feedback": lambda v, p: _num(v, p, 0.0, strict=False),
 }
