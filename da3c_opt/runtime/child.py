@@ -100,6 +100,28 @@ def make_transport(cfg: NodeConfig, hub: Any = None) -> Any:
     return inner
 
 
+def _announce_until_go(ep: Any, ready: Any, go: Any, announce: float = 0.02) -> float:
+    """Call ``ready()`` and return ``go()``'s start time T0, heartbeating every ``announce`` s
+    meanwhile: a peer still waiting to hear this node (its first heartbeats lost, or sent
+    before it subscribed) must keep hearing it, or it would wait until its start timeout."""
+    import threading
+
+    done = threading.Event()
+
+    def beat() -> None:
+        while not done.wait(announce):
+            ep.send("heartbeat", [-1.0, 0.0, 0.0])
+
+    th = threading.Thread(target=beat, name="announce", daemon=True)
+    th.start()
+    try:
+        ready()
+        return float(go())
+    finally:
+        done.set()
+        th.join()
+
+
 def run_node(cfg: NodeConfig, transport: Any, ready: Any, go: Any, stop: Any = None) -> Path:
     """Build the node, wait for the peers, call ``ready()``, take T0 from ``go()``, run the
     slots and write the record; returns its path."""
@@ -131,8 +153,7 @@ def run_node(cfg: NodeConfig, transport: Any, ready: Any, go: Any, stop: Any = N
             f"node {cfg.name}: peers not heard within {cfg.start_timeout:g} s "
             f"(endpoint unreachable?)"
         )
-    ready()
-    T0 = float(go())
+    T0 = _announce_until_go(ep, ready, go)
     ep.inbox.clear_latency()  # what the run measures starts with the run
     dt, N = role.setup.dt, role.setup.N
     t0 = time.monotonic() + (T0 - time.time())
