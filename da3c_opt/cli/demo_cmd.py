@@ -8,7 +8,6 @@ JSON object with ``--json``), writes figures and logs to ``--out`` (default ``./
 from __future__ import annotations
 
 import argparse
-import json
 from typing import Any
 
 DEFAULT_DURATION = 20.0  # [s] simulated
@@ -42,11 +41,12 @@ def register(sub: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from da3c_opt.cli.sim_e5 import config_from_args, evaluation_keys, format_summary
+    from da3c_opt.cli.sim_e5 import config_from_args, print_result
     from da3c_opt.experiments.e5 import run_with_outputs
 
     cfg = config_from_args(args, default_duration=DEFAULT_DURATION)
     result, paths = run_with_outputs(cfg, args.out, progress=True, gif=args.gif)
+    out = None
     if args.json:
         s = result.summary()
         out = {
@@ -58,10 +58,5 @@ def run(args: argparse.Namespace) -> int:
             "real_time_factor": s["real_time_factor"],
             "messages": s["messages"],
         }
-        out.update(evaluation_keys(args, cfg, result))
-        print(json.dumps(out))
-    else:
-        print(format_summary(result))
-        for kind, p in paths.items():
-            print(f"{kind}: {p}")
+    print_result(args, cfg, result, paths, out)
     return 0

@@ -109,15 +109,20 @@ def run(args: argparse.Namespace) -> int:
     result, paths = run_with_outputs(
         cfg, args.out, progress=not args.json, gif=bool(getattr(args, "gif", False))
     )
+    print_result(args, cfg, result, paths, result.summary() if args.json else None)
+    return 0
+
+
+def print_result(args: argparse.Namespace, cfg: Any, result: Any, paths: Any, summary: Any) -> None:
+    """With ``--json``, ``summary`` (a dict) plus the evaluation keys as one JSON line; else the
+    text summary and the output files (``da3c sim e5`` and ``da3c demo``)."""
     if args.json:
-        out = result.summary()
-        out.update(evaluation_keys(args, cfg, result))
-        print(json.dumps(out))
+        summary.update(evaluation_keys(args, cfg, result))
+        print(json.dumps(summary))
     else:
         print(format_summary(result))
         for kind, p in paths.items():
             print(f"{kind}: {p}")
-    return 0
 
 
 __all__ = [
