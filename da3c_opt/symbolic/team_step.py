@@ -19,6 +19,10 @@ The branches of the Python path collapse to arithmetic: inside the δ-box the pe
 gives ΔF = 0 exactly, so a robot is "saturated" (publishes) iff some ΔF_j ≠ 0; a robot that is
 off keeps its state (``if_else``) and applies no force.
 
+The gain update of step 1 is :mod:`da3c_opt.symbolic.adaptation_step` (every adaptation law,
+explicit or semi-implicit Euler, frozen gains; ``TeamStepLayout.adaptation``); the paper's
+semi-implicit law is its default.
+
 Everything numeric (gains, grasp points, controller constants, limits, object parameters) is an
 input, so one compiled function serves every scenario with the same structure (K robots, p RBF
 features, aware or not). The chunk function advances ``n`` steps in one call (an unrolled loop of
@@ -28,12 +32,12 @@ count ``n_used <= n`` for chunks cut short by an event.
 Layouts (all flat float vectors; matrices row-major):
 
 * state x: pose (3) [m, m, rad], ẋ_o (3) [m/s, m/s, rad/s], then per robot ẋ_o*_k (3),
-  Θ_k (nz, 2), K_f,k (2, 3);
-* per-step input u: F_t* (3) [N, N, N m];
+  Θ_k (nz, 2), K_f,k (2, 3), then t_late [s] with a windowed leak;
+* per-step input u: F_t* (3) [N, N, N m], then t [s] with a windowed leak;
 * parameters p (:class:`TeamStepLayout.param_slices`): dt [s], 1/m, 1/I, µ_l, µ_r of the true
   object, then per robot: on (0/1), F_max (2) [N], F_max − δ (2) [N], µ, 1/(1+µ), grasp r_k (2)
   [m] (object frame), A* (3, 3), B* (3, 3), P B̂_k (3, 2), P B* (3, 3), Γ diagonal (nz), Γ_f
-  (2, 2), RBF centres (c, q), 1/(2σ²) (c);
+  (2, 2), RBF centres (c, q), 1/(2σ²) (c), then the adaptation law's entries;
 * per-step output y: pose (3), ẋ_o (3) at t_k, then per robot ẋ_o*_k at t_k (3), F_k (2), F̄_k
   (2), F_applied (2), ΔF_k (2), published (1), F_k·F_k (1) [N²].
 """
@@ -47,6 +51,7 @@ import casadi as ca
 
 from da3c_opt.control.object_model import planar_rk4_step
 from da3c_opt.errors import InvalidInputError
+from da3c_opt.symbolic.adaptation_step import AdaptationLayout, K_f_step, leak_state, theta_step
 
 D = 3  # planar state dimension (v_x, v_y, ω)
 F = 2  # planar force dimension
@@ -56,13 +61,15 @@ ROBOT_OUT = 3 + 4 * F + 2  # per-robot entries of the per-step output
 @dataclass(frozen=True)
 class TeamStepLayout:
     """Structure of the team step: K robots, c RBF centres of input dimension q (with or without
-    the bias feature), RBF input indices into ẋ_o, aware (DA3C) or agnostic (clipped)."""
+    the bias feature), RBF input indices into ẋ_o, aware (DA3C) or agnostic (clipped), the
+    structure of the gain update (:mod:`da3c_opt.symbolic.adaptation_step`)."""
 
     n_robots: int
     n_centres: int
     rbf_input: tuple[int, ...]
     rbf_bias: bool
     aware: bool
+    adaptation: AdaptationLayout = AdaptationLayout()
 
     def __post_init__(self) -> None:
         if isinstance(self.n_robots, bool) or not isinstance(self.n_robots, int):
@@ -87,8 +94,18 @@ class TeamStepLayout:
         return 3 * D + self.n_features
 
     @property
+    def gain_blocks(self) -> tuple[int, ...]:
+        """Rows of the gain blocks K_x, K_r, K_n, W_φ of Θ."""
+        return (D, D, D, self.n_features)
+
+    @property
+    def n_input(self) -> int:
+        """Per-step inputs: F_t* (3), then t [s] with a windowed leak."""
+        return D + (1 if self.adaptation.timed else 0)
+
+    @property
     def robot_state(self) -> int:
-        return D + self.nz * F + F * D
+        return D + self.nz * F + F * D + self.adaptation.state_size
 
     @property
     def n_state(self) -> int:
@@ -115,6 +132,7 @@ class TeamStepLayout:
             "gamma_f": F * F,
             "centres": self.n_centres * q,
             "inv2s2": self.n_centres,
+            **self.adaptation.param_sizes(self.gain_blocks, F, D),
         }
 
     @property
@@ -135,14 +153,18 @@ class TeamStepLayout:
         return out
 
     def state_slices(self, k: int) -> dict[str, slice]:
-        """Slices of robot k's ẋ_o* (3), Θ (nz·2, row-major) and K_f (2·3, row-major) in x."""
+        """Slices of robot k's ẋ_o* (3), Θ (nz·2, row-major), K_f (2·3, row-major) and t_late
+        (windowed leak) in x."""
         o = 6 + k * self.robot_state
         nth = self.nz * F
-        return {
+        out = {
             "xref": slice(o, o + D),
             "theta": slice(o + D, o + D + nth),
-            "K_f": slice(o + D + nth, o + self.robot_state),
+            "K_f": slice(o + D + nth, o + D + nth + F * D),
         }
+        if self.adaptation.state_size:
+            out["late"] = slice(o + D + nth + F * D, o + self.robot_state)
+        return out
 
 
 def _mat(v: Any, rows: int, cols: int) -> Any:
@@ -173,7 +195,13 @@ def _mat_vec(M: Any, v: list[Any], rows: int, cols: int) -> list[Any]:
 
 
 def _robot_step(
-    layout: TeamStepLayout, k: int, x: Any, p: Any, xo: list[Any], F_ref: list[Any]
+    layout: TeamStepLayout,
+    k: int,
+    x: Any,
+    p: Any,
+    xo: list[Any],
+    F_ref: list[Any],
+    t: Any = None,
 ) -> dict[str, Any]:
     """Robot k's terms of one step: features z, semi-implicit gains, control law, saturation
     (µ-modification, clipping), deficiency and its broadcast term K_f⁺ᵀ ΔF (module docstring)."""
@@ -201,12 +229,12 @@ def _robot_step(
             z.append(ca.SX(1.0))
     e = [xo[i] - xref[i] for i in range(D)]
     w = _row_vec_times(e, _mat(p[ps["PB"]], D, F), D, F)  # eᵀ P B̂_k (2,)
-    gam = p[ps["gamma"]]
-    th_new = ca.SX.zeros(nz, F)
-    for i in range(nz):
-        for j in range(F):
-            th_new[i, j] = theta[i, j] - dt * (gam[i] * (z[i] * w[j]))
-    Fk = _row_vec_times(z, th_new, nz, F)
+    # the adaptation law (symbolic.adaptation_step); the zero-delay bus delivers age 0
+    ad, P = layout.adaptation, {key: p[sl] for key, sl in ps.items()}
+    late = x[ss["late"]][0] if "late" in ss else None
+    leaking, late_next = leak_state(ad, P, dt, t, late, zero, layout.aware)
+    th_use, th_new = theta_step(ad, layout.gain_blocks, theta, z, w, dt, P, leaking)
+    Fk = _row_vec_times(z, th_use, nz, F)
     Fmax = p[ps["F_max"]]
     if layout.aware:
         Fd = p[ps["F_delta"]]
@@ -224,15 +252,8 @@ def _robot_step(
     sat = ca.logic_or(dF[0] != 0.0, dF[1] != 0.0) if layout.aware else ca.SX(0.0)
     if layout.aware:
         ws = _row_vec_times(e, _mat(p[ps["PBs"]], D, D), D, D)  # eᵀ P B* (3,)
-        Gf = _mat(p[ps["gamma_f"]], F, F)
-        Kf_new = ca.SX.zeros(F, D)
-        for i in range(F):
-            for j in range(D):
-                g = Gf[i, 0] * (dF[0] * ws[j])
-                for m in range(1, F):
-                    g = g + Gf[i, m] * (dF[m] * ws[j])
-                Kf_new[i, j] = ca.if_else(sat, K_f[i, j] + dt * g, K_f[i, j])
-        own = _row_vec_times(dF, Kf_new, F, D)  # K_f⁺ᵀ ΔF (3,)
+        Kf_use, Kf_new = K_f_step(ad, K_f, dF, ws, sat, dt, P, leaking)
+        own = _row_vec_times(dF, Kf_use, F, D)  # K_f⁺ᵀ ΔF (3,) (K_fᵀ ΔF explicit / frozen)
     else:
         Kf_new = K_f
         own = [zero, zero, zero]
@@ -243,6 +264,8 @@ def _robot_step(
         "K_f": K_f,
         "th_new": th_new,
         "Kf_new": Kf_new,
+        "late": late,
+        "late_next": late_next,
         "F": Fk,
         "bar": bar,
         "app": app,
@@ -257,13 +280,14 @@ def build_step(layout: TeamStepLayout) -> ca.Function:
     """The one-step function ``team_step(x, u, p) -> (x_next, y)`` (module docstring)."""
     K = layout.n_robots
     x = ca.SX.sym("x", layout.n_state)
-    u = ca.SX.sym("u", D)
+    u = ca.SX.sym("u", layout.n_input)
     p = ca.SX.sym("p", layout.n_param)
     dt, inv_m, inv_i, mu_l, mu_r = (p[i] for i in range(5))
     xo = [x[3 + i] for i in range(D)]
     F_ref = [u[i] for i in range(D)]
 
-    robots = [_robot_step(layout, k, x, p, xo, F_ref) for k in range(K)]
+    t = u[D] if layout.adaptation.timed else None
+    robots = [_robot_step(layout, k, x, p, xo, F_ref, t) for k in range(K)]
 
     x_next = []
     y: list[Any] = [x[i] for i in range(6)]
@@ -309,6 +333,9 @@ def build_step(layout: TeamStepLayout) -> ca.Function:
             *ca.vertsplit(ca.vec(r["Kf_new"].T)),
         ]
         old = [*r["xref"], *ca.vertsplit(ca.vec(r["theta"].T)), *ca.vertsplit(ca.vec(r["K_f"].T))]
+        if r["late"] is not None:
+            new.append(r["late_next"])
+            old.append(r["late"])
         xn += [ca.if_else(on, a, b) for a, b in zip(new, old, strict=True)]
     return ca.Function(
         "da3c_team_step",
@@ -329,13 +356,13 @@ def _sum(values: list[Any]) -> Any:
 
 def build_chunk(layout: TeamStepLayout, n: int) -> ca.Function:
     """``team_chunk(x0, U, p, n_used) -> (x_n, Y)``: ``n`` steps of :func:`build_step` in one
-    call, U (3, n) the per-step inputs, Y (ny, n) the per-step outputs; steps i >= n_used leave
-    the state unchanged (their outputs are to be ignored)."""
+    call, U (n_input, n) the per-step inputs, Y (ny, n) the per-step outputs; steps i >= n_used
+    leave the state unchanged (their outputs are to be ignored)."""
     if isinstance(n, bool) or not isinstance(n, int) or n < 1:
         raise InvalidInputError("n", "a positive number of steps per chunk", n)
     step = build_step(layout)
     x0 = ca.MX.sym("x0", layout.n_state)
-    U = ca.MX.sym("U", D, n)
+    U = ca.MX.sym("U", layout.n_input, n)
     p = ca.MX.sym("p", layout.n_param)
     n_used = ca.MX.sym("n_used")
     xk = x0
@@ -345,7 +372,8 @@ def build_chunk(layout: TeamStepLayout, n: int) -> ca.Function:
         xk = x_next if i == 0 else ca.if_else(i < n_used, x_next, xk)
         ys.append(y)
     return ca.Function(
-        f"da3c_team_chunk_{layout.n_robots}_{layout.n_features}_{int(layout.aware)}_{n}",
+        f"da3c_team_chunk_{layout.n_robots}_{layout.n_features}_{int(layout.aware)}_{n}"
+        + layout.adaptation.tag,
         [x0, U, p, n_used],
         [xk, ca.horzcat(*ys)],
         ["x0", "U", "p", "n_used"],

@@ -3,9 +3,11 @@
 Covers what :mod:`da3c_opt.symbolic.team_step` expresses: fixed per-axis limits (no arms), box
 saturation (Appendix A µ-modification and deficiency, or the agnostic clipping), a lossless
 zero-delay bus (the two-phase exchange of :func:`da3c_opt.control.exchange.step_team`), the RBF
-term, the semi-implicit adaptive laws of :mod:`da3c_opt.control.adaptive` without leakage, and
-the RK4 plant of :mod:`da3c_opt.team.plant`; events (mass, inertia, friction, force-limit scale,
-robot off) are applied between chunks. Anything else — polytope saturation, a lossy or delayed
+term, every adaptation law and option of :mod:`da3c_opt.control.adaptive` (semi-implicit or
+explicit Euler, frozen gains, projection, σ/e-modification, normalisation, dense Γ, δ constant
+or following the limit: :mod:`da3c_opt.team.generated_adaptation`), and the RK4 plant of
+:mod:`da3c_opt.team.plant`; events (mass, inertia, friction, force-limit scale, robot off) are
+applied between chunks. Anything else — polytope saturation, a lossy or delayed
 bus, arms (E3) — stays on the Python path (:func:`applicable` says why).
 
 The controllers are built exactly as the Python path builds them
@@ -32,6 +34,12 @@ import numpy as np
 from da3c_opt._validate import FloatArray
 from da3c_opt.control.guards import ABSURD_FORCE_SQ, FORCE_FACTOR, check_force
 from da3c_opt.errors import InvalidInputError
+from da3c_opt.team.generated_adaptation import (
+    adaptation_layout,
+    law_params,
+    law_state,
+    step_inputs,
+)
 from da3c_opt.team.logs import TeamLogs, TeamRun, apply_due_events
 from da3c_opt.team.scenario import BusSpec, Scenario
 from da3c_opt.team.setup import TeamSetup, build_setup
@@ -57,25 +65,12 @@ def applicable(
     b = sc.bus if bus is None else bus
     if b.drop != 0.0 or b.delay != 0.0:
         return "a lossy or delayed bus"
-    if sc.controller.adaptation != "paper":
-        return f"adaptation law {sc.controller.adaptation!r}"
     return None
 
 
 def _config_reason(cfg: Any) -> str | None:
-    if cfg.integration != "semi_implicit":
-        return "explicit integration of the adaptive laws"
-    if not cfg.adapt:
-        return "frozen gains"
-    if cfg.leakage != 0.0:
-        return "leakage (sigma-modification)"
-    law = cfg.adaptation
-    if law.leaks or law.kappa != 0.0 or law.bounds is not None:
-        return f"adaptation law {law.name!r}"
-    if cfg.delta is None:
-        return "delta following the current limit"
-    if any(np.ndim(getattr(cfg, g)) != 0 for g in ("gamma_x", "gamma_r", "gamma_n", "gamma_phi")):
-        return "matrix adaptation gains"
+    """``None`` when the generated path covers controllers of this configuration (every
+    adaptation law and option: :mod:`da3c_opt.team.generated_adaptation`), else why not."""
     return None
 
 
@@ -121,7 +116,6 @@ def chunk_function(layout: Any, n: int, generated: bool) -> Any:
 def _robot_params(layout: Any, ctrl: Any, k: int, p: FloatArray, grasp: FloatArray) -> None:
     cfg = ctrl.config
     ps = layout.param_slices(k)
-    d = 3
     nf = layout.n_features
     p[ps["mu"]] = cfg.mu
     p[ps["mu_k"]] = 1.0 / (1.0 + cfg.mu)  # as saturation._mu_box
@@ -131,9 +125,9 @@ def _robot_params(layout: Any, ctrl: Any, k: int, p: FloatArray, grasp: FloatArr
     p[ps["B"]] = ref.B_star.ravel()
     p[ps["PB"]] = (ctrl.P @ ctrl.B_hat).ravel()  # as AdaptiveController._PB
     p[ps["PBs"]] = (ctrl.P @ ref.B_star).ravel()
-    gam = [cfg.gamma_x] * d + [cfg.gamma_r] * d + [cfg.gamma_n] * d + [cfg.gamma_phi] * nf
-    p[ps["gamma"]] = np.array(gam, dtype=float)
+    p[ps["gamma"]] = np.concatenate([np.diag(G) for G in ctrl.gammas[:4]])  # scalar Γ: γ E
     p[ps["gamma_f"]] = ctrl.gammas[4].ravel()
+    law_params(layout.adaptation, ctrl, ps, p, nf)
     if layout.n_centres:
         rbf = cfg.rbf
         p[ps["centres"]] = np.asarray(rbf.centres, dtype=float).ravel()
@@ -178,13 +172,15 @@ def simulate_generated(
 def _layout(setup: TeamSetup) -> Any:
     from da3c_opt.symbolic.team_step import TeamStepLayout
 
-    rbf = setup.controllers[0].config.rbf
+    cfg = setup.controllers[0].config
+    rbf = cfg.rbf
     return TeamStepLayout(
         n_robots=setup.scenario.n_robots,
         n_centres=0 if rbf is None else int(rbf.centres.shape[0]),
         rbf_input=(0, 1, 2) if rbf is None or rbf.input_indices is None else rbf.input_indices,
         rbf_bias=True if rbf is None else bool(rbf.bias),
         aware=setup.aware,
+        adaptation=adaptation_layout(cfg, setup.controllers[0].n_features),
     )
 
 
@@ -199,6 +195,7 @@ def _initial_state(setup: TeamSetup, layout: Any, x_in: FloatArray, p_in: FloatA
         x_in[ss["xref"]] = c.xdot_ref
         x_in[ss["theta"]] = np.vstack([g.K_x, g.K_r, g.K_n, g.W_phi]).ravel()
         x_in[ss["K_f"]] = g.K_f.ravel()
+        law_state(layout.adaptation, ss, x_in)
         _robot_params(layout, c, k, p_in, grasp[k])
     p_in[0] = setup.dt
 
@@ -207,11 +204,12 @@ def _chunk_params(
     setup: TeamSetup, pslices: list[Any], p_in: FloatArray, F_lim: FloatArray, on: Any
 ) -> None:
     """The parameters of the next chunk: plant, robots on, limits; δ < F_max checked as the
-    controller does."""
-    assert setup.delta is not None
+    controller does (a constant δ, or δ = delta_fraction · F_max)."""
     pp = setup.plant.params
     p_in[1:5] = (1.0 / pp.mass, 1.0 / pp.inertia, pp.mu_l, pp.mu_r)
     for j, ps in enumerate(pslices):
+        cfg = setup.controllers[j].config
+        delta = cfg.delta_fraction * F_lim[j] if cfg.delta is None else cfg.delta
         p_in[ps["on"]] = 1.0 if on[j] else 0.0
         p_in[ps["F_max"]] = F_lim[j]
         if on[j]:
@@ -219,13 +217,11 @@ def _chunk_params(
                 raise InvalidInputError(
                     "obs.F_max", "(2,) finite, strictly positive limits [N]", F_lim[j]
                 )
-            if setup.aware and (setup.delta[j] >= F_lim[j]).any():
+            if setup.aware and (delta >= F_lim[j]).any():
                 raise InvalidInputError(
-                    "delta",
-                    f"delta < F_max on every axis (F_max = {F_lim[j].tolist()})",
-                    setup.delta[j],
+                    "delta", f"delta < F_max on every axis (F_max = {F_lim[j].tolist()})", delta
                 )
-        p_in[ps["F_delta"]] = F_lim[j] - setup.delta[j]
+        p_in[ps["F_delta"]] = F_lim[j] - delta
 
 
 def _chunk_length(setup: TeamSetup, k: int, chunk: int, ev_i: int) -> int:
@@ -292,6 +288,7 @@ def run_generated(
     x_in, U_in, p_in, n_in = ev.ins
     x_out, Y_out = ev.outs
     Y = Y_out.reshape(chunk, layout.n_out)  # column-major (ny, n) = row-major (n, ny)
+    U = U_in.reshape(chunk, layout.n_input)
     _initial_state(setup, layout, x_in, p_in)
     logs = TeamLogs.allocate(N, K)
     scale = np.ones(K)
@@ -313,7 +310,7 @@ def run_generated(
         F_lim = setup.F_lim0 * scale[:, None]
         _chunk_params(setup, pslices, p_in, F_lim, on)
         n = _chunk_length(setup, k, chunk, ev_i)
-        U_in[: 3 * n] = setup.ref.F_ref[k : k + n].ravel()
+        step_inputs(layout.adaptation, U, setup.ref.F_ref[k : k + n], k, setup.dt)
         n_in[0] = float(n)
         ev.trigger()
         Yn = Y[:n]
