@@ -32,12 +32,15 @@ after them (:meth:`advance`), as in the Python controller.
 
 Interface to the bus (what a delayed bus connects): :func:`leak_state` takes ``age``, the
 largest age t − t_pub [s] of the deficiency messages delivered to this robot at t (an SX
-scalar). On the lossless zero-delay bus every age is exactly 0 and the team step passes 0,
-so t_late stays −inf and the ``robust`` law is the projection alone. A delayed bus passes the
-largest age of what it delivers to robot k at step t (for an aware robot; the agnostic one
-receives nothing), known before the gains are updated (i.e. from the bus state at the step
-start plus this step's zero-delay messages); nothing else changes. The windowed layout also
-adds the per-step input t [s] (``t_k = k dt`` computed in Python, one row appended to U).
+scalar). On the lossless zero-delay bus every age is exactly 0, t_late stays −inf and the
+``robust`` law is the projection alone: the team step passes age 0, and the engine builds the
+layout without the window (:func:`da3c_opt.team.generated_adaptation.adaptation_layout` with
+``late_messages=False``: same numbers, smaller function). A delayed bus builds it with
+``late_messages=True`` and passes, in ``team_step._robot_step``, the largest age of what it
+delivers to robot k at step t (aware robots; the agnostic one receives nothing), known before
+the gains are updated (from the bus state at the step start plus this step's zero-delay
+messages); nothing else changes. The windowed layout also adds the per-step input t [s]
+(``t_k = k dt`` computed in Python, one row appended to U) and the state t_late.
 
 Layout entries (appended per robot, :meth:`AdaptationLayout.param_sizes`): ``gamma_blocks``
 (Γ_x, Γ_r, Γ_n, Γ_φ row-major), ``gamma_V``, ``gamma_ev`` (their eigenvectors, eigenvalues)

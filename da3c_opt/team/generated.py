@@ -180,7 +180,8 @@ def _layout(setup: TeamSetup) -> Any:
         rbf_input=(0, 1, 2) if rbf is None or rbf.input_indices is None else rbf.input_indices,
         rbf_bias=True if rbf is None else bool(rbf.bias),
         aware=setup.aware,
-        adaptation=adaptation_layout(cfg, setup.controllers[0].n_features),
+        # the zero-delay bus delivers no late message (a delayed bus: late_messages=True)
+        adaptation=adaptation_layout(cfg, setup.controllers[0].n_features, late_messages=False),
     )
 
 

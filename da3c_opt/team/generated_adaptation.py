@@ -18,14 +18,20 @@ from da3c_opt._validate import FloatArray
 from da3c_opt.symbolic.adaptation_step import AdaptationLayout
 
 
-def adaptation_layout(config: Any, n_features: int) -> AdaptationLayout:
+def adaptation_layout(config: Any, n_features: int, late_messages: bool) -> AdaptationLayout:
     """The gain-update structure of an :class:`~da3c_opt.control.AdaptiveConfig` with
-    ``n_features`` RBF features (Γ_φ is inert without them, as in the controller)."""
+    ``n_features`` RBF features (Γ_φ is inert without them, as in the controller).
+
+    ``late_messages``: the bus may deliver a message older than dt / 2 (a delay). Without,
+    every age is 0, t_late stays −inf and a windowed leak never acts: the layout is then the
+    one without leak (the same numbers, a smaller function)."""
     if not config.adapt:
         return AdaptationLayout(integration="frozen")
     law = config.adaptation
     blocks = ("gamma_x", "gamma_r", "gamma_n") + (("gamma_phi",) if n_features else ())
     leak = "none" if not law.leaks else ("always" if law.leak_window is None else "windowed")
+    if leak == "windowed" and not late_messages:
+        leak = "none"
     return AdaptationLayout(
         integration=config.integration,
         gamma_matrix=any(np.ndim(getattr(config, g)) != 0 for g in blocks),
