@@ -26,9 +26,9 @@ from da3c_opt.symbolic import adaptation_step as ast
 from da3c_opt.team import generated
 from da3c_opt.team.controllers import nominal_params
 from da3c_opt.team.generated import run_generated
-from da3c_opt.team.generated_adaptation import adaptation_layout, law_params
+from da3c_opt.team.generated_adaptation import adaptation_layout, law_params, law_state
 from da3c_opt.team.logs import TeamRun
-from da3c_opt.team.loop import run, simulate
+from da3c_opt.team.loop import TeamHooks, run, simulate
 from da3c_opt.team.scenario import EventSpec, load_scenario
 from da3c_opt.team.setup import build_setup
 
@@ -73,34 +73,93 @@ def assert_same_logs(gen: TeamRun, py: TeamRun, tol: float = 1e-9) -> None:
             assert a == b, f.name
 
 
-def max_diff(a: TeamRun, b: TeamRun) -> float:
-    return max(
-        float(np.abs(getattr(a, f) - getattr(b, f)).max()) for f in ("F_nominal", "F_bar", "xdot")
-    )
+class GainLog(TeamHooks):
+    """Θ (steps, K, nz, 2) and K_f (steps, K, 2, 3) of the Python controllers after each step."""
+
+    def __init__(self) -> None:
+        self.theta: list = []
+        self.K_f: list = []
+
+    def after_step(self, k, setup):
+        gains = [c.gains for c in setup.controllers]
+        self.theta.append([np.vstack([g.K_x, g.K_r, g.K_n, g.W_phi]) for g in gains])
+        self.K_f.append([g.K_f for g in gains])
+
+
+def python_run(setup):
+    """(logs, Θ, K_f after every step) of the Python engine."""
+    log = GainLog()
+    r = run(setup, [log])
+    return r, np.array(log.theta), np.array(log.K_f)
+
+
+def generated_run(setup, monkeypatch, compiled=False):
+    """(logs, Θ, K_f after every step) of the generated engine: chunks of one step, the
+    state output recorded at each call of the chunk function."""
+    states = []
+    of = generated._Evaluator.of
+
+    def recording(f):
+        ev = of(f)
+        trigger = ev.trigger
+
+        def call():
+            trigger()
+            states.append(ev.outs[0].copy())
+
+        ev.trigger = call
+        return ev
+
+    layout = generated._layout(setup)
+    monkeypatch.setattr(generated._Evaluator, "of", recording)
+    r = run_generated(setup, compiled=compiled, chunk=1)
+    monkeypatch.undo()
+    X = np.array(states)
+    sl = [layout.state_slices(k) for k in range(len(setup.controllers))]
+    theta = np.stack([X[:, s["theta"]].reshape(len(X), -1, 2) for s in sl], axis=1)
+    K_f = np.stack([X[:, s["K_f"]].reshape(len(X), 2, 3) for s in sl], axis=1)
+    return r, theta, K_f
+
+
+def assert_engines_agree(make_setup, monkeypatch):
+    """The logs and the gains after every step of both engines agree; the Python ones."""
+    py = python_run(make_setup())
+    gen = generated_run(make_setup(), monkeypatch)
+    assert_same_logs(gen[0], py[0])
+    for a, b, name in zip(gen[1:], py[1:], ("theta", "K_f"), strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-12, err_msg=name)
+    return py
+
+
+def assert_acts(a, b, tol: float = 5e-9) -> None:
+    """The gains Θ and K_f of two Python runs differ by more than ``tol`` somewhere (above
+    what the engines may differ by: 1e-12 + 1e-9 |gain|)."""
+    assert float(np.abs(a[1] - b[1]).max()) > tol, "theta"
+    assert float(np.abs(a[2] - b[2]).max()) > tol, "K_f"
 
 
 @pytest.fixture(scope="module")
 def paper_runs(sc):
-    return {aware: simulate(sc, "v", aware=aware) for aware in (True, False)}
+    return {aware: python_run(build_setup(sc, "v", aware=aware)) for aware in (True, False)}
 
 
 @pytest.mark.parametrize("aware", [True, False], ids=["aware", "agnostic"])
 @pytest.mark.parametrize("law", list(LAWS))
-def test_law_matches_python(sc, paper_runs, law, aware):
+def test_law_matches_python(sc, paper_runs, law, aware, monkeypatch):
     s = with_law(sc, law, LAWS[law])
-    py = simulate(s, "v", aware=aware)
-    assert_same_logs(simulate(s, "v", aware=aware, engine="casadi"), py)
-    assert max_diff(py, paper_runs[aware]) > 1e-4  # the law acts
-    if aware:
-        assert py.messages > 300
+    py = assert_engines_agree(lambda: build_setup(s, "v", aware=aware), monkeypatch)
+    if aware:  # the deficiency path runs and the law moves both Θ and K_f
+        assert py[0].messages > 300
+        assert_acts(py, paper_runs[aware])
+    else:  # K_f is inert
+        assert float(np.abs(py[1] - paper_runs[aware][1]).max()) > 1e-7
 
 
 @pytest.mark.parametrize("law", ["robust", "e_mod", "normalized"])
-def test_law_without_rbf_matches_python(sc, law):
+def test_law_without_rbf_matches_python(sc, law, monkeypatch):
     s = with_law(sc, law, LAWS[law], rbf=False)
-    py = simulate(s, "v")
-    assert_same_logs(simulate(s, "v", engine="casadi"), py)
-    assert max_diff(py, simulate(with_law(sc, "paper", rbf=False), "v")) > 1e-4
+    py = assert_engines_agree(lambda: build_setup(s, "v"), monkeypatch)
+    assert_acts(py, python_run(build_setup(with_law(sc, "paper", rbf=False), "v")))
 
 
 def test_compiled_robust_matches_python(sc):
@@ -172,45 +231,18 @@ def setup_with(sc, aware, **changes):
 
 @pytest.mark.parametrize("aware", [True, False], ids=["aware", "agnostic"])
 @pytest.mark.parametrize("option", list(OPTIONS))
-def test_option_matches_python(sc, paper_runs, option, aware):
-    py = run(setup_with(sc, aware, **OPTIONS[option]))
-    gen = run_generated(setup_with(sc, aware, **OPTIONS[option]), compiled=False)
-    assert_same_logs(gen, py)
-    if option == "delta_none" and not aware:
-        return  # the agnostic baseline has no δ
-    assert max_diff(py, paper_runs[aware]) > 1e-6  # the option acts
+def test_option_matches_python(sc, paper_runs, option, aware, monkeypatch):
+    py = assert_engines_agree(lambda: setup_with(sc, aware, **OPTIONS[option]), monkeypatch)
+    if option == "delta_none":  # δ is not a gain: it acts on F̄ after the limit changes
+        if aware:
+            assert float(np.abs(py[0].F_bar - paper_runs[aware][0].F_bar).max()) > 1e-4
+    elif aware and option != "frozen":
+        assert_acts(py, paper_runs[aware])
+    else:
+        assert float(np.abs(py[1] - paper_runs[aware][1]).max()) > 1e-7
 
 
 # ---------------------------------------------------------------- projection invariant
-
-
-def _gain_states(sc, monkeypatch):
-    """Θ (steps, K, nz, 2) and K_f (steps, K, 2, 3) of the generated engine's state after
-    every step (chunks of one step; the evaluator's outputs recorded at each call)."""
-    states = []
-    of = generated._Evaluator.of
-
-    def recording(f):
-        ev = of(f)
-        trigger = ev.trigger
-
-        def call():
-            trigger()
-            states.append(ev.outs[0].copy())
-
-        ev.trigger = call
-        return ev
-
-    monkeypatch.setattr(generated._Evaluator, "of", recording)
-    setup = build_setup(sc, "v")
-    layout = generated._layout(setup)
-    generated.run_generated(setup, compiled=False, chunk=1)
-    monkeypatch.undo()
-    X = np.array(states)
-    sl = [layout.state_slices(k) for k in range(sc.n_robots)]
-    theta = np.stack([X[:, s["theta"]].reshape(len(X), -1, 2) for s in sl], axis=1)
-    K_f = np.stack([X[:, s["K_f"]].reshape(len(X), 2, 3) for s in sl], axis=1)
-    return theta, K_f
 
 
 def test_projection_keeps_gains_in_the_box(sc, monkeypatch):
@@ -219,11 +251,11 @@ def test_projection_keeps_gains_in_the_box(sc, monkeypatch):
     s = with_law(sc, "projection", TIGHT)
     bounds = adaptation_law_of(s).bounds
     lim = bounds.theta_limits(3, 10)[None, None]  # (1, 1, nz, 1)
-    theta, K_f = _gain_states(s, monkeypatch)
+    _, theta, K_f = generated_run(build_setup(s, "v"), monkeypatch)
     assert theta.shape[2] == lim.shape[2]
     assert np.all(np.abs(theta) <= lim) and np.all(np.abs(K_f) <= bounds.K_f)
     assert np.any(np.abs(theta) == lim)  # on the boundary
-    theta, K_f = _gain_states(with_law(sc, "paper"), monkeypatch)
+    _, theta, K_f = generated_run(build_setup(with_law(sc, "paper"), "v"), monkeypatch)
     out = np.abs(theta) > lim
     assert out[:, :, :3].any() and out[:, :, 3:6].any() and out[:, :, 9:].any()  # K_x, K_r, W_φ
     assert np.any(np.abs(K_f) > bounds.K_f)
@@ -292,7 +324,10 @@ def test_leak_window_follows_late_messages(sc, integration, gamma):
     upd = GainUpdater(law, Gam, ctrl.gammas[4], 3, ctrl.n_features)
     upd.reset(theta0, g.K_f)
     rng = np.random.default_rng(3)
-    th, Kf, late = theta0.copy(), g.K_f.copy(), -np.inf
+    x = np.zeros(1)
+    law_state(layout, {"late": slice(0, 1)}, x)  # the engine's initial t_late
+    th, Kf, late = theta0.copy(), g.K_f.copy(), x[0]
+    assert late == upd._late_until
     dt = 0.002
     leaked = []
     for k in range(30):
