@@ -214,6 +214,36 @@ def _leak_rows(
     return out
 
 
+def _direction(layout: AdaptationLayout, a: Sequence[Any], b: Sequence[Any], P: Any) -> Any:
+    """a bᵀ as rows, divided by 1 + κ aᵀa when normalised (``AdaptationLaw.direction``;
+    ``direction_f`` up to its sign, which K_f_step's + dt Γ_f carries)."""
+    g = [[ai * bj for bj in b] for ai in a]
+    if layout.normalized:
+        den = 1.0 + P["kappa"][0] * _dot(a, a)
+        g = [[v / den for v in row] for row in g]
+    return g
+
+
+def _leak(
+    layout: AdaptationLayout,
+    new: list[list[Any]],
+    base: str,
+    v: Sequence[Any],
+    dt: Any,
+    leaking: Any,
+    P: dict[str, Any],
+    diag: Any,
+    eig: list[tuple[int, int, Any, Any]],
+) -> tuple[list[list[Any]] | None, Any]:
+    """(rows after the implicit leak of rate λ = σ + ν ‖v‖ (``AdaptationLaw.leak``), the
+    condition it acts under: leaking and λ > 0), or (None, False) without a leak; ``base``
+    names the parameter of the initial gains."""
+    if layout.leak == "none":
+        return None, False
+    lam = P["sigma"][0] + P["nu"][0] * ca.sqrt(_dot(v, v))
+    return _leak_rows(new, P[base], dt * lam, diag, eig), _and(leaking, lam > 0.0)
+
+
 def _finish(
     new: list[list[Any]],
     leaked: list[list[Any]] | None,
@@ -267,10 +297,7 @@ def theta_step(
     if layout.integration == "frozen":
         return theta, theta
     nz, nf = len(z), len(w)
-    g = [[z[i] * w[j] for j in range(nf)] for i in range(nz)]
-    if layout.normalized:
-        den = 1.0 + P["kappa"][0] * _dot(z, z)
-        g = [[v / den for v in row] for row in g]
+    g = _direction(layout, z, w, P)
     if not layout.gamma_matrix:
         gam = P["gamma"]
         new = [[theta[i, j] - dt * (gam[i] * g[i][j]) for j in range(nf)] for i in range(nz)]
@@ -284,19 +311,14 @@ def theta_step(
                     new[o + i][j] = theta[o + i, j] - dt * _dot(
                         row, [g[o + m][j] for m in range(s)]
                     )
-    leaked, on = None, False
-    if layout.leak != "none":
-        lam = P["sigma"][0] + P["nu"][0] * ca.sqrt(_dot(w, w))
-        on = _and(leaking, lam > 0.0)
-        c = dt * lam
-        if layout.gamma_matrix:
-            eig = [
-                (o, s, P["gamma_V"][go : go + s * s], P["gamma_ev"][o : o + s])
-                for o, s, go in _offsets(blocks)
-            ]
-            leaked = _leak_rows(new, P["theta0"], c, None, eig)
-        else:
-            leaked = _leak_rows(new, P["theta0"], c, P["gamma"], [])
+    if layout.gamma_matrix and layout.leak != "none":
+        eig = [
+            (o, s, P["gamma_V"][go : go + s * s], P["gamma_ev"][o : o + s])
+            for o, s, go in _offsets(blocks)
+        ]
+        leaked, on = _leak(layout, new, "theta0", w, dt, leaking, P, None, eig)
+    else:
+        leaked, on = _leak(layout, new, "theta0", w, dt, leaking, P, P["gamma"], [])
     lim = (lambda i: P["theta_lim"][i]) if layout.projection else None
     th_new = _to_sx(_finish(new, leaked, on, lim))
     return (th_new if layout.integration == "semi_implicit" else theta), th_new
@@ -318,10 +340,7 @@ def K_f_step(
     if layout.integration == "frozen":
         return K_f, K_f
     nf, nd = len(dF), len(ws)
-    q = [[dF[m] * ws[j] for j in range(nd)] for m in range(nf)]
-    if layout.normalized:
-        den = 1.0 + P["kappa"][0] * _dot(dF, dF)
-        q = [[v / den for v in row] for row in q]
+    q = _direction(layout, dF, ws, P)
     Gf = P["gamma_f"]
     new = [
         [
@@ -330,12 +349,8 @@ def K_f_step(
         ]
         for i in range(nf)
     ]
-    leaked, on = None, False
-    if layout.leak != "none":
-        lam = P["sigma"][0] + P["nu"][0] * ca.sqrt(_dot(ws, ws))
-        on = _and(leaking, lam > 0.0)
-        eig = [(0, nf, P["gamma_f_V"], P["gamma_f_ev"])]
-        leaked = _leak_rows(new, P["K_f0"], dt * lam, None, eig)
+    eig = [(0, nf, P["gamma_f_V"], P["gamma_f_ev"])] if layout.leak != "none" else []
+    leaked, on = _leak(layout, new, "K_f0", ws, dt, leaking, P, None, eig)
     lim = (lambda i: P["K_f_lim"][0]) if layout.projection else None
     rows = _finish(new, leaked, on, lim)
     update = _or(sat, leaking)
