@@ -14,12 +14,17 @@ from typing import Any
 import numpy as np
 
 from da3c_opt._validate import FloatArray, as_spd
-from da3c_opt.capability.box import _max_box
+from da3c_opt.bullet.world import point_kinematics
+from da3c_opt.capability.box import _max_box, max_box
 from da3c_opt.errors import Da3cError, InvalidInputError
 from da3c_opt.experiments.e5_config import E5Config, RobotSpec
 from da3c_opt.geometry.polytopes import torque_bounds
 from da3c_opt.linalg import damped_pinv
-from da3c_opt.manipulability.tracking import _tracking_velocity_step, gain_vector
+from da3c_opt.manipulability.tracking import (
+    _tracking_velocity_step,
+    gain_vector,
+    tracking_velocity_step,
+)
 from da3c_opt.robots.ik import position_ik
 
 
@@ -92,7 +97,15 @@ class RobotStack:
     rows straight into preallocated arrays.
     """
 
-    def __init__(self, spec: RobotSpec, cfg: E5Config, world: Any, bus: Any, n_team: int) -> None:
+    def __init__(
+        self,
+        spec: RobotSpec,
+        cfg: E5Config,
+        world: Any,
+        bus: Any,
+        n_team: int,
+        validated: bool = False,
+    ) -> None:
         import pinocchio as pin
 
         from da3c_opt.bullet.coupling import SpringDamperCoupling
@@ -141,7 +154,8 @@ class RobotStack:
                 self.q0,
             )
         self.ctl = _da3c_controller(spec, cfg, self.grasp, n_team)
-        self._observation = Observation._trusted
+        self.validated = bool(validated)
+        self._observation = Observation if self.validated else Observation._trusted
         self.bus = bus
         self.active = True
         self.F_meas = np.zeros(3)
@@ -175,8 +189,9 @@ class RobotStack:
         self._g = tuple(float(x) for x in self.grasp)
         self._tau_max = self.model.tau_max
         self._tau_max_l = self._tau_max.tolist()
-        self._p_g = (0.0, 0.0, 0.0)  # this step's grasp point (world), reused by couple()
-        self._v_g = (0.0, 0.0, 0.0)
+        # this step's grasp point (world), reused by couple()
+        self._p_g: tuple[float, ...] = (0.0, 0.0, 0.0)
+        self._v_g: tuple[float, ...] = (0.0, 0.0, 0.0)
         self._log: dict[str, FloatArray] = {}
 
     # ---------------------------------------------------------------- logs
@@ -201,10 +216,13 @@ class RobotStack:
         self._L_xr, self._L_je, self._L_on = L["xdot_ref"], L["joint_error"], L["active"]
         return self._log
 
-    # ---------------------------------------------------------------- kinematics (fast)
+    # ---------------------------------------------------------------- kinematics
     def _kin(self, data: Any, q: FloatArray) -> tuple[FloatArray, FloatArray]:
         """(J (3, n) world-aligned translation rows, ee position (3,)) in the base frame: one
-        ``computeFrameJacobian`` (forward kinematics + the frame's Jacobian)."""
+        ``computeFrameJacobian`` (forward kinematics + the frame's Jacobian); the validated
+        path asks the :class:`RobotModel`'s public methods."""
+        if self.validated:
+            return self.model.jacobian(q)[:3], self.model.ee_position(q)
         J = self._frame_jacobian(self._mdl, data, q, self._fid, self._lwa)
         return J[:3], data.oMf[self._fid].translation
 
@@ -213,9 +231,15 @@ class RobotStack:
         """Per-axis world (x, y) limit F_kmax: ``max_box`` of the world (x, y) rows with the
         dynamics bias H q̈_d + C q̇ + G, capped at f_max."""
         J_w = self.R @ J_b
-        bias = self._rnea(self._mdl, self._data_cap, q, dq, self.ddq_d)  # a new array
         try:
-            hw = self._max_box(J_w[:2], self._tau_lo, self._tau_hi, bias, self._box_w).half_widths
+            if self.validated:
+                bias = self.model.bias_torque(q, dq, self.ddq_d)
+                hw = max_box(J_w[:2], self.model.tau_max, bias, weights=self._box_w).half_widths
+            else:
+                bias = self._rnea(self._mdl, self._data_cap, q, dq, self.ddq_d)  # a new array
+                hw = self._max_box(
+                    J_w[:2], self._tau_lo, self._tau_hi, bias, self._box_w
+                ).half_widths
         except Da3cError:  # bias beyond the limits: no capability left (never NaN)
             hw = np.full(2, 1e-6)
         return np.asarray(np.minimum(hw, self.spec.f_max))
@@ -223,9 +247,15 @@ class RobotStack:
     def step(self, i: int, t: float, obj: Any, xdot_o: FloatArray, F_ref: FloatArray) -> float:
         """First phase of step i at time t [s]: capability (every ``capability_every`` steps),
         the controller's output (published on the bus when saturated), the motion command sent
-        to PyBullet; the log row i is written. Returns the torque ratio max_i |τ_i| / τmax_i
-        of the command (admittance: of PyBullet's applied torques)."""
-        q, dq, tau_applied = self.pb.read_state()
+        to PyBullet; the log row i is written. ``obj`` is the object's state of this step, an
+        :class:`~da3c_opt.bullet.world.ObjectFloats` (an ``ObjectState`` on the validated
+        path). Returns the torque ratio max_i |τ_i| / τmax_i of the command (admittance: of
+        PyBullet's applied torques)."""
+        if self.validated:
+            js = self.pb.state()
+            q, dq, tau_applied = js.q, js.dq, js.tau
+        else:
+            q, dq, tau_applied = self.pb.read_state()
         update_cap = self._F_kmax is None or i % self.cfg.capability_every == 0
         # the arms need J for Jᵀ F every step; the admittance robot only for its capability
         J_b = self._kin(self._data_q, q)[0] if (self.ct is not None or update_cap) else None
@@ -234,9 +264,9 @@ class RobotStack:
             self._F_kmax = self.capability(q, dq, J_b)
         F_kmax = self._F_kmax
         # two-phase step: every robot computes and publishes first, then each one integrates its
-        # reference with the messages of the same instant (:meth:`finish`)
-        # the observation is built here from arrays this loop made (float64, right shapes,
-        # finite), so it is not validated again
+        # reference with the messages of the same instant (:meth:`finish`); the fast path's
+        # observation is built from arrays this loop made (float64, right shapes, finite), so
+        # it is not validated again
         obs = self._observation(t, xdot_o, F_ref, (), F_max=F_kmax)
         out = self.ctl.compute(obs, self.dt)
         if out.message is not None:
@@ -245,24 +275,16 @@ class RobotStack:
         Fx, Fy = out.F_applied.tolist()
         c, s = self._c, self._s
         F_b = np.array([c * Fx + s * Fy, c * Fy - s * Fx, 0.0])  # Rᵀ (Fx, Fy, 0)
-        # grasp point: world position p_g = p + R g and velocity v + ω × (R g), in floats
-        (R00, R01, R02), (R10, R11, R12), (R20, R21, R22) = obj.rotation.tolist()
-        g0, g1, g2 = self._g
-        rx = R00 * g0 + R01 * g1 + R02 * g2
-        ry = R10 * g0 + R11 * g1 + R12 * g2
-        rz = R20 * g0 + R21 * g1 + R22 * g2
-        px, py, pz = obj.position.tolist()
-        self._p_g = p_g = (px + rx, py + ry, pz + rz)
-        vx, vy, vz = obj.velocity.tolist()
-        wx, wy, wzo = obj.omega.tolist()
-        self._v_g = (vx + wy * rz - wzo * ry, vy + wzo * rx - wx * rz, vz + wx * ry - wy * rx)
+        # grasp point: world position p_g = p + R g, velocity v + ω × (R g), and R g
+        self._p_g, self._v_g, (rx, ry, _) = self._grasp_kinematics(obj)
         xr = out.xdot_ref
         xr0, xr1, wz = xr.tolist()
         if self.ct is not None:
             assert J_b is not None
             q_target = self.q_d
             # the grasp point's velocity under the modified reference (x, y, ω_z)
-            ratio = self._torque_step(i, q, dq, J_b, p_g, (xr0 - wz * ry, xr1 + wz * rx), F_b)
+            v_ref = (xr0 - wz * ry, xr1 + wz * rx)
+            ratio = self._torque_step(i, q, dq, J_b, self._p_g, v_ref, F_b)
         else:
             q_target = self.adm.q_cmd
             ratio = self._admittance_step(tau_applied, F_b)
@@ -275,6 +297,16 @@ class RobotStack:
         self._L_je[i] = np.abs(q_target - q).max()
         self._L_on[i] = 1.0
         return ratio
+
+    def _grasp_kinematics(self, obj: Any) -> tuple[tuple[float, ...], ...]:
+        """(p_g, v_g, R g) of the grasp point as 3-tuples of floats: the floats kernel
+        :func:`~da3c_opt.bullet.world.point_kinematics` on the fast path, the public
+        ``ObjectState.world_point`` / ``point_velocity`` on the validated one."""
+        if self.validated:
+            r = (obj.rotation @ self.grasp).tolist()
+            p = obj.world_point(self.grasp).tolist()
+            return tuple(p), tuple(obj.point_velocity(self.grasp).tolist()), tuple(r)
+        return point_kinematics(obj.position, obj.rotation, obj.velocity, obj.omega, self._g)
 
     def finish(self, t: float) -> None:
         """Second phase of the step: integrate the modified reference model and the adaptive
@@ -291,10 +323,12 @@ class RobotStack:
         if not cp.enabled:  # a switched-off robot lets go
             self.F_meas = np.zeros(3)
             return  # the log row stays zero
-        if not self.active or self._L_on[i] == 0.0:
-            self._p_g = tuple(obj.world_point(self.grasp).tolist())
-            self._v_g = tuple(obj.point_velocity(self.grasp).tolist())
-        F = cp.apply_at(self._p_g, self._v_g)
+        if self.validated:
+            F = cp.apply(obj).force
+        else:
+            if not self.active or self._L_on[i] == 0.0:
+                self._p_g, self._v_g, _ = self._grasp_kinematics(obj)
+            F = cp.apply_at(self._p_g, self._v_g)
         self.F_meas = F
         self._L_Fm[i] = F
 
@@ -304,7 +338,7 @@ class RobotStack:
         q: FloatArray,
         dq: FloatArray,
         J_b: FloatArray,
-        p_g: tuple[float, float, float],
+        p_g: tuple[float, ...],
         v_ref: tuple[float, float],
         F_b: FloatArray,
     ) -> float:
@@ -328,15 +362,7 @@ class RobotStack:
         )
         Jp = damped_pinv(J_d, 1e-3)
         if cfg.manipulability_gain > 0 and i % cfg.manipulability_every == 0:
-            self._dq_null_target = _tracking_velocity_step(
-                self.model,
-                self.q_d,
-                xdot_task,
-                self._track_target,
-                self._track_gain,
-                1e-3,
-                self._track_rows,
-            ).dq_null
+            self._dq_null_target = self._null_velocity(xdot_task)
         # blend towards the latest null-space velocity over one update period (a jump would
         # put a spike into q̈_d and hence into the computed torque)
         dq_null = self._dq_null
@@ -344,14 +370,44 @@ class RobotStack:
         # J⁺ ẋ + (I − J⁺J) q̇_N = J⁺ (ẋ − J q̇_N) + q̇_N
         dq_new = Jp @ (xdot_task - J_d @ dq_null) + dq_null
         self.ddq_d = (dq_new - self.dq_d) / self.dt
-        cmd = self.ct._command(q, dq, self.q_d, self.dq_d, self.ddq_d, F_b, J_b)
-        self.pb._apply_torques(cmd.tau)
+        if self.validated:
+            cmd = self.ct.command(q, dq, self.q_d, self.dq_d, self.ddq_d, F_b)
+            self.pb.apply_torques(cmd.tau)
+        else:
+            cmd = self.ct._command(q, dq, self.q_d, self.dq_d, self.ddq_d, F_b, J_b)
+            self.pb._apply_torques(cmd.tau)
         self.q_d = self.q_d + self.dt * dq_new
         self.dq_d = dq_new
         return float(cmd.limit_ratio)
 
+    def _null_velocity(self, xdot_task: FloatArray) -> FloatArray:
+        """The null-space force-manipulability tracking velocity (n,) at q_d."""
+        if self.validated:
+            return tracking_velocity_step(
+                self.model,
+                self.q_d,
+                xdot_task,
+                self.M_target,
+                self.cfg.manipulability_gain,
+                1e-3,
+                (0, 1, 2),
+            ).dq_null
+        return _tracking_velocity_step(
+            self.model,
+            self.q_d,
+            xdot_task,
+            self._track_target,
+            self._track_gain,
+            1e-3,
+            self._track_rows,
+        ).dq_null
+
     def _admittance_step(self, tau_applied: FloatArray, F_b: FloatArray) -> float:
         RT = self._RT
+        if self.validated:
+            cmd = self.adm.step(F_b, RT @ self.F_meas, RT @ np.array(self._v_g))
+            self.pb.position_control(cmd.q_cmd, cmd.dq_cmd)
+            return float((np.abs(tau_applied) / self.model.tau_max).max())
         cmd = self.adm._step(F_b, RT @ self.F_meas, RT @ np.array(self._v_g))
         self.pb._position_control(cmd.q_cmd, cmd.dq_cmd)
         # max_i |τ_i| / τmax_i in floats (same IEEE operations as the NumPy expression)

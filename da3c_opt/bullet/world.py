@@ -20,7 +20,7 @@ import sys
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from types import ModuleType
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -172,6 +172,67 @@ class ObjectState:
         )
 
 
+def point_kinematics(
+    position: Any, rotation: Any, velocity: Any, omega: Any, local: Any
+) -> tuple[tuple[float, ...], ...]:
+    """World position p + R g [m] and velocity v + ω × (R g) [m/s] of the point g = ``local``
+    of a rigid body, and R g [m], as three 3-tuples of floats.
+
+    Args:
+        position, velocity, omega: 3 floats each (world frame) [m], [m/s], [rad/s].
+        rotation: the body's rotation matrix, 9 floats row-major.
+        local: 3 floats, the point in the body's frame [m].
+    """
+    R00, R01, R02, R10, R11, R12, R20, R21, R22 = rotation
+    g0, g1, g2 = local
+    rx = R00 * g0 + R01 * g1 + R02 * g2
+    ry = R10 * g0 + R11 * g1 + R12 * g2
+    rz = R20 * g0 + R21 * g1 + R22 * g2
+    px, py, pz = position
+    vx, vy, vz = velocity
+    wx, wy, wz = omega
+    return (
+        (px + rx, py + ry, pz + rz),
+        (vx + wy * rz - wz * ry, vy + wz * rx - wx * rz, vz + wx * ry - wy * rx),
+        (rx, ry, rz),
+    )
+
+
+class ObjectFloats(NamedTuple):
+    """The measured object state as PyBullet returns it (tuples of floats, world frame).
+
+    Attributes:
+        position: (x, y, z) centre of mass [m].
+        rotation: the rotation matrix, 9 floats row-major.
+        velocity: (vx, vy, vz) [m/s].
+        omega: (ωx, ωy, ωz) [rad/s].
+    """
+
+    position: tuple[float, float, float]
+    rotation: tuple[float, ...]
+    velocity: tuple[float, float, float]
+    omega: tuple[float, float, float]
+
+    @property
+    def yaw(self) -> float:
+        """Rotation about z [rad]."""
+        return math.atan2(self.rotation[3], self.rotation[0])
+
+    def grasp_point(self, local: tuple[float, float, float]) -> tuple[tuple[float, ...], ...]:
+        """:func:`point_kinematics` of the point ``local`` (3 floats, object frame)."""
+        return point_kinematics(self.position, self.rotation, self.velocity, self.omega, local)
+
+    def state(self) -> ObjectState:
+        """The same state as an :class:`ObjectState` of arrays."""
+        return ObjectState(
+            position=np.array(self.position, dtype=float),
+            yaw=self.yaw,
+            rotation=np.array(self.rotation, dtype=float).reshape(3, 3),
+            velocity=np.array(self.velocity, dtype=float),
+            omega=np.array(self.omega, dtype=float),
+        )
+
+
 @dataclass
 class PyBulletWorld:
     """A PyBullet client holding plane, surface and object. Use as a context manager or call
@@ -261,17 +322,15 @@ class PyBulletWorld:
 
     def object_state(self) -> ObjectState:
         """Measured position, yaw and velocity of the object."""
+        return self.object_floats().state()
+
+    def object_floats(self) -> ObjectFloats:
+        """:meth:`object_state` as plain floats (two state reads; for a simulator's 500 Hz
+        loop)."""
         p, c = self._p, self.client
         pos, orn = p.getBasePositionAndOrientation(self.object_id, physicsClientId=c)
         v, w = p.getBaseVelocity(self.object_id, physicsClientId=c)
-        Rf = p.getMatrixFromQuaternion(orn)  # 9 floats, row-major
-        return ObjectState(
-            position=np.array(pos, dtype=float),
-            yaw=math.atan2(Rf[3], Rf[0]),
-            rotation=np.array(Rf, dtype=float).reshape(3, 3),
-            velocity=np.array(v, dtype=float),
-            omega=np.array(w, dtype=float),
-        )
+        return ObjectFloats(pos, p.getMatrixFromQuaternion(orn), v, w)
 
     def contains_local_point(self, local: Any, tol: float = 1e-6) -> bool:
         """True when a point given in the object's frame lies inside or on the box."""
@@ -294,24 +353,25 @@ class PyBulletWorld:
 
         Returns the applied planar wrench (fx, fy, τz) [N, N, N·m]."""
         s = self.object_state() if state is None else state
+        pos, v, w = s.position.tolist(), s.velocity.tolist(), s.omega.tolist()
+        return np.array(self._apply_viscous(pos, v, w))
+
+    def _apply_viscous(
+        self, position: Any, velocity: Any, omega: Any
+    ) -> tuple[float, float, float]:
+        """The kernel of :meth:`apply_viscous_friction` on 3 floats each of the object's
+        position [m], velocity [m/s] and angular velocity [rad/s] (an :class:`ObjectFloats`'
+        fields): applies the force and torque, returns (fx, fy, τz)."""
         cfg = self.config
-        vx, vy, _ = s.velocity.tolist()
-        fx = -cfg.viscous_linear * vx
-        fy = -cfg.viscous_linear * vy
-        tz = -cfg.viscous_angular * float(s.omega[2])
-        p = self._p
+        fx = -cfg.viscous_linear * velocity[0]
+        fy = -cfg.viscous_linear * velocity[1]
+        tz = -cfg.viscous_angular * omega[2]
+        p, c, body = self._p, self.client, self.object_id
         p.applyExternalForce(
-            self.object_id,
-            -1,
-            forceObj=[fx, fy, 0.0],
-            posObj=s.position.tolist(),
-            flags=p.WORLD_FRAME,
-            physicsClientId=self.client,
+            body, -1, [fx, fy, 0.0], list(position), p.WORLD_FRAME, physicsClientId=c
         )
-        p.applyExternalTorque(
-            self.object_id, -1, [0.0, 0.0, tz], flags=p.WORLD_FRAME, physicsClientId=self.client
-        )
-        return np.array([fx, fy, tz])
+        p.applyExternalTorque(body, -1, [0.0, 0.0, tz], p.WORLD_FRAME, physicsClientId=c)
+        return fx, fy, tz
 
     def step(self) -> None:
         """Advance the physics by one step of ``config.dt``."""

@@ -126,6 +126,7 @@ def run_e5(
     config: E5Config | None = None,
     progress: bool = False,
     frame_callback: Callable[[Any, int], None] | None = None,
+    validated: bool = False,
 ) -> E5Result:
     """Run experiment E5 and return its logs and metrics.
 
@@ -134,6 +135,11 @@ def run_e5(
         progress: show a progress bar on stderr.
         frame_callback: called as ``frame_callback(world, step)`` after every step (used to
             render an animation).
+        validated: run every step through the validated public functions (observations,
+            ``max_box``, the tracking law, the robot controllers' and the PyBullet robot's
+            public methods, the coupling's ``apply``, ``object_state``) instead of their
+            kernels: the reference the fast path is tested against (the same logs within
+            1e-9, ``tests/test_e5_fast.py``), slower.
 
     Raises:
         InvalidInputError / UnknownNameError: bad configuration (names the field);
@@ -178,7 +184,7 @@ def run_e5(
     vdes[:] = V_des
     logs: dict[str, dict[str, FloatArray]] = {}
     with PyBulletWorld(cfg.world) as world:
-        members = [RobotStack(s, cfg, world, bus, K) for s in cfg.robots]
+        members = [RobotStack(s, cfg, world, bus, K, validated) for s in cfg.robots]
         world.robots = [m.pb for m in members]
         for m in members:
             logs[m.spec.label] = m.attach_log(T)
@@ -187,8 +193,9 @@ def run_e5(
         c0 = time.process_time()
         for i in range(T):
             t = i * dt
-            obj = world.object_state()
-            xdot_o = obj.planar_velocity
+            obj: Any = world.object_state() if validated else world.object_floats()
+            v, w = obj.velocity, obj.omega
+            xdot_o = np.array((v[0], v[1], w[2]))
             pos[i] = (obj.position[0], obj.position[1], obj.yaw)
             vel[i] = xdot_o
             refs, n_viol = _robots_step(
@@ -198,7 +205,10 @@ def run_e5(
             vref[i] = _mean_reference(refs) if refs else V_des[i]
             for m in members:
                 m.couple(i, obj)
-            world.apply_viscous_friction(obj)
+            if validated:
+                world.apply_viscous_friction(obj)
+            else:
+                world._apply_viscous(obj.position, obj.velocity, obj.omega)
             world.step()
             if frame_callback is not None:
                 frame_callback(world, i)

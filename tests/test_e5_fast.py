@@ -1,0 +1,57 @@
+"""E5's fast path (the stack's kernels, plain-float state reads, trusted observations) equals
+the same configuration run through the validated public functions (``run_e5(...,
+validated=True)``): every log array within 1e-9, the same bus traffic.
+
+Short runs (0.4–0.5 s simulated), with the capability and the null-space tracking recomputed
+often enough that both are exercised several times."""
+
+from __future__ import annotations
+
+from dataclasses import fields, replace
+
+import numpy as np
+import pytest
+
+pytest.importorskip("pybullet")
+
+from da3c_opt.experiments.e5 import E5Config, run_e5  # noqa: E402
+
+TOL = 1e-9
+#: configurations: the built-in scenario (the paper's team and gains), the ability-agnostic
+#: baseline on a lossy bus, and robot C switched off mid-run
+CASES = {
+    "paper": {},
+    "agnostic_lossy_bus": {"aware": False, "bus_drop": 0.3, "seed": 3},
+    "shutdown": {"shutdown": ("C", 0.25)},
+}
+
+
+def _log_arrays(result) -> dict[str, np.ndarray]:
+    out = {k: getattr(result, k) for k in ("position", "velocity", "xdot_ref", "pos_ref")}
+    for rb in result.robots:
+        for f in fields(rb):
+            v = getattr(rb, f.name)
+            if isinstance(v, np.ndarray):
+                out[f"{rb.label}.{f.name}"] = v
+    return out
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_fast_path_equals_validated_path(case):
+    cfg = replace(
+        E5Config(duration=0.4), manipulability_every=10, capability_every=4, **CASES[case]
+    )
+    fast = run_e5(cfg)
+    slow = run_e5(cfg, validated=True)
+    a, b = _log_arrays(fast), _log_arrays(slow)
+    assert a.keys() == b.keys()
+    for key in a:
+        x, y = a[key], b[key]
+        assert x.shape == y.shape, key
+        assert np.all(np.isfinite(x)), key
+        assert np.allclose(x, y, rtol=TOL, atol=TOL), (key, float(np.max(np.abs(x - y))))
+    assert fast.messages == slow.messages and fast.bytes == slow.bytes
+    assert fast.notes == slow.notes
+    # the run does something: the object moves and forces are transmitted
+    assert np.max(np.abs(fast.velocity[:, :2])) > 1e-3
+    assert min(np.max(np.abs(rb.F_measured)) for rb in fast.robots) > 0.1
