@@ -167,7 +167,7 @@ class AdaptationLaw:
     def direction(self, z: FloatArray, ePB: FloatArray) -> FloatArray:
         """g (nz, f) of the paper's part of Θ̇ = −Γ g, for z (nz,), ePB = eᵀ P B̂ (f,):
         z eᵀ P B̂, divided by 1 + κ zᵀz when normalised."""
-        g = np.outer(z, ePB)
+        g = z[:, None] * ePB  # np.outer(z, ePB), without its Python-level wrapper
         if self.kappa > 0.0:
             g = g / (1.0 + self.kappa * float(z @ z))
         return g
@@ -175,7 +175,7 @@ class AdaptationLaw:
     def direction_f(self, deficiency: FloatArray, ePBs: FloatArray) -> FloatArray:
         """g_f (f, d) of K̇_f = −Γ_f g_f (same sign convention as Θ): −ΔF eᵀ P B*, divided by
         1 + κ ΔFᵀΔF when normalised; ΔF (f,) [N], ePBs = eᵀ P B* (d,)."""
-        g = -np.outer(deficiency, ePBs)
+        g = -(deficiency[:, None] * ePBs)  # -np.outer(deficiency, ePBs)
         if self.kappa > 0.0:
             g = g / (1.0 + self.kappa * float(deficiency @ deficiency))
         return g

@@ -42,6 +42,7 @@ Departures from the paper, and choices where it is silent:
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -194,6 +195,7 @@ class AdaptiveController:
                 "delta", f"shape ({f},), got {config.delta.shape}", config.delta
             )
         self._delta = None if config.delta is None else np.array(config.delta, dtype=float)
+        self._delta_l = [] if self._delta is None else self._delta.tolist()
         gains = config.initial_gains or self.default_gains()
         self._theta = np.zeros((self._nz, f))
         self._K_f = np.zeros((f, d))
@@ -337,7 +339,7 @@ class AdaptiveController:
     def _delta_for(self, F_max: FloatArray) -> FloatArray:
         if self._delta is None:
             return self.config.delta_fraction * F_max
-        if (self._delta >= F_max).any():
+        if any(d >= m for d, m in zip(self._delta_l, F_max.tolist(), strict=True)):
             raise InvalidInputError(
                 "delta", f"delta < F_max on every axis (F_max = {F_max.tolist()})", self._delta
             )
@@ -384,6 +386,8 @@ class AdaptiveController:
 
     @staticmethod
     def _check_dt(dt: Any) -> float:
+        if type(dt) is float and 0.0 < dt < math.inf:
+            return dt
         if isinstance(dt, bool) or not isinstance(dt, (float, int, np.floating)):
             raise InvalidInputError("dt", "a positive finite time step [s]", dt)
         if not (np.isfinite(dt) and dt > 0.0):
@@ -402,14 +406,11 @@ class AdaptiveController:
         here only their shapes are checked against this robot (d, f), with ``dt``.
         """
         x, F_ref = self._check_obs(obs)
-        d = self.d
         n_cg = self._n_cg(x)
-        z = np.empty(self._nz)
-        z[:d] = x
-        z[d : 2 * d] = F_ref
-        z[2 * d : 3 * d] = n_cg
-        if self._rbf is not None:
-            z[3 * d :] = self._rbf(x)
+        # z = [ẋ_o, F_t*, N_cg, Φ] (float64: the observation's arrays are)
+        z = np.concatenate(
+            (x, F_ref, n_cg) if self._rbf is None else (x, F_ref, n_cg, self._rbf(x))
+        )
         e = x - self._xref
         theta = self._theta
         step_dt = None
@@ -424,7 +425,7 @@ class AdaptiveController:
         check_force(self.name, float(obs.t), F, None)  # NaN, or |F| >= 1e100
         sat = self._saturate(F, obs)
         if obs.F_max is not None:  # validated by the Observation: beyond 1e3 x F_max is diverged
-            check_force(self.name, float(obs.t), F, np.asarray(obs.F_max, dtype=float))
+            check_force(self.name, float(obs.t), F, obs.F_max)
         message = None
         K_f_new = None
         leaking = self._updater.leaking(float(obs.t))

@@ -44,9 +44,11 @@ def check_force(name: str, t: float, F: np.ndarray, F_max: np.ndarray | None) ->
         DivergenceError: NaN/inf, |F|² >= :data:`ABSURD_FORCE_SQ`, or (with ``F_max``)
             max|F| > :data:`FORCE_FACTOR` × max(F_max).
     """
-    sq = sum(x * x for x in F.tolist())  # Python floats overflow to inf without a warning
-    limit = None if F_max is None else FORCE_FACTOR * float(np.max(F_max))
-    if sq < ABSURD_FORCE_SQ and (limit is None or float(np.max(np.abs(F))) <= limit):
+    Fl = F.tolist()
+    sq = sum(x * x for x in Fl)  # Python floats overflow to inf without a warning
+    limit = None if F_max is None else FORCE_FACTOR * _largest(F_max)
+    # sq finite: no NaN in F, so the largest |F_i| of the floats is NumPy's
+    if sq < ABSURD_FORCE_SQ and (limit is None or max(abs(x) for x in Fl) <= limit):
         return
     bound = f"{FORCE_FACTOR:g} x F_max = {limit:.3g} N" if limit is not None else "1e100 N"
     raise DivergenceError(
@@ -56,6 +58,15 @@ def check_force(name: str, t: float, F: np.ndarray, F_max: np.ndarray | None) ->
         f"{np.array2string(np.asarray(F), precision=3)} beyond {bound} (the adaptive gains "
         "diverged; lower the adaptation gains or the time step)",
     )
+
+
+def _largest(values: np.ndarray) -> float:
+    """``float(np.max(values))`` (NaN when any entry is NaN), in floats for a 1-D array."""
+    if type(values) is np.ndarray and values.ndim == 1 and values.size:
+        vals = values.tolist()
+        if all(v == v for v in vals):  # no NaN: Python's max is NumPy's
+            return float(max(vals))
+    return float(np.max(values))
 
 
 def check_step(dt: float, constraints: Iterable[tuple[str, float, float]], where: str) -> None:
