@@ -25,14 +25,21 @@ def _inv3(A: FloatArray, shift: float = 0.0) -> FloatArray:
     ca = (c1 * a2 - c2 * a1, c2 * a0 - c0 * a2, c0 * a1 - c1 * a0)
     ab = (a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0)
     det = a0 * bc[0] + a1 * bc[1] + a2 * bc[2]
-    # the transpose of the cofactor rows, each entry divided by det
+    # the transpose of the cofactor rows, each entry divided by det (one flat list: NumPy
+    # need not discover a nested shape)
     return np.array(
         [
-            [bc[0] / det, ca[0] / det, ab[0] / det],
-            [bc[1] / det, ca[1] / det, ab[1] / det],
-            [bc[2] / det, ca[2] / det, ab[2] / det],
+            bc[0] / det,
+            ca[0] / det,
+            ab[0] / det,
+            bc[1] / det,
+            ca[1] / det,
+            ab[1] / det,
+            bc[2] / det,
+            ca[2] / det,
+            ab[2] / det,
         ]
-    )
+    ).reshape(3, 3)
 
 
 def damped_pinv(A: FloatArray, damping: float) -> FloatArray:

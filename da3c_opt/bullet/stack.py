@@ -9,6 +9,7 @@ manipulator).
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -294,7 +295,9 @@ class RobotStack:
         self._L_dF[i] = out.deficiency
         self._L_tr[i] = ratio
         self._L_xr[i] = xr
-        self._L_je[i] = np.abs(q_target - q).max()
+        # max_j |q_target,j − q_j| in floats (the NumPy expression's IEEE operations, NaN kept)
+        diffs = [abs(a - b) for a, b in zip(q_target.tolist(), q.tolist(), strict=True)]
+        self._L_je[i] = math.nan if any(d != d for d in diffs) else max(diffs)
         self._L_on[i] = 1.0
         return ratio
 

@@ -82,7 +82,7 @@ from da3c_opt.control.saturation import (
 from da3c_opt.errors import InvalidInputError
 
 
-@dataclass
+@dataclass(slots=True)
 class _Pending:
     output: ControlOutput
     z: FloatArray
@@ -441,7 +441,7 @@ class AdaptiveController:
             )
         else:
             own = self._zero_d
-        out = ControlOutput(
+        out = ControlOutput._trusted(
             t=float(obs.t),
             F_nominal=F,
             F_bar=sat.F_bar,

@@ -232,6 +232,14 @@ class ControlOutput:
     deficiency_wrench: FloatArray
     message: DeficiencyMessage | None = None
 
+    @classmethod
+    def _trusted(cls, **values: Any) -> ControlOutput:
+        """An output built without the dataclass' field-by-field ``__init__`` (the controller's
+        own arrays, every field given by keyword): equal to ``ControlOutput(**values)``."""
+        out = object.__new__(cls)
+        out.__dict__.update(values)
+        return out
+
     @property
     def saturated(self) -> bool:
         """True when ΔF_k ≠ 0."""

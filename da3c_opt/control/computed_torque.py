@@ -20,6 +20,7 @@ natural frequency 4 / 3.5 rad/s and damping ratio 0.025 / 0.014: stable but bare
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -114,6 +115,7 @@ class ComputedTorqueController:
         self.gains = gains
         self.rows = list(robot.rows(rows))
         self._data = robot.model.createData()
+        self._tau_max_l = np.asarray(robot.tau_max, dtype=float).tolist()
 
     def command(
         self, q: Any, dq: Any, q_d: Any, dq_d: Any, ddq_d: Any, F_cmd: Any = None
@@ -154,5 +156,9 @@ class ComputedTorqueController:
         a = ddq_d + self.gains.kp * (q_d - q) + self.gains.kv * (dq_d - dq)
         tau_f = J_rows.T @ F_cmd
         tau = pin.rnea(r.model, self._data, q, dq, a) + tau_f  # rnea returns a new array
-        ratio = float((np.abs(tau) / r.tau_max).max())
+        # max_i |τ_i| / τmax_i in floats (the same IEEE operations as the NumPy expression)
+        tl = tau.tolist()
+        ratio = max(abs(x) / m for x, m in zip(tl, self._tau_max_l, strict=True))
+        if any(x != x for x in tl):  # NaN: reported as NumPy's max would
+            ratio = math.nan
         return TorqueCommand(tau=tau, tau_force=tau_f, acceleration=a, limit_ratio=ratio)
