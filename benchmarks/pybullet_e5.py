@@ -2,7 +2,7 @@
 
     python benchmarks/pybullet_e5.py [--quick] [--json] [--duration S] [--rounds N]
 
-Four loops on the built-in scenario, interleaved round by round (the same load for each):
+Five loops on the built-in scenario, interleaved round by round (the same load for each):
 
 * ``fast``: ``run_e5(config)``, the loop ``da3c demo`` runs (kernels, plain-float state reads);
 * ``validated``: ``run_e5(config, validated=True)``, the same configuration through the
@@ -11,8 +11,12 @@ Four loops on the built-in scenario, interleaved round by round (the same load f
   stepped with the object read and the viscous friction only: no controller, no coupling (the
   robots, unactuated, move under gravity): the floor of any E5 loop in PyBullet;
 * ``engine+coupling``: the same, plus every robot's spring-damper coupling read and applied
-  each step (``SpringDamperCoupling.apply_at``, as the loop does): what is left when the control
-  stack costs nothing.
+  each step (``SpringDamperCoupling.apply_at``, as the loop does);
+* ``engine+coupling+io``: the same, plus every robot's own calls into PyBullet and pinocchio
+  of a step (joint read, the Jacobians, one RNEA, the torque or position command) without the
+  control arithmetic between them: what is left when the controllers, the motion laws and the
+  logs cost nothing (the floor of a compiled control stack that still calls PyBullet and
+  pinocchio from Python).
 
 Real-time factor = simulated time / time of the loop (wall clock and the process's CPU time);
 the median over the rounds is reported. Timings on a shared machine are noisy: the load
@@ -29,13 +33,16 @@ import time
 from dataclasses import replace
 from typing import Any
 
+import numpy as np
+
 from da3c_opt.bullet.world import point_kinematics
 from da3c_opt.experiments.e5 import E5Config, run_e5
 
 
-def engine_loop(cfg: E5Config, coupling: bool) -> tuple[float, float]:
+def engine_loop(cfg: E5Config, coupling: bool, io: bool = False) -> tuple[float, float]:
     """(wall, CPU) real-time factors of the E5 world stepped without a controller (module
-    docstring), with or without the couplings."""
+    docstring), with or without the couplings; ``io`` adds every robot's per-step state read,
+    pinocchio calls and actuation (module docstring)."""
     from da3c_opt.bullet.stack import RobotStack
     from da3c_opt.bullet.world import PyBulletWorld
     from da3c_opt.control.bus import CommunicationBus
@@ -48,6 +55,9 @@ def engine_loop(cfg: E5Config, coupling: bool) -> tuple[float, float]:
         t0, c0 = time.perf_counter(), time.process_time()
         for _ in range(steps):
             obj = world.object_floats()
+            if io:
+                for m in members:
+                    _robot_io(m)
             for cp, g in couplings:
                 p_g, v_g, _ = point_kinematics(
                     obj.position, obj.rotation, obj.velocity, obj.omega, g
@@ -59,13 +69,28 @@ def engine_loop(cfg: E5Config, coupling: bool) -> tuple[float, float]:
     return cfg.duration / max(wall, 1e-9), cfg.duration / max(cpu, 1e-9)
 
 
+def _robot_io(m: Any) -> None:
+    """One robot's PyBullet and pinocchio calls of an E5 step, without the control arithmetic:
+    joint read, J at q (and J, x at q_d for an arm), one RNEA and the torque command (an arm:
+    the RNEA at zero acceleration, which holds it), or the position command (the admittance
+    robot: its start pose)."""
+    q, dq, _ = m.pb.read_state()
+    J = m._kin(m._at_q, q)[0]
+    if m.ct is not None:
+        m._kin(m._at_d, m.q_d)
+        tau = m._rnea(m._mdl, m._data_cap, q, dq, m.ddq_d) + J.T @ np.zeros(3)
+        m.pb._apply_torques(tau)
+    else:
+        m.pb._position_control(m.q0, m.dq_d)
+
+
 def e5_loop(cfg: E5Config, validated: bool) -> tuple[float, float]:
     """(wall, CPU) real-time factors of ``run_e5`` (the loop only, as ``da3c demo`` reports)."""
     res = run_e5(cfg, validated=validated)
     return res.real_time_factor, cfg.duration / max(res.cpu_time, 1e-9)
 
 
-LOOPS = ("fast", "validated", "engine", "engine+coupling")
+LOOPS = ("fast", "validated", "engine", "engine+coupling", "engine+coupling+io")
 
 
 def run(duration: float = 10.0, rounds: int = 3) -> dict[str, Any]:
@@ -77,6 +102,7 @@ def run(duration: float = 10.0, rounds: int = 3) -> dict[str, Any]:
         "validated": lambda: e5_loop(cfg, True),
         "engine": lambda: engine_loop(cfg, False),
         "engine+coupling": lambda: engine_loop(cfg, True),
+        "engine+coupling+io": lambda: engine_loop(cfg, True, io=True),
     }
     samples: dict[str, list[tuple[float, float]]] = {k: [] for k in LOOPS}
     load0 = list(os.getloadavg())

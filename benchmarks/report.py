@@ -15,7 +15,9 @@ numbers are the same as theirs; each script keeps its own command line):
   solvers side by side;
 * ``control`` (``control.py``): one full DA3C controller step per robot;
 * ``sim`` (``control.py``): real-time factor of the numeric team simulator on E2;
-* ``pybullet``: real-time factor of a short DIRECT-mode E5 run (``da3c_opt.experiments.e5.run_e5``).
+* ``pybullet`` (``pybullet_e5.py``): real-time factor of DIRECT-mode E5 runs
+  (``da3c_opt.experiments.e5.run_e5``, the loop ``da3c demo`` runs) against the same run on
+  the validated path and the engine limits (world only; world and couplings).
 
 The result is one table of rows ``metric, ours, peer, ratio, target, met?`` with the machine
 noted (CPU model, cores, load average at start and end, numpy/BLAS). Timings are wall clock on
@@ -52,7 +54,7 @@ TARGETS = {
     "jacobian_ratio": 5.0,  # generated force-manipulability Jacobian vs numeric, times faster
     "step_us": 100.0,  # one controller step, microseconds (upper bound)
     "sim_rtf": 100.0,  # numeric team simulator, times real time
-    "pybullet_rtf": 5.0,  # PyBullet DIRECT-mode E5, times real time
+    "pybullet_rtf": 15.0,  # PyBullet DIRECT-mode E5 (da3c demo), times real time
 }
 
 
@@ -449,42 +451,45 @@ def section_sim(quick: bool) -> tuple[dict[str, Any], list[Row]]:
 
 
 def section_pybullet(quick: bool) -> tuple[dict[str, Any], list[Row]]:
-    """Real-time factor of a short DIRECT-mode E5 run (``da3c_opt.experiments.e5.run_e5``)."""
-    from da3c_opt.experiments.e5 import E5Config, run_e5
+    """``pybullet_e5.py``: E5's real-time factor (the loop ``da3c demo`` runs) against the
+    validated path and the engine limits, interleaved in one run."""
+    import pybullet_e5 as pb5  # benchmarks/pybullet_e5.py
 
-    duration = 2.0 if quick else 10.0
-    cfg = dataclasses.replace(E5Config(), duration=duration)
-    res = run_e5(cfg)
-    out = {
-        "duration_s": duration,
-        "wall_s": res.wall_time,
-        "cpu_s": res.cpu_time,
-        "real_time_factor": res.real_time_factor,
-        "cpu_real_time_factor": duration / max(res.cpu_time, 1e-9),
-        "torque_violations": res.torque_violations,
-    }
+    duration, rounds = (2.0, 1) if quick else (10.0, 3)
+    res = pb5.run(duration, rounds)
     t = TARGETS["pybullet_rtf"]
-    rows = [
-        Row(
-            "pybullet",
-            f"PyBullet E5 team, DIRECT, {duration:g} s, wall clock",
-            "x real time",
-            _fin(out["real_time_factor"]),
-            target=f">= {t:.0f}x",
-            met=_at_least(_fin(out["real_time_factor"]), t),
-            note=f"torque violations {res.torque_violations}",
-        ),
-        Row(
-            "pybullet",
-            f"PyBullet E5 team, DIRECT, {duration:g} s, CPU time",
-            "x real time",
-            _fin(out["cpu_real_time_factor"]),
-            target=f">= {t:.0f}x",
-            met=_at_least(_fin(out["cpu_real_time_factor"]), t),
-            note="CPU time of this process (what an idle machine would give)",
-        ),
-    ]
-    return out, rows
+    fast, val = res["fast"], res["validated"]
+    eng, cpl = res["engine"], res["engine+coupling"]
+    rows: list[Row] = []
+    for clock, key in (("wall clock", "wall_rtf"), ("CPU time", "cpu_rtf")):
+        rows.append(
+            Row(
+                "pybullet",
+                f"E5 team (da3c demo loop), DIRECT, {duration:g} s, {clock}",
+                "x real time",
+                _fin(fast[key]),
+                "the same run on the validated path",
+                _fin(val[key]),
+                _fin(fast[key] / val[key]) if val[key] else None,
+                target=f">= {t:.0f}x",
+                met=_at_least(_fin(fast[key]), t),
+                note=f"median of {rounds}; load {res['load_average_start'][0]:.2f}",
+            )
+        )
+        for name, r in (("world only", eng), ("world + couplings", cpl)):
+            rows.append(
+                Row(
+                    "pybullet",
+                    f"E5 engine limit ({name}, no controller), {clock}",
+                    "x real time",
+                    _fin(r[key]),
+                    "the E5 team loop",
+                    _fin(fast[key]),
+                    _fin(fast[key] / r[key]) if r[key] else None,
+                    note="the share of the limit the full loop reaches (ratio)",
+                )
+            )
+    return res, rows
 
 
 def section_team(quick: bool) -> tuple[dict[str, Any], list[Row]]:

@@ -88,14 +88,18 @@ class RobotStack:
     command), then :meth:`finish` (the controller's second phase with the same instant's
     messages), then :meth:`couple` (the spring-damper force, measured and applied).
 
-    Hot-path notes (same numbers as the straightforward code, to rounding): validation happens
-    once, at construction (the spec, the configuration, the IK); the loop builds its
-    observations with ``Observation._trusted`` and calls the private kernels of the validated
-    public functions (``_max_box``, ``_tracking_velocity_step``, the robot controllers' and
-    PyBullet robot's ``_command``, ``_step``, ``_apply_torques``, ``_position_control``), one
-    pinocchio ``computeFrameJacobian`` per configuration (J and the end-effector placement
-    together), 2-D rotations and grasp-point kinematics in plain floats, and writes its log
-    rows straight into preallocated arrays.
+    Hot-path notes: validation happens once, at construction (the spec, the configuration, the
+    IK); the loop builds its observations with ``Observation._trusted`` and calls the private
+    kernels of the validated public functions (``_max_box``, ``_tracking_velocity_step``, the
+    robot controllers' and PyBullet robot's ``_command``, ``_step``, ``_apply_torques``,
+    ``_position_control``, the coupling's ``apply_at``), one pinocchio ``computeFrameJacobian``
+    per configuration (J and the end-effector placement together), the object state as
+    PyBullet's floats (:class:`~da3c_opt.bullet.world.ObjectFloats`), 2-D rotations and
+    grasp-point kinematics in plain floats, and writes its log rows straight into preallocated
+    arrays. ``validated=True`` calls the public functions instead (``Observation(...)``,
+    ``max_box``, ``tracking_velocity_step``, ``command``, ``step``, ``apply_torques``,
+    ``position_control``, ``SpringDamperCoupling.apply``, :class:`RobotModel`'s kinematics): the
+    reference the fast path is tested against (``tests/test_e5_fast.py``: logs within 1e-9).
     """
 
     def __init__(
@@ -177,6 +181,10 @@ class RobotStack:
         self._box_w = np.ones(2)
         self._data_q = mdl.createData()
         self._data_d = mdl.createData()
+        # (data, the end-effector placement in it): oMf[fid] is a live reference into the
+        # data's placements, fetched once (indexing the vector costs more than the kinematics)
+        self._at_q = (self._data_q, self._data_q.oMf[self._fid])
+        self._at_d = (self._data_d, self._data_d.oMf[self._fid])
         self._data_cap = mdl.createData()
         self._F_kmax: FloatArray | None = None
         self._dq_null = np.zeros(n)
@@ -218,14 +226,15 @@ class RobotStack:
         return self._log
 
     # ---------------------------------------------------------------- kinematics
-    def _kin(self, data: Any, q: FloatArray) -> tuple[FloatArray, FloatArray]:
+    def _kin(self, at: tuple[Any, Any], q: FloatArray) -> tuple[FloatArray, FloatArray]:
         """(J (3, n) world-aligned translation rows, ee position (3,)) in the base frame: one
-        ``computeFrameJacobian`` (forward kinematics + the frame's Jacobian); the validated
-        path asks the :class:`RobotModel`'s public methods."""
+        ``computeFrameJacobian`` (forward kinematics + the frame's Jacobian) into ``at`` =
+        (pinocchio data, its end-effector placement); the validated path asks the
+        :class:`RobotModel`'s public methods."""
         if self.validated:
             return self.model.jacobian(q)[:3], self.model.ee_position(q)
-        J = self._frame_jacobian(self._mdl, data, q, self._fid, self._lwa)
-        return J[:3], data.oMf[self._fid].translation
+        J = self._frame_jacobian(self._mdl, at[0], q, self._fid, self._lwa)
+        return J[:3], at[1].translation
 
     # ---------------------------------------------------------------- per step
     def capability(self, q: FloatArray, dq: FloatArray, J_b: FloatArray) -> FloatArray:
@@ -259,7 +268,7 @@ class RobotStack:
             q, dq, tau_applied = self.pb.read_state()
         update_cap = self._F_kmax is None or i % self.cfg.capability_every == 0
         # the arms need J for Jᵀ F every step; the admittance robot only for its capability
-        J_b = self._kin(self._data_q, q)[0] if (self.ct is not None or update_cap) else None
+        J_b = self._kin(self._at_q, q)[0] if (self.ct is not None or update_cap) else None
         if update_cap:
             assert J_b is not None
             self._F_kmax = self.capability(q, dq, J_b)
@@ -348,7 +357,7 @@ class RobotStack:
         """Desired joint trajectory (damped IK on the grasp point + null-space tracking) and
         the computed torque sent to PyBullet; returns the torque ratio."""
         cfg = self.cfg
-        J_d, x_d = self._kin(self._data_d, self.q_d)
+        J_d, x_d = self._kin(self._at_d, self.q_d)
         # ẋ = Rᵀ v_ref + k (Rᵀ (p_g − base) − x_d), base yaw R: plain floats
         c, s = self._c, self._s
         k = cfg.ik_gain
