@@ -459,34 +459,53 @@ def section_pybullet(quick: bool) -> tuple[dict[str, Any], list[Row]]:
     res = pb5.run(duration, rounds)
     t = TARGETS["pybullet_rtf"]
     fast, val = res["fast"], res["validated"]
-    eng, cpl = res["engine"], res["engine+coupling"]
+    limits = (
+        ("world only", "engine"),
+        ("world + couplings", "engine+coupling"),
+        ("world + couplings + robots' PyBullet/pinocchio calls", "engine+coupling+io"),
+    )
+    load = f"median of {rounds}; load {res['load_average_start'][0]:.2f}"
     rows: list[Row] = []
     for clock, key in (("wall clock", "wall_rtf"), ("CPU time", "cpu_rtf")):
-        rows.append(
-            Row(
-                "pybullet",
+        ours = _fin(fast[key])
+        # (metric, value, peer name, peer value, target, note): the loop against the validated
+        # path, then each engine limit against the loop (ratio: the share of it reached)
+        specs = [
+            (
                 f"E5 team (da3c demo loop), DIRECT, {duration:g} s, {clock}",
-                "x real time",
-                _fin(fast[key]),
+                ours,
                 "the same run on the validated path",
                 _fin(val[key]),
-                _fin(fast[key] / val[key]) if val[key] else None,
-                target=f">= {t:.0f}x",
-                met=_at_least(_fin(fast[key]), t),
-                note=f"median of {rounds}; load {res['load_average_start'][0]:.2f}",
+                f">= {t:.0f}x",
+                load,
+            ),
+        ] + [
+            (
+                f"E5 engine limit ({name}, no controller), {clock}",
+                _fin(res[k][key]),
+                "the E5 team loop",
+                ours,
+                "",
+                "ratio: the share of this limit the loop reaches",
             )
-        )
-        for name, r in (("world only", eng), ("world + couplings", cpl)):
+            for name, k in limits
+        ]
+        for metric, value, peer_name, peer, target, note in specs:
+            ratio = value / peer if value is not None and peer else None
+            if target == "":  # a limit row: the loop's share of the limit
+                ratio = peer / value if value and peer is not None else None
             rows.append(
                 Row(
                     "pybullet",
-                    f"E5 engine limit ({name}, no controller), {clock}",
+                    metric,
                     "x real time",
-                    _fin(r[key]),
-                    "the E5 team loop",
-                    _fin(fast[key]),
-                    _fin(fast[key] / r[key]) if r[key] else None,
-                    note="the share of the limit the full loop reaches (ratio)",
+                    value,
+                    peer_name,
+                    peer,
+                    ratio,
+                    target=target,
+                    met=_at_least(value, t) if target else None,
+                    note=note,
                 )
             )
     return res, rows
