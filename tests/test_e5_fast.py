@@ -55,3 +55,40 @@ def test_fast_path_equals_validated_path(case):
     # the run does something: the object moves and forces are transmitted
     assert np.max(np.abs(fast.velocity[:, :2])) > 1e-3
     assert min(np.max(np.abs(rb.F_measured)) for rb in fast.robots) > 0.1
+
+
+def test_float_rewrites_keep_numpys_answers():
+    """The loop's float rewrites give NumPy's answer, NaN included: the computed-torque ratio
+    max |τ_i| / τmax_i and the divergence guard's maxima (random and non-finite inputs)."""
+    from da3c_opt.control.computed_torque import ComputedTorqueController, ComputedTorqueGains
+    from da3c_opt.control.guards import FORCE_FACTOR, check_force
+    from da3c_opt.errors import DivergenceError
+    from da3c_opt.robots import load
+
+    rng = np.random.default_rng(7)
+    robot = load("iiwa14")
+    ct = ComputedTorqueController(robot, ComputedTorqueGains.paper())
+    for bad in (False, True):
+        q = robot.q_home + 0.1 * rng.standard_normal(7)
+        dq = rng.standard_normal(7)
+        J = robot.jacobian(q)[:3]
+        if bad:  # one torque NaN, not the first: a plain max() of floats would skip it
+            J[:, 5] = np.nan
+        cmd = ct._command(q, dq, q, dq, np.zeros(7), rng.standard_normal(3), J)
+        expected = float((np.abs(cmd.tau) / robot.tau_max).max())
+        if bad:
+            assert np.isnan(expected) and np.isnan(cmd.limit_ratio)
+        else:
+            assert cmd.limit_ratio == expected
+    for _ in range(200):
+        F = rng.standard_normal(2) * 10.0 ** rng.uniform(-2, 5)
+        F_max = np.abs(rng.standard_normal(2)) * 10.0 ** rng.uniform(-2, 2) + 1e-3
+        diverged = float(np.max(np.abs(F))) > FORCE_FACTOR * float(np.max(F_max))
+        try:
+            check_force("A", 0.0, F, F_max)
+            raised = False
+        except DivergenceError:
+            raised = True
+        assert raised == diverged
+    with pytest.raises(DivergenceError):  # a NaN limit: NumPy's max is NaN, nothing passes
+        check_force("A", 0.0, np.array([1.0, 1.0]), np.array([10.0, np.nan]))
