@@ -47,6 +47,7 @@ import casadi as ca
 
 from da3c_opt.control.object_model import planar_rk4_step
 from da3c_opt.errors import InvalidInputError
+from da3c_opt.symbolic.polytope_step import polytope_param_sizes, saturate_polytope
 
 D = 3  # planar state dimension (v_x, v_y, ω)
 F = 2  # planar force dimension
@@ -63,6 +64,8 @@ class TeamStepLayout:
     rbf_input: tuple[int, ...]
     rbf_bias: bool
     aware: bool
+    #: p > 0: polytope saturation on p facets (:mod:`da3c_opt.symbolic.polytope_step`); 0: box
+    n_facets: int = 0
 
     def __post_init__(self) -> None:
         if isinstance(self.n_robots, bool) or not isinstance(self.n_robots, int):
@@ -73,6 +76,10 @@ class TeamStepLayout:
             raise InvalidInputError(
                 "rbf_input", f"indices into the ({D},) velocity", self.rbf_input
             )
+        if isinstance(self.n_facets, bool) or not isinstance(self.n_facets, int):
+            raise InvalidInputError("n_facets", "a number of facets >= 0", self.n_facets)
+        if self.n_facets < 0:
+            raise InvalidInputError("n_facets", "a number of facets >= 0", self.n_facets)
 
     @property
     def n_features(self) -> int:
@@ -100,7 +107,7 @@ class TeamStepLayout:
 
     def robot_param_sizes(self) -> dict[str, int]:
         q = len(self.rbf_input)
-        return {
+        sizes = {
             "on": 1,
             "F_max": F,
             "F_delta": F,
@@ -116,6 +123,9 @@ class TeamStepLayout:
             "centres": self.n_centres * q,
             "inv2s2": self.n_centres,
         }
+        if self.n_facets:
+            sizes.update(polytope_param_sizes(self.n_facets))
+        return sizes
 
     @property
     def robot_params(self) -> int:
@@ -220,6 +230,8 @@ def _robot_step(
     else:
         bar = list(Fk)
     app = [ca.fmin(ca.fmax(bar[j], -Fmax[j]), Fmax[j]) for j in range(F)]
+    if layout.n_facets:  # polytope saturation instead of the box (the box terms go unused)
+        bar, app = saturate_polytope(p, ps, Fk, layout.n_facets, layout.aware)
     dF = [app[j] - Fk[j] for j in range(F)]
     sat = ca.logic_or(dF[0] != 0.0, dF[1] != 0.0) if layout.aware else ca.SX(0.0)
     if layout.aware:
@@ -344,8 +356,9 @@ def build_chunk(layout: TeamStepLayout, n: int) -> ca.Function:
         x_next, y = step(xk, U[:, i], p)
         xk = x_next if i == 0 else ca.if_else(i < n_used, x_next, xk)
         ys.append(y)
+    poly = f"_p{layout.n_facets}" if layout.n_facets else ""
     return ca.Function(
-        f"da3c_team_chunk_{layout.n_robots}_{layout.n_features}_{int(layout.aware)}_{n}",
+        f"da3c_team_chunk_{layout.n_robots}_{layout.n_features}_{int(layout.aware)}_{n}{poly}",
         [x0, U, p, n_used],
         [xk, ca.horzcat(*ys)],
         ["x0", "U", "p", "n_used"],

@@ -32,6 +32,7 @@ import numpy as np
 from da3c_opt._validate import FloatArray
 from da3c_opt.control.guards import ABSURD_FORCE_SQ, FORCE_FACTOR, check_force
 from da3c_opt.errors import InvalidInputError
+from da3c_opt.team.generated_polytope import check_projections, fill_polytope_params, n_facets
 from da3c_opt.team.logs import TeamLogs, TeamRun, apply_due_events
 from da3c_opt.team.scenario import BusSpec, Scenario
 from da3c_opt.team.setup import TeamSetup, build_setup
@@ -52,8 +53,6 @@ def applicable(
         return "arms (their capability changes with the configuration)"
     if sc.team.F_max is None:
         return "no fixed force limits"
-    if (saturation or sc.controller.saturation) != "box":
-        return "polytope saturation"
     b = sc.bus if bus is None else bus
     if b.drop != 0.0 or b.delay != 0.0:
         return "a lossy or delayed bus"
@@ -185,6 +184,7 @@ def _layout(setup: TeamSetup) -> Any:
         rbf_input=(0, 1, 2) if rbf is None or rbf.input_indices is None else rbf.input_indices,
         rbf_bias=True if rbf is None else bool(rbf.bias),
         aware=setup.aware,
+        n_facets=n_facets(setup),
     )
 
 
@@ -312,6 +312,8 @@ def run_generated(
         ev_i = apply_due_events(events, ev_i, k * setup.dt, setup.plant, names, scale, on)
         F_lim = setup.F_lim0 * scale[:, None]
         _chunk_params(setup, pslices, p_in, F_lim, on)
+        if layout.n_facets:
+            fill_polytope_params(setup, pslices, p_in, F_lim, scale, on)
         n = _chunk_length(setup, k, chunk, ev_i)
         U_in[: 3 * n] = setup.ref.F_ref[k : k + n].ravel()
         n_in[0] = float(n)
@@ -319,6 +321,8 @@ def run_generated(
         Yn = Y[:n]
         R = Yn[:, 6:].reshape(n, K, ROBOT_OUT)
         _check_forces(R, on, names, F_lim, k, setup.dt)
+        if layout.n_facets:
+            check_projections(R, on)
         sl = slice(k, k + n)
         _store_chunk(logs, sl, Yn, R, on, last_ref)
         logs.F_max[sl] = F_lim

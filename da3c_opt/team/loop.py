@@ -32,6 +32,7 @@ import numpy as np
 
 from da3c_opt._validate import FloatArray
 from da3c_opt.errors import Da3cError, InfeasibleError, InvalidInputError
+from da3c_opt.team.force_sets import force_set, torque_force_set
 from da3c_opt.team.generated import ENGINES, applicable, simulate_generated
 from da3c_opt.team.logs import TeamLogs, TeamRun, apply_due_events
 from da3c_opt.team.scenario import BusSpec, Scenario
@@ -118,20 +119,6 @@ class ProgressHook(TeamHooks):
         self.bar.close()
 
 
-def _force_set(
-    setup: TeamSetup, samples: Any, j: int, F_lim: FloatArray, scale: FloatArray
-) -> tuple[FloatArray, FloatArray]:
-    """H-rep (A, b) of robot j's current force set: its arm's polytope, its fixed set, or the
-    box |F| <= F_lim_j."""
-    if samples is not None:
-        s = samples[j]
-        return torque_force_set(s.J, s.tau_max, s.bias, scale[j])
-    if setup.force_sets is not None:
-        return setup.force_sets[j].polytope(scale[j])
-    eye = np.eye(F_lim.shape[1])
-    return np.vstack([eye, -eye]), np.concatenate([F_lim[j], F_lim[j]])
-
-
 def _store_state(
     logs: TeamLogs, k: int, pose: FloatArray, xdot: FloatArray, F_lim: FloatArray, on: Any
 ) -> None:
@@ -213,7 +200,7 @@ def run(setup: TeamSetup, hooks: Sequence[TeamHooks] = ()) -> TeamRun:
                 logs.xdot_ref[k, j] = last_ref[j]
                 continue
             if want_sets:
-                sets[j] = _force_set(setup, samples, j, F_lim, scale)
+                sets[j] = force_set(setup, samples, j, F_lim, scale)
             idx.append(j)
             obs_list.append(
                 Observation._trusted(
@@ -315,16 +302,6 @@ def simulate(
         sc, variant, duration=dur, aware=aware, saturation=saturation, bus=bus, optimise=optimise
     )
     return run(setup, [*hooks, *([ProgressHook(setup)] if progress else [])])
-
-
-def torque_force_set(
-    J: FloatArray, tau_max: FloatArray, bias: FloatArray, scale: float = 1.0
-) -> tuple[FloatArray, FloatArray]:
-    """H-rep (A, b) of the force set −τmax <= bias + Jᵀ F <= τmax (``eqn:dynamics_constraint``):
-    A = [Jᵀ; −Jᵀ], b = [τmax − bias; τmax + bias], shrunk about F = 0 by ``scale`` (a
-    force-limit ``scale`` event). J: (2, n), tau_max, bias: (n,) [N m]."""
-    JT = J.T
-    return np.vstack([JT, -JT]), scale * np.concatenate([tau_max - bias, tau_max + bias])
 
 
 __all__ = ["ENGINES", "ProgressHook", "TeamHooks", "run", "simulate", "torque_force_set"]
