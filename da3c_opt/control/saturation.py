@@ -392,12 +392,22 @@ def _project(
 
 def _pull_inside(A: FloatArray, b: FloatArray, y: FloatArray, shrink: float) -> FloatArray:
     """y scaled by ``shrink`` (< 1, from min b_i / a_i·y) and, if rounding still leaves a row
-    1 ulp outside, by a few more ulps: A y <= b then holds exactly in float arithmetic."""
+    1 ulp outside, by a few more ulps: A y <= b then holds exactly in float arithmetic (for
+    m = 2 as :func:`_inside_2d` evaluates it, like every other test of the 2-D path)."""
+    planar = y.shape[0] == 2
     for k in range(8):
         z = y * (shrink * (1.0 - 4e-16 * k))
-        if (A @ z <= b).all():
+        if _inside_2d(A, b, z) if planar else (A @ z <= b).all():
             return z
     return y * (shrink * (1.0 - 1e-12))
+
+
+def _inside_2d(A: FloatArray, b: FloatArray, z: FloatArray) -> bool:
+    """A z <= b for m = 2 with each row evaluated as a0 z0 + a1 z1 in plain floats (A @ z
+    rounds as the BLAS kernel does, e.g. with a fused multiply-add, which varies by machine
+    and which the generated code of :mod:`da3c_opt.symbolic.polytope_step` cannot follow)."""
+    z0, z1 = float(z[0]), float(z[1])
+    return all(a0 * z0 + a1 * z1 <= bi for (a0, a1), bi in zip(A.tolist(), b.tolist(), strict=True))
 
 
 def check_polytope(A: Any, b: Any, f: int | None = None) -> tuple[FloatArray, FloatArray]:
@@ -462,7 +472,7 @@ def _mu_polytope(
     mu: float,
     hints: tuple[list[tuple[int, ...]], list[tuple[int, ...]]] | None = None,
 ) -> SaturationResult:
-    if (A @ F <= b_delta).all():
+    if _inside_2d(A, b_delta, F) if F.shape[0] == 2 else (A @ F <= b_delta).all():
         zero = np.zeros_like(F)
         return SaturationResult(F, F, zero, False)
     h_delta, h_full = hints if hints is not None else (None, None)
