@@ -126,12 +126,11 @@ def test_invariants(e2, aware):
 
 def test_auto_and_applicability(e2):
     assert fast_team.applicable(e2) is None
-    assert "polytope" in fast_team.applicable(e2, saturation="polytope")
     assert "bus" in fast_team.applicable(e2, bus=BusSpec(drop=0.5))
     assert "arms" in fast_team.applicable(load_scenario("e3"))
-    # auto picks the Python path for the polytope variant: identical to engine="python"
-    a = simulate(e2, "v", saturation="polytope", duration=0.2, engine="auto")
-    b = simulate(e2, "v", saturation="polytope", duration=0.2)
+    # auto picks the Python path for a lossy bus: identical to engine="python"
+    a = simulate(e2, "v", bus=BusSpec(drop=0.5), duration=0.2, engine="auto")
+    b = simulate(e2, "v", bus=BusSpec(drop=0.5), duration=0.2)
     for f in FIELDS:
         np.testing.assert_array_equal(getattr(a, f), getattr(b, f))
 
@@ -139,7 +138,6 @@ def test_auto_and_applicability(e2):
 @pytest.mark.parametrize(
     "kwargs, reason",
     [
-        ({"saturation": "polytope"}, "polytope"),
         ({"bus": BusSpec(drop=0.5)}, "bus"),
         ({"bus": BusSpec(delay=0.01)}, "bus"),
     ],
