@@ -77,10 +77,11 @@ def test_e2_polytope_generated_equals_python(e2, aware):
 
 
 @pytest.mark.parametrize("aware", [True, False], ids=["aware", "agnostic"])
-def test_e2_polytope_interpreted_equals_python(e2, aware):
-    py = simulate(e2, "v", aware=aware, saturation="polytope", duration=0.3)
-    cas = simulate(e2, "v", aware=aware, saturation="polytope", duration=0.3, engine="casadi")
+def test_e4_polytope_interpreted_equals_python(e4_short, aware):
+    py = simulate(e4_short, "v", aware=aware, saturation="polytope")
+    cas = simulate(e4_short, "v", aware=aware, saturation="polytope", engine="casadi")
     assert_same_run(cas, py)
+    assert np.abs(py.deficiency).max() > 0.05  # saturated
 
 
 @pytest.mark.parametrize("aware", [True, False], ids=["aware", "agnostic"])
