@@ -71,25 +71,41 @@ def _select(cands: Sequence[tuple[Any, Vec]], last: Vec) -> Vec:
     return out
 
 
-def _candidates(rows: Sequence[Vec], b: Sequence[Any], x: Vec, tol: Any) -> list[tuple[Any, Vec]]:
-    """The KKT candidates of ``_project_2d`` in its order, each with its acceptance condition
-    (enabled in that order by the violated set, λ >= −tol, feasible within tol)."""
-    p = len(rows)
-    btol = [bi + tol for bi in b]
-    ntol = -tol
-
-    def feasible(y: Vec) -> Any:
-        return _all([_dot(a, y) <= bt for a, bt in zip(rows, btol, strict=True)])
-
-    r = [_dot(a, x) - bi for a, bi in zip(rows, b, strict=True)]
-    viol = [ri > 0.0 for ri in r]
+def _facets(A: Any, b: Any, x: Any, p: int) -> tuple[list[Vec], Vec, Vec, Vec, Vec]:
+    """Rows (a0, a1) of A, b, x as lists, residuals r_i = a_i·x − b_i and |a_i|²."""
+    rows = [[A[F * i], A[F * i + 1]] for i in range(p)]
+    bl = [b[i] for i in range(p)]
+    xl = [x[0], x[1]]
+    r = [_dot(a, xl) - bi for a, bi in zip(rows, bl, strict=True)]
     g = [a[0] * a[0] + a[1] * a[1] for a in rows]
-    out: list[tuple[Any, Vec]] = []
-    for i, a in enumerate(rows):  # projections onto the violated facet lines
+    return rows, bl, xl, r, g
+
+
+def _feasible(rows: Sequence[Vec], b: Sequence[Any], y: Vec, tol: Any) -> Any:
+    """a_i·y <= b_i + tol on every row (``_project_2d``'s ``feasible``)."""
+    return _all([_dot(a, y) <= bi + tol for a, bi in zip(rows, b, strict=True)])
+
+
+def _singles(rows: Sequence[Vec], b: Vec, x: Vec, r: Vec, g: Vec, tol: Any) -> list[Any]:
+    """The projections onto the violated facet lines (λ = r_i / |a_i|² > 0), in facet order,
+    each with its acceptance condition."""
+    out = []
+    for i, a in enumerate(rows):
         lam = r[i] / g[i]
         y = [x[0] - lam * a[0], x[1] - lam * a[1]]
-        out.append((ca.logic_and(viol[i], feasible(y)), y))
-    for i, a in enumerate(rows):  # vertices: i violated, each pair visited once
+        out.append((ca.logic_and(r[i] > 0.0, _feasible(rows, b, y, tol)), y))
+    return out
+
+
+def _pairs(rows: Sequence[Vec], b: Vec, x: Vec, r: Vec, g: Vec, tol: Any) -> list[Any]:
+    """The vertices of a violated facet i with each other facet j in ``_project_2d``'s order
+    (i ascending, j ascending; a pair of two violated facets once, at the smaller i), each with
+    its acceptance condition (Gram determinant above 1e-12 |a_i|² |a_j|², λ >= −tol,
+    feasible)."""
+    ntol = -tol
+    viol = [ri > 0.0 for ri in r]
+    out = []
+    for i, a in enumerate(rows):
         for j, c in enumerate(rows):
             if j == i:
                 continue
@@ -101,58 +117,73 @@ def _candidates(rows: Sequence[Vec], b: Sequence[Any], x: Vec, tol: Any) -> list
             li = (g[j] * r[i] - gij * r[j]) / det
             lj = (g[i] * r[j] - gij * r[i]) / det
             y = [x[0] - li * a[0] - lj * c[0], x[1] - li * a[1] - lj * c[1]]
-            ok = _all([on, good, li >= ntol, lj >= ntol, feasible(y)])
-            out.append((ok, y))
-    assert len(out) == p * p
+            out.append((_all([on, good, li >= ntol, lj >= ntol, _feasible(rows, b, y, tol)]), y))
     return out
 
 
-def _pull_inside(rows: Sequence[Vec], b: Sequence[Any], y: Vec) -> Vec:
-    """y, or y scaled into {A y <= b} exactly in float arithmetic (``_project_polygon``'s last
-    step and ``saturation._pull_inside``)."""
-    shrink: Any = ca.SX(1.0)
-    for a, bi in zip(rows, b, strict=True):
-        ay = _dot(a, y)
-        shrink = ca.if_else(ay > bi, ca.fmin(shrink, bi / ay), shrink)
-    cands = []
-    for c in PULL_FACTORS:
-        s = shrink * c
-        z = [y[0] * s, y[1] * s]
-        cands.append((_all([_dot(a, z) <= bi for a, bi in zip(rows, b, strict=True)]), z))
-    s_last = shrink * PULL_LAST
-    pulled = _select(cands, [y[0] * s_last, y[1] * s_last])
-    keep = shrink == 1.0
-    return [ca.if_else(keep, y[i], pulled[i]) for i in range(F)]
+def _branch(name: str, args: list[Any], if_zero: Any, otherwise: Any) -> ca.Function:
+    """``(c, *args) -> if_zero if c == 0 else otherwise``: a real branch in the generated C
+    (``Function.conditional``: only the chosen side runs), in a function that is called, not
+    inlined (``never_inline``), so its C is emitted once however often a step calls it."""
+    f0 = ca.Function(f"{name}_0", args, [if_zero])
+    f1 = ca.Function(f"{name}_1", args, [otherwise])
+    sw = ca.Function.conditional(f"{name}_switch", [f0], f1)
+    margs = [ca.MX.sym("c"), *(ca.MX.sym(f"a{i}", a.sparsity()) for i, a in enumerate(args))]
+    return ca.Function(name, margs, [sw(*margs)], {"never_inline": True})
 
 
 @cache
-def _projection_call(n_facets: int) -> ca.Function:
-    """``(inside, A, b, x, tol_b, tol_a) -> y``: the candidates and the pull inside when
-    ``inside`` is 0, y = x else — a branch (``Function.conditional``) in the generated C, so
-    the ~10² operations of the candidates run only for points outside; never inlined, so the
-    C holds them once however many projections a step makes."""
-    p = n_facets
-    A = ca.SX.sym("A", F * p)
-    b = ca.SX.sym("b", p)
-    x = ca.SX.sym("x", F)
-    tol_b = ca.SX.sym("tol_b")
-    tol_a = ca.SX.sym("tol_a")
-    rows = [[A[F * i], A[F * i + 1]] for i in range(p)]
-    bl = [b[i] for i in range(p)]
-    xl = [x[0], x[1]]
-    tol = tol_b + tol_a * ca.fmax(ca.fabs(x[0]), ca.fabs(x[1]))
+def _pair_stage(p: int) -> ca.Function:
+    """``(found, A, b, x, tol, y_single) -> y``: the first accepted vertex (NaN if none) when
+    no single was accepted (``found`` = 0), else y_single."""
+    A, b, x = ca.SX.sym("A", F * p), ca.SX.sym("b", p), ca.SX.sym("x", F)
+    tol, y1 = ca.SX.sym("tol"), ca.SX.sym("y", F)
+    rows, bl, xl, r, g = _facets(A, b, x, p)
     nan = ca.SX(float("nan"))
-    y = _pull_inside(rows, bl, _select(_candidates(rows, bl, xl, tol), [nan, nan]))
-    args = [A, b, x, tol_b, tol_a]
-    outside = ca.Function(f"da3c_polygon_project_{p}", args, [ca.vertcat(*y)])
-    inside = ca.Function(f"da3c_polygon_inside_{p}", args, [x])
-    branch = ca.Function.conditional(f"da3c_polygon_branch_{p}", [outside], inside)
-    names = ("A", "b", "x", "tol_b", "tol_a")
-    margs = [
-        ca.MX.sym("inside"),
-        *(ca.MX.sym(n, a.numel()) for n, a in zip(names, args, strict=True)),
-    ]
-    return ca.Function(f"da3c_polygon_{p}", margs, [branch(*margs)], {"never_inline": True})
+    y = ca.vertcat(*_select(_pairs(rows, bl, xl, r, g, tol), [nan, nan]))
+    return _branch(f"da3c_polygon_vertex_{p}", [A, b, x, tol, y1], y, y1)
+
+
+@cache
+def _pull_stage(p: int) -> ca.Function:
+    """``(keep, A, b, y, shrink) -> z``: ``saturation._pull_inside`` (y scaled by shrink, then
+    by 4 more ulps at a time until every a_i·z <= b_i) unless ``keep`` (shrink = 1: z = y)."""
+    A, b, y, shrink = ca.SX.sym("A", F * p), ca.SX.sym("b", p), ca.SX.sym("y", F), ca.SX.sym("s")
+    rows, bl, yl, _, _ = _facets(A, b, y, p)
+    cands = []
+    for c in PULL_FACTORS:
+        s = shrink * c
+        z = [yl[0] * s, yl[1] * s]
+        cands.append((_all([_dot(a, z) <= bi for a, bi in zip(rows, bl, strict=True)]), z))
+    s_last = shrink * PULL_LAST
+    pulled = ca.vertcat(*_select(cands, [yl[0] * s_last, yl[1] * s_last]))
+    return _branch(f"da3c_polygon_pull_{p}", [A, b, y, shrink], pulled, y)
+
+
+@cache
+def _projection_call(p: int) -> ca.Function:
+    """``(inside, A, b, x, tol_b, tol_a) -> y``: y = x when ``inside``, else the first
+    accepted candidate (singles, then :func:`_pair_stage`) pulled inside (:func:`_pull_stage`)
+    — ``_project_polygon``'s early returns as branches, so a point inside costs a test and a
+    point projected onto a facet does not evaluate the p (p − 1) vertex candidates."""
+    A, b, x = ca.SX.sym("A", F * p), ca.SX.sym("b", p), ca.SX.sym("x", F)
+    tol_b, tol_a = ca.SX.sym("tol_b"), ca.SX.sym("tol_a")
+    rows, bl, xl, r, g = _facets(A, b, x, p)
+    tol = tol_b + tol_a * ca.fmax(ca.fabs(x[0]), ca.fabs(x[1]))
+    singles = _singles(rows, bl, xl, r, g, tol)
+    found = singles[0][0]
+    for ok, _ in singles[1:]:
+        found = ca.logic_or(found, ok)
+    nan = ca.SX(float("nan"))
+    y1 = ca.vertcat(*_select(singles, [nan, nan]))
+    y = _pair_stage(p)(found, A, b, x, tol, y1)
+    yl = [y[0], y[1]]
+    shrink: Any = ca.SX(1.0)
+    for a, bi in zip(rows, bl, strict=True):
+        ay = _dot(a, yl)
+        shrink = ca.if_else(ay > bi, ca.fmin(shrink, bi / ay), shrink)
+    z = _pull_stage(p)(shrink == 1.0, A, b, y, shrink)
+    return _branch(f"da3c_polygon_{p}", [A, b, x, tol_b, tol_a], z, x)
 
 
 def project_polygon(rows: Sequence[Vec], b: Sequence[Any], x: Vec, tol_b: Any, tol_a: Any) -> Vec:

@@ -7,8 +7,9 @@ One step at t_k (the same operations, in the same order, as the Python path of
    z = [ẋ_o, F_t*, N_cg = 0, Φ(ẋ_o)], e = ẋ_o − ẋ_o*_k, the semi-implicit gains
    Θ⁺ = Θ − dt Γ z (eᵀ P B̂_k) (``eqn:adaptive_law``), F_k = zᵀ Θ⁺ (``eqn:actual_model``), the
    µ-modification and deficiency of Appendix A per axis (``sec:mu_modification``; the
-   ability-agnostic baseline clips to ±F_max instead), K_f⁺ = K_f + dt Γ_f ΔF_k (eᵀ P B*) when
-   saturated, and its broadcast K_f⁺ᵀ ΔF_k;
+   ability-agnostic baseline clips to ±F_max instead; with ``n_facets`` > 0 both against the
+   robot's polygon instead, :mod:`da3c_opt.symbolic.polytope_step`), K_f⁺ = K_f + dt Γ_f ΔF_k
+   (eᵀ P B*) when saturated, and its broadcast K_f⁺ᵀ ΔF_k;
 2. every robot advances its copy of the modified reference (``eqn:modified reference model``,
    forward Euler) with F_t* + its own term + the other active robots' terms, in robot order
    (the order in which the bus delivers them);

@@ -5,8 +5,10 @@ saturation (Appendix A µ-modification and deficiency, or the agnostic clipping)
 zero-delay bus (the two-phase exchange of :func:`da3c_opt.control.exchange.step_team`), the RBF
 term, the semi-implicit adaptive laws of :mod:`da3c_opt.control.adaptive` without leakage, and
 the RK4 plant of :mod:`da3c_opt.team.plant`; events (mass, inertia, friction, force-limit scale,
-robot off) are applied between chunks. Anything else — polytope saturation, a lossy or delayed
-bus, arms (E3) — stays on the Python path (:func:`applicable` says why).
+robot off) are applied between chunks; the polytope saturation on fixed force sets
+(:mod:`da3c_opt.symbolic.polytope_step`, parameters from :mod:`da3c_opt.team.generated_polytope`).
+Anything else — a lossy or delayed bus, arms (E3) — stays on the Python path
+(:func:`applicable` says why).
 
 The controllers are built exactly as the Python path builds them
 (:func:`da3c_opt.team.controllers.make_controller`) and their initial gains, reference state and
