@@ -184,6 +184,8 @@ def _points(rng, A, b):
             nrm = A[i] / np.linalg.norm(A[i])
             P += [m, m + 1e-10 * s * nrm, m - 1e-10 * s * nrm, m + 0.3 * s * nrm]
     P += list(rng.normal(size=(6, 2)) * 3 * s)
+    # far away, where the 1e-12 max|A| max|x| part of the tolerance covers the rounding
+    P += [V[0] * 1e9, V[-1] * 1e11 + rng.normal(size=2) * 1e9 * s]
     return P
 
 
@@ -223,12 +225,64 @@ def test_symbolic_projection_equals_python_path_and_qp():
                 assert np.array_equal(y, x)
             else:
                 n_out += 1
-            if i % 8 == 0:  # an independent solver on an eighth of the points
+            if i % 8 == 0 and np.abs(x).max() < 1e4:  # a QP on an eighth (not the far ones)
                 scale = 1.0 + float(np.abs(x).max())
                 assert np.abs(y - qp(x)).max() <= 1e-6 * scale
                 n_qp += 1
             n += 1
     assert n > 500 and n_out > 200 and n_qp > 60
+
+
+def _saturation_function(p, aware):
+    """(F, A, b_safe, b_delta, tols, µ) -> (F̄, applied) of :func:`saturate_polytope`."""
+    import casadi as ca
+
+    from da3c_opt.symbolic.polytope_step import polytope_param_sizes, saturate_polytope
+
+    sizes = {**polytope_param_sizes(p), "mu": 1}
+    ps, o = {}, 0
+    for key, n in sizes.items():
+        ps[key] = slice(o, o + n)
+        o += n
+    par, Fk = ca.SX.sym("p", o), ca.SX.sym("F", 2)
+    bar, app = saturate_polytope(par, ps, [Fk[0], Fk[1]], p, aware)
+    f = ca.Function("sat", [Fk, par], [ca.vertcat(*bar), ca.vertcat(*app)])
+
+    def call(F, A, b_safe, b_delta, tols, mu):
+        out = f(F, np.concatenate([A.ravel(), b_safe, b_delta, tols, [mu]]))
+        return tuple(np.array(v).ravel() for v in out)
+
+    return call
+
+
+def test_symbolic_saturation_equals_python_path():
+    """µ-modification and clipping on the polygon, bit for bit against ``_mu_polytope`` and
+    ``_clip_polytope`` (inside P_δ, between P_δ and P, outside P)."""
+    from da3c_opt.control.saturation import _clip_polytope, _mu_polytope, _safe
+
+    rng = np.random.default_rng(2)
+    funcs = {}
+    n_band = 0
+    for A, b in _polygons(rng):
+        p = len(b)
+        if p not in funcs:
+            funcs[p] = (_saturation_function(p, True), _saturation_function(p, False))
+        aware, agnostic = funcs[p]
+        delta = 0.1 * np.full(2, float((b / np.abs(A).sum(axis=1)).min()))
+        b_safe, b_delta = _safe(b), b - np.abs(A) @ delta
+        tols = np.array([_tol_b(b_safe), _tol_b(b_delta), 1e-12 * float(np.abs(A).max())])
+        mu = float(rng.uniform(0.2, 3.0))
+        for x in _points(rng, A, b):
+            want = _mu_polytope(x, A, b, b_delta, mu)
+            got = aware(x, A, b_safe, b_delta, tols, mu)
+            np.testing.assert_array_equal(got[0], want.F_bar)
+            np.testing.assert_array_equal(got[1], want.F_applied)
+            want = _clip_polytope(x, A, b)
+            got = agnostic(x, A, b_safe, b_delta, tols, mu)
+            np.testing.assert_array_equal(got[0], want.F_bar)
+            np.testing.assert_array_equal(got[1], want.F_applied)
+            n_band += bool(np.all(A @ x < b) and np.any(A @ x > b_delta))
+    assert n_band > 50
 
 
 def test_compiled_projection_equals_python_path():
