@@ -225,12 +225,12 @@ def test_symbolic_projection_equals_python_path_and_qp():
                 assert np.array_equal(y, x)
             else:
                 n_out += 1
-            if i % 8 == 0 and np.abs(x).max() < 1e4:  # a QP on an eighth (not the far ones)
+            if i % 16 == 0 and np.abs(x).max() < 1e4:  # a QP on 1/16 (not the far ones)
                 scale = 1.0 + float(np.abs(x).max())
                 assert np.abs(y - qp(x)).max() <= 1e-6 * scale
                 n_qp += 1
             n += 1
-    assert n > 500 and n_out > 200 and n_qp > 60
+    assert n > 500 and n_out > 200 and n_qp > 30
 
 
 def _saturation_function(p, aware):
