@@ -7,8 +7,9 @@ One step at t_k (the same operations, in the same order, as the Python path of
    z = [ẋ_o, F_t*, N_cg = 0, Φ(ẋ_o)], e = ẋ_o − ẋ_o*_k, the semi-implicit gains
    Θ⁺ = Θ − dt Γ z (eᵀ P B̂_k) (``eqn:adaptive_law``), F_k = zᵀ Θ⁺ (``eqn:actual_model``), the
    µ-modification and deficiency of Appendix A per axis (``sec:mu_modification``; the
-   ability-agnostic baseline clips to ±F_max instead), K_f⁺ = K_f + dt Γ_f ΔF_k (eᵀ P B*) when
-   saturated, and its broadcast K_f⁺ᵀ ΔF_k;
+   ability-agnostic baseline clips to ±F_max instead; with ``n_facets`` > 0 both against the
+   robot's polygon instead, :mod:`da3c_opt.symbolic.polytope_step`), K_f⁺ = K_f + dt Γ_f ΔF_k
+   (eᵀ P B*) when saturated, and its broadcast K_f⁺ᵀ ΔF_k;
 2. every robot advances its copy of the modified reference (``eqn:modified reference model``,
    forward Euler) with F_t* + its own term + the other active robots' terms, in robot order
    (the order in which the bus delivers them);
@@ -52,6 +53,7 @@ import casadi as ca
 from da3c_opt.control.object_model import planar_rk4_step
 from da3c_opt.errors import InvalidInputError
 from da3c_opt.symbolic.adaptation_step import AdaptationLayout, K_f_step, leak_state, theta_step
+from da3c_opt.symbolic.polytope_step import polytope_param_sizes, saturate_polytope
 
 D = 3  # planar state dimension (v_x, v_y, ω)
 F = 2  # planar force dimension
@@ -70,6 +72,8 @@ class TeamStepLayout:
     rbf_bias: bool
     aware: bool
     adaptation: AdaptationLayout = AdaptationLayout()
+    #: p > 0: polytope saturation on p facets (:mod:`da3c_opt.symbolic.polytope_step`); 0: box
+    n_facets: int = 0
 
     def __post_init__(self) -> None:
         if isinstance(self.n_robots, bool) or not isinstance(self.n_robots, int):
@@ -80,6 +84,10 @@ class TeamStepLayout:
             raise InvalidInputError(
                 "rbf_input", f"indices into the ({D},) velocity", self.rbf_input
             )
+        if isinstance(self.n_facets, bool) or not isinstance(self.n_facets, int):
+            raise InvalidInputError("n_facets", "a number of facets >= 0", self.n_facets)
+        if self.n_facets < 0:
+            raise InvalidInputError("n_facets", "a number of facets >= 0", self.n_facets)
 
     @property
     def n_features(self) -> int:
@@ -117,7 +125,7 @@ class TeamStepLayout:
 
     def robot_param_sizes(self) -> dict[str, int]:
         q = len(self.rbf_input)
-        return {
+        sizes = {
             "on": 1,
             "F_max": F,
             "F_delta": F,
@@ -134,6 +142,9 @@ class TeamStepLayout:
             "inv2s2": self.n_centres,
             **self.adaptation.param_sizes(self.gain_blocks, F, D),
         }
+        if self.n_facets:
+            sizes.update(polytope_param_sizes(self.n_facets))
+        return sizes
 
     @property
     def robot_params(self) -> int:
@@ -248,6 +259,8 @@ def _robot_step(
     else:
         bar = list(Fk)
     app = [ca.fmin(ca.fmax(bar[j], -Fmax[j]), Fmax[j]) for j in range(F)]
+    if layout.n_facets:  # polytope saturation instead of the box (the box terms go unused)
+        bar, app = saturate_polytope(p, ps, Fk, layout.n_facets, layout.aware)
     dF = [app[j] - Fk[j] for j in range(F)]
     sat = ca.logic_or(dF[0] != 0.0, dF[1] != 0.0) if layout.aware else ca.SX(0.0)
     if layout.aware:
@@ -371,8 +384,9 @@ def build_chunk(layout: TeamStepLayout, n: int) -> ca.Function:
         x_next, y = step(xk, U[:, i], p)
         xk = x_next if i == 0 else ca.if_else(i < n_used, x_next, xk)
         ys.append(y)
+    poly = f"_p{layout.n_facets}" if layout.n_facets else ""
     return ca.Function(
-        f"da3c_team_chunk_{layout.n_robots}_{layout.n_features}_{int(layout.aware)}_{n}"
+        f"da3c_team_chunk_{layout.n_robots}_{layout.n_features}_{int(layout.aware)}_{n}{poly}"
         + layout.adaptation.tag,
         [x0, U, p, n_used],
         [xk, ca.horzcat(*ys)],

@@ -5,10 +5,12 @@ saturation (Appendix A µ-modification and deficiency, or the agnostic clipping)
 zero-delay bus (the two-phase exchange of :func:`da3c_opt.control.exchange.step_team`), the RBF
 term, every adaptation law and option of :mod:`da3c_opt.control.adaptive` (semi-implicit or
 explicit Euler, frozen gains, projection, σ/e-modification, normalisation, dense Γ, δ constant
-or following the limit: :mod:`da3c_opt.team.generated_adaptation`), and the RK4 plant of
-:mod:`da3c_opt.team.plant`; events (mass, inertia, friction, force-limit scale, robot off) are
-applied between chunks. Anything else — polytope saturation, a lossy or delayed
-bus, arms (E3) — stays on the Python path (:func:`applicable` says why).
+or following the limit: :mod:`da3c_opt.team.generated_adaptation`), the polytope saturation on
+fixed force sets (:mod:`da3c_opt.symbolic.polytope_step`, parameters from
+:mod:`da3c_opt.team.generated_polytope`), and the RK4 plant of :mod:`da3c_opt.team.plant`;
+events (mass, inertia, friction, force-limit scale, robot off) are applied between chunks.
+Anything else — a lossy or delayed bus, arms (E3) — stays on the Python path
+(:func:`applicable` says why).
 
 The controllers are built exactly as the Python path builds them
 (:func:`da3c_opt.team.controllers.make_controller`) and their initial gains, reference state and
@@ -40,6 +42,7 @@ from da3c_opt.team.generated_adaptation import (
     law_state,
     step_inputs,
 )
+from da3c_opt.team.generated_polytope import check_projections, fill_polytope_params, n_facets
 from da3c_opt.team.logs import TeamLogs, TeamRun, apply_due_events
 from da3c_opt.team.scenario import BusSpec, Scenario
 from da3c_opt.team.setup import TeamSetup, build_setup
@@ -60,8 +63,6 @@ def applicable(
         return "arms (their capability changes with the configuration)"
     if sc.team.F_max is None:
         return "no fixed force limits"
-    if (saturation or sc.controller.saturation) != "box":
-        return "polytope saturation"
     b = sc.bus if bus is None else bus
     if b.drop != 0.0 or b.delay != 0.0:
         return "a lossy or delayed bus"
@@ -182,6 +183,7 @@ def _layout(setup: TeamSetup) -> Any:
         aware=setup.aware,
         # the zero-delay bus delivers no late message (a delayed bus: late_messages=True)
         adaptation=adaptation_layout(cfg, setup.controllers[0].n_features, late_messages=False),
+        n_facets=n_facets(setup),
     )
 
 
@@ -310,6 +312,8 @@ def run_generated(
         ev_i = apply_due_events(events, ev_i, k * setup.dt, setup.plant, names, scale, on)
         F_lim = setup.F_lim0 * scale[:, None]
         _chunk_params(setup, pslices, p_in, F_lim, on)
+        if layout.n_facets:
+            fill_polytope_params(setup, pslices, p_in, F_lim, scale, on)
         n = _chunk_length(setup, k, chunk, ev_i)
         step_inputs(layout.adaptation, U, setup.ref.F_ref[k : k + n], k, setup.dt)
         n_in[0] = float(n)
@@ -317,6 +321,8 @@ def run_generated(
         Yn = Y[:n]
         R = Yn[:, 6:].reshape(n, K, ROBOT_OUT)
         _check_forces(R, on, names, F_lim, k, setup.dt)
+        if layout.n_facets:
+            check_projections(R, on)
         sl = slice(k, k + n)
         _store_chunk(logs, sl, Yn, R, on, last_ref)
         logs.F_max[sl] = F_lim
