@@ -26,9 +26,9 @@ semi-implicit law is its default.
 
 Everything numeric (gains, grasp points, controller constants, limits, object parameters) is an
 input, so one compiled function serves every scenario with the same structure (K robots, p RBF
-features, aware or not). The chunk function advances ``n`` steps in one call (an unrolled loop of
-calls to the step function; the generated C is one function call per step), with a run-time
-count ``n_used <= n`` for chunks cut short by an event.
+features, aware or not). The chunk function advances ``n`` steps in one call (a ``mapaccum`` of
+the step function; the generated C holds the step once and calls it once per step), with a
+run-time count ``n_used <= n`` for chunks cut short by an event.
 
 Layouts (all flat float vectors; matrices row-major):
 
@@ -370,26 +370,38 @@ def _sum(values: list[Any]) -> Any:
 def build_chunk(layout: TeamStepLayout, n: int) -> ca.Function:
     """``team_chunk(x0, U, p, n_used) -> (x_n, Y)``: ``n`` steps of :func:`build_step` in one
     call, U (n_input, n) the per-step inputs, Y (ny, n) the per-step outputs; steps i >= n_used
-    leave the state unchanged (their outputs are to be ignored)."""
+    leave the state unchanged (their outputs are to be ignored).
+
+    The steps are a CasADi ``mapaccum`` of the step function gated by a per-step flag
+    (i < n_used): the generated C holds the step once and calls it in nested groups of ten,
+    so its size and compile time are about those of one step (an unrolled chunk of 100 steps
+    compiled 2× slower), at the same speed per step.
+    """
     if isinstance(n, bool) or not isinstance(n, int) or n < 1:
         raise InvalidInputError("n", "a positive number of steps per chunk", n)
     step = build_step(layout)
+    x = ca.MX.sym("x", layout.n_state)
+    u = ca.MX.sym("u", layout.n_input + 1)
+    p1 = ca.MX.sym("p", layout.n_param)
+    x_next, y1 = step(x, u[: layout.n_input], p1)
+    gated = ca.Function(
+        "da3c_team_gated_step",
+        [x, u, p1],
+        [ca.if_else(u[layout.n_input] > 0.0, x_next, x), y1],
+    )
+    steps = gated.mapaccum("da3c_team_steps", n)
     x0 = ca.MX.sym("x0", layout.n_state)
     U = ca.MX.sym("U", layout.n_input, n)
     p = ca.MX.sym("p", layout.n_param)
     n_used = ca.MX.sym("n_used")
-    xk = x0
-    ys = []
-    for i in range(n):
-        x_next, y = step(xk, U[:, i], p)
-        xk = x_next if i == 0 else ca.if_else(i < n_used, x_next, xk)
-        ys.append(y)
+    active = ca.DM(list(range(n))).T < n_used  # (1, n): step i runs iff i < n_used
+    X, Y = steps(x0, ca.vertcat(U, active), ca.repmat(p, 1, n))
     poly = f"_p{layout.n_facets}" if layout.n_facets else ""
     return ca.Function(
         f"da3c_team_chunk_{layout.n_robots}_{layout.n_features}_{int(layout.aware)}_{n}{poly}"
         + layout.adaptation.tag,
         [x0, U, p, n_used],
-        [xk, ca.horzcat(*ys)],
+        [X[:, n - 1], Y],
         ["x0", "U", "p", "n_used"],
         ["x_n", "Y"],
     )
