@@ -74,7 +74,7 @@ def test_delay_is_honoured_exactly():
 
 def test_drop_probability_statistics_and_seed():
     p, n = 0.3, 5000
-    bus = CommunicationBus(drop_probability=p, seed=7, receivers="AB")
+    bus = CommunicationBus(drop_probability=p, seed=7, receivers="AB", dt=0.002)
     for i in range(n):
         bus.publish(msg("A", i * 0.002))
     got = len(bus.deliver(1e9, "B"))
@@ -82,14 +82,52 @@ def test_drop_probability_statistics_and_seed():
     assert abs((n - got) - n * p) < 4 * sd
     assert bus.dropped == n - got and bus.messages == n
     # the same seed drops the same messages
-    a = CommunicationBus(drop_probability=0.5, seed=3, receivers="AB")
-    b = CommunicationBus(drop_probability=0.5, seed=3, receivers="AB")
+    a = CommunicationBus(drop_probability=0.5, seed=3, receivers="AB", dt=1.0)
+    b = CommunicationBus(drop_probability=0.5, seed=3, receivers="AB", dt=1.0)
     for i in range(300):
         a.publish(msg("A", float(i), float(i)))
         b.publish(msg("A", float(i), float(i)))
     ta = [m.t for m in a.deliver(1e9, "B")]
     tb = [m.t for m in b.deliver(1e9, "B")]
     assert ta == tb and 0 < len(ta) < 300
+
+
+def test_loss_draws_are_per_step_link_whoever_publishes():
+    """The fate of a message depends only on its step and link: U_i[s, r] < p, with U_i the
+    i-th (n, n) block of the seeded stream (drawn every step, published or not)."""
+    p, dt, n_steps = 0.5, 0.002, 400
+    U = np.random.default_rng(11).random((n_steps, 3, 3))
+    every = CommunicationBus(drop_probability=p, seed=11, receivers="ABC", dt=dt)
+    some = CommunicationBus(drop_probability=p, seed=11, receivers="ABC", dt=dt)
+    fate_every, fate_some = {}, {}
+    for i in range(n_steps):
+        t = i * dt
+        for s in "ABC":
+            every.publish(msg(s, t, float(i)))
+            if (i * 7 + ord(s)) % 5 == 0:  # another bus: only a few messages
+                some.publish(msg(s, t, float(i)))
+        for bus, fate in ((every, fate_every), (some, fate_some)):
+            for r in "ABC":
+                for m in bus.deliver(t, r):
+                    fate[(int(m.deficiency[0]), m.sender, r)] = True
+    idx = {"A": 0, "B": 1, "C": 2}
+    for i, s, r in fate_some:
+        assert fate_every.get((i, s, r))
+    for i in range(n_steps):
+        for s in "ABC":
+            for r in "ABC":
+                if r != s:
+                    assert fate_every.get((i, s, r), False) == (U[i, idx[s], idx[r]] >= p)
+    # an engine reading the draws itself gets the same stream
+    fresh = CommunicationBus(drop_probability=p, seed=11, receivers="ABC", dt=dt)
+    np.testing.assert_array_equal(fresh.link_draws(n_steps), U)
+    # no step index without dt; publication times out of step order
+    with pytest.raises(InvalidInputError) as info:
+        CommunicationBus(drop_probability=p, receivers="AB").publish(msg("A", 0.0))
+    assert info.value.argument == "dt"
+    with pytest.raises(InvalidInputError) as info:
+        every.publish(msg("A", 0.0))
+    assert info.value.argument == "msg.t"
 
 
 def test_bad_bus_arguments():

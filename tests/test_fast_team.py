@@ -127,7 +127,8 @@ def test_invariants(e2, aware):
 def test_auto_and_applicability(e2):
     assert fast_team.applicable(e2) is None
     assert "polytope" in fast_team.applicable(e2, saturation="polytope")
-    assert "bus" in fast_team.applicable(e2, bus=BusSpec(drop=0.5))
+    assert fast_team.applicable(e2, bus=BusSpec(drop=0.5, delay=0.05)) is None
+    assert "bus delay" in fast_team.applicable(e2, bus=BusSpec(delay=0.01 + 1e-9))
     assert "arms" in fast_team.applicable(load_scenario("e3"))
     # auto picks the Python path for the polytope variant: identical to engine="python"
     a = simulate(e2, "v", saturation="polytope", duration=0.2, engine="auto")
@@ -140,8 +141,7 @@ def test_auto_and_applicability(e2):
     "kwargs, reason",
     [
         ({"saturation": "polytope"}, "polytope"),
-        ({"bus": BusSpec(drop=0.5)}, "bus"),
-        ({"bus": BusSpec(delay=0.01)}, "bus"),
+        ({"bus": BusSpec(delay=0.01 + 1e-9)}, "bus delay"),
     ],
 )
 def test_generated_refuses_uncovered_runs(e2, kwargs, reason):

@@ -86,7 +86,8 @@ class LateMessages:
         self._B = np.asarray(B, dtype=float)
         self._powers: dict[tuple[int, float], FloatArray] = {}
 
-    def _propagator(self, n: int, dt: float) -> FloatArray:
+    def propagator(self, n: int, dt: float) -> FloatArray:
+        """(E + dt A*)ⁿ B* (d, d), cached per (n, dt)."""
         key = (n, dt)
         M = self._powers.get(key)
         if M is None:
@@ -116,7 +117,7 @@ class LateMessages:
             if n <= 0:
                 now = w if now is None else now + w
             else:
-                inc = dt * (self._propagator(n, dt) @ w)
+                inc = dt * (self.propagator(n, dt) @ w)
                 late = inc if late is None else late + inc
         return now, late
 

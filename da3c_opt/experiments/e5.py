@@ -151,7 +151,7 @@ def run_e5(
     dt = cfg.world.dt
     steps = int(round(cfg.duration / dt))
     labels = [s.label for s in cfg.robots]
-    bus = CommunicationBus(cfg.bus_drop, cfg.bus_delay, cfg.seed, receivers=labels)
+    bus = CommunicationBus(cfg.bus_drop, cfg.bus_delay, cfg.seed, receivers=labels, dt=dt)
     ref = ReferenceModel.from_params(
         ObjectParams(
             mass=cfg.nominal_mass,

@@ -47,6 +47,7 @@ import casadi as ca
 
 from da3c_opt.control.object_model import planar_rk4_step
 from da3c_opt.errors import InvalidInputError
+from da3c_opt.symbolic.bus_step import bus_active, exchange_step
 
 D = 3  # planar state dimension (v_x, v_y, ω)
 F = 2  # planar force dimension
@@ -63,8 +64,19 @@ class TeamStepLayout:
     rbf_input: tuple[int, ...]
     rbf_bias: bool
     aware: bool
+    #: the bus (:mod:`da3c_opt.symbolic.bus_step`): delay in steps, lossy, use of the messages
+    bus_lag: int = 0
+    bus_lossy: bool = False
+    bus_use: str = "paper"
 
     def __post_init__(self) -> None:
+        from da3c_opt.symbolic.bus_step import USES
+
+        lag = self.bus_lag
+        if isinstance(lag, bool) or not isinstance(lag, int) or lag < 0:
+            raise InvalidInputError("bus_lag", "a delay of >= 0 steps", lag)
+        if self.bus_use not in USES:
+            raise InvalidInputError("bus_use", f"one of {USES}", self.bus_use)
         if isinstance(self.n_robots, bool) or not isinstance(self.n_robots, int):
             raise InvalidInputError("n_robots", "a positive integer", self.n_robots)
         if self.n_robots < 1:
@@ -92,7 +104,16 @@ class TeamStepLayout:
 
     @property
     def n_state(self) -> int:
-        return 6 + self.n_robots * self.robot_state
+        from da3c_opt.symbolic.bus_step import bus_state_size
+
+        return 6 + self.n_robots * self.robot_state + bus_state_size(self)
+
+    @property
+    def n_input(self) -> int:
+        """Per-step input entries: F_t* (3), then the bus's keep flags (lossy bus)."""
+        from da3c_opt.symbolic.bus_step import bus_input_size
+
+        return D + bus_input_size(self)
 
     @property
     def n_out(self) -> int:
@@ -123,7 +144,9 @@ class TeamStepLayout:
 
     @property
     def n_param(self) -> int:
-        return 5 + self.n_robots * self.robot_params
+        from da3c_opt.symbolic.bus_step import bus_param_size
+
+        return 5 + self.n_robots * self.robot_params + bus_param_size(self)
 
     def param_slices(self, k: int) -> dict[str, slice]:
         """Slices of robot k's parameters in p (the first 5 entries: dt, 1/m, 1/I, µ_l, µ_r)."""
@@ -257,13 +280,18 @@ def build_step(layout: TeamStepLayout) -> ca.Function:
     """The one-step function ``team_step(x, u, p) -> (x_next, y)`` (module docstring)."""
     K = layout.n_robots
     x = ca.SX.sym("x", layout.n_state)
-    u = ca.SX.sym("u", D)
+    u = ca.SX.sym("u", layout.n_input)
     p = ca.SX.sym("p", layout.n_param)
     dt, inv_m, inv_i, mu_l, mu_r = (p[i] for i in range(5))
     xo = [x[3 + i] for i in range(D)]
     F_ref = [u[i] for i in range(D)]
 
     robots = [_robot_step(layout, k, x, p, xo, F_ref) for k in range(K)]
+    bus = None
+    if bus_active(layout):  # lossy / delayed bus, message ages (symbolic.bus_step)
+        n_x = 6 + K * layout.robot_state
+        offsets = (n_x, D, 5 + K * layout.robot_params)
+        bus = exchange_step(layout, robots, F_ref, x, u, p, offsets)
 
     x_next = []
     y: list[Any] = [x[i] for i in range(6)]
@@ -271,7 +299,9 @@ def build_step(layout: TeamStepLayout) -> ca.Function:
         ps = r["ps"]
         on = r["on"]
         uk = list(F_ref)  # F_t* − N_cg with N_cg = 0
-        if layout.aware:
+        if bus is not None:
+            uk = bus.u[k]
+        elif layout.aware:
             uk = [uk[i] + r["own"][i] for i in range(D)]
             for j, other in enumerate(robots):  # the bus delivers in publication (robot) order
                 if j == k:
@@ -285,6 +315,8 @@ def build_step(layout: TeamStepLayout) -> ca.Function:
         Ax = _mat_vec(A, r["xref"], D, D)
         Bu = _mat_vec(B, uk, D, D)
         xr_new = [r["xref"][i] + dt * (Ax[i] + Bu[i]) for i in range(D)]
+        if bus is not None and (inc := bus.increment[k]) is not None:
+            xr_new = [xr_new[i] + inc[i] for i in range(D)]
         x_next.append(r)
         r["xr_new"] = xr_new
         y += [*r["xref"], *r["F"], *r["bar"], *r["app"], *r["dF"]]
@@ -310,6 +342,8 @@ def build_step(layout: TeamStepLayout) -> ca.Function:
         ]
         old = [*r["xref"], *ca.vertsplit(ca.vec(r["theta"].T)), *ca.vertsplit(ca.vec(r["K_f"].T))]
         xn += [ca.if_else(on, a, b) for a, b in zip(new, old, strict=True)]
+    if bus is not None:
+        xn += bus.line_next
     return ca.Function(
         "da3c_team_step",
         [x, u, p],
@@ -335,7 +369,7 @@ def build_chunk(layout: TeamStepLayout, n: int) -> ca.Function:
         raise InvalidInputError("n", "a positive number of steps per chunk", n)
     step = build_step(layout)
     x0 = ca.MX.sym("x0", layout.n_state)
-    U = ca.MX.sym("U", D, n)
+    U = ca.MX.sym("U", layout.n_input, n)
     p = ca.MX.sym("p", layout.n_param)
     n_used = ca.MX.sym("n_used")
     xk = x0
@@ -344,8 +378,11 @@ def build_chunk(layout: TeamStepLayout, n: int) -> ca.Function:
         x_next, y = step(xk, U[:, i], p)
         xk = x_next if i == 0 else ca.if_else(i < n_used, x_next, xk)
         ys.append(y)
+    name = f"da3c_team_chunk_{layout.n_robots}_{layout.n_features}_{int(layout.aware)}_{n}"
+    if bus_active(layout):
+        name += f"_bus{layout.bus_lag}{'l' if layout.bus_lossy else ''}_{layout.bus_use}"
     return ca.Function(
-        f"da3c_team_chunk_{layout.n_robots}_{layout.n_features}_{int(layout.aware)}_{n}",
+        name,
         [x0, U, p, n_used],
         [xk, ca.horzcat(*ys)],
         ["x0", "U", "p", "n_used"],

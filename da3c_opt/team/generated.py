@@ -32,6 +32,7 @@ import numpy as np
 from da3c_opt._validate import FloatArray
 from da3c_opt.control.guards import ABSURD_FORCE_SQ, FORCE_FACTOR, check_force
 from da3c_opt.errors import InvalidInputError
+from da3c_opt.team.generated_bus import LinkInputs, bus_fields, bus_reason, fill_params
 from da3c_opt.team.logs import TeamLogs, TeamRun, apply_due_events
 from da3c_opt.team.scenario import BusSpec, Scenario
 from da3c_opt.team.setup import TeamSetup, build_setup
@@ -45,18 +46,23 @@ _CHUNKS: dict[tuple[Any, int, bool], Any] = {}
 
 
 def applicable(
-    sc: Scenario, aware: bool = True, saturation: str | None = None, bus: BusSpec | None = None
+    sc: Scenario,
+    aware: bool = True,
+    saturation: str | None = None,
+    bus: BusSpec | None = None,
+    duration: float | None = None,
 ) -> str | None:
-    """``None`` when the generated path covers this run, else the reason it does not."""
+    """``None`` when the generated path covers this run (``duration`` [s]: the scenario's by
+    default), else the reason it does not."""
     if sc.arms is not None:
         return "arms (their capability changes with the configuration)"
     if sc.team.F_max is None:
         return "no fixed force limits"
     if (saturation or sc.controller.saturation) != "box":
         return "polytope saturation"
-    b = sc.bus if bus is None else bus
-    if b.drop != 0.0 or b.delay != 0.0:
-        return "a lossy or delayed bus"
+    why = bus_reason(sc, aware, bus, duration)
+    if why is not None:
+        return why
     if sc.controller.adaptation != "paper":
         return f"adaptation law {sc.controller.adaptation!r}"
     return None
@@ -165,7 +171,7 @@ def simulate_generated(
         raise InvalidInputError("engine", "'generated' or 'casadi'", engine)
     if isinstance(chunk, bool) or not isinstance(chunk, int) or chunk < 1:
         raise InvalidInputError("chunk", "a positive number of steps", chunk)
-    why = applicable(sc, aware, saturation, bus)
+    why = applicable(sc, aware, saturation, bus, duration)
     if why is not None:
         raise InvalidInputError("engine", f"'python' for this run ({why})", engine)
     setup = build_setup(sc, variant, duration=duration, aware=aware, saturation=saturation, bus=bus)
@@ -179,13 +185,24 @@ def _layout(setup: TeamSetup) -> Any:
     from da3c_opt.symbolic.team_step import TeamStepLayout
 
     rbf = setup.controllers[0].config.rbf
+    fields, _ = bus_fields(setup.scenario, setup.aware, _bus_spec(setup), (setup.N - 1) * setup.dt)
+    assert fields is not None  # applicable() checked the bus
     return TeamStepLayout(
         n_robots=setup.scenario.n_robots,
         n_centres=0 if rbf is None else int(rbf.centres.shape[0]),
         rbf_input=(0, 1, 2) if rbf is None or rbf.input_indices is None else rbf.input_indices,
         rbf_bias=True if rbf is None else bool(rbf.bias),
         aware=setup.aware,
+        bus_lag=fields["bus_lag"],
+        bus_lossy=fields["bus_lossy"],
+        bus_use=fields["bus_use"],
     )
+
+
+def _bus_spec(setup: TeamSetup) -> BusSpec:
+    """The run's bus as a :class:`BusSpec` (the setup's bus was built from it)."""
+    b = setup.bus
+    return BusSpec(drop=b.drop_probability, delay=b.delay, seed=0)
 
 
 def _initial_state(setup: TeamSetup, layout: Any, x_in: FloatArray, p_in: FloatArray) -> None:
@@ -201,6 +218,20 @@ def _initial_state(setup: TeamSetup, layout: Any, x_in: FloatArray, p_in: FloatA
         x_in[ss["K_f"]] = g.K_f.ravel()
         _robot_params(layout, c, k, p_in, grasp[k])
     p_in[0] = setup.dt
+
+
+def _bus_inputs(setup: TeamSetup, layout: Any, p_in: FloatArray) -> LinkInputs | None:
+    """The bus's parameters (``"late"`` propagators) into p; its per-step inputs (lossy)."""
+    from da3c_opt.symbolic.bus_step import bus_param_size
+
+    if bus_param_size(layout):
+        fields, _ = bus_fields(
+            setup.scenario, setup.aware, _bus_spec(setup), (setup.N - 1) * setup.dt
+        )
+        assert fields is not None
+        off = layout.n_param - bus_param_size(layout)
+        fill_params(setup.controllers, fields["n"], setup.dt, p_in, off)
+    return LinkInputs(setup.bus, setup.scenario.n_robots) if layout.bus_lossy else None
 
 
 def _chunk_params(
@@ -293,6 +324,8 @@ def run_generated(
     x_out, Y_out = ev.outs
     Y = Y_out.reshape(chunk, layout.n_out)  # column-major (ny, n) = row-major (n, ny)
     _initial_state(setup, layout, x_in, p_in)
+    U = U_in.reshape(chunk, layout.n_input)  # column-major (nu, n) = row-major (n, nu)
+    links = _bus_inputs(setup, layout, p_in)
     logs = TeamLogs.allocate(N, K)
     scale = np.ones(K)
     on = np.ones(K, dtype=bool)
@@ -313,7 +346,9 @@ def run_generated(
         F_lim = setup.F_lim0 * scale[:, None]
         _chunk_params(setup, pslices, p_in, F_lim, on)
         n = _chunk_length(setup, k, chunk, ev_i)
-        U_in[: 3 * n] = setup.ref.F_ref[k : k + n].ravel()
+        U[:n, :3] = setup.ref.F_ref[k : k + n]
+        if links is not None:
+            links.fill(U[:, 3:], n)
         n_in[0] = float(n)
         ev.trigger()
         Yn = Y[:n]

@@ -307,7 +307,7 @@ def simulate(
         if engine not in ENGINES:
             raise InvalidInputError("engine", f"one of {ENGINES}", engine)
         if engine == "auto":
-            ok = applicable(sc, aware, saturation, bus) is None
+            ok = applicable(sc, aware, saturation, bus, dur) is None
             engine = "generated" if ok else "python"
         if engine != "python":
             return simulate_generated(sc, variant, aware, saturation, bus, dur, progress, engine)

@@ -176,7 +176,11 @@ def build_setup(
     ]
     bspec = sc.bus if bus is None else bus
     the_bus = CommunicationBus(
-        drop_probability=bspec.drop, delay=bspec.delay, seed=bspec.seed, receivers=sc.team.names
+        drop_probability=bspec.drop,
+        delay=bspec.delay,
+        seed=bspec.seed,
+        receivers=sc.team.names,
+        dt=dt,
     )
     return TeamSetup(
         scenario=sc,
