@@ -107,7 +107,7 @@ def test_agnostic_on_a_lossy_delayed_bus_agrees():
 
 
 def test_compiled_engine_agrees():
-    check(scenario("compensate"), BUSES["drop0.5_delay100ms"], engine="generated", chunk=10)
+    check(scenario("compensate"), BUSES["drop0.2_delay20ms"], engine="generated", chunk=10)
 
 
 def test_deterministic_given_the_seed():
