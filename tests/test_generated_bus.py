@@ -208,3 +208,29 @@ def test_exposed_bus_quantities_match_the_bus():
             u_r = F_i + own_i[r] + sum((m.wrench for m in got), np.zeros(3))
             np.testing.assert_allclose(np.asarray(res[4])[:, r], u_r, rtol=0, atol=1e-14)
     assert total > 20
+
+
+@pytest.mark.parametrize("seed, duration", [(4, 0.5), (10, 1.0)], ids=["lossy_delayed", "stops"])
+def test_reliability_scenario_same_on_both_engines(seed, duration):
+    """A random team of the safety campaign (box, fixed polygons; seed 4: 50 ms and drop 0.5;
+    seed 10: the paper law diverges at 0.754 s and the run is stopped) gives the same outcome
+    on the generated engine as on the team loop with its probes."""
+    from da3c_opt.reliability import random_case, run_random_scenario
+    from da3c_opt.reliability.generated_run import generated_reason
+    from da3c_opt.reliability.perturbed import Perturbation
+
+    kw = {"delays": (0.0, 0.05, 0.1), "drops": (0.0, 0.5)}
+    assert generated_reason(random_case(seed, duration, **kw), Perturbation(), None) is None
+    a = run_random_scenario(seed, duration, **kw)
+    b = run_random_scenario(seed, duration, engine="casadi", **kw)
+    assert a.status == b.status and a.params == b.params
+    ra, rb = a.report, b.report
+    assert ra is not None and rb is not None
+    assert (ra.violations, ra.messages, ra.finite) == (rb.violations, rb.messages, rb.finite)
+    for f in ("max_force_ratio", "max_box_ratio", "max_torque_ratio", "max_error"):
+        assert getattr(ra, f) == pytest.approx(getattr(rb, f), rel=1e-9, abs=1e-12), f
+    np.testing.assert_allclose(ra.mean_abs_error, rb.mean_abs_error, rtol=1e-9, atol=1e-12)
+    if seed == 4:
+        assert a.params["delay"] == 0.05 and a.params["drop"] == 0.5 and ra.messages > 100
+    else:
+        assert a.status.startswith("error") and a.params["t_stop"] is not None

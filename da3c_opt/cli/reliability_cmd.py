@@ -6,7 +6,8 @@ stderr, one table row per run in ``OUT/results.csv``; the same command again res
 already in the table are skipped). ``--json`` prints exactly one JSON object on stdout::
 
     da3c reliability safety --scenarios N --duration S --delays 0,0.05,0.1 --drops 0,0.5 \\
-        --adaptation robust [--exchange paper] [--seed0 K] [--workers W] [--json]
+        --adaptation robust [--exchange paper] [--seed0 K] [--workers W] [--engine auto|python]
+        [--json]
     → {"scenarios", "diverged", "violating_runs", "error": {"p50", "p99", "max"},
        "adaptation", "delays", "drops", "by_delay": {...}, "stopped": [...], ...}
 
@@ -41,6 +42,11 @@ def register(sub: Any) -> None:
     s.add_argument("--delays", default="0,0.05", help="bus delays to draw from [s]")
     s.add_argument("--drops", default="0,0.2,0.5", help="drop probabilities to draw from")
     s.add_argument("--seed0", type=int, default=0, help="seed of the first team")
+    s.add_argument(
+        "--engine",
+        default="auto",
+        help="team engine: auto (generated code where it gives the same run), python",
+    )
     _common(s)
     s.set_defaults(func=run_safety)
     f = kinds.add_parser("faults", help="faults on E3's arm team")
@@ -156,6 +162,8 @@ def run_safety(args: argparse.Namespace) -> int:
     if args.seed0 < 0:
         raise InvalidInputError("--seed0", "a non-negative seed", args.seed0)
     duration = _positive(args.duration, "--duration")
+    if args.engine not in ("auto", "python"):
+        raise InvalidInputError("--engine", "'auto' or 'python'", args.engine)
     delays = parse_list(args.delays, "--delays")
     drops = parse_list(args.drops, "--drops", upper=1.0)
     base = {
@@ -164,6 +172,7 @@ def run_safety(args: argparse.Namespace) -> int:
         "drops": ",".join(f"{d:g}" for d in drops),
         "adaptation": args.adaptation,
         "exchange": args.exchange,
+        "engine": args.engine,
     }
     spec = {
         "name": "reliability_safety",

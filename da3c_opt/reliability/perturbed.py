@@ -11,6 +11,8 @@ import numpy as np
 
 from da3c_opt._validate import FloatArray, as_array, as_positive_scalar, as_vector
 from da3c_opt.errors import Da3cError, InvalidInputError
+from da3c_opt.reliability.generated_run import generated_reason, run_generated_case
+from da3c_opt.team.generated import ENGINES
 from da3c_opt.team.logs import TeamRun
 from da3c_opt.team.loop import TeamHooks, torque_force_set
 from da3c_opt.team.loop import run as run_team
@@ -222,12 +224,28 @@ class SafetyProbes(TeamHooks):
         return self.truncate
 
 
+def _setup(case: TeamCase, pert: Perturbation, duration: float | None, optimise: bool) -> TeamSetup:
+    """The run of ``case`` under ``pert`` (fresh controllers)."""
+    return build_setup(
+        case.scenario,
+        case.saturation,
+        aware=True,
+        optimise=optimise,
+        saturation=case.saturation,
+        duration=duration,
+        force_sets=case.limits,
+        arm_tau_max=case.arm_tau_max,
+        grasp_error=pert.grasp_error,
+    )
+
+
 def simulate_perturbed(
     case: TeamCase,
     perturbation: Perturbation | None = None,
     duration: float | None = None,
     optimise: bool = False,
     truncate: bool = False,
+    engine: str = "python",
 ) -> PerturbedRun:
     """Simulate ``case``: the team loop :func:`da3c_opt.team.loop.run` with the hooks
     :class:`BusChange`, :class:`MeasurementNoise` and :class:`SafetyProbes` (module docstring).
@@ -240,6 +258,9 @@ def simulate_perturbed(
         truncate: when a controller raises a :class:`~da3c_opt.errors.Da3cError` (e.g. its
             gains diverged) after the first step, return the logs of the steps done before it
             with ``error`` set, instead of raising.
+        engine: ``"python"`` (the team loop) or ``"auto"`` / ``"generated"`` / ``"casadi"``:
+            the generated-code engine where it gives the same run
+            (:mod:`da3c_opt.reliability.generated_run`), else the team loop.
 
     Raises:
         InvalidInputError: a perturbation that does not fit the team.
@@ -247,17 +268,24 @@ def simulate_perturbed(
     """
     t_cpu = time.process_time()
     pert = perturbation or Perturbation()
-    setup = build_setup(
-        case.scenario,
-        case.saturation,
-        aware=True,
-        optimise=optimise,
-        saturation=case.saturation,
-        duration=duration,
-        force_sets=case.limits,
-        arm_tau_max=case.arm_tau_max,
-        grasp_error=pert.grasp_error,
-    )
+    setup = _setup(case, pert, duration, optimise)
+    if engine not in ENGINES:
+        raise InvalidInputError("engine", f"one of {ENGINES}", engine)
+    if engine != "python" and generated_reason(case, pert, duration) is None:
+        fast = run_generated_case(case, setup, engine)
+        if fast is not None:
+            run, poly, vtau, finite = fast
+            return PerturbedRun(
+                run=run,
+                saturation=case.saturation,
+                poly_ratio=poly,
+                virtual_tau_ratio=vtau,
+                gains_finite=finite,
+                xdot_measured=run.xdot.copy(),
+                cpu_time=time.process_time() - t_cpu,
+            )
+        # a stopped run: again on the team loop (fresh controllers)
+        setup = _setup(case, pert, duration, optimise)
     noise = MeasurementNoise(pert, setup.N)
     probes = SafetyProbes(case, setup.N, truncate)
     run = run_team(setup, [BusChange(pert), noise, probes])

@@ -283,15 +283,16 @@ def run_random_scenario(
     drops: Sequence[float] = (0.0, 0.2, 0.5),
     adaptation: str = "paper",
     exchange: str = "paper",
+    engine: str = "python",
 ) -> ScenarioOutcome:
-    """Draw :func:`random_case` (seed, same arguments), simulate it and check the safety
-    property."""
+    """Draw :func:`random_case` (seed, same arguments), simulate it (``engine``: as
+    :func:`~da3c_opt.reliability.simulate_perturbed`) and check the safety property."""
     t0 = time.process_time()
     case = random_case(
         seed, duration, delays=delays, drops=drops, adaptation=adaptation, exchange=exchange
     )
     try:
-        pr = simulate_perturbed(case, truncate=True)
+        pr = simulate_perturbed(case, truncate=True, engine=engine)
     except Da3cError as exc:
         msg = " ".join(str(exc).split())[:200]
         return ScenarioOutcome(case.params, None, f"error: {msg}", time.process_time() - t0)

@@ -77,6 +77,7 @@ def run_safety(config: dict[str, Any], seed: int) -> dict[str, float]:
         drops=parse_list(config["drops"], "drops", upper=1.0),
         adaptation=str(config["adaptation"]),
         exchange=str(config["exchange"]),
+        engine=str(config["engine"]),
     )
     rep = out.report
     stopped = out.params.get("t_stop") is not None or rep is None
@@ -144,9 +145,15 @@ def _register() -> None:
                 "drops": "0,0.2,0.5",
                 "adaptation": "paper",
                 "exchange": "paper",
+                "engine": "python",
             },
             parameters={
                 "scenario": Param(int, low=0, doc="seed of the random team"),
+                "engine": Param(
+                    str,
+                    choices=("python", "auto", "generated", "casadi"),
+                    doc="team engine (auto: generated code where it gives the same run)",
+                ),
                 "duration": Param(float, low=0.0, low_open=True, unit="s", doc="simulated time"),
                 "delays": Param(str, doc="bus delays to draw from [s], comma-separated"),
                 "drops": Param(str, doc="drop probabilities to draw from, comma-separated"),

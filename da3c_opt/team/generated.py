@@ -309,10 +309,15 @@ def _store_chunk(
 
 
 def run_generated(
-    setup: TeamSetup, compiled: bool = True, chunk: int = DEFAULT_CHUNK, progress: bool = False
+    setup: TeamSetup,
+    compiled: bool = True,
+    chunk: int = DEFAULT_CHUNK,
+    progress: bool = False,
+    final_state: list[FloatArray] | None = None,
 ) -> TeamRun:
     """Run ``setup`` (one the generated path covers: :func:`applicable`) in chunks of
-    ``chunk`` steps of the compiled (or interpreted) chunk function; the logs."""
+    ``chunk`` steps of the compiled (or interpreted) chunk function; the logs. The final state
+    vector (the layout's x: object, references, gains, bus) is appended to ``final_state``."""
     from da3c_opt.control.bus import DeficiencyMessage
     from da3c_opt.symbolic.team_step import ROBOT_OUT
 
@@ -364,6 +369,8 @@ def run_generated(
             bar.update(n)
     if bar is not None:
         bar.close()
+    if final_state is not None:
+        final_state.append(x_in.copy())
     counts = logs.sent.sum(axis=0)
     zeros2, zeros3 = np.zeros(2), np.zeros(3)
     size = [len(DeficiencyMessage(nm, 0.0, zeros2, zeros3).encode()) for nm in names]
