@@ -104,7 +104,7 @@ class Perturbation:
             the plant and the arms keep the true grasp points. ``None``: exact estimates.
         bus_from: time at which the bus changes to ``bus_drop`` / ``bus_delay`` [s] (``None``:
             no change).
-        bus_drop: drop probability per (message, receiver) link after ``bus_from``.
+        bus_drop: drop probability per (step, sender, receiver) link after ``bus_from``.
         bus_delay: delivery delay after ``bus_from`` [s].
         seed: seed of the measurement noise.
     """

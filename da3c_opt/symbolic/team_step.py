@@ -1,7 +1,9 @@
 """CasADi expression of one step of the planar team simulator, and of a chunk of steps.
 
 One step at t_k (the same operations, in the same order, as the Python path of
-:func:`da3c_opt.team.loop.simulate` with box saturation and a lossless, zero-delay bus):
+:func:`da3c_opt.team.loop.simulate` with box saturation and a lossless, zero-delay bus; a lossy
+or delayed bus and the message-age policies replace step 2's exchange by
+:func:`da3c_opt.symbolic.bus_step.exchange_step`):
 
 1. every robot k computes (:meth:`~da3c_opt.control.AdaptiveController.compute`):
    z = [ẋ_o, F_t*, N_cg = 0, Φ(ẋ_o)], e = ẋ_o − ẋ_o*_k, the semi-implicit gains
@@ -28,12 +30,12 @@ count ``n_used <= n`` for chunks cut short by an event.
 Layouts (all flat float vectors; matrices row-major):
 
 * state x: pose (3) [m, m, rad], ẋ_o (3) [m/s, m/s, rad/s], then per robot ẋ_o*_k (3),
-  Θ_k (nz, 2), K_f,k (2, 3);
-* per-step input u: F_t* (3) [N, N, N m];
+  Θ_k (nz, 2), K_f,k (2, 3), then the bus's delay line (:mod:`da3c_opt.symbolic.bus_step`);
+* per-step input u: F_t* (3) [N, N, N m], then the bus's keep flags (lossy bus);
 * parameters p (:class:`TeamStepLayout.param_slices`): dt [s], 1/m, 1/I, µ_l, µ_r of the true
   object, then per robot: on (0/1), F_max (2) [N], F_max − δ (2) [N], µ, 1/(1+µ), grasp r_k (2)
   [m] (object frame), A* (3, 3), B* (3, 3), P B̂_k (3, 2), P B* (3, 3), Γ diagonal (nz), Γ_f
-  (2, 2), RBF centres (c, q), 1/(2σ²) (c);
+  (2, 2), RBF centres (c, q), 1/(2σ²) (c); then the bus's propagators (``compensate``);
 * per-step output y: pose (3), ẋ_o (3) at t_k, then per robot ẋ_o*_k at t_k (3), F_k (2), F̄_k
   (2), F_applied (2), ΔF_k (2), published (1), F_k·F_k (1) [N²].
 """

@@ -1,12 +1,13 @@
 """Generated-code fast path of the planar team simulator (``simulate(..., engine="generated")``).
 
 Covers what :mod:`da3c_opt.symbolic.team_step` expresses: fixed per-axis limits (no arms), box
-saturation (Appendix A µ-modification and deficiency, or the agnostic clipping), a lossless
-zero-delay bus (the two-phase exchange of :func:`da3c_opt.control.exchange.step_team`), the RBF
+saturation (Appendix A µ-modification and deficiency, or the agnostic clipping), the bus (the
+two-phase exchange of :func:`da3c_opt.control.exchange.step_team`; lossy, delayed, each
+message-age policy: :mod:`da3c_opt.team.generated_bus`), the RBF
 term, the semi-implicit adaptive laws of :mod:`da3c_opt.control.adaptive` without leakage, and
 the RK4 plant of :mod:`da3c_opt.team.plant`; events (mass, inertia, friction, force-limit scale,
-robot off) are applied between chunks. Anything else — polytope saturation, a lossy or delayed
-bus, arms (E3) — stays on the Python path (:func:`applicable` says why).
+robot off) are applied between chunks. Anything else — polytope saturation, arms (E3) — stays
+on the Python path (:func:`applicable` says why).
 
 The controllers are built exactly as the Python path builds them
 (:func:`da3c_opt.team.controllers.make_controller`) and their initial gains, reference state and
