@@ -232,5 +232,16 @@ def test_reliability_scenario_same_on_both_engines(seed, duration):
     np.testing.assert_allclose(ra.mean_abs_error, rb.mean_abs_error, rtol=1e-9, atol=1e-12)
     if seed == 4:
         assert a.params["delay"] == 0.05 and a.params["drop"] == 0.5 and ra.messages > 100
+        # the probes, computed from the logs afterwards, equal the loop's hooks
+        from da3c_opt.reliability import simulate_perturbed
+
+        case = random_case(seed, duration, **kw)
+        pa = simulate_perturbed(case, truncate=True)
+        pb = simulate_perturbed(case, truncate=True, engine="casadi")
+        np.testing.assert_allclose(pb.poly_ratio, pa.poly_ratio, rtol=1e-9, atol=1e-12)
+        assert pa.virtual_tau_ratio is not None and pb.virtual_tau_ratio is not None
+        np.testing.assert_allclose(pb.virtual_tau_ratio, pa.virtual_tau_ratio, rtol=1e-9)
+        np.testing.assert_allclose(pb.xdot_measured, pa.xdot_measured, rtol=1e-9, atol=1e-12)
+        assert pa.gains_finite and pb.gains_finite and pa.error == pb.error == ""
     else:
         assert a.status.startswith("error") and a.params["t_stop"] is not None
