@@ -134,6 +134,7 @@ def test_reliability_safety_json_matches_direct_runs(tmp_path, capsys):
         (["safety", "--drops", "1.0"], "--drops"),
         (["safety", "--scenarios", "0"], "--scenarios"),
         (["safety", "--duration", "nan"], "--duration"),
+        (["safety", "--engine", "fortran"], "--engine"),
         (["faults", "--faults", "meteor"], "--faults"),
         (["faults", "--saturations", "cube"], "--saturations"),
         (["faults", "--t-fault", "40"], "--duration"),
