@@ -126,11 +126,14 @@ def test_invariants(e2, aware):
 
 def test_auto_and_applicability(e2):
     assert fast_team.applicable(e2) is None
-    assert "bus" in fast_team.applicable(e2, bus=BusSpec(drop=0.5))
+    assert fast_team.applicable(e2, saturation="polytope") is None
+    assert fast_team.applicable(e2, bus=BusSpec(drop=0.5, delay=0.05)) is None
+    assert "bus delay" in fast_team.applicable(e2, bus=BusSpec(delay=0.01 + 1e-9))
     assert "arms" in fast_team.applicable(load_scenario("e3"))
-    # auto picks the Python path for a lossy bus: identical to engine="python"
-    a = simulate(e2, "v", bus=BusSpec(drop=0.5), duration=0.2, engine="auto")
-    b = simulate(e2, "v", bus=BusSpec(drop=0.5), duration=0.2)
+    # auto picks the Python path for a delay within rounding of a step: as engine="python"
+    odd = BusSpec(delay=0.01 + 1e-9)
+    a = simulate(e2, "v", bus=odd, duration=0.2, engine="auto")
+    b = simulate(e2, "v", bus=odd, duration=0.2)
     for f in FIELDS:
         np.testing.assert_array_equal(getattr(a, f), getattr(b, f))
 
@@ -138,8 +141,7 @@ def test_auto_and_applicability(e2):
 @pytest.mark.parametrize(
     "kwargs, reason",
     [
-        ({"bus": BusSpec(drop=0.5)}, "bus"),
-        ({"bus": BusSpec(delay=0.01)}, "bus"),
+        ({"bus": BusSpec(delay=0.01 + 1e-9)}, "bus delay"),
     ],
 )
 def test_generated_refuses_uncovered_runs(e2, kwargs, reason):

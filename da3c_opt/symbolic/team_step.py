@@ -1,7 +1,9 @@
 """CasADi expression of one step of the planar team simulator, and of a chunk of steps.
 
 One step at t_k (the same operations, in the same order, as the Python path of
-:func:`da3c_opt.team.loop.simulate` with box saturation and a lossless, zero-delay bus):
+:func:`da3c_opt.team.loop.simulate` with box saturation and a lossless, zero-delay bus; a lossy
+or delayed bus and the message-age policies replace step 2's exchange by
+:func:`da3c_opt.symbolic.bus_step.exchange_step`):
 
 1. every robot k computes (:meth:`~da3c_opt.control.AdaptiveController.compute`):
    z = [ẋ_o, F_t*, N_cg = 0, Φ(ẋ_o)], e = ẋ_o − ẋ_o*_k, the semi-implicit gains
@@ -33,12 +35,15 @@ run-time count ``n_used <= n`` for chunks cut short by an event.
 Layouts (all flat float vectors; matrices row-major):
 
 * state x: pose (3) [m, m, rad], ẋ_o (3) [m/s, m/s, rad/s], then per robot ẋ_o*_k (3),
-  Θ_k (nz, 2), K_f,k (2, 3), then t_late [s] with a windowed leak;
-* per-step input u: F_t* (3) [N, N, N m], then t [s] with a windowed leak;
+  Θ_k (nz, 2), K_f,k (2, 3), then t_late [s] with a windowed leak; then the bus's delay line
+  (:mod:`da3c_opt.symbolic.bus_step`);
+* per-step input u: F_t* (3) [N, N, N m], then the bus's keep flags (lossy bus), then t [s] with
+  a windowed leak;
 * parameters p (:class:`TeamStepLayout.param_slices`): dt [s], 1/m, 1/I, µ_l, µ_r of the true
   object, then per robot: on (0/1), F_max (2) [N], F_max − δ (2) [N], µ, 1/(1+µ), grasp r_k (2)
   [m] (object frame), A* (3, 3), B* (3, 3), P B̂_k (3, 2), P B* (3, 3), Γ diagonal (nz), Γ_f
-  (2, 2), RBF centres (c, q), 1/(2σ²) (c), then the adaptation law's entries;
+  (2, 2), RBF centres (c, q), 1/(2σ²) (c), then the adaptation law's entries and the polytope's;
+  then the bus's propagators (``compensate``);
 * per-step output y: pose (3), ẋ_o (3) at t_k, then per robot ẋ_o*_k at t_k (3), F_k (2), F̄_k
   (2), F_applied (2), ΔF_k (2), published (1), F_k·F_k (1) [N²].
 """
@@ -53,6 +58,7 @@ import casadi as ca
 from da3c_opt.control.object_model import planar_rk4_step
 from da3c_opt.errors import InvalidInputError
 from da3c_opt.symbolic.adaptation_step import AdaptationLayout, K_f_step, leak_state, theta_step
+from da3c_opt.symbolic.bus_step import bus_active, delivered_ages, exchange_step
 from da3c_opt.symbolic.polytope_step import polytope_param_sizes, saturate_polytope
 
 D = 3  # planar state dimension (v_x, v_y, ω)
@@ -74,8 +80,19 @@ class TeamStepLayout:
     adaptation: AdaptationLayout = AdaptationLayout()
     #: p > 0: polytope saturation on p facets (:mod:`da3c_opt.symbolic.polytope_step`); 0: box
     n_facets: int = 0
+    #: the bus (:mod:`da3c_opt.symbolic.bus_step`): delay in steps, lossy, use of the messages
+    bus_lag: int = 0
+    bus_lossy: bool = False
+    bus_use: str = "paper"
 
     def __post_init__(self) -> None:
+        from da3c_opt.symbolic.bus_step import USES
+
+        lag = self.bus_lag
+        if isinstance(lag, bool) or not isinstance(lag, int) or lag < 0:
+            raise InvalidInputError("bus_lag", "a delay of >= 0 steps", lag)
+        if self.bus_use not in USES:
+            raise InvalidInputError("bus_use", f"one of {USES}", self.bus_use)
         if isinstance(self.n_robots, bool) or not isinstance(self.n_robots, int):
             raise InvalidInputError("n_robots", "a positive integer", self.n_robots)
         if self.n_robots < 1:
@@ -107,17 +124,22 @@ class TeamStepLayout:
         return (D, D, D, self.n_features)
 
     @property
-    def n_input(self) -> int:
-        """Per-step inputs: F_t* (3), then t [s] with a windowed leak."""
-        return D + (1 if self.adaptation.timed else 0)
-
-    @property
     def robot_state(self) -> int:
         return D + self.nz * F + F * D + self.adaptation.state_size
 
     @property
     def n_state(self) -> int:
-        return 6 + self.n_robots * self.robot_state
+        from da3c_opt.symbolic.bus_step import bus_state_size
+
+        return 6 + self.n_robots * self.robot_state + bus_state_size(self)
+
+    @property
+    def n_input(self) -> int:
+        """Per-step input entries: F_t* (3), then the bus's keep flags (lossy bus), then t [s]
+        with a windowed leak (the last entry)."""
+        from da3c_opt.symbolic.bus_step import bus_input_size
+
+        return D + bus_input_size(self) + (1 if self.adaptation.timed else 0)
 
     @property
     def n_out(self) -> int:
@@ -152,7 +174,9 @@ class TeamStepLayout:
 
     @property
     def n_param(self) -> int:
-        return 5 + self.n_robots * self.robot_params
+        from da3c_opt.symbolic.bus_step import bus_param_size
+
+        return 5 + self.n_robots * self.robot_params + bus_param_size(self)
 
     def param_slices(self, k: int) -> dict[str, slice]:
         """Slices of robot k's parameters in p (the first 5 entries: dt, 1/m, 1/I, µ_l, µ_r)."""
@@ -213,9 +237,13 @@ def _robot_step(
     xo: list[Any],
     F_ref: list[Any],
     t: Any = None,
+    age: Any = None,
 ) -> dict[str, Any]:
     """Robot k's terms of one step: features z, semi-implicit gains, control law, saturation
-    (µ-modification, clipping), deficiency and its broadcast term K_f⁺ᵀ ΔF (module docstring)."""
+    (µ-modification, clipping), deficiency and its broadcast term K_f⁺ᵀ ΔF (module docstring).
+    ``t`` [s]: the step's time (a windowed leak); ``age`` [s]: the largest age of the messages
+    the bus delivers to robot k in this step (:func:`~da3c_opt.symbolic.bus_step.
+    delivered_ages`; None: the zero-delay bus, age 0)."""
     nz = layout.nz
     dt = p[0]
     zero = ca.SX(0.0)
@@ -240,10 +268,10 @@ def _robot_step(
             z.append(ca.SX(1.0))
     e = [xo[i] - xref[i] for i in range(D)]
     w = _row_vec_times(e, _mat(p[ps["PB"]], D, F), D, F)  # eᵀ P B̂_k (2,)
-    # the adaptation law (symbolic.adaptation_step); the zero-delay bus delivers age 0
+    # the adaptation law (symbolic.adaptation_step)
     ad, P = layout.adaptation, {key: p[sl] for key, sl in ps.items()}
     late = x[ss["late"]][0] if "late" in ss else None
-    leaking, late_next = leak_state(ad, P, dt, t, late, zero, layout.aware)
+    leaking, late_next = leak_state(ad, P, dt, t, late, zero if age is None else age, layout.aware)
     th_use, th_new = theta_step(ad, layout.gain_blocks, theta, z, w, dt, P, leaking)
     Fk = _row_vec_times(z, th_use, nz, F)
     Fmax = p[ps["F_max"]]
@@ -299,8 +327,16 @@ def build_step(layout: TeamStepLayout) -> ca.Function:
     xo = [x[3 + i] for i in range(D)]
     F_ref = [u[i] for i in range(D)]
 
-    t = u[D] if layout.adaptation.timed else None
-    robots = [_robot_step(layout, k, x, p, xo, F_ref, t) for k in range(K)]
+    bus = None
+    ages: list[Any] = [None] * K
+    if bus_active(layout):  # lossy / delayed bus, message ages (symbolic.bus_step)
+        n_x = 6 + K * layout.robot_state
+        offsets = (n_x, D, 5 + K * layout.robot_params)
+        ages = delivered_ages(layout, x, p, n_x)  # known before the gain update (line state)
+    t = u[layout.n_input - 1] if layout.adaptation.timed else None
+    robots = [_robot_step(layout, k, x, p, xo, F_ref, t, ages[k]) for k in range(K)]
+    if bus_active(layout):
+        bus = exchange_step(layout, robots, F_ref, x, u, p, offsets)
 
     x_next = []
     y: list[Any] = [x[i] for i in range(6)]
@@ -308,7 +344,9 @@ def build_step(layout: TeamStepLayout) -> ca.Function:
         ps = r["ps"]
         on = r["on"]
         uk = list(F_ref)  # F_t* − N_cg with N_cg = 0
-        if layout.aware:
+        if bus is not None:
+            uk = bus.u[k]
+        elif layout.aware:
             uk = [uk[i] + r["own"][i] for i in range(D)]
             for j, other in enumerate(robots):  # the bus delivers in publication (robot) order
                 if j == k:
@@ -322,6 +360,8 @@ def build_step(layout: TeamStepLayout) -> ca.Function:
         Ax = _mat_vec(A, r["xref"], D, D)
         Bu = _mat_vec(B, uk, D, D)
         xr_new = [r["xref"][i] + dt * (Ax[i] + Bu[i]) for i in range(D)]
+        if bus is not None and (inc := bus.increment[k]) is not None:
+            xr_new = [xr_new[i] + inc[i] for i in range(D)]
         x_next.append(r)
         r["xr_new"] = xr_new
         y += [*r["xref"], *r["F"], *r["bar"], *r["app"], *r["dF"]]
@@ -350,6 +390,8 @@ def build_step(layout: TeamStepLayout) -> ca.Function:
             new.append(r["late_next"])
             old.append(r["late"])
         xn += [ca.if_else(on, a, b) for a, b in zip(new, old, strict=True)]
+    if bus is not None:
+        xn += bus.line_next
     return ca.Function(
         "da3c_team_step",
         [x, u, p],
@@ -396,10 +438,13 @@ def build_chunk(layout: TeamStepLayout, n: int) -> ca.Function:
     n_used = ca.MX.sym("n_used")
     active = ca.DM(list(range(n))).T < n_used  # (1, n): step i runs iff i < n_used
     X, Y = steps(x0, ca.vertcat(U, active), ca.repmat(p, 1, n))
-    poly = f"_p{layout.n_facets}" if layout.n_facets else ""
+    name = f"da3c_team_chunk_{layout.n_robots}_{layout.n_features}_{int(layout.aware)}_{n}"
+    if layout.n_facets:
+        name += f"_p{layout.n_facets}"
+    if bus_active(layout):
+        name += f"_bus{layout.bus_lag}{'l' if layout.bus_lossy else ''}_{layout.bus_use}"
     return ca.Function(
-        f"da3c_team_chunk_{layout.n_robots}_{layout.n_features}_{int(layout.aware)}_{n}{poly}"
-        + layout.adaptation.tag,
+        name + layout.adaptation.tag,
         [x0, U, p, n_used],
         [X[:, n - 1], Y],
         ["x0", "U", "p", "n_used"],

@@ -1,16 +1,16 @@
 """Generated-code fast path of the planar team simulator (``simulate(..., engine="generated")``).
 
 Covers what :mod:`da3c_opt.symbolic.team_step` expresses: fixed per-axis limits (no arms), box
-saturation (Appendix A µ-modification and deficiency, or the agnostic clipping), a lossless
-zero-delay bus (the two-phase exchange of :func:`da3c_opt.control.exchange.step_team`), the RBF
-term, every adaptation law and option of :mod:`da3c_opt.control.adaptive` (semi-implicit or
-explicit Euler, frozen gains, projection, σ/e-modification, normalisation, dense Γ, δ constant
-or following the limit: :mod:`da3c_opt.team.generated_adaptation`), the polytope saturation on
-fixed force sets (:mod:`da3c_opt.symbolic.polytope_step`, parameters from
+saturation (Appendix A µ-modification and deficiency, or the agnostic clipping), the bus (the
+two-phase exchange of :func:`da3c_opt.control.exchange.step_team`; lossy, delayed, each
+message-age policy: :mod:`da3c_opt.team.generated_bus`), the RBF term, every adaptation law and
+option of :mod:`da3c_opt.control.adaptive` (semi-implicit or explicit Euler, frozen gains,
+projection, σ/e-modification, normalisation, dense Γ, δ constant or following the limit, the
+leak window opened by late messages: :mod:`da3c_opt.team.generated_adaptation`), the polytope
+saturation on fixed force sets (:mod:`da3c_opt.symbolic.polytope_step`, parameters from
 :mod:`da3c_opt.team.generated_polytope`), and the RK4 plant of :mod:`da3c_opt.team.plant`;
 events (mass, inertia, friction, force-limit scale, robot off) are applied between chunks.
-Anything else — a lossy or delayed bus, arms (E3) — stays on the Python path
-(:func:`applicable` says why).
+Anything else — arms (E3) — stays on the Python path (:func:`applicable` says why).
 
 The controllers are built exactly as the Python path builds them
 (:func:`da3c_opt.team.controllers.make_controller`) and their initial gains, reference state and
@@ -42,6 +42,7 @@ from da3c_opt.team.generated_adaptation import (
     law_state,
     step_inputs,
 )
+from da3c_opt.team.generated_bus import LinkInputs, bus_fields, bus_reason, fill_params
 from da3c_opt.team.generated_polytope import check_projections, fill_polytope_params, n_facets
 from da3c_opt.team.logs import TeamLogs, TeamRun, apply_due_events
 from da3c_opt.team.scenario import BusSpec, Scenario
@@ -56,16 +57,21 @@ _CHUNKS: dict[tuple[Any, int, bool], Any] = {}
 
 
 def applicable(
-    sc: Scenario, aware: bool = True, saturation: str | None = None, bus: BusSpec | None = None
+    sc: Scenario,
+    aware: bool = True,
+    saturation: str | None = None,
+    bus: BusSpec | None = None,
+    duration: float | None = None,
 ) -> str | None:
-    """``None`` when the generated path covers this run, else the reason it does not."""
+    """``None`` when the generated path covers this run (``duration`` [s]: the scenario's by
+    default), else the reason it does not."""
     if sc.arms is not None:
         return "arms (their capability changes with the configuration)"
     if sc.team.F_max is None:
         return "no fixed force limits"
-    b = sc.bus if bus is None else bus
-    if b.drop != 0.0 or b.delay != 0.0:
-        return "a lossy or delayed bus"
+    why = bus_reason(sc, aware, bus, duration)
+    if why is not None:
+        return why
     return None
 
 
@@ -160,7 +166,7 @@ def simulate_generated(
         raise InvalidInputError("engine", "'generated' or 'casadi'", engine)
     if isinstance(chunk, bool) or not isinstance(chunk, int) or chunk < 1:
         raise InvalidInputError("chunk", "a positive number of steps", chunk)
-    why = applicable(sc, aware, saturation, bus)
+    why = applicable(sc, aware, saturation, bus, duration)
     if why is not None:
         raise InvalidInputError("engine", f"'python' for this run ({why})", engine)
     setup = build_setup(sc, variant, duration=duration, aware=aware, saturation=saturation, bus=bus)
@@ -175,16 +181,29 @@ def _layout(setup: TeamSetup) -> Any:
 
     cfg = setup.controllers[0].config
     rbf = cfg.rbf
+    fields, _ = bus_fields(setup.scenario, setup.aware, _bus_spec(setup), (setup.N - 1) * setup.dt)
+    assert fields is not None  # applicable() checked the bus
     return TeamStepLayout(
         n_robots=setup.scenario.n_robots,
         n_centres=0 if rbf is None else int(rbf.centres.shape[0]),
         rbf_input=(0, 1, 2) if rbf is None or rbf.input_indices is None else rbf.input_indices,
         rbf_bias=True if rbf is None else bool(rbf.bias),
         aware=setup.aware,
-        # the zero-delay bus delivers no late message (a delayed bus: late_messages=True)
-        adaptation=adaptation_layout(cfg, setup.controllers[0].n_features, late_messages=False),
+        # a message older than dt / 2 (a delayed bus) opens a windowed leak
+        adaptation=adaptation_layout(
+            cfg, setup.controllers[0].n_features, late_messages=fields["bus_lag"] > 0
+        ),
         n_facets=n_facets(setup),
+        bus_lag=fields["bus_lag"],
+        bus_lossy=fields["bus_lossy"],
+        bus_use=fields["bus_use"],
     )
+
+
+def _bus_spec(setup: TeamSetup) -> BusSpec:
+    """The run's bus as a :class:`BusSpec` (the setup's bus was built from it)."""
+    b = setup.bus
+    return BusSpec(drop=b.drop_probability, delay=b.delay, seed=0)
 
 
 def _initial_state(setup: TeamSetup, layout: Any, x_in: FloatArray, p_in: FloatArray) -> None:
@@ -201,6 +220,20 @@ def _initial_state(setup: TeamSetup, layout: Any, x_in: FloatArray, p_in: FloatA
         law_state(layout.adaptation, ss, x_in)
         _robot_params(layout, c, k, p_in, grasp[k])
     p_in[0] = setup.dt
+
+
+def _bus_inputs(setup: TeamSetup, layout: Any, p_in: FloatArray) -> LinkInputs | None:
+    """The bus's parameters (``"late"`` propagators) into p; its per-step inputs (lossy)."""
+    from da3c_opt.symbolic.bus_step import bus_param_size
+
+    if bus_param_size(layout):
+        fields, _ = bus_fields(
+            setup.scenario, setup.aware, _bus_spec(setup), (setup.N - 1) * setup.dt
+        )
+        assert fields is not None
+        off = layout.n_param - bus_param_size(layout)
+        fill_params(setup.controllers, fields["n"], setup.dt, p_in, off)
+    return LinkInputs(setup.bus, setup.scenario.n_robots) if layout.bus_lossy else None
 
 
 def _chunk_params(
@@ -277,10 +310,15 @@ def _store_chunk(
 
 
 def run_generated(
-    setup: TeamSetup, compiled: bool = True, chunk: int = DEFAULT_CHUNK, progress: bool = False
+    setup: TeamSetup,
+    compiled: bool = True,
+    chunk: int = DEFAULT_CHUNK,
+    progress: bool = False,
+    final_state: list[FloatArray] | None = None,
 ) -> TeamRun:
     """Run ``setup`` (one the generated path covers: :func:`applicable`) in chunks of
-    ``chunk`` steps of the compiled (or interpreted) chunk function; the logs."""
+    ``chunk`` steps of the compiled (or interpreted) chunk function; the logs. The final state
+    vector (the layout's x: object, references, gains, bus) is appended to ``final_state``."""
     from da3c_opt.control.bus import DeficiencyMessage
     from da3c_opt.symbolic.team_step import ROBOT_OUT
 
@@ -291,8 +329,9 @@ def run_generated(
     x_in, U_in, p_in, n_in = ev.ins
     x_out, Y_out = ev.outs
     Y = Y_out.reshape(chunk, layout.n_out)  # column-major (ny, n) = row-major (n, ny)
-    U = U_in.reshape(chunk, layout.n_input)
     _initial_state(setup, layout, x_in, p_in)
+    U = U_in.reshape(chunk, layout.n_input)  # column-major (nu, n) = row-major (n, nu)
+    links = _bus_inputs(setup, layout, p_in)
     logs = TeamLogs.allocate(N, K)
     scale = np.ones(K)
     on = np.ones(K, dtype=bool)
@@ -316,6 +355,8 @@ def run_generated(
             fill_polytope_params(setup, pslices, p_in, F_lim, scale, on)
         n = _chunk_length(setup, k, chunk, ev_i)
         step_inputs(layout.adaptation, U, setup.ref.F_ref[k : k + n], k, setup.dt)
+        if links is not None:
+            links.fill(U[:, 3 : 3 + K * K], n)
         n_in[0] = float(n)
         ev.trigger()
         Yn = Y[:n]
@@ -333,6 +374,8 @@ def run_generated(
             bar.update(n)
     if bar is not None:
         bar.close()
+    if final_state is not None:
+        final_state.append(x_in.copy())
     counts = logs.sent.sum(axis=0)
     zeros2, zeros3 = np.zeros(2), np.zeros(3)
     size = [len(DeficiencyMessage(nm, 0.0, zeros2, zeros3).encode()) for nm in names]

@@ -87,11 +87,12 @@ def law_state(ad: AdaptationLayout, ss: dict[str, slice], x: FloatArray) -> None
 
 def step_inputs(ad: AdaptationLayout, U: FloatArray, F_ref: FloatArray, k: int, dt: float) -> None:
     """The per-step inputs of steps k … k + n − 1 into U (≥ n, n_input) (row per step):
-    F_t* (n, 3), then t_k = k dt [s] with a windowed leak (as the Python loop's ``k * dt``)."""
+    F_t* (n, 3) first, and t_k = k dt [s] last with a windowed leak (as the Python loop's
+    ``k * dt``); the bus's keep flags in between are the bus's."""
     n = F_ref.shape[0]
     U[:n, :3] = F_ref
     if ad.timed:
-        U[:n, 3] = np.arange(k, k + n) * dt
+        U[:n, -1] = np.arange(k, k + n) * dt
 
 
 __all__ = ["adaptation_layout", "law_params", "law_state", "step_inputs"]
