@@ -75,9 +75,9 @@ def rnea_expression(urdf_text: str, q: Any, dq: Any, ddq: Any) -> Any:
     except Exception as exc:  # pinocchio raises bare RuntimeError / ValueError
         raise InvalidInputError("urdf", f"a URDF that pinocchio can load ({exc})") from None
     n = int(model.nv)
-    for name, v in (("q", q), ("dq", dq), ("ddq", ddq)):
-        if v.shape != (n, 1):
-            raise InvalidInputError(name, f"an ({n}, 1) expression", v.shape)
+    for name, arg in (("q", q), ("dq", dq), ("ddq", ddq)):
+        if arg.shape != (n, 1):
+            raise InvalidInputError(name, f"an ({n}, 1) expression", arg.shape)
     zero = ca.DM.zeros(3, 1)
     g = np.asarray(model.gravity.linear, dtype=float).reshape(3, 1)
     place: list[tuple[Any, Any]] = [(None, None)]
