@@ -128,7 +128,7 @@ def test_auto_and_applicability(e2):
     assert fast_team.applicable(e2) is None
     assert "polytope" in fast_team.applicable(e2, saturation="polytope")
     assert "bus" in fast_team.applicable(e2, bus=BusSpec(drop=0.5))
-    assert "arms" in fast_team.applicable(load_scenario("e3"))
+    assert "arms" in fast_team.applicable(load_scenario("e3"), saturation="polytope")
     # auto picks the Python path for the polytope variant: identical to engine="python"
     a = simulate(e2, "v", saturation="polytope", duration=0.2, engine="auto")
     b = simulate(e2, "v", saturation="polytope", duration=0.2)

@@ -47,6 +47,15 @@ import casadi as ca
 
 from da3c_opt.control.object_model import planar_rk4_step
 from da3c_opt.errors import InvalidInputError
+from da3c_opt.symbolic.arm_step import (
+    arm_next_state,
+    arm_outputs,
+    arm_sizes,
+    arm_state_slices,
+    arm_terms,
+    check_arm_layout,
+    refresh_function,
+)
 
 D = 3  # planar state dimension (v_x, v_y, ω)
 F = 2  # planar force dimension
@@ -63,6 +72,13 @@ class TeamStepLayout:
     rbf_input: tuple[int, ...]
     rbf_bias: bool
     aware: bool
+    #: planar arms (:mod:`da3c_opt.symbolic.arm_step`): one built-in model per robot (empty: the
+    #: fixed limits of the parameters), the capability aspect, the null-space optimisation on,
+    #: its period P [steps]
+    arm_models: tuple[str, ...] = ()
+    arm_aspect: str = "polytope"
+    arm_optimise: bool = False
+    arm_period: int = 1
 
     def __post_init__(self) -> None:
         if isinstance(self.n_robots, bool) or not isinstance(self.n_robots, int):
@@ -73,6 +89,7 @@ class TeamStepLayout:
             raise InvalidInputError(
                 "rbf_input", f"indices into the ({D},) velocity", self.rbf_input
             )
+        check_arm_layout(self)
 
     @property
     def n_features(self) -> int:
@@ -92,11 +109,11 @@ class TeamStepLayout:
 
     @property
     def n_state(self) -> int:
-        return 6 + self.n_robots * self.robot_state
+        return 6 + self.n_robots * self.robot_state + arm_sizes(self)[0]
 
     @property
     def n_out(self) -> int:
-        return 6 + self.n_robots * ROBOT_OUT
+        return 6 + self.n_robots * ROBOT_OUT + arm_sizes(self)[2]
 
     def robot_param_sizes(self) -> dict[str, int]:
         q = len(self.rbf_input)
@@ -123,7 +140,7 @@ class TeamStepLayout:
 
     @property
     def n_param(self) -> int:
-        return 5 + self.n_robots * self.robot_params
+        return 5 + self.n_robots * self.robot_params + arm_sizes(self)[1]
 
     def param_slices(self, k: int) -> dict[str, slice]:
         """Slices of robot k's parameters in p (the first 5 entries: dt, 1/m, 1/I, µ_l, µ_r)."""
@@ -173,10 +190,18 @@ def _mat_vec(M: Any, v: list[Any], rows: int, cols: int) -> list[Any]:
 
 
 def _robot_step(
-    layout: TeamStepLayout, k: int, x: Any, p: Any, xo: list[Any], F_ref: list[Any]
+    layout: TeamStepLayout,
+    k: int,
+    x: Any,
+    p: Any,
+    xo: list[Any],
+    F_ref: list[Any],
+    arm: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Robot k's terms of one step: features z, semi-implicit gains, control law, saturation
-    (µ-modification, clipping), deficiency and its broadcast term K_f⁺ᵀ ΔF (module docstring)."""
+    (µ-modification, clipping), deficiency and its broadcast term K_f⁺ᵀ ΔF (module docstring);
+    ``arm``: its arm's terms (:func:`~da3c_opt.symbolic.arm_step.arm_terms`), whose limits
+    replace the fixed ones."""
     nz = layout.nz
     dt = p[0]
     zero = ca.SX(0.0)
@@ -207,9 +232,9 @@ def _robot_step(
         for j in range(F):
             th_new[i, j] = theta[i, j] - dt * (gam[i] * (z[i] * w[j]))
     Fk = _row_vec_times(z, th_new, nz, F)
-    Fmax = p[ps["F_max"]]
+    Fmax = p[ps["F_max"]] if arm is None else arm["F_lim"]
     if layout.aware:
-        Fd = p[ps["F_delta"]]
+        Fd = p[ps["F_delta"]] if arm is None else arm["F_delta"]
         mu, mu_k = p[ps["mu"]], p[ps["mu_k"]]
         bar = []
         for j in range(F):
@@ -263,7 +288,10 @@ def build_step(layout: TeamStepLayout) -> ca.Function:
     xo = [x[3 + i] for i in range(D)]
     F_ref = [u[i] for i in range(D)]
 
-    robots = [_robot_step(layout, k, x, p, xo, F_ref) for k in range(K)]
+    arms = arm_terms(layout, x, p) if layout.arm_models else None
+    robots = [
+        _robot_step(layout, k, x, p, xo, F_ref, None if arms is None else arms[k]) for k in range(K)
+    ]
 
     x_next = []
     y: list[Any] = [x[i] for i in range(6)]
@@ -310,6 +338,9 @@ def build_step(layout: TeamStepLayout) -> ca.Function:
         ]
         old = [*r["xref"], *ca.vertsplit(ca.vec(r["theta"].T)), *ca.vertsplit(ca.vec(r["K_f"].T))]
         xn += [ca.if_else(on, a, b) for a, b in zip(new, old, strict=True)]
+    if arms is not None:
+        y += arm_outputs(arms, robots)
+        xn += arm_next_state(layout, arms, x, p)
     return ca.Function(
         "da3c_team_step",
         [x, u, p],
@@ -338,14 +369,20 @@ def build_chunk(layout: TeamStepLayout, n: int) -> ca.Function:
     U = ca.MX.sym("U", D, n)
     p = ca.MX.sym("p", layout.n_param)
     n_used = ca.MX.sym("n_used")
+    refresh = None
+    if layout.arm_optimise:  # the arms' null-space term, on steps with s mod P = 0 only
+        refresh = refresh_function(layout)
+        s_at = arm_state_slices(layout, 0)["s"].start
     xk = x0
     ys = []
     for i in range(n):
-        x_next, y = step(xk, U[:, i], p)
+        xs = xk if refresh is None else refresh(ca.fmod(xk[s_at], layout.arm_period), xk, p)
+        x_next, y = step(xs, U[:, i], p)
         xk = x_next if i == 0 else ca.if_else(i < n_used, x_next, xk)
         ys.append(y)
     return ca.Function(
-        f"da3c_team_chunk_{layout.n_robots}_{layout.n_features}_{int(layout.aware)}_{n}",
+        f"da3c_team_chunk_{layout.n_robots}_{layout.n_features}_{int(layout.aware)}_{n}"
+        + ("_arms" if layout.arm_models else ""),
         [x0, U, p, n_used],
         [xk, ca.horzcat(*ys)],
         ["x0", "U", "p", "n_used"],

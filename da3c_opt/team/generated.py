@@ -49,8 +49,12 @@ def applicable(
 ) -> str | None:
     """``None`` when the generated path covers this run, else the reason it does not."""
     if sc.arms is not None:
-        return "arms (their capability changes with the configuration)"
-    if sc.team.F_max is None:
+        from da3c_opt.team.generated_arms import arms_reason
+
+        why = arms_reason(sc, saturation)
+        if why is not None:
+            return why
+    elif sc.team.F_max is None:
         return "no fixed force limits"
     if (saturation or sc.controller.saturation) != "box":
         return "polytope saturation"
@@ -62,7 +66,7 @@ def applicable(
     return None
 
 
-def _config_reason(cfg: Any) -> str | None:
+def _config_reason(cfg: Any, arms: bool = False) -> str | None:
     if cfg.integration != "semi_implicit":
         return "explicit integration of the adaptive laws"
     if not cfg.adapt:
@@ -72,7 +76,7 @@ def _config_reason(cfg: Any) -> str | None:
     law = cfg.adaptation
     if law.leaks or law.kappa != 0.0 or law.bounds is not None:
         return f"adaptation law {law.name!r}"
-    if cfg.delta is None:
+    if cfg.delta is None and not arms:  # with arms δ follows F_kmax (symbolic.arm_step)
         return "delta following the current limit"
     if any(np.ndim(getattr(cfg, g)) != 0 for g in ("gamma_x", "gamma_r", "gamma_n", "gamma_phi")):
         return "matrix adaptation gains"
@@ -150,10 +154,12 @@ def simulate_generated(
     progress: bool = False,
     engine: str = "generated",
     chunk: int = DEFAULT_CHUNK,
+    optimise: bool = False,
 ) -> TeamRun:
     """Run one scenario variant on the generated path; the same :class:`~da3c_opt.team.logs.
     TeamRun` as the Python path (module docstring). ``duration`` [s] is already validated by
-    :func:`da3c_opt.team.loop.simulate`, which calls this.
+    :func:`da3c_opt.team.loop.simulate`, which calls this; ``optimise``: arms only, the
+    null-space manipulability optimisation on.
 
     Raises:
         InvalidInputError: ``engine`` not ``"generated"``/``"casadi"``, ``chunk`` not a
@@ -168,8 +174,16 @@ def simulate_generated(
     why = applicable(sc, aware, saturation, bus)
     if why is not None:
         raise InvalidInputError("engine", f"'python' for this run ({why})", engine)
-    setup = build_setup(sc, variant, duration=duration, aware=aware, saturation=saturation, bus=bus)
-    why = _config_reason(setup.controllers[0].config)
+    setup = build_setup(
+        sc,
+        variant,
+        duration=duration,
+        aware=aware,
+        saturation=saturation,
+        bus=bus,
+        optimise=optimise,
+    )
+    why = _config_reason(setup.controllers[0].config, setup.arms is not None)
     if why is not None:
         raise InvalidInputError("engine", f"'python' for this run ({why})", engine)
     return run_generated(setup, engine == "generated", chunk, progress)
@@ -177,6 +191,7 @@ def simulate_generated(
 
 def _layout(setup: TeamSetup) -> Any:
     from da3c_opt.symbolic.team_step import TeamStepLayout
+    from da3c_opt.team.generated_arms import arm_layout_fields
 
     rbf = setup.controllers[0].config.rbf
     return TeamStepLayout(
@@ -185,6 +200,7 @@ def _layout(setup: TeamSetup) -> Any:
         rbf_input=(0, 1, 2) if rbf is None or rbf.input_indices is None else rbf.input_indices,
         rbf_bias=True if rbf is None else bool(rbf.bias),
         aware=setup.aware,
+        **arm_layout_fields(setup),
     )
 
 
@@ -207,12 +223,13 @@ def _chunk_params(
     setup: TeamSetup, pslices: list[Any], p_in: FloatArray, F_lim: FloatArray, on: Any
 ) -> None:
     """The parameters of the next chunk: plant, robots on, limits; δ < F_max checked as the
-    controller does."""
-    assert setup.delta is not None
+    controller does (with arms their limits are computed in the step: none here)."""
     pp = setup.plant.params
     p_in[1:5] = (1.0 / pp.mass, 1.0 / pp.inertia, pp.mu_l, pp.mu_r)
     for j, ps in enumerate(pslices):
         p_in[ps["on"]] = 1.0 if on[j] else 0.0
+        if setup.delta is None:
+            continue
         p_in[ps["F_max"]] = F_lim[j]
         if on[j]:
             if not F_lim[j].min() > 0.0:
@@ -244,15 +261,18 @@ def _check_forces(
     R: FloatArray, on: Any, names: Sequence[str], F_lim: FloatArray, k: int, dt: float
 ) -> None:
     """The controller's plausibility guard (:func:`da3c_opt.control.guards.check_force`) on one
-    chunk: R (n, K, ROBOT_OUT) outputs, F_lim (K, 2) limits [N], first step k, step dt [s]."""
+    chunk: R (n, K, ROBOT_OUT) outputs, F_lim (K, 2) limits [N] (or (n, K, 2): per step), first
+    step k, step dt [s]."""
     FF = R[:, :, 12]
     for j in range(len(names)):
         ok = (FF[:, j] < ABSURD_FORCE_SQ) & (
-            np.max(np.abs(R[:, j, 3:5]), axis=1) <= FORCE_FACTOR * float(np.max(F_lim[j]))
+            np.max(np.abs(R[:, j, 3:5]), axis=1) <= FORCE_FACTOR * np.max(F_lim[..., j, :], axis=-1)
         )
         if on[j] and not ok.all():
             i = int(np.argmin(ok))
-            check_force(names[j], (k + i) * dt, R[i, j, 3:5], F_lim[j])
+            check_force(
+                names[j], (k + i) * dt, R[i, j, 3:5], F_lim[i, j] if F_lim.ndim == 3 else F_lim[j]
+            )
 
 
 def _store_chunk(
@@ -293,6 +313,12 @@ def run_generated(
     x_out, Y_out = ev.outs
     Y = Y_out.reshape(chunk, layout.n_out)  # column-major (ny, n) = row-major (n, ny)
     _initial_state(setup, layout, x_in, p_in)
+    arm_logs = None
+    if setup.arms is not None:
+        from da3c_opt.team.generated_arms import ArmLogs, arm_chunk_params, arm_initial_state
+
+        arm_initial_state(setup, layout, x_in, p_in)
+        arm_logs = ArmLogs(setup, layout)
     logs = TeamLogs.allocate(N, K)
     scale = np.ones(K)
     on = np.ones(K, dtype=bool)
@@ -312,13 +338,24 @@ def run_generated(
         ev_i = apply_due_events(events, ev_i, k * setup.dt, setup.plant, names, scale, on)
         F_lim = setup.F_lim0 * scale[:, None]
         _chunk_params(setup, pslices, p_in, F_lim, on)
+        if arm_logs is not None:
+            arm_chunk_params(layout, p_in, scale)
         n = _chunk_length(setup, k, chunk, ev_i)
         U_in[: 3 * n] = setup.ref.F_ref[k : k + n].ravel()
         n_in[0] = float(n)
         ev.trigger()
         Yn = Y[:n]
-        R = Yn[:, 6:].reshape(n, K, ROBOT_OUT)
-        _check_forces(R, on, names, F_lim, k, setup.dt)
+        R = Yn[:, 6 : 6 + K * ROBOT_OUT].reshape(n, K, ROBOT_OUT)
+        i_err = None
+        if arm_logs is not None:
+            F_lim = arm_logs.limits(Yn)
+            i_err = arm_logs.first_error(Yn)
+        m = n if i_err is None else i_err  # an arm's sample fails before its step's controllers
+        _check_forces(R[:m], on, names, F_lim[:m] if F_lim.ndim == 3 else F_lim, k, setup.dt)
+        if arm_logs is not None:
+            if i_err is not None:
+                arm_logs.raise_error(Yn, i_err, k + i_err)
+            arm_logs.store(slice(k, k + n), Yn)
         sl = slice(k, k + n)
         _store_chunk(logs, sl, Yn, R, on, last_ref)
         logs.F_max[sl] = F_lim
@@ -338,6 +375,9 @@ def run_generated(
         setup.ref,
         int(counts.sum()),
         sum(int(c) * sz for c, sz in zip(counts, size, strict=True)),
+        q=None if arm_logs is None else arm_logs.q,
+        tau=None if arm_logs is None else arm_logs.tau,
+        tau_max=None if setup.arms is None else np.array(setup.arms.tau_max),
     )
 
 

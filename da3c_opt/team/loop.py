@@ -310,7 +310,9 @@ def simulate(
             ok = applicable(sc, aware, saturation, bus) is None
             engine = "generated" if ok else "python"
         if engine != "python":
-            return simulate_generated(sc, variant, aware, saturation, bus, dur, progress, engine)
+            return simulate_generated(
+                sc, variant, aware, saturation, bus, dur, progress, engine, optimise=optimise
+            )
     setup = build_setup(
         sc, variant, duration=dur, aware=aware, saturation=saturation, bus=bus, optimise=optimise
     )
