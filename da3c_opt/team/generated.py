@@ -315,7 +315,7 @@ def run_generated(
     _initial_state(setup, layout, x_in, p_in)
     arm_logs = None
     if setup.arms is not None:
-        from da3c_opt.team.generated_arms import ArmLogs, arm_chunk_params, arm_initial_state
+        from da3c_opt.team.generated_arms import ArmLogs, arm_initial_state
 
         arm_initial_state(setup, layout, x_in, p_in)
         arm_logs = ArmLogs(setup, layout)
@@ -339,7 +339,7 @@ def run_generated(
         F_lim = setup.F_lim0 * scale[:, None]
         _chunk_params(setup, pslices, p_in, F_lim, on)
         if arm_logs is not None:
-            arm_chunk_params(layout, p_in, scale)
+            arm_logs.chunk_params(p_in, scale)
         n = _chunk_length(setup, k, chunk, ev_i)
         U_in[: 3 * n] = setup.ref.F_ref[k : k + n].ravel()
         n_in[0] = float(n)

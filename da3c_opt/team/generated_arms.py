@@ -77,20 +77,17 @@ def arm_initial_state(setup: TeamSetup, layout: Any, x_in: FloatArray, p_in: Flo
     p_in[ps["ramp"]] = arms.RAMP
 
 
-def arm_chunk_params(layout: Any, p_in: FloatArray, scale: FloatArray) -> None:
-    """The force-limit scale (K,) of each robot for the next chunk."""
-    from da3c_opt.symbolic.arm_step import arm_param_slices
-
-    for k in range(layout.n_robots):
-        p_in[arm_param_slices(layout, k)["scale"]] = scale[k]
+def _columns(slices: list[dict[str, slice]], key: str) -> Any:
+    """(K, width) index array of the entries ``key`` of every arm."""
+    return np.array([np.arange(s[key].start, s[key].stop) for s in slices])
 
 
 class ArmLogs:
     """The arm logs of a run on the generated engine: q, τ (N, K, n), and per chunk the limits
-    F_lim (n, K, 2) the controllers used."""
+    F_lim (n, K, 2) the controllers used; the force-limit scales of the next chunk."""
 
     def __init__(self, setup: TeamSetup, layout: Any) -> None:
-        from da3c_opt.symbolic.arm_step import arm_joints, arm_out_slices
+        from da3c_opt.symbolic.arm_step import arm_joints, arm_out_slices, arm_param_slices
         from da3c_opt.symbolic.team_step import ROBOT_OUT
 
         N, K, n = setup.N, layout.n_robots, arm_joints(layout)
@@ -98,19 +95,24 @@ class ArmLogs:
         self.layout = layout
         self.q = np.empty((N, K, n))
         self.tau = np.empty((N, K, n))
-        self.slices = [arm_out_slices(layout, k, ROBOT_OUT) for k in range(K)]
+        slices = [arm_out_slices(layout, k, ROBOT_OUT) for k in range(K)]
+        self.cols = {key: _columns(slices, key) for key in ("q", "bias", "tau", "F_lim")}
+        self.ok = _columns(slices, "ok")[:, 0]
+        self.scale = _columns([arm_param_slices(layout, k) for k in range(K)], "scale")[:, 0]
+
+    def chunk_params(self, p_in: FloatArray, scale: FloatArray) -> None:
+        """The force-limit scale (K,) of each robot for the next chunk."""
+        p_in[self.scale] = scale
 
     def limits(self, Yn: FloatArray) -> FloatArray:
         """(n, K, 2) [N] F_lim of every step of a chunk's outputs Yn (n, ny)."""
-        return np.stack([Yn[:, s["F_lim"]] for s in self.slices], axis=1)
+        return Yn[:, self.cols["F_lim"]]
 
     def first_error(self, Yn: FloatArray) -> int | None:
         """The first step of the chunk at which an arm's sample fails (the Python path raises
         there), or ``None``."""
-        ok = np.stack([Yn[:, s["ok"]][:, 0] for s in self.slices], axis=1) != 0.0
-        if ok.all():
-            return None
-        return int(np.argmin(ok.all(axis=1)))
+        ok = (Yn[:, self.ok] != 0.0).all(axis=1)
+        return None if ok.all() else int(np.argmin(ok))
 
     def raise_error(self, Yn: FloatArray, i: int, k: int) -> None:
         """Raise the error of the Python path at step k (row i of the chunk): its capability
@@ -119,11 +121,10 @@ class ArmLogs:
         arms = self.setup.arms
         assert arms is not None
         t = k * self.setup.dt
-        for j, s in enumerate(self.slices):
-            if Yn[i, s["ok"]][0] != 0.0:
+        for j, robot in enumerate(arms.robots):
+            if Yn[i, self.ok[j]] != 0.0:
                 continue
-            robot = arms.robots[j]
-            q, bias = Yn[i, s["q"]], Yn[i, s["bias"]]
+            q, bias = Yn[i, self.cols["q"][j]], Yn[i, self.cols["bias"][j]]
             if self.layout.arm_optimise and k % self.layout.arm_period == 0:
                 arms._null_space(robot, q, np.zeros(2))  # raises as sample() does
             try:
@@ -137,9 +138,8 @@ class ArmLogs:
 
     def store(self, sl: slice, Yn: FloatArray) -> None:
         """Copy one chunk's q and τ into the logs."""
-        for j, s in enumerate(self.slices):
-            self.q[sl, j] = Yn[:, s["q"]]
-            self.tau[sl, j] = Yn[:, s["tau"]]
+        self.q[sl] = Yn[:, self.cols["q"]]
+        self.tau[sl] = Yn[:, self.cols["tau"]]
 
 
-__all__ = ["ArmLogs", "arm_chunk_params", "arm_initial_state", "arm_layout_fields", "arms_reason"]
+__all__ = ["ArmLogs", "arm_initial_state", "arm_layout_fields", "arms_reason"]
