@@ -9,7 +9,8 @@ fresh Python process so that nothing is cached in memory:
   generating and compiling its C, and the run;
 * ``generated warm``: the same cache, now holding the library (a new process: the chunk
   function is built again and the cached library loaded), and the run;
-* ``hot``: each process runs the same simulation a second time (nothing left to build).
+* ``hot``: each generated process runs the same simulation a second time (nothing left to
+  build; for ``python`` the one run is repeated in the figure).
 
 The machine is shared: the load average is printed before and after.
 
@@ -39,11 +40,11 @@ from da3c_opt.team.scenario import load_scenario
 sc = load_scenario(sys.argv[1])
 opt, dur, engine = sys.argv[2] == "1", float(sys.argv[3]), sys.argv[4]
 walls = []
-for _ in range(2):  # first call: everything built / loaded; second: in the same process
+for _ in range(1 if engine == "python" else 2):  # the second call: nothing left to build
     t0 = time.perf_counter()
     run = simulate(sc, "v", optimise=opt, duration=dur, engine=engine)
     walls.append(time.perf_counter() - t0)
-print(json.dumps({"wall_s": walls[0], "hot_wall_s": walls[1], "messages": run.messages}))
+print(json.dumps({"wall_s": walls[0], "hot_wall_s": walls[-1], "messages": run.messages}))
 """
 
 
