@@ -37,7 +37,7 @@ CASES: dict[str, list[str]] = {
     "e1_qp": ["sim", "e1", "--duration", "0.5", "--no-plot", "--method", "qp"],
     "e2_python": ["sim", "e2", "--duration", "0.5", "--no-plot", "--engine", "python"],
     "e2_generated": ["sim", "e2", "--duration", "0.5", "--no-plot", "--engine", "generated"],
-    "e3": ["sim", "e3", "--duration", "0.3", "--no-plot"],
+    "e3": ["sim", "e3", "--duration", "0.3", "--no-plot", "--engine", "python"],
     "e4_python": [*E4, "--engine", "python"],
     "e4_generated": [*E4, "--engine", "generated"],
     "e4_bus": [

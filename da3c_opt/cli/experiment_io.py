@@ -55,7 +55,7 @@ def add_common_arguments(parser: argparse.ArgumentParser, name: str) -> None:
 
 
 def add_engine_argument(parser: argparse.ArgumentParser) -> None:
-    """``--engine`` of the experiments the generated-code fast path can run (E2, E4)."""
+    """``--engine`` of the experiments the generated-code fast path can run (E2, E3, E4)."""
     parser.add_argument(
         "--engine",
         choices=("python", "generated", "casadi", "auto"),

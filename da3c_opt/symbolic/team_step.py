@@ -36,6 +36,10 @@ Layouts (all flat float vectors; matrices row-major):
   (2, 2), RBF centres (c, q), 1/(2σ²) (c);
 * per-step output y: pose (3), ẋ_o (3) at t_k, then per robot ẋ_o*_k at t_k (3), F_k (2), F̄_k
   (2), F_applied (2), ΔF_k (2), published (1), F_k·F_k (1) [N²].
+
+With arms (``TeamStepLayout.arm_models``) each robot's limits F_max, F_max − δ come from its arm's
+sample in the same step instead of the parameters, and the arm blocks of
+:mod:`da3c_opt.symbolic.arm_step` follow each of the layouts above.
 """
 
 from __future__ import annotations

@@ -1,12 +1,14 @@
 """Generated-code fast path of the planar team simulator (``simulate(..., engine="generated")``).
 
-Covers what :mod:`da3c_opt.symbolic.team_step` expresses: fixed per-axis limits (no arms), box
+Covers what :mod:`da3c_opt.symbolic.team_step` expresses: fixed per-axis limits, or the planar
+arms of E3 whose limits follow their configuration and motion (:mod:`da3c_opt.symbolic.arm_step`,
+with or without the null-space optimisation; glue in :mod:`da3c_opt.team.generated_arms`), box
 saturation (Appendix A µ-modification and deficiency, or the agnostic clipping), a lossless
 zero-delay bus (the two-phase exchange of :func:`da3c_opt.control.exchange.step_team`), the RBF
 term, the semi-implicit adaptive laws of :mod:`da3c_opt.control.adaptive` without leakage, and
 the RK4 plant of :mod:`da3c_opt.team.plant`; events (mass, inertia, friction, force-limit scale,
 robot off) are applied between chunks. Anything else — polytope saturation, a lossy or delayed
-bus, arms (E3) — stays on the Python path (:func:`applicable` says why).
+bus — stays on the Python path (:func:`applicable` says why).
 
 The controllers are built exactly as the Python path builds them
 (:func:`da3c_opt.team.controllers.make_controller`) and their initial gains, reference state and
