@@ -71,11 +71,14 @@ def test_e3_e4_rows_equal_direct_simulations(tmp_path, scenario):
 
     target = get_target(scenario)
     variants = list(target.parameters["variant"].choices or ())
+    # E3 on the Python engine: its generated runs are compared in test_generated_arms.py, and
+    # four compiles (aware/agnostic x with/without) would dominate this test
+    eng = "python" if scenario == "e3" else "auto"
     spec = spec_from_dict(
         {
             "target": scenario,
             "seed": 2,
-            "base": {"duration": 0.3, "friction": 0.15},
+            "base": {"duration": 0.3, "friction": 0.15, "engine": eng},
             "parameters": {"variant": {"grid": variants}},
         }
     )
@@ -91,9 +94,9 @@ def test_e3_e4_rows_equal_direct_simulations(tmp_path, scenario):
             bus=dataclasses.replace(base.bus, seed=run.seed % 2**31),
         )
         if v in ("with", "without"):
-            tr = simulate(sc, v, aware=True, optimise=v == "with", engine="auto")
+            tr = simulate(sc, v, aware=True, optimise=v == "with", engine=eng)
         else:
-            tr = simulate(sc, v, aware=v == "aware", engine="auto")
+            tr = simulate(sc, v, aware=v == "aware", engine=eng)
         direct = run_summary(tr)
         assert row.metric("mean_abs_error_x") == direct["mean_abs_error"][0]
         assert row.metric("mean_abs_deviation_y") == direct["mean_abs_deviation"][1]
