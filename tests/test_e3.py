@@ -15,7 +15,8 @@ DUR = 12.0
 
 @pytest.fixture(scope="module")
 def runs():
-    return run_e3("e3", duration=DUR)
+    # the generated engine (equal to the Python engine: tests/test_generated_arms.py)
+    return run_e3("e3", duration=DUR, engine="generated")
 
 
 @pytest.fixture(scope="module")

@@ -45,11 +45,11 @@ def test_e3_is_generated(e3):
 @pytest.mark.parametrize("optimise", [False, True], ids=["without", "with"])
 def test_e3_generated_equals_python(e3, optimise):
     """The chunks equal the Python engine over 1 s (the ramp of the null-space term, 50 of its
-    evaluations): compiled with the optimisation (short chunks: the same generated step, a
-    smaller compile), interpreted without."""
+    evaluations): compiled with the optimisation (the library test_e3.py uses too),
+    interpreted without."""
     py = simulate(e3, "v", optimise=optimise, duration=1.0)
     if optimise:
-        gen = simulate_generated(e3, "v", True, None, None, 1.0, chunk=10, optimise=True)
+        gen = simulate(e3, "v", optimise=True, duration=1.0, engine="generated")
     else:
         gen = simulate(e3, "v", duration=1.0, engine="casadi")
     assert_same_run(gen, py)
