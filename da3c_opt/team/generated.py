@@ -5,10 +5,14 @@ arms of E3 whose limits follow their configuration and motion (:mod:`da3c_opt.sy
 with or without the null-space optimisation; glue in :mod:`da3c_opt.team.generated_arms`), box
 saturation (Appendix A µ-modification and deficiency, or the agnostic clipping), a lossless
 zero-delay bus (the two-phase exchange of :func:`da3c_opt.control.exchange.step_team`), the RBF
-term, the semi-implicit adaptive laws of :mod:`da3c_opt.control.adaptive` without leakage, and
-the RK4 plant of :mod:`da3c_opt.team.plant`; events (mass, inertia, friction, force-limit scale,
-robot off) are applied between chunks. Anything else — polytope saturation, a lossy or delayed
-bus — stays on the Python path (:func:`applicable` says why).
+term, every adaptation law and option of :mod:`da3c_opt.control.adaptive` (semi-implicit or
+explicit Euler, frozen gains, projection, σ/e-modification, normalisation, dense Γ, δ constant
+or following the limit: :mod:`da3c_opt.team.generated_adaptation`), the polytope saturation on
+fixed force sets (:mod:`da3c_opt.symbolic.polytope_step`, parameters from
+:mod:`da3c_opt.team.generated_polytope`), and the RK4 plant of :mod:`da3c_opt.team.plant`;
+events (mass, inertia, friction, force-limit scale, robot off) are applied between chunks.
+Anything else — a lossy or delayed bus — stays on the Python path (:func:`applicable` says
+why).
 
 The controllers are built exactly as the Python path builds them
 (:func:`da3c_opt.team.controllers.make_controller`) and their initial gains, reference state and
@@ -34,6 +38,13 @@ import numpy as np
 from da3c_opt._validate import FloatArray
 from da3c_opt.control.guards import ABSURD_FORCE_SQ, FORCE_FACTOR, check_force
 from da3c_opt.errors import InvalidInputError
+from da3c_opt.team.generated_adaptation import (
+    adaptation_layout,
+    law_params,
+    law_state,
+    step_inputs,
+)
+from da3c_opt.team.generated_polytope import check_projections, fill_polytope_params, n_facets
 from da3c_opt.team.logs import TeamLogs, TeamRun, apply_due_events
 from da3c_opt.team.scenario import BusSpec, Scenario
 from da3c_opt.team.setup import TeamSetup, build_setup
@@ -58,30 +69,15 @@ def applicable(
             return why
     elif sc.team.F_max is None:
         return "no fixed force limits"
-    if (saturation or sc.controller.saturation) != "box":
-        return "polytope saturation"
     b = sc.bus if bus is None else bus
     if b.drop != 0.0 or b.delay != 0.0:
         return "a lossy or delayed bus"
-    if sc.controller.adaptation != "paper":
-        return f"adaptation law {sc.controller.adaptation!r}"
     return None
 
 
-def _config_reason(cfg: Any, arms: bool = False) -> str | None:
-    if cfg.integration != "semi_implicit":
-        return "explicit integration of the adaptive laws"
-    if not cfg.adapt:
-        return "frozen gains"
-    if cfg.leakage != 0.0:
-        return "leakage (sigma-modification)"
-    law = cfg.adaptation
-    if law.leaks or law.kappa != 0.0 or law.bounds is not None:
-        return f"adaptation law {law.name!r}"
-    if cfg.delta is None and not arms:  # with arms δ follows F_kmax (symbolic.arm_step)
-        return "delta following the current limit"
-    if any(np.ndim(getattr(cfg, g)) != 0 for g in ("gamma_x", "gamma_r", "gamma_n", "gamma_phi")):
-        return "matrix adaptation gains"
+def _config_reason(cfg: Any) -> str | None:
+    """``None`` when the generated path covers controllers of this configuration (every
+    adaptation law and option: :mod:`da3c_opt.team.generated_adaptation`), else why not."""
     return None
 
 
@@ -127,7 +123,6 @@ def chunk_function(layout: Any, n: int, generated: bool) -> Any:
 def _robot_params(layout: Any, ctrl: Any, k: int, p: FloatArray, grasp: FloatArray) -> None:
     cfg = ctrl.config
     ps = layout.param_slices(k)
-    d = 3
     nf = layout.n_features
     p[ps["mu"]] = cfg.mu
     p[ps["mu_k"]] = 1.0 / (1.0 + cfg.mu)  # as saturation._mu_box
@@ -137,9 +132,9 @@ def _robot_params(layout: Any, ctrl: Any, k: int, p: FloatArray, grasp: FloatArr
     p[ps["B"]] = ref.B_star.ravel()
     p[ps["PB"]] = (ctrl.P @ ctrl.B_hat).ravel()  # as AdaptiveController._PB
     p[ps["PBs"]] = (ctrl.P @ ref.B_star).ravel()
-    gam = [cfg.gamma_x] * d + [cfg.gamma_r] * d + [cfg.gamma_n] * d + [cfg.gamma_phi] * nf
-    p[ps["gamma"]] = np.array(gam, dtype=float)
+    p[ps["gamma"]] = np.concatenate([np.diag(G) for G in ctrl.gammas[:4]])  # scalar Γ: γ E
     p[ps["gamma_f"]] = ctrl.gammas[4].ravel()
+    law_params(layout.adaptation, ctrl, ps, p, nf)
     if layout.n_centres:
         rbf = cfg.rbf
         p[ps["centres"]] = np.asarray(rbf.centres, dtype=float).ravel()
@@ -185,7 +180,7 @@ def simulate_generated(
         bus=bus,
         optimise=optimise,
     )
-    why = _config_reason(setup.controllers[0].config, setup.arms is not None)
+    why = _config_reason(setup.controllers[0].config)
     if why is not None:
         raise InvalidInputError("engine", f"'python' for this run ({why})", engine)
     return run_generated(setup, engine == "generated", chunk, progress)
@@ -195,13 +190,17 @@ def _layout(setup: TeamSetup) -> Any:
     from da3c_opt.symbolic.team_step import TeamStepLayout
     from da3c_opt.team.generated_arms import arm_layout_fields
 
-    rbf = setup.controllers[0].config.rbf
+    cfg = setup.controllers[0].config
+    rbf = cfg.rbf
     return TeamStepLayout(
         n_robots=setup.scenario.n_robots,
         n_centres=0 if rbf is None else int(rbf.centres.shape[0]),
         rbf_input=(0, 1, 2) if rbf is None or rbf.input_indices is None else rbf.input_indices,
         rbf_bias=True if rbf is None else bool(rbf.bias),
         aware=setup.aware,
+        # the zero-delay bus delivers no late message (a delayed bus: late_messages=True)
+        adaptation=adaptation_layout(cfg, setup.controllers[0].n_features, late_messages=False),
+        n_facets=n_facets(setup),
         **arm_layout_fields(setup),
     )
 
@@ -217,6 +216,7 @@ def _initial_state(setup: TeamSetup, layout: Any, x_in: FloatArray, p_in: FloatA
         x_in[ss["xref"]] = c.xdot_ref
         x_in[ss["theta"]] = np.vstack([g.K_x, g.K_r, g.K_n, g.W_phi]).ravel()
         x_in[ss["K_f"]] = g.K_f.ravel()
+        law_state(layout.adaptation, ss, x_in)
         _robot_params(layout, c, k, p_in, grasp[k])
     p_in[0] = setup.dt
 
@@ -225,12 +225,15 @@ def _chunk_params(
     setup: TeamSetup, pslices: list[Any], p_in: FloatArray, F_lim: FloatArray, on: Any
 ) -> None:
     """The parameters of the next chunk: plant, robots on, limits; δ < F_max checked as the
-    controller does (with arms their limits are computed in the step: none here)."""
+    controller does (a constant δ, or δ = delta_fraction · F_max; with arms their limits are
+    computed in the step: none here)."""
     pp = setup.plant.params
     p_in[1:5] = (1.0 / pp.mass, 1.0 / pp.inertia, pp.mu_l, pp.mu_r)
     for j, ps in enumerate(pslices):
+        cfg = setup.controllers[j].config
+        delta = cfg.delta_fraction * F_lim[j] if cfg.delta is None else cfg.delta
         p_in[ps["on"]] = 1.0 if on[j] else 0.0
-        if setup.delta is None:
+        if setup.arms is not None:  # the arms' limits and δ are computed in the step
             continue
         p_in[ps["F_max"]] = F_lim[j]
         if on[j]:
@@ -238,13 +241,11 @@ def _chunk_params(
                 raise InvalidInputError(
                     "obs.F_max", "(2,) finite, strictly positive limits [N]", F_lim[j]
                 )
-            if setup.aware and (setup.delta[j] >= F_lim[j]).any():
+            if setup.aware and (delta >= F_lim[j]).any():
                 raise InvalidInputError(
-                    "delta",
-                    f"delta < F_max on every axis (F_max = {F_lim[j].tolist()})",
-                    setup.delta[j],
+                    "delta", f"delta < F_max on every axis (F_max = {F_lim[j].tolist()})", delta
                 )
-        p_in[ps["F_delta"]] = F_lim[j] - setup.delta[j]
+        p_in[ps["F_delta"]] = F_lim[j] - delta
 
 
 def _chunk_length(setup: TeamSetup, k: int, chunk: int, ev_i: int) -> int:
@@ -314,6 +315,7 @@ def run_generated(
     x_in, U_in, p_in, n_in = ev.ins
     x_out, Y_out = ev.outs
     Y = Y_out.reshape(chunk, layout.n_out)  # column-major (ny, n) = row-major (n, ny)
+    U = U_in.reshape(chunk, layout.n_input)
     _initial_state(setup, layout, x_in, p_in)
     arm_logs = None
     if setup.arms is not None:
@@ -340,10 +342,12 @@ def run_generated(
         ev_i = apply_due_events(events, ev_i, k * setup.dt, setup.plant, names, scale, on)
         F_lim = setup.F_lim0 * scale[:, None]
         _chunk_params(setup, pslices, p_in, F_lim, on)
+        if layout.n_facets:
+            fill_polytope_params(setup, pslices, p_in, F_lim, scale, on)
         if arm_logs is not None:
             arm_logs.chunk_params(p_in, scale)
         n = _chunk_length(setup, k, chunk, ev_i)
-        U_in[: 3 * n] = setup.ref.F_ref[k : k + n].ravel()
+        step_inputs(layout.adaptation, U, setup.ref.F_ref[k : k + n], k, setup.dt)
         n_in[0] = float(n)
         ev.trigger()
         Yn = Y[:n]
@@ -354,6 +358,8 @@ def run_generated(
             i_err = arm_logs.first_error(Yn)
         m = n if i_err is None else i_err  # an arm's sample fails before its step's controllers
         _check_forces(R[:m], on, names, F_lim[:m] if F_lim.ndim == 3 else F_lim, k, setup.dt)
+        if layout.n_facets:
+            check_projections(R, on)
         if arm_logs is not None:
             if i_err is not None:
                 arm_logs.raise_error(Yn, i_err, k + i_err)
