@@ -16,6 +16,7 @@ import pytest
 from test_fast_team import assert_same_run as assert_same_team_run
 
 from da3c_opt.errors import InfeasibleError
+from da3c_opt.team.controllers import with_adaptation
 from da3c_opt.team.generated import applicable, simulate_generated
 from da3c_opt.team.loop import simulate
 from da3c_opt.team.scenario import EventSpec, load_scenario
@@ -71,15 +72,18 @@ def _with_events(sc):
     return dataclasses.replace(sc, events=events)
 
 
-@pytest.mark.parametrize("case", ["agnostic", "cube", "events", "events_opt"], ids=lambda c: str(c))
+@pytest.mark.parametrize("case", ["agnostic", "cube", "robust", "events", "events_opt"])
 def test_e3_variants_interpreted_equal_python(e3, case):
-    """The agnostic baseline, the cube aspect, and events (chunks cut at steps that are not
-    multiples of the null-space period) on the interpreted chunk function."""
+    """The agnostic baseline, the cube aspect, the robust adaptation law, and events (chunks cut
+    at steps that are not multiples of the null-space period) on the interpreted chunk
+    function."""
     sc, aware, optimise = e3, True, False
     if case == "agnostic":
         aware = False
     elif case == "cube":
         sc = dataclasses.replace(e3, arms=dataclasses.replace(e3.arms, capability_aspect="cube"))
+    elif case == "robust":  # the tuned preset's adaptation law (team.generated_adaptation)
+        sc = with_adaptation(e3, "robust", None)
     else:
         sc = _with_events(e3)
         optimise = case == "events_opt"
