@@ -82,3 +82,21 @@ def test_explicit_robust_window_on_a_delayed_bus_matches_python():
     assert_same_run(gen, py)
     proj = run(_explicit(scenario("projection"), bus))
     assert np.abs(proj.F_nominal - py.F_nominal).max() > 1e-6
+
+
+@pytest.mark.parametrize("optimise", [False, True], ids=["without", "with"])
+def test_arms_with_robust_law_on_a_lossy_delayed_bus_match_python(optimise):
+    """E3's arms (limits from the configuration, with or without the null-space term) with the
+    robust law on a delayed, lossy bus: every log, the arm torques included."""
+    e3 = load_scenario("e3")
+    ctrl = dataclasses.replace(e3.controller, adaptation="robust", adaptation_params=BOUNDS)
+    sc = dataclasses.replace(e3, controller=ctrl, duration=0.4)
+    bus = BusSpec(drop=0.3, delay=0.02, seed=5)
+    assert fast_team.applicable(sc, True, None, bus) is None
+    py = simulate(sc, "v", bus=bus, optimise=optimise, engine="python")
+    gen = simulate(sc, "v", bus=bus, optimise=optimise, engine="casadi")
+    assert_same_run(gen, py)
+    assert py.messages > 0
+    for f in ("q", "tau"):
+        a, b = getattr(gen, f), getattr(py, f)
+        assert a is not None and np.all(np.abs(a - b) <= 1e-9 * (1.0 + np.abs(b))), f

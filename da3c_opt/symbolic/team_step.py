@@ -46,6 +46,10 @@ Layouts (all flat float vectors; matrices row-major):
   then the bus's propagators (``compensate``);
 * per-step output y: pose (3), ẋ_o (3) at t_k, then per robot ẋ_o*_k at t_k (3), F_k (2), F̄_k
   (2), F_applied (2), ΔF_k (2), published (1), F_k·F_k (1) [N²].
+
+With arms (``TeamStepLayout.arm_models``) each robot's limits F_max, F_max − δ come from its arm's
+sample in the same step instead of the parameters, and the arm blocks of
+:mod:`da3c_opt.symbolic.arm_step` follow each of the layouts above.
 """
 
 from __future__ import annotations
@@ -58,6 +62,15 @@ import casadi as ca
 from da3c_opt.control.object_model import planar_rk4_step
 from da3c_opt.errors import InvalidInputError
 from da3c_opt.symbolic.adaptation_step import AdaptationLayout, K_f_step, leak_state, theta_step
+from da3c_opt.symbolic.arm_step import (
+    arm_next_state,
+    arm_outputs,
+    arm_sizes,
+    arm_state_slices,
+    arm_terms,
+    check_arm_layout,
+    refresh_function,
+)
 from da3c_opt.symbolic.bus_step import bus_active, delivered_ages, exchange_step
 from da3c_opt.symbolic.polytope_step import polytope_param_sizes, saturate_polytope
 
@@ -84,6 +97,13 @@ class TeamStepLayout:
     bus_lag: int = 0
     bus_lossy: bool = False
     bus_use: str = "paper"
+    #: planar arms (:mod:`da3c_opt.symbolic.arm_step`): one built-in model per robot (empty: the
+    #: fixed limits of the parameters), the capability aspect, the null-space optimisation on,
+    #: its period P [steps]
+    arm_models: tuple[str, ...] = ()
+    arm_aspect: str = "polytope"
+    arm_optimise: bool = False
+    arm_period: int = 1
 
     def __post_init__(self) -> None:
         from da3c_opt.symbolic.bus_step import USES
@@ -105,6 +125,7 @@ class TeamStepLayout:
             raise InvalidInputError("n_facets", "a number of facets >= 0", self.n_facets)
         if self.n_facets < 0:
             raise InvalidInputError("n_facets", "a number of facets >= 0", self.n_facets)
+        check_arm_layout(self)
 
     @property
     def n_features(self) -> int:
@@ -131,7 +152,7 @@ class TeamStepLayout:
     def n_state(self) -> int:
         from da3c_opt.symbolic.bus_step import bus_state_size
 
-        return 6 + self.n_robots * self.robot_state + bus_state_size(self)
+        return 6 + self.n_robots * self.robot_state + arm_sizes(self)[0] + bus_state_size(self)
 
     @property
     def n_input(self) -> int:
@@ -143,7 +164,7 @@ class TeamStepLayout:
 
     @property
     def n_out(self) -> int:
-        return 6 + self.n_robots * ROBOT_OUT
+        return 6 + self.n_robots * ROBOT_OUT + arm_sizes(self)[2]
 
     def robot_param_sizes(self) -> dict[str, int]:
         q = len(self.rbf_input)
@@ -176,7 +197,7 @@ class TeamStepLayout:
     def n_param(self) -> int:
         from da3c_opt.symbolic.bus_step import bus_param_size
 
-        return 5 + self.n_robots * self.robot_params + bus_param_size(self)
+        return 5 + self.n_robots * self.robot_params + arm_sizes(self)[1] + bus_param_size(self)
 
     def param_slices(self, k: int) -> dict[str, slice]:
         """Slices of robot k's parameters in p (the first 5 entries: dt, 1/m, 1/I, µ_l, µ_r)."""
@@ -238,12 +259,14 @@ def _robot_step(
     F_ref: list[Any],
     t: Any = None,
     age: Any = None,
+    arm: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Robot k's terms of one step: features z, semi-implicit gains, control law, saturation
     (µ-modification, clipping), deficiency and its broadcast term K_f⁺ᵀ ΔF (module docstring).
     ``t`` [s]: the step's time (a windowed leak); ``age`` [s]: the largest age of the messages
     the bus delivers to robot k in this step (:func:`~da3c_opt.symbolic.bus_step.
-    delivered_ages`; None: the zero-delay bus, age 0)."""
+    delivered_ages`; None: the zero-delay bus, age 0); ``arm``: its arm's terms
+    (:func:`~da3c_opt.symbolic.arm_step.arm_terms`), whose limits replace the fixed ones."""
     nz = layout.nz
     dt = p[0]
     zero = ca.SX(0.0)
@@ -274,9 +297,9 @@ def _robot_step(
     leaking, late_next = leak_state(ad, P, dt, t, late, zero if age is None else age, layout.aware)
     th_use, th_new = theta_step(ad, layout.gain_blocks, theta, z, w, dt, P, leaking)
     Fk = _row_vec_times(z, th_use, nz, F)
-    Fmax = p[ps["F_max"]]
+    Fmax = p[ps["F_max"]] if arm is None else arm["F_lim"]
     if layout.aware:
-        Fd = p[ps["F_delta"]]
+        Fd = p[ps["F_delta"]] if arm is None else arm["F_delta"]
         mu, mu_k = p[ps["mu"]], p[ps["mu_k"]]
         bar = []
         for j in range(F):
@@ -330,11 +353,16 @@ def build_step(layout: TeamStepLayout) -> ca.Function:
     bus = None
     ages: list[Any] = [None] * K
     if bus_active(layout):  # lossy / delayed bus, message ages (symbolic.bus_step)
-        n_x = 6 + K * layout.robot_state
-        offsets = (n_x, D, 5 + K * layout.robot_params)
+        n_arm_x, n_arm_p, _ = arm_sizes(layout)  # the delay line and propagators follow the arms'
+        n_x = 6 + K * layout.robot_state + n_arm_x
+        offsets = (n_x, D, 5 + K * layout.robot_params + n_arm_p)
         ages = delivered_ages(layout, x, p, n_x)  # known before the gain update (line state)
     t = u[layout.n_input - 1] if layout.adaptation.timed else None
-    robots = [_robot_step(layout, k, x, p, xo, F_ref, t, ages[k]) for k in range(K)]
+    arms = arm_terms(layout, x, p) if layout.arm_models else None
+    robots = [
+        _robot_step(layout, k, x, p, xo, F_ref, t, ages[k], None if arms is None else arms[k])
+        for k in range(K)
+    ]
     if bus_active(layout):
         bus = exchange_step(layout, robots, F_ref, x, u, p, offsets)
 
@@ -390,6 +418,9 @@ def build_step(layout: TeamStepLayout) -> ca.Function:
             new.append(r["late_next"])
             old.append(r["late"])
         xn += [ca.if_else(on, a, b) for a, b in zip(new, old, strict=True)]
+    if arms is not None:
+        y += arm_outputs(arms, robots)
+        xn += arm_next_state(layout, arms, x, p)
     if bus is not None:
         xn += bus.line_next
     return ca.Function(
@@ -425,7 +456,11 @@ def build_chunk(layout: TeamStepLayout, n: int) -> ca.Function:
     x = ca.MX.sym("x", layout.n_state)
     u = ca.MX.sym("u", layout.n_input + 1)
     p1 = ca.MX.sym("p", layout.n_param)
-    x_next, y1 = step(x, u[: layout.n_input], p1)
+    xs = x
+    if layout.arm_optimise:  # the arms' null-space term, on steps with s mod P = 0 only
+        s_at = arm_state_slices(layout, 0)["s"].start
+        xs = refresh_function(layout)(ca.fmod(x[s_at], layout.arm_period), x, p1)
+    x_next, y1 = step(xs, u[: layout.n_input], p1)
     gated = ca.Function(
         "da3c_team_gated_step",
         [x, u, p1],
@@ -443,6 +478,8 @@ def build_chunk(layout: TeamStepLayout, n: int) -> ca.Function:
         name += f"_p{layout.n_facets}"
     if bus_active(layout):
         name += f"_bus{layout.bus_lag}{'l' if layout.bus_lossy else ''}_{layout.bus_use}"
+    if layout.arm_models:
+        name += "_arms"
     return ca.Function(
         name + layout.adaptation.tag,
         [x0, U, p, n_used],

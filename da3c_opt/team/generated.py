@@ -1,6 +1,8 @@
 """Generated-code fast path of the planar team simulator (``simulate(..., engine="generated")``).
 
-Covers what :mod:`da3c_opt.symbolic.team_step` expresses: fixed per-axis limits (no arms), box
+Covers what :mod:`da3c_opt.symbolic.team_step` expresses: fixed per-axis limits, or the planar
+arms of E3 whose limits follow their configuration and motion (:mod:`da3c_opt.symbolic.arm_step`,
+with or without the null-space optimisation; glue in :mod:`da3c_opt.team.generated_arms`), box
 saturation (Appendix A µ-modification and deficiency, or the agnostic clipping), the bus (the
 two-phase exchange of :func:`da3c_opt.control.exchange.step_team`; lossy, delayed, each
 message-age policy: :mod:`da3c_opt.team.generated_bus`), the RBF term, every adaptation law and
@@ -10,7 +12,7 @@ leak window opened by late messages: :mod:`da3c_opt.team.generated_adaptation`),
 saturation on fixed force sets (:mod:`da3c_opt.symbolic.polytope_step`, parameters from
 :mod:`da3c_opt.team.generated_polytope`), and the RK4 plant of :mod:`da3c_opt.team.plant`;
 events (mass, inertia, friction, force-limit scale, robot off) are applied between chunks.
-Anything else — arms (E3) — stays on the Python path (:func:`applicable` says why).
+What it does not cover (:func:`applicable` says why) stays on the Python path.
 
 The controllers are built exactly as the Python path builds them
 (:func:`da3c_opt.team.controllers.make_controller`) and their initial gains, reference state and
@@ -66,8 +68,12 @@ def applicable(
     """``None`` when the generated path covers this run (``duration`` [s]: the scenario's by
     default), else the reason it does not."""
     if sc.arms is not None:
-        return "arms (their capability changes with the configuration)"
-    if sc.team.F_max is None:
+        from da3c_opt.team.generated_arms import arms_reason
+
+        why = arms_reason(sc, saturation)
+        if why is not None:
+            return why
+    elif sc.team.F_max is None:
         return "no fixed force limits"
     why = bus_reason(sc, aware, bus, duration)
     if why is not None:
@@ -151,10 +157,12 @@ def simulate_generated(
     progress: bool = False,
     engine: str = "generated",
     chunk: int = DEFAULT_CHUNK,
+    optimise: bool = False,
 ) -> TeamRun:
     """Run one scenario variant on the generated path; the same :class:`~da3c_opt.team.logs.
     TeamRun` as the Python path (module docstring). ``duration`` [s] is already validated by
-    :func:`da3c_opt.team.loop.simulate`, which calls this.
+    :func:`da3c_opt.team.loop.simulate`, which calls this; ``optimise``: arms only, the
+    null-space manipulability optimisation on.
 
     Raises:
         InvalidInputError: ``engine`` not ``"generated"``/``"casadi"``, ``chunk`` not a
@@ -169,7 +177,15 @@ def simulate_generated(
     why = applicable(sc, aware, saturation, bus, duration)
     if why is not None:
         raise InvalidInputError("engine", f"'python' for this run ({why})", engine)
-    setup = build_setup(sc, variant, duration=duration, aware=aware, saturation=saturation, bus=bus)
+    setup = build_setup(
+        sc,
+        variant,
+        duration=duration,
+        aware=aware,
+        saturation=saturation,
+        bus=bus,
+        optimise=optimise,
+    )
     why = _config_reason(setup.controllers[0].config)
     if why is not None:
         raise InvalidInputError("engine", f"'python' for this run ({why})", engine)
@@ -178,6 +194,7 @@ def simulate_generated(
 
 def _layout(setup: TeamSetup) -> Any:
     from da3c_opt.symbolic.team_step import TeamStepLayout
+    from da3c_opt.team.generated_arms import arm_layout_fields
 
     cfg = setup.controllers[0].config
     rbf = cfg.rbf
@@ -197,6 +214,7 @@ def _layout(setup: TeamSetup) -> Any:
         bus_lag=fields["bus_lag"],
         bus_lossy=fields["bus_lossy"],
         bus_use=fields["bus_use"],
+        **arm_layout_fields(setup),
     )
 
 
@@ -240,13 +258,16 @@ def _chunk_params(
     setup: TeamSetup, pslices: list[Any], p_in: FloatArray, F_lim: FloatArray, on: Any
 ) -> None:
     """The parameters of the next chunk: plant, robots on, limits; δ < F_max checked as the
-    controller does (a constant δ, or δ = delta_fraction · F_max)."""
+    controller does (a constant δ, or δ = delta_fraction · F_max; with arms their limits are
+    computed in the step: none here)."""
     pp = setup.plant.params
     p_in[1:5] = (1.0 / pp.mass, 1.0 / pp.inertia, pp.mu_l, pp.mu_r)
     for j, ps in enumerate(pslices):
         cfg = setup.controllers[j].config
         delta = cfg.delta_fraction * F_lim[j] if cfg.delta is None else cfg.delta
         p_in[ps["on"]] = 1.0 if on[j] else 0.0
+        if setup.arms is not None:  # the arms' limits and δ are computed in the step
+            continue
         p_in[ps["F_max"]] = F_lim[j]
         if on[j]:
             if not F_lim[j].min() > 0.0:
@@ -276,15 +297,18 @@ def _check_forces(
     R: FloatArray, on: Any, names: Sequence[str], F_lim: FloatArray, k: int, dt: float
 ) -> None:
     """The controller's plausibility guard (:func:`da3c_opt.control.guards.check_force`) on one
-    chunk: R (n, K, ROBOT_OUT) outputs, F_lim (K, 2) limits [N], first step k, step dt [s]."""
+    chunk: R (n, K, ROBOT_OUT) outputs, F_lim (K, 2) limits [N] (or (n, K, 2): per step), first
+    step k, step dt [s]."""
     FF = R[:, :, 12]
     for j in range(len(names)):
         ok = (FF[:, j] < ABSURD_FORCE_SQ) & (
-            np.max(np.abs(R[:, j, 3:5]), axis=1) <= FORCE_FACTOR * float(np.max(F_lim[j]))
+            np.max(np.abs(R[:, j, 3:5]), axis=1) <= FORCE_FACTOR * np.max(F_lim[..., j, :], axis=-1)
         )
         if on[j] and not ok.all():
             i = int(np.argmin(ok))
-            check_force(names[j], (k + i) * dt, R[i, j, 3:5], F_lim[j])
+            check_force(
+                names[j], (k + i) * dt, R[i, j, 3:5], F_lim[i, j] if F_lim.ndim == 3 else F_lim[j]
+            )
 
 
 def _store_chunk(
@@ -332,6 +356,12 @@ def run_generated(
     _initial_state(setup, layout, x_in, p_in)
     U = U_in.reshape(chunk, layout.n_input)  # column-major (nu, n) = row-major (n, nu)
     links = _bus_inputs(setup, layout, p_in)
+    arm_logs = None
+    if setup.arms is not None:
+        from da3c_opt.team.generated_arms import ArmLogs, arm_initial_state
+
+        arm_initial_state(setup, layout, x_in, p_in)
+        arm_logs = ArmLogs(setup, layout)
     logs = TeamLogs.allocate(N, K)
     scale = np.ones(K)
     on = np.ones(K, dtype=bool)
@@ -353,6 +383,8 @@ def run_generated(
         _chunk_params(setup, pslices, p_in, F_lim, on)
         if layout.n_facets:
             fill_polytope_params(setup, pslices, p_in, F_lim, scale, on)
+        if arm_logs is not None:
+            arm_logs.chunk_params(p_in, scale)
         n = _chunk_length(setup, k, chunk, ev_i)
         step_inputs(layout.adaptation, U, setup.ref.F_ref[k : k + n], k, setup.dt)
         if links is not None:
@@ -360,10 +392,19 @@ def run_generated(
         n_in[0] = float(n)
         ev.trigger()
         Yn = Y[:n]
-        R = Yn[:, 6:].reshape(n, K, ROBOT_OUT)
-        _check_forces(R, on, names, F_lim, k, setup.dt)
+        R = Yn[:, 6 : 6 + K * ROBOT_OUT].reshape(n, K, ROBOT_OUT)
+        i_err = None
+        if arm_logs is not None:
+            F_lim = arm_logs.limits(Yn)
+            i_err = arm_logs.first_error(Yn)
+        m = n if i_err is None else i_err  # an arm's sample fails before its step's controllers
+        _check_forces(R[:m], on, names, F_lim[:m] if F_lim.ndim == 3 else F_lim, k, setup.dt)
         if layout.n_facets:
             check_projections(R, on)
+        if arm_logs is not None:
+            if i_err is not None:
+                arm_logs.raise_error(Yn, i_err, k + i_err)
+            arm_logs.store(slice(k, k + n), Yn)
         sl = slice(k, k + n)
         _store_chunk(logs, sl, Yn, R, on, last_ref)
         logs.F_max[sl] = F_lim
@@ -385,6 +426,9 @@ def run_generated(
         setup.ref,
         int(counts.sum()),
         sum(int(c) * sz for c, sz in zip(counts, size, strict=True)),
+        q=None if arm_logs is None else arm_logs.q,
+        tau=None if arm_logs is None else arm_logs.tau,
+        tau_max=None if setup.arms is None else np.array(setup.arms.tau_max),
     )
 
 
