@@ -1,0 +1,126 @@
+"""Real-time factor of the team simulator's two engines, python vs generated, in one run, on
+every configuration family the generated engine covers: E2 (box and polytope saturation; the
+paper law and the tuned preset's robust law; a 100 ms delayed bus with 0.5 drop), E4 (events),
+E3 (arms, with and without the null-space optimisation; the tuned preset on the delayed bus).
+
+Every figure is one ``simulate(...)`` at 500 Hz, each in a fresh Python process so that nothing
+is cached in memory. The generated engine runs ``--duration`` simulated seconds; the Python
+engine runs ``--python-duration`` (default 10 s: it runs at about real time, and its cost per
+step is constant along a run) and its real-time factor is that of its own run — the table says
+both durations:
+
+* ``python``: the reference engine (``engine="python"``);
+* ``generated cold``: a fresh, empty code cache (``DA3C_CACHE``): building the chunk function,
+  generating and compiling its C, and the run;
+* ``generated warm``: the same cache, now holding the library (a new process: the chunk
+  function is built again and the cached library loaded), and the run;
+* ``hot``: each generated process runs the same simulation a second time (nothing left to
+  build; for ``python`` the one run is repeated in the figure).
+
+The machine is shared: the load average is printed before and after.
+
+    python benchmarks/team_engines.py [--duration 60] [--python-duration 10] [--only e3] [--json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+from typing import Any
+
+#: case -> (scenario, null-space optimisation, preset or "", saturation or "", delay [s], drop)
+CASES = {
+    "e2 box": ("e2", False, "", "", 0.0, 0.0),
+    "e2 polytope": ("e2", False, "", "polytope", 0.0, 0.0),
+    "e2 tuned": ("e2", False, "tuned", "", 0.0, 0.0),
+    "e2 tuned bus": ("e2", False, "tuned", "", 0.1, 0.5),
+    "e4": ("e4", False, "", "", 0.0, 0.0),
+    "e3 without": ("e3", False, "", "", 0.0, 0.0),
+    "e3 with": ("e3", True, "", "", 0.0, 0.0),
+    "e3 tuned bus": ("e3", True, "tuned", "", 0.1, 0.5),
+}
+
+_RUN = """
+import json, sys, time
+from da3c_opt.evaluation.presets import apply_preset
+from da3c_opt.team.loop import simulate
+from da3c_opt.team.scenario import BusSpec, load_scenario
+name, opt, preset, sat, delay, drop, dur, engine = sys.argv[1:9]
+sc = load_scenario(name)
+if preset:
+    sc = apply_preset(sc, preset)
+bus = BusSpec(delay=float(delay), drop=float(drop), seed=1)
+walls = []
+for _ in range(1 if engine == "python" else 2):  # the second call: nothing left to build
+    t0 = time.perf_counter()
+    run = simulate(sc, "v", optimise=opt == "1", duration=float(dur), engine=engine,
+                   saturation=sat or None, bus=bus)
+    walls.append(time.perf_counter() - t0)
+print(json.dumps({"wall_s": walls[0], "hot_wall_s": walls[-1], "messages": run.messages}))
+"""
+
+
+def _one(case: tuple[Any, ...], duration: float, engine: str, cache: str) -> dict[str, Any]:
+    env = {**os.environ, "DA3C_CACHE": cache}
+    name, optimise, preset, sat, delay, drop = case
+    cfg = [name, "1" if optimise else "0", preset, sat, str(delay), str(drop)]
+    args = [sys.executable, "-c", _RUN, *cfg, str(duration), engine]
+    out = subprocess.run(args, env=env, capture_output=True, text=True, check=True)
+    r: dict[str, Any] = json.loads(out.stdout.strip().splitlines()[-1])
+    r["duration_s"] = duration
+    r["real_time_factor"] = duration / r["wall_s"]
+    r["hot_real_time_factor"] = duration / r["hot_wall_s"]
+    return r
+
+
+def measure(duration: float, python_duration: float, only: str = "") -> dict[str, Any]:
+    """{case: {engine: {duration_s, wall_s, real_time_factor, hot_wall_s,
+    hot_real_time_factor, messages}}} for the cases whose name contains ``only``, and the
+    load averages."""
+    result: dict[str, Any] = {"load_before": os.getloadavg(), "duration_s": duration}
+    result["python_duration_s"] = python_duration
+    for case, cfg in CASES.items():
+        if only not in case:
+            continue
+        with tempfile.TemporaryDirectory() as tmp:
+            cache = os.path.join(tmp, "cache")
+            os.mkdir(cache, 0o700)
+            result[case] = {
+                "python": _one(cfg, python_duration, "python", cache),
+                "generated cold": _one(cfg, duration, "generated", cache),
+                "generated warm": _one(cfg, duration, "generated", cache),
+            }
+    result["load_after"] = os.getloadavg()
+    return result
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--duration", type=float, default=60.0, help="simulated s per generated run")
+    ap.add_argument("--python-duration", type=float, default=10.0, help="simulated s, python")
+    ap.add_argument("--only", default="", help="only the cases whose name contains this")
+    ap.add_argument("--json", action="store_true", help="print one JSON object")
+    args = ap.parse_args(argv)
+    result = measure(args.duration, args.python_duration, args.only)
+    if args.json:
+        print(json.dumps(result))
+        return 0
+    print("load average before: {:.2f} {:.2f} {:.2f}".format(*result["load_before"]))
+    for case in CASES:
+        for engine, r in result.get(case, {}).items():
+            print(
+                f"  {case:<13s} {engine:<15s} {r['wall_s']:8.2f} s for {r['duration_s']:g} s"
+                f" simulated: {r['real_time_factor']:7.1f}x real time; again in the same"
+                f" process {r['hot_wall_s']:6.2f} s: {r['hot_real_time_factor']:7.1f}x"
+                f" ({r['messages']} messages)"
+            )
+    print("load average after: {:.2f} {:.2f} {:.2f}".format(*result["load_after"]))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
