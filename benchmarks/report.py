@@ -15,6 +15,9 @@ numbers are the same as theirs; each script keeps its own command line):
   solvers side by side;
 * ``control`` (``control.py``): one full DA3C controller step per robot;
 * ``sim`` (``control.py``): real-time factor of the numeric team simulator on E2;
+* ``engines`` (``team_engines.py``): real-time factor of the team simulator's generated engine
+  against its Python engine on every configuration family (E2 box/polytope/paper/robust/delayed
+  lossy bus, E4, E3 with and without the optimisation), cold (compile included) and warm;
 * ``pybullet`` (``pybullet_e5.py``): real-time factor of DIRECT-mode E5 runs
   (``da3c_opt.experiments.e5.run_e5``, the loop ``da3c demo`` runs) against the same run on
   the validated path and the engine limits (world only; world and couplings).
@@ -55,6 +58,7 @@ TARGETS = {
     "step_us": 100.0,  # one controller step, microseconds (upper bound)
     "sim_rtf": 100.0,  # numeric team simulator, times real time
     "pybullet_rtf": 15.0,  # PyBullet DIRECT-mode E5 (da3c demo), times real time
+    "engine_rtf": 300.0,  # generated team engine, every configuration, times real time
 }
 
 
@@ -450,6 +454,40 @@ def section_sim(quick: bool) -> tuple[dict[str, Any], list[Row]]:
     return res, rows
 
 
+def section_engines(quick: bool) -> tuple[dict[str, Any], list[Row]]:
+    """``team_engines.py``: the generated team engine against the Python engine, per
+    configuration: cold (fresh cache: build, compile, run) and warm (cached library, new
+    process), each against the Python engine's real-time factor in the same run."""
+    import team_engines as te  # benchmarks/team_engines.py
+
+    duration, py_duration = (5.0, 1.0) if quick else (60.0, 10.0)
+    res = te.measure(duration, py_duration)
+    t = TARGETS["engine_rtf"]
+    load = "load {:.2f} to {:.2f}".format(res["load_before"][0], res["load_after"][0])
+    rows: list[Row] = []
+    for case in te.CASES:
+        r = res[case]
+        py = _fin(r["python"]["real_time_factor"])
+        for kind in ("generated cold", "generated warm"):
+            ours = _fin(r[kind]["real_time_factor"])
+            hot = _fin(r[kind]["hot_real_time_factor"])
+            rows.append(
+                Row(
+                    "engines",
+                    f"team sim {case}, {kind} ({duration:g} s; python {py_duration:g} s)",
+                    "x real time",
+                    ours,
+                    "python engine",
+                    py,
+                    ours / py if ours is not None and py else None,
+                    target=f">= {t:.0f}x",
+                    met=_at_least(ours, t),
+                    note=f"again in the same process {hot:.0f}x; {load}" if hot else load,
+                )
+            )
+    return res, rows
+
+
 def section_pybullet(quick: bool) -> tuple[dict[str, Any], list[Row]]:
     """``pybullet_e5.py``: E5's real-time factor (the loop ``da3c demo`` runs) against the
     validated path and the engine limits, interleaved in one run."""
@@ -539,6 +577,7 @@ SECTIONS: dict[str, Callable[[bool], tuple[dict[str, Any], list[Row]]]] = {
     "tracking": section_tracking,
     "control": section_control,
     "sim": section_sim,
+    "engines": section_engines,
     "pybullet": section_pybullet,
 }
 

@@ -21,7 +21,16 @@ from typing import Any
 from da3c_opt.errors import Da3cError, InvalidInputError
 
 #: section names of benchmarks/report.py (kept here so that ``da3c --help`` needs no import)
-SECTIONS = ("capability", "team", "manipulability", "tracking", "control", "sim", "pybullet")
+SECTIONS = (
+    "capability",
+    "team",
+    "manipulability",
+    "tracking",
+    "control",
+    "sim",
+    "engines",
+    "pybullet",
+)
 
 
 def benchmarks_dir() -> Path:
