@@ -292,7 +292,7 @@ def project_sim_e2(duration: float) -> dict[str, Any] | None:
         return None
     try:
         t0 = time.perf_counter()
-        run_e2(duration=duration)  # both variants (aware and agnostic)
+        run_e2(duration=duration, engine="python")  # both variants (aware and agnostic)
         wall = time.perf_counter() - t0
     except Exception as exc:  # the simulator belongs to another module; report, don't fail
         return {"error": f"{type(exc).__name__}: {exc}"}
@@ -328,7 +328,7 @@ def bench_sim_realtime(duration: float) -> dict[str, Any]:
             setattr(AdaptiveController, name, timed(fn))
         try:
             t0 = time.perf_counter()
-            simulate(sc, variant, aware=(variant == "aware"), duration=duration)
+            simulate(sc, variant, aware=(variant == "aware"), duration=duration, engine="python")
             wall = time.perf_counter() - t0
         finally:
             for name, fn in originals.items():

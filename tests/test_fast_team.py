@@ -8,6 +8,7 @@ same logs to 1e-9 relative, events included, and the invariants of the controlle
 from __future__ import annotations
 
 import dataclasses
+import logging
 import warnings
 
 import numpy as np
@@ -70,7 +71,7 @@ def assert_same_run(a, b, rtol=1e-9):
 
 @pytest.mark.parametrize("aware", [True, False], ids=["aware", "agnostic"])
 def test_e2_generated_interpreted_python_agree(e2, aware):
-    py = simulate(e2, "v", aware=aware, duration=2.0)
+    py = simulate(e2, "v", aware=aware, duration=2.0, engine="python")
     gen = simulate(e2, "v", aware=aware, duration=2.0, engine="generated")
     cas = simulate(e2, "v", aware=aware, duration=2.0, engine="casadi")
     assert_same_run(gen, py)
@@ -81,7 +82,7 @@ def test_e2_generated_interpreted_python_agree(e2, aware):
 
 
 def test_e4_events_agree(e4_short):
-    py = simulate(e4_short, "e4")
+    py = simulate(e4_short, "e4", engine="python")
     gen = simulate(e4_short, "e4", engine="generated")
     assert_same_run(gen, py)
     # the events did act: C off (no force, reference frozen), B's limit a third
@@ -124,16 +125,39 @@ def test_invariants(e2, aware):
         np.testing.assert_array_equal(r.F_bar, r.F_nominal)
 
 
-def test_auto_and_applicability(e2):
+def test_auto_and_applicability(e2, caplog):
     assert fast_team.applicable(e2) is None
     assert "polytope" in fast_team.applicable(e2, saturation="polytope")
     assert "bus" in fast_team.applicable(e2, bus=BusSpec(drop=0.5))
     assert "arms" in fast_team.applicable(load_scenario("e3"))
-    # auto picks the Python path for the polytope variant: identical to engine="python"
-    a = simulate(e2, "v", saturation="polytope", duration=0.2, engine="auto")
-    b = simulate(e2, "v", saturation="polytope", duration=0.2)
+    # auto (the default) picks the Python path for the polytope variant: identical to
+    # engine="python", and says why in one log record and in the result
+    with caplog.at_level(logging.INFO, logger="da3c_opt.team.loop"):
+        a = simulate(e2, "v", saturation="polytope", duration=0.2)
+    b = simulate(e2, "v", saturation="polytope", duration=0.2, engine="python")
     for f in FIELDS:
         np.testing.assert_array_equal(getattr(a, f), getattr(b, f))
+    assert (a.engine, a.engine_reason) == ("python", "polytope saturation")
+    assert (b.engine, b.engine_reason) == ("python", None)
+    lines = [r.getMessage() for r in caplog.records if r.name == "da3c_opt.team.loop"]
+    assert lines == ["e2 v: engine python (polytope saturation)"]
+    # where it covers the run, auto is the generated engine: the same logs as engine="generated"
+    c = simulate(e2, "v", duration=0.2)
+    d = simulate(e2, "v", duration=0.2, engine="generated")
+    assert (c.engine, c.engine_reason, d.engine) == ("generated", None, "generated")
+    for f in FIELDS:
+        np.testing.assert_array_equal(getattr(c, f), getattr(d, f))
+    assert_same_run(c, simulate(e2, "v", duration=0.2, engine="python"))
+
+
+def test_auto_falls_back_on_a_controller_setting_the_generated_engine_lacks(e2, monkeypatch):
+    """A setting only the built controllers show (``_config_reason``) makes auto run Python."""
+    from da3c_opt.team import loop
+
+    monkeypatch.setattr(loop, "_config_reason", lambda cfg: "frozen gains")
+    r = simulate(e2, "v", duration=0.2)
+    assert (r.engine, r.engine_reason) == ("python", "frozen gains")
+    assert_same_run(r, simulate(e2, "v", duration=0.2, engine="python"))
 
 
 @pytest.mark.parametrize(
@@ -195,7 +219,7 @@ def test_no_compiler_falls_back_to_interpreted(e2, monkeypatch):
         # a chunk size no other test compiled, so compile_source is reached (no cache hit)
         r = fast_team.simulate_generated(e2, "v", True, None, None, 0.2, chunk=13)
     assert any("no C compiler" in str(w.message) for w in rec)
-    assert_same_run(r, simulate(e2, "v", duration=0.2))
+    assert_same_run(r, simulate(e2, "v", duration=0.2, engine="python"))
 
 
 def test_cli_engine_flag_gives_the_same_summary(tmp_path):

@@ -107,8 +107,12 @@ def test_cli_json_is_one_object(tmp_path: Path) -> None:
     )
     data = json.loads(out.stdout)
     assert set(data) == {
-        "aware", "agnostic", "scenario", "preset", "path_feedback", "duration", "controllers"
+        "aware", "agnostic", "scenario", "preset", "path_feedback", "duration", "controllers",
+        "engine", "engine_reason",
     }  # fmt: skip
+    # the default engine (auto) covers E2: it ran, and no fallback reason is given
+    assert data["engine"] == {"e2_aware": "generated", "e2_agnostic": "generated"}
+    assert data["engine_reason"] == {"e2_aware": None, "e2_agnostic": None}
     assert set(data["controllers"]) == {"aware", "agnostic", "oracle", "oracle_is_bound"}
     for k in ("aware", "agnostic"):
         v = data[k]
@@ -147,8 +151,8 @@ def test_hooks_are_called_once_per_step_and_robot_and_change_nothing(e2) -> None
         def finish(self, setup, steps):  # type: ignore[no-untyped-def]
             self.finished += steps
 
-    plain = simulate(e2, "aware", duration=0.5)
-    shown = simulate(e2, "aware", duration=0.5, progress=True)
+    plain = simulate(e2, "aware", duration=0.5, engine="python")
+    shown = simulate(e2, "aware", duration=0.5, progress=True, engine="python")
     setup = build_setup(e2, "aware", duration=0.5)
     count = Count()
     hooked = run(setup, [count])

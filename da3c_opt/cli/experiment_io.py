@@ -55,13 +55,14 @@ def add_common_arguments(parser: argparse.ArgumentParser, name: str) -> None:
 
 
 def add_engine_argument(parser: argparse.ArgumentParser) -> None:
-    """``--engine`` of the experiments the generated-code fast path can run (E2, E4)."""
+    """``--engine`` of the numeric team experiments (E2, E3, E4)."""
     parser.add_argument(
         "--engine",
         choices=("python", "generated", "casadi", "auto"),
         default="auto",
-        help="simulator engine: 'auto' (default: the generated-code fast path where it applies — "
-        "box saturation, lossless bus — else the Python reference), 'python', 'generated'",
+        help="simulator engine: 'auto' (default: the generated-code fast path where it covers "
+        "the run, else the Python reference; the output says which ran and why), 'python', "
+        "'generated'",
     )
 
 
@@ -180,14 +181,17 @@ def run_team_experiment(
     (``--json``) or the tables. Both hold the same-metric comparison of aware, agnostic and the
     oracle (:func:`da3c_opt.evaluation.compare.experiment_table`): JSON keys ``scenario``,
     ``preset``, ``path_feedback``, ``duration`` and ``controllers`` next to the experiment's own
-    summary. Returns the exit code."""
+    summary, and ``engine`` / ``engine_reason`` (``{stem: ...}``: the engine that ran each log
+    and why ``auto`` fell back to Python, else null; the tables end with the same in one line).
+    Returns the exit code."""
     from da3c_opt.evaluation.compare import experiment_table, print_same_metric_table
 
     sc, dur, kw = team_inputs(args, name)
     runs = run(sc, dur, **kw)
     summary = summarise(runs)
     out = out_dir(args, name)
-    write_logs(logs(runs) if logs else {f"{name}_{k}": r for k, r in runs.items()}, out)
+    stems = logs(runs) if logs else {f"{name}_{k}": r for k, r in runs.items()}
+    write_logs(stems, out)
     if not getattr(args, "no_plot", False):
         plots(runs, out)
     controllers = experiment_table(name, sc, dur, runs, run, kw)
@@ -199,12 +203,27 @@ def run_team_experiment(
             path_feedback=path_feedback_gain(args, sc),
             duration=dur,
             controllers=controllers,
+            engine={k: r.engine for k, r in stems.items()},
+            engine_reason={k: r.engine_reason for k, r in stems.items()},
         )
         print_json(obj)
     else:
         table(sc, dur, out, runs, summary)
         print_same_metric_table(controllers)
+        print_engines(stems)
     return 0
+
+
+def print_engines(runs: dict[str, Any]) -> None:
+    """One line on stdout: the engine of every ``{stem: TeamRun}`` and, where ``engine="auto"``
+    fell back to the Python loop, why."""
+    print(
+        "engine: "
+        + ", ".join(
+            f"{k} {r.engine}" + (f" ({r.engine_reason})" if r.engine_reason else "")
+            for k, r in runs.items()
+        )
+    )
 
 
 def show_progress(args: argparse.Namespace) -> bool:

@@ -12,6 +12,7 @@ from da3c_opt.experiments.e3 import PAPER, VARIANTS, run_e3, summarise
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     xio.add_common_arguments(parser, "e3")
+    xio.add_engine_argument(parser)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -121,6 +121,7 @@ def evaluate(
                     optimise=v == "with",
                     saturation=saturation,
                     duration=duration,
+                    engine=engine,
                 )
                 for v in ("with", "without")
             }

@@ -19,7 +19,7 @@ def run_e2(
     duration: float | None = None,
     saturation: str | None = None,
     progress: bool = False,
-    engine: str = "python",
+    engine: str = "auto",
     hooks: Any = (),
 ) -> dict[str, Any]:
     """Run both variants; returns ``{"aware": TeamRun, "agnostic": TeamRun}`` (``hooks``: extra

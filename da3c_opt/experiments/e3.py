@@ -25,9 +25,11 @@ def run_e3(
     progress: bool = False,
     hooks: Any = (),
     aware: bool = True,
+    engine: str = "auto",
 ) -> dict[str, Any]:
     """Run both variants; returns ``{"with": TeamRun, "without": TeamRun}`` (``hooks``: extra
-    team-loop hooks; ``aware=False``: the ability-agnostic baseline on the same arms)."""
+    team-loop hooks; ``aware=False``: the ability-agnostic baseline on the same arms; ``engine``:
+    as :func:`da3c_opt.team.loop.simulate`)."""
     from da3c_opt.team.loop import simulate
     from da3c_opt.team.scenario import Scenario, load_scenario
 
@@ -41,6 +43,7 @@ def run_e3(
             saturation=saturation,
             duration=duration,
             progress=progress,
+            engine=engine,
             hooks=hooks,
         )
         for v in VARIANTS

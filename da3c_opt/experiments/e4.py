@@ -19,7 +19,7 @@ def run_e4(
     duration: float | None = None,
     saturation: str | None = None,
     progress: bool = False,
-    engine: str = "python",
+    engine: str = "auto",
     hooks: Any = (),
     aware: bool = True,
 ) -> Any:

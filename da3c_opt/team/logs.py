@@ -38,6 +38,8 @@ class TeamRun:
         q, tau, tau_max: arms only — (N, K, n) joint positions [rad], torques needed
             τ = bias + Jᵀ F_applied [N m], (K, n) limits; ``None`` without arms.
         events: ((t, kind, robot, value), ...).
+        engine: the engine that ran (``"python"``, ``"generated"`` or ``"casadi"``);
+            engine_reason: why ``engine="auto"`` ran the Python loop (``None`` otherwise).
     """
 
     name: str
@@ -62,6 +64,8 @@ class TeamRun:
     tau: FloatArray | None = None
     tau_max: FloatArray | None = None
     events: tuple[tuple[float, str, str, float], ...] = ()
+    engine: str = "python"
+    engine_reason: str | None = None
 
     @property
     def xdot_team_ref(self) -> FloatArray:

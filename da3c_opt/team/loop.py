@@ -20,11 +20,14 @@ passes values only (``eqn:actual_model`` stays unknown to them).
 This is the one loop (:func:`run`): the plain simulation is the run with no hooks; the
 reliability campaigns (:mod:`da3c_opt.reliability`) add measurement noise, a bus change, probes
 and truncation as :class:`TeamHooks`; :func:`simulate` is the entry of both engines (this loop,
-``engine="python"``, and the generated-code engine :mod:`da3c_opt.team.generated`).
+``engine="python"``, and the generated-code engine :mod:`da3c_opt.team.generated`; the default
+``engine="auto"`` runs the generated engine where it covers the run).
 """
 
 from __future__ import annotations
 
+import dataclasses
+import logging
 from collections.abc import Sequence
 from typing import Any
 
@@ -32,10 +35,19 @@ import numpy as np
 
 from da3c_opt._validate import FloatArray
 from da3c_opt.errors import Da3cError, InfeasibleError, InvalidInputError
-from da3c_opt.team.generated import ENGINES, applicable, simulate_generated
+from da3c_opt.team.generated import (
+    DEFAULT_CHUNK,
+    ENGINES,
+    _config_reason,
+    applicable,
+    run_generated,
+    simulate_generated,
+)
 from da3c_opt.team.logs import TeamLogs, TeamRun, apply_due_events
 from da3c_opt.team.scenario import BusSpec, Scenario
 from da3c_opt.team.setup import TeamSetup, build_setup, check_duration
+
+_LOG = logging.getLogger(__name__)
 
 
 class TeamHooks:
@@ -269,6 +281,20 @@ def run(setup: TeamSetup, hooks: Sequence[TeamHooks] = ()) -> TeamRun:
     )
 
 
+def _setup(
+    sc: Scenario,
+    variant: str,
+    dur: float,
+    aware: bool,
+    saturation: str | None,
+    bus: BusSpec | None,
+    optimise: bool,
+) -> TeamSetup:
+    return build_setup(
+        sc, variant, duration=dur, aware=aware, saturation=saturation, bus=bus, optimise=optimise
+    )
+
+
 def simulate(
     sc: Scenario,
     variant: str,
@@ -278,7 +304,7 @@ def simulate(
     bus: BusSpec | None = None,
     duration: float | None = None,
     progress: bool = False,
-    engine: str = "python",
+    engine: str = "auto",
     hooks: Sequence[TeamHooks] = (),
 ) -> TeamRun:
     """Run one scenario variant.
@@ -292,29 +318,38 @@ def simulate(
         bus: override the scenario's bus (drop, delay, seed).
         duration: override the scenario's duration [s].
         progress: show a tqdm bar on stderr.
-        engine: ``"python"`` (default, the reference: :func:`run`), ``"generated"`` (compiled
-            CasADi chunks, :mod:`da3c_opt.team.generated`; raises for runs it does not cover),
-            ``"casadi"`` (the same, interpreted) or ``"auto"`` (generated when it covers the run).
+        engine: ``"auto"`` (default: the generated engine where it covers the run, else this
+            loop; the result's ``engine`` and ``engine_reason`` and one INFO record of the
+            ``da3c_opt.team.loop`` logger say which ran and why), ``"python"`` (the reference:
+            :func:`run`), ``"generated"`` (compiled CasADi chunks,
+            :mod:`da3c_opt.team.generated`; raises for runs it does not cover) or ``"casadi"``
+            (the same, interpreted).
         hooks: extra :class:`TeamHooks` (e.g. a reference-input shaper); only the Python loop
             runs them (``"auto"`` then picks it, ``"generated"`` raises).
     """
     dur = check_duration(sc, duration)
-    if hooks and engine == "auto":
-        engine = "python"
-    if hooks and engine != "python":
+    if engine not in ENGINES:
+        raise InvalidInputError("engine", f"one of {ENGINES}", engine)
+    if hooks and engine not in ("python", "auto"):
         raise InvalidInputError("engine", "'python' or 'auto' with hooks", engine)
+    reason, setup = None, None
+    if engine == "auto":
+        reason = "hooks (only the Python loop runs them)" if hooks else None
+        reason = reason or applicable(sc, aware, saturation, bus)
+        if reason is None:  # the setup either engine runs, built once
+            setup = _setup(sc, variant, dur, aware, saturation, bus, optimise)
+            reason = _config_reason(setup.controllers[0].config)
+        engine = "generated" if reason is None else "python"
+        _LOG.info("%s %s: engine %s%s", sc.name, variant, engine, f" ({reason})" * bool(reason))
+        if setup is not None and reason is None:
+            r = run_generated(setup, True, DEFAULT_CHUNK, progress)
+            return dataclasses.replace(r, engine=engine)
     if engine != "python":
-        if engine not in ENGINES:
-            raise InvalidInputError("engine", f"one of {ENGINES}", engine)
-        if engine == "auto":
-            ok = applicable(sc, aware, saturation, bus) is None
-            engine = "generated" if ok else "python"
-        if engine != "python":
-            return simulate_generated(sc, variant, aware, saturation, bus, dur, progress, engine)
-    setup = build_setup(
-        sc, variant, duration=dur, aware=aware, saturation=saturation, bus=bus, optimise=optimise
-    )
-    return run(setup, [*hooks, *([ProgressHook(setup)] if progress else [])])
+        r = simulate_generated(sc, variant, aware, saturation, bus, dur, progress, engine)
+    else:
+        setup = setup or _setup(sc, variant, dur, aware, saturation, bus, optimise)
+        r = run(setup, [*hooks, *([ProgressHook(setup)] if progress else [])])
+    return dataclasses.replace(r, engine=engine, engine_reason=reason)
 
 
 def torque_force_set(
