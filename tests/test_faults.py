@@ -3,6 +3,8 @@ bounded and within the force and torque limits, and each fault really acts on th
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import pytest
 
@@ -16,8 +18,8 @@ from da3c_opt.reliability import (
     simulate_perturbed,
 )
 
-T_FAULT = 1.5  # [s]
-DURATION = 3.5  # [s]
+T_FAULT = 1.0  # [s]
+DURATION = 2.5  # [s] (at 1.0 / 2.5 s the physical faults raise the error 4-6x, the test asks 1.5x)
 TOL = 1e-9
 
 
@@ -46,10 +48,14 @@ def test_physical_faults_raise_the_error(box_results) -> None:  # type: ignore[n
         assert box_results[name].error_after > 1.5 * none, name
 
 
-def _run(name: str, saturation: str = "box", t_fault: float = T_FAULT):  # type: ignore[no-untyped-def]
+@functools.cache
+def _run(  # type: ignore[no-untyped-def]
+    name: str, saturation: str = "box", t_fault: float = T_FAULT, duration: float = DURATION
+):
+    """One fault run on the E3 arms (the Python loop: arms and hooks), computed once per module."""
     spec = fault_spec(name, t_fault)
     return simulate_perturbed(
-        fault_case("e3", spec, saturation), spec.perturbation, duration=DURATION
+        fault_case("e3", spec, saturation), spec.perturbation, duration=duration
     )
 
 
@@ -66,7 +72,7 @@ def test_robot_off_applies_nothing_and_others_take_over() -> None:
 
 
 def test_capability_drop_scales_the_limit() -> None:
-    pr = _run("capability_drop")
+    pr = _run("capability_drop", duration=T_FAULT + 0.3)
     run = pr.run
     after = run.t >= T_FAULT
     k = int(np.argmax(after))
@@ -82,8 +88,8 @@ def test_grasp_offset_changes_the_controller_only() -> None:
     ge = spec.perturbation.grasp_error
     assert ge is not None and np.linalg.norm(ge[1]) == pytest.approx(0.02)
     assert np.all(ge[[0, 2]] == 0)
-    pr = _run("grasp_offset")
-    ref = _run("none")
+    pr = _run("grasp_offset", duration=0.6)  # the error is there from t = 0
+    ref = _run("none", duration=0.6)
     assert not np.array_equal(pr.run.F_applied, ref.run.F_applied)
     assert check_safety(pr).ok
 
@@ -91,9 +97,9 @@ def test_grasp_offset_changes_the_controller_only() -> None:
 def test_bus_faults_act_after_the_fault_time() -> None:
     """At 0.5 s the arms still saturate (start-up), so the bus faults have messages to act on."""
     t_f = 0.5
-    none = _run("none", t_fault=t_f)
-    drop = _run("messages_dropped", t_fault=t_f)
-    delay = _run("messages_delayed", t_fault=t_f)
+    none = _run("none", t_fault=t_f, duration=1.5)
+    drop = _run("messages_dropped", t_fault=t_f, duration=1.5)
+    delay = _run("messages_delayed", t_fault=t_f, duration=1.5)
     before = none.run.t < t_f
     assert none.run.sent[~before].sum() > 100
     for pr in (drop, delay):
