@@ -71,7 +71,7 @@ def test_hook_in_the_team_loop_brings_da3c_back_towards_the_path() -> None:
     from da3c_opt.team.loop import simulate
 
     sc = _e4_short()
-    off = simulate(sc, "aware", aware=True)
+    off = simulate(sc, "aware", aware=True, engine="python")  # as the hooked runs
     zero = simulate(sc, "aware", aware=True, hooks=[PathFeedback(0.0)])
     np.testing.assert_array_equal(off.xdot, zero.xdot)
     on = simulate(sc, "aware", aware=True, hooks=[PathFeedback(2.0)])
