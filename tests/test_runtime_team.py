@@ -51,7 +51,7 @@ def test_local_run_logs_like_sim():
         (rec,) = info["records"][name]
         assert rec["steps"] == N and rec["rejected"] == {}
     # every robot's force reached the plant; |F| within each robot's limit
-    assert _on_from_start(run.active, run.t, 0.5)
+    assert _on_from_start(run.active, run.t, 1.0)
     assert (np.abs(run.F_applied) <= run.F_max + 1e-12).all()
     # the deficiency messages counted are the robots' sends
     sent = sum(info["records"][n][0]["by_topic"].get("deficiency", [0])[0] for n in "ABC")
