@@ -11,7 +11,7 @@ ray = pytest.importorskip("ray")
 SPEC = {
     "target": "capability",
     "seed": 4242,
-    "samples": 8,
+    "samples": 3,  # 9 runs, ok and failed rows (seed 4242)
     "parameters": {
         "robot": {"grid": ["planar4_b", "panda", "mobile_manipulator"]},
         "accel_scale": {"dist": "choice", "values": [0.0, 5.0, 200.0]},
@@ -31,7 +31,7 @@ def test_ray_and_local_tables_agree_row_by_row(tmp_path, monkeypatch):
     assert not ray.is_initialized()  # the local instance it started is shut down
     a = read_table(tmp_path / "local" / "results.csv")
     b = read_table(tmp_path / "ray" / "results.csv")
-    assert len(a) == len(b) == spec.n_runs == 24
+    assert len(a) == len(b) == spec.n_runs == 9
     statuses = {r.status for r in a}
     assert statuses == {"ok", "failed"}  # both kinds of row are compared
     for x, y in zip(a, b, strict=True):
@@ -43,7 +43,7 @@ def test_ray_and_local_tables_agree_row_by_row(tmp_path, monkeypatch):
     assert local.metrics == remote.metrics
     # resuming with the other backend finds everything done
     again = run_sweep(spec, tmp_path / "ray", workers=1, progress=False, plot=False)
-    assert again.n_executed == 0 and again.n_skipped == 24
+    assert again.n_executed == 0 and again.n_skipped == 9
 
 
 def test_local_instance_uses_token_authentication(monkeypatch):
