@@ -16,12 +16,40 @@ if os.environ.get("CI"):
 os.environ.setdefault("MPLBACKEND", "Agg")
 
 
+#: test modules that take the longest (measured), started first so that the parallel workers
+#: (pytest-xdist, ``--dist loadfile``) do not end on one long module; the rest keep their order
+SLOW_FIRST = (
+    "test_sweep_ray.py",
+    "test_faults.py",
+    "test_sweep_run.py",
+    "test_team_capability.py",
+    "test_sweep_hardening.py",
+    "test_runtime_team.py",
+    "test_edges_and_cli_lines.py",
+    "test_control_adaptive.py",
+    "test_e3.py",
+    "test_safety_property.py",
+    "test_capability_backends.py",
+    "test_recorded_outputs.py",
+)
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    rank = {name: i for i, name in enumerate(SLOW_FIRST)}
+    items.sort(key=lambda it: rank.get(it.path.name, len(rank)))  # stable: same order elsewhere
+
+
 @pytest.fixture(scope="session", autouse=True)
 def _private_codegen_cache(tmp_path_factory: pytest.TempPathFactory):
-    """Generated C code goes to a private cache of this test run (never a fixed shared path);
-    subprocesses started by the tests inherit it through the environment."""
+    """Generated C code goes to a private cache of this test run (never a fixed shared path),
+    one for all the run's parallel workers (each compiled function is built once; the cache
+    writes atomically); subprocesses started by the tests inherit it through the environment."""
     old = os.environ.get("DA3C_CACHE")
-    path = tmp_path_factory.mktemp("codegen_cache")
+    if os.environ.get("PYTEST_XDIST_WORKER"):  # the run's base directory, above the workers'
+        path = tmp_path_factory.getbasetemp().parent / "codegen_cache"
+        path.mkdir(mode=0o700, exist_ok=True)
+    else:
+        path = tmp_path_factory.mktemp("codegen_cache")
     path.chmod(0o700)
     os.environ["DA3C_CACHE"] = str(path)
     yield path
