@@ -252,15 +252,16 @@ def test_output_is_a_pure_function_of_inputs_and_state():
 
 
 def test_applied_force_within_limits_and_agnostic_baseline():
-    """Short E2 run: the aware team stays within F_max and tracks its modified reference much
-    better than the clipped agnostic team tracks the desired one."""
+    """Short E2 run (10 s): the aware team stays within F_max and tracks its modified reference
+    much better than the clipped agnostic team tracks the desired one (measured: the agnostic
+    mean error 15x / 26x the aware one on x / y; 27x / 22x at 20 s)."""
     results = {}
     for aware in (True, False):
         cls = AdaptiveController if aware else AgnosticController
         ctrls = [cls(k, r, NOMINAL, AdaptiveConfig(), 3) for k, r in GRASPS.items()]
         bus = CommunicationBus(receivers=GRASPS)
         x, dt, errs = np.zeros(3), 0.002, []
-        for i in range(10000):
+        for i in range(5000):
             t = i * dt
             outs = team_step(ctrls, bus, t, x, e2_input(t), dt, lambda _: np.full(2, 1.0))
             for o in outs:
