@@ -24,7 +24,6 @@ SLOW_FIRST = (
     "test_sweep_run.py",
     "test_team_capability.py",
     "test_sweep_hardening.py",
-    "test_runtime_team.py",
     "test_edges_and_cli_lines.py",
     "test_control_adaptive.py",
     "test_e3.py",
@@ -34,9 +33,16 @@ SLOW_FIRST = (
 )
 
 
+#: modules started last: real-time multi-process team runs, least disturbed once the other
+#: worker has (nearly) finished (under load a node's first force can come late)
+LAST = ("test_runtime_team.py",)
+
+
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     rank = {name: i for i, name in enumerate(SLOW_FIRST)}
-    items.sort(key=lambda it: rank.get(it.path.name, len(rank)))  # stable: same order elsewhere
+    rank.update({name: len(SLOW_FIRST) + 1 + i for i, name in enumerate(LAST)})
+    # stable sort: every other module keeps its place, after SLOW_FIRST and before LAST
+    items.sort(key=lambda it: rank.get(it.path.name, len(SLOW_FIRST)))
 
 
 @pytest.fixture(scope="session", autouse=True)
