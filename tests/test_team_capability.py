@@ -182,8 +182,9 @@ def test_nearly_degenerate_6d_sum_is_handled() -> None:
     rng = np.random.default_rng(1240)
     d = rng.normal(size=6)
     d /= np.linalg.norm(d)
-    a = team_max_wrench_along(members, d, backend="polytope").magnitude
-    assert a == pytest.approx(_reference_lp(raw, d), rel=1e-9)
+    # the polytope backend is this ray test on this set (the backend itself is compared with the
+    # LP in test_team_max_along_matches_linprog); the 6-D set is built once
     T = team_wrench_polytope(members)
+    assert T.polytope.ray_max(d) == pytest.approx(_reference_lp(raw, d), rel=1e-9)
     sums = np.array([sum(c) for c in itertools.product(*[P.vertices @ G.T for P, G in members])])
     assert np.all(T.A @ sums.T <= T.b[:, None] + 1e-9)
