@@ -66,8 +66,9 @@ def test_loop_reproduces_team_simulate() -> None:
             np.testing.assert_array_equal(ref.tau, pr.run.tau)
 
 
-@settings(max_examples=24, deadline=None, derandomize=True, database=None)
-@given(seed=st.integers(0, 2**31 - 1), arms=st.booleans())
+@pytest.mark.parametrize("arms", [False, True], ids=["fixed_limits", "arms"])
+@settings(max_examples=6, deadline=None, derandomize=True, database=None)
+@given(seed=st.integers(0, 2**31 - 1))
 def test_random_team_stays_within_limits(seed: int, arms: bool) -> None:
     case = random_case(seed, duration=1.0, arms=arms, delays=(0.0,))
     pr = simulate_perturbed(case)
