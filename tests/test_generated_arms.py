@@ -48,7 +48,7 @@ def test_e3_generated_equals_python(e3, optimise):
     """The chunks equal the Python engine over 1 s (the ramp of the null-space term, 50 of its
     evaluations): compiled with the optimisation (the library test_e3.py uses too),
     interpreted without."""
-    py = simulate(e3, "v", optimise=optimise, duration=1.0)
+    py = simulate(e3, "v", optimise=optimise, duration=1.0, engine="python")
     if optimise:
         gen = simulate(e3, "v", optimise=True, duration=1.0, engine="generated")
     else:
@@ -87,7 +87,7 @@ def test_e3_variants_interpreted_equal_python(e3, case):
     else:
         sc = _with_events(e3)
         optimise = case == "events_opt"
-    py = simulate(sc, "v", aware=aware, optimise=optimise, duration=0.5)
+    py = simulate(sc, "v", aware=aware, optimise=optimise, duration=0.5, engine="python")
     cas = simulate(sc, "v", aware=aware, optimise=optimise, duration=0.5, engine="casadi")
     assert_same_run(cas, py)
     if case.startswith("events"):
@@ -98,7 +98,7 @@ def test_e3_variants_interpreted_equal_python(e3, case):
 
 def test_short_chunks_off_the_period(e3):
     """Chunks of 7 steps with the null-space period 10: the refresh follows the step count."""
-    py = simulate(e3, "v", optimise=True, duration=0.3)
+    py = simulate(e3, "v", optimise=True, duration=0.3, engine="python")
     cas = simulate_generated(
         e3, "v", True, None, None, 0.3, engine="casadi", chunk=7, optimise=True
     )
@@ -109,7 +109,7 @@ def test_infeasible_arm_raises_as_python(e3):
     """A circle too fast for the arms: both engines raise the same error at the same step."""
     sc = dataclasses.replace(e3, reference=dataclasses.replace(e3.reference, rate=5.0, radius=0.2))
     with pytest.raises(InfeasibleError) as py:
-        simulate(sc, "v", duration=0.2)
+        simulate(sc, "v", duration=0.2, engine="python")
     with pytest.raises(InfeasibleError) as cas:
         simulate(sc, "v", duration=0.2, engine="casadi")
     assert str(cas.value) == str(py.value)

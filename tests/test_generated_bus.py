@@ -140,7 +140,7 @@ def test_delivery_lag_follows_the_bus_rounding():
     assert exc.value.argument == "engine"
     # auto falls back to the Python engine there
     a = simulate(scenario(), "v", bus=BusSpec(delay=0.01 + 1e-9), duration=0.2, engine="auto")
-    b = simulate(scenario(), "v", bus=BusSpec(delay=0.01 + 1e-9), duration=0.2)
+    b = simulate(scenario(), "v", bus=BusSpec(delay=0.01 + 1e-9), duration=0.2, engine="python")
     np.testing.assert_array_equal(a.xdot_ref, b.xdot_ref)
 
 

@@ -166,7 +166,7 @@ def test_compiled_robust_matches_python(sc):
     """The C of the robust layout (one compile, ~3 s cold: chunks of 10 steps keep the
     source small) against the Python engine and the interpreted graph."""
     s = with_law(sc, "robust", TIGHT)
-    py = simulate(s, "v")
+    py = simulate(s, "v", engine="python")
     gen = run_generated(build_setup(s, "v"), compiled=True, chunk=10)
     assert_same_logs(gen, py)
     cas = run_generated(build_setup(s, "v"), compiled=False, chunk=10)

@@ -25,8 +25,11 @@ from da3c_opt.team.setup import build_setup
 
 
 def assert_same_run(a, b, tol=1e-9):
-    """Every field of two TeamRuns: float arrays to tol (abs + rel), the rest exactly."""
+    """Every field of two TeamRuns but which engine ran: float arrays to tol (abs + rel), the
+    rest exactly."""
     for key, want in vars(b).items():
+        if key in ("engine", "engine_reason"):
+            continue
         got = getattr(a, key)
         if isinstance(want, np.ndarray) and want.dtype.kind == "f":
             assert got.shape == want.shape, key
@@ -63,7 +66,7 @@ def _at_limit(run):
 
 @pytest.mark.parametrize("aware", [True, False], ids=["aware", "agnostic"])
 def test_e2_polytope_generated_equals_python(e2, aware):
-    py = simulate(e2, "v", aware=aware, saturation="polytope", duration=2.0)
+    py = simulate(e2, "v", aware=aware, saturation="polytope", duration=2.0, engine="python")
     gen = simulate(e2, "v", aware=aware, saturation="polytope", duration=2.0, engine="generated")
     assert_same_run(gen, py)
     # the saturation did act (after ~1 s): projections onto facets, deficiency published
@@ -78,7 +81,7 @@ def test_e2_polytope_generated_equals_python(e2, aware):
 
 @pytest.mark.parametrize("aware", [True, False], ids=["aware", "agnostic"])
 def test_e4_polytope_interpreted_equals_python(e4_short, aware):
-    py = simulate(e4_short, "v", aware=aware, saturation="polytope")
+    py = simulate(e4_short, "v", aware=aware, saturation="polytope", engine="python")
     cas = simulate(e4_short, "v", aware=aware, saturation="polytope", engine="casadi")
     assert_same_run(cas, py)
     assert np.abs(py.deficiency).max() > 0.05  # saturated
@@ -86,7 +89,7 @@ def test_e4_polytope_interpreted_equals_python(e4_short, aware):
 
 @pytest.mark.parametrize("aware", [True, False], ids=["aware", "agnostic"])
 def test_e4_events_polytope(e4_short, aware):
-    py = simulate(e4_short, "v", aware=aware, saturation="polytope")
+    py = simulate(e4_short, "v", aware=aware, saturation="polytope", engine="python")
     gen = simulate(e4_short, "v", aware=aware, saturation="polytope", engine="generated")
     assert_same_run(gen, py)
     k_b = int(np.searchsorted(py.t, 0.5 - 1e-9))
