@@ -64,6 +64,9 @@ class PlanarArmTeam:
 
     #: [s] the null-space term is ramped in linearly over this time (no torque jump at t = 0)
     RAMP = 1.0
+    #: [-] largest L · P dt (local rate of the null-space term times its hold period) for which
+    #: the term is held between evaluations; above it, it is re-evaluated every step
+    STIFF = 0.5
 
     def __init__(
         self,
@@ -85,6 +88,9 @@ class PlanarArmTeam:
         self.M_target = np.eye(2)  # nominal task ellipsoid: a sphere (paper Sec. V-A-3)
         self._z_from = [np.zeros(r.n) for r in self.robots]
         self._z_to = [np.zeros(r.n) for r in self.robots]
+        self._q_eval: list[FloatArray | None] = [None] * len(self.robots)  # q at the last one
+        self._eval_step = [0] * len(self.robots)  # step of the last evaluation
+        self._period = [0] * len(self.robots)  # steps until the next one (0: at the first step)
         self._steps = 0
 
     @property
@@ -127,14 +133,8 @@ class PlanarArmTeam:
             Jp = damped_pinv(J, self.spec.damping)
             dq = Jp @ xt
             if self.optimise and self.spec.manipulability_gain > 0.0:
-                P = self.spec.null_space_period
-                i = self._steps % P
-                if i == 0:
-                    # the null-space term of eqn:null_space_geometry_tracking (zero task velocity)
-                    self._z_from[k] = self._z_to[k]
-                    self._z_to[k] = self._null_space(robot, q, np.zeros(2))
                 ramp = min(1.0, self._steps * dt / self.RAMP)  # soft start of the optimisation
-                z = ramp * (self._z_from[k] + (i + 1) / P * (self._z_to[k] - self._z_from[k]))
+                z = ramp * self._null_term(k, robot, q, dt)
                 dq = dq + z - Jp @ (J @ z)  # re-projected on the current null space
             prev = self.dq_prev[k]
             ddq = np.zeros_like(dq) if prev is None else (dq - prev) / dt
@@ -159,6 +159,24 @@ class PlanarArmTeam:
             self.q[k] = s.q + s.dq * dt
             self.dq_prev[k] = s.dq
         self._steps += 1
+
+    def _null_term(self, k: int, robot: RobotModel, q: FloatArray, dt: float) -> FloatArray:
+        """Arm k's null-space term (n,) [rad/s] at this step, before the ramp: the multi-rate
+        first-order hold of the module docstring, re-evaluated every step while the term is
+        stiff (local rate L = ‖Δz‖ / ‖Δq‖ between two evaluations with L · P dt > STIFF)."""
+        i = self._steps - self._eval_step[k]
+        if i >= self._period[k]:
+            # the null-space term of eqn:null_space_geometry_tracking (zero task velocity)
+            z_new = self._null_space(robot, q, np.zeros(2))
+            P = self.spec.null_space_period
+            q_prev = self._q_eval[k]
+            stiff = q_prev is not None and float(np.linalg.norm(z_new - self._z_to[k])) * (
+                P * dt
+            ) > self.STIFF * float(np.linalg.norm(q - q_prev))
+            self._z_from[k], self._z_to[k], self._q_eval[k] = self._z_to[k], z_new, q.copy()
+            self._eval_step[k], self._period[k], i = self._steps, 1 if stiff else P, 0
+        p = self._period[k]
+        return self._z_from[k] + (i + 1) / p * (self._z_to[k] - self._z_from[k])
 
     def _null_space(self, robot: RobotModel, q: FloatArray, xt: FloatArray) -> FloatArray:
         from da3c_opt.manipulability.tracking import nullspace_tracking_velocity
