@@ -97,7 +97,11 @@ def summarise(run: Any, stop: KeepOnStop, duration: float) -> dict[str, Any]:
             "final": float(e[-1]),
         },
         "deviation": [float(v) for v in np.abs(run.xdot[:, :2] - run.xdot_des[:, :2]).mean(0)],
-        "path_error": {"mean": float(p_err.mean()), "max": float(p_err.max()), "final": float(p_err[-1])},
+        "path_error": {
+            "mean": float(p_err.mean()),
+            "max": float(p_err.max()),
+            "final": float(p_err[-1]),
+        },
         "commanded_ratio_max": float(np.max(commanded[act])) if np.any(act) else 0.0,
         "applied_ratio_max": applied_max,
         "torque_ratio_max": tau_ratio,

@@ -18,6 +18,16 @@ current null space (I − J⁺J) at every step, and ramped in over the first sec
 changes slowly (K_M ≈ 0.1 1/s) while one evaluation costs ≈ 0.6 ms, so this multi-rate scheme
 keeps the task exact at every step and the run fast.
 
+The hold needs the term to be slow, and it is not everywhere: where the force-manipulability
+Jacobian restricted to the null space is nearly rank-deficient and the target shape is out of
+reach, the damped pseudo-inverse gives the law a local mode of 100–400 1/s along the weak
+direction. Held for P dt = 20 ms and applied one period late, such a mode is unstable: the term
+chattered at up to 5 rad/s, q̈ and the bias followed, and E3 (tuned, with optimisation) stopped
+at t = 216 s with the bias beyond τmax. So at each evaluation the local rate of the term along
+the motion, L = ‖z_new − z_prev‖ / ‖q − q_prev‖ [1/s], is measured from the last two
+evaluations; while L · P dt > ``STIFF`` (0.5) the term is evaluated at every step (the exact law,
+L dt < 1 for the rates seen), else held again. Where the term is slow nothing changes.
+
 The per-axis force limit F_kmax (Appendix A) is the largest box inside the arm's force polytope
 in its current configuration and motion (:func:`da3c_opt.capability.max_box` with the bias). The
 box's aspect: ``"polytope"`` (default) uses the polytope's own per-axis reach
