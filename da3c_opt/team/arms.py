@@ -18,15 +18,16 @@ current null space (I − J⁺J) at every step, and ramped in over the first sec
 changes slowly (K_M ≈ 0.1 1/s) while one evaluation costs ≈ 0.6 ms, so this multi-rate scheme
 keeps the task exact at every step and the run fast.
 
-The hold needs the term to be slow, and it is not everywhere: where the force-manipulability
-Jacobian restricted to the null space is nearly rank-deficient and the target shape is out of
-reach, the damped pseudo-inverse gives the law a local mode of 100–400 1/s along the weak
-direction. Held for P dt = 20 ms and applied one period late, such a mode is unstable: the term
-chattered at up to 5 rad/s, q̈ and the bias followed, and E3 (tuned, with optimisation) stopped
-at t = 216 s with the bias beyond τmax. So at each evaluation the local rate of the term along
-the motion, L = ‖z_new − z_prev‖ / ‖q − q_prev‖ [1/s], is measured from the last two
-evaluations; while L · P dt > ``STIFF`` (0.5) the term is evaluated at every step (the exact law,
-L dt < 1 for the rates seen), else held again. Where the term is slow nothing changes.
+The hold needs the term to be slow in q as well, and the damping of (𝒥N)^† decides that. Where
+𝒥N (the force-manipulability Jacobian on the null space) is nearly rank-deficient and the
+spherical target is out of reach, the pseudo-inverse's gain σ/(σ² + λ²) and its sensitivity
+~1/λ² give the law a local rate L = ‖∂z/∂q‖ of 100–400 1/s with the tracking module's default
+relative damping 0.05. Held for P dt = 20 ms and applied one period late such a mode is
+unstable: the term chattered at up to 5 rad/s, q̈ and the bias followed, and E3 (tuned, with
+optimisation) stopped at t = 216 s with the bias beyond τmax; even the every-step law makes
+q̈ ≈ L q̇ too large there for the torque limits. The arms therefore use the relative damping
+``MANIP_DAMPING`` = 0.2: on the postures of that run it keeps L below 14 1/s (L P dt < 0.3;
+0.1 leaves 10–18 % of them above 25 1/s), so the held term stays on the exact law.
 
 The per-axis force limit F_kmax (Appendix A) is the largest box inside the arm's force polytope
 in its current configuration and motion (:func:`da3c_opt.capability.max_box` with the bias). The
@@ -74,9 +75,9 @@ class PlanarArmTeam:
 
     #: [s] the null-space term is ramped in linearly over this time (no torque jump at t = 0)
     RAMP = 1.0
-    #: [-] largest L · P dt (local rate of the null-space term times its hold period) for which
-    #: the term is held between evaluations; above it, it is re-evaluated every step
-    STIFF = 0.5
+    #: [-] relative damping of (𝒥N)^† in the null-space term (module docstring: keeps its local
+    #: rate well below 1 / (null_space_period dt))
+    MANIP_DAMPING = 0.2
 
     def __init__(
         self,
@@ -98,9 +99,6 @@ class PlanarArmTeam:
         self.M_target = np.eye(2)  # nominal task ellipsoid: a sphere (paper Sec. V-A-3)
         self._z_from = [np.zeros(r.n) for r in self.robots]
         self._z_to = [np.zeros(r.n) for r in self.robots]
-        self._q_eval: list[FloatArray | None] = [None] * len(self.robots)  # q at the last one
-        self._eval_step = [0] * len(self.robots)  # step of the last evaluation
-        self._period = [0] * len(self.robots)  # steps until the next one (0: at the first step)
         self._steps = 0
 
     @property
@@ -143,8 +141,14 @@ class PlanarArmTeam:
             Jp = damped_pinv(J, self.spec.damping)
             dq = Jp @ xt
             if self.optimise and self.spec.manipulability_gain > 0.0:
+                P = self.spec.null_space_period
+                i = self._steps % P
+                if i == 0:
+                    # the null-space term of eqn:null_space_geometry_tracking (zero task velocity)
+                    self._z_from[k] = self._z_to[k]
+                    self._z_to[k] = self._null_space(robot, q, np.zeros(2))
                 ramp = min(1.0, self._steps * dt / self.RAMP)  # soft start of the optimisation
-                z = ramp * self._null_term(k, robot, q, dt)
+                z = ramp * (self._z_from[k] + (i + 1) / P * (self._z_to[k] - self._z_from[k]))
                 dq = dq + z - Jp @ (J @ z)  # re-projected on the current null space
             prev = self.dq_prev[k]
             ddq = np.zeros_like(dq) if prev is None else (dq - prev) / dt
@@ -170,24 +174,6 @@ class PlanarArmTeam:
             self.dq_prev[k] = s.dq
         self._steps += 1
 
-    def _null_term(self, k: int, robot: RobotModel, q: FloatArray, dt: float) -> FloatArray:
-        """Arm k's null-space term (n,) [rad/s] at this step, before the ramp: the multi-rate
-        first-order hold of the module docstring, re-evaluated every step while the term is
-        stiff (local rate L = ‖Δz‖ / ‖Δq‖ between two evaluations with L · P dt > STIFF)."""
-        i = self._steps - self._eval_step[k]
-        if i >= self._period[k]:
-            # the null-space term of eqn:null_space_geometry_tracking (zero task velocity)
-            z_new = self._null_space(robot, q, np.zeros(2))
-            P = self.spec.null_space_period
-            q_prev = self._q_eval[k]
-            stiff = q_prev is not None and float(np.linalg.norm(z_new - self._z_to[k])) * (
-                P * dt
-            ) > self.STIFF * float(np.linalg.norm(q - q_prev))
-            self._z_from[k], self._z_to[k], self._q_eval[k] = self._z_to[k], z_new, q.copy()
-            self._eval_step[k], self._period[k], i = self._steps, 1 if stiff else P, 0
-        p = self._period[k]
-        return self._z_from[k] + (i + 1) / p * (self._z_to[k] - self._z_from[k])
-
     def _null_space(self, robot: RobotModel, q: FloatArray, xt: FloatArray) -> FloatArray:
         from da3c_opt.manipulability.tracking import nullspace_tracking_velocity
 
@@ -199,6 +185,7 @@ class PlanarArmTeam:
                 self.M_target,
                 gain=self.spec.manipulability_gain,
                 damping=self.spec.damping,
+                manip_damping=self.MANIP_DAMPING,
             ),
             dtype=float,
         )
