@@ -1,11 +1,13 @@
-"""The arms' multi-rate null-space term follows the exact (every-step) law where the law is stiff.
+"""The arms' multi-rate null-space term stays on the every-step law where the law was stiff.
 
 Posture: arm C of E3 (planar4_c) at the configuration it had 0.5 s before the 600-s tuned run
 with optimisation stopped at t = 216.3 s. There the force-manipulability Jacobian restricted to
-the null space has a singular value ≈ 70× below its largest, the spherical target is out of
-reach, and the null-space law has a local mode of ≈ 150/s. Held over 10 steps (20 ms) and
-interpolated one period late, that mode chattered (|q̇| ≈ 1 rad/s with the object at rest, the
-bias H q̈ + C q̇ near τmax); evaluated every step it settles.
+the null space has a singular value ≈ 70× below its largest and the spherical target is out of
+reach. With the tracking module's default damping of its pseudo-inverse (0.05) the law had a
+local mode of ≈ 150 1/s there; held over 10 steps (20 ms) and interpolated one period late it
+chattered (|q̇| ≈ 1 rad/s with the object at rest, 3 rad/s off the every-step law, the bias
+H q̈ + C q̇ near τmax). The arms' damping (``PlanarArmTeam.MANIP_DAMPING``) removes the mode:
+the held term follows the every-step law (the independent reference) and the bias stays small.
 """
 
 from __future__ import annotations
