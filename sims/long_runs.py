@@ -54,6 +54,18 @@ class KeepOnStop(TeamHooks):
         return True
 
 
+class Checkpoint(TeamHooks):
+    """Writes ``{"t_reached", "partial"}`` to ``path`` every ``every`` steps, so a run stopped
+    from outside still says how far it got."""
+
+    def __init__(self, path: Path, every: int = 5000) -> None:
+        self.path, self.every = path, every
+
+    def after_step(self, k: int, setup: Any) -> None:
+        if k % self.every == 0:
+            self.path.write_text(json.dumps({"t_reached": (k + 1) * setup.dt, "partial": True}))
+
+
 def _window_mean(t: Any, e: Any, t0: float, t1: float) -> float | None:
     sel = (t >= t0) & (t < t1)
     return float(e[sel].mean()) if np.any(sel) else None
@@ -148,7 +160,12 @@ def main(argv: list[str] | None = None) -> int:
     if kp is None:
         kp = float(preset_value(sc, a.preset, "evaluation.path_feedback", 0.0))
     stop = KeepOnStop()
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    ident = f"{a.experiment}{'_' + a.variant if a.experiment == 'e3' else ''}_{a.preset}"
+    ident += f"_delay{round(a.delay * 1000)}ms_{a.duration:g}s"
     hooks: list[TeamHooks] = [PathFeedback(kp)] if kp > 0.0 else []
+    hooks.append(Checkpoint(out / f"{ident}.progress.json"))
     optimise = a.experiment == "e3" and a.variant == "with"
     bus = BusSpec(drop=sc.bus.drop, delay=a.delay, seed=sc.bus.seed)
     t0 = time.time()
@@ -165,10 +182,6 @@ def main(argv: list[str] | None = None) -> int:
         delay=a.delay,
         wall_s=round(time.time() - t0, 1),
     )
-    out = Path(a.out)
-    out.mkdir(parents=True, exist_ok=True)
-    ident = f"{a.experiment}{'_' + a.variant if a.experiment == 'e3' else ''}_{a.preset}"
-    ident += f"_delay{round(a.delay * 1000)}ms_{a.duration:g}s"
     (out / f"{ident}.json").write_text(json.dumps(res, indent=1) + "\n")
     write_csv(run, out / f"{ident}.csv", a.csv_rate)
     print(json.dumps(res))
