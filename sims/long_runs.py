@@ -35,7 +35,7 @@ from typing import Any
 import numpy as np
 
 from da3c_opt.errors import Da3cError
-from da3c_opt.evaluation.metrics import desired_path
+from da3c_opt.evaluation.metrics import controller_metrics, desired_path
 from da3c_opt.evaluation.path_feedback import PathFeedback
 from da3c_opt.evaluation.presets import apply_preset, preset_value
 from da3c_opt.team.loop import TeamHooks, simulate
@@ -119,6 +119,22 @@ def summarise(run: Any, stop: KeepOnStop, duration: float) -> dict[str, Any]:
         "torque_ratio_max": tau_ratio,
         "max_desired_speed": v_des,
         "messages": int(run.messages),
+        "first_60s": _first_window(run, 60.0),
+    }
+
+
+def _first_window(run: Any, t1: float) -> dict[str, Any]:
+    """Deviation, error, torque ratio and mean F_kmax over [0, t1) (to compare with short runs)."""
+    m = controller_metrics(run, 0.0, t1)
+    sel = run.t < t1
+    return {
+        "deviation": m["deviation_from_desired"]["mean_abs"],
+        "error": m["error_vs_own_reference"]["mean_abs"],
+        "torque_ratio_max": m["torque_ratio_max"],
+        "path_error": m["path_error"],
+        "saturated_fraction": m["saturated_fraction"],
+        "mean_F_kmax": [[float(v) for v in f] for f in run.F_max[sel].mean(axis=0)],
+        "messages": int(np.count_nonzero(run.sent[sel])),
     }
 
 
