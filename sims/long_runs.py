@@ -34,12 +34,14 @@ from typing import Any
 
 import numpy as np
 
-from da3c_opt.errors import Da3cError
+from da3c_opt.errors import Da3cError, InfeasibleError
 from da3c_opt.evaluation.metrics import controller_metrics, desired_path
 from da3c_opt.evaluation.path_feedback import PathFeedback
 from da3c_opt.evaluation.presets import apply_preset, preset_value
-from da3c_opt.team.loop import TeamHooks, simulate
+from da3c_opt.team.loop import TeamHooks
+from da3c_opt.team.loop import run as run_loop
 from da3c_opt.team.scenario import BusSpec, load_scenario
+from da3c_opt.team.setup import build_setup
 
 
 class KeepOnStop(TeamHooks):
@@ -160,6 +162,19 @@ def write_csv(run: Any, path: Path, rate: float) -> None:
             w.writerow([f"{v:.6g}" for v in row])
 
 
+def _stop_after(arms: Any, deadline: float) -> None:
+    """Make the arms' sampling raise once the wall clock passes ``deadline``, so the run ends
+    there like a stopped run (kept up to the stop, ``stop`` names the budget)."""
+    sample = arms.sample
+
+    def sample_until(pose: Any, xdot: Any, dt: float) -> Any:
+        if time.time() > deadline:
+            raise InfeasibleError("wall-clock budget", "the run was stopped for time")
+        return sample(pose, xdot, dt)
+
+    arms.sample = sample_until
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n", 1)[0])
     p.add_argument("experiment", choices=("e2", "e3", "e4"))
@@ -169,6 +184,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--delay", type=float, default=0.0, help="bus delay [s]")
     p.add_argument("--duration", type=float, default=600.0, help="[s]")
     p.add_argument("--out", default="da3c_out/long_runs")
+    p.add_argument("--wall-budget", type=float, default=None, help="[s] stop (arms) after")
     p.add_argument("--csv-rate", type=float, default=2.0, help="[Hz] of the time series")
     a = p.parse_args(argv)
     sc = apply_preset(load_scenario(a.experiment), a.preset)
@@ -185,9 +201,10 @@ def main(argv: list[str] | None = None) -> int:
     optimise = a.experiment == "e3" and a.variant == "with"
     bus = BusSpec(drop=sc.bus.drop, delay=a.delay, seed=sc.bus.seed)
     t0 = time.time()
-    run = simulate(
-        sc, a.variant, optimise=optimise, bus=bus, duration=a.duration, hooks=[*hooks, stop]
-    )
+    setup = build_setup(sc, a.variant, duration=a.duration, aware=True, bus=bus, optimise=optimise)
+    if a.wall_budget is not None and setup.arms is not None:
+        _stop_after(setup.arms, t0 + a.wall_budget)
+    run = run_loop(setup, [*hooks, stop])
     res = summarise(run, stop, a.duration)
     res.update(
         experiment=a.experiment,
