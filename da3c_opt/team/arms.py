@@ -24,10 +24,11 @@ spherical target is out of reach, the pseudo-inverse's gain σ/(σ² + λ²) and
 ~1/λ² give the law a local rate L = ‖∂z/∂q‖ of 100–400 1/s with the tracking module's default
 relative damping 0.05. Held for P dt = 20 ms and applied one period late such a mode is
 unstable: the term chattered at up to 5 rad/s, q̈ and the bias followed, and E3 (tuned, with
-optimisation) stopped at t = 216 s with the bias beyond τmax; even the every-step law makes
-q̈ ≈ L q̇ too large there for the torque limits. The arms therefore use the relative damping
-``MANIP_DAMPING`` = 0.2: on the postures of that run it keeps L below 14 1/s (L P dt < 0.3;
-0.1 leaves 10–18 % of them above 25 1/s), so the held term stays on the exact law.
+optimisation) stopped at t = 216 s with the bias beyond τmax. Evaluating the stiff term at
+every step would not help: its q̈ ≈ L q̇ is large too (``docs/evaluation.md``). The arms
+therefore use the relative damping ``MANIP_DAMPING`` = 0.2: on the postures of that run it
+keeps L below 14 1/s (L P dt < 0.3; 0.1 leaves 10–18 % of them above 25 1/s), so the held term
+stays on the exact law.
 
 The per-axis force limit F_kmax (Appendix A) is the largest box inside the arm's force polytope
 in its current configuration and motion (:func:`da3c_opt.capability.max_box` with the bias). The
