@@ -18,6 +18,18 @@ current null space (I − J⁺J) at every step, and ramped in over the first sec
 changes slowly (K_M ≈ 0.1 1/s) while one evaluation costs ≈ 0.6 ms, so this multi-rate scheme
 keeps the task exact at every step and the run fast.
 
+The hold needs the term to be slow in q as well, and the damping of (𝒥N)^† decides that. Where
+𝒥N (the force-manipulability Jacobian on the null space) is nearly rank-deficient and the
+spherical target is out of reach, the pseudo-inverse's gain σ/(σ² + λ²) and its sensitivity
+~1/λ² give the law a local rate L = ‖∂z/∂q‖ of 100–400 1/s with the tracking module's default
+relative damping 0.05. Held for P dt = 20 ms and applied one period late such a mode is
+unstable: the term chattered at up to 5 rad/s, q̈ and the bias followed, and E3 (tuned, with
+optimisation) stopped at t = 216 s with the bias beyond τmax. Evaluating the stiff term at
+every step would not help: its q̈ ≈ L q̇ is large too (``docs/evaluation.md``). The arms
+therefore use the relative damping ``MANIP_DAMPING`` = 0.2: on the postures of that run it
+keeps L below 14 1/s (L P dt < 0.3; 0.1 leaves 10–18 % of them above 25 1/s), so the held term
+stays on the exact law.
+
 The per-axis force limit F_kmax (Appendix A) is the largest box inside the arm's force polytope
 in its current configuration and motion (:func:`da3c_opt.capability.max_box` with the bias). The
 box's aspect: ``"polytope"`` (default) uses the polytope's own per-axis reach
@@ -64,6 +76,9 @@ class PlanarArmTeam:
 
     #: [s] the null-space term is ramped in linearly over this time (no torque jump at t = 0)
     RAMP = 1.0
+    #: [-] relative damping of (𝒥N)^† in the null-space term (module docstring: keeps its local
+    #: rate well below 1 / (null_space_period dt))
+    MANIP_DAMPING = 0.2
 
     def __init__(
         self,
@@ -171,6 +186,7 @@ class PlanarArmTeam:
                 self.M_target,
                 gain=self.spec.manipulability_gain,
                 damping=self.spec.damping,
+                manip_damping=self.MANIP_DAMPING,
             ),
             dtype=float,
         )
