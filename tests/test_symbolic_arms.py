@@ -20,6 +20,7 @@ from da3c_opt.robots import load
 from da3c_opt.symbolic.arm_capability import box_limits
 from da3c_opt.symbolic.arm_nullspace import null_space_function
 from da3c_opt.symbolic.dynamics import bias_function
+from da3c_opt.team.arms import PlanarArmTeam
 
 ARMS = ("planar4_a", "planar4_b", "planar4_c")  # every arm model of E3 (E4 has no arms)
 DIRS = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])
@@ -99,12 +100,13 @@ def test_null_space_matches_tracking(e3_states):
     """The closed-form null-space term equals nullspace_tracking_velocity (eigh, logm, SVD) to
     1e-11 on random configurations and on E3's, for arms.py's options."""
     rng = np.random.default_rng(5)
+    md = PlanarArmTeam.MANIP_DAMPING
     for robot, qs in e3_states:
-        f = null_space_function(robot)
+        f = null_space_function(robot, md)
         cases = [*qs, *rng.uniform(-3.0, 3.0, (60, robot.n))]
         for q in cases:
             ref = nullspace_tracking_velocity(
-                robot, q, np.zeros(2), np.eye(2), gain=0.1, damping=0.001
+                robot, q, np.zeros(2), np.eye(2), gain=0.1, damping=0.001, manip_damping=md
             )
             got, ok = f(q, robot.tau_max, 0.001, 0.1)
             assert float(ok) == 1.0

@@ -3,7 +3,8 @@
 The symbolic twin of :meth:`da3c_opt.team.arms.PlanarArmTeam._null_space`, i.e. of
 :func:`da3c_opt.manipulability.tracking.nullspace_tracking_velocity` with zero task velocity, a
 spherical nominal ellipsoid M_t = I and the options arms.py uses (``scale="volume"``,
-``metric="affine"``, ``projection="projected"``, ``manip_damping=0.05``, ``wfme_damping=1e-4``):
+``metric="affine"``, ``projection="projected"``, ``wfme_damping=1e-4`` and the relative damping
+``manip_damping`` of (𝒥 N)'s pseudo-inverse that arms.py passes, ``PlanarArmTeam.MANIP_DAMPING``):
 the second term of ``eqn:null_space_geometry_tracking``,
 
     q̇_N = N (𝒥_a N)^†_damped K_M e,     N = I − J⁺J,  J⁺ = Jᵀ (J Jᵀ + λ² I)⁻¹,
@@ -18,8 +19,9 @@ point):
 * whitened Jacobian 𝒥_a[:, j] = mandel(M^-½ ∂M/∂q_j M^-½) = mandel(−M^½ ∂A/∂q_j M^½),
   ∂A/∂q_j = ∂J/∂q_j W² Jᵀ + J W² ∂Jᵀ/∂q_j (∂J/∂q by CasADi AD of the symbolic chain), and
   M^½ = (M + √det M I) / √(tr M + 2 √det M) (2×2 SPD);
-* damped pseudo-inverse with λ_N = 0.05 σ_max(𝒥_a N), σ_max² the largest eigenvalue of the
-  3×3 G = (𝒥_a N)(𝒥_a N)ᵀ by the trigonometric closed form; q̇_N = 0 when σ_max <= 1e-300.
+* damped pseudo-inverse with λ_N = manip_damping · σ_max(𝒥_a N), σ_max² the largest
+  eigenvalue of the 3×3 G = (𝒥_a N)(𝒥_a N)ᵀ by the trigonometric closed form; q̇_N = 0 when
+  σ_max <= 1e-300.
 
 ``ok`` is 0 where tracking.py raises (a non-finite ellipsoid error).
 """
@@ -33,9 +35,6 @@ import casadi as ca
 from da3c_opt.geometry.spd import SQRT2
 from da3c_opt.manipulability.tracking import WFME_DAMPING
 from da3c_opt.symbolic.kinematics import build_chain
-
-#: relative damping of (𝒥 N)'s pseudo-inverse (tracking.py's default ``manip_damping``)
-MANIP_DAMPING = 0.05
 
 
 def _inv_sym2(a: Any, b: Any, c: Any) -> tuple[Any, Any, Any]:
@@ -56,10 +55,10 @@ def _lambda_max3(G: Any) -> Any:
     return ca.if_else(p > 0, q + 2.0 * p * ca.cos(ca.acos(r) / 3.0), q)
 
 
-def null_space_function(robot: Any, name: str = "da3c_arm_null_space") -> Any:
+def null_space_function(robot: Any, manip_damping: float, name: str = "da3c_arm_null_space") -> Any:
     """``(q (n), tau_max (n), damping, gain) -> (dq_N (n), ok)`` of a planar ``robot`` (a
-    :class:`RobotModel` with task rows (0, 1)): q [rad], τmax [N m], λ [m] of J⁺, K_M [1/s]
-    (module docstring)."""
+    :class:`RobotModel` with task rows (0, 1)): q [rad], τmax [N m], λ [m] of J⁺, K_M [1/s];
+    ``manip_damping`` [-] the relative damping of (𝒥 N)'s pseudo-inverse (module docstring)."""
     chain = build_chain(robot.urdf_text, robot.ee_frame)
     n = chain.n
     q = chain.q
@@ -101,7 +100,7 @@ def null_space_function(robot: Any, name: str = "da3c_arm_null_space") -> Any:
     Am = Ja @ Nul
     G = Am @ Am.T
     smax = ca.sqrt(ca.fmax(_lambda_max3(G), 0.0))
-    lamN = MANIP_DAMPING * smax
+    lamN = manip_damping * smax
     v = ca.vertcat(*err) * gain
     y = ca.solve(G + lamN * lamN * ca.SX.eye(3), v)  # (𝒥N)(𝒥N)ᵀ + λ_N² I is SPD
     dqN = ca.if_else(smax > 1e-300, Nul @ (Am.T @ y), ca.SX.zeros(n))
@@ -116,4 +115,4 @@ def null_space_function(robot: Any, name: str = "da3c_arm_null_space") -> Any:
     )
 
 
-__all__ = ["MANIP_DAMPING", "null_space_function"]
+__all__ = ["null_space_function"]

@@ -56,6 +56,7 @@ def arm_functions(model: str) -> tuple[int, Any, Any, Any]:
     from da3c_opt.symbolic.arm_nullspace import null_space_function
     from da3c_opt.symbolic.dynamics import bias_function
     from da3c_opt.symbolic.kinematics import build_chain
+    from da3c_opt.team.arms import PlanarArmTeam
 
     robot = load(model)
     chain = build_chain(robot.urdf_text, robot.ee_frame)
@@ -64,7 +65,8 @@ def arm_functions(model: str) -> tuple[int, Any, Any, Any]:
         [chain.q],
         [ca.densify(chain.position[0:2]), ca.densify(chain.jacobian[0:2, :])],
     )
-    return chain.n, kin, bias_function(robot), null_space_function(robot)
+    nullspace = null_space_function(robot, PlanarArmTeam.MANIP_DAMPING)
+    return chain.n, kin, bias_function(robot), nullspace
 
 
 def check_arm_layout(layout: Any) -> None:
