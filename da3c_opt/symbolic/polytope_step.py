@@ -213,17 +213,22 @@ def polygon_projection(n_facets: int) -> ca.Function:
     return ca.Function(f"da3c_polygon_projection_{p}", [A, b, x, tb, ta], [ca.vertcat(*y)])
 
 
-def saturate_polytope(p: Any, ps: dict[str, slice], Fk: Vec, n_facets: int, aware: bool) -> Any:
-    """(F̄, applied) of one robot (module docstring) from its parameters ``p[ps[...]]``
-    (:func:`polytope_param_sizes`) and its nominal force Fk (2,) [N]."""
-    A = p[ps["poly_A"]]
-    rows = [[A[F * i], A[F * i + 1]] for i in range(n_facets)]
-    b_safe = [p[ps["poly_b"]][i] for i in range(n_facets)]
-    tols = p[ps["poly_tol"]]
-    if not aware:
+def saturate_polygon(
+    rows: Sequence[Vec],
+    b_safe: Sequence[Any],
+    b_delta: Sequence[Any] | None,
+    tols: Sequence[Any],
+    mu: Any,
+    Fk: Vec,
+) -> tuple[Vec, Vec]:
+    """(F̄, applied) of one robot (module docstring) on the polygon of rows (a0, a1) (p,),
+    b_safe (p,) [N], b_δ (p,) [N] (``None``: the ability-agnostic clipping), the tolerance
+    constants (FEAS_TOL (1 + max |b_safe|), FEAS_TOL (1 + max |b_δ|) [N], 1e-12 max |A|), µ
+    and the nominal force Fk (2,) [N]; the same expression for a fixed polygon
+    (:func:`saturate_polytope`) and an arm's polygon of the step
+    (:mod:`da3c_opt.symbolic.arm_polytope`)."""
+    if b_delta is None:
         return list(Fk), project_polygon(rows, b_safe, Fk, tols[0], tols[2])
-    b_delta = [p[ps["poly_bd"]][i] for i in range(n_facets)]
-    mu = p[ps["mu"]]
     inside = _all([_dot(a, Fk) <= bi for a, bi in zip(rows, b_delta, strict=True)])
     Pd = project_polygon(rows, b_delta, Fk, tols[1], tols[2])
     one_mu = 1.0 + mu
@@ -234,10 +239,22 @@ def saturate_polytope(p: Any, ps: dict[str, slice], Fk: Vec, n_facets: int, awar
     return bar, app
 
 
+def saturate_polytope(p: Any, ps: dict[str, slice], Fk: Vec, n_facets: int, aware: bool) -> Any:
+    """(F̄, applied) of one robot (module docstring) from its parameters ``p[ps[...]]``
+    (:func:`polytope_param_sizes`) and its nominal force Fk (2,) [N]."""
+    A = p[ps["poly_A"]]
+    rows = [[A[F * i], A[F * i + 1]] for i in range(n_facets)]
+    b_safe = [p[ps["poly_b"]][i] for i in range(n_facets)]
+    tols = p[ps["poly_tol"]]
+    b_delta = [p[ps["poly_bd"]][i] for i in range(n_facets)] if aware else None
+    return saturate_polygon(rows, b_safe, b_delta, [tols[i] for i in range(3)], p[ps["mu"]], Fk)
+
+
 __all__ = [
     "PULL_FACTORS",
     "polygon_projection",
     "polytope_param_sizes",
     "project_polygon",
+    "saturate_polygon",
     "saturate_polytope",
 ]

@@ -62,6 +62,7 @@ import casadi as ca
 from da3c_opt.control.object_model import planar_rk4_step
 from da3c_opt.errors import InvalidInputError
 from da3c_opt.symbolic.adaptation_step import AdaptationLayout, K_f_step, leak_state, theta_step
+from da3c_opt.symbolic.arm_polytope import saturate_arm_polytope
 from da3c_opt.symbolic.arm_step import (
     arm_next_state,
     arm_outputs,
@@ -104,6 +105,9 @@ class TeamStepLayout:
     arm_aspect: str = "polytope"
     arm_optimise: bool = False
     arm_period: int = 1
+    #: the arms' polytope saturation: each robot against its arm's force polygon of the step
+    #: (:mod:`da3c_opt.symbolic.arm_polytope`; ``n_facets`` stays 0)
+    arm_polytope: bool = False
 
     def __post_init__(self) -> None:
         from da3c_opt.symbolic.bus_step import USES
@@ -126,6 +130,8 @@ class TeamStepLayout:
         if self.n_facets < 0:
             raise InvalidInputError("n_facets", "a number of facets >= 0", self.n_facets)
         check_arm_layout(self)
+        if self.arm_polytope and not self.arm_models:
+            raise InvalidInputError("arm_polytope", "arms (arm_models) with their polytopes")
 
     @property
     def n_features(self) -> int:
@@ -312,6 +318,9 @@ def _robot_step(
     app = [ca.fmin(ca.fmax(bar[j], -Fmax[j]), Fmax[j]) for j in range(F)]
     if layout.n_facets:  # polytope saturation instead of the box (the box terms go unused)
         bar, app = saturate_polytope(p, ps, Fk, layout.n_facets, layout.aware)
+    if layout.arm_polytope:  # against the arm's polygon of the step (symbolic.arm_polytope)
+        assert arm is not None
+        bar, app = saturate_arm_polytope(layout, k, arm, p, Fk, p[ps["mu"]], p[ps["on"]][0])
     dF = [app[j] - Fk[j] for j in range(F)]
     sat = ca.logic_or(dF[0] != 0.0, dF[1] != 0.0) if layout.aware else ca.SX(0.0)
     if layout.aware:
@@ -479,7 +488,7 @@ def build_chunk(layout: TeamStepLayout, n: int) -> ca.Function:
     if bus_active(layout):
         name += f"_bus{layout.bus_lag}{'l' if layout.bus_lossy else ''}_{layout.bus_use}"
     if layout.arm_models:
-        name += "_arms"
+        name += "_arms" + ("_poly" if layout.arm_polytope else "")
     return ca.Function(
         name + layout.adaptation.tag,
         [x0, U, p, n_used],

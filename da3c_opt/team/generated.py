@@ -399,8 +399,8 @@ def run_generated(
             i_err = arm_logs.first_error(Yn)
         m = n if i_err is None else i_err  # an arm's sample fails before its step's controllers
         _check_forces(R[:m], on, names, F_lim[:m] if F_lim.ndim == 3 else F_lim, k, setup.dt)
-        if layout.n_facets:
-            check_projections(R, on)
+        if layout.n_facets or layout.arm_polytope:
+            check_projections(R[:m], on)
         if arm_logs is not None:
             if i_err is not None:
                 arm_logs.raise_error(Yn, i_err, k + i_err)

@@ -22,13 +22,12 @@ from da3c_opt.team.setup import TeamSetup
 
 
 def arms_reason(sc: Scenario, saturation: str | None) -> str | None:
-    """``None`` when the generated engine covers the arms of ``sc``, else why not."""
+    """``None`` when the generated engine covers the arms of ``sc`` (box or polytope
+    ``saturation``), else why not."""
     from da3c_opt.symbolic.arm_step import arm_functions
 
     arms = sc.arms
     assert arms is not None
-    if (saturation or sc.controller.saturation) != "box":
-        return "polytope saturation with arms (their force polytopes)"
     if not arms.damping > 0.0:
         return "arms without damping (the SVD pseudo-inverse)"
     if len({arm_functions(m)[0] for m in arms.models}) != 1:
@@ -48,6 +47,7 @@ def arm_layout_fields(setup: TeamSetup) -> dict[str, Any]:
         "arm_aspect": spec.capability_aspect,
         "arm_optimise": bool(arms.optimise and spec.manipulability_gain > 0.0),
         "arm_period": int(spec.null_space_period),
+        "arm_polytope": setup.saturation == "polytope",
     }
 
 
@@ -99,10 +99,12 @@ class ArmLogs:
         self.cols = {key: _columns(slices, key) for key in ("q", "bias", "tau", "F_lim")}
         self.ok = _columns(slices, "ok")[:, 0]
         self.scale = _columns([arm_param_slices(layout, k) for k in range(K)], "scale")[:, 0]
+        self._scale = np.ones(K)
 
     def chunk_params(self, p_in: FloatArray, scale: FloatArray) -> None:
         """The force-limit scale (K,) of each robot for the next chunk."""
         p_in[self.scale] = scale
+        self._scale = scale.copy()
 
     def limits(self, Yn: FloatArray) -> FloatArray:
         """(n, K, 2) [N] F_lim of every step of a chunk's outputs Yn (n, ny)."""
@@ -117,24 +119,42 @@ class ArmLogs:
     def raise_error(self, Yn: FloatArray, i: int, k: int) -> None:
         """Raise the error of the Python path at step k (row i of the chunk): its capability
         (or null-space) call on the logged q and bias, wrapped as :func:`~da3c_opt.team.loop.
-        run` wraps it."""
+        run` wraps it; then (the controllers run after the arms' samples) the controller's
+        error of a δ-eroded polygon without the zero force (polytope saturation)."""
         arms = self.setup.arms
         assert arms is not None
         t = k * self.setup.dt
-        for j, robot in enumerate(arms.robots):
-            if Yn[i, self.ok[j]] != 0.0:
-                continue
+        failed = [j for j in range(len(arms.robots)) if Yn[i, self.ok[j]] == 0.0]
+        for j in failed:
+            robot = arms.robots[j]
             q, bias = Yn[i, self.cols["q"][j]], Yn[i, self.cols["bias"][j]]
             if self.layout.arm_optimise and k % self.layout.arm_period == 0:
                 arms._null_space(robot, q, np.zeros(2))  # raises as sample() does
+            J = robot.task_jacobian(q)
             try:
-                arms._capability(robot.task_jacobian(q), robot.tau_max, bias)
+                F_kmax = arms._capability(J, robot.tau_max, bias)
             except InfeasibleError as exc:
                 raise InfeasibleError(f"arms at t = {t:.3f} s", str(exc), exc.detail) from None
-            raise InfeasibleError(
-                f"arms at t = {t:.3f} s",
-                f"arm {j}: no force is feasible (bias {bias.round(6).tolist()} N m)",
-            )
+            if self.layout.arm_polytope and self.setup.aware:
+                self._erode(j, J, bias, F_kmax)
+        bias = Yn[i, self.cols["bias"][failed[0]]]
+        raise InfeasibleError(
+            f"arms at t = {t:.3f} s",
+            f"arm {failed[0]}: no force is feasible (bias {bias.round(6).tolist()} N m)",
+        )
+
+    def _erode(self, j: int, J: FloatArray, bias: FloatArray, F_kmax: FloatArray) -> None:
+        """Raise the controller's error (names ``delta``) where robot j's δ-eroded polygon
+        (:mod:`da3c_opt.symbolic.arm_polytope`) does not contain the zero force."""
+        from da3c_opt.control.saturation import _erode
+        from da3c_opt.team.force_sets import torque_force_set
+
+        arms = self.setup.arms
+        assert arms is not None
+        s = float(self._scale[j])
+        A, b = torque_force_set(J, arms.robots[j].tau_max, bias, s)
+        keep = np.abs(A).sum(axis=1) > 0.0
+        _erode(A[keep], b[keep], self.setup.scenario.team.delta_fraction * (F_kmax * s))
 
     def store(self, sl: slice, Yn: FloatArray) -> None:
         """Copy one chunk's q and τ into the logs."""

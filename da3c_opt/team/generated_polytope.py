@@ -37,13 +37,14 @@ def _polygon(
 
 
 def n_facets(setup: TeamSetup) -> int:
-    """p, the facets of every robot's polygon (0 with the box saturation).
+    """p, the facets of every robot's fixed polygon (0 with the box saturation, and with arms:
+    their polygons change every step, :mod:`da3c_opt.symbolic.arm_polytope`).
 
     Raises:
         InvalidInputError: the robots' polygons have different numbers of facets (names
             ``force_sets``).
     """
-    if setup.saturation != "polytope":
+    if setup.saturation != "polytope" or setup.arms is not None:
         return 0
     K = setup.scenario.n_robots
     ones = np.ones(K)
