@@ -129,7 +129,7 @@ def test_auto_and_applicability(e2):
     assert fast_team.applicable(e2, saturation="polytope") is None
     assert fast_team.applicable(e2, bus=BusSpec(drop=0.5, delay=0.05)) is None
     assert "bus delay" in fast_team.applicable(e2, bus=BusSpec(delay=0.01 + 1e-9))
-    assert "arms" in fast_team.applicable(load_scenario("e3"), saturation="polytope")
+    assert fast_team.applicable(load_scenario("e3"), saturation="polytope") is None
     # auto picks the Python path for a delay within rounding of a step: as engine="python"
     odd = BusSpec(delay=0.01 + 1e-9)
     a = simulate(e2, "v", bus=odd, duration=0.2, engine="auto")

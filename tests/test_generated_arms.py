@@ -40,7 +40,8 @@ def assert_same_run(a, b, tol=1e-9):
 
 def test_e3_is_generated(e3):
     assert applicable(e3) is None
-    assert "polytope" in str(applicable(e3, saturation="polytope"))
+    no_damping = dataclasses.replace(e3, arms=dataclasses.replace(e3.arms, damping=0.0))
+    assert "damping" in str(applicable(no_damping))
 
 
 @pytest.mark.parametrize("optimise", [False, True], ids=["without", "with"])

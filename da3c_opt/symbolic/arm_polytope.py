@@ -71,17 +71,36 @@ def saturate_arm_polytope(
     with DA3C the erosion test is and-ed into ``arm["ok"]``."""
     aps = arm_param_slices(layout, k)
     tau = p[aps["tau_max"]]
-    rows, b, keep = arm_polygon(arm, [tau[i] for i in range(tau.shape[0])], p[aps["scale"]][0])
+    bar, app, ok = arm_saturation(
+        arm,
+        [tau[i] for i in range(tau.shape[0])],
+        p[aps["scale"]][0],
+        p[aps["delta_fraction"]][0] if layout.aware else None,
+        mu,
+        Fk,
+    )
+    arm["ok"] = ca.logic_and(arm["ok"], ca.logic_or(on == 0.0, ok))
+    return bar, app
+
+
+def arm_saturation(
+    arm: dict[str, Any], tau_max: Vec, scale: Any, fraction: Any, mu: Any, Fk: Vec
+) -> tuple[Vec, Vec, Any]:
+    """(F̄ (2,), applied (2,) [N], eroded) of a robot against its arm's polygon (module
+    docstring): ``arm`` with the step's J (2, n), bias (n,) [N m] and (DA3C) F_lim (2,) [N];
+    tau_max (n,) [N m]; the force-limit scale; the δ fraction (``None``: the agnostic
+    clipping); µ; the nominal force Fk (2,) [N]. ``eroded``: 1 where every kept b_δ,i > 0."""
+    rows, b, keep = arm_polygon(arm, tau_max, scale)
     ninf = ca.SX(-float("inf"))
     b_max = _max([ca.if_else(kp, bi, ninf) for kp, bi in zip(keep, b, strict=True)])
     margin = SAFETY_MARGIN * b_max
     b_safe = [bi - ca.fmin(margin, 0.5 * bi) for bi in b]
     a_max = _max([ca.fmax(ca.fabs(a[0]), ca.fabs(a[1])) for a in rows])
     tols: list[Any] = [_tol_b(b_safe, keep), None, 1e-12 * a_max]
-    if not layout.aware:
-        return saturate_polygon(rows, b_safe, None, tols, mu, Fk)
-    frac = p[aps["delta_fraction"]][0]
-    delta = [frac * arm["F_lim"][j] for j in range(2)]
+    if fraction is None:
+        bar, app = saturate_polygon(rows, b_safe, None, tols, mu, Fk)
+        return bar, app, ca.SX(1.0)
+    delta = [fraction * arm["F_lim"][j] for j in range(2)]
     b_delta = [
         bi - (ca.fabs(a[0]) * delta[0] + ca.fabs(a[1]) * delta[1])
         for a, bi in zip(rows, b, strict=True)
@@ -91,8 +110,8 @@ def saturate_arm_polytope(
     ok = eroded[0]
     for e in eroded[1:]:
         ok = ca.logic_and(ok, e)
-    arm["ok"] = ca.logic_and(arm["ok"], ca.logic_or(on == 0.0, ok))
-    return saturate_polygon(rows, b_safe, b_delta, tols, mu, Fk)
+    bar, app = saturate_polygon(rows, b_safe, b_delta, tols, mu, Fk)
+    return bar, app, ok
 
 
 def _tol_b(b: Vec, keep: Vec) -> Any:
@@ -102,4 +121,4 @@ def _tol_b(b: Vec, keep: Vec) -> Any:
     )
 
 
-__all__ = ["arm_polygon", "saturate_arm_polytope"]
+__all__ = ["arm_polygon", "arm_saturation", "saturate_arm_polytope"]

@@ -49,7 +49,8 @@ Layouts (all flat float vectors; matrices row-major):
 
 With arms (``TeamStepLayout.arm_models``) each robot's limits F_max, F_max − δ come from its arm's
 sample in the same step instead of the parameters, and the arm blocks of
-:mod:`da3c_opt.symbolic.arm_step` follow each of the layouts above.
+:mod:`da3c_opt.symbolic.arm_step` follow each of the layouts above; with ``arm_polytope`` each
+robot saturates against its arm's polygon of the step (:mod:`da3c_opt.symbolic.arm_polytope`).
 """
 
 from __future__ import annotations

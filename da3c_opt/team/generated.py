@@ -10,7 +10,8 @@ option of :mod:`da3c_opt.control.adaptive` (semi-implicit or explicit Euler, fro
 projection, σ/e-modification, normalisation, dense Γ, δ constant or following the limit, the
 leak window opened by late messages: :mod:`da3c_opt.team.generated_adaptation`), the polytope
 saturation on fixed force sets (:mod:`da3c_opt.symbolic.polytope_step`, parameters from
-:mod:`da3c_opt.team.generated_polytope`), and the RK4 plant of :mod:`da3c_opt.team.plant`;
+:mod:`da3c_opt.team.generated_polytope`) and on the arms' polygons of each step
+(:mod:`da3c_opt.symbolic.arm_polytope`), and the RK4 plant of :mod:`da3c_opt.team.plant`;
 events (mass, inertia, friction, force-limit scale, robot off) are applied between chunks.
 What it does not cover (:func:`applicable` says why) stays on the Python path.
 
