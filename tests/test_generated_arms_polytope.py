@@ -20,6 +20,7 @@ from test_generated_polytope import assert_same_run
 
 from da3c_opt.control import Observation
 from da3c_opt.control.saturation import _project_enum_set, _safe
+from da3c_opt.errors import InvalidInputError
 from da3c_opt.symbolic.arm_polytope import arm_saturation
 from da3c_opt.team.force_sets import torque_force_set
 from da3c_opt.team.generated import applicable
@@ -143,3 +144,38 @@ def test_arm_saturation_equals_controller(one_arm, zero_column):
                 active.append(len(_project_enum_set(A[keep], _safe(b[keep]), want.F_bar, 1e-9)[1]))
     assert checked > 60  # most forces were outside the polytope
     assert active.count(1) > 10 and active.count(2) > 10  # onto facets and onto vertices
+
+
+def test_eroded_polygon_without_zero_force_raises_as_controller(one_arm):
+    """A joint's bias at its limit (b_i = 0, F_kmax = 0): the symbolic erosion test fails and
+    the engine's error (``ArmLogs.raise_error`` on the step's q and bias) is the controller's."""
+    from da3c_opt.symbolic.arm_step import arm_out_slices
+    from da3c_opt.symbolic.team_step import ROBOT_OUT
+    from da3c_opt.team.generated import _layout
+    from da3c_opt.team.generated_arms import ArmLogs
+
+    ctrl, _, arms, (f_aware, _) = one_arm
+    robot = arms.robots[0]
+    q = arms.q[0]
+    J = robot.task_jacobian(q)
+    bias = np.zeros(robot.n)
+    bias[1] = robot.tau_max[1]
+    F_lim = arms._capability(J, robot.tau_max, bias)
+    F = np.array([0.1, 0.0])
+    assert float(f_aware(J, bias, robot.tau_max, 1.0, F_lim, F)[2]) == 0.0
+    A, b = torque_force_set(J, robot.tau_max, bias)
+    obs = Observation._trusted(
+        t=0.0, xdot_o=np.zeros(3), F_ref=np.zeros(3), F_max=F_lim, polytope=(A, b)
+    )
+    with pytest.raises(InvalidInputError) as want:
+        ctrl._saturate(F, obs)
+    setup = build_setup(load_scenario("e3"), "v", duration=0.01, saturation="polytope")
+    layout = _layout(setup)
+    logs = ArmLogs(setup, layout)
+    Yn = np.ones((1, layout.n_out))
+    Yn[0, logs.ok[0]] = 0.0
+    sl = arm_out_slices(layout, 0, ROBOT_OUT)
+    Yn[0, sl["q"]], Yn[0, sl["bias"]] = q, bias
+    with pytest.raises(InvalidInputError) as got:
+        logs.raise_error(Yn, 0, 3)
+    assert str(got.value) == str(want.value) and "delta" in str(got.value)
