@@ -88,8 +88,10 @@ def test_e3_polytope_interpreted_equals_python(e3, aware, optimise):
 
 
 def test_e3_polytope_compiled_equals_python(e3):
-    """The compiled chunks (DA3C with the null-space optimisation) over 0.5 s."""
-    kw = {"optimise": True, "saturation": "polytope", "duration": 0.5}
+    """The compiled chunks (DA3C) over 0.5 s: the generated C of the arms' polygons (without
+    the optimisation, whose null-space refresh doubles the compile time and is compiled by
+    test_generated_arms.py)."""
+    kw = {"saturation": "polytope", "duration": 0.5}
     assert_same_run(simulate(e3, "v", engine="generated", **kw), simulate(e3, "v", **kw))
 
 
