@@ -3,10 +3,11 @@
 :func:`da3c_opt.reliability.simulate_perturbed` with ``engine="auto"`` (or ``"generated"`` /
 ``"casadi"``) runs here when nothing in the run needs the Python loop's hooks: no measurement
 noise, no bus change, no grasp-point error, no scenario events, and a team the generated engine
-covers (:func:`da3c_opt.team.generated.applicable`: box saturation and no arms today; a lossy
-and delayed bus included). The safety probes are then computed from the logs afterwards, with
-the same formulas as :class:`~da3c_opt.reliability.perturbed.SafetyProbes` (each robot's fixed
-force set at scale 1: no events), and the gains are checked finite on the engine's final state.
+covers (:func:`da3c_opt.team.generated.applicable`) without arms (the probes need each step's
+arm polytope, which the engine's logs do not hold); a lossy and delayed bus included. The
+safety probes are then computed from the logs afterwards, with the same formulas as
+:class:`~da3c_opt.reliability.perturbed.SafetyProbes` (each robot's fixed force set at scale 1:
+no events), and the gains are checked finite on the engine's final state.
 A run the controller stops (a :class:`~da3c_opt.errors.Da3cError`, e.g. diverged gains) is run
 again on the Python loop, so that a ``truncate`` run keeps exactly the Python loop's steps and
 message.
@@ -32,6 +33,8 @@ def generated_reason(case: Any, pert: Any, duration: float | None) -> str | None
         return "grasp-point errors"
     if sc.events:
         return "scenario events"
+    if sc.arms is not None:  # the probes below read fixed force sets, not the arms' of each step
+        return "arms (the safety probes need each step's arm polytope)"
     return applicable(sc, True, case.saturation, None, duration)
 
 
