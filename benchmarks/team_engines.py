@@ -1,7 +1,8 @@
 """Real-time factor of the team simulator's two engines, python vs generated, in one run, on
 every configuration family the generated engine covers: E2 (box and polytope saturation; the
 paper law and the tuned preset's robust law; a 100 ms delayed bus with 0.5 drop), E4 (events),
-E3 (arms, with and without the null-space optimisation; the tuned preset on the delayed bus).
+E3 (arms, with and without the null-space optimisation, box and polytope saturation; the tuned
+preset on the delayed bus).
 
 Every figure is one ``simulate(...)`` at 500 Hz, each in a fresh Python process so that nothing
 is cached in memory. The generated engine runs ``--duration`` simulated seconds; the Python
@@ -41,6 +42,8 @@ CASES = {
     "e4": ("e4", False, "", "", 0.0, 0.0),
     "e3 without": ("e3", False, "", "", 0.0, 0.0),
     "e3 with": ("e3", True, "", "", 0.0, 0.0),
+    "e3 poly without": ("e3", False, "", "polytope", 0.0, 0.0),
+    "e3 poly with": ("e3", True, "", "polytope", 0.0, 0.0),
     "e3 tuned bus": ("e3", True, "tuned", "", 0.1, 0.5),
 }
 

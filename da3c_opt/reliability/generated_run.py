@@ -4,7 +4,8 @@
 ``"casadi"``) runs here when nothing in the run needs the Python loop's hooks: no measurement
 noise, no bus change, no grasp-point error (the scenario's events are the engine's), and a team
 the generated engine covers (:func:`da3c_opt.team.generated.applicable`: fixed limits or force
-sets with the box or the polytope saturation, arms with the box saturation; a lossy and delayed
+sets with the box or the polytope saturation, arms with the box saturation — arms with the
+polytope saturation stay on the loop, their probes are not checked here; a lossy and delayed
 bus included). The safety probes are then computed from the logs afterwards, with the same
 formulas as :class:`~da3c_opt.reliability.perturbed.SafetyProbes`: each robot's fixed force set,
 or its arm's torque force set of the logged configuration, shrunk by the step's force-limit
@@ -31,7 +32,10 @@ def generated_reason(case: Any, pert: Any, duration: float | None) -> str | None
         return "measurement noise or a bus change"
     if pert.grasp_error is not None:
         return "grasp-point errors"
-    return applicable(case.scenario, True, case.saturation, None, duration)
+    sc = case.scenario
+    if sc.arms is not None and case.saturation == "polytope":
+        return "arms with the polytope saturation (probes not checked against the loop)"
+    return applicable(sc, True, case.saturation, None, duration)
 
 
 def run_generated_case(case: Any, setup: Any, engine: str) -> tuple[Any, Any, Any, bool] | None:
