@@ -14,34 +14,24 @@ import dataclasses
 
 import numpy as np
 import pytest
+from test_generated_bus import assert_same_run
+from test_generated_bus import scenario as bus_scenario
 
 from da3c_opt.team import generated as fast_team
 from da3c_opt.team.generated import run_generated
 from da3c_opt.team.loop import run, simulate
-from da3c_opt.team.scenario import BusSpec, EventSpec, load_scenario
+from da3c_opt.team.scenario import BusSpec, load_scenario
 from da3c_opt.team.setup import build_setup
 
-FIELDS = ("pose", "xdot", "xdot_ref", "F_nominal", "F_bar", "F_applied", "deficiency", "F_max")
 #: a box that binds within the run (as tests/test_generated_laws.py)
 BOUNDS = (("bounds", (("K_x", 0.001), ("K_r", 0.334), ("W_phi", 0.0005), ("K_f", 1.0))),)
 
 
 def scenario(law: str):
-    sc = load_scenario("e2")
-    events = tuple(
-        EventSpec(t=0.1, kind="force_scale", value=0.3, robot=r) for r in ("A", "B", "C")
-    ) + (EventSpec(t=0.5, kind="robot_off", robot="C"),)
+    """The bus tests' E2 (every limit scaled to 0.3 at 0.1 s, C off at 0.6 s) with ``law``."""
+    sc = bus_scenario()
     ctrl = dataclasses.replace(sc.controller, adaptation=law, adaptation_params=BOUNDS)
-    return dataclasses.replace(sc, events=events, duration=0.7, controller=ctrl)
-
-
-def assert_same_run(a, b, rtol=1e-9):
-    for f in FIELDS:
-        x, y = getattr(a, f), getattr(b, f)
-        err = np.abs(x - y)
-        assert np.all(err <= rtol * (1.0 + np.abs(y))), f"{f}: max |diff| {err.max():.3e}"
-    np.testing.assert_array_equal(a.sent, b.sent)
-    assert a.messages == b.messages and a.bytes == b.bytes
+    return dataclasses.replace(sc, controller=ctrl)
 
 
 CASES = {
