@@ -168,6 +168,7 @@ def exchange_step(
         line_next = [v for s in range(K) for v in fresh[s]]
         line_next += [x[xo + i] for i in range((L - 1) * K * per)]
     out = BusExchange([], [], [], [], [], line_next)
+    ages = delivered_ages(layout, x, p, xo)  # the ages the gain updates read (build_step)
     for r in range(K):
         base = [F_ref[i] + robots[r]["own"][i] for i in range(D)]
         others, present = _present(layout, arriving, r)
@@ -195,7 +196,7 @@ def exchange_step(
         got, late = _received(layout, present)
         out.received.append(got)
         out.late.append(late)
-        out.age.append(late * (L * dt))
+        out.age.append(zero if ages[r] is None else ages[r])
     return out
 
 
