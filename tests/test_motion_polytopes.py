@@ -12,6 +12,7 @@ from hypothesis import strategies as st
 from scipy.optimize import linprog
 from scipy.spatial import ConvexHull
 
+from da3c_opt.errors import InfeasibleError
 from da3c_opt.geometry import chebyshev_ball, hull, intersection, minimal_hrep, minkowski_sum
 from da3c_opt.geometry.motion_polytopes import (
     acceleration_ellipsoid,
@@ -115,12 +116,19 @@ def test_minkowski_intersection_minimal_hrep_chebyshev(seed: int) -> None:
     S = minkowski_sum(P, Q)
     sums = (P.vertices[:, None] + Q.vertices[None]).reshape(-1, 3)
     assert S.volume == pytest.approx(ConvexHull(sums).volume, rel=1e-9)
-    # intersection: vertices satisfy both, volume by Monte Carlo-free check against qhull
-    inter = intersection(P, Q)
-    tol = 1e-9
-    assert np.all(P.A @ inter.vertices.T <= P.b[:, None] + tol)
-    assert np.all(Q.A @ inter.vertices.T <= Q.b[:, None] + tol)
-    assert inter.volume <= min(P.volume, Q.volume) + 1e-12
+    # intersection: empty exactly when scipy's LP finds no common point; else its vertices
+    # satisfy both and its volume is at most either's
+    A2, b2 = np.vstack([P.A, Q.A]), np.concatenate([P.b, Q.b])
+    lp = linprog(np.zeros(3), A_ub=A2, b_ub=b2, bounds=[(None, None)] * 3, method="highs")
+    if lp.status == 2:
+        with pytest.raises(InfeasibleError):
+            intersection(P, Q)
+    else:
+        inter = intersection(P, Q)
+        tol = 1e-9
+        assert np.all(P.A @ inter.vertices.T <= P.b[:, None] + tol)
+        assert np.all(Q.A @ inter.vertices.T <= Q.b[:, None] + tol)
+        assert inter.volume <= min(P.volume, Q.volume) + 1e-12
     # minimal H-rep: adding redundant rows (shifted copies, scaled copies) changes nothing
     A = np.vstack([P.A, P.A[:3] * 2.0, P.A[:2]])
     b = np.concatenate([P.b, P.b[:3] * 2.0 + 0.5, P.b[:2] + 1.0])
