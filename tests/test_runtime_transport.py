@@ -99,6 +99,7 @@ def test_inbox_counts_and_drops_foreign_messages():
     a.transport.put("da3c/e2/B/force", b"garbage")
     a.transport.put("da3c/e2/B/force", b"DA3C" + bytes([2]) + _good()[5:])  # other version
     a.send("force", [2.0] * 15)  # its own message: ignored
+    a.inbox.poll()
     m = a.inbox.get("force", 1)
     assert m is not None and m.values[0] == 1.0
     assert a.inbox.get("force", 0) is None

@@ -110,7 +110,7 @@ def _announce_until_go(ep: Any, ready: Any, go: Any, announce: float = 0.02) -> 
 
     def beat() -> None:
         while not done.wait(announce):
-            ep.send("heartbeat", [-1.0, 0.0, 0.0])
+            ep.send("heartbeat", (-1.0, 0.0, 0.0))
 
     th = threading.Thread(target=beat, name="announce", daemon=True)
     th.start()
@@ -127,7 +127,13 @@ def run_node(cfg: NodeConfig, transport: Any, ready: Any, go: Any, stop: Any = N
     slots and write the record; returns its path."""
     from da3c_opt.errors import Da3cError
     from da3c_opt.runtime import codec
-    from da3c_opt.runtime.node import Endpoint, paced_loop, stats_record, wait_for_peers
+    from da3c_opt.runtime.node import (
+        Endpoint,
+        fine_timer,
+        paced_loop,
+        stats_record,
+        wait_for_peers,
+    )
     from da3c_opt.runtime.roles import ControllerRole, PlantRole
     from da3c_opt.team.logs import LOGGED
     from da3c_opt.team.scenario import load_scenario
@@ -158,6 +164,7 @@ def run_node(cfg: NodeConfig, transport: Any, ready: Any, go: Any, stop: Any = N
     dt, N = role.setup.dt, role.setup.N
     t0 = time.monotonic() + (T0 - time.time())
     k0 = max(0, int(np.ceil((time.monotonic() - t0) / dt)))
+    fine_timer()
     cpu0, wall0 = time.process_time(), time.monotonic()
     paced_loop(ep, t0, dt, k0, N, lambda k: role.step(ep, k), stop)
     rec = stats_record(ep, dt)

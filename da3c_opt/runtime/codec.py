@@ -27,8 +27,7 @@ from __future__ import annotations
 
 import struct
 from dataclasses import dataclass
-
-import numpy as np
+from math import isfinite
 
 from da3c_opt._validate import FloatArray
 from da3c_opt.errors import InvalidInputError
@@ -42,23 +41,27 @@ KINDS = {"state": 1, "force": 2, "deficiency": 3, "heartbeat": 4}
 KIND_NAMES = {v: k for k, v in KINDS.items()}
 #: float64 values of each kind's payload
 PAYLOAD = {"state": 7, "force": 15, "deficiency": 6, "heartbeat": 3}
-_BODY = {k: struct.Struct(f"<{n}d") for k, n in PAYLOAD.items()}
+#: the whole message of each kind (header and payload), precompiled
+_WHOLE = {k: struct.Struct(f"<4sBBHIq{n}d") for k, n in PAYLOAD.items()}
+#: by kind byte: (name, payload struct, message size)
+_BY_CODE = {KINDS[k]: (k, struct.Struct(f"<{n}d"), HEADER.size + 8 * n) for k, n in PAYLOAD.items()}
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class Message:
-    """A decoded message: kind name, sender index, sequence number, send time [ns], values."""
+    """A decoded message: kind name, sender index, sequence number, send time [ns], values
+    (finite floats, PAYLOAD[kind] of them)."""
 
     kind: str
     sender: int
     seq: int
     t_send_ns: int
-    values: FloatArray
+    values: tuple[float, ...]
 
     @property
     def t(self) -> float:
         """The run time of the sample [s] (first payload value)."""
-        return float(self.values[0])
+        return self.values[0]
 
 
 @dataclass(frozen=True)
@@ -68,20 +71,34 @@ class Rejected:
     reason: str
 
 
+class Encoder:
+    """The messages of one kind from one sender, with the layout precompiled (the nodes'
+    per-step path: the values are the node's own, so only their count is checked, by
+    ``struct``)."""
+
+    def __init__(self, kind: str, sender: int) -> None:
+        if kind not in KINDS:
+            raise InvalidInputError("kind", f"one of {tuple(KINDS)}", kind)
+        if isinstance(sender, bool) or not 0 <= int(sender) <= 0xFFFF:
+            raise InvalidInputError("sender", "an id in [0, 65535]", sender)
+        self.kind, self.n = kind, PAYLOAD[kind]
+        self._pack = _WHOLE[kind].pack
+        self._head = (MAGIC, SCHEMA_VERSION, KINDS[kind], int(sender))
+
+    def pack(self, seq: int, t_send_ns: int, values: tuple[float, ...] | list[float]) -> bytes:
+        """The bytes of one message with these PAYLOAD[kind] float ``values``."""
+        return self._pack(*self._head, seq & 0xFFFFFFFF, t_send_ns, *values)
+
+
 def encode(
     kind: str, sender: int, seq: int, t_send_ns: int, values: FloatArray | list[float]
 ) -> bytes:
     """The bytes of one message (module docstring); ``values`` has PAYLOAD[kind] floats."""
-    if kind not in KINDS:
-        raise InvalidInputError("kind", f"one of {tuple(KINDS)}", kind)
-    if not 0 <= int(sender) <= 0xFFFF:
-        raise InvalidInputError("sender", "an id in [0, 65535]", sender)
-    body = _BODY[kind]
+    enc = Encoder(kind, sender)
     v = [float(x) for x in values]
-    if len(v) != PAYLOAD[kind]:
-        raise InvalidInputError("values", f"{PAYLOAD[kind]} floats for {kind}", len(v))
-    head = HEADER.pack(MAGIC, SCHEMA_VERSION, KINDS[kind], sender, seq & 0xFFFFFFFF, t_send_ns)
-    return head + body.pack(*v)
+    if len(v) != enc.n:
+        raise InvalidInputError("values", f"{enc.n} floats for {kind}", len(v))
+    return enc.pack(seq, t_send_ns, v)
 
 
 def decode(data: bytes) -> Message | Rejected:
@@ -93,16 +110,16 @@ def decode(data: bytes) -> Message | Rejected:
         return Rejected("magic")
     if version != SCHEMA_VERSION:
         return Rejected("version")
-    name = KIND_NAMES.get(kind)
-    if name is None:
+    entry = _BY_CODE.get(kind)
+    if entry is None:
         return Rejected("kind")
-    body = _BODY[name]
-    if len(data) != HEADER.size + body.size:
+    name, body, size = entry
+    if len(data) != size:
         return Rejected("length")
-    values = np.array(body.unpack_from(data, HEADER.size))
-    if not np.isfinite(values).all():
+    values = body.unpack_from(data, HEADER.size)
+    if not all(map(isfinite, values)):
         return Rejected("nan")
-    return Message(name, int(sender), int(seq), int(t_ns), values)
+    return Message(name, sender, seq, t_ns, values)
 
 
 __all__ = [
@@ -112,6 +129,7 @@ __all__ = [
     "PAYLOAD",
     "PLANT_ID",
     "SCHEMA_VERSION",
+    "Encoder",
     "Message",
     "Rejected",
     "decode",

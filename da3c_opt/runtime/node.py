@@ -13,29 +13,40 @@ every dt). A node never waits for a peer: it uses the latest message it has of e
   (:meth:`AdaptiveController.compute`), publishes its deficiency message when saturated, advances
   with the deficiency messages received since its last step, and publishes its force.
 
-Liveness. Every node publishes a heartbeat every :data:`HEARTBEAT_STEPS` steps; a peer with no
-heartbeat nor force for :data:`PEER_TIMEOUT` seconds is *off*: the plant applies no force of it
+Liveness. A node that published nothing for :data:`HEARTBEAT_STEPS` steps publishes a
+heartbeat (in a run the plant's state and every controller's force go out at each step, so the
+heartbeat is folded into them and is only sent while waiting for the peers); a peer with no
+message of any kind for :data:`PEER_TIMEOUT` seconds is *off*: the plant applies no force of it
 (and logs it inactive) and the controllers drop its messages until it is heard again.
+
+Per-step cost. The transport's callback only queues the bytes with their arrival times; the
+node's own thread decodes them at the start of its step (:meth:`Inbox.poll`), so no lock is
+taken and the callback holds the interpreter for a few hundred nanoseconds. Messages are
+packed with a precompiled layout (:class:`~da3c_opt.runtime.codec.Encoder`).
 """
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
 import threading
 import time
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-from da3c_opt._validate import FloatArray
 from da3c_opt.runtime import codec
-from da3c_opt.runtime.transport import Transport, key
+from da3c_opt.runtime.transport import TOPICS, Transport, key
 
-#: steps between two heartbeats (20 ms at 500 Hz)
+#: a node silent for this many steps publishes a heartbeat (20 ms at 500 Hz)
 HEARTBEAT_STEPS = 10
-#: a peer silent for this long is off [s] (5 heartbeats at 500 Hz)
+#: a peer silent for this long is off [s] (5 heartbeat periods at 500 Hz)
 PEER_TIMEOUT = 0.1
+#: prctl option of the timer slack (linux/prctl.h)
+PR_SET_TIMERSLACK = 29
 
 
 @dataclass
@@ -61,49 +72,58 @@ class NodeStats:
 
 class Inbox:
     """The latest message of each (kind, sender), the queued deficiency messages, and when each
-    sender was last heard; filled by the transport's callbacks (lock-protected)."""
+    sender was last heard. The transport's callback (:meth:`receive`, any thread) only queues
+    the bytes; :meth:`poll`, on the node's thread, decodes, counts and stores them."""
 
     def __init__(self, stats: NodeStats, own_id: int) -> None:
         self.stats, self.own_id = stats, own_id
-        self._lock = threading.Lock()
+        self._queue: deque[tuple[int, float, bytes]] = deque()
         self.latest: dict[tuple[str, int], codec.Message] = {}
         self.deficiency: list[codec.Message] = []
         self.heard: dict[int, float] = {}
 
     def receive(self, k: str, data: bytes) -> None:
-        """Transport callback: decode, count or store (never raises)."""
-        now_ns = time.time_ns()
-        m = codec.decode(data)
-        with self._lock:
+        """Transport callback: queue ``data`` with its arrival times (never raises)."""
+        self._queue.append((time.time_ns(), time.monotonic(), data))
+
+    def poll(self) -> None:
+        """Decode what arrived since the last poll: rejected bytes counted by reason, the
+        node's own messages ignored, the others stored with their latency."""
+        q, st, own = self._queue, self.stats, self.own_id
+        latest, heard = self.latest, self.heard
+        while q:
+            now_ns, mono, data = q.popleft()
+            m = codec.decode(data)
             if isinstance(m, codec.Rejected):
-                self.stats.rejected[m.reason] = self.stats.rejected.get(m.reason, 0) + 1
-                return
-            if m.sender == self.own_id:
-                return
-            self.stats.latency.setdefault(m.kind, []).append((now_ns - m.t_send_ns) * 1e-9)
-            self.heard[m.sender] = time.monotonic()
+                st.rejected[m.reason] = st.rejected.get(m.reason, 0) + 1
+                continue
+            if m.sender == own:
+                continue
+            lat = st.latency.get(m.kind)
+            if lat is None:
+                lat = st.latency[m.kind] = []
+            lat.append((now_ns - m.t_send_ns) * 1e-9)
+            heard[m.sender] = mono
             if m.kind == "deficiency":
                 self.deficiency.append(m)
             else:
-                self.latest[(m.kind, m.sender)] = m
+                latest[(m.kind, m.sender)] = m
 
     def clear_latency(self) -> None:
-        with self._lock:
-            self.stats.latency.clear()
+        self.poll()
+        self.stats.latency.clear()
 
     def get(self, kind: str, sender: int) -> codec.Message | None:
-        with self._lock:
-            return self.latest.get((kind, sender))
+        """The latest ``kind`` message of ``sender`` polled so far."""
+        return self.latest.get((kind, sender))
 
     def take_deficiency(self) -> list[codec.Message]:
-        with self._lock:
-            out, self.deficiency = self.deficiency, []
+        out, self.deficiency = self.deficiency, []
         return out
 
     def alive(self, sender: int, now: float) -> bool:
-        """Heard within :data:`PEER_TIMEOUT` of monotonic time ``now``."""
-        with self._lock:
-            last = self.heard.get(sender)
+        """Heard within :data:`PEER_TIMEOUT` of monotonic time ``now`` (as of the last poll)."""
+        last = self.heard.get(sender)
         return last is not None and now - last <= PEER_TIMEOUT
 
 
@@ -114,22 +134,34 @@ class Endpoint:
         self.transport, self.team, self.node, self.own_id = transport, team, node, own_id
         self.stats = NodeStats()
         self.inbox = Inbox(self.stats, own_id)
-        self._seq: dict[str, int] = {}
+        # per topic: key, encoder, [next sequence number]
+        self._out = {t: (key(team, node, t), codec.Encoder(t, own_id), [0]) for t in TOPICS}
 
     def listen(self, node: str, topic: str) -> None:
         """Subscribe to ``node``'s ``topic`` (``*``: every node)."""
         self.transport.subscribe(f"da3c/{self.team}/{node}/{topic}", self.inbox.receive)
 
-    def send(self, topic: str, values: FloatArray | list[float]) -> None:
-        seq = self._seq.get(topic, 0)
-        self._seq[topic] = seq + 1
-        data = codec.encode(topic, self.own_id, seq, time.time_ns(), values)
-        self.transport.put(key(self.team, self.node, topic), data)
-        self.stats.sent += 1
-        self.stats.bytes_sent += len(data)
-        count = self.stats.by_topic.setdefault(topic, [0, 0])
+    def send(self, topic: str, values: tuple[float, ...] | list[float]) -> None:
+        """Publish ``values`` (the node's own: PAYLOAD[topic] floats) on ``topic``."""
+        k, enc, seq = self._out[topic]
+        data = enc.pack(seq[0], time.time_ns(), values)
+        seq[0] += 1
+        self.transport.put(k, data)
+        st = self.stats
+        count = st.by_topic.get(topic)
+        if count is None:
+            count = st.by_topic[topic] = [0, 0]
         count[0] += 1
         count[1] += len(data)
+        st.sent += 1
+        st.bytes_sent += len(data)
+
+
+def fine_timer() -> None:
+    """Ask the kernel for a 1 µs timer slack for this thread (Linux; default 50 µs): the
+    paced loop's sleeps then end on time without spinning."""
+    with contextlib.suppress(Exception):
+        ctypes.CDLL(None, use_errno=True).prctl(PR_SET_TIMERSLACK, 1000, 0, 0, 0)
 
 
 def paced_loop(
@@ -142,23 +174,35 @@ def paced_loop(
     stop: threading.Event | None = None,
 ) -> None:
     """Run ``step(k)`` for k = k0 .. N-1 at monotonic time t0 + k dt (module docstring: timing
-    model), with a heartbeat every :data:`HEARTBEAT_STEPS` steps; ``stop`` ends it early."""
+    model), polling the inbox before each step and publishing a heartbeat when the node sent
+    nothing for :data:`HEARTBEAT_STEPS` steps; ``stop`` ends it early."""
     st = ep.stats
+    poll = ep.inbox.poll
+    periods = st.periods
+    monotonic, sleep = time.monotonic, time.sleep
     last_start = None
+    last_sent, quiet = st.sent, 0
     for k in range(k0, N):
         slot = t0 + k * dt
-        now = time.monotonic()
+        now = monotonic()
         if now < slot:
-            time.sleep(slot - now)
-            now = time.monotonic()
+            sleep(slot - now)
+            now = monotonic()
         if last_start is not None:
-            st.periods.append(now - last_start)
+            periods.append(now - last_start)
         last_start = now
+        poll()
         step(k)
-        if k % HEARTBEAT_STEPS == 0:
-            ep.send("heartbeat", [k * dt, st.steps, st.deadline_misses])
+        if st.sent == last_sent:
+            quiet += 1
+            if quiet >= HEARTBEAT_STEPS:
+                ep.send("heartbeat", (k * dt, float(st.steps), float(st.deadline_misses)))
+                quiet = 0
+        else:
+            quiet = 0
+        last_sent = st.sent
         st.steps += 1
-        if time.monotonic() > slot + dt:
+        if monotonic() > slot + dt:
             st.deadline_misses += 1
         if stop is not None and stop.is_set():
             return
@@ -169,7 +213,8 @@ def wait_for_peers(ep: Endpoint, peers: list[int], timeout: float, announce: flo
     (True) or ``timeout`` s pass (False)."""
     end = time.monotonic() + timeout
     while time.monotonic() < end:
-        ep.send("heartbeat", [-1.0, 0.0, 0.0])
+        ep.send("heartbeat", (-1.0, 0.0, 0.0))
+        ep.inbox.poll()
         now = time.monotonic()
         if all(ep.inbox.alive(p, now) for p in peers):
             return True
@@ -198,6 +243,7 @@ __all__ = [
     "Endpoint",
     "Inbox",
     "NodeStats",
+    "fine_timer",
     "paced_loop",
     "stats_record",
     "wait_for_peers",

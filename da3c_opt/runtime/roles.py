@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from da3c_opt._validate import FloatArray
 from da3c_opt.errors import InvalidInputError
 from da3c_opt.runtime import codec
 from da3c_opt.runtime.node import Endpoint
@@ -70,7 +71,7 @@ class PlantRole:
         self.ev_i = apply_due_events(
             s.scenario.events, self.ev_i, t, plant, s.names, self.scale, self.on
         )
-        ep.send("state", [t, *plant.pose, *plant.xdot])
+        ep.send("state", [t, *plant.pose.tolist(), *plant.xdot.tolist()])
         F = np.zeros((len(s.names), 2))
         now = time.monotonic()
         for j, name in enumerate(s.names):
@@ -82,7 +83,7 @@ class PlantRole:
                     self.events.append({"t": t, "kind": kind, "node": name, "by": "plant"})
                 self.lost[j] |= not alive
                 self.was_alive[j] = alive
-            if not alive or m is None or not int(m.values[_FLAGS]) & 2:
+            if not alive or m is None or not int(m.values[_FLAGS]) & 2:  # off
                 logs.active[k, j] = False
                 logs.xdot_ref[k, j] = self.last_ref[j]
                 logs.F_max[k, j] = s.F_lim0[j] * self.scale[j]
@@ -104,6 +105,12 @@ class ControllerRole:
     """Robot ``index``'s controller on its own clock (module docstring of
     :mod:`da3c_opt.runtime.node`).
 
+    The per-step path is the controller's own (:meth:`AdaptiveController.compute` and
+    :meth:`~AdaptiveController.advance`, the kernels ``da3c sim`` runs) on an observation built
+    with ``Observation._trusted``, as the team loop builds it: the measured velocity comes off
+    the network already checked (finite, 3 values) by :func:`~da3c_opt.runtime.codec.decode`,
+    the reference input and the limits from the validated scenario.
+
     ``rejoin``: a restarted robot; its controller is re-initialised at its first slot (initial
     gains, reference state = the latest measured object velocity), not restored.
     """
@@ -120,47 +127,78 @@ class ControllerRole:
         K = sc.n_robots
         self.scale = np.ones(K)
         self.on = np.ones(K, dtype=bool)
+        self.F_max = self.setup.F_lim0[index].copy()
+        self.F_max_list = self.F_max.tolist()
+        self._events = self.setup.scenario.events
 
-    def _state(self, ep: Endpoint) -> Any:
+    def _state(self, ep: Endpoint) -> FloatArray:
         m = ep.inbox.get("state", codec.PLANT_ID)
-        return self.setup.xdot0 if m is None else m.values[4:7].copy()
+        return self.setup.xdot0 if m is None else np.array(m.values[4:7])
+
+    def _events_due(self, t: float) -> None:
+        s, j = self.setup, self.j
+        self.ev_i = apply_due_events(
+            self._events, self.ev_i, t, s.plant, s.names, self.scale, self.on
+        )
+        self.F_max = s.F_lim0[j] * self.scale[j]
+        self.F_max_list = self.F_max.tolist()
+
+    def _received(self, ep: Endpoint) -> tuple[Any, ...]:
+        """The deficiency messages of the other robots polled since the last step."""
+        from da3c_opt.control import DeficiencyMessage
+
+        names, j = self.setup.names, self.j
+        return tuple(
+            DeficiencyMessage(
+                sender=names[m.sender],
+                t=m.values[0],
+                deficiency=np.array(m.values[4:6]),
+                wrench=np.array(m.values[1:4]),
+            )
+            for m in ep.inbox.take_deficiency()
+            if m.sender < len(names) and m.sender != j
+        )
 
     def step(self, ep: Endpoint, k: int) -> None:
-        from da3c_opt.control import DeficiencyMessage, Observation
+        from da3c_opt.control import Observation
 
         s, j = self.setup, self.j
         dt, t = s.dt, k * s.dt
-        self.ev_i = apply_due_events(
-            s.scenario.events, self.ev_i, t, s.plant, s.names, self.scale, self.on
-        )
+        if self.ev_i < len(self._events) and self._events[self.ev_i].t <= t + 1e-12:
+            self._events_due(t)
         xo = self._state(ep)
         if self.first and self.rejoin:
             self.ctrl.reset(xdot0=xo)
         self.first = False
         if not self.on[j]:
-            ep.send("force", [t] + [0.0] * 13 + [0.0])
+            ep.send("force", _off_force(t))
             return
-        F_max = s.F_lim0[j] * self.scale[j]
-        # built with the validating constructor: xo comes off the network
-        obs = Observation(t=t, xdot_o=xo, F_ref=s.ref.F_ref[k], F_max=F_max)
+        obs = Observation._trusted(t=t, xdot_o=xo, F_ref=s.ref.F_ref[k], F_max=self.F_max)
         out = self.ctrl.compute(obs, dt)
         if out.message is not None:
-            ep.send("deficiency", [t, *out.deficiency_wrench, *out.deficiency])
-        now = time.monotonic()
-        msgs = tuple(
-            DeficiencyMessage(
-                sender=s.names[m.sender], t=m.t, deficiency=m.values[4:6], wrench=m.values[1:4]
-            )
-            for m in ep.inbox.take_deficiency()
-            if 0 <= m.sender < len(s.names) and m.sender != j and ep.inbox.alive(m.sender, now)
-        )
-        self.ctrl.advance(out, msgs, dt)
-        flags = (1 if out.message is not None else 0) | 2
-        ep.send(
-            "force",
-            [t, *out.F_nominal, *out.F_bar, *out.F_applied, *out.deficiency]
-            + [*out.xdot_ref, *F_max, float(flags)],
-        )
+            ep.send("deficiency", [t, *out.deficiency_wrench.tolist(), *out.deficiency.tolist()])
+        self.ctrl.advance(out, self._received(ep), dt)
+        flags = 3.0 if out.message is not None else 2.0
+        ep.send("force", force_values(t, out, self.F_max_list, flags))
 
 
-__all__ = ["ControllerRole", "PlantRole", "runtime_setup"]
+def _off_force(t: float) -> list[float]:
+    """The force message of a robot that is off (flags 0: the plant applies nothing)."""
+    return [t] + [0.0] * 14
+
+
+def force_values(t: float, out: Any, F_max: list[float], flags: float) -> list[float]:
+    """The force payload (codec) of a :class:`~da3c_opt.control.ControlOutput`."""
+    return [
+        t,
+        *out.F_nominal.tolist(),
+        *out.F_bar.tolist(),
+        *out.F_applied.tolist(),
+        *out.deficiency.tolist(),
+        *out.xdot_ref.tolist(),
+        *F_max,
+        flags,
+    ]
+
+
+__all__ = ["ControllerRole", "PlantRole", "force_values", "runtime_setup"]

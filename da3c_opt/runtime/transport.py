@@ -53,26 +53,33 @@ class Transport(Protocol):
 
 
 class LocalHub:
-    """The shared medium of :class:`LocalTransport` endpoints in one process."""
+    """The shared medium of :class:`LocalTransport` endpoints in one process (the callbacks of
+    each key are looked up once, until a subscription changes)."""
 
     def __init__(self) -> None:
         self._lock = threading.Lock()
         self._subs: list[tuple[str, Callback]] = []
+        self._routes: dict[str, list[Callback]] = {}
 
     def add(self, expr: str, callback: Callback) -> None:
         with self._lock:
             self._subs.append((expr, callback))
+            self._routes = {}
 
     def remove(self, callbacks: list[Callback]) -> None:
         with self._lock:
             self._subs = [(e, c) for e, c in self._subs if c not in callbacks]
+            self._routes = {}
 
     def send(self, k: str, data: bytes) -> None:
-        with self._lock:
-            subs = list(self._subs)
-        for expr, cb in subs:
-            if matches(expr, k):
-                cb(k, data)
+        routes = self._routes
+        cbs = routes.get(k)
+        if cbs is None:
+            with self._lock:
+                cbs = [cb for expr, cb in self._subs if matches(expr, k)]
+                self._routes[k] = cbs
+        for cb in cbs:
+            cb(k, data)
 
 
 class LocalTransport:

@@ -16,6 +16,10 @@ from typing import Any
 from da3c_opt.errors import InvalidInputError
 from da3c_opt.runtime.transport import Callback
 
+#: the zenoh settings of every node (the low-latency unicast transport; QoS must be off with
+#: it). Measured with one 500 Hz publisher and one subscriber on loopback: CPU per message
+#: 40 % lower on the receiving side than the default batched transport (docs/decentralized.md).
+LOW_LATENCY = {"transport/unicast/lowlatency": "true", "transport/unicast/qos/enabled": "false"}
 #: what an endpoint looks like: tcp/<host>:<port> or udp/<host>:<port>
 ENDPOINT = re.compile(r"^(tcp|udp)/[A-Za-z0-9.\-\[\]:]+:\d{1,5}$")
 
@@ -46,6 +50,11 @@ class ZenohTransport:
         conf.insert_json5("listen/endpoints", json.dumps(check_endpoints(listen, "listen")))
         conf.insert_json5("connect/endpoints", json.dumps(check_endpoints(connect, "connect")))
         conf.insert_json5("scouting/multicast/enabled", "false")
+        # one small message per put, written at once (no batching, no priority queues): the
+        # loops publish a few 44-140 byte messages per 2 ms step; every node of a team must
+        # use the same setting (LOW_LATENCY)
+        for k, v in LOW_LATENCY.items():
+            conf.insert_json5(k, v)
         self._session = zenoh.open(conf)
         self._pubs: dict[str, Any] = {}
         self._subs: list[Any] = []
@@ -71,4 +80,4 @@ class ZenohTransport:
         self._session.close()
 
 
-__all__ = ["ENDPOINT", "ZenohTransport", "check_endpoints"]
+__all__ = ["ENDPOINT", "LOW_LATENCY", "ZenohTransport", "check_endpoints"]

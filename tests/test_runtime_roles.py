@@ -1,0 +1,76 @@
+"""A node's per-step path (da3c_opt.runtime.roles) against the controller stepped the validated
+way: same outputs to 1e-12 on the messages that cross the local transport."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from da3c_opt.control import DeficiencyMessage, Observation
+from da3c_opt.runtime import codec
+from da3c_opt.runtime.node import Endpoint
+from da3c_opt.runtime.roles import ControllerRole
+from da3c_opt.runtime.transport import LocalHub, LocalTransport
+from da3c_opt.team.scenario import load_scenario
+from da3c_opt.team.setup import build_setup
+
+STEPS = 300
+
+
+def _inputs(k: int) -> tuple[list[float], list[float]]:
+    """The object velocity of step k [m/s, m/s, rad/s] and a peer's deficiency message
+    (K_fᵀ ΔF (3), ΔF (2)) that keep the controller saturated part of the time."""
+    t = 0.002 * k
+    xo = [0.3 * np.sin(3.0 * t), -0.2 * np.cos(2.0 * t), 0.05 * np.sin(t)]
+    dF = [0.3 * np.sin(5.0 * t), -0.2]
+    return xo, [dF[0], dF[1], 0.05 * dF[0], *dF]
+
+
+@pytest.mark.parametrize("scenario", ["e2"])
+def test_node_step_equals_the_validated_controller_step(scenario):
+    sc = load_scenario(scenario)
+    dur = STEPS * sc.dt
+    hub = LocalHub()
+    role = ControllerRole(sc, dur, 0)
+    ep = Endpoint(LocalTransport(hub), sc.name, "A", 0)
+    ep.listen("plant", "state")
+    ep.listen("*", "deficiency")
+    plant = Endpoint(LocalTransport(hub), sc.name, "plant", codec.PLANT_ID)
+    peer = Endpoint(LocalTransport(hub), sc.name, "B", 1)
+    probe = Endpoint(LocalTransport(hub), sc.name, "probe", 9)
+    probe.listen("A", "force")
+    # the reference: a controller of the same setup, stepped with validated observations
+    ref_setup = build_setup(sc, "aware", duration=dur)
+    ctrl = ref_setup.controllers[0]
+    saturated = 0
+    for k in range(STEPS):
+        t = k * sc.dt
+        xo, dmsg = _inputs(k)
+        plant.send("state", [t, 0.0, 0.0, 0.0, *xo])
+        sent = k % 3 == 0
+        if sent:
+            peer.send("deficiency", [t, *dmsg])
+        ep.inbox.poll()
+        role.step(ep, k)
+        msgs = (DeficiencyMessage("B", t, np.array(dmsg[3:]), np.array(dmsg[:3])),) if sent else ()
+        obs = Observation(
+            t=t,
+            xdot_o=np.array(xo),
+            F_ref=ref_setup.ref.F_ref[k],
+            F_max=ref_setup.F_lim0[0],
+            messages=msgs,
+        )
+        out = ctrl.step(obs, sc.dt)
+        probe.inbox.poll()
+        m = probe.inbox.get("force", 0)
+        assert m is not None and m.values[0] == t
+        v = np.array(m.values)
+        want = np.concatenate(
+            [out.F_nominal, out.F_bar, out.F_applied, out.deficiency, out.xdot_ref]
+        )
+        np.testing.assert_allclose(v[1:12], want, rtol=0, atol=1e-12)
+        assert int(v[14]) == (3 if out.message is not None else 2)
+        saturated += out.message is not None
+    np.testing.assert_allclose(role.ctrl.K_f, ctrl.K_f, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(role.ctrl.W_phi, ctrl.W_phi, rtol=0, atol=1e-12)
+    assert 0 < saturated < STEPS  # both branches of the saturation ran
