@@ -1,4 +1,4 @@
-"""``da3c team e2``: the team as one OS process per robot and one for the plant
+"""``da3c team e2|e3``: the team as one OS process per robot and one for the plant
 (:mod:`da3c_opt.runtime`), compared with the in-process simulation of the same scenario."""
 
 from __future__ import annotations
@@ -8,6 +8,14 @@ import re
 from typing import Any
 
 from da3c_opt.errors import InvalidInputError
+
+#: the experiments ``da3c team`` runs: name -> help
+EXPERIMENTS = {
+    "e2": "the numeric team of E2 (fixed per-axis limits)",
+    "e3": "the planar arms of E3 (each robot's node runs its own arm)",
+}
+#: engine of the in-process reference run, per experiment (default "python")
+REFERENCE_ENGINE = {"e3": "auto"}
 
 _AT = re.compile(r"^([^@]+)@([0-9]*\.?[0-9]+)$")
 
@@ -29,8 +37,17 @@ def register(sub: Any) -> None:
     p = sub.add_parser(
         "team", help="run a team with one process per robot over a transport (zenoh, local)"
     )
-    p.add_argument("experiment", choices=("e2",), help="the numeric team of E2")
-    p.add_argument("--scenario", default=None, help="scenario TOML or built-in name (default e2)")
+    p.add_argument(
+        "experiment",
+        choices=tuple(EXPERIMENTS),
+        help="; ".join(f"{k}: {v}" for k, v in EXPERIMENTS.items()),
+    )
+    p.add_argument(
+        "--scenario", default=None, help="scenario TOML or built-in name (default: experiment)"
+    )
+    p.add_argument(
+        "--optimise", action="store_true", help="arms: null-space manipulability optimisation"
+    )
     p.add_argument("--transport", default="zenoh", help="zenoh (processes) or local (threads)")
     p.add_argument("--duration", type=float, default=10.0, help="run time [s] (default 10)")
     p.add_argument("--host", default="127.0.0.1", help="address the nodes listen on")
@@ -63,6 +80,7 @@ def run(args: argparse.Namespace) -> int:
         net_jitter=float(args.net_jitter),
         net_drop=float(args.net_drop),
         start_timeout=float(args.start_timeout),
+        optimise=bool(args.optimise),
     )
     run_, info = run_team(spec)
     reference = None
@@ -71,7 +89,10 @@ def run(args: argparse.Namespace) -> int:
         from da3c_opt.team.scenario import load_scenario
 
         sc = reference_scenario(load_scenario(spec.scenario), spec.kills)
-        reference = simulate(sc, "aware", duration=spec.duration, engine="python")
+        engine = REFERENCE_ENGINE.get(args.experiment, "python")
+        reference = simulate(
+            sc, "aware", optimise=spec.optimise, duration=spec.duration, engine=engine
+        )
     out = summarise(spec.transport, run_, info, reference)
     if args.json:
         print_json(out)

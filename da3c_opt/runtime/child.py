@@ -40,6 +40,7 @@ class NodeConfig:
         peers: the sender ids the node waits for before ``ready``.
         out: directory of the record; incarnation: 0, then 1, 2 ... after restarts.
         rejoin: a restarted robot (its controller is re-initialised).
+        optimise: arms only, the null-space manipulability optimisation on.
         net_delay, net_jitter [s], net_drop, seed: faults added to every send.
         start_timeout: [s] to hear the peers.
     """
@@ -55,6 +56,7 @@ class NodeConfig:
     peers: list[int] = field(default_factory=list)
     incarnation: int = 0
     rejoin: bool = False
+    optimise: bool = False
     net_delay: float = 0.0
     net_jitter: float = 0.0
     net_drop: float = 0.0
@@ -141,10 +143,10 @@ def run_node(cfg: NodeConfig, transport: Any, ready: Any, go: Any, stop: Any = N
     sc = load_scenario(cfg.scenario)
     role: Any
     if cfg.index < 0:
-        role = PlantRole(sc, cfg.duration)
+        role = PlantRole(sc, cfg.duration, cfg.optimise)
         own = codec.PLANT_ID
     else:
-        role = ControllerRole(sc, cfg.duration, cfg.index, cfg.rejoin)
+        role = ControllerRole(sc, cfg.duration, cfg.index, cfg.rejoin, cfg.optimise)
         own = cfg.index
     team = sc.name
     ep = Endpoint(transport, team, cfg.name, own)
@@ -152,6 +154,7 @@ def run_node(cfg: NodeConfig, transport: Any, ready: Any, go: Any, stop: Any = N
         ep.listen("*", "force")
     else:
         ep.listen("plant", "state")
+        ep.listen(cfg.name, "joints")  # teams with arms: the plant's snapshot for this robot
         ep.listen("*", "deficiency")
     ep.listen("*", "heartbeat")
     if not wait_for_peers(ep, cfg.peers, cfg.start_timeout):
@@ -174,6 +177,8 @@ def run_node(cfg: NodeConfig, transport: Any, ready: Any, go: Any, stop: Any = N
     if cfg.index < 0:
         arrays["events"] = np.array(json.dumps(role.events))
         arrays.update(zip(LOGGED, role.logs.arrays(), strict=True))
+        if role.q is not None:
+            arrays.update(q=role.q, tau=role.tau)
     path = Path(cfg.out) / f"{cfg.name}-{cfg.incarnation}.npz"
     np.savez(path, **arrays)
     return path

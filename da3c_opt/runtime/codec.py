@@ -4,7 +4,7 @@ Every message is a 20-byte header followed by a payload of fixed size per kind::
 
     magic  4s  b"DA3C"
     version B  SCHEMA_VERSION
-    kind    B  1 state, 2 force, 3 deficiency, 4 heartbeat
+    kind    B  1 state, 2 force, 3 deficiency, 4 heartbeat, 5 force_arm, 6 arm_state
     sender  H  the sender's index in the team (0..K-1; the plant is PLANT_ID)
     seq     I  the sender's sequence number of this kind (wraps at 2**32)
     t_send  q  send time, time.time_ns() of the sender [ns] (wall clock: one clock per machine)
@@ -17,6 +17,11 @@ Payloads (float64 each; t is the run time of the sample [s]):
   F_max (2) [N], flags (bit 0: deficiency published, bit 1: robot on)  — 15
 - deficiency (robot → robots): t, K_fkᵀ ΔF_k (3), ΔF_k (2) (``eqn:modified reference model``)  — 6
 - heartbeat (every node): t, steps, deadline misses  — 3
+- force_arm (robot with an arm → plant, on the ``force`` topic): the 15 of force, then the
+  arm's joint-velocity command q̇ (ARM_JOINTS) [rad/s] and joint torques τ = bias + Jᵀ F_applied
+  (ARM_JOINTS) [N m]  — 23
+- arm_state (plant → one robot, on that robot's ``joints`` topic): the 7 of state, then the
+  robot's arm joints q (ARM_JOINTS) [rad], one snapshot of the same slot  — 11
 
 :func:`decode` never raises: bytes that are not a message of this schema come back as a
 :class:`Rejected` reason (``"short"``, ``"magic"``, ``"version"``, ``"kind"``, ``"length"``,
@@ -37,10 +42,28 @@ SCHEMA_VERSION = 1
 #: sender id of the plant node
 PLANT_ID = 0xFFFF
 HEADER = struct.Struct("<4sBBHIq")
-KINDS = {"state": 1, "force": 2, "deficiency": 3, "heartbeat": 4}
+KINDS = {"state": 1, "force": 2, "deficiency": 3, "heartbeat": 4, "force_arm": 5, "arm_state": 6}
 KIND_NAMES = {v: k for k, v in KINDS.items()}
+#: joints of the arms of the force_arm and arm_state messages (the planar arms of E3)
+ARM_JOINTS = 4
 #: float64 values of each kind's payload
-PAYLOAD = {"state": 7, "force": 15, "deficiency": 6, "heartbeat": 3}
+PAYLOAD = {
+    "state": 7,
+    "force": 15,
+    "deficiency": 6,
+    "heartbeat": 3,
+    "force_arm": 15 + 2 * ARM_JOINTS,
+    "arm_state": 7 + ARM_JOINTS,
+}
+#: the topic each kind is published on
+TOPIC = {
+    "state": "state",
+    "force": "force",
+    "deficiency": "deficiency",
+    "heartbeat": "heartbeat",
+    "force_arm": "force",
+    "arm_state": "joints",
+}
 #: the whole message of each kind (header and payload), precompiled
 _WHOLE = {k: struct.Struct(f"<4sBBHIq{n}d") for k, n in PAYLOAD.items()}
 #: by kind byte: (name, payload struct, message size)
@@ -123,12 +146,14 @@ def decode(data: bytes) -> Message | Rejected:
 
 
 __all__ = [
+    "ARM_JOINTS",
     "HEADER",
     "KINDS",
     "MAGIC",
     "PAYLOAD",
     "PLANT_ID",
     "SCHEMA_VERSION",
+    "TOPIC",
     "Encoder",
     "Message",
     "Rejected",

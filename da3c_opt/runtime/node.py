@@ -39,7 +39,7 @@ from typing import Any
 import numpy as np
 
 from da3c_opt.runtime import codec
-from da3c_opt.runtime.transport import TOPICS, Transport, key
+from da3c_opt.runtime.transport import Transport, key
 
 #: a node silent for this many steps publishes a heartbeat (20 ms at 500 Hz)
 HEARTBEAT_STEPS = 10
@@ -134,19 +134,31 @@ class Endpoint:
         self.transport, self.team, self.node, self.own_id = transport, team, node, own_id
         self.stats = NodeStats()
         self.inbox = Inbox(self.stats, own_id)
-        # per topic: key, encoder, [next sequence number]
-        self._out = {t: (key(team, node, t), codec.Encoder(t, own_id), [0]) for t in TOPICS}
+        # per kind: key, encoder, [next sequence number]
+        self._out = {
+            kind: (key(team, node, topic), codec.Encoder(kind, own_id), [0])
+            for kind, topic in codec.TOPIC.items()
+        }
+        self._keys: dict[tuple[str, str], str] = {}
 
     def listen(self, node: str, topic: str) -> None:
         """Subscribe to ``node``'s ``topic`` (``*``: every node)."""
         self.transport.subscribe(f"da3c/{self.team}/{node}/{topic}", self.inbox.receive)
 
-    def send(self, topic: str, values: tuple[float, ...] | list[float]) -> None:
-        """Publish ``values`` (the node's own: PAYLOAD[topic] floats) on ``topic``."""
-        k, enc, seq = self._out[topic]
+    def send(
+        self, kind: str, values: tuple[float, ...] | list[float], node: str | None = None
+    ) -> None:
+        """Publish ``values`` (the node's own: PAYLOAD[kind] floats) on the kind's topic of
+        this node, or of ``node`` (the plant's ``joints`` of each robot)."""
+        k, enc, seq = self._out[kind]
+        if node is not None:
+            k = self._keys.get((kind, node)) or self._keys.setdefault(
+                (kind, node), key(self.team, node, codec.TOPIC[kind])
+            )
         data = enc.pack(seq[0], time.time_ns(), values)
         seq[0] += 1
         self.transport.put(k, data)
+        topic = codec.TOPIC[kind]
         st = self.stats
         count = st.by_topic.get(topic)
         if count is None:

@@ -18,6 +18,7 @@ from da3c_opt._validate import FloatArray
 from da3c_opt.errors import InvalidInputError
 from da3c_opt.runtime import codec
 from da3c_opt.runtime.node import Endpoint
+from da3c_opt.runtime.own_arm import OwnArm, PlantArms
 from da3c_opt.team.logs import TeamLogs, apply_due_events
 from da3c_opt.team.scenario import Scenario
 from da3c_opt.team.setup import TeamSetup, build_setup
@@ -34,59 +35,95 @@ _F_NOM, _F_BAR, _F_APP, _F_DEF, _X_REF, _F_MAX, _FLAGS = (
 )
 
 
-def runtime_setup(sc: Scenario, duration: float) -> TeamSetup:
-    """The run of ``sc`` the nodes share (DA3C, the scenario's saturation and bus).
+def runtime_setup(sc: Scenario, duration: float, optimise: bool = False) -> TeamSetup:
+    """The run of ``sc`` the nodes share (DA3C, the scenario's saturation and bus; with arms,
+    ``optimise``: the null-space manipulability optimisation, as ``da3c sim e3``).
 
     Raises:
-        InvalidInputError: a scenario with arms or the polytope saturation (the runtime runs the
-            numeric team with per-axis limits, E2).
+        InvalidInputError: the polytope saturation (the runtime sends per-axis limits), arms
+            that are not of :data:`~da3c_opt.runtime.codec.ARM_JOINTS` joints.
     """
-    if sc.arms is not None or sc.controller.saturation != "box":
-        raise InvalidInputError(
-            "scenario", "a team without arms and with box saturation (e.g. e2)", sc.name
-        )
-    return build_setup(sc, "aware", duration=duration)
+    if sc.controller.saturation != "box":
+        raise InvalidInputError("scenario", "a team with box saturation (e.g. e2, e3)", sc.name)
+    if sc.arms is not None:
+        from da3c_opt.robots import load
+
+        for m in sc.arms.models:
+            if load(m).n != codec.ARM_JOINTS:
+                raise InvalidInputError("arms.models", f"arms of {codec.ARM_JOINTS} joints", m)
+    return build_setup(sc, "aware", duration=duration, optimise=optimise)
 
 
 class PlantRole:
     """The true object: publishes the state of each slot, integrates under the latest forces of
-    the robots that are on, logs the step in the format of ``da3c sim`` (:class:`TeamLogs`)."""
+    the robots that are on, logs the step in the format of ``da3c sim`` (:class:`TeamLogs`).
 
-    def __init__(self, sc: Scenario, duration: float) -> None:
-        self.setup = runtime_setup(sc, duration)
+    With arms (:mod:`da3c_opt.runtime.own_arm`) it also holds the arms' joints: it sends each
+    robot its snapshot instead of the state, integrates the joints under the robots' commands
+    and logs q and the τ the robots report. A dead robot's arm is moved without the null-space
+    optimisation (that is its controller's choice), so the plant's setup never optimises."""
+
+    def __init__(self, sc: Scenario, duration: float, optimise: bool = False) -> None:
+        self.setup = s = runtime_setup(sc, duration)
         K = sc.n_robots
-        self.logs = TeamLogs.allocate(self.setup.N, K)
+        self.logs = TeamLogs.allocate(s.N, K)
         self.ev_i = 0
         self.scale = np.ones(K)
         self.on = np.ones(K, dtype=bool)
         self.was_alive = np.zeros(K, dtype=bool)
         self.lost = np.zeros(K, dtype=bool)
-        self.last_ref = np.tile(self.setup.xdot0, (K, 1))
+        self.last_ref = np.tile(s.xdot0, (K, 1))
+        self.last_F_max = s.F_lim0.copy()
         self.events: list[dict[str, Any]] = []
+        self.arms = None if s.arms is None else PlantArms(s)
+        self.kind = "force" if self.arms is None else "force_arm"
+        self.q = self.tau = None
+        if self.arms is not None:
+            n = codec.ARM_JOINTS
+            self.q, self.tau = np.empty((s.N, K, n)), np.empty((s.N, K, n))
+
+    def _liveness(self, j: int, alive: bool, t: float) -> None:
+        """Log ``peer_lost`` / ``peer_rejoined`` of robot j when its liveness changes."""
+        if alive != self.was_alive[j] and (alive or self.was_alive[j]):
+            if not alive or self.lost[j]:
+                kind = "peer_rejoined" if alive else "peer_lost"
+                name = self.setup.names[j]
+                self.events.append({"t": t, "kind": kind, "node": name, "by": "plant"})
+            self.lost[j] |= not alive
+            self.was_alive[j] = alive
+
+    def _publish(self, ep: Endpoint, t: float) -> None:
+        plant, arms = self.setup.plant, self.arms
+        if arms is None:
+            ep.send("state", [t, *plant.pose.tolist(), *plant.xdot.tolist()])
+            return
+        for j, name in enumerate(self.setup.names):
+            ep.send("arm_state", arms.snapshot(j, t, plant.pose, plant.xdot), node=name)
 
     def step(self, ep: Endpoint, k: int) -> None:
-        s = self.setup
+        s, arms = self.setup, self.arms
         dt, plant, logs = s.dt, s.plant, self.logs
         t = k * dt
         self.ev_i = apply_due_events(
             s.scenario.events, self.ev_i, t, plant, s.names, self.scale, self.on
         )
-        ep.send("state", [t, *plant.pose.tolist(), *plant.xdot.tolist()])
+        self._publish(ep, t)
         F = np.zeros((len(s.names), 2))
         now = time.monotonic()
-        for j, name in enumerate(s.names):
-            m = ep.inbox.get("force", j)
+        for j in range(len(s.names)):
+            m = ep.inbox.get(self.kind, j)
             alive = m is not None and ep.inbox.alive(j, now)
-            if alive != self.was_alive[j] and (alive or self.was_alive[j]):
-                if not alive or self.lost[j]:
-                    kind = "peer_rejoined" if alive else "peer_lost"
-                    self.events.append({"t": t, "kind": kind, "node": name, "by": "plant"})
-                self.lost[j] |= not alive
-                self.was_alive[j] = alive
+            self._liveness(j, alive, t)
+            if arms is not None and self.q is not None and self.tau is not None:
+                if alive and m is not None:
+                    arms.command(j, m.values)
+                else:
+                    arms.follow(j, plant.pose, plant.xdot, dt)
+                self.q[k, j], self.tau[k, j] = arms.arms.q[j], arms.tau[j]
             if not alive or m is None or not int(m.values[_FLAGS]) & 2:  # off
                 logs.active[k, j] = False
                 logs.xdot_ref[k, j] = self.last_ref[j]
-                logs.F_max[k, j] = s.F_lim0[j] * self.scale[j]
+                logs.F_max[k, j] = self.last_F_max[j]
                 continue
             v = m.values
             logs.F_nominal[k, j] = v[_F_NOM]
@@ -94,11 +131,13 @@ class PlantRole:
             logs.F_applied[k, j] = F[j] = v[_F_APP]
             logs.deficiency[k, j] = v[_F_DEF]
             logs.xdot_ref[k, j] = self.last_ref[j] = v[_X_REF]
-            logs.F_max[k, j] = v[_F_MAX]
+            logs.F_max[k, j] = self.last_F_max[j] = v[_F_MAX]
             logs.sent[k, j] = bool(int(v[_FLAGS]) & 1)
         logs.pose[k] = plant.pose
         logs.xdot[k] = plant.xdot
         plant.step(F, dt)
+        if arms is not None:
+            arms.advance(dt)
 
 
 class ControllerRole:
@@ -115,12 +154,20 @@ class ControllerRole:
     gains, reference state = the latest measured object velocity), not restored.
     """
 
-    def __init__(self, sc: Scenario, duration: float, index: int, rejoin: bool = False) -> None:
-        self.setup = runtime_setup(sc, duration)
+    def __init__(
+        self,
+        sc: Scenario,
+        duration: float,
+        index: int,
+        rejoin: bool = False,
+        optimise: bool = False,
+    ) -> None:
+        self.setup = runtime_setup(sc, duration, optimise)
         if not 0 <= index < sc.n_robots:
             raise InvalidInputError("index", f"a robot index in [0, {sc.n_robots})", index)
         self.j = index
         self.ctrl = self.setup.controllers[index]
+        self.arm = None if self.setup.arms is None else OwnArm(self.setup, index)
         self.rejoin = rejoin
         self.first = True
         self.ev_i = 0
@@ -128,12 +175,20 @@ class ControllerRole:
         self.scale = np.ones(K)
         self.on = np.ones(K, dtype=bool)
         self.F_max = self.setup.F_lim0[index].copy()
-        self.F_max_list = self.F_max.tolist()
         self._events = self.setup.scenario.events
 
-    def _state(self, ep: Endpoint) -> FloatArray:
-        m = ep.inbox.get("state", codec.PLANT_ID)
-        return self.setup.xdot0 if m is None else np.array(m.values[4:7])
+    def _state(self, ep: Endpoint) -> tuple[float, FloatArray, FloatArray, FloatArray | None]:
+        """The time [s], object pose and velocity (3,) each of the latest snapshot (the
+        initial ones before any) and, with an arm, its joints q from it (None before any)."""
+        if self.arm is None:
+            m = ep.inbox.get("state", codec.PLANT_ID)
+        else:
+            m = ep.inbox.get("arm_state", codec.PLANT_ID)
+        if m is None:
+            return 0.0, self.setup.plant.pose, self.setup.xdot0, None
+        v = m.values
+        q = None if self.arm is None else np.array(v[7:])
+        return v[0], np.array(v[1:4]), np.array(v[4:7]), q
 
     def _events_due(self, t: float) -> None:
         s, j = self.setup, self.j
@@ -141,7 +196,6 @@ class ControllerRole:
             self._events, self.ev_i, t, s.plant, s.names, self.scale, self.on
         )
         self.F_max = s.F_lim0[j] * self.scale[j]
-        self.F_max_list = self.F_max.tolist()
 
     def _received(self, ep: Endpoint) -> tuple[Any, ...]:
         """The deficiency messages of the other robots polled since the last step."""
@@ -162,29 +216,37 @@ class ControllerRole:
     def step(self, ep: Endpoint, k: int) -> None:
         from da3c_opt.control import Observation
 
-        s, j = self.setup, self.j
+        s, j, arm = self.setup, self.j, self.arm
         dt, t = s.dt, k * s.dt
         if self.ev_i < len(self._events) and self._events[self.ev_i].t <= t + 1e-12:
             self._events_due(t)
-        xo = self._state(ep)
+        t_snap, pose, xo, q = self._state(ep)
         if self.first and self.rejoin:
             self.ctrl.reset(xdot0=xo)
         self.first = False
+        F_max = self.F_max
+        if arm is not None:
+            F_max = arm.at(q, t_snap, pose, xo, dt).F_kmax * self.scale[j]
         if not self.on[j]:
-            ep.send("force", _off_force(t))
+            self._send_force(ep, [t] + [0.0] * 14, np.zeros(2))
             return
-        obs = Observation._trusted(t=t, xdot_o=xo, F_ref=s.ref.F_ref[k], F_max=self.F_max)
+        obs = Observation._trusted(t=t, xdot_o=xo, F_ref=s.ref.F_ref[k], F_max=F_max)
         out = self.ctrl.compute(obs, dt)
         if out.message is not None:
             ep.send("deficiency", [t, *out.deficiency_wrench.tolist(), *out.deficiency.tolist()])
         self.ctrl.advance(out, self._received(ep), dt)
         flags = 3.0 if out.message is not None else 2.0
-        ep.send("force", force_values(t, out, self.F_max_list, flags))
+        self._send_force(ep, force_values(t, out, F_max.tolist(), flags), out.F_applied)
 
-
-def _off_force(t: float) -> list[float]:
-    """The force message of a robot that is off (flags 0: the plant applies nothing)."""
-    return [t] + [0.0] * 14
+    def _send_force(self, ep: Endpoint, values: list[float], F_applied: FloatArray) -> None:
+        """The force message; with an arm, its q̇ and τ appended and the arm advanced."""
+        arm = self.arm
+        if arm is None:
+            ep.send("force", values)
+            return
+        tau = arm.torque(F_applied)
+        ep.send("force_arm", [*values, *arm.sample.dq.tolist(), *tau.tolist()])
+        arm.advance(self.setup.dt)
 
 
 def force_values(t: float, out: Any, F_max: list[float], flags: float) -> list[float]:

@@ -44,6 +44,7 @@ class TeamSpec:
         kills, restarts: {robot: t [s]} of the run.
         net_delay, net_jitter [s], net_drop: faults added to every send.
         start_timeout: [s] for every node to hear its peers.
+        optimise: arms only, the null-space manipulability optimisation on.
     """
 
     scenario: str
@@ -57,6 +58,7 @@ class TeamSpec:
     net_jitter: float = 0.0
     net_drop: float = 0.0
     start_timeout: float = 60.0
+    optimise: bool = False
 
 
 def check_spec(spec: TeamSpec, names: tuple[str, ...]) -> None:
@@ -128,6 +130,7 @@ def node_configs(spec: TeamSpec, names: tuple[str, ...], out: str) -> list[NodeC
                 net_jitter=spec.net_jitter,
                 net_drop=spec.net_drop,
                 start_timeout=spec.start_timeout,
+                optimise=spec.optimise,
             )
         )
     return cfgs
@@ -315,7 +318,7 @@ def run_team(spec: TeamSpec) -> tuple[TeamRun, dict[str, Any]]:
     check_spec(spec, names)
     from da3c_opt.runtime.roles import runtime_setup
 
-    setup = runtime_setup(sc, spec.duration)
+    setup = runtime_setup(sc, spec.duration, spec.optimise)
     events: list[dict[str, Any]] = []
     with tempfile.TemporaryDirectory(prefix="da3c_team_") as out:
         cfgs = node_configs(spec, names, out)
@@ -325,6 +328,7 @@ def run_team(spec: TeamSpec) -> tuple[TeamRun, dict[str, Any]]:
             _run_threads(spec, cfgs)
         records: dict[str, list[dict[str, Any]]] = {}
         arrays: dict[str, Any] = {}
+        arm_logs: dict[str, Any] = {}
         for path in sorted(Path(out).glob("*.npz")):
             name, inc = path.stem.rsplit("-", 1)
             with np.load(path) as z:
@@ -333,6 +337,7 @@ def run_team(spec: TeamSpec) -> tuple[TeamRun, dict[str, Any]]:
                 records.setdefault(name, []).append(rec)
                 if name == "plant":
                     arrays = {f: z[f] for f in LOGGED}
+                    arm_logs = {f: z[f] for f in ("q", "tau") if f in z}
                     events.extend(json.loads(str(z["events"])))
     if "plant" not in records:
         raise Da3cError("node plant: no record")
@@ -350,7 +355,9 @@ def run_team(spec: TeamSpec) -> tuple[TeamRun, dict[str, Any]]:
 
     logs = TeamLogs(**arrays)
     steps = records["plant"][0]["steps"]
-    run = logs.to_run(sc, "runtime", setup.ref, msgs, nbytes, n=None if steps >= setup.N else steps)
+    n = None if steps >= setup.N else steps
+    tau_max = None if setup.arms is None else np.array(setup.arms.tau_max)
+    run = logs.to_run(sc, "runtime", setup.ref, msgs, nbytes, n=n, tau_max=tau_max, **arm_logs)
     events.sort(key=lambda e: e["t"])
     return run, {"records": records, "events": events}
 

@@ -3,9 +3,10 @@ transport and the fault injector (delay, jitter, drop) that wraps any transport.
 
 A transport moves opaque bytes (:mod:`da3c_opt.runtime.codec`) on keys::
 
-    da3c/<team>/<node>/<topic>      topic in state, force, deficiency, heartbeat
+    da3c/<team>/<node>/<topic>      topic in state, force, deficiency, heartbeat, joints
 
-``<node>`` is a robot name or ``plant``. Subscriptions take a key expression where ``*``
+``<node>`` is a robot name or ``plant`` (``joints``: the robot whose arm it is; the plant
+publishes it). Subscriptions take a key expression where ``*``
 matches one chunk (``da3c/e2/*/deficiency``); callbacks run on the transport's thread and must
 only store what they receive (the nodes put it in a lock-protected inbox).
 """
@@ -22,7 +23,7 @@ import numpy as np
 
 from da3c_opt.errors import InvalidInputError
 
-TOPICS = ("state", "force", "deficiency", "heartbeat")
+TOPICS = ("state", "force", "deficiency", "heartbeat", "joints")
 Callback = Callable[[str, bytes], None]
 
 

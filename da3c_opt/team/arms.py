@@ -130,11 +130,15 @@ class PlanarArmTeam:
             )
         return q
 
-    def sample(self, pose: FloatArray, xdot: FloatArray, dt: float) -> list[ArmSample]:
-        """Arm motions and capabilities at the current object state (does not move the arms)."""
+    def sample(
+        self, pose: FloatArray, xdot: FloatArray, dt: float, only: int | None = None
+    ) -> list[ArmSample]:
+        """Arm motions and capabilities at the current object state (does not move the arms);
+        ``only``: just that arm's (a robot's node that runs its own arm)."""
         p, v = self._targets(pose, xdot)
         out = []
-        for k, robot in enumerate(self.robots):
+        for k in range(len(self.robots)) if only is None else (only,):
+            robot = self.robots[k]
             q = self.q[k]
             J = robot.task_jacobian(q)
             ee_err = p[k] - self.ee_world(k, q)
@@ -168,9 +172,10 @@ class PlanarArmTeam:
             )
         return out
 
-    def advance(self, samples: list[ArmSample], dt: float) -> None:
-        """Integrate q ← q + q̇ dt for every arm (explicit Euler)."""
-        for k, s in enumerate(samples):
+    def advance(self, samples: list[ArmSample], dt: float, only: int | None = None) -> None:
+        """Integrate q ← q + q̇ dt for every arm (explicit Euler); ``only``: ``samples`` is
+        that arm's alone (:meth:`sample` with ``only``)."""
+        for k, s in zip(range(len(self.robots)) if only is None else (only,), samples, strict=True):
             self.q[k] = s.q + s.dq * dt
             self.dq_prev[k] = s.dq
         self._steps += 1

@@ -1,0 +1,110 @@
+"""The arms of E3 in the runtime: the plant moves the joints, each robot's node commands its own.
+
+Each arm of :class:`~da3c_opt.team.arms.PlanarArmTeam` depends only on its own joints and the
+object's state (pose, ẋ_o). Split as on hardware:
+
+- the **plant** holds the joints (the arm's physics: the gripper stays on the grasp point) and
+  integrates q ← q + q̇ dt under the latest joint-velocity command of each robot (zero-order
+  hold, as the forces); it publishes to each robot one snapshot of the same slot, object state
+  and that robot's q (``arm_state`` on ``da3c/<team>/<robot>/joints``: the arm's encoders);
+- each **robot** computes from its snapshot, with the code of ``da3c sim``
+  (:meth:`~da3c_opt.team.arms.PlanarArmTeam.sample` of that one arm), its joint-velocity
+  command (the grasp point's velocity through J⁺, plus the null-space term of
+  ``eqn:null_space_geometry_tracking`` when optimising), its bias torque
+  (``eqn:dynamics_constraint``), its per-axis limit F_kmax (Appendix A) and, after its
+  controller, τ = bias + Jᵀ F_applied; it sends q̇ and τ with its force (``force_arm``).
+
+A robot the plant does not hear has its arm moved by the plant with the same law (and its
+torque logged as the bias alone), as ``da3c sim`` keeps a switched-off robot's arm on the
+object; a restarted robot reads its joints from the plant like any other step.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from da3c_opt._validate import FloatArray
+from da3c_opt.errors import InvalidInputError
+from da3c_opt.runtime.codec import ARM_JOINTS
+from da3c_opt.team.setup import TeamSetup
+
+
+class OwnArm:
+    """Robot ``j``'s arm in its node: sampled at each step from the plant's snapshot (its own
+    initial posture before the first one)."""
+
+    def __init__(self, setup: TeamSetup, j: int) -> None:
+        arms = setup.arms
+        if arms is None or setup.samples is None:
+            raise InvalidInputError("scenario", "a team with arms", setup.scenario.name)
+        n = arms.robots[j].n
+        if n != ARM_JOINTS:
+            raise InvalidInputError("arms.models", f"arms of {ARM_JOINTS} joints", n)
+        self.arms, self.j = arms, j
+        self.sample: Any = setup.samples[j]
+        self._t: float | None = None
+
+    def at(
+        self, q: FloatArray | None, t: float, pose: FloatArray, xdot: FloatArray, dt: float
+    ) -> Any:
+        """The arm's :class:`~da3c_opt.team.arms.ArmSample` with joints ``q`` (n,) [rad] (None:
+        its own) at object ``pose`` and ``xdot`` (3,) [m, m, rad; m/s, m/s, rad/s] of the
+        snapshot of time ``t`` [s]. q̈ is the difference of q̇ over the time since the last
+        snapshot (dt when it is new by one slot or not new): a robot that missed snapshots
+        (late, starved of CPU) gets the mean q̈, not q̇'s jump over one dt."""
+        if q is not None:
+            self.arms.q[self.j] = q
+        step = dt if self._t is None or t - self._t < 1.5 * dt else t - self._t
+        self._t = t
+        self.sample = self.arms.sample(pose, xdot, step, only=self.j)[0]
+        return self.sample
+
+    def torque(self, F_applied: FloatArray) -> FloatArray:
+        """(n,) [N m] τ = bias + Jᵀ F_applied of the current sample."""
+        s = self.sample
+        tau: FloatArray = s.bias + s.J.T @ F_applied
+        return tau
+
+    def advance(self, dt: float) -> None:
+        """The arm past this step: its q̇ is the previous one of the next q̈ and the null-space
+        schedule moves on; q stays what the plant sent (the plant integrates the joints, so
+        a robot that has no snapshot yet keeps the initial posture and object state)."""
+        q = self.arms.q[self.j]
+        self.arms.advance([self.sample], dt, only=self.j)
+        self.arms.q[self.j] = q
+
+
+class PlantArms:
+    """The joints of every arm in the plant node (module docstring)."""
+
+    def __init__(self, setup: TeamSetup) -> None:
+        arms = setup.arms
+        assert arms is not None and setup.samples is not None
+        self.arms = arms
+        self.dq = np.array([s.dq for s in setup.samples])
+        self.tau = np.array([s.bias for s in setup.samples])
+
+    def snapshot(self, j: int, t: float, pose: FloatArray, xdot: FloatArray) -> list[float]:
+        """The ``arm_state`` payload of robot j at slot time t [s]."""
+        return [t, *pose.tolist(), *xdot.tolist(), *self.arms.q[j].tolist()]
+
+    def command(self, j: int, values: Any) -> None:
+        """Robot j's q̇ and τ from its ``force_arm`` payload."""
+        self.dq[j] = values[15 : 15 + ARM_JOINTS]
+        self.tau[j] = values[15 + ARM_JOINTS : 15 + 2 * ARM_JOINTS]
+
+    def follow(self, j: int, pose: FloatArray, xdot: FloatArray, dt: float) -> None:
+        """Robot j not heard: its arm moved by the plant with the same law, τ = the bias."""
+        s = self.arms.sample(pose, xdot, dt, only=j)[0]
+        self.dq[j], self.tau[j] = s.dq, s.bias
+
+    def advance(self, dt: float) -> None:
+        """q ← q + q̇ dt of every arm under the latest commands."""
+        for j in range(len(self.arms.q)):
+            self.arms.q[j] = self.arms.q[j] + self.dq[j] * dt
+            self.arms.dq_prev[j] = self.dq[j].copy()
+
+
+__all__ = ["OwnArm", "PlantArms"]
