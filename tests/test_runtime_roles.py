@@ -1,7 +1,10 @@
 """A node's per-step path (da3c_opt.runtime.roles) against the controller stepped the validated
-way: same outputs to 1e-12 on the messages that cross the local transport."""
+way and against the in-process run: same outputs to 1e-12 on the messages that cross the local
+transport."""
 
 from __future__ import annotations
+
+from typing import Any
 
 import numpy as np
 import pytest
@@ -11,6 +14,7 @@ from da3c_opt.runtime import codec
 from da3c_opt.runtime.node import Endpoint
 from da3c_opt.runtime.roles import ControllerRole
 from da3c_opt.runtime.transport import LocalHub, LocalTransport
+from da3c_opt.team.loop import TeamHooks, run
 from da3c_opt.team.scenario import load_scenario
 from da3c_opt.team.setup import build_setup
 
@@ -74,3 +78,58 @@ def test_node_step_equals_the_validated_controller_step(scenario):
     np.testing.assert_allclose(role.ctrl.K_f, ctrl.K_f, rtol=0, atol=1e-12)
     np.testing.assert_allclose(role.ctrl.W_phi, ctrl.W_phi, rtol=0, atol=1e-12)
     assert 0 < saturated < STEPS  # both branches of the saturation ran
+
+
+class _Outputs(TeamHooks):
+    """Every robot's control output of every step of an in-process run."""
+
+    def __init__(self) -> None:
+        self.outs: dict[tuple[int, int], Any] = {}
+
+    def after_robot(self, k, j, out, force_set):
+        self.outs[(k, j)] = out
+
+
+@pytest.mark.parametrize("scenario", ["e2", "e3"])
+def test_robot_node_replays_the_in_process_run(scenario):
+    """Robot A's node, given at each step the object state (and, with arms, its joints) of the
+    in-process run and the deficiency messages B and C sent there, sends the forces, limits
+    and torques of that run: the node runs the same controller and arm as ``da3c sim``."""
+    sc = load_scenario(scenario)
+    steps = 100
+    dur = (steps - 1) * sc.dt
+    hooks = _Outputs()
+    ref = run(build_setup(sc, "aware", duration=dur), [hooks])
+    hub = LocalHub()
+    role = ControllerRole(sc, dur, 0)
+    ep = Endpoint(LocalTransport(hub), sc.name, "A", 0)
+    for node, topic in (("plant", "state"), ("A", "joints"), ("*", "deficiency")):
+        ep.listen(node, topic)
+    plant = Endpoint(LocalTransport(hub), sc.name, "plant", codec.PLANT_ID)
+    peers = [Endpoint(LocalTransport(hub), sc.name, n, j) for j, n in enumerate("ABC")]
+    probe = Endpoint(LocalTransport(hub), sc.name, "probe", 9)
+    probe.listen("A", "force")
+    arms = sc.arms is not None
+    for k in range(steps):
+        t = k * sc.dt
+        snap = [t, *ref.pose[k], *ref.xdot[k]]
+        if arms:
+            plant.send("arm_state", [*snap, *ref.q[k, 0]], node="A")
+        else:
+            plant.send("state", snap)
+        for j in (1, 2):
+            o = hooks.outs[(k, j)]
+            if o.message is not None:
+                peers[j].send("deficiency", [t, *o.deficiency_wrench, *o.deficiency])
+        ep.inbox.poll()
+        role.step(ep, k)
+        probe.inbox.poll()
+        m = probe.inbox.get("force_arm" if arms else "force", 0)
+        assert m is not None and m.values[0] == t
+        v = np.array(m.values)
+        np.testing.assert_allclose(v[5:7], ref.F_applied[k, 0], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(v[9:12], ref.xdot_ref[k, 0], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(v[12:14], ref.F_max[k, 0], rtol=0, atol=1e-12)
+        if arms:
+            np.testing.assert_allclose(v[19:23], ref.tau[k, 0], rtol=0, atol=1e-12)
+    assert np.abs(ref.F_applied[:, 0]).max() > 0.0

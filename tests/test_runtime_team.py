@@ -257,3 +257,31 @@ def test_net_drop_reaches_the_nodes():
     # each force message reaches the plant with probability 0.5: within 5 standard deviations
     assert abs(got - 0.5 * sent) < 5 * np.sqrt(sent * 0.25)
     _replay_plant(run)
+
+
+def test_local_e3_arms_follow_the_object():
+    """E3 on the local transport: the plant applies what it logs, every arm's gripper stays on
+    its grasp point of the integrated object, and every logged torque is within the arm's
+    limits (the robots' forces stay inside the capability they computed)."""
+    from da3c_opt.team.arms import PlanarArmTeam
+
+    run, info = run_team(TeamSpec("e3", 0.5, transport="local"))
+    sc = load_scenario("e3")
+    plant = PlanarObjectPlant(sc.object, sc.team.grasp_points, xdot0=run.xdot[0])
+    for k in range(len(run.t)):  # the plant's replay (E3 starts on the circle, at rest pose)
+        np.testing.assert_allclose(plant.pose, run.pose[k], rtol=0, atol=1e-12)
+        plant.step(run.F_applied[k], run.dt)
+    assert _on_from_start(run.active, run.t, 0.4)
+    arms = PlanarArmTeam(sc.arms, sc.team.grasp_points, run.pose[0], optimise=False)
+    drift = 0.0
+    for k in range(len(run.t)):
+        x, y, th = run.pose[k]
+        rot = np.array([[np.cos(th), -np.sin(th)], [np.sin(th), np.cos(th)]])
+        for j in range(3):
+            grasp = np.array([x, y]) + rot @ sc.team.grasp_points[j]
+            drift = max(drift, float(np.linalg.norm(arms.ee_world(j, run.q[k, j]) - grasp)))
+    assert drift < 2e-3  # [m] (0.5 mm measured: the joints follow a command one slot old)
+    assert (np.abs(run.tau) <= run.tau_max[None] + 1e-9).all()
+    assert (np.abs(run.F_applied) <= run.F_max + 1e-12).all()
+    for name in ("plant", "A", "B", "C"):
+        assert info["records"][name][0]["rejected"] == {}
