@@ -90,8 +90,8 @@ class _Outputs(TeamHooks):
         self.outs[(k, j)] = out
 
 
-@pytest.mark.parametrize("scenario", ["e2", "e3"])
-def test_robot_node_replays_the_in_process_run(scenario):
+@pytest.mark.parametrize("scenario, optimise", [("e2", False), ("e3", False), ("e3", True)])
+def test_robot_node_replays_the_in_process_run(scenario, optimise):
     """Robot A's node, given at each step the object state (and, with arms, its joints) of the
     in-process run and the deficiency messages B and C sent there, sends the forces, limits
     and torques of that run: the node runs the same controller and arm as ``da3c sim``."""
@@ -99,9 +99,9 @@ def test_robot_node_replays_the_in_process_run(scenario):
     steps = 100
     dur = (steps - 1) * sc.dt
     hooks = _Outputs()
-    ref = run(build_setup(sc, "aware", duration=dur), [hooks])
+    ref = run(build_setup(sc, "aware", duration=dur, optimise=optimise), [hooks])
     hub = LocalHub()
-    role = ControllerRole(sc, dur, 0)
+    role = ControllerRole(sc, dur, 0, optimise=optimise)
     ep = Endpoint(LocalTransport(hub), sc.name, "A", 0)
     for node, topic in (("plant", "state"), ("A", "joints"), ("*", "deficiency")):
         ep.listen(node, topic)

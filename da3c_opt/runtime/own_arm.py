@@ -33,7 +33,9 @@ from da3c_opt.team.setup import TeamSetup
 
 class OwnArm:
     """Robot ``j``'s arm in its node: sampled at each step from the plant's snapshot (its own
-    initial posture before the first one)."""
+    initial posture before the first one). A node that starts at t = 0 uses the sample
+    :func:`~da3c_opt.team.setup.build_setup` took at the initial state, as ``da3c sim`` does
+    (sampling it again would start the null-space schedule one evaluation later)."""
 
     def __init__(self, setup: TeamSetup, j: int) -> None:
         arms = setup.arms
@@ -45,6 +47,7 @@ class OwnArm:
         self.arms, self.j = arms, j
         self.sample: Any = setup.samples[j]
         self._t: float | None = None
+        self._first = True
 
     def at(
         self, q: FloatArray | None, t: float, pose: FloatArray, xdot: FloatArray, dt: float
@@ -54,6 +57,10 @@ class OwnArm:
         snapshot of time ``t`` [s]. q̈ is the difference of q̇ over the time since the last
         snapshot (dt when it is new by one slot or not new): a robot that missed snapshots
         (late, starved of CPU) gets the mean q̈, not q̇'s jump over one dt."""
+        first, self._first = self._first, False
+        if first and t == 0.0:  # the initial state: the setup's own first sample
+            self._t = t
+            return self.sample
         if q is not None:
             self.arms.q[self.j] = q
         step = dt if self._t is None or t - self._t < 1.5 * dt else t - self._t
@@ -85,6 +92,7 @@ class PlantArms:
         self.arms = arms
         self.dq = np.array([s.dq for s in setup.samples])
         self.tau = np.array([s.bias for s in setup.samples])
+        self.t = np.zeros(len(setup.samples))  # [s] of each arm's latest q̇
 
     def snapshot(self, j: int, t: float, pose: FloatArray, xdot: FloatArray) -> list[float]:
         """The ``arm_state`` payload of robot j at slot time t [s]."""
@@ -92,12 +100,17 @@ class PlantArms:
 
     def command(self, j: int, values: Any) -> None:
         """Robot j's q̇ and τ from its ``force_arm`` payload."""
+        self.t[j] = values[0]
         self.dq[j] = values[15 : 15 + ARM_JOINTS]
         self.tau[j] = values[15 + ARM_JOINTS : 15 + 2 * ARM_JOINTS]
 
-    def follow(self, j: int, pose: FloatArray, xdot: FloatArray, dt: float) -> None:
-        """Robot j not heard: its arm moved by the plant with the same law, τ = the bias."""
-        s = self.arms.sample(pose, xdot, dt, only=j)[0]
+    def follow(self, j: int, t: float, pose: FloatArray, xdot: FloatArray, dt: float) -> None:
+        """Robot j not heard at slot time t [s]: its arm moved by the plant with the same law
+        (no capability: nobody uses it), τ = the bias; q̈ over the time since robot j's last
+        command at the first such slot."""
+        step = dt if t - self.t[j] < 1.5 * dt else t - self.t[j]
+        self.t[j] = t
+        s = self.arms.sample(pose, xdot, step, only=j, capability=False)[0]
         self.dq[j], self.tau[j] = s.dq, s.bias
 
     def advance(self, dt: float) -> None:

@@ -118,7 +118,7 @@ class PlantRole:
                 if alive and m is not None:
                     arms.command(j, m.values)
                 else:
-                    arms.follow(j, plant.pose, plant.xdot, dt)
+                    arms.follow(j, t, plant.pose, plant.xdot, dt)
                 self.q[k, j], self.tau[k, j] = arms.arms.q[j], arms.tau[j]
             if not alive or m is None or not int(m.values[_FLAGS]) & 2:  # off
                 logs.active[k, j] = False

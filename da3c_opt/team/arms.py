@@ -131,10 +131,16 @@ class PlanarArmTeam:
         return q
 
     def sample(
-        self, pose: FloatArray, xdot: FloatArray, dt: float, only: int | None = None
+        self,
+        pose: FloatArray,
+        xdot: FloatArray,
+        dt: float,
+        only: int | None = None,
+        capability: bool = True,
     ) -> list[ArmSample]:
         """Arm motions and capabilities at the current object state (does not move the arms);
-        ``only``: just that arm's (a robot's node that runs its own arm)."""
+        ``only``: just that arm's (a robot's node that runs its own arm); ``capability=False``:
+        the motion and bias only (F_kmax left zero, never raises)."""
         p, v = self._targets(pose, xdot)
         out = []
         for k in range(len(self.robots)) if only is None else (only,):
@@ -165,7 +171,7 @@ class PlanarArmTeam:
                     ddq=ddq,
                     bias=bias,
                     J=J,
-                    F_kmax=self._capability(J, robot.tau_max, bias),
+                    F_kmax=self._capability(J, robot.tau_max, bias) if capability else np.zeros(2),
                     ee_error=ee_err,
                     tau_max=robot.tau_max,
                 )
