@@ -133,3 +133,27 @@ def test_robot_node_replays_the_in_process_run(scenario, optimise):
         if arms:
             np.testing.assert_allclose(v[19:23], ref.tau[k, 0], rtol=0, atol=1e-12)
     assert np.abs(ref.F_applied[:, 0]).max() > 0.0
+
+
+def test_own_arm_holds_its_command_between_snapshots():
+    """A snapshot already used gives the same sample (no new measurement); after missed
+    snapshots q̈ is q̇'s change over the time since the previous one."""
+    from da3c_opt.runtime.own_arm import OwnArm
+
+    sc = load_scenario("e3")
+    setup = build_setup(sc, "aware", duration=0.1)
+    dt = sc.dt
+    arm = OwnArm(setup, 0)
+    pose, xdot = setup.plant.pose.copy(), setup.xdot0.copy()
+    q = setup.arms.q[0].copy()
+    s0 = arm.at(None, 0.0, pose, xdot, dt)
+    arm.advance(dt)
+    q1 = q + s0.dq * dt
+    s1 = arm.at(q1, dt, pose + dt * xdot, xdot, dt)
+    arm.advance(dt)
+    assert arm.at(q1, dt, pose + dt * xdot, xdot, dt) is s1
+    arm.advance(dt)
+    np.testing.assert_allclose(s1.ddq, (s1.dq - s0.dq) / dt, rtol=1e-12, atol=1e-12)
+    q5 = q1 + 4 * dt * s1.dq
+    s5 = arm.at(q5, 5 * dt, pose + 5 * dt * xdot, xdot, dt)
+    np.testing.assert_allclose(s5.ddq, (s5.dq - s1.dq) / (4 * dt), rtol=1e-9, atol=1e-12)

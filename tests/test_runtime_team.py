@@ -239,14 +239,18 @@ def test_duplicate_robot_names(tmp_path):
         run_team(TeamSpec("e2", -1.0, transport="local"))
 
 
-def test_cli_table_local(capsys):
+@pytest.mark.parametrize(
+    "args, steps",
+    [(["e2", "--duration", "0.5"], "251"), (["e3", "--duration", "0.3", "--optimise"], "151")],
+)
+def test_cli_table_local(capsys, args, steps):
     from da3c_opt.cli import main
 
-    assert main(["team", "e2", "--transport", "local", "--duration", "0.5"]) == 0
+    assert main(["team", *args, "--transport", "local"]) == 0
     out = capsys.readouterr().out
     rows = {line.split()[0]: line.split() for line in out.splitlines()[1:] if line.strip()}
     for name in ("plant", "A", "B", "C"):
-        assert rows[name][2] == "251"  # steps: 0.5 s at 500 Hz, both ends
+        assert rows[name][2] == steps  # 500 Hz, both ends
     assert "in-process" in out
 
 

@@ -48,24 +48,29 @@ class OwnArm:
         self.sample: Any = setup.samples[j]
         self._t: float | None = None
         self._first = True
+        self._fresh = True
 
     def at(
         self, q: FloatArray | None, t: float, pose: FloatArray, xdot: FloatArray, dt: float
     ) -> Any:
         """The arm's :class:`~da3c_opt.team.arms.ArmSample` with joints ``q`` (n,) [rad] (None:
         its own) at object ``pose`` and ``xdot`` (3,) [m, m, rad; m/s, m/s, rad/s] of the
-        snapshot of time ``t`` [s]. q̈ is the difference of q̇ over the time since the last
-        snapshot (dt when it is new by one slot or not new): a robot that missed snapshots
-        (late, starved of CPU) gets the mean q̈, not q̇'s jump over one dt."""
+        snapshot of time ``t`` [s]. A snapshot already used gives the same sample (no new
+        measurement, the same command); q̈ is the difference of q̇ over the time since the
+        previous snapshot, so a robot that missed snapshots (late, starved of CPU) gets the
+        mean q̈, not q̇'s jump over one dt."""
         first, self._first = self._first, False
         if first and t == 0.0:  # the initial state: the setup's own first sample
-            self._t = t
+            self._t, self._fresh = t, True
+            return self.sample
+        self._fresh = first or t != self._t
+        if not self._fresh:
             return self.sample
         if q is not None:
             self.arms.q[self.j] = q
-        step = dt if self._t is None or t - self._t < 1.5 * dt else t - self._t
+        since = None if self._t is None else max(dt, t - self._t)
         self._t = t
-        self.sample = self.arms.sample(pose, xdot, step, only=self.j)[0]
+        self.sample = self.arms.sample(pose, xdot, dt, only=self.j, since=since)[0]
         return self.sample
 
     def torque(self, F_applied: FloatArray) -> FloatArray:
@@ -78,6 +83,8 @@ class OwnArm:
         """The arm past this step: its q̇ is the previous one of the next q̈ and the null-space
         schedule moves on; q stays what the plant sent (the plant integrates the joints, so
         a robot that has no snapshot yet keeps the initial posture and object state)."""
+        if not self._fresh:
+            return
         q = self.arms.q[self.j]
         self.arms.advance([self.sample], dt, only=self.j)
         self.arms.q[self.j] = q
@@ -108,9 +115,9 @@ class PlantArms:
         """Robot j not heard at slot time t [s]: its arm moved by the plant with the same law
         (no capability: nobody uses it), τ = the bias; q̈ over the time since robot j's last
         command at the first such slot."""
-        step = dt if t - self.t[j] < 1.5 * dt else t - self.t[j]
+        since = max(dt, t - self.t[j])
         self.t[j] = t
-        s = self.arms.sample(pose, xdot, step, only=j, capability=False)[0]
+        s = self.arms.sample(pose, xdot, dt, only=j, capability=False, since=since)[0]
         self.dq[j], self.tau[j] = s.dq, s.bias
 
     def advance(self, dt: float) -> None:

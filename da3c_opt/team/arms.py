@@ -137,10 +137,12 @@ class PlanarArmTeam:
         dt: float,
         only: int | None = None,
         capability: bool = True,
+        since: float | None = None,
     ) -> list[ArmSample]:
         """Arm motions and capabilities at the current object state (does not move the arms);
         ``only``: just that arm's (a robot's node that runs its own arm); ``capability=False``:
-        the motion and bias only (F_kmax left zero, never raises)."""
+        the motion and bias only (F_kmax left zero, never raises); ``since``: [s] since the
+        previous sample, for q̈ (default dt)."""
         p, v = self._targets(pose, xdot)
         out = []
         for k in range(len(self.robots)) if only is None else (only,):
@@ -162,7 +164,7 @@ class PlanarArmTeam:
                 z = ramp * (self._z_from[k] + (i + 1) / P * (self._z_to[k] - self._z_from[k]))
                 dq = dq + z - Jp @ (J @ z)  # re-projected on the current null space
             prev = self.dq_prev[k]
-            ddq = np.zeros_like(dq) if prev is None else (dq - prev) / dt
+            ddq = np.zeros_like(dq) if prev is None else (dq - prev) / (since or dt)
             bias = robot.bias_torque(q, dq, ddq)
             out.append(
                 ArmSample(
