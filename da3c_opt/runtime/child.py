@@ -40,6 +40,7 @@ class NodeConfig:
         peers: the sender ids the node waits for before ``ready``.
         out: directory of the record; incarnation: 0, then 1, 2 ... after restarts.
         rejoin: a restarted robot (its controller is re-initialised).
+        optimise: arms only, the null-space manipulability optimisation on.
         net_delay, net_jitter [s], net_drop, seed: faults added to every send.
         start_timeout: [s] to hear the peers.
     """
@@ -55,6 +56,7 @@ class NodeConfig:
     peers: list[int] = field(default_factory=list)
     incarnation: int = 0
     rejoin: bool = False
+    optimise: bool = False
     net_delay: float = 0.0
     net_jitter: float = 0.0
     net_drop: float = 0.0
@@ -110,7 +112,7 @@ def _announce_until_go(ep: Any, ready: Any, go: Any, announce: float = 0.02) -> 
 
     def beat() -> None:
         while not done.wait(announce):
-            ep.send("heartbeat", [-1.0, 0.0, 0.0])
+            ep.send("heartbeat", (-1.0, 0.0, 0.0))
 
     th = threading.Thread(target=beat, name="announce", daemon=True)
     th.start()
@@ -127,7 +129,13 @@ def run_node(cfg: NodeConfig, transport: Any, ready: Any, go: Any, stop: Any = N
     slots and write the record; returns its path."""
     from da3c_opt.errors import Da3cError
     from da3c_opt.runtime import codec
-    from da3c_opt.runtime.node import Endpoint, paced_loop, stats_record, wait_for_peers
+    from da3c_opt.runtime.node import (
+        Endpoint,
+        fine_timer,
+        paced_loop,
+        stats_record,
+        wait_for_peers,
+    )
     from da3c_opt.runtime.roles import ControllerRole, PlantRole
     from da3c_opt.team.logs import LOGGED
     from da3c_opt.team.scenario import load_scenario
@@ -135,10 +143,10 @@ def run_node(cfg: NodeConfig, transport: Any, ready: Any, go: Any, stop: Any = N
     sc = load_scenario(cfg.scenario)
     role: Any
     if cfg.index < 0:
-        role = PlantRole(sc, cfg.duration)
+        role = PlantRole(sc, cfg.duration, cfg.optimise)
         own = codec.PLANT_ID
     else:
-        role = ControllerRole(sc, cfg.duration, cfg.index, cfg.rejoin)
+        role = ControllerRole(sc, cfg.duration, cfg.index, cfg.rejoin, cfg.optimise)
         own = cfg.index
     team = sc.name
     ep = Endpoint(transport, team, cfg.name, own)
@@ -146,6 +154,7 @@ def run_node(cfg: NodeConfig, transport: Any, ready: Any, go: Any, stop: Any = N
         ep.listen("*", "force")
     else:
         ep.listen("plant", "state")
+        ep.listen(cfg.name, "joints")  # teams with arms: the plant's snapshot for this robot
         ep.listen("*", "deficiency")
     ep.listen("*", "heartbeat")
     if not wait_for_peers(ep, cfg.peers, cfg.start_timeout):
@@ -158,6 +167,7 @@ def run_node(cfg: NodeConfig, transport: Any, ready: Any, go: Any, stop: Any = N
     dt, N = role.setup.dt, role.setup.N
     t0 = time.monotonic() + (T0 - time.time())
     k0 = max(0, int(np.ceil((time.monotonic() - t0) / dt)))
+    fine_timer()
     cpu0, wall0 = time.process_time(), time.monotonic()
     paced_loop(ep, t0, dt, k0, N, lambda k: role.step(ep, k), stop)
     rec = stats_record(ep, dt)
@@ -167,6 +177,8 @@ def run_node(cfg: NodeConfig, transport: Any, ready: Any, go: Any, stop: Any = N
     if cfg.index < 0:
         arrays["events"] = np.array(json.dumps(role.events))
         arrays.update(zip(LOGGED, role.logs.arrays(), strict=True))
+        if role.q is not None:
+            arrays.update(q=role.q, tau=role.tau)
     path = Path(cfg.out) / f"{cfg.name}-{cfg.incarnation}.npz"
     np.savez(path, **arrays)
     return path

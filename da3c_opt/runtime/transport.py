@@ -3,9 +3,10 @@ transport and the fault injector (delay, jitter, drop) that wraps any transport.
 
 A transport moves opaque bytes (:mod:`da3c_opt.runtime.codec`) on keys::
 
-    da3c/<team>/<node>/<topic>      topic in state, force, deficiency, heartbeat
+    da3c/<team>/<node>/<topic>      topic in state, force, deficiency, heartbeat, joints
 
-``<node>`` is a robot name or ``plant``. Subscriptions take a key expression where ``*``
+``<node>`` is a robot name or ``plant`` (``joints``: the robot whose arm it is; the plant
+publishes it). Subscriptions take a key expression where ``*``
 matches one chunk (``da3c/e2/*/deficiency``); callbacks run on the transport's thread and must
 only store what they receive (the nodes put it in a lock-protected inbox).
 """
@@ -22,7 +23,7 @@ import numpy as np
 
 from da3c_opt.errors import InvalidInputError
 
-TOPICS = ("state", "force", "deficiency", "heartbeat")
+TOPICS = ("state", "force", "deficiency", "heartbeat", "joints")
 Callback = Callable[[str, bytes], None]
 
 
@@ -53,26 +54,33 @@ class Transport(Protocol):
 
 
 class LocalHub:
-    """The shared medium of :class:`LocalTransport` endpoints in one process."""
+    """The shared medium of :class:`LocalTransport` endpoints in one process (the callbacks of
+    each key are looked up once, until a subscription changes)."""
 
     def __init__(self) -> None:
         self._lock = threading.Lock()
         self._subs: list[tuple[str, Callback]] = []
+        self._routes: dict[str, list[Callback]] = {}
 
     def add(self, expr: str, callback: Callback) -> None:
         with self._lock:
             self._subs.append((expr, callback))
+            self._routes = {}
 
     def remove(self, callbacks: list[Callback]) -> None:
         with self._lock:
             self._subs = [(e, c) for e, c in self._subs if c not in callbacks]
+            self._routes = {}
 
     def send(self, k: str, data: bytes) -> None:
-        with self._lock:
-            subs = list(self._subs)
-        for expr, cb in subs:
-            if matches(expr, k):
-                cb(k, data)
+        routes = self._routes
+        cbs = routes.get(k)
+        if cbs is None:
+            with self._lock:
+                cbs = [cb for expr, cb in self._subs if matches(expr, k)]
+                self._routes[k] = cbs
+        for cb in cbs:
+            cb(k, data)
 
 
 class LocalTransport:

@@ -130,11 +130,23 @@ class PlanarArmTeam:
             )
         return q
 
-    def sample(self, pose: FloatArray, xdot: FloatArray, dt: float) -> list[ArmSample]:
-        """Arm motions and capabilities at the current object state (does not move the arms)."""
+    def sample(
+        self,
+        pose: FloatArray,
+        xdot: FloatArray,
+        dt: float,
+        only: int | None = None,
+        capability: bool = True,
+        since: float | None = None,
+    ) -> list[ArmSample]:
+        """Arm motions and capabilities at the current object state (does not move the arms);
+        ``only``: just that arm's (a robot's node that runs its own arm); ``capability=False``:
+        the motion and bias only (F_kmax left zero, never raises); ``since``: [s] since the
+        previous sample, for q̈ (default dt)."""
         p, v = self._targets(pose, xdot)
         out = []
-        for k, robot in enumerate(self.robots):
+        for k in range(len(self.robots)) if only is None else (only,):
+            robot = self.robots[k]
             q = self.q[k]
             J = robot.task_jacobian(q)
             ee_err = p[k] - self.ee_world(k, q)
@@ -152,7 +164,7 @@ class PlanarArmTeam:
                 z = ramp * (self._z_from[k] + (i + 1) / P * (self._z_to[k] - self._z_from[k]))
                 dq = dq + z - Jp @ (J @ z)  # re-projected on the current null space
             prev = self.dq_prev[k]
-            ddq = np.zeros_like(dq) if prev is None else (dq - prev) / dt
+            ddq = np.zeros_like(dq) if prev is None else (dq - prev) / (since or dt)
             bias = robot.bias_torque(q, dq, ddq)
             out.append(
                 ArmSample(
@@ -161,16 +173,17 @@ class PlanarArmTeam:
                     ddq=ddq,
                     bias=bias,
                     J=J,
-                    F_kmax=self._capability(J, robot.tau_max, bias),
+                    F_kmax=self._capability(J, robot.tau_max, bias) if capability else np.zeros(2),
                     ee_error=ee_err,
                     tau_max=robot.tau_max,
                 )
             )
         return out
 
-    def advance(self, samples: list[ArmSample], dt: float) -> None:
-        """Integrate q ← q + q̇ dt for every arm (explicit Euler)."""
-        for k, s in enumerate(samples):
+    def advance(self, samples: list[ArmSample], dt: float, only: int | None = None) -> None:
+        """Integrate q ← q + q̇ dt for every arm (explicit Euler); ``only``: ``samples`` is
+        that arm's alone (:meth:`sample` with ``only``)."""
+        for k, s in zip(range(len(self.robots)) if only is None else (only,), samples, strict=True):
             self.q[k] = s.q + s.dq * dt
             self.dq_prev[k] = s.dq
         self._steps += 1
