@@ -1,9 +1,12 @@
-"""E5's fast path (the stack's kernels, plain-float state reads, trusted observations) equals
-the same configuration run through the validated public functions (``run_e5(...,
-validated=True)``): every log array within 1e-9, the same bus traffic.
+"""E5's fast path (the stack's kernels, plain-float state reads, trusted observations), with
+its motion laws robot by robot in Python (``motion="python"``) and in one generated-C call per
+step (``motion="compiled"``, the default), equals the same configuration run through the
+validated public functions (``run_e5(..., validated=True)``): every log array within 1e-9, the
+same bus traffic.
 
-Short runs (0.4–0.5 s simulated), with the capability and the null-space tracking recomputed
-often enough that both are exercised several times."""
+1 s simulated per configuration (the validated run shared by both motion modes), with the
+capability and the null-space tracking recomputed often enough that both are exercised many
+times."""
 
 from __future__ import annotations
 
@@ -18,11 +21,12 @@ from da3c_opt.experiments.e5 import E5Config, run_e5  # noqa: E402
 
 TOL = 1e-9
 #: configurations: the built-in scenario (the paper's team and gains), the ability-agnostic
-#: baseline on a lossy bus, and robot C switched off mid-run
+#: baseline on a lossy bus, robot C (admittance) or robot A (an arm) switched off mid-run
 CASES = {
     "paper": {},
     "agnostic_lossy_bus": {"aware": False, "bus_drop": 0.3, "seed": 3},
     "shutdown": {"shutdown": ("C", 0.25)},
+    "shutdown_arm": {"shutdown": ("A", 0.5)},
 }
 
 
@@ -36,13 +40,23 @@ def _log_arrays(result) -> dict[str, np.ndarray]:
     return out
 
 
-@pytest.mark.parametrize("case", sorted(CASES))
-def test_fast_path_equals_validated_path(case):
-    cfg = replace(
-        E5Config(duration=0.4), manipulability_every=10, capability_every=4, **CASES[case]
+_VALIDATED: dict[str, object] = {}
+
+
+def _config(case: str) -> E5Config:
+    return replace(
+        E5Config(duration=1.0), manipulability_every=10, capability_every=4, **CASES[case]
     )
-    fast = run_e5(cfg)
-    slow = run_e5(cfg, validated=True)
+
+
+@pytest.mark.parametrize("motion", ["python", "compiled"])
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_fast_path_equals_validated_path(case, motion):
+    cfg = _config(case)
+    fast = run_e5(cfg, motion=motion)
+    if case not in _VALIDATED:  # one validated run per configuration (the same process)
+        _VALIDATED[case] = run_e5(cfg, validated=True)
+    slow = _VALIDATED[case]
     a, b = _log_arrays(fast), _log_arrays(slow)
     assert a.keys() == b.keys()
     for key in a:

@@ -201,6 +201,7 @@ class RobotStack:
         # this step's grasp point (world), reused by couple()
         self._p_g: tuple[float, ...] = (0.0, 0.0, 0.0)
         self._v_g: tuple[float, ...] = (0.0, 0.0, 0.0)
+        self._r_g: tuple[float, float] = (0.0, 0.0)
         self._log: dict[str, FloatArray] = {}
 
     # ---------------------------------------------------------------- logs
@@ -261,54 +262,69 @@ class RobotStack:
         :class:`~da3c_opt.bullet.world.ObjectFloats` (an ``ObjectState`` on the validated
         path). Returns the torque ratio max_i |τ_i| / τmax_i of the command (admittance: of
         PyBullet's applied torques)."""
+        q, dq, tau_applied, J_b, out = self.control(i, t, obj, xdot_o, F_ref, self.ct is not None)
+        Fx, Fy = out.F_applied.tolist()
+        c, s = self._c, self._s
+        F_b = np.array([c * Fx + s * Fy, c * Fy - s * Fx, 0.0])  # Rᵀ (Fx, Fy, 0)
+        xr0, xr1, wz = out.xdot_ref.tolist()
+        if self.ct is not None:
+            assert J_b is not None
+            q_target = self.q_d
+            # the grasp point's velocity under the modified reference (x, y, ω_z)
+            rx, ry = self._r_g
+            v_ref = (xr0 - wz * ry, xr1 + wz * rx)
+            ratio = self._torque_step(i, q, dq, J_b, self._p_g, v_ref, F_b)
+        else:
+            q_target = self.adm.q_cmd
+            ratio = self._admittance_step(tau_applied, F_b)
+        # max_j |q_target,j − q_j| in floats (the NumPy expression's IEEE operations, NaN kept)
+        diffs = [abs(a - b) for a, b in zip(q_target.tolist(), q.tolist(), strict=True)]
+        self.log_row(i, out, ratio, math.nan if any(d != d for d in diffs) else max(diffs))
+        return ratio
+
+    def control(
+        self, i: int, t: float, obj: Any, xdot_o: FloatArray, F_ref: FloatArray, need_J: bool
+    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray | None, Any]:
+        """The part of :meth:`step` before the motion law: the joint state read, the capability
+        (every ``capability_every`` steps), the controller's output (published on the bus when
+        saturated) and this step's grasp point (kept for the motion law and :meth:`couple`).
+        Returns (q, q̇, τ_applied, J(q) (3, n) base frame or None, the ``ControlOutput``); J is
+        computed when ``need_J`` or the capability is updated."""
         if self.validated:
             js = self.pb.state()
             q, dq, tau_applied = js.q, js.dq, js.tau
         else:
             q, dq, tau_applied = self.pb.read_state()
         update_cap = self._F_kmax is None or i % self.cfg.capability_every == 0
-        # the arms need J for Jᵀ F every step; the admittance robot only for its capability
-        J_b = self._kin(self._at_q, q)[0] if (self.ct is not None or update_cap) else None
+        J_b = self._kin(self._at_q, q)[0] if (need_J or update_cap) else None
         if update_cap:
             assert J_b is not None
             self._F_kmax = self.capability(q, dq, J_b)
-        F_kmax = self._F_kmax
         # two-phase step: every robot computes and publishes first, then each one integrates its
         # reference with the messages of the same instant (:meth:`finish`); the fast path's
         # observation is built from arrays this loop made (float64, right shapes, finite), so
         # it is not validated again
-        obs = self._observation(t, xdot_o, F_ref, (), F_max=F_kmax)
+        obs = self._observation(t, xdot_o, F_ref, (), F_max=self._F_kmax)
         out = self.ctl.compute(obs, self.dt)
         if out.message is not None:
             self.bus.publish(out.message)
         self._out = out
-        Fx, Fy = out.F_applied.tolist()
-        c, s = self._c, self._s
-        F_b = np.array([c * Fx + s * Fy, c * Fy - s * Fx, 0.0])  # Rᵀ (Fx, Fy, 0)
         # grasp point: world position p_g = p + R g, velocity v + ω × (R g), and R g
         self._p_g, self._v_g, (rx, ry, _) = self._grasp_kinematics(obj)
-        xr = out.xdot_ref
-        xr0, xr1, wz = xr.tolist()
-        if self.ct is not None:
-            assert J_b is not None
-            q_target = self.q_d
-            # the grasp point's velocity under the modified reference (x, y, ω_z)
-            v_ref = (xr0 - wz * ry, xr1 + wz * rx)
-            ratio = self._torque_step(i, q, dq, J_b, self._p_g, v_ref, F_b)
-        else:
-            q_target = self.adm.q_cmd
-            ratio = self._admittance_step(tau_applied, F_b)
+        self._r_g = (rx, ry)
+        return q, dq, tau_applied, J_b, out
+
+    def log_row(self, i: int, out: Any, ratio: float, joint_error: float) -> None:
+        """Write row i of the log: the controller's output ``out``, the capability, the torque
+        ratio and the joint error max_j |q_target,j − q_j| [rad]."""
         self._L_Fd[i] = out.F_applied
         self._L_Fn[i] = out.F_nominal
-        self._L_Fk[i] = F_kmax
+        self._L_Fk[i] = self._F_kmax
         self._L_dF[i] = out.deficiency
         self._L_tr[i] = ratio
-        self._L_xr[i] = xr
-        # max_j |q_target,j − q_j| in floats (the NumPy expression's IEEE operations, NaN kept)
-        diffs = [abs(a - b) for a, b in zip(q_target.tolist(), q.tolist(), strict=True)]
-        self._L_je[i] = math.nan if any(d != d for d in diffs) else max(diffs)
+        self._L_xr[i] = out.xdot_ref
+        self._L_je[i] = joint_error
         self._L_on[i] = 1.0
-        return ratio
 
     def _grasp_kinematics(self, obj: Any) -> tuple[tuple[float, ...], ...]:
         """(p_g, v_g, R g) of the grasp point as 3-tuples of floats: the floats kernel

@@ -35,7 +35,7 @@ from typing import Any
 import numpy as np
 
 from da3c_opt._validate import FloatArray
-from da3c_opt.errors import InvalidInputError
+from da3c_opt.errors import InvalidInputError, UnknownNameError
 from da3c_opt.experiments.e5_config import (
     CONTROL_MODES,
     E5Config,
@@ -82,20 +82,28 @@ def _robots_step(
     F_ref: FloatArray,
     shutdown: tuple[str | None, float],
     notes: list[str],
+    motion: Any = None,
 ) -> tuple[list[FloatArray], int]:
     """Step i at t [s] of every robot (the shutdown applied first): both phases of the
-    controllers. Returns the active robots' reference copies and the torque-limit excesses."""
+    controllers, the motion laws robot by robot or, given ``motion`` (a
+    :class:`~da3c_opt.bullet.compiled_step.CompiledMotion`), in one compiled call. Returns the
+    active robots' reference copies and the torque-limit excesses."""
     off_label, off_time = shutdown
-    refs = []
-    violations = 0
     for m in members:
         if m.active and t >= off_time and m.spec.label == off_label:
             m.switch_off()
             notes.append(f"t={t:.3f} s: robot {off_label} switched off")
         if not m.active:
             m.hold()
-            continue
-        ratio = m.step(i, t, obj, xdot_o, F_ref)
+    active = [m for m in members if m.active]
+    if motion is not None:
+        motion.step(active, i, t, obj, xdot_o, F_ref)
+        ratios = [motion.ratios[id(m)] for m in active]
+    else:
+        ratios = [m.step(i, t, obj, xdot_o, F_ref) for m in active]
+    refs = []
+    violations = 0
+    for m, ratio in zip(active, ratios, strict=True):
         refs.append(m._out.xdot_ref)
         if ratio > 1.0 and m.ct is not None:
             violations += 1
@@ -104,10 +112,24 @@ def _robots_step(
                     f"t={t:.3f} s: robot {m.spec.label} torque at "
                     f"{ratio:.3f} x tau_max (not clipped)"
                 )
-    for m in members:
-        if m.active:
-            m.finish(t)
+    for m in active:
+        m.finish(t)
     return refs, violations
+
+
+def _motion_engine(members: list[Any], motion: str, validated: bool) -> Any:
+    """The :class:`~da3c_opt.bullet.compiled_step.CompiledMotion` of ``motion`` = "compiled"
+    (or "auto" on the fast path with a C compiler), else None (the Python motion laws)."""
+    from da3c_opt.bullet.compiled_step import MOTION_MODES, CompiledMotion
+    from da3c_opt.symbolic.codegen import find_compiler
+
+    if motion not in MOTION_MODES:
+        raise UnknownNameError("motion", str(motion), MOTION_MODES)
+    if motion == "compiled" and validated:
+        raise InvalidInputError("motion", "'python' or 'auto' with validated=True", motion)
+    if motion == "python" or validated or (motion == "auto" and find_compiler() is None):
+        return None
+    return CompiledMotion(members)
 
 
 def _mean_reference(refs: list[FloatArray]) -> tuple[float, float, float]:
@@ -127,6 +149,7 @@ def run_e5(
     progress: bool = False,
     frame_callback: Callable[[Any, int], None] | None = None,
     validated: bool = False,
+    motion: str = "auto",
 ) -> E5Result:
     """Run experiment E5 and return its logs and metrics.
 
@@ -140,6 +163,11 @@ def run_e5(
             public methods, the coupling's ``apply``, ``object_state``) instead of their
             kernels: the reference the fast path is tested against (the same logs within
             1e-9, ``tests/test_e5_fast.py``), slower.
+        motion: the robots' motion laws (IK, computed torque, admittance): ``"compiled"``, one
+            generated-C call per step for the team (:mod:`da3c_opt.bullet.compiled_step`);
+            ``"python"``, robot by robot; ``"auto"`` (default), compiled on the fast path when
+            a C compiler is found, else Python (the same logs within 1e-9,
+            ``tests/test_e5_fast.py``).
 
     Raises:
         InvalidInputError / UnknownNameError: bad configuration (names the field);
@@ -186,6 +214,7 @@ def run_e5(
     with PyBulletWorld(cfg.world) as world:
         members = [RobotStack(s, cfg, world, bus, K, validated) for s in cfg.robots]
         world.robots = [m.pb for m in members]
+        engine = _motion_engine(members, motion, validated)
         for m in members:
             logs[m.spec.label] = m.attach_log(T)
         off_label, off_time = cfg.shutdown if cfg.shutdown is not None else (None, np.inf)
@@ -199,7 +228,7 @@ def run_e5(
             pos[i] = (obj.position[0], obj.position[1], obj.yaw)
             vel[i] = xdot_o
             refs, n_viol = _robots_step(
-                members, i, t, obj, xdot_o, F_refs[i], (off_label, off_time), notes
+                members, i, t, obj, xdot_o, F_refs[i], (off_label, off_time), notes, engine
             )
             violations += n_viol
             vref[i] = _mean_reference(refs) if refs else V_des[i]

@@ -1,0 +1,143 @@
+"""E5's robots stepped with their motion laws in one compiled call per control step.
+
+:class:`CompiledMotion` replaces, for the whole team, the motion half of
+:meth:`~da3c_opt.bullet.stack.RobotStack.step` (the arms' IK, null-space blend and computed
+torque around the RNEA; the admittance robot's admittance and IK) by one call of the generated
+C of :func:`da3c_opt.symbolic.e5_step.compiled_motion_function`, through a CasADi
+``FunctionBuffer`` bound once to two NumPy vectors (no argument conversion per call). Each
+robot still reads its joints with one ``getJointStates``, runs its capability and DA3C
+controller (:meth:`RobotStack.control`) and sends its command with one
+``setJointMotorControlArray``.
+
+The robots' carried state (arms: q_d, q̇_d, q̈_d, q̇_N; admittance: v_a, x_cmd, q_cmd) lives in
+the input vector: the stacks' attributes are views into it (what the capability, the null-space
+tracking and ``hold`` read), and after each call the new state is copied from the output vector
+with one slice per robot.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from da3c_opt._validate import FloatArray
+
+#: values of ``run_e5(motion=...)``
+MOTION_MODES = ("python", "compiled", "auto")
+
+
+def _motion_spec(m: Any) -> Any:
+    """The :class:`~da3c_opt.symbolic.e5_step.RobotMotion` of a stack (its constants)."""
+    from da3c_opt.symbolic.e5_step import RobotMotion, as_floats
+
+    cfg = m.cfg
+    if m.ct is not None:
+        g = m.ct.gains
+        gains = (*as_floats(g.kp), *as_floats(g.kv), float(cfg.ik_gain))
+        gains += (float(cfg.manipulability_every),)
+    else:
+        a = m.adm.gains
+        gains = (float(a.mass), float(a.damping), float(a.ik_gain), float(a.ik_damping))
+        gains += (float(a.rest_gain), *as_floats(m.adm.q_rest))
+    return RobotMotion(
+        robot=m.spec.robot,
+        control=m.spec.control,
+        yaw_c=float(m._c),
+        yaw_s=float(m._s),
+        base=as_floats(m._base_t),
+        tau_max=as_floats(m.model.tau_max),
+        gains=gains,
+        dt=float(m.dt),
+    )
+
+
+class CompiledMotion:
+    """The team's motion laws as one compiled call (module docstring).
+
+    Args:
+        members: the team's :class:`~da3c_opt.bullet.stack.RobotStack` (fast path), in order.
+        compiled: generated C (default) or the interpreted CasADi function (tests).
+    """
+
+    def __init__(self, members: list[Any], compiled: bool = True) -> None:
+        from da3c_opt.symbolic.e5_step import compiled_motion_function, motion_function
+
+        team = tuple(_motion_spec(m) for m in members)
+        f, lay = compiled_motion_function(team) if compiled else motion_function(team)
+        self.layout = lay
+        self.u = np.zeros(lay.n_in)
+        self.y = np.zeros(lay.n_out)
+        self._f = f  # keeps the function alive as long as its buffer
+        buf, self._trigger = f.buffer()
+        buf.set_arg(0, self.u.data)
+        buf.set_res(0, self.y.data)
+        self._buf = buf
+        self.members = members
+        u = self.u
+        for m, blk in zip(members, lay.inputs, strict=True):
+            if m.ct is not None:  # the stack's state becomes views into the input vector
+                for name in ("q_d", "dq_d", "ddq_d"):
+                    u[blk[name]] = getattr(m, name)
+                    setattr(m, name, u[blk[name]])
+                u[blk["dq_null"]] = m._dq_null
+                m._dq_null = u[blk["dq_null"]]
+            else:
+                for name in ("v_a", "x_cmd", "q_cmd"):
+                    u[blk[name]] = getattr(m.adm, name)
+                    setattr(m.adm, name, u[blk[name]])
+        self._pairs = list(zip(lay.state_in, lay.state_out, strict=True))
+
+    def _fill(self, k: int, m: Any, i: int, q: FloatArray, dq: FloatArray, tau: Any) -> None:
+        """Robot k's inputs of this step (after :meth:`RobotStack.control`)."""
+        u, blk, out = self.u, self.layout.inputs[k], m._out
+        u[blk["q"]] = q
+        u[blk["F"]] = out.F_applied
+        if m.ct is not None:
+            cfg = m.cfg
+            if cfg.manipulability_gain > 0 and i % cfg.manipulability_every == 0:
+                # the tracking law's null-space term does not depend on the task velocity
+                u[blk["dq_null_target"]] = m._null_velocity(np.zeros(3))
+            u[blk["dq"]] = dq
+            u[blk["p_g"]] = m._p_g
+            u[blk["xdot_ref"]] = out.xdot_ref
+            u[blk["r_g"]] = m._r_g
+        else:
+            u[blk["tau_applied"]] = tau
+            u[blk["F_meas"]] = m.F_meas
+            u[blk["v_g"]] = m._v_g
+
+    def step(self, active: list[Any], i: int, t: float, obj: Any, xdot_o: Any, F_ref: Any) -> None:
+        """Step i at t [s] of the active robots: their controllers, one compiled call, their
+        commands sent and log rows written (ratios returned through :attr:`ratios`)."""
+        lay = self.layout
+        index = {id(m): k for k, m in enumerate(self.members)}
+        ks = []
+        for m in active:
+            k = index[id(m)]
+            q, dq, tau, _, _ = m.control(i, t, obj, xdot_o, F_ref, False)
+            self._fill(k, m, i, q, dq, tau)
+            ks.append(k)
+        self._trigger()
+        y = self.y
+        self.ratios: dict[int, float] = {}
+        for k, m in zip(ks, active, strict=True):
+            blk = lay.outputs[k]
+            ratio, je = y[blk["ratio"]].tolist()[0], y[blk["joint_error"]].tolist()[0]
+            p_tau, p_diff = y[blk["probe"]].tolist()
+            if p_tau != p_tau:  # NaN torque: NumPy's max would report NaN
+                ratio = math.nan
+            if p_diff != p_diff:
+                je = math.nan
+            if m.ct is not None:
+                m.pb._apply_torques(y[blk["tau"]])
+            else:
+                m.pb._position_control(y[blk["q_cmd"]], y[blk["dq_cmd"]])
+            si, so = self._pairs[k]
+            self.u[si] = y[so]
+            m.log_row(i, m._out, ratio, je)
+            self.ratios[id(m)] = ratio
+
+
+__all__ = ["MOTION_MODES", "CompiledMotion"]

@@ -1,0 +1,50 @@
+"""The pieces of E5's compiled motion step (:mod:`da3c_opt.symbolic.e5_step`): the symbolic
+chains of the three E5 robots against pinocchio, and the ``motion`` option's checks.
+
+The compiled step itself is checked against the validated path in ``tests/test_e5_fast.py``."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+pytest.importorskip("pybullet")
+
+from da3c_opt.errors import InvalidInputError, UnknownNameError  # noqa: E402
+from da3c_opt.experiments.e5 import E5Config, run_e5  # noqa: E402
+from da3c_opt.robots import load  # noqa: E402
+
+E5_ROBOTS = ("iiwa14", "panda", "mobile_manipulator")
+
+
+@pytest.mark.parametrize("name", E5_ROBOTS)
+def test_symbolic_rnea_and_kinematics_match_pinocchio(name):
+    """H q̈ + C q̇ + G, the end-effector position and its translation Jacobian of every E5 robot
+    (revolute and prismatic joints) equal pinocchio's on random states."""
+    import casadi as ca
+
+    from da3c_opt.symbolic.dynamics import bias_function
+    from da3c_opt.symbolic.kinematics import kinematics_function
+
+    robot = load(name)
+    rnea = bias_function(robot)
+    fk = kinematics_function(robot)
+    rng = np.random.default_rng(11)
+    n = robot.n
+    for _ in range(5):
+        q = robot.q_home + 0.5 * rng.standard_normal(n)
+        dq, ddq = rng.standard_normal(n), rng.standard_normal(n)
+        tau = np.asarray(rnea(q, dq, ddq)).ravel()
+        ref = robot.bias_torque(q, dq, ddq)
+        assert np.allclose(tau, ref, rtol=1e-12, atol=1e-10), np.max(np.abs(tau - ref))
+        pos, _, J = (np.asarray(x) for x in fk(ca.DM(q)))
+        assert np.allclose(pos.ravel(), robot.ee_position(q), atol=1e-12)
+        assert np.allclose(J[:3], robot.jacobian(q)[:3], atol=1e-12)
+
+
+def test_motion_option_is_checked():
+    cfg = E5Config(duration=0.01)
+    with pytest.raises(UnknownNameError, match="motion"):
+        run_e5(cfg, motion="fortran")
+    with pytest.raises(InvalidInputError, match="motion"):
+        run_e5(cfg, motion="compiled", validated=True)
