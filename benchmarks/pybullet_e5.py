@@ -4,7 +4,10 @@
 
 Five loops on the built-in scenario, interleaved round by round (the same load for each):
 
-* ``fast``: ``run_e5(config)``, the loop ``da3c demo`` runs (kernels, plain-float state reads);
+* ``fast``: ``run_e5(config)``, the loop ``da3c demo`` runs (kernels, plain-float state reads,
+  the motion laws in one generated-C call per step, ``motion="auto"``);
+* ``python-motion``: the same with the motion laws robot by robot in Python
+  (``motion="python"``);
 * ``validated``: ``run_e5(config, validated=True)``, the same configuration through the
   validated public functions (the reference the fast path is tested against, within 1e-9);
 * ``engine``: the same world (object, table, the three robots at their start configurations)
@@ -84,21 +87,22 @@ def _robot_io(m: Any) -> None:
         m.pb._position_control(m.q0, m.dq_d)
 
 
-def e5_loop(cfg: E5Config, validated: bool) -> tuple[float, float]:
+def e5_loop(cfg: E5Config, validated: bool, motion: str = "auto") -> tuple[float, float]:
     """(wall, CPU) real-time factors of ``run_e5`` (the loop only, as ``da3c demo`` reports)."""
-    res = run_e5(cfg, validated=validated)
+    res = run_e5(cfg, validated=validated, motion=motion)
     return res.real_time_factor, cfg.duration / max(res.cpu_time, 1e-9)
 
 
-LOOPS = ("fast", "validated", "engine", "engine+coupling", "engine+coupling+io")
+LOOPS = ("fast", "python-motion", "validated", "engine", "engine+coupling", "engine+coupling+io")
 
 
 def run(duration: float = 10.0, rounds: int = 3) -> dict[str, Any]:
-    """Median (wall, CPU) real-time factors of the four loops over ``rounds`` interleaved
+    """Median (wall, CPU) real-time factors of the loops over ``rounds`` interleaved
     rounds of ``duration`` [s] simulated each, with the load average before and after."""
     cfg = replace(E5Config(), duration=duration)
     calls = {
         "fast": lambda: e5_loop(cfg, False),
+        "python-motion": lambda: e5_loop(cfg, False, "python"),
         "validated": lambda: e5_loop(cfg, True),
         "engine": lambda: engine_loop(cfg, False),
         "engine+coupling": lambda: engine_loop(cfg, True),

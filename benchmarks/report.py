@@ -517,6 +517,14 @@ def section_pybullet(quick: bool) -> tuple[dict[str, Any], list[Row]]:
                 f">= {t:.0f}x",
                 load,
             ),
+            (
+                f"E5 team loop, motion laws in one compiled call per step, {clock}",
+                ours,
+                "the same loop, motion laws robot by robot in Python",
+                _fin(res["python-motion"][key]),
+                "-",
+                "ratio: the speed-up of the compiled motion laws",
+            ),
         ] + [
             (
                 f"E5 engine limit ({name}, no controller), {clock}",
@@ -541,8 +549,8 @@ def section_pybullet(quick: bool) -> tuple[dict[str, Any], list[Row]]:
                     peer_name,
                     peer,
                     ratio,
-                    target=target,
-                    met=_at_least(value, t) if target else None,
+                    target="" if target == "-" else target,
+                    met=_at_least(value, t) if target not in ("", "-") else None,
                     note=note,
                 )
             )
