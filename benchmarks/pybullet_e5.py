@@ -89,7 +89,7 @@ def _robot_io(m: Any) -> None:
 
 def e5_loop(cfg: E5Config, validated: bool, motion: str = "auto") -> tuple[float, float]:
     """(wall, CPU) real-time factors of ``run_e5`` (the loop only, as ``da3c demo`` reports)."""
-    res = run_e5(cfg, validated=validated, motion=motion)
+    res = run_e5(cfg, validated=validated, engine=motion)
     return res.real_time_factor, cfg.duration / max(res.cpu_time, 1e-9)
 
 
@@ -103,6 +103,7 @@ def run(duration: float = 10.0, rounds: int = 3) -> dict[str, Any]:
     calls = {
         "fast": lambda: e5_loop(cfg, False),
         "python-motion": lambda: e5_loop(cfg, False, "python"),
+        "compiled-motion": lambda: e5_loop(cfg, False, "motion"),
         "validated": lambda: e5_loop(cfg, True),
         "engine": lambda: engine_loop(cfg, False),
         "engine+coupling": lambda: engine_loop(cfg, True),

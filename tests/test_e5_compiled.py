@@ -44,7 +44,24 @@ def test_symbolic_rnea_and_kinematics_match_pinocchio(name):
 
 def test_motion_option_is_checked():
     cfg = E5Config(duration=0.01)
-    with pytest.raises(UnknownNameError, match="motion"):
-        run_e5(cfg, motion="fortran")
-    with pytest.raises(InvalidInputError, match="motion"):
-        run_e5(cfg, motion="compiled", validated=True)
+    with pytest.raises(UnknownNameError, match="engine"):
+        run_e5(cfg, engine="fortran")
+    with pytest.raises(InvalidInputError, match="engine"):
+        run_e5(cfg, engine="generated", validated=True)
+
+
+def test_delayed_bus_keeps_the_python_controllers():
+    """A delayed bus is not covered by the compiled controllers: ``engine="generated"`` says so
+    in one note and runs them in Python (the motion laws compiled): the logs of the Python
+    engine."""
+    from dataclasses import replace
+
+    cfg = replace(E5Config(duration=0.5), bus_delay=0.01, shutdown=("A", 0.1))
+    gen = run_e5(cfg, engine="generated")
+    py = run_e5(cfg, engine="python")
+    assert gen.notes[0] == "controllers in Python: a delayed bus (0.01 s)"
+    assert gen.notes[1:] == py.notes
+    assert gen.messages == py.messages > 0
+    for a, b in zip(gen.robots, py.robots, strict=True):
+        assert np.allclose(a.F_measured, b.F_measured, rtol=1e-9, atol=1e-9)
+        assert np.allclose(a.F_desired, b.F_desired, rtol=1e-9, atol=1e-9)

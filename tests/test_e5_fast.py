@@ -1,10 +1,10 @@
-"""E5's fast path (the stack's kernels, plain-float state reads, trusted observations), with
-its motion laws robot by robot in Python (``motion="python"``) and in one generated-C call per
-step (``motion="compiled"``, the default), equals the same configuration run through the
-validated public functions (``run_e5(..., validated=True)``): every log array within 1e-9, the
-same bus traffic.
+"""E5's fast path (the stack's kernels, plain-float state reads, trusted observations) with
+each engine: robot by robot in Python (``engine="python"``), the motion laws in one generated-C
+call per step (``"motion"``), the controllers with their exchange too (``"generated"``, the
+default), equals the same configuration run through the validated public functions
+(``run_e5(..., validated=True)``): every log array within 1e-9, the same bus traffic.
 
-1 s simulated per configuration (the validated run shared by both motion modes), with the
+1 s simulated per configuration (the validated run shared by the engines), with the
 capability and the null-space tracking recomputed often enough that both are exercised many
 times."""
 
@@ -21,12 +21,13 @@ from da3c_opt.experiments.e5 import E5Config, run_e5  # noqa: E402
 
 TOL = 1e-9
 #: configurations: the built-in scenario (the paper's team and gains), the ability-agnostic
-#: baseline on a lossy bus, robot C (admittance) or robot A (an arm) switched off mid-run
+#: baseline on a lossy bus, robot C (admittance) switched off mid-run, robot A (an arm)
+#: switched off mid-run on a lossy bus (the others saturate and publish: messages dropped)
 CASES = {
     "paper": {},
     "agnostic_lossy_bus": {"aware": False, "bus_drop": 0.3, "seed": 3},
     "shutdown": {"shutdown": ("C", 0.25)},
-    "shutdown_arm": {"shutdown": ("A", 0.5)},
+    "shutdown_arm_lossy_bus": {"shutdown": ("A", 0.5), "bus_drop": 0.3, "seed": 3},
 }
 
 
@@ -49,11 +50,11 @@ def _config(case: str) -> E5Config:
     )
 
 
-@pytest.mark.parametrize("motion", ["python", "compiled"])
+@pytest.mark.parametrize("engine", ["python", "motion", "generated"])
 @pytest.mark.parametrize("case", sorted(CASES))
-def test_fast_path_equals_validated_path(case, motion):
+def test_fast_path_equals_validated_path(case, engine):
     cfg = _config(case)
-    fast = run_e5(cfg, motion=motion)
+    fast = run_e5(cfg, engine=engine)
     if case not in _VALIDATED:  # one validated run per configuration (the same process)
         _VALIDATED[case] = run_e5(cfg, validated=True)
     slow = _VALIDATED[case]
@@ -65,6 +66,8 @@ def test_fast_path_equals_validated_path(case, motion):
         assert np.all(np.isfinite(x)), key
         assert np.allclose(x, y, rtol=TOL, atol=TOL), (key, float(np.max(np.abs(x - y))))
     assert fast.messages == slow.messages and fast.bytes == slow.bytes
+    if case.startswith("shutdown"):  # the exchange is exercised: deficiencies are published
+        assert slow.messages > 0
     assert fast.notes == slow.notes
     # the run does something: the object moves and forces are transmitted
     assert np.max(np.abs(fast.velocity[:, :2])) > 1e-3

@@ -24,8 +24,9 @@ import numpy as np
 
 from da3c_opt._validate import FloatArray
 
-#: values of ``run_e5(motion=...)``
-MOTION_MODES = ("python", "compiled", "auto")
+#: values of ``run_e5(engine=...)``: everything in Python; the motion laws compiled; the
+#: controllers and the motion laws compiled; ``generated`` where it covers the configuration
+ENGINES = ("python", "motion", "generated", "auto")
 
 
 def _motion_spec(m: Any) -> Any:
@@ -58,10 +59,13 @@ class CompiledMotion:
 
     Args:
         members: the team's :class:`~da3c_opt.bullet.stack.RobotStack` (fast path), in order.
+        controllers: the team's compiled controllers
+            (:class:`~da3c_opt.bullet.compiled_control.CompiledControllers`), or None (each
+            stack's Python controller).
         compiled: generated C (default) or the interpreted CasADi function (tests).
     """
 
-    def __init__(self, members: list[Any], compiled: bool = True) -> None:
+    def __init__(self, members: list[Any], controllers: Any = None, compiled: bool = True) -> None:
         from da3c_opt.symbolic.e5_step import compiled_motion_function, motion_function
 
         team = tuple(_motion_spec(m) for m in members)
@@ -75,6 +79,8 @@ class CompiledMotion:
         buf.set_res(0, self.y.data)
         self._buf = buf
         self.members = members
+        self.controllers = controllers
+        self._index = {id(m): k for k, m in enumerate(members)}
         u = self.u
         for m, blk in zip(members, lay.inputs, strict=True):
             if m.ct is not None:  # the stack's state becomes views into the input vector
@@ -109,14 +115,21 @@ class CompiledMotion:
             u[blk["v_g"]] = m._v_g
 
     def step(self, active: list[Any], i: int, t: float, obj: Any, xdot_o: Any, F_ref: Any) -> None:
-        """Step i at t [s] of the active robots: their controllers, one compiled call, their
-        commands sent and log rows written (ratios returned through :attr:`ratios`)."""
+        """Step i at t [s] of the active robots: their controllers (compiled, given
+        :attr:`controllers`), one compiled call of the motion laws, their commands sent and
+        log rows written (ratios returned through :attr:`ratios`)."""
         lay = self.layout
-        index = {id(m): k for k, m in enumerate(self.members)}
+        index = self._index
+        ctl = self.controllers
+        if ctl is None:
+            sensed = [m.control(i, t, obj, xdot_o, F_ref, False)[:3] for m in active]
+        else:
+            sensed = [m.sense(i, obj, False)[:3] for m in active]
+            on = [m.active for m in self.members]
+            ctl.step(self.members, on, i, xdot_o, F_ref)
         ks = []
-        for m in active:
+        for m, (q, dq, tau) in zip(active, sensed, strict=True):
             k = index[id(m)]
-            q, dq, tau, _, _ = m.control(i, t, obj, xdot_o, F_ref, False)
             self._fill(k, m, i, q, dq, tau)
             ks.append(k)
         self._trigger()
@@ -140,4 +153,4 @@ class CompiledMotion:
             self.ratios[id(m)] = ratio
 
 
-__all__ = ["MOTION_MODES", "CompiledMotion"]
+__all__ = ["ENGINES", "CompiledMotion"]

@@ -285,11 +285,28 @@ class RobotStack:
     def control(
         self, i: int, t: float, obj: Any, xdot_o: FloatArray, F_ref: FloatArray, need_J: bool
     ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray | None, Any]:
-        """The part of :meth:`step` before the motion law: the joint state read, the capability
-        (every ``capability_every`` steps), the controller's output (published on the bus when
-        saturated) and this step's grasp point (kept for the motion law and :meth:`couple`).
-        Returns (q, q̇, τ_applied, J(q) (3, n) base frame or None, the ``ControlOutput``); J is
-        computed when ``need_J`` or the capability is updated."""
+        """The part of :meth:`step` before the motion law: :meth:`sense`, then the controller's
+        output (published on the bus when saturated). Returns (q, q̇, τ_applied, J(q) (3, n)
+        base frame or None, the ``ControlOutput``)."""
+        q, dq, tau_applied, J_b = self.sense(i, obj, need_J)
+        # two-phase step: every robot computes and publishes first, then each one integrates its
+        # reference with the messages of the same instant (:meth:`finish`); the fast path's
+        # observation is built from arrays this loop made (float64, right shapes, finite), so
+        # it is not validated again
+        obs = self._observation(t, xdot_o, F_ref, (), F_max=self._F_kmax)
+        out = self.ctl.compute(obs, self.dt)
+        if out.message is not None:
+            self.bus.publish(out.message)
+        self._out = out
+        return q, dq, tau_applied, J_b, out
+
+    def sense(
+        self, i: int, obj: Any, need_J: bool
+    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray | None]:
+        """The joint state read, the capability (every ``capability_every`` steps) and this
+        step's grasp point (kept for the motion law and :meth:`couple`). Returns (q, q̇,
+        τ_applied, J(q) (3, n) base frame or None); J is computed when ``need_J`` or the
+        capability is updated."""
         if self.validated:
             js = self.pb.state()
             q, dq, tau_applied = js.q, js.dq, js.tau
@@ -300,19 +317,10 @@ class RobotStack:
         if update_cap:
             assert J_b is not None
             self._F_kmax = self.capability(q, dq, J_b)
-        # two-phase step: every robot computes and publishes first, then each one integrates its
-        # reference with the messages of the same instant (:meth:`finish`); the fast path's
-        # observation is built from arrays this loop made (float64, right shapes, finite), so
-        # it is not validated again
-        obs = self._observation(t, xdot_o, F_ref, (), F_max=self._F_kmax)
-        out = self.ctl.compute(obs, self.dt)
-        if out.message is not None:
-            self.bus.publish(out.message)
-        self._out = out
         # grasp point: world position p_g = p + R g, velocity v + ω × (R g), and R g
         self._p_g, self._v_g, (rx, ry, _) = self._grasp_kinematics(obj)
         self._r_g = (rx, ry)
-        return q, dq, tau_applied, J_b, out
+        return q, dq, tau_applied, J_b
 
     def log_row(self, i: int, out: Any, ratio: float, joint_error: float) -> None:
         """Write row i of the log: the controller's output ``out``, the capability, the torque

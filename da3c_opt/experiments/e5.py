@@ -112,24 +112,32 @@ def _robots_step(
                     f"t={t:.3f} s: robot {m.spec.label} torque at "
                     f"{ratio:.3f} x tau_max (not clipped)"
                 )
-    for m in active:
-        m.finish(t)
+    if motion is None or motion.controllers is None:
+        for m in active:
+            m.finish(t)
     return refs, violations
 
 
-def _motion_engine(members: list[Any], motion: str, validated: bool) -> Any:
-    """The :class:`~da3c_opt.bullet.compiled_step.CompiledMotion` of ``motion`` = "compiled"
-    (or "auto" on the fast path with a C compiler), else None (the Python motion laws)."""
-    from da3c_opt.bullet.compiled_step import MOTION_MODES, CompiledMotion
+def _engine(cfg: E5Config, members: list[Any], bus: Any, engine: str, validated: bool) -> Any:
+    """The :class:`~da3c_opt.bullet.compiled_step.CompiledMotion` of ``engine``: "motion" (the
+    motion laws compiled), "generated" (the controllers too), "auto" ("generated" on the fast
+    path with a C compiler); None for "python" (and "auto" on the validated path or without a
+    compiler). The controllers stay in Python where the generated step does not cover the
+    configuration (:func:`~da3c_opt.bullet.compiled_control.reason`)."""
+    from da3c_opt.bullet.compiled_control import CompiledControllers, reason
+    from da3c_opt.bullet.compiled_step import ENGINES, CompiledMotion
     from da3c_opt.symbolic.codegen import find_compiler
 
-    if motion not in MOTION_MODES:
-        raise UnknownNameError("motion", str(motion), MOTION_MODES)
-    if motion == "compiled" and validated:
-        raise InvalidInputError("motion", "'python' or 'auto' with validated=True", motion)
-    if motion == "python" or validated or (motion == "auto" and find_compiler() is None):
+    if engine not in ENGINES:
+        raise UnknownNameError("engine", str(engine), ENGINES)
+    if engine != "auto" and engine != "python" and validated:
+        raise InvalidInputError("engine", "'python' or 'auto' with validated=True", engine)
+    if engine == "python" or validated or (engine == "auto" and find_compiler() is None):
         return None
-    return CompiledMotion(members)
+    controllers = None
+    if engine != "motion" and reason(cfg) is None:
+        controllers = CompiledControllers(members, bus, cfg.world.dt)
+    return CompiledMotion(members, controllers)
 
 
 def _mean_reference(refs: list[FloatArray]) -> tuple[float, float, float]:
@@ -149,7 +157,7 @@ def run_e5(
     progress: bool = False,
     frame_callback: Callable[[Any, int], None] | None = None,
     validated: bool = False,
-    motion: str = "auto",
+    engine: str = "auto",
 ) -> E5Result:
     """Run experiment E5 and return its logs and metrics.
 
@@ -163,16 +171,20 @@ def run_e5(
             public methods, the coupling's ``apply``, ``object_state``) instead of their
             kernels: the reference the fast path is tested against (the same logs within
             1e-9, ``tests/test_e5_fast.py``), slower.
-        motion: the robots' motion laws (IK, computed torque, admittance): ``"compiled"``, one
-            generated-C call per step for the team (:mod:`da3c_opt.bullet.compiled_step`);
-            ``"python"``, robot by robot; ``"auto"`` (default), compiled on the fast path when
-            a C compiler is found, else Python (the same logs within 1e-9,
-            ``tests/test_e5_fast.py``).
+        engine: ``"generated"``: the DA3C controllers with their deficiency exchange
+            (:mod:`da3c_opt.bullet.compiled_control`, the generated team engine's step) and
+            the motion laws (IK, computed torque, admittance:
+            :mod:`da3c_opt.bullet.compiled_step`) each in one generated-C call per step for
+            the team (the controllers in Python on a delayed bus); ``"motion"``: only the
+            motion laws compiled; ``"python"``: robot by robot in Python; ``"auto"``
+            (default): ``"generated"`` on the fast path when a C compiler is found, else
+            Python. The same logs within 1e-9 (``tests/test_e5_fast.py``).
 
     Raises:
         InvalidInputError / UnknownNameError: bad configuration (names the field);
         PyBulletMissingError: PyBullet is not installed (says how to install it).
     """
+    from da3c_opt.bullet.compiled_control import reason
     from da3c_opt.bullet.stack import RobotStack
     from da3c_opt.bullet.world import PyBulletWorld
     from da3c_opt.control.bus import CommunicationBus
@@ -214,7 +226,9 @@ def run_e5(
     with PyBulletWorld(cfg.world) as world:
         members = [RobotStack(s, cfg, world, bus, K, validated) for s in cfg.robots]
         world.robots = [m.pb for m in members]
-        engine = _motion_engine(members, motion, validated)
+        stepper = _engine(cfg, members, bus, engine, validated)
+        if stepper is not None and stepper.controllers is None and engine == "generated":
+            notes.append(f"controllers in Python: {reason(cfg)}")
         for m in members:
             logs[m.spec.label] = m.attach_log(T)
         off_label, off_time = cfg.shutdown if cfg.shutdown is not None else (None, np.inf)
@@ -228,7 +242,7 @@ def run_e5(
             pos[i] = (obj.position[0], obj.position[1], obj.yaw)
             vel[i] = xdot_o
             refs, n_viol = _robots_step(
-                members, i, t, obj, xdot_o, F_refs[i], (off_label, off_time), notes, engine
+                members, i, t, obj, xdot_o, F_refs[i], (off_label, off_time), notes, stepper
             )
             violations += n_viol
             vref[i] = _mean_reference(refs) if refs else V_des[i]

@@ -264,22 +264,35 @@ def _chunk_params(
     pp = setup.plant.params
     p_in[1:5] = (1.0 / pp.mass, 1.0 / pp.inertia, pp.mu_l, pp.mu_r)
     for j, ps in enumerate(pslices):
-        cfg = setup.controllers[j].config
-        delta = cfg.delta_fraction * F_lim[j] if cfg.delta is None else cfg.delta
         p_in[ps["on"]] = 1.0 if on[j] else 0.0
         if setup.arms is not None:  # the arms' limits and δ are computed in the step
             continue
-        p_in[ps["F_max"]] = F_lim[j]
-        if on[j]:
-            if not F_lim[j].min() > 0.0:
-                raise InvalidInputError(
-                    "obs.F_max", "(2,) finite, strictly positive limits [N]", F_lim[j]
-                )
-            if setup.aware and (delta >= F_lim[j]).any():
-                raise InvalidInputError(
-                    "delta", f"delta < F_max on every axis (F_max = {F_lim[j].tolist()})", delta
-                )
-        p_in[ps["F_delta"]] = F_lim[j] - delta
+        cfg = setup.controllers[j].config
+        limit_params(ps, p_in, F_lim[j], cfg.delta, on[j], setup.aware, cfg.delta_fraction)
+
+
+def limit_params(
+    ps: dict[str, slice],
+    p_in: FloatArray,
+    F_lim: FloatArray,
+    delta: Any,
+    on: bool,
+    aware: bool,
+    delta_fraction: float = 0.0,
+) -> None:
+    """One robot's F_max (2,) [N] and F_max − δ into p (``ps``: its parameter slices), δ the
+    controller's (None: ``delta_fraction`` · F_max); for an active robot, F_max > 0 and
+    (aware) δ < F_max checked as the controller does."""
+    d = delta_fraction * F_lim if delta is None else delta
+    p_in[ps["F_max"]] = F_lim
+    if on:
+        if not F_lim.min() > 0.0:
+            raise InvalidInputError("obs.F_max", "(2,) finite, strictly positive limits [N]", F_lim)
+        if aware and (d >= F_lim).any():
+            raise InvalidInputError(
+                "delta", f"delta < F_max on every axis (F_max = {F_lim.tolist()})", d
+            )
+    p_in[ps["F_delta"]] = F_lim - d
 
 
 def _chunk_length(setup: TeamSetup, k: int, chunk: int, ev_i: int) -> int:
@@ -438,6 +451,7 @@ __all__ = [
     "ENGINES",
     "applicable",
     "chunk_function",
+    "limit_params",
     "run_generated",
     "simulate_generated",
 ]
