@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from da3c_opt._validate import FloatArray
+from da3c_opt.control.guards import check_force
 
 
 def reason(cfg: Any) -> str | None:
@@ -32,15 +33,15 @@ def reason(cfg: Any) -> str | None:
 
 
 class _Output:
-    """The parts of a ``ControlOutput`` the E5 loop reads (copies of the step's outputs)."""
+    """The parts of a ``ControlOutput`` the E5 loop reads (views of one step's outputs)."""
 
     __slots__ = ("F_applied", "F_nominal", "deficiency", "xdot_ref")
 
     def __init__(self, row: FloatArray) -> None:
-        self.xdot_ref = row[0:3].copy()
-        self.F_nominal = row[3:5].copy()
-        self.F_applied = row[7:9].copy()
-        self.deficiency = row[9:11].copy()
+        self.xdot_ref = row[0:3]
+        self.F_nominal = row[3:5]
+        self.F_applied = row[7:9]
+        self.deficiency = row[9:11]
 
 
 class CompiledControllers:
@@ -124,7 +125,6 @@ class CompiledControllers:
     def step(self, members: list[Any], on: list[bool], i: int, xdot_o: Any, F_ref: Any) -> None:
         """Step i of every robot's controller (``on``: robot k active); each active stack's
         ``_out`` is set to its output (the reference at t_i, F, F_applied, ΔF)."""
-        from da3c_opt.team.generated import _check_forces
         from da3c_opt.team.generated_adaptation import step_inputs
 
         x, p = self.x, self.p
@@ -139,15 +139,18 @@ class CompiledControllers:
             self._links.fill(self._flags, 1)
             U[0, 3 : 3 + self._flags.shape[1]] = self._flags[0]
         self._trigger()
-        R = self.R
-        F_lim = np.array([m._F_kmax for m in members])
-        _check_forces(R[None], on, self.names, F_lim, i, self.dt)
+        R = self.R.copy()  # this step's outputs (the stacks' ``_out`` are views of it)
+        rows = R.tolist()
         for k, m in enumerate(members):
-            if on[k]:
-                m._out = _Output(R[k])
-                if R[k, 11] != 0.0:
-                    self.bus.messages += 1
-                    self.bus.bytes += self._size[k]
+            if not on[k]:
+                continue
+            F, t = R[k, 3:5], i * self.dt  # the controller's guards, in its order
+            check_force(self.names[k], t, F, None)
+            check_force(self.names[k], t, F, m._F_kmax)
+            m._out = _Output(R[k])
+            if rows[k][11] != 0.0:
+                self.bus.messages += 1
+                self.bus.bytes += self._size[k]
         x[:] = self.x_next
 
 

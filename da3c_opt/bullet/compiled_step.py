@@ -65,6 +65,9 @@ class CompiledMotion:
         compiled: generated C (default) or the interpreted CasADi function (tests).
     """
 
+    #: the per-robot outputs read every step: (block, entry)
+    _RATIO_FIELDS = (("ratio", 0), ("joint_error", 0), ("probe", 0), ("probe", 1))
+
     def __init__(self, members: list[Any], controllers: Any = None, compiled: bool = True) -> None:
         from da3c_opt.symbolic.e5_step import compiled_motion_function, motion_function
 
@@ -94,6 +97,14 @@ class CompiledMotion:
                     u[blk[name]] = getattr(m.adm, name)
                     setattr(m.adm, name, u[blk[name]])
         self._pairs = list(zip(lay.state_in, lay.state_out, strict=True))
+        # (ratio, joint error, probe τ, probe q) of every robot, in team order
+        self._ratio_index = np.array(
+            [o[nm].start + j for o in lay.outputs for nm, j in self._RATIO_FIELDS]
+        )
+        self._rows: Any = None
+        self._ratios: Any = None
+        self._limits: Any = None
+        self._on: Any = None
 
     def _fill(self, k: int, m: Any, i: int, q: FloatArray, dq: FloatArray, tau: Any) -> None:
         """Robot k's inputs of this step (after :meth:`RobotStack.control`)."""
@@ -117,7 +128,8 @@ class CompiledMotion:
     def step(self, active: list[Any], i: int, t: float, obj: Any, xdot_o: Any, F_ref: Any) -> None:
         """Step i at t [s] of the active robots: their controllers (compiled, given
         :attr:`controllers`), one compiled call of the motion laws, their commands sent and
-        log rows written (ratios returned through :attr:`ratios`)."""
+        log rows written (ratios returned through :attr:`ratios`; with compiled controllers
+        the rows are kept per step and written by :meth:`flush_logs`)."""
         lay = self.layout
         index = self._index
         ctl = self.controllers
@@ -134,11 +146,11 @@ class CompiledMotion:
             ks.append(k)
         self._trigger()
         y = self.y
+        ratios = y[self._ratio_index].tolist()  # (ratio, joint error, 2 probes) per robot
         self.ratios: dict[int, float] = {}
         for k, m in zip(ks, active, strict=True):
             blk = lay.outputs[k]
-            ratio, je = y[blk["ratio"]].tolist()[0], y[blk["joint_error"]].tolist()[0]
-            p_tau, p_diff = y[blk["probe"]].tolist()
+            ratio, je, p_tau, p_diff = ratios[4 * k : 4 * k + 4]
             if p_tau != p_tau:  # NaN torque: NumPy's max would report NaN
                 ratio = math.nan
             if p_diff != p_diff:
@@ -149,8 +161,45 @@ class CompiledMotion:
                 m.pb._position_control(y[blk["q_cmd"]], y[blk["dq_cmd"]])
             si, so = self._pairs[k]
             self.u[si] = y[so]
-            m.log_row(i, m._out, ratio, je)
+            if ctl is None:
+                m.log_row(i, m._out, ratio, je)
             self.ratios[id(m)] = ratio
+        if ctl is not None:
+            self._keep_rows(i, ks, ratios)
+
+    def _keep_rows(self, i: int, ks: list[int], ratios: list[float]) -> None:
+        """Keep step i's log rows (the controllers' outputs, the limits, the ratios)."""
+        if self._rows is None or self._rows.shape[0] <= i:
+            T = self.members[0]._L_on.shape[0]
+            K = len(self.members)
+            self._rows = np.zeros((T, K, self.controllers.R.shape[1]))
+            self._ratios = np.zeros((T, K, 4))
+            self._limits = np.zeros((T, K, 2))
+            self._on = np.zeros((T, K), dtype=bool)
+        self._rows[i] = self.controllers.R
+        r = self._ratios[i]
+        for k in ks:
+            r[k] = ratios[4 * k : 4 * k + 4]
+            self._limits[i, k] = self.members[k]._F_kmax
+            self._on[i, k] = True
+
+    def flush_logs(self) -> None:
+        """Write the kept rows into the stacks' logs (:meth:`RobotStack.log_row`'s fields; the
+        rows of a robot that was off stay zero). Nothing to do with Python controllers."""
+        if self._rows is None:
+            return
+        for k, m in enumerate(self.members):
+            on = self._on[:, k]
+            R, r = self._rows[on, k], self._ratios[on, k]
+            m._L_Fd[on] = R[:, 7:9]
+            m._L_Fn[on] = R[:, 3:5]
+            m._L_Fk[on] = self._limits[on, k]
+            m._L_dF[on] = R[:, 9:11]
+            m._L_tr[on] = np.where(np.isnan(r[:, 2]), np.nan, r[:, 0])
+            m._L_xr[on] = R[:, 0:3]
+            m._L_je[on] = np.where(np.isnan(r[:, 3]), np.nan, r[:, 1])
+            m._L_on[on] = 1.0
+        self._rows = None
 
 
 __all__ = ["ENGINES", "CompiledMotion"]

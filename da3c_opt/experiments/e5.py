@@ -257,6 +257,8 @@ def run_e5(
                 frame_callback(world, i)
             if bar is not None:
                 bar.update(1)
+        if stepper is not None:
+            stepper.flush_logs()
         wall = time.perf_counter() - t0
         cpu = time.process_time() - c0
     if bar is not None:
