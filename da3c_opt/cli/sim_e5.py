@@ -56,6 +56,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="LABEL@T",
         help="switch robot LABEL off at time T [s], e.g. C@10",
     )
+    from da3c_opt.bullet.compiled_step import ENGINES
+
+    parser.add_argument(
+        "--engine",
+        choices=ENGINES,
+        default="auto",
+        help="'auto' (default): the controllers and motion laws as generated C where covered, "
+        "else Python; 'generated', 'motion' (only the motion laws compiled), 'python'",
+    )
     add_compare_argument(parser)
 
 
@@ -107,7 +116,11 @@ def run(args: argparse.Namespace) -> int:
 
     cfg = config_from_args(args)
     result, paths = run_with_outputs(
-        cfg, args.out, progress=not args.json, gif=bool(getattr(args, "gif", False))
+        cfg,
+        args.out,
+        progress=not args.json,
+        gif=bool(getattr(args, "gif", False)),
+        engine=getattr(args, "engine", "auto"),
     )
     print_result(args, cfg, result, paths, result.summary() if args.json else None)
     return 0

@@ -345,9 +345,11 @@ def run_with_outputs(
     progress: bool = True,
     gif: bool = False,
     gif_fps: float = 10.0,
+    engine: str = "auto",
 ) -> tuple[E5Result, dict[str, str]]:
-    """Run E5, render a GIF when asked (one frame per 1/gif_fps s of simulated time, headless
-    TinyRenderer; slows the run), and write every output to ``out_dir``."""
+    """Run E5 (``engine``: :func:`run_e5`'s), render a GIF when asked (one frame per 1/gif_fps
+    s of simulated time, headless TinyRenderer; slows the run), and write every output to
+    ``out_dir``."""
     frames: list[Any] = []
     callback = None
     if gif:
@@ -366,7 +368,7 @@ def run_with_outputs(
                 r.update_proxy_visuals()
             frames.append(world.render(320, 240))
 
-    result = run_e5(config, progress=progress, frame_callback=callback)
+    result = run_e5(config, progress=progress, frame_callback=callback, engine=engine)
     return result, write_outputs(result, out_dir, frames or None)
 
 
