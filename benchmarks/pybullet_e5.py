@@ -5,9 +5,9 @@
 Five loops on the built-in scenario, interleaved round by round (the same load for each):
 
 * ``fast``: ``run_e5(config)``, the loop ``da3c demo`` runs (kernels, plain-float state reads,
-  the motion laws in one generated-C call per step, ``motion="auto"``);
-* ``python-motion``: the same with the motion laws robot by robot in Python
-  (``motion="python"``);
+  the controllers and the motion laws each in one generated-C call per step, ``engine="auto"``);
+* ``python-engine``: the same fast path robot by robot in Python (``engine="python"``: the
+  controllers and the motion laws in Python);
 * ``validated``: ``run_e5(config, validated=True)``, the same configuration through the
   validated public functions (the reference the fast path is tested against, within 1e-9);
 * ``engine``: the same world (object, table, the three robots at their start configurations)
@@ -93,7 +93,7 @@ def e5_loop(cfg: E5Config, validated: bool, motion: str = "auto") -> tuple[float
     return res.real_time_factor, cfg.duration / max(res.cpu_time, 1e-9)
 
 
-LOOPS = ("fast", "python-motion", "validated", "engine", "engine+coupling", "engine+coupling+io")
+LOOPS = ("fast", "python-engine", "validated", "engine", "engine+coupling", "engine+coupling+io")
 
 
 def run(duration: float = 10.0, rounds: int = 3) -> dict[str, Any]:
@@ -102,8 +102,7 @@ def run(duration: float = 10.0, rounds: int = 3) -> dict[str, Any]:
     cfg = replace(E5Config(), duration=duration)
     calls = {
         "fast": lambda: e5_loop(cfg, False),
-        "python-motion": lambda: e5_loop(cfg, False, "python"),
-        "compiled-motion": lambda: e5_loop(cfg, False, "motion"),
+        "python-engine": lambda: e5_loop(cfg, False, "python"),
         "validated": lambda: e5_loop(cfg, True),
         "engine": lambda: engine_loop(cfg, False),
         "engine+coupling": lambda: engine_loop(cfg, True),

@@ -518,12 +518,12 @@ def section_pybullet(quick: bool) -> tuple[dict[str, Any], list[Row]]:
                 load,
             ),
             (
-                f"E5 team loop, motion laws in one compiled call per step, {clock}",
+                f"E5 team loop, controllers and motion laws compiled (engine auto), {clock}",
                 ours,
-                "the same loop, motion laws robot by robot in Python",
-                _fin(res["python-motion"][key]),
+                "the same loop robot by robot in Python (engine python)",
+                _fin(res["python-engine"][key]),
                 "-",
-                "ratio: the speed-up of the compiled motion laws",
+                "ratio: the speed-up of the compiled step",
             ),
         ] + [
             (

@@ -5,8 +5,9 @@
 torque around the RNEA; the admittance robot's admittance and IK) by one call of the generated
 C of :func:`da3c_opt.symbolic.e5_step.compiled_motion_function`, through a CasADi
 ``FunctionBuffer`` bound once to two NumPy vectors (no argument conversion per call). Each
-robot still reads its joints with one ``getJointStates``, runs its capability and DA3C
-controller (:meth:`RobotStack.control`) and sends its command with one
+robot still reads its joints with one ``getJointStates``, runs its capability
+(:meth:`RobotStack.sense`) and its DA3C controller (:meth:`RobotStack.control`, or all of them
+in one call: :mod:`da3c_opt.bullet.compiled_control`) and sends its command with one
 ``setJointMotorControlArray``.
 
 The robots' carried state (arms: q_d, q̇_d, q̈_d, q̇_N; admittance: v_a, x_cmd, q_cmd) lives in

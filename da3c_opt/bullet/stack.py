@@ -100,6 +100,10 @@ class RobotStack:
     ``max_box``, ``tracking_velocity_step``, ``command``, ``step``, ``apply_torques``,
     ``position_control``, ``SpringDamperCoupling.apply``, :class:`RobotModel`'s kinematics): the
     reference the fast path is tested against (``tests/test_e5_fast.py``: logs within 1e-9).
+
+    :meth:`step` is :meth:`control` (:meth:`sense`, then the controller), the motion law and
+    :meth:`log_row`; the compiled engines (:mod:`da3c_opt.bullet.compiled_step`) call
+    :meth:`control` or :meth:`sense` and replace the rest by generated code.
     """
 
     def __init__(
