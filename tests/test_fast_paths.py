@@ -330,7 +330,7 @@ def test_e5_stack_fast_paths_equal_checked_run(monkeypatch):
     from da3c_opt.experiments.e5 import E5Config, run_e5
 
     cfg = replace(E5Config(), duration=0.4, manipulability_every=25, capability_every=5)
-    fast = run_e5(cfg)
+    fast = run_e5(cfg, engine="python")  # the stack's Python kernels (not the compiled engine)
 
     calls = {"obs": 0, "box": 0, "track": 0}
 
@@ -349,7 +349,7 @@ def test_e5_stack_fast_paths_equal_checked_run(monkeypatch):
     monkeypatch.setattr(Observation, "_trusted", staticmethod(validated_observation))
     monkeypatch.setattr(e5_stack, "_max_box", checked_box)
     monkeypatch.setattr(e5_stack, "_tracking_velocity_step", checked_track)
-    slow = run_e5(cfg)
+    slow = run_e5(cfg, engine="python")
     assert calls["obs"] == 3 * 200 and calls["box"] == 3 * 40 and calls["track"] == 2 * 8
     for name in ("position", "velocity", "xdot_ref"):
         assert _same(getattr(fast, name), getattr(slow, name)), name
