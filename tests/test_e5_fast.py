@@ -1,9 +1,12 @@
-"""E5's fast path (the stack's kernels, plain-float state reads, trusted observations) equals
-the same configuration run through the validated public functions (``run_e5(...,
-validated=True)``): every log array within 1e-9, the same bus traffic.
+"""E5's fast path (the stack's kernels, plain-float state reads, trusted observations) with
+each engine: robot by robot in Python (``engine="python"``), the motion laws in one generated-C
+call per step (``"motion"``), the controllers with their exchange too (``"generated"``, the
+default), equals the same configuration run through the validated public functions
+(``run_e5(..., validated=True)``): every log array within 1e-9, the same bus traffic.
 
-Short runs (0.4–0.5 s simulated), with the capability and the null-space tracking recomputed
-often enough that both are exercised several times."""
+1 s simulated per configuration (the validated run shared by the engines), with the
+capability and the null-space tracking recomputed often enough that both are exercised many
+times."""
 
 from __future__ import annotations
 
@@ -18,11 +21,13 @@ from da3c_opt.experiments.e5 import E5Config, run_e5  # noqa: E402
 
 TOL = 1e-9
 #: configurations: the built-in scenario (the paper's team and gains), the ability-agnostic
-#: baseline on a lossy bus, and robot C switched off mid-run
+#: baseline on a lossy bus, robot C (admittance) switched off mid-run, robot A (an arm)
+#: switched off mid-run on a lossy bus (the others saturate and publish: messages dropped)
 CASES = {
     "paper": {},
     "agnostic_lossy_bus": {"aware": False, "bus_drop": 0.3, "seed": 3},
     "shutdown": {"shutdown": ("C", 0.25)},
+    "shutdown_arm_lossy_bus": {"shutdown": ("A", 0.5), "bus_drop": 0.3, "seed": 3},
 }
 
 
@@ -36,13 +41,23 @@ def _log_arrays(result) -> dict[str, np.ndarray]:
     return out
 
 
-@pytest.mark.parametrize("case", sorted(CASES))
-def test_fast_path_equals_validated_path(case):
-    cfg = replace(
-        E5Config(duration=0.4), manipulability_every=10, capability_every=4, **CASES[case]
+_VALIDATED: dict[str, object] = {}
+
+
+def _config(case: str) -> E5Config:
+    return replace(
+        E5Config(duration=1.0), manipulability_every=10, capability_every=4, **CASES[case]
     )
-    fast = run_e5(cfg)
-    slow = run_e5(cfg, validated=True)
+
+
+@pytest.mark.parametrize("engine", ["python", "motion", "generated"])
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_fast_path_equals_validated_path(case, engine):
+    cfg = _config(case)
+    fast = run_e5(cfg, engine=engine)
+    if case not in _VALIDATED:  # one validated run per configuration (the same process)
+        _VALIDATED[case] = run_e5(cfg, validated=True)
+    slow = _VALIDATED[case]
     a, b = _log_arrays(fast), _log_arrays(slow)
     assert a.keys() == b.keys()
     for key in a:
@@ -51,6 +66,8 @@ def test_fast_path_equals_validated_path(case):
         assert np.all(np.isfinite(x)), key
         assert np.allclose(x, y, rtol=TOL, atol=TOL), (key, float(np.max(np.abs(x - y))))
     assert fast.messages == slow.messages and fast.bytes == slow.bytes
+    if case.startswith("shutdown"):  # the exchange is exercised: deficiencies are published
+        assert slow.messages > 0
     assert fast.notes == slow.notes
     # the run does something: the object moves and forces are transmitted
     assert np.max(np.abs(fast.velocity[:, :2])) > 1e-3

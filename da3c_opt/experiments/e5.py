@@ -35,7 +35,7 @@ from typing import Any
 import numpy as np
 
 from da3c_opt._validate import FloatArray
-from da3c_opt.errors import InvalidInputError
+from da3c_opt.errors import InvalidInputError, UnknownNameError
 from da3c_opt.experiments.e5_config import (
     CONTROL_MODES,
     E5Config,
@@ -82,20 +82,28 @@ def _robots_step(
     F_ref: FloatArray,
     shutdown: tuple[str | None, float],
     notes: list[str],
+    motion: Any = None,
 ) -> tuple[list[FloatArray], int]:
     """Step i at t [s] of every robot (the shutdown applied first): both phases of the
-    controllers. Returns the active robots' reference copies and the torque-limit excesses."""
+    controllers, the motion laws robot by robot or, given ``motion`` (a
+    :class:`~da3c_opt.bullet.compiled_step.CompiledMotion`), in one compiled call. Returns the
+    active robots' reference copies and the torque-limit excesses."""
     off_label, off_time = shutdown
-    refs = []
-    violations = 0
     for m in members:
         if m.active and t >= off_time and m.spec.label == off_label:
             m.switch_off()
             notes.append(f"t={t:.3f} s: robot {off_label} switched off")
         if not m.active:
             m.hold()
-            continue
-        ratio = m.step(i, t, obj, xdot_o, F_ref)
+    active = [m for m in members if m.active]
+    if motion is not None:
+        motion.step(active, i, t, obj, xdot_o, F_ref)
+        ratios = [motion.ratios[id(m)] for m in active]
+    else:
+        ratios = [m.step(i, t, obj, xdot_o, F_ref) for m in active]
+    refs = []
+    violations = 0
+    for m, ratio in zip(active, ratios, strict=True):
         refs.append(m._out.xdot_ref)
         if ratio > 1.0 and m.ct is not None:
             violations += 1
@@ -104,10 +112,32 @@ def _robots_step(
                     f"t={t:.3f} s: robot {m.spec.label} torque at "
                     f"{ratio:.3f} x tau_max (not clipped)"
                 )
-    for m in members:
-        if m.active:
+    if motion is None or motion.controllers is None:
+        for m in active:
             m.finish(t)
     return refs, violations
+
+
+def _engine(cfg: E5Config, members: list[Any], bus: Any, engine: str, validated: bool) -> Any:
+    """The :class:`~da3c_opt.bullet.compiled_step.CompiledMotion` of ``engine``: "motion" (the
+    motion laws compiled), "generated" (the controllers too), "auto" ("generated" on the fast
+    path with a C compiler); None for "python" (and "auto" on the validated path or without a
+    compiler). The controllers stay in Python where the generated step does not cover the
+    configuration (:func:`~da3c_opt.bullet.compiled_control.reason`)."""
+    from da3c_opt.bullet.compiled_control import CompiledControllers, reason
+    from da3c_opt.bullet.compiled_step import ENGINES, CompiledMotion
+    from da3c_opt.symbolic.codegen import find_compiler
+
+    if engine not in ENGINES:
+        raise UnknownNameError("engine", str(engine), ENGINES)
+    if engine != "auto" and engine != "python" and validated:
+        raise InvalidInputError("engine", "'python' or 'auto' with validated=True", engine)
+    if engine == "python" or validated or (engine == "auto" and find_compiler() is None):
+        return None
+    controllers = None
+    if engine != "motion" and reason(cfg) is None:
+        controllers = CompiledControllers(members, bus, cfg.world.dt)
+    return CompiledMotion(members, controllers)
 
 
 def _mean_reference(refs: list[FloatArray]) -> tuple[float, float, float]:
@@ -127,6 +157,7 @@ def run_e5(
     progress: bool = False,
     frame_callback: Callable[[Any, int], None] | None = None,
     validated: bool = False,
+    engine: str = "auto",
 ) -> E5Result:
     """Run experiment E5 and return its logs and metrics.
 
@@ -140,11 +171,20 @@ def run_e5(
             public methods, the coupling's ``apply``, ``object_state``) instead of their
             kernels: the reference the fast path is tested against (the same logs within
             1e-9, ``tests/test_e5_fast.py``), slower.
+        engine: ``"generated"``: the DA3C controllers with their deficiency exchange
+            (:mod:`da3c_opt.bullet.compiled_control`, the generated team engine's step) and
+            the motion laws (IK, computed torque, admittance:
+            :mod:`da3c_opt.bullet.compiled_step`) each in one generated-C call per step for
+            the team (the controllers in Python on a delayed bus); ``"motion"``: only the
+            motion laws compiled; ``"python"``: robot by robot in Python; ``"auto"``
+            (default): ``"generated"`` on the fast path when a C compiler is found, else
+            Python. The same logs within 1e-9 (``tests/test_e5_fast.py``).
 
     Raises:
         InvalidInputError / UnknownNameError: bad configuration (names the field);
         PyBulletMissingError: PyBullet is not installed (says how to install it).
     """
+    from da3c_opt.bullet.compiled_control import reason
     from da3c_opt.bullet.stack import RobotStack
     from da3c_opt.bullet.world import PyBulletWorld
     from da3c_opt.control.bus import CommunicationBus
@@ -186,6 +226,9 @@ def run_e5(
     with PyBulletWorld(cfg.world) as world:
         members = [RobotStack(s, cfg, world, bus, K, validated) for s in cfg.robots]
         world.robots = [m.pb for m in members]
+        stepper = _engine(cfg, members, bus, engine, validated)
+        if stepper is not None and stepper.controllers is None and engine == "generated":
+            notes.append(f"controllers in Python: {reason(cfg)}")
         for m in members:
             logs[m.spec.label] = m.attach_log(T)
         off_label, off_time = cfg.shutdown if cfg.shutdown is not None else (None, np.inf)
@@ -199,7 +242,7 @@ def run_e5(
             pos[i] = (obj.position[0], obj.position[1], obj.yaw)
             vel[i] = xdot_o
             refs, n_viol = _robots_step(
-                members, i, t, obj, xdot_o, F_refs[i], (off_label, off_time), notes
+                members, i, t, obj, xdot_o, F_refs[i], (off_label, off_time), notes, stepper
             )
             violations += n_viol
             vref[i] = _mean_reference(refs) if refs else V_des[i]
@@ -214,6 +257,8 @@ def run_e5(
                 frame_callback(world, i)
             if bar is not None:
                 bar.update(1)
+        if stepper is not None:
+            stepper.flush_logs()
         wall = time.perf_counter() - t0
         cpu = time.process_time() - c0
     if bar is not None:
@@ -300,9 +345,11 @@ def run_with_outputs(
     progress: bool = True,
     gif: bool = False,
     gif_fps: float = 10.0,
+    engine: str = "auto",
 ) -> tuple[E5Result, dict[str, str]]:
-    """Run E5, render a GIF when asked (one frame per 1/gif_fps s of simulated time, headless
-    TinyRenderer; slows the run), and write every output to ``out_dir``."""
+    """Run E5 (``engine``: :func:`run_e5`'s), render a GIF when asked (one frame per 1/gif_fps
+    s of simulated time, headless TinyRenderer; slows the run), and write every output to
+    ``out_dir``."""
     frames: list[Any] = []
     callback = None
     if gif:
@@ -321,7 +368,7 @@ def run_with_outputs(
                 r.update_proxy_visuals()
             frames.append(world.render(320, 240))
 
-    result = run_e5(config, progress=progress, frame_callback=callback)
+    result = run_e5(config, progress=progress, frame_callback=callback, engine=engine)
     return result, write_outputs(result, out_dir, frames or None)
 
 
