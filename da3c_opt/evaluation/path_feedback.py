@@ -85,6 +85,8 @@ class PathFeedback(TeamHooks):
     def __init__(self, gain: float, v_max: float = 0.05, rho: float = 0.9) -> None:
         if not gain >= 0.0:
             raise InvalidInputError("gain", "a non-negative position gain [1/s]", gain)
+        if not v_max > 0.0 or not 0.0 < rho <= 1.0:
+            raise InvalidInputError("gain", "v_max > 0 and 0 < rho <= 1", (v_max, rho))
         self.gain = float(gain)
         self.v_max = float(v_max)
         self.rho = float(rho)

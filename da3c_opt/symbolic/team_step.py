@@ -37,13 +37,14 @@ Layouts (all flat float vectors; matrices row-major):
 * state x: pose (3) [m, m, rad], ẋ_o (3) [m/s, m/s, rad/s], then per robot ẋ_o*_k (3),
   Θ_k (nz, 2), K_f,k (2, 3), then t_late [s] with a windowed leak; then the bus's delay line
   (:mod:`da3c_opt.symbolic.bus_step`);
-* per-step input u: F_t* (3) [N, N, N m], then the bus's keep flags (lossy bus), then t [s] with
-  a windowed leak;
+* per-step input u: F_t* (3) [N, N, N m], then the bus's keep flags (lossy bus), then x_des,
+  ẋ_des (4) with path feedback, then t [s] with a windowed leak;
 * parameters p (:class:`TeamStepLayout.param_slices`): dt [s], 1/m, 1/I, µ_l, µ_r of the true
   object, then per robot: on (0/1), F_max (2) [N], F_max − δ (2) [N], µ, 1/(1+µ), grasp r_k (2)
   [m] (object frame), A* (3, 3), B* (3, 3), P B̂_k (3, 2), P B* (3, 3), Γ diagonal (nz), Γ_f
   (2, 2), RBF centres (c, q), 1/(2σ²) (c), then the adaptation law's entries and the polytope's;
-  then the bus's propagators (``compensate``);
+  then the bus's propagators (``compensate``), then the path feedback's constants
+  (:mod:`da3c_opt.symbolic.path_feedback_step`: F_t* replaced by the shaped F_r);
 * per-step output y: pose (3), ẋ_o (3) at t_k, then per robot ẋ_o*_k at t_k (3), F_k (2), F̄_k
   (2), F_applied (2), ΔF_k (2), published (1), F_k·F_k (1) [N²].
 
@@ -74,6 +75,7 @@ from da3c_opt.symbolic.arm_step import (
     refresh_function,
 )
 from da3c_opt.symbolic.bus_step import bus_active, delivered_ages, exchange_step
+from da3c_opt.symbolic.path_feedback_step import shaped_reference
 from da3c_opt.symbolic.polytope_step import polytope_param_sizes, saturate_polytope
 
 D = 3  # planar state dimension (v_x, v_y, ω)
@@ -109,6 +111,8 @@ class TeamStepLayout:
     #: the arms' polytope saturation: each robot against its arm's force polygon of the step
     #: (:mod:`da3c_opt.symbolic.arm_polytope`; ``n_facets`` stays 0)
     arm_polytope: bool = False
+    #: position feedback into the reference input (:mod:`da3c_opt.symbolic.path_feedback_step`)
+    path_feedback: bool = False
 
     def __post_init__(self) -> None:
         from da3c_opt.symbolic.bus_step import USES
@@ -166,8 +170,10 @@ class TeamStepLayout:
         """Per-step input entries: F_t* (3), then the bus's keep flags (lossy bus), then t [s]
         with a windowed leak (the last entry)."""
         from da3c_opt.symbolic.bus_step import bus_input_size
+        from da3c_opt.symbolic.path_feedback_step import path_feedback_input_size
 
-        return D + bus_input_size(self) + (1 if self.adaptation.timed else 0)
+        n_pf = path_feedback_input_size(self)  # after the keep flags, before t
+        return D + bus_input_size(self) + n_pf + (1 if self.adaptation.timed else 0)
 
     @property
     def n_out(self) -> int:
@@ -203,8 +209,10 @@ class TeamStepLayout:
     @property
     def n_param(self) -> int:
         from da3c_opt.symbolic.bus_step import bus_param_size
+        from da3c_opt.symbolic.path_feedback_step import path_feedback_param_size
 
-        return 5 + self.n_robots * self.robot_params + arm_sizes(self)[1] + bus_param_size(self)
+        n = 5 + self.n_robots * self.robot_params + arm_sizes(self)[1] + bus_param_size(self)
+        return n + path_feedback_param_size(self)
 
     def param_slices(self, k: int) -> dict[str, slice]:
         """Slices of robot k's parameters in p (the first 5 entries: dt, 1/m, 1/I, µ_l, µ_r)."""
@@ -359,6 +367,8 @@ def build_step(layout: TeamStepLayout) -> ca.Function:
     dt, inv_m, inv_i, mu_l, mu_r = (p[i] for i in range(5))
     xo = [x[3 + i] for i in range(D)]
     F_ref = [u[i] for i in range(D)]
+    if layout.path_feedback:  # F_t* with position feedback (symbolic.path_feedback_step)
+        F_ref = shaped_reference(layout, F_ref, x, u, p)
 
     bus = None
     ages: list[Any] = [None] * K
@@ -490,6 +500,8 @@ def build_chunk(layout: TeamStepLayout, n: int) -> ca.Function:
         name += f"_bus{layout.bus_lag}{'l' if layout.bus_lossy else ''}_{layout.bus_use}"
     if layout.arm_models:
         name += "_arms" + ("_poly" if layout.arm_polytope else "")
+    if layout.path_feedback:
+        name += "_pf"
     return ca.Function(
         name + layout.adaptation.tag,
         [x0, U, p, n_used],

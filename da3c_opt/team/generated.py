@@ -159,11 +159,13 @@ def simulate_generated(
     engine: str = "generated",
     chunk: int = DEFAULT_CHUNK,
     optimise: bool = False,
+    path_feedback: Any = None,
 ) -> TeamRun:
     """Run one scenario variant on the generated path; the same :class:`~da3c_opt.team.logs.
     TeamRun` as the Python path (module docstring). ``duration`` [s] is already validated by
     :func:`da3c_opt.team.loop.simulate`, which calls this; ``optimise``: arms only, the
-    null-space manipulability optimisation on.
+    null-space manipulability optimisation on; ``path_feedback``: a
+    :class:`~da3c_opt.evaluation.path_feedback.PathFeedback` the engine takes over (or ``None``).
 
     Raises:
         InvalidInputError: ``engine`` not ``"generated"``/``"casadi"``, ``chunk`` not a
@@ -190,10 +192,10 @@ def simulate_generated(
     why = _config_reason(setup.controllers[0].config)
     if why is not None:
         raise InvalidInputError("engine", f"'python' for this run ({why})", engine)
-    return run_generated(setup, engine == "generated", chunk, progress)
+    return run_generated(setup, engine == "generated", chunk, progress, path_feedback=path_feedback)
 
 
-def _layout(setup: TeamSetup) -> Any:
+def _layout(setup: TeamSetup, path_feedback: bool = False) -> Any:
     from da3c_opt.symbolic.team_step import TeamStepLayout
     from da3c_opt.team.generated_arms import arm_layout_fields
 
@@ -216,6 +218,7 @@ def _layout(setup: TeamSetup) -> Any:
         bus_lossy=fields["bus_lossy"],
         bus_use=fields["bus_use"],
         **arm_layout_fields(setup),
+        path_feedback=path_feedback,
     )
 
 
@@ -244,13 +247,14 @@ def _initial_state(setup: TeamSetup, layout: Any, x_in: FloatArray, p_in: FloatA
 def _bus_inputs(setup: TeamSetup, layout: Any, p_in: FloatArray) -> LinkInputs | None:
     """The bus's parameters (``"late"`` propagators) into p; its per-step inputs (lossy)."""
     from da3c_opt.symbolic.bus_step import bus_param_size
+    from da3c_opt.symbolic.path_feedback_step import path_feedback_param_size
 
     if bus_param_size(layout):
         fields, _ = bus_fields(
             setup.scenario, setup.aware, _bus_spec(setup), (setup.N - 1) * setup.dt
         )
         assert fields is not None
-        off = layout.n_param - bus_param_size(layout)
+        off = layout.n_param - bus_param_size(layout) - path_feedback_param_size(layout)
         fill_params(setup.controllers, fields["n"], setup.dt, p_in, off)
     return LinkInputs(setup.bus, setup.scenario.n_robots) if layout.bus_lossy else None
 
@@ -340,16 +344,19 @@ def run_generated(
     chunk: int = DEFAULT_CHUNK,
     progress: bool = False,
     final_state: list[FloatArray] | None = None,
+    path_feedback: Any = None,
 ) -> TeamRun:
     """Run ``setup`` (one the generated path covers: :func:`applicable`) in chunks of
     ``chunk`` steps of the compiled (or interpreted) chunk function; the logs. The final state
-    vector (the layout's x: object, references, gains, bus) is appended to ``final_state``."""
+    vector (the layout's x: object, references, gains, bus) is appended to ``final_state``.
+    ``path_feedback``: a :class:`~da3c_opt.evaluation.path_feedback.PathFeedback` (K_p > 0) run
+    in the step (:mod:`da3c_opt.team.generated_path_feedback`), or ``None``."""
     from da3c_opt.control.bus import DeficiencyMessage
     from da3c_opt.symbolic.team_step import ROBOT_OUT
 
     sc = setup.scenario
     N, K, names = setup.N, sc.n_robots, setup.names
-    layout = _layout(setup)
+    layout = _layout(setup, path_feedback is not None)
     ev = _Evaluator.of(chunk_function(layout, chunk, compiled))
     x_in, U_in, p_in, n_in = ev.ins
     x_out, Y_out = ev.outs
@@ -357,6 +364,10 @@ def run_generated(
     _initial_state(setup, layout, x_in, p_in)
     U = U_in.reshape(chunk, layout.n_input)  # column-major (nu, n) = row-major (n, nu)
     links = _bus_inputs(setup, layout, p_in)
+    if path_feedback is not None:
+        from da3c_opt.team import generated_path_feedback as gpf
+
+        gpf.fill_params(path_feedback, setup, layout, p_in)
     arm_logs = None
     if setup.arms is not None:
         from da3c_opt.team.generated_arms import ArmLogs, arm_initial_state
@@ -390,6 +401,8 @@ def run_generated(
         step_inputs(layout.adaptation, U, setup.ref.F_ref[k : k + n], k, setup.dt)
         if links is not None:
             links.fill(U[:, 3 : 3 + K * K], n)
+        if path_feedback is not None:
+            gpf.fill_inputs(setup, layout, U, k, n)
         n_in[0] = float(n)
         ev.trigger()
         Yn = Y[:n]

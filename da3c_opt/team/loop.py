@@ -44,6 +44,7 @@ from da3c_opt.team.generated import (
     run_generated,
     simulate_generated,
 )
+from da3c_opt.team.generated_path_feedback import split_hooks
 from da3c_opt.team.logs import TeamLogs, TeamRun, apply_due_events
 from da3c_opt.team.scenario import BusSpec, Scenario
 from da3c_opt.team.setup import TeamSetup, build_setup, check_duration
@@ -312,16 +313,19 @@ def simulate(
             :mod:`da3c_opt.team.generated`; raises for runs it does not cover) or ``"casadi"``
             (the same, interpreted).
         hooks: extra :class:`TeamHooks` (e.g. a reference-input shaper); only the Python loop
-            runs them (``"auto"`` then picks it, ``"generated"`` raises).
+            runs them (``"auto"`` then picks it, ``"generated"`` raises), except one
+            :class:`~da3c_opt.evaluation.path_feedback.PathFeedback` alone, which the generated
+            engine runs too (:mod:`da3c_opt.team.generated_path_feedback`).
     """
     dur = check_duration(sc, duration)
     if engine not in ENGINES:
         raise InvalidInputError("engine", f"one of {ENGINES}", engine)
-    if hooks and engine not in ("python", "auto"):
+    pf, other_hooks = split_hooks(hooks)  # the engine runs one path feedback itself
+    if other_hooks and engine not in ("python", "auto"):
         raise InvalidInputError("engine", "'python' or 'auto' with hooks", engine)
     reason, setup = None, None
     if engine == "auto":
-        reason = "hooks (only the Python loop runs them)" if hooks else None
+        reason = "hooks (only the Python loop runs them)" if other_hooks else None
         reason = reason or applicable(sc, aware, saturation, bus, dur)
         if reason is None:  # the setup either engine runs, built once
             setup = _setup(sc, variant, dur, aware, saturation, bus, optimise)
@@ -329,11 +333,20 @@ def simulate(
         engine = "generated" if reason is None else "python"
         _LOG.info("%s %s: engine %s%s", sc.name, variant, engine, f" ({reason})" * bool(reason))
         if setup is not None and reason is None:
-            r = run_generated(setup, True, DEFAULT_CHUNK, progress)
+            r = run_generated(setup, True, DEFAULT_CHUNK, progress, path_feedback=pf)
             return dataclasses.replace(r, engine=engine)
     if engine != "python":
         r = simulate_generated(
-            sc, variant, aware, saturation, bus, dur, progress, engine, optimise=optimise
+            sc,
+            variant,
+            aware,
+            saturation,
+            bus,
+            dur,
+            progress,
+            engine,
+            optimise=optimise,
+            path_feedback=pf,
         )
     else:
         setup = setup or _setup(sc, variant, dur, aware, saturation, bus, optimise)
