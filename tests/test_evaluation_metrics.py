@@ -146,3 +146,37 @@ def test_heatmap_grid_from_table(tmp_path) -> None:
         grid(rows, "nope", "f", ("a_x",))
     png = heatmaps(p, "g", "f", tmp_path / "h.png")
     assert png.stat().st_size > 1000
+
+
+def test_heatmap_optimality_ratio_over_the_binding_axes(tmp_path) -> None:
+    """An axis the oracle tracks exactly (deviation 0: the limit never binds) has no ratio: the
+    cell is the other axis's ratio, "n/a" when neither binds; diverged runs say which."""
+    from da3c_opt.evaluation.figures import grid, heatmaps, read_rows
+
+    p = tmp_path / "results.csv"
+    head = "status,error,param.g,param.f,metric.dev_oracle_x,metric.dev_oracle_y,"
+    head += "metric.ratio_aware_x,metric.ratio_aware_y\n"
+    body = "ok,,1.0,load,0.0,0.002,4884.7,3.5\n"  # x exact: y's ratio only
+    body += "ok,,1.0,viscous,0.001,0.002,2.0,3.0\n"  # both bind: their mean
+    body += "ok,,10.0,load,0.0,0.0,7.0,9.0\n"  # neither binds: n/a
+    body += "failed,DivergenceError: agnostic: adaptive gains at t = 2 s: ...,10.0,viscous,,,,\n"
+    rest = (
+        "ratio_agnostic_x",
+        "ratio_agnostic_y",
+        "agnostic_over_aware_x",
+        "agnostic_over_aware_y",
+    )
+    head = head[:-1] + "".join(f",metric.{c}" for c in rest) + "\n"
+    body = "".join(
+        line + (",1.0" * 4 if line.startswith("ok") else ",,,,") + "\n"
+        for line in body.splitlines()
+    )
+    p.write_text(head + body)
+    notes: dict = {}
+    rl, cl, val = grid(
+        read_rows(p, ok_only=False), "g", "f", ("ratio_aware_x", "ratio_aware_y"), notes
+    )
+    assert rl == ["1", "10"] and cl == ["load", "viscous"]
+    assert val[0, 0] == 3.5 and val[0, 1] == 2.5
+    assert np.isnan(val[1]).all() and notes == {(1, 0): "n/a", (1, 1): "div. ag"}
+    assert heatmaps(p, "g", "f", tmp_path / "h.png").stat().st_size > 1000

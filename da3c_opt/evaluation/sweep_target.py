@@ -13,6 +13,8 @@ drop           bus drop probability
 duration       simulated time [s]
 engine         simulator engine (``auto``: generated code where it applies)
 optimise       E3 only: ``"with"`` / ``"without"`` null-space manipulability optimisation
+path_feedback  K_p [1/s] of the position feedback into the reference input of both controllers
+               (:class:`~da3c_opt.evaluation.path_feedback.PathFeedback`; 0: off, the paper)
 ============== ===============================================================
 
 E3's limits come from the arms' postures, so its oracle is solved on the aware run's own logged
@@ -68,25 +70,51 @@ def _scenario(name: str, config: dict[str, Any], seed: int) -> Any:
 _ORACLES: dict[tuple[str, str, float], dict[str, Any]] = {}
 
 
+def _oracle_abs(sc: Any, run: Any) -> dict[str, Any]:
+    """The oracle's metrics on ``run``'s limits and samples, solved for the mean |deviation|
+    only (the LP: the one objective the sweep's metrics use; no QP)."""
+    from da3c_opt.evaluation.metrics import controller_metrics
+    from da3c_opt.evaluation.oracle import oracle_for_run
+
+    return controller_metrics(oracle_for_run(sc, run, "abs"))
+
+
 def run_eval(name: str, config: dict[str, Any], seed: int) -> dict[str, float]:
-    """One cell: aware, agnostic and the oracle on the configured scenario."""
-    from da3c_opt.evaluation.compare import oracle_metrics
+    """One cell: aware, agnostic and the oracle on the configured scenario.
+
+    Raises:
+        DivergenceError: a controller's gains diverged; names every controller that did (both
+            are run) and the earliest time [s].
+    """
+    from da3c_opt.errors import DivergenceError
     from da3c_opt.evaluation.metrics import controller_metrics
     from da3c_opt.team.loop import simulate
 
     sc = _scenario(name, config, seed)
     eng = str(config["engine"])
-    opt = {"optimise": config["optimise"] == "with"} if sc.arms is not None else {}
-    runs = {
-        c: simulate(sc, c, aware=c == "aware", engine=eng, **opt) for c in ("aware", "agnostic")
-    }
+    opt: dict[str, Any] = {"optimise": config["optimise"] == "with"} if sc.arms is not None else {}
+    kp = float(config["path_feedback"])
+    if kp > 0.0:
+        from da3c_opt.evaluation.path_feedback import PathFeedback
+
+        opt["hooks"] = [PathFeedback(kp)]
+    runs, failed = {}, []
+    for c in ("aware", "agnostic"):  # both run, so a failed row says which diverged
+        try:
+            runs[c] = simulate(sc, c, aware=c == "aware", engine=eng, **opt)
+        except DivergenceError as exc:
+            failed.append((c, exc))
+    if failed:
+        names = " and ".join(c for c, _ in failed)
+        detail = "; ".join(f"{c}: {e}" for c, e in failed)
+        raise DivergenceError(names, "adaptive gains", min(e.t for _, e in failed), detail)
     table = {c: controller_metrics(r) for c, r in runs.items()}
     if sc.arms is not None:  # limits depend on the run: no cache
-        table["oracle"] = oracle_metrics(sc, runs["aware"])
+        table["oracle"] = _oracle_abs(sc, runs["aware"])
     else:
         key = (name, str(config["friction_model"]), float(config["duration"]))
         if key not in _ORACLES:
-            _ORACLES[key] = oracle_metrics(sc, runs["aware"])
+            _ORACLES[key] = _oracle_abs(sc, runs["aware"])
         table["oracle"] = _ORACLES[key]
     out: dict[str, float] = {}
     for c in ("aware", "agnostic", "oracle"):
@@ -120,6 +148,7 @@ def eval_target(name: str) -> SweepTarget:
         "drop": Param(float, low=0.0, high=0.999, doc="bus drop probability"),
         "duration": Param(float, low=0.0, low_open=True, unit="s", doc="simulated time"),
         "engine": Param(str, choices=("auto", "python", "generated"), doc="simulator engine"),
+        "path_feedback": Param(float, low=0.0, unit="1/s", doc="position feedback gain K_p"),
     }
     defaults: dict[str, Any] = {
         "gamma_scale": 0.0,
@@ -128,6 +157,7 @@ def eval_target(name: str) -> SweepTarget:
         "drop": 0.0,
         "duration": {"e2": 60.0, "e3": 36.0}.get(name, 90.0),
         "engine": "auto",
+        "path_feedback": 0.0,
     }
     if name == "e3":
         params["optimise"] = Param(
