@@ -130,7 +130,7 @@ def test_heatmap_grid_from_table(tmp_path) -> None:
     cols = [c for pair in PANELS.values() for c in pair]
     extra = ",".join(f"metric.{c}" for c in cols)
     fill = ",".join("1.5" for _ in cols)
-    head = f"status,param.g,param.f,metric.a_x,metric.a_y,{extra}\n"
+    head = f"status,param.gamma_scale,param.f,metric.a_x,metric.a_y,{extra}\n"
     body = "".join(
         f"{r},{fill}\n" for r in ("ok,1.0,load,1,3", "ok,0.0,load,5,5", "ok,1.0,viscous,2,2")
     )
@@ -138,13 +138,13 @@ def test_heatmap_grid_from_table(tmp_path) -> None:
     p.write_text(head + body)
     rows = read_rows(p)
     assert len(rows) == 3
-    rl, cl, val = grid(rows, "g", "f", ("a_x", "a_y"))
+    rl, cl, val = grid(rows, "gamma_scale", "f", ("a_x", "a_y"))
     assert rl == ["1", "tuned"] and cl == ["load", "viscous"]  # the tuned gains (0) last
     np.testing.assert_array_equal(val[0], [2.0, 2.0])
     assert val[1, 0] == 5.0 and np.isnan(val[1, 1])
     with pytest.raises(InvalidInputError, match="row_param"):
         grid(rows, "nope", "f", ("a_x",))
-    png = heatmaps(p, "g", "f", tmp_path / "h.png")
+    png = heatmaps(p, "gamma_scale", "f", tmp_path / "h.png")
     assert png.stat().st_size > 1000
 
 
@@ -180,3 +180,6 @@ def test_heatmap_optimality_ratio_over_the_binding_axes(tmp_path) -> None:
     assert val[0, 0] == 3.5 and val[0, 1] == 2.5
     assert np.isnan(val[1]).all() and notes == {(1, 0): "n/a", (1, 1): "div. ag"}
     assert heatmaps(p, "g", "f", tmp_path / "h.png").stat().st_size > 1000
+    # 0 means "the tuned gains" only on the gain axis (a 0 s delay is a delay)
+    rows = [{"param.delay": d, "param.f": "load", "metric.a": "1"} for d in ("0.1", "0.0")]
+    assert grid(rows, "delay", "f", ("a",))[0] == ["0", "0.1"]

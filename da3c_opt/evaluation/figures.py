@@ -64,12 +64,16 @@ def _note(r: dict[str, Any], columns: tuple[str, ...]) -> str:
     return "div." if tag is None else f"div. {tag}"
 
 
-def _label(v: str) -> str:
+#: the parameter whose value 0 means "the scenario's own (tuned) gains": labelled and sorted last
+TUNED_ZERO = "gamma_scale"
+
+
+def _label(v: str, param: str = "") -> str:
     try:
         x = float(v)
     except ValueError:
         return v
-    return "tuned" if x == 0.0 else f"{x:g}"
+    return "tuned" if x == 0.0 and param == TUNED_ZERO else f"{x:g}"
 
 
 def grid(
@@ -88,7 +92,7 @@ def grid(
         )
 
     def order(key: str) -> list[str]:
-        vals = sorted({r[key] for r in rows}, key=lambda v: (_sortable(v), v))
+        vals = sorted({r[key] for r in rows}, key=lambda v: (_sortable(v, key[6:]), v))
         return vals
 
     rv, cv = order(rk), order(ck)
@@ -101,15 +105,15 @@ def grid(
                 notes[ij] = _note(r, columns)
             continue
         out[ij] = v
-    return [_label(v) for v in rv], [_label(v) for v in cv], out
+    return [_label(v, row_param) for v in rv], [_label(v, col_param) for v in cv], out
 
 
-def _sortable(v: str) -> float:
+def _sortable(v: str, param: str) -> float:
     try:
         x = float(v)
     except ValueError:
         return 0.0
-    return np.inf if x == 0.0 else x  # "tuned" (0) last
+    return np.inf if x == 0.0 and param == TUNED_ZERO else x  # "tuned" (0) last
 
 
 def heatmaps(
@@ -132,7 +136,7 @@ def heatmaps(
     rows = read_rows(csv_path, ok_only=False)
     for k, v in (where or {}).items():
         rows = [r for r in rows if r.get(f"param.{k}") == v]
-    fig, axes = plt.subplots(1, len(PANELS), figsize=(4.2 * len(PANELS), 0.45 * 12 + 1.5))
+    fig, axes = plt.subplots(1, len(PANELS), figsize=(5.0 * len(PANELS), 0.45 * 12 + 1.5))
     for ax, (title, cols) in zip(axes, PANELS.items(), strict=True):
         notes: dict[tuple[int, int], str] = {}
         rl, cl, val = grid(rows, row_param, col_param, cols, notes)
@@ -144,8 +148,13 @@ def heatmaps(
         ax.set_xlabel(col_param)
         ax.set_ylabel(row_param)
         ax.set_title(
-            title
-            + ("" if not where else f" ({', '.join(f'{k}={_label(v)}' for k, v in where.items())})")
+            fontsize=9,
+            label=title
+            + (
+                ""
+                if not where
+                else "\n" + ", ".join(f"{k}={_label(v, k)}" for k, v in where.items())
+            ),
         )
         for i in range(val.shape[0]):
             for j in range(val.shape[1]):
