@@ -156,3 +156,46 @@ def test_preset_path_feedback_reaches_the_cli_unless_overridden() -> None:
     assert [h.gain for h in kw["hooks"]] == [0.5]
     _, _, kw = team_inputs(ns("e2", "tuned", None), "e2")
     assert "hooks" not in kw
+
+
+def test_sweep_target_path_feedback_reaches_both_controllers(monkeypatch) -> None:
+    import da3c_opt.evaluation.sweep_target  # noqa: F401  (registers the targets)
+    from da3c_opt.evaluation.path_feedback import PathFeedback
+    from da3c_opt.sweep.targets import get_target
+    from da3c_opt.team import loop
+
+    seen = []
+    real = loop.simulate
+
+    def spy(sc, variant, **kw):
+        seen.append((variant, [(type(h), h.gain) for h in kw.get("hooks", ())]))
+        return real(sc, variant, **kw)
+
+    monkeypatch.setattr(loop, "simulate", spy)
+    t = get_target("eval_e2")
+    cfg = dict(t.defaults, duration=0.2, path_feedback=0.5, engine="python")
+    t.run(cfg, 1)
+    assert seen == [(c, [(PathFeedback, 0.5)]) for c in ("aware", "agnostic")]
+    seen.clear()
+    t.run(dict(cfg, path_feedback=0.0), 1)
+    assert seen == [("aware", []), ("agnostic", [])]
+
+
+def test_sweep_target_names_the_controller_that_diverged(monkeypatch) -> None:
+    import da3c_opt.evaluation.sweep_target  # noqa: F401
+    from da3c_opt.errors import DivergenceError
+    from da3c_opt.sweep.targets import get_target
+    from da3c_opt.team import loop
+
+    def diverging(sc, variant, **kw):
+        if variant == "agnostic":
+            raise DivergenceError("A", "nominal force", 1.5, "beyond 1000 x F_max")
+        return real(sc, variant, **kw)
+
+    real = loop.simulate
+    monkeypatch.setattr(loop, "simulate", diverging)
+    t = get_target("eval_e2")
+    with pytest.raises(DivergenceError) as exc:
+        t.run(dict(t.defaults, duration=0.2, engine="python"), 1)
+    assert exc.value.robot == "agnostic" and exc.value.t == 1.5
+    assert str(exc.value).startswith("agnostic: ") and "A: nominal force" in str(exc.value)
