@@ -68,15 +68,17 @@ def test_hook_in_the_team_loop_brings_da3c_back_towards_the_path() -> None:
     fully catch up by 12 s); a zero gain leaves every log unchanged."""
     from da3c_opt.evaluation.metrics import controller_metrics
     from da3c_opt.evaluation.path_feedback import PathFeedback
-    from da3c_opt.team.loop import simulate
+    from da3c_opt.team.loop import TeamHooks, simulate
 
     sc = _e4_short()
-    off = simulate(sc, "aware", aware=True, engine="python")  # as the hooked runs
-    zero = simulate(sc, "aware", aware=True, hooks=[PathFeedback(0.0)])
+    off = simulate(sc, "aware", aware=True, engine="python")
+    zero = simulate(sc, "aware", aware=True, engine="python", hooks=[PathFeedback(0.0)])
     np.testing.assert_array_equal(off.xdot, zero.xdot)
-    on = simulate(sc, "aware", aware=True, hooks=[PathFeedback(2.0)])
+    on = simulate(sc, "aware", aware=True, engine="python", hooks=[PathFeedback(2.0)])
     p_off = controller_metrics(off)["path_error"]["final"]
     p_on = controller_metrics(on)["path_error"]["final"]
     assert p_on <= 0.6 * p_off
+    # the generated engine runs one path feedback (tests/test_generated_path_feedback.py), not
+    # other hooks
     with pytest.raises(InvalidInputError, match="engine"):
-        simulate(sc, "aware", engine="generated", hooks=[PathFeedback(2.0)])
+        simulate(sc, "aware", engine="generated", hooks=[PathFeedback(2.0), TeamHooks()])
