@@ -140,8 +140,7 @@ def heatmaps(
     for ax, (title, cols) in zip(axes, PANELS.items(), strict=True):
         notes: dict[tuple[int, int], str] = {}
         rl, cl, val = grid(rows, row_param, col_param, cols, notes)
-        cmap = matplotlib.colormaps["viridis"].copy()
-        cmap.set_bad("lightgrey")
+        cmap = matplotlib.colormaps["viridis"].with_extremes(bad="lightgrey")
         im = ax.imshow(np.ma.masked_invalid(val), aspect="auto", cmap=cmap, origin="lower")
         ax.set_xticks(range(len(cl)), cl)
         ax.set_yticks(range(len(rl)), rl)
