@@ -125,14 +125,9 @@ def generate_source(functions: list[Any], name: str) -> str:
     cg = ca.CodeGenerator(f"{name}.c", {"with_header": False, "mex": False})
     for f in functions:
         cg.add(f)
-    with tempfile.TemporaryDirectory() as tmp:
-        cwd = os.getcwd()
-        try:
-            os.chdir(tmp)
-            cg.generate()
-            return (Path(tmp) / f"{name}.c").read_text()
-        finally:
-            os.chdir(cwd)
+    with tempfile.TemporaryDirectory() as tmp:  # generate() writes PREFIX + name, no chdir
+        cg.generate(tmp + os.sep)
+        return (Path(tmp) / f"{name}.c").read_text()
 
 
 def _sha256(data: bytes) -> str:

@@ -116,13 +116,14 @@ def chunk_function(layout: Any, n: int, generated: bool) -> Any:
     key = (layout, n, generated)
     f = _CHUNKS.get(key)
     if f is None:
-        from da3c_opt.symbolic.team_step import build_chunk
+        if generated:  # a cached library is found by its layout, with no graph built
+            from da3c_opt.symbolic.step_cache import compiled_chunk
 
-        f = build_chunk(layout, n)
-        if generated:
-            from da3c_opt.symbolic.codegen import compile_function
+            f = compiled_chunk(layout, n)
+        else:
+            from da3c_opt.symbolic.team_step import build_chunk
 
-            f = compile_function(f)
+            f = build_chunk(layout, n)
         _CHUNKS[key] = f
     return f
 
