@@ -20,7 +20,7 @@ import pytest
 
 from da3c_opt.control.bus import CommunicationBus, DeficiencyMessage
 from da3c_opt.errors import InvalidInputError
-from da3c_opt.symbolic.bus_step import exchange_step
+from da3c_opt.symbolic.bus_step import exchange_step, line_advance, line_view
 from da3c_opt.symbolic.team_step import TeamStepLayout
 from da3c_opt.team import generated as fast_team
 from da3c_opt.team.generated_bus import delivery_lag, message_use
@@ -168,12 +168,12 @@ def test_exposed_bus_quantities_match_the_bus():
     own = ca.SX.sym("own", K, 3)
     robots = [{"on": on[k], "sat": sat[k], "own": [own[k, i] for i in range(3)]} for k in range(K)]
     F_ref = [u[i] for i in range(3)]
-    ex = exchange_step(layout, robots, F_ref, x, u, par, (0, 3, 1))
+    ex = exchange_step(layout, robots, F_ref, line_view(layout, x, 0), u, par, (0, 3, 1))
     f = ca.Function(
         "bus",
         [x, u, par, on, sat, own],
         [
-            ca.vertcat(*ex.line_next),
+            line_advance(layout, x, ca.vertcat(*ex.line_next), 0),
             ca.vertcat(*ex.received),
             ca.vertcat(*ex.late),
             ca.vertcat(*ex.age),

@@ -13,7 +13,10 @@ rounding rule t_pub + delay <= t + 1e-9 gives the same L for every step of the r
   (:meth:`~da3c_opt.control.bus.CommunicationBus.link_draws`); the delay line carries each
   message's per-receiver fate;
 * the delay line (state, after the robots' states) holds L slots, slot j the messages published
-  j + 1 steps ago: per sender w_s (3) and its delivery flags (K per receiver when lossy, else 1);
+  j + 1 steps ago: per sender w_s (3) and its delivery flags (K per receiver when lossy, else 1).
+  The step function sees only the slot it delivers (:func:`line_view`) and returns its fresh
+  messages in that place; the chunk shifts the other L − 1 slots as one block
+  (:func:`line_advance`), so the step's expression and C do not grow with L;
 * how a delivered message enters receiver r's copy of the modified reference model
   (``eqn:modified reference model``), ``bus_use`` (constant over the run, decided in Python from
   the message age L dt and the receiver's :class:`~da3c_opt.control.message_age.MessagePolicy`):
@@ -56,6 +59,35 @@ def bus_state_size(layout: Any) -> int:
     return layout.bus_lag * layout.n_robots * (D + _flags_per_sender(layout))
 
 
+def bus_view_size(layout: Any) -> int:
+    """Entries of the delay line in the step function's state: the one slot delivered in the
+    step (:func:`line_view`; 0 without delay)."""
+    return layout.n_robots * (D + _flags_per_sender(layout)) if layout.bus_lag > 0 else 0
+
+
+def line_view(layout: Any, x: Any, xo: int) -> Any:
+    """The step function's state from the chunk's state ``x`` (CasADi, the delay line of L
+    slots at ``x[xo]``, newest first): the line replaced by its oldest slot, the one delivered
+    in this step. The step sees one slot whatever L, so its expression (and the C compiled
+    from it) does not grow with the delay; the chunk moves the line as a block
+    (:func:`line_advance`)."""
+    L = layout.bus_lag
+    if L == 0:
+        return x
+    per = bus_view_size(layout)
+    return ca.vertcat(x[:xo], x[xo + (L - 1) * per : xo + L * per], x[xo + L * per :])
+
+
+def line_advance(layout: Any, x: Any, x_step: Any, xo: int) -> Any:
+    """The chunk's next state: the step function's next state ``x_step`` (whose line slot is
+    the step's fresh messages) with the line's L − 1 newest slots of ``x`` after that slot."""
+    L = layout.bus_lag
+    if L == 0:
+        return x_step
+    per = bus_view_size(layout)
+    return ca.vertcat(x_step[: xo + per], x[xo : xo + (L - 1) * per], x_step[xo + per :])
+
+
 def bus_input_size(layout: Any) -> int:
     """Per-step input entries of the bus (the keep flags of a lossy bus)."""
     return layout.n_robots * layout.n_robots if layout.bus_lossy else 0
@@ -96,12 +128,11 @@ def _sum(values: Sequence[Any]) -> Any:
 
 
 def _arriving(layout: Any, x: Any, xo: int) -> list[list[Any]]:
-    """Per sender, the slot of the delay line (starting at x[xo]) delivered in this step: the
-    messages published L steps ago (wrench (3), then the delivery flags); L >= 1."""
-    K, L = layout.n_robots, layout.bus_lag
+    """Per sender, the slot of the delay line delivered in this step (the step's view of the
+    line at x[xo], :func:`line_view`): the messages published L steps ago (wrench (3), then the
+    delivery flags); L >= 1."""
     per = D + _flags_per_sender(layout)
-    oldest = xo + (L - 1) * K * per
-    return [[x[oldest + s * per + i] for i in range(per)] for s in range(K)]
+    return [[x[xo + s * per + i] for i in range(per)] for s in range(layout.n_robots)]
 
 
 def _present(layout: Any, arriving: list[list[Any]], r: int) -> tuple[list[int], list[Any]]:
@@ -148,7 +179,6 @@ def exchange_step(
         offsets: where the delay line starts in x, the keep flags in u, the propagators in p.
     """
     K, L = layout.n_robots, layout.bus_lag
-    nfl = _flags_per_sender(layout)
     xo, uo, po = offsets
     dt = p[0]
     zero = ca.SX(0.0)
@@ -159,14 +189,12 @@ def exchange_step(
     else:
         fresh_flags = [[sent[s]] for s in range(K)]
     fresh = [[*robots[s]["own"], *fresh_flags[s]] for s in range(K)]
-    per = D + nfl
     if L == 0:
         arriving = fresh
         line_next: list[Any] = []
     else:
         arriving = _arriving(layout, x, xo)
-        line_next = [v for s in range(K) for v in fresh[s]]
-        line_next += [x[xo + i] for i in range((L - 1) * K * per)]
+        line_next = [v for s in range(K) for v in fresh[s]]  # the chunk shifts the rest
     out = BusExchange([], [], [], [], [], line_next)
     ages = delivered_ages(layout, x, p, xo)  # the ages the gain updates read (build_step)
     for r in range(K):
@@ -208,5 +236,8 @@ __all__ = [
     "bus_input_size",
     "bus_param_size",
     "bus_state_size",
+    "bus_view_size",
     "exchange_step",
+    "line_advance",
+    "line_view",
 ]

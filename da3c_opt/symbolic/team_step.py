@@ -73,7 +73,13 @@ from da3c_opt.symbolic.arm_step import (
     check_arm_layout,
     refresh_function,
 )
-from da3c_opt.symbolic.bus_step import bus_active, delivered_ages, exchange_step
+from da3c_opt.symbolic.bus_step import (
+    bus_active,
+    delivered_ages,
+    exchange_step,
+    line_advance,
+    line_view,
+)
 from da3c_opt.symbolic.polytope_step import polytope_param_sizes, saturate_polytope
 
 D = 3  # planar state dimension (v_x, v_y, ω)
@@ -160,6 +166,19 @@ class TeamStepLayout:
         from da3c_opt.symbolic.bus_step import bus_state_size
 
         return 6 + self.n_robots * self.robot_state + arm_sizes(self)[0] + bus_state_size(self)
+
+    @property
+    def line_offset(self) -> int:
+        """Where the bus's delay line starts in x (after the robots' and the arms' states)."""
+        return 6 + self.n_robots * self.robot_state + arm_sizes(self)[0]
+
+    @property
+    def step_state(self) -> int:
+        """Entries of the step function's state: x with the delay line seen as the one slot
+        delivered in the step (:func:`da3c_opt.symbolic.bus_step.line_view`)."""
+        from da3c_opt.symbolic.bus_step import bus_state_size, bus_view_size
+
+        return self.n_state - bus_state_size(self) + bus_view_size(self)
 
     @property
     def n_input(self) -> int:
@@ -351,9 +370,10 @@ def _robot_step(
 
 
 def build_step(layout: TeamStepLayout) -> ca.Function:
-    """The one-step function ``team_step(x, u, p) -> (x_next, y)`` (module docstring)."""
+    """The one-step function ``team_step(x, u, p) -> (x_next, y)`` (module docstring; x and
+    x_next hold one slot of the bus's delay line: :attr:`TeamStepLayout.step_state`)."""
     K = layout.n_robots
-    x = ca.SX.sym("x", layout.n_state)
+    x = ca.SX.sym("x", layout.step_state)
     u = ca.SX.sym("u", layout.n_input)
     p = ca.SX.sym("p", layout.n_param)
     dt, inv_m, inv_i, mu_l, mu_r = (p[i] for i in range(5))
@@ -363,8 +383,8 @@ def build_step(layout: TeamStepLayout) -> ca.Function:
     bus = None
     ages: list[Any] = [None] * K
     if bus_active(layout):  # lossy / delayed bus, message ages (symbolic.bus_step)
-        n_arm_x, n_arm_p, _ = arm_sizes(layout)  # the delay line and propagators follow the arms'
-        n_x = 6 + K * layout.robot_state + n_arm_x
+        n_arm_p = arm_sizes(layout)[1]  # the delay line and propagators follow the arms'
+        n_x = layout.line_offset
         offsets = (n_x, D, 5 + K * layout.robot_params + n_arm_p)
         ages = delivered_ages(layout, x, p, n_x)  # known before the gain update (line state)
     t = u[layout.n_input - 1] if layout.adaptation.timed else None
@@ -470,7 +490,8 @@ def build_chunk(layout: TeamStepLayout, n: int) -> ca.Function:
     if layout.arm_optimise:  # the arms' null-space term, on steps with s mod P = 0 only
         s_at = arm_state_slices(layout, 0)["s"].start
         xs = refresh_function(layout)(ca.fmod(x[s_at], layout.arm_period), x, p1)
-    x_next, y1 = step(xs, u[: layout.n_input], p1)
+    x_next, y1 = step(line_view(layout, xs, layout.line_offset), u[: layout.n_input], p1)
+    x_next = line_advance(layout, xs, x_next, layout.line_offset)  # the line moves as a block
     gated = ca.Function(
         "da3c_team_gated_step",
         [x, u, p1],
