@@ -13,12 +13,17 @@ both durations:
 * ``python``: the reference engine (``engine="python"``);
 * ``generated cold``: a fresh, empty code cache (``DA3C_CACHE``): building the chunk function,
   generating and compiling its C, and the run;
-* ``generated warm``: the same cache, now holding the library (a new process: the chunk
-  function is built again and the cached library loaded), and the run;
+* ``generated warm``: the same cache, now holding the library (a new process: the library is
+  found by its layout, :mod:`da3c_opt.symbolic.step_cache`, with no graph built), and the run;
 * ``hot``: each generated process runs the same simulation a second time (nothing left to
   build; for ``python`` the one run is repeated in the figure).
 
-The machine is shared: the load average is printed before and after.
+Each generated figure also gives its parts (``parts``, from :data:`da3c_opt.symbolic.step_cache.
+TIMES`): ``key_s`` (the cache key: hashing the package's files), ``graph_s`` (building the
+expression graph), ``source_s`` (generating the C), ``compile_s`` (gcc), ``load_s`` (verifying
+and loading the library); the rest of ``wall_s`` is the run. ``import_s`` is the process's
+import of the package, before the timed call (not in ``wall_s``). The machine is shared: the
+load average is printed before and after.
 
     python benchmarks/team_engines.py [--duration 60] [--python-duration 10] [--only e3] [--json]
 """
@@ -49,7 +54,9 @@ CASES = {
 
 _RUN = """
 import json, sys, time
+t_start = time.perf_counter()
 from da3c_opt.evaluation.presets import apply_preset
+from da3c_opt.symbolic import step_cache
 from da3c_opt.team.loop import simulate
 from da3c_opt.team.scenario import BusSpec, load_scenario
 name, opt, preset, sat, delay, drop, dur, engine = sys.argv[1:9]
@@ -57,13 +64,17 @@ sc = load_scenario(name)
 if preset:
     sc = apply_preset(sc, preset)
 bus = BusSpec(delay=float(delay), drop=float(drop), seed=1)
-walls = []
+walls, parts = [], {}
+import_s = time.perf_counter() - t_start
 for _ in range(1 if engine == "python" else 2):  # the second call: nothing left to build
     t0 = time.perf_counter()
     run = simulate(sc, "v", optimise=opt == "1", duration=float(dur), engine=engine,
                    saturation=sat or None, bus=bus)
     walls.append(time.perf_counter() - t0)
-print(json.dumps({"wall_s": walls[0], "hot_wall_s": walls[-1], "messages": run.messages}))
+    if not parts:
+        parts = dict(step_cache.TIMES)
+print(json.dumps({"wall_s": walls[0], "hot_wall_s": walls[-1], "messages": run.messages,
+                  "import_s": import_s, "parts": parts}))
 """
 
 
@@ -101,6 +112,19 @@ def measure(duration: float, python_duration: float, only: str = "") -> dict[str
     return result
 
 
+def _parts(r: dict[str, Any]) -> str:
+    """The per-part times of a generated run, e.g. ``; graph 0.13 s, gcc 2.38 s, run 0.09 s``."""
+    parts = r.get("parts") or {}
+    if not parts:
+        return ""
+    names = (("key_s", "key"), ("graph_s", "graph"), ("source_s", "C source"))
+    names += (("compile_s", "gcc"), ("load_s", "load"))
+    got = [(label, parts[k]) for k, label in names if k in parts]
+    rest = r["wall_s"] - sum(v for _, v in got)
+    text = ", ".join(f"{label} {v:.3f} s" for label, v in [*got, ("run", rest)])
+    return f"; {'hit' if parts.get('hit') else 'miss'}: {text}"
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--duration", type=float, default=60.0, help="simulated s per generated run")
@@ -116,10 +140,10 @@ def main(argv: list[str] | None = None) -> int:
     for case in CASES:
         for engine, r in result.get(case, {}).items():
             print(
-                f"  {case:<13s} {engine:<15s} {r['wall_s']:8.2f} s for {r['duration_s']:g} s"
+                f"  {case:<15s} {engine:<15s} {r['wall_s']:8.2f} s for {r['duration_s']:g} s"
                 f" simulated: {r['real_time_factor']:7.1f}x real time; again in the same"
                 f" process {r['hot_wall_s']:6.2f} s: {r['hot_real_time_factor']:7.1f}x"
-                f" ({r['messages']} messages)"
+                f" ({r['messages']} messages){_parts(r)}"
             )
     print("load average after: {:.2f} {:.2f} {:.2f}".format(*result["load_after"]))
     return 0
