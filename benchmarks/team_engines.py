@@ -125,6 +125,21 @@ def _parts(r: dict[str, Any]) -> str:
     return f"; {'hit' if parts.get('hit') else 'miss'}: {text}"
 
 
+def format_text(result: dict[str, Any]) -> str:
+    """The lines of a :func:`measure` result: one per case and engine, with the load."""
+    lines = ["load average before: {:.2f} {:.2f} {:.2f}".format(*result["load_before"])]
+    for case in CASES:
+        for engine, r in result.get(case, {}).items():
+            lines.append(
+                f"  {case:<15s} {engine:<15s} {r['wall_s']:8.2f} s for {r['duration_s']:g} s"
+                f" simulated: {r['real_time_factor']:7.1f}x real time; again in the same"
+                f" process {r['hot_wall_s']:6.2f} s: {r['hot_real_time_factor']:7.1f}x"
+                f" ({r['messages']} messages){_parts(r)}"
+            )
+    lines.append("load average after: {:.2f} {:.2f} {:.2f}".format(*result["load_after"]))
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--duration", type=float, default=60.0, help="simulated s per generated run")
@@ -136,16 +151,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.json:
         print(json.dumps(result))
         return 0
-    print("load average before: {:.2f} {:.2f} {:.2f}".format(*result["load_before"]))
-    for case in CASES:
-        for engine, r in result.get(case, {}).items():
-            print(
-                f"  {case:<15s} {engine:<15s} {r['wall_s']:8.2f} s for {r['duration_s']:g} s"
-                f" simulated: {r['real_time_factor']:7.1f}x real time; again in the same"
-                f" process {r['hot_wall_s']:6.2f} s: {r['hot_real_time_factor']:7.1f}x"
-                f" ({r['messages']} messages){_parts(r)}"
-            )
-    print("load average after: {:.2f} {:.2f} {:.2f}".format(*result["load_after"]))
+    print(format_text(result))
     return 0
 
 

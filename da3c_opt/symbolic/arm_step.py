@@ -230,8 +230,9 @@ def refresh_function(layout: Any) -> Any:
     """``(i, x, p) -> x'``: at i = 0 every arm's z_from ← z_to, z_to ← q̇_N(q)
     (``eqn:null_space_geometry_tracking``, :mod:`.arm_nullspace`), otherwise x' = x; the chunk
     calls it with i = s mod P before each step (a ``Switch``: the null-space term is evaluated
-    only on those steps)."""
-    x = ca.SX.sym("x", layout.n_state)
+    only on those steps); x is the step function's state (one slot of the bus's delay line:
+    ``TeamStepLayout.step_state``)."""
+    x = ca.SX.sym("x", layout.step_state)
     p = ca.SX.sym("p", layout.n_param)
     xs = ca.vertsplit(x)
     for k, model in enumerate(layout.arm_models):

@@ -486,12 +486,12 @@ def build_chunk(layout: TeamStepLayout, n: int) -> ca.Function:
     x = ca.MX.sym("x", layout.n_state)
     u = ca.MX.sym("u", layout.n_input + 1)
     p1 = ca.MX.sym("p", layout.n_param)
-    xs = x
+    xs = line_view(layout, x, layout.line_offset)  # the step sees one slot of the bus line
     if layout.arm_optimise:  # the arms' null-space term, on steps with s mod P = 0 only
         s_at = arm_state_slices(layout, 0)["s"].start
-        xs = refresh_function(layout)(ca.fmod(x[s_at], layout.arm_period), x, p1)
-    x_next, y1 = step(line_view(layout, xs, layout.line_offset), u[: layout.n_input], p1)
-    x_next = line_advance(layout, xs, x_next, layout.line_offset)  # the line moves as a block
+        xs = refresh_function(layout)(ca.fmod(x[s_at], layout.arm_period), xs, p1)
+    x_next, y1 = step(xs, u[: layout.n_input], p1)
+    x_next = line_advance(layout, x, x_next, layout.line_offset)  # the line moves as a block
     gated = ca.Function(
         "da3c_team_gated_step",
         [x, u, p1],
