@@ -261,12 +261,16 @@ def load_library(lib: Path, source: str, function_name: str) -> Any:
     ident = verify_library(lib, source)
     if ident is None:
         raise CodegenError(f"{lib} does not match its manifest: not loaded", source=lib)
+    return _external(lib, function_name)
+
+
+def _external(lib: Path, function_name: str) -> Any:
+    """:func:`casadi.external` of a library the caller has just verified."""
     try:
-        ext = ca.external(function_name, str(lib))
+        return ca.external(function_name, str(lib))
     except Exception as exc:  # casadi raises RuntimeError
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise CodegenError(f"loading {lib} failed: {first}", source=lib) from None
-    return ext
 
 
 def compile_function(f: Any, name: str | None = None, fallback: bool = True) -> Any:

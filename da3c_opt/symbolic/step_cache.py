@@ -157,14 +157,6 @@ def _store(key: str, built: Path, fname: str, source: str) -> None:
     codegen._write_atomic(man, (json.dumps(manifest, indent=1) + "\n").encode())
 
 
-def _external(lib: Path, fname: str) -> Any:
-    try:
-        return ca.external(fname, str(lib))
-    except Exception as exc:  # casadi raises RuntimeError
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise codegen.CodegenError(f"loading {lib} failed: {first}", source=lib) from None
-
-
 def compiled_chunk(layout: Any, n: int) -> Any:
     """The compiled chunk function of ``layout`` with ``n`` steps: a verified entry of this
     key when there is one (no graph built), else built, compiled through the plain cache and
@@ -182,7 +174,7 @@ def compiled_chunk(layout: Any, n: int) -> Any:
     TIMES["key_s"] = time.perf_counter() - t0
     if hit is not None:
         t1 = time.perf_counter()
-        f = _external(*hit)
+        f = codegen._external(*hit)
         TIMES.update(hit=True, load_s=time.perf_counter() - t1)
         return f
     t1 = time.perf_counter()
