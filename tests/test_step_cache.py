@@ -6,13 +6,13 @@ from __future__ import annotations
 
 import json
 import shutil
-import subprocess
 from pathlib import Path
 from typing import Any
 
 import casadi as ca
 import numpy as np
 import pytest
+from test_codegen_trust import _plant  # a library whose constructor writes a marker
 
 from da3c_opt.symbolic import codegen, step_cache, team_step
 from da3c_opt.symbolic.team_step import TeamStepLayout
@@ -21,13 +21,6 @@ pytestmark = pytest.mark.skipif(codegen.find_compiler() is None, reason="no C co
 
 LAYOUT = TeamStepLayout(n_robots=1, n_centres=0, rbf_input=(0, 1, 2), rbf_bias=True, aware=True)
 N = 2
-PLANT = r"""
-#include <stdio.h>
-__attribute__((constructor)) static void planted(void) {
-    FILE *f = fopen("%s", "w");
-    if (f) { fputs("planted code ran", f); fclose(f); }
-}
-"""
 
 
 def _inputs(layout: TeamStepLayout) -> list[Any]:
@@ -88,16 +81,6 @@ def builds(monkeypatch: pytest.MonkeyPatch) -> list[int]:
 def _check(f: Any, built: dict[str, Any]) -> None:
     for a, b in zip(_outputs(f, built["args"]), built["truth"], strict=True):
         np.testing.assert_allclose(a, b, rtol=1e-14, atol=1e-14)
-
-
-def _plant(lib: Path, marker: Path) -> None:
-    """A shared library whose constructor writes ``marker`` when loaded, at ``lib``."""
-    src = lib.parent / "planted.c"
-    src.write_text(PLANT % marker)
-    cc = codegen.find_compiler()
-    assert cc is not None
-    subprocess.run([cc, "-shared", "-fPIC", str(src), "-o", str(lib)], check=True)
-    src.unlink()
 
 
 def test_a_verified_entry_loads_without_building_the_graph(
