@@ -22,8 +22,10 @@ Each generated figure also gives its parts (``parts``, from :data:`da3c_opt.symb
 TIMES`): ``key_s`` (the cache key: hashing the package's files), ``graph_s`` (building the
 expression graph), ``source_s`` (generating the C), ``compile_s`` (gcc), ``load_s`` (verifying
 and loading the library); the rest of ``wall_s`` is the run. ``import_s`` is the process's
-import of the package, before the timed call (not in ``wall_s``). The machine is shared: the
-load average is printed before and after.
+import of the package, before the timed call (not in ``wall_s``). ``cpu_s``: the CPU time of
+the process and its children (gcc) over the same call, and ``cpu_real_time_factor`` the
+simulated time per CPU second, which depends less on the other jobs of a shared machine than
+the wall-clock figure. The load average is printed before and after.
 
     python benchmarks/team_engines.py [--duration 60] [--python-duration 10] [--only e3] [--json]
 """
@@ -53,8 +55,11 @@ CASES = {
 }
 
 _RUN = """
-import json, sys, time
+import json, resource, sys, time
 t_start = time.perf_counter()
+def cpu():  # this process's and its children's (gcc's) CPU time [s]
+    a, b = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return a.ru_utime + a.ru_stime + b.ru_utime + b.ru_stime
 from da3c_opt.evaluation.presets import apply_preset
 from da3c_opt.symbolic import step_cache
 from da3c_opt.team.loop import simulate
@@ -64,16 +69,18 @@ sc = load_scenario(name)
 if preset:
     sc = apply_preset(sc, preset)
 bus = BusSpec(delay=float(delay), drop=float(drop), seed=1)
-walls, parts = [], {}
+walls, cpus, parts = [], [], {}
 import_s = time.perf_counter() - t_start
 for _ in range(1 if engine == "python" else 2):  # the second call: nothing left to build
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), cpu()
     run = simulate(sc, "v", optimise=opt == "1", duration=float(dur), engine=engine,
                    saturation=sat or None, bus=bus)
     walls.append(time.perf_counter() - t0)
+    cpus.append(cpu() - c0)
     if not parts:
         parts = dict(step_cache.TIMES)
 print(json.dumps({"wall_s": walls[0], "hot_wall_s": walls[-1], "messages": run.messages,
+                  "cpu_s": cpus[0], "hot_cpu_s": cpus[-1],
                   "import_s": import_s, "parts": parts}))
 """
 
@@ -88,6 +95,7 @@ def _one(case: tuple[Any, ...], duration: float, engine: str, cache: str) -> dic
     r["duration_s"] = duration
     r["real_time_factor"] = duration / r["wall_s"]
     r["hot_real_time_factor"] = duration / r["hot_wall_s"]
+    r["cpu_real_time_factor"] = duration / r["cpu_s"]  # simulated s per CPU s (gcc's included)
     return r
 
 
@@ -134,7 +142,8 @@ def format_text(result: dict[str, Any]) -> str:
                 f"  {case:<15s} {engine:<15s} {r['wall_s']:8.2f} s for {r['duration_s']:g} s"
                 f" simulated: {r['real_time_factor']:7.1f}x real time; again in the same"
                 f" process {r['hot_wall_s']:6.2f} s: {r['hot_real_time_factor']:7.1f}x"
-                f" ({r['messages']} messages){_parts(r)}"
+                f" ({r['messages']} messages); CPU {r['cpu_s']:.2f} s:"
+                f" {r['cpu_real_time_factor']:.1f}x{_parts(r)}"
             )
     lines.append("load average after: {:.2f} {:.2f} {:.2f}".format(*result["load_after"]))
     return "\n".join(lines)
