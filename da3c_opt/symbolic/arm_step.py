@@ -69,13 +69,22 @@ def arm_functions(model: str) -> tuple[int, Any, Any, Any]:
     return chain.n, kin, bias_function(robot), nullspace
 
 
+@cache
+def model_joints(model: str) -> int:
+    """n, the joints of a built-in planar arm model: the robot model's (``nv``, as the chain
+    of :func:`arm_functions`), with no expression built."""
+    from da3c_opt.robots import load
+
+    return load(model).n
+
+
 def check_arm_layout(layout: Any) -> None:
     """Validate the arm fields of a :class:`~da3c_opt.symbolic.team_step.TeamStepLayout`."""
     if not layout.arm_models:
         return
     if len(layout.arm_models) != layout.n_robots:
         raise InvalidInputError("arm_models", f"{layout.n_robots} model names", layout.arm_models)
-    if len({arm_functions(m)[0] for m in layout.arm_models}) != 1:
+    if len({model_joints(m) for m in layout.arm_models}) != 1:
         raise InvalidInputError("arm_models", "arms with the same number of joints")
     if layout.arm_aspect not in ASPECTS:
         raise InvalidInputError("arm_aspect", f"one of {ASPECTS}", layout.arm_aspect)
@@ -85,7 +94,7 @@ def check_arm_layout(layout: Any) -> None:
 
 def arm_joints(layout: Any) -> int:
     """n, the joints of every arm (0 without arms)."""
-    return arm_functions(layout.arm_models[0])[0] if layout.arm_models else 0
+    return model_joints(layout.arm_models[0]) if layout.arm_models else 0
 
 
 def arm_sizes(layout: Any) -> tuple[int, int, int]:
@@ -259,5 +268,6 @@ __all__ = [
     "arm_state_slices",
     "arm_terms",
     "check_arm_layout",
+    "model_joints",
     "refresh_function",
 ]

@@ -24,13 +24,13 @@ from da3c_opt.team.setup import TeamSetup
 def arms_reason(sc: Scenario, saturation: str | None) -> str | None:
     """``None`` when the generated engine covers the arms of ``sc`` (box or polytope
     ``saturation``), else why not."""
-    from da3c_opt.symbolic.arm_step import arm_functions
+    from da3c_opt.symbolic.arm_step import model_joints
 
     arms = sc.arms
     assert arms is not None
     if not arms.damping > 0.0:
         return "arms without damping (the SVD pseudo-inverse)"
-    if len({arm_functions(m)[0] for m in arms.models}) != 1:
+    if len({model_joints(m) for m in arms.models}) != 1:
         return "arms with different numbers of joints"
     return None
 
