@@ -148,7 +148,7 @@ def reference_run(policy, delay_steps, w, steps, dt=0.002):
     for i in range(steps):
         t = i * dt
         j = i - delay_steps
-        received = [(j * dt, w[j])] if 0 <= j < len(w) else []
+        received = [(j * dt, w[j], "j")] if 0 <= j < len(w) else []
         now, inc = late.split(received, t, dt)
         u = np.zeros(3) if now is None else now
         x = x + dt * (A @ x + B @ u)
@@ -174,6 +174,77 @@ def test_compensated_late_messages_equal_the_zero_delay_reference():
     np.testing.assert_array_equal(stale, none)
     fresh = reference_run(MessagePolicy("discard", max_age=0.06), 25, w, steps)
     np.testing.assert_array_equal(fresh, naive)
+
+
+def held_run(policy, delay_steps, w, steps, keep=None, dt=0.002):
+    """:func:`reference_run` with the ``hold`` prediction added to the state after each step,
+    messages published at every step i < len(w) (those with ``keep[i]`` False dropped)."""
+    ref = ReferenceModel.from_params(ObjectParams(8.0, 3.0, 5.0, 2.0), True)
+    A, B = ref.A_star, ref.B_star
+    late = LateMessages(policy, A, B)
+    x = np.zeros(3)
+    used = []
+    for i in range(steps):
+        t = i * dt
+        j = i - delay_steps
+        ok = 0 <= j < len(w) and (keep is None or keep[j])
+        received = [(j * dt, w[j], "j")] if ok else []
+        now, inc = late.split(received, t, dt)
+        u = np.zeros(3) if now is None else now
+        x = x + dt * (A @ x + B @ u)
+        if inc is not None:
+            x = x + inc
+        pred = late.prediction(t, dt)
+        used.append(x if pred is None else x + pred)
+    return np.array(used)
+
+
+def test_hold_predicts_a_constant_sender_exactly_through_delay_and_drops():
+    """A sender publishing the same wrench at every step: the zero-delay copy (paper policy,
+    every message on time) is what ``hold`` reconstructs at every step, through a 50 ms delay
+    (the in-flight messages predicted) and through drops (gaps filled), independently of
+    its own code path; ``compensate`` misses the messages in flight and the dropped ones."""
+    w = np.tile([0.3, -0.2, 0.05], (200, 1))
+    steps = 230
+    exact = held_run(MessagePolicy("paper"), 0, w, steps)
+    held = held_run(MessagePolicy("hold", hold=0.02), 25, w, steps)
+    np.testing.assert_allclose(held[25:200], exact[25:200], rtol=1e-9, atol=1e-14)
+    comp = held_run(MessagePolicy("compensate"), 25, w, steps)
+    assert np.abs(comp[100] - exact[100]).max() > 0.1 * np.abs(exact[100]).max()
+    keep = np.random.default_rng(3).random(200) >= 0.5
+    keep[0] = keep[199] = True
+    gaps = held_run(MessagePolicy("hold", hold=0.05), 0, w, steps, keep)
+    np.testing.assert_allclose(gaps[:200], exact[:200], rtol=1e-9, atol=1e-14)
+    lossy = held_run(MessagePolicy("compensate"), 0, w, steps, keep)
+    assert np.abs(lossy[199] - exact[199]).max() > 0.1 * np.abs(exact[199]).max()
+
+
+def test_hold_stops_predicting_a_silent_sender_and_decays():
+    """After the sender's last arrival the prediction lasts ``hold`` seconds, then the copy is
+    what was received (a sender that stopped saturating); with a decay time T the predicted
+    wrench of step i after publication is w·exp(−i dt / T) (checked against the sum)."""
+    w = np.tile([0.3, -0.2, 0.05], (50, 1))
+    none_after = held_run(MessagePolicy("compensate"), 10, w, 120)
+    held = held_run(MessagePolicy("hold", hold=0.02), 10, w, 120)
+    # last message (step 49) arrives at step 59; prediction ends after step 59 + 10
+    np.testing.assert_allclose(held[70:], none_after[70:], rtol=1e-12, atol=1e-15)
+    assert np.abs(held[65] - none_after[65]).max() > 1e-4
+    ref = ReferenceModel.from_params(ObjectParams(8.0, 3.0, 5.0, 2.0), True)
+    A, B, dt, T = ref.A_star, ref.B_star, 0.002, 0.01
+    late = LateMessages(MessagePolicy("hold", hold_decay=T), A, B)
+    Phi = np.eye(3) + dt * A
+    expect = sum(
+        np.linalg.matrix_power(Phi, 7 - i) @ (dt * np.exp(-i * dt / T) * B) for i in range(1, 8)
+    )
+    np.testing.assert_allclose(late.held(7, dt), expect, rtol=1e-12)
+
+
+@pytest.mark.parametrize(
+    ("key", "value"), [("hold", 0.0), ("hold", float("inf")), ("hold_decay", -1.0)]
+)
+def test_hold_parameters_are_checked(key, value):
+    with pytest.raises(InvalidInputError, match=f"message_{key}"):
+        MessagePolicy("hold", **{key: value})
 
 
 LIGHT = ObjectParams(6.0, 3.0, 2.0, 2.0)

@@ -209,6 +209,8 @@ class AdaptiveController:
         policy: MessagePolicy = config.exchange
         self._late = LateMessages(policy, self._A, self._B) if policy.mode != "paper" else None
         self._xref = np.zeros(d) if xdot0 is None else as_vector(xdot0, "xdot0", d).copy()
+        #: ``hold`` exchange: predicted effect of the messages in flight (d,), or None
+        self._pred: FloatArray | None = None
         self._steps = 0
         self._pending: _Pending | None = None
         self._zero_d = np.zeros(d)
@@ -286,13 +288,14 @@ class AdaptiveController:
 
     @property
     def xdot_ref(self) -> FloatArray:
-        """(d,) this robot's copy of the reference state ẋ_o*."""
-        return self._xref.copy()
+        """(d,) this robot's copy of the reference state ẋ_o* (with the ``hold`` exchange:
+        the received part plus the prediction of the messages in flight)."""
+        return self._xref.copy() if self._pred is None else self._xref + self._pred
 
     @property
     def state(self) -> ControllerState:
         """Snapshot of the reference state and gains."""
-        return ControllerState(xdot_ref=self._xref.copy(), gains=self.gains, steps=self._steps)
+        return ControllerState(xdot_ref=self.xdot_ref, gains=self.gains, steps=self._steps)
 
     @property
     def gammas(self) -> tuple[FloatArray, ...]:
@@ -312,7 +315,7 @@ class AdaptiveController:
 
     def lyapunov_error_term(self, xdot_o: Any) -> float:
         """eᵀ P e with e = ẋ_o − ẋ_o* (this robot's reference copy)."""
-        e = as_vector(xdot_o, "xdot_o", self.d) - self._xref
+        e = as_vector(xdot_o, "xdot_o", self.d) - self.xdot_ref
         return float(e @ self.P @ e)
 
     # --------------------------------------------------------------------------- stepping
@@ -411,7 +414,8 @@ class AdaptiveController:
         z = np.concatenate(
             (x, F_ref, n_cg) if self._rbf is None else (x, F_ref, n_cg, self._rbf(x))
         )
-        e = x - self._xref
+        xref = self._xref if self._pred is None else self._xref + self._pred
+        e = x - xref
         theta = self._theta
         step_dt = None
         if self.config.adapt and self.config.integration == "semi_implicit":
@@ -447,7 +451,7 @@ class AdaptiveController:
             F_bar=sat.F_bar,
             F_applied=sat.F_applied,
             deficiency=sat.deficiency,
-            xdot_ref=self._xref.copy(),
+            xdot_ref=xref.copy(),
             error=e,
             deficiency_wrench=own,
             message=message,
@@ -504,6 +508,8 @@ class AdaptiveController:
         self._xref = self._xref + dt * (self._A @ self._xref + self._B @ u)
         if late is not None:
             self._xref = self._xref + late
+        if self._late is not None and self._late.policy.mode == "hold":
+            self._pred = self._late.prediction(t, dt)
         self._steps += 1
 
     def step(self, obs: Observation, dt: float) -> ControlOutput:
@@ -518,6 +524,9 @@ class AdaptiveController:
         self._xref = np.zeros(self.d) if xdot0 is None else as_vector(xdot0, "xdot0", self.d)
         self._set_gains(gains or self.config.initial_gains or self.default_gains())
         self._updater.reset(self._theta, self._K_f)
+        if self._late is not None:
+            self._late.reset()
+        self._pred = None
         self._steps = 0
         self._pending = None
 

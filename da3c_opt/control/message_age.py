@@ -22,6 +22,15 @@ it had arrived on time*: its on-time effect on the state n steps later is
     increment above. When every message has arrived (constant delay, no loss), a robot's copy
     of the reference equals, to rounding, the copy a zero-delay bus would give minus the
     effect of the messages still in flight (tested exactly).
+``hold``
+    ``compensate``, and the receiver also fills what it has not received with a prediction:
+    each sender's last wrench w, held (ZOH) or decaying as w·exp(−(s − t_pub)/``hold_decay``),
+    stands for every step s after its publication. The in-flight steps (t_pub, t] enter the
+    copy as a prediction recomputed every step (replaced by the true messages when they
+    arrive); a gap in the publication times (dropped messages) is filled for good when the
+    next message arrives. Both only while the sender's last message arrived at most ``hold``
+    seconds ago: a robot that stops saturating stops publishing, and its prediction ends
+    ``hold`` later. Without delay and loss it is the ``paper`` policy (to rounding).
 """
 
 from __future__ import annotations
@@ -36,7 +45,7 @@ from da3c_opt._validate import FloatArray
 from da3c_opt.control.bus import DeficiencyMessage
 from da3c_opt.errors import InvalidInputError
 
-EXCHANGES = ("paper", "discard", "compensate")
+EXCHANGES = ("paper", "discard", "compensate", "hold")
 
 
 @dataclass(frozen=True)
@@ -45,12 +54,17 @@ class MessagePolicy:
 
     Attributes:
         mode: one of :data:`EXCHANGES`.
-        max_age: messages older than this are ignored by ``discard`` and ``compensate`` [s]
-            (> 0, may be inf).
+        max_age: messages older than this are ignored by ``discard``, ``compensate`` and
+            ``hold`` [s] (> 0, may be inf).
+        hold: ``hold``: how long after a sender's last arrival its wrench is predicted [s]
+            (> 0).
+        hold_decay: ``hold``: time constant of the prediction's decay [s] (> 0; inf: held).
     """
 
     mode: str = "paper"
     max_age: float = math.inf
+    hold: float = 0.02
+    hold_decay: float = math.inf
 
     def __post_init__(self) -> None:
         if self.mode not in EXCHANGES:
@@ -59,6 +73,12 @@ class MessagePolicy:
         if isinstance(a, bool) or not isinstance(a, (int, float)) or math.isnan(a) or a <= 0:
             raise InvalidInputError("max_message_age", "a positive age [s] (may be inf)", a)
         object.__setattr__(self, "max_age", float(a))
+        for key in ("hold", "hold_decay"):
+            v = getattr(self, key)
+            bad = isinstance(v, bool) or not isinstance(v, (int, float))
+            if bad or math.isnan(v) or v <= 0 or (key == "hold" and math.isinf(v)):
+                raise InvalidInputError(f"message_{key}", "a positive time [s]", v)
+            object.__setattr__(self, key, float(v))
 
 
 def as_policy(value: object) -> MessagePolicy:
@@ -85,6 +105,14 @@ class LateMessages:
         self._A = np.asarray(A, dtype=float)
         self._B = np.asarray(B, dtype=float)
         self._powers: dict[tuple[int, float], FloatArray] = {}
+        self._held: dict[tuple[int, float], FloatArray] = {}
+        self._phi: dict[tuple[int, float], FloatArray] = {}
+        #: ``hold``: each sender's last message (t_pub [s], w (d,), arrival t [s])
+        self._last: dict[str, tuple[float, FloatArray, float]] = {}
+
+    def reset(self) -> None:
+        """Forget the senders' last messages (``hold``)."""
+        self._last.clear()
 
     def propagator(self, n: int, dt: float) -> FloatArray:
         """(E + dt A*)ⁿ B* (d, d), cached per (n, dt)."""
@@ -98,27 +126,88 @@ class LateMessages:
             self._powers[key] = M
         return M
 
+    def held(self, n: int, dt: float) -> FloatArray:
+        """H(n) = Σ_{i=1..n} (E + dt A*)^{n−i} ρ^i dt B* (d, d), ρ = exp(−dt / hold_decay):
+        the effect on the state of a wrench held (decaying) over the n steps after its
+        publication; cached per (n, dt)."""
+        key = (n, dt)
+        H = self._held.get(key)
+        if H is None:
+            rho = math.exp(-dt / self.policy.hold_decay)
+            step = np.eye(self._A.shape[0]) + dt * self._A
+            H = np.zeros_like(self._B)
+            for i in range(1, n + 1):
+                H = step @ H + (rho**i * dt) * self._B
+            if len(self._held) > 4096:
+                self._held.clear()
+            self._held[key] = H
+        return H
+
+    def _gap(self, sender: str, t_pub: float, t: float, dt: float) -> FloatArray | None:
+        """``hold``: the state increment filling the steps between the sender's last message
+        and one published at t_pub (arriving at t), or None (no gap, or the last arrival is
+        older than ``hold``)."""
+        last = self._last.get(sender)
+        if last is None:
+            return None
+        t1, w1, t_arr = last
+        if t - dt - t_arr > self.policy.hold + 1e-9:
+            return None
+        g = int(round((t_pub - t1) / dt))
+        if g <= 1:
+            return None
+        k = int(round((t - t1) / dt)) - g + 1
+        Phi = self._phi.get((k, dt))
+        if Phi is None:
+            Phi = np.linalg.matrix_power(np.eye(self._A.shape[0]) + dt * self._A, k)
+            if len(self._phi) > 4096:
+                self._phi.clear()
+            self._phi[(k, dt)] = Phi
+        return np.asarray(Phi @ (self.held(g - 1, dt) @ w1))
+
+    def prediction(self, t: float, dt: float) -> FloatArray | None:
+        """``hold``: the predicted effect on the state after the step at t [s] of every
+        sender's messages still in flight (module docstring), or None."""
+        out: FloatArray | None = None
+        for t_pub, w, t_arr in self._last.values():
+            if t - t_arr > self.policy.hold + 1e-9:
+                continue
+            n = int(round((t - t_pub) / dt))
+            if n <= 0:
+                continue
+            inc = self.held(n, dt) @ w
+            out = inc if out is None else out + inc
+        return out
+
     def split(
         self,
-        wrenches: Sequence[tuple[float, FloatArray]],
+        wrenches: Sequence[tuple[float, FloatArray, str]],
         t: float,
         dt: float,
     ) -> tuple[FloatArray | None, FloatArray | None]:
         """(Σ w entering the current step's input, state increment of late messages) from
-        (t_pub [s], w (d,)) pairs received at t [s] with period dt [s]; None where empty."""
+        (t_pub [s], w (d,), sender) triples received at t [s] with period dt [s]; None where
+        empty. ``hold`` also records each sender's last message and fills its gaps."""
         mode = self.policy.mode
         now: FloatArray | None = None
         late: FloatArray | None = None
-        for t_pub, w in wrenches:
+        for t_pub, w, sender in wrenches:
             age = t - t_pub
             if mode != "paper" and age > self.policy.max_age + 1e-9:
                 continue
-            n = int(round(age / dt)) if mode == "compensate" else 0
+            n = int(round(age / dt)) if mode in ("compensate", "hold") else 0
             if n <= 0:
                 now = w if now is None else now + w
             else:
                 inc = dt * (self.propagator(n, dt) @ w)
                 late = inc if late is None else late + inc
+            if mode == "hold":
+                gap = self._gap(sender, t_pub, t, dt)
+                if gap is not None:
+                    late = gap if late is None else late + gap
+                prev = self._last.get(sender)
+                if prev is None or t_pub >= prev[0]:
+                    self._last[sender] = (t_pub, w, t)
         return now, late
 
 
@@ -153,7 +242,7 @@ def receive(
         if late is None:
             u = u + w
         else:
-            received.append((float(msg.t), w))
+            received.append((float(msg.t), w, msg.sender))
     if not received or late is None:
         return u, None, oldest
     now, inc = late.split(received, t, dt)

@@ -53,7 +53,12 @@ def adaptive_config(
         aware=aware,
         rbf=rbf,
         adaptation=adaptation_law(c),
-        exchange=MessagePolicy(mode=c.exchange, max_age=c.max_message_age),
+        exchange=MessagePolicy(
+            mode=c.exchange,
+            max_age=c.max_message_age,
+            hold=c.message_hold,
+            hold_decay=c.message_hold_decay,
+        ),
     )
 
 

@@ -85,6 +85,8 @@ def bus_fields(
     if lag is None:
         return None, f"a bus delay ({b.delay} s) within rounding of a step boundary"
     c = sc.controller
+    if c.exchange == "hold":
+        return None, "the 'hold' message exchange (Python engine only)"
     use, n = message_use(c.exchange, c.max_message_age, lag, sc.dt, N)
     if use is None:
         return None, "message ages at the max_message_age boundary"

@@ -156,6 +156,9 @@ class ControllerSpec:
     #: use of the deficiency messages' age (``control.message_age.EXCHANGES``), max age [s]
     exchange: str = "paper"
     max_message_age: float = float("inf")
+    #: ``hold`` exchange: prediction window after the last arrival [s], decay time [s]
+    message_hold: float = 0.02
+    message_hold_decay: float = float("inf")
 
 
 @dataclass(frozen=True)
@@ -313,6 +316,7 @@ def _controller(t: Any) -> ControllerSpec:
     p = "controller"
     keys = {"gamma_x", "gamma_r", "gamma_n", "gamma_phi", "gamma_f", "Q", "mu", "saturation"}
     keys |= {"rbf_centres", "rbf_width", "adaptation", "exchange", "max_message_age"}
+    keys |= {"message_hold", "message_hold_decay"}
     keys |= {"sigma", "nu", "kappa", "leak_window", "projection_bounds"}
     t = _check_keys(t, keys, p)
     centres = None
@@ -362,11 +366,19 @@ def _adaptation(t: Mapping[str, Any]) -> dict[str, Any]:
     if isinstance(age, bool) or not isinstance(age, (int, float)) or not age > 0:
         raise _err(f"{p}.max_message_age", "a positive age [s] (inf: no limit)", age)
     exchange = _str(_take(t, "exchange", p, "paper"), f"{p}.exchange", EXCHANGES)
+    hold = {}
+    for key, default in (("message_hold", 0.02), ("message_hold_decay", float("inf"))):
+        v = _take(t, key, p, default)
+        ok = not isinstance(v, bool) and isinstance(v, (int, float)) and v > 0
+        if not ok or (key == "message_hold" and v == float("inf")):
+            raise _err(f"{p}.{key}", "a positive time [s]", v)
+        hold[key] = float(v)
     return {
         "adaptation": name,
         "adaptation_params": tuple(params),
         "exchange": exchange,
         "max_message_age": float(age),
+        **hold,
     }
 
 
