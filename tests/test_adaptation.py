@@ -4,6 +4,8 @@ bad settings."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from scipy.optimize import minimize
@@ -372,3 +374,40 @@ def test_robust_without_delay_is_the_projected_paper_law():
         assert zero[0][1:] == other[1:]
     late = [delayed_team(name, 0.05, T=0.4) for name in ("robust", "projection")]
     assert late[0][3] < late[1][3]
+
+
+def test_hold_exchange_runs_on_the_python_engine_with_a_reason():
+    """The generated engine has no mirror of ``hold``: ``auto`` falls back to the Python loop
+    and says why; a scenario file's hold keys are checked where they enter."""
+    from da3c_opt.errors import ScenarioError
+    from da3c_opt.team.generated import applicable
+    from da3c_opt.team.loop import simulate
+    from da3c_opt.team.scenario import BusSpec, load_scenario, scenario_from_dict
+
+    sc = load_scenario("e2")
+    ctrl = dataclasses.replace(sc.controller, exchange="hold", message_hold=0.01)
+    sc = dataclasses.replace(sc, controller=ctrl, duration=0.02)
+    bus = BusSpec(delay=0.004)
+    why = applicable(sc, bus=bus)
+    assert why is not None and "hold" in why
+    run = simulate(sc, "v", bus=bus, engine="auto")
+    assert run.engine == "python" and "hold" in (run.engine_reason or "")
+    bad = _with_controller({"exchange": "hold", "message_hold": 0.0})
+    with pytest.raises(ScenarioError, match="controller.message_hold"):
+        scenario_from_dict(bad, source="t")
+    good = scenario_from_dict(_with_controller({"message_hold_decay": 0.05}), source="t")
+    assert good.controller.message_hold_decay == 0.05
+
+
+def _with_controller(extra):
+    """E2's scenario table with ``extra`` keys in ``[controller]``."""
+    from pathlib import Path
+
+    import tomllib
+
+    import da3c_opt
+
+    path = Path(da3c_opt.__file__).parent / "scenarios" / "e2.toml"
+    data = tomllib.loads(path.read_text())
+    data["controller"].update(extra)
+    return data
