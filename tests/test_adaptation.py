@@ -201,11 +201,11 @@ def held_run(policy, delay_steps, w, steps, keep=None, dt=0.002):
     return np.array(used)
 
 
-def test_hold_predicts_a_constant_sender_exactly_through_delay_and_drops():
+def test_hold_predicts_a_constant_sender_exactly_through_a_delay():
     """A sender publishing the same wrench at every step: the zero-delay copy (paper policy,
-    every message on time) is what ``hold`` reconstructs at every step, through a 50 ms delay
-    (the in-flight messages predicted) and through drops (gaps filled), independently of
-    its own code path; ``compensate`` misses the messages in flight and the dropped ones."""
+    every message on time) is what ``hold`` reconstructs at every step through a 50 ms delay
+    (the in-flight messages predicted); ``compensate`` misses the messages in flight. On a
+    zero-delay lossy bus ``hold`` predicts nothing: it equals the paper policy."""
     w = np.tile([0.3, -0.2, 0.05], (200, 1))
     steps = 230
     exact = held_run(MessagePolicy("paper"), 0, w, steps)
@@ -214,11 +214,10 @@ def test_hold_predicts_a_constant_sender_exactly_through_delay_and_drops():
     comp = held_run(MessagePolicy("compensate"), 25, w, steps)
     assert np.abs(comp[100] - exact[100]).max() > 0.1 * np.abs(exact[100]).max()
     keep = np.random.default_rng(3).random(200) >= 0.5
-    keep[0] = keep[199] = True
-    gaps = held_run(MessagePolicy("hold", hold=0.05), 0, w, steps, keep)
-    np.testing.assert_allclose(gaps[:200], exact[:200], rtol=1e-9, atol=1e-14)
-    lossy = held_run(MessagePolicy("compensate"), 0, w, steps, keep)
-    assert np.abs(lossy[199] - exact[199]).max() > 0.1 * np.abs(exact[199]).max()
+    lossy = held_run(MessagePolicy("hold", hold=0.05), 0, w, steps, keep)
+    paper = held_run(MessagePolicy("paper"), 0, w, steps, keep)
+    np.testing.assert_allclose(lossy, paper, rtol=1e-12, atol=1e-15)
+    assert np.abs(paper[199] - exact[199]).max() > 0.1 * np.abs(exact[199]).max()
 
 
 def test_hold_stops_predicting_a_silent_sender_and_decays():

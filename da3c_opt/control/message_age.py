@@ -23,14 +23,16 @@ it had arrived on time*: its on-time effect on the state n steps later is
     of the reference equals, to rounding, the copy a zero-delay bus would give minus the
     effect of the messages still in flight (tested exactly).
 ``hold``
-    ``compensate``, and the receiver also fills what it has not received with a prediction:
-    each sender's last wrench w, held (ZOH) or decaying as w·exp(−(s − t_pub)/``hold_decay``),
-    stands for every step s after its publication. The in-flight steps (t_pub, t] enter the
-    copy as a prediction recomputed every step (replaced by the true messages when they
-    arrive); a gap in the publication times (dropped messages) is filled for good when the
-    next message arrives. Both only while the sender's last message arrived at most ``hold``
-    seconds ago: a robot that stops saturating stops publishing, and its prediction ends
-    ``hold`` later. Without delay and loss it is the ``paper`` policy (to rounding).
+    ``compensate``, and the steps still in flight are predicted: each sender's last wrench w,
+    held (ZOH) or decaying as w·exp(−(s − t_pub)/``hold_decay``), stands for every step s in
+    (t_pub, t]. The prediction is recomputed every step and added to the copy the robot uses
+    (its effect H(n) w on the state, :meth:`LateMessages.held`); the received part is the
+    ``compensate`` copy, so a prediction is replaced by the true messages when they arrive.
+    It lasts while the sender's last message arrived at most ``hold`` seconds ago (a robot
+    that stops saturating stops publishing) and only for messages that arrived late (age >
+    dt/2 at arrival): on a zero-delay bus, lossy or not, ``hold`` is ``compensate``, which
+    is the ``paper`` policy to rounding. Dropped steps are not filled: a receiver cannot
+    tell a dropped message from a sender that stopped saturating for a step.
 """
 
 from __future__ import annotations
@@ -106,7 +108,6 @@ class LateMessages:
         self._B = np.asarray(B, dtype=float)
         self._powers: dict[tuple[int, float], FloatArray] = {}
         self._held: dict[tuple[int, float], FloatArray] = {}
-        self._phi: dict[tuple[int, float], FloatArray] = {}
         #: ``hold``: each sender's last message (t_pub [s], w (d,), arrival t [s])
         self._last: dict[str, tuple[float, FloatArray, float]] = {}
 
@@ -143,34 +144,12 @@ class LateMessages:
             self._held[key] = H
         return H
 
-    def _gap(self, sender: str, t_pub: float, t: float, dt: float) -> FloatArray | None:
-        """``hold``: the state increment filling the steps between the sender's last message
-        and one published at t_pub (arriving at t), or None (no gap, or the last arrival is
-        older than ``hold``)."""
-        last = self._last.get(sender)
-        if last is None:
-            return None
-        t1, w1, t_arr = last
-        if t - dt - t_arr > self.policy.hold + 1e-9:
-            return None
-        g = int(round((t_pub - t1) / dt))
-        if g <= 1:
-            return None
-        k = int(round((t - t1) / dt)) - g + 1
-        Phi = self._phi.get((k, dt))
-        if Phi is None:
-            Phi = np.linalg.matrix_power(np.eye(self._A.shape[0]) + dt * self._A, k)
-            if len(self._phi) > 4096:
-                self._phi.clear()
-            self._phi[(k, dt)] = Phi
-        return np.asarray(Phi @ (self.held(g - 1, dt) @ w1))
-
     def prediction(self, t: float, dt: float) -> FloatArray | None:
         """``hold``: the predicted effect on the state after the step at t [s] of every
         sender's messages still in flight (module docstring), or None."""
         out: FloatArray | None = None
         for t_pub, w, t_arr in self._last.values():
-            if t - t_arr > self.policy.hold + 1e-9:
+            if t - t_arr > self.policy.hold + 1e-9 or t_arr - t_pub < 0.5 * dt:
                 continue
             n = int(round((t - t_pub) / dt))
             if n <= 0:
@@ -187,7 +166,7 @@ class LateMessages:
     ) -> tuple[FloatArray | None, FloatArray | None]:
         """(Σ w entering the current step's input, state increment of late messages) from
         (t_pub [s], w (d,), sender) triples received at t [s] with period dt [s]; None where
-        empty. ``hold`` also records each sender's last message and fills its gaps."""
+        empty. ``hold`` also records each sender's last message."""
         mode = self.policy.mode
         now: FloatArray | None = None
         late: FloatArray | None = None
@@ -202,9 +181,6 @@ class LateMessages:
                 inc = dt * (self.propagator(n, dt) @ w)
                 late = inc if late is None else late + inc
             if mode == "hold":
-                gap = self._gap(sender, t_pub, t, dt)
-                if gap is not None:
-                    late = gap if late is None else late + gap
                 prev = self._last.get(sender)
                 if prev is None or t_pub >= prev[0]:
                     self._last[sender] = (t_pub, w, t)
