@@ -13,7 +13,8 @@ saturation on fixed force sets (:mod:`da3c_opt.symbolic.polytope_step`, paramete
 :mod:`da3c_opt.team.generated_polytope`) and on the arms' polygons of each step
 (:mod:`da3c_opt.symbolic.arm_polytope`), and the RK4 plant of :mod:`da3c_opt.team.plant`;
 events (mass, inertia, friction, force-limit scale, robot off) are applied between chunks.
-What it does not cover (:func:`applicable` says why) stays on the Python path.
+What it does not cover (:func:`applicable` says why; e.g. the ``hold`` exchange) stays on the
+Python path.
 
 The controllers are built exactly as the Python path builds them
 (:func:`da3c_opt.team.controllers.make_controller`) and their initial gains, reference state and
