@@ -100,6 +100,14 @@ class RobotStack:
     ``max_box``, ``tracking_velocity_step``, ``command``, ``step``, ``apply_torques``,
     ``position_control``, ``SpringDamperCoupling.apply``, :class:`RobotModel`'s kinematics): the
     reference the fast path is tested against (``tests/test_e5_fast.py``: logs within 1e-9).
+
+    ``arm``: the robot's joint interface when the stack runs apart from the physics (a robot
+    node of :mod:`da3c_opt.runtime.roles_e5`): an object with the :class:`PyBulletRobot`
+    methods the loop calls (``base_position``, ``base_rotation``, ``to_base``, ``reset``,
+    ``read_state``, ``state``, ``_apply_torques``, ``_position_control``). Then ``world`` only
+    gives the object's start (``object_state()``) and the stack has no coupling (``couple``,
+    ``switch_off`` and ``hold`` belong to the physics side). Default: a PyBulletRobot in
+    ``world``.
     """
 
     def __init__(
@@ -110,6 +118,7 @@ class RobotStack:
         bus: Any,
         n_team: int,
         validated: bool = False,
+        arm: Any = None,
     ) -> None:
         import pinocchio as pin
 
@@ -125,13 +134,18 @@ class RobotStack:
         self.model = load(spec.robot)
         # the robots touch the object only through the coupling: no collision geometry at all
         # (same dynamics; cheaper physics step), and collisions disabled for good measure
-        self.pb = PyBulletRobot(
-            world.client, self.model, spec.base_position, spec.base_yaw, collision_shapes=False
-        )
-        self.pb.disable_collisions()
-        self.R = self.pb.base_rotation
+        self.pb: Any = arm
+        self.coupling: Any = None  # a stack with its own ``arm`` is not in the physics
         self.grasp = np.array(spec.grasp, dtype=float)
-        self.coupling = SpringDamperCoupling(world, self.pb, self.grasp, cfg.stiffness, cfg.damping)
+        if arm is None:
+            self.pb = PyBulletRobot(
+                world.client, self.model, spec.base_position, spec.base_yaw, collision_shapes=False
+            )
+            self.pb.disable_collisions()
+            self.coupling = SpringDamperCoupling(
+                world, self.pb, self.grasp, cfg.stiffness, cfg.damping
+            )
+        self.R = self.pb.base_rotation
         obj = world.object_state()
         target_b = self.pb.to_base(obj.world_point(self.grasp))
         self.q0 = solve_position_ik(self.model, target_b, self.model.q_home)

@@ -29,7 +29,9 @@ def register(sub: Any) -> None:
     p = sub.add_parser(
         "team", help="run a team with one process per robot over a transport (zenoh, local)"
     )
-    p.add_argument("experiment", choices=("e2",), help="the numeric team of E2")
+    p.add_argument(
+        "experiment", choices=("e2", "e5"), help="e2: the numeric team; e5: the PyBullet team"
+    )
     p.add_argument("--scenario", default=None, help="scenario TOML or built-in name (default e2)")
     p.add_argument("--transport", default="zenoh", help="zenoh (processes) or local (threads)")
     p.add_argument("--duration", type=float, default=10.0, help="run time [s] (default 10)")
@@ -51,6 +53,10 @@ def run(args: argparse.Namespace) -> int:
     from da3c_opt.runtime.report import reference_scenario, summarise
     from da3c_opt.runtime.supervisor import TeamSpec, run_team
 
+    if args.experiment == "e5":
+        from da3c_opt.runtime.team_e5 import run_cli
+
+        return run_cli(args)
     spec = TeamSpec(
         scenario=args.scenario or args.experiment,
         duration=float(args.duration),

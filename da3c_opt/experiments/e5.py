@@ -72,6 +72,23 @@ def reference_inputs(
     return V, F
 
 
+def nominal_reference(cfg: E5Config) -> Any:
+    """The reference model (``eqn:reference_model``) of the controllers' nominal object of
+    ``cfg`` (planar): what every robot knows before it adapts."""
+    from da3c_opt.control.object_model import ObjectParams
+    from da3c_opt.control.reference import ReferenceModel
+
+    return ReferenceModel.from_params(
+        ObjectParams(
+            mass=cfg.nominal_mass,
+            inertia=cfg.nominal_inertia,
+            mu_l=cfg.nominal_mu_l,
+            mu_r=cfg.nominal_mu_r,
+        ),
+        planar=True,
+    )
+
+
 # ---------------------------------------------------------------------------------- runner
 def _robots_step(
     members: list[Any],
@@ -148,8 +165,6 @@ def run_e5(
     from da3c_opt.bullet.stack import RobotStack
     from da3c_opt.bullet.world import PyBulletWorld
     from da3c_opt.control.bus import CommunicationBus
-    from da3c_opt.control.object_model import ObjectParams
-    from da3c_opt.control.reference import ReferenceModel
 
     cfg = E5Config() if config is None else config
     if not isinstance(cfg, E5Config):
@@ -158,15 +173,7 @@ def run_e5(
     steps = int(round(cfg.duration / dt))
     labels = [s.label for s in cfg.robots]
     bus = CommunicationBus(cfg.bus_drop, cfg.bus_delay, cfg.seed, receivers=labels, dt=dt)
-    ref = ReferenceModel.from_params(
-        ObjectParams(
-            mass=cfg.nominal_mass,
-            inertia=cfg.nominal_inertia,
-            mu_l=cfg.nominal_mu_l,
-            mu_r=cfg.nominal_mu_r,
-        ),
-        planar=True,
-    )
+    ref = nominal_reference(cfg)
     K = len(cfg.robots)
     T = steps
     pos = np.zeros((T, 3))
@@ -346,6 +353,7 @@ __all__ = [
     "default_world",
     "desired_velocity",
     "load_config",
+    "nominal_reference",
     "reference_inputs",
     "run_e5",
     "run_with_outputs",

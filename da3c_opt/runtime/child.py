@@ -42,6 +42,8 @@ class NodeConfig:
         rejoin: a restarted robot (its controller is re-initialised).
         net_delay, net_jitter [s], net_drop, seed: faults added to every send.
         start_timeout: [s] to hear the peers.
+        experiment: ``team`` (the numeric team of the scenario) or ``e5`` (the PyBullet team,
+            :mod:`da3c_opt.runtime.roles_e5`).
     """
 
     name: str
@@ -60,6 +62,7 @@ class NodeConfig:
     net_drop: float = 0.0
     seed: int = 0
     start_timeout: float = 30.0
+    experiment: str = "team"
 
     def to_json(self) -> str:
         return json.dumps(asdict(self))
@@ -125,6 +128,10 @@ def _announce_until_go(ep: Any, ready: Any, go: Any, announce: float = 0.02) -> 
 def run_node(cfg: NodeConfig, transport: Any, ready: Any, go: Any, stop: Any = None) -> Path:
     """Build the node, wait for the peers, call ``ready()``, take T0 from ``go()``, run the
     slots and write the record; returns its path."""
+    if cfg.experiment == "e5":
+        from da3c_opt.runtime.roles_e5 import run_e5_node
+
+        return run_e5_node(cfg, transport, ready, go, stop)
     from da3c_opt.errors import Da3cError
     from da3c_opt.runtime import codec
     from da3c_opt.runtime.node import Endpoint, paced_loop, stats_record, wait_for_peers

@@ -68,6 +68,20 @@ class Rejected:
     reason: str
 
 
+def register_kind(name: str, code: int, n: int) -> None:
+    """Add a message kind: an experiment's extension of the layout (the same header and schema
+    version, a new ``kind`` code, a fixed payload of ``n`` float64). Registering the same kind
+    again is a no-op; a name or code already used otherwise raises InvalidInputError."""
+    if KINDS.get(name) == code and PAYLOAD.get(name) == n:
+        return
+    if name in KINDS or code in KIND_NAMES or not 0 < code < 256:
+        raise InvalidInputError("kind", "a new kind name and a free code in [1, 255]", (name, code))
+    if not 1 <= n <= 255:
+        raise InvalidInputError("n", "a payload of 1 to 255 float64", n)
+    KINDS[name], KIND_NAMES[code], PAYLOAD[name] = code, name, n
+    _BODY[name] = struct.Struct(f"<{n}d")
+
+
 def encode(
     kind: str, sender: int, seq: int, t_send_ns: int, values: FloatArray | list[float]
 ) -> bytes:
@@ -116,4 +130,5 @@ __all__ = [
     "Rejected",
     "decode",
     "encode",
+    "register_kind",
 ]

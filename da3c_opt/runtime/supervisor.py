@@ -266,8 +266,9 @@ def _run_threads(spec: TeamSpec, cfgs: list[NodeConfig]) -> None:
 
     hub = LocalHub()
     transports = [make_transport(c, hub) for c in cfgs]
-    barrier = threading.Barrier(len(cfgs) + 1)
     start: list[float] = []
+    # T0 is taken when every node is built and has met its peers (building may take long)
+    barrier = threading.Barrier(len(cfgs) + 1, action=lambda: start.append(time.time() + 0.5))
     errors: list[BaseException] = []
     stop = threading.Event()
 
@@ -290,7 +291,6 @@ def _run_threads(spec: TeamSpec, cfgs: list[NodeConfig]) -> None:
     try:
         for th in threads:
             th.start()
-        start.append(time.time() + 0.5)
         with contextlib.suppress(threading.BrokenBarrierError):
             barrier.wait(timeout=spec.start_timeout + 30.0)
         for th in threads:

@@ -21,15 +21,17 @@ from typing import Protocol
 import numpy as np
 
 from da3c_opt.errors import InvalidInputError
+from da3c_opt.runtime.codec import KINDS
 
 TOPICS = ("state", "force", "deficiency", "heartbeat")
 Callback = Callable[[str, bytes], None]
 
 
 def key(team: str, node: str, topic: str) -> str:
-    """The key of ``node``'s ``topic`` in ``team``."""
-    if topic not in TOPICS:
-        raise InvalidInputError("topic", f"one of {TOPICS}", topic)
+    """The key of ``node``'s ``topic`` in ``team`` (a topic is a message kind of the codec:
+    :data:`TOPICS` and the kinds an experiment registers)."""
+    if topic not in KINDS:
+        raise InvalidInputError("topic", f"one of {tuple(KINDS)}", topic)
     for arg, v in (("team", team), ("node", node)):
         if not v or any(c in v for c in "/*$?#") or not v.isprintable():
             raise InvalidInputError(arg, "a name without / * $ ? # or control characters", v)

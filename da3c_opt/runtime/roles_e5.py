@@ -1,0 +1,385 @@
+"""The PyBullet team (E5, :mod:`da3c_opt.experiments.e5`) as runtime nodes: one plant node (the
+physics) and one node per robot (its controller), see docs/decentralized.md.
+
+The split is the one of a real cell. The **plant** is the physics: the PyBullet world with the
+object, the arms and the spring-damper couplings; at each 2 ms slot it publishes, per robot, a
+``joints`` message (:mod:`da3c_opt.runtime.codec_e5`) with what that robot's sensors measure
+(its joint positions, velocities and applied torques, the force at its wrist = the coupling
+force, and the object's pose and twist), applies each robot's latest joint command, the
+couplings and the viscous friction, and steps the physics once. A **robot** node is the robot's
+controller, the in-process :class:`~da3c_opt.bullet.stack.RobotStack` (capability, DA3C,
+computed torque or admittance, the null-space tracking IK) driven through a
+:class:`MeasuredArm`: it reads the latest joints message it has (never waits), steps the stack
+with it, exchanges deficiency messages with its peers, and publishes its joint command
+(torques, or position/velocity targets for the admittance robot) with its log row.
+
+A robot whose node is lost (no message for :data:`~da3c_opt.runtime.node.PEER_TIMEOUT`) is
+switched off by the plant exactly as ``da3c demo --shutdown`` does: its gripper opens (the
+coupling is released) and its drive holds the pose it had when the loss was noticed (computed
+torque towards that pose for the arms, the position servo for the admittance robot). Before a
+robot's first command arrives the plant holds it at its start configuration, still grasping.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from da3c_opt._validate import FloatArray, as_vector
+from da3c_opt.errors import Da3cError
+from da3c_opt.experiments.e5_config import E5Config
+from da3c_opt.runtime import codec, codec_e5
+from da3c_opt.runtime.node import Endpoint
+
+#: the team chunk of the E5 keys
+TEAM = "e5"
+#: the per-robot time series the plant logs (RobotLog fields), F_measured and active included
+ROBOT_FIELDS = tuple(n for n, _ in codec_e5.LOG_FIELDS) + ("F_measured", "active")
+
+
+def e5_config(scenario: str | None, duration: float) -> E5Config:
+    """The E5 configuration of ``scenario`` (``e5`` or None: the built-in one; else a TOML
+    path) with ``duration`` [s]."""
+    from da3c_opt.experiments.e5_config import load_config
+
+    cfg = E5Config() if scenario in (None, "e5") else load_config(scenario)
+    return replace(cfg, duration=float(duration))
+
+
+def initial_object(world: Any) -> Any:
+    """An object with ``object_state()``: the object at rest at its start pose of the
+    :class:`~da3c_opt.bullet.world.WorldConfig` ``world`` (what a robot knows before it has
+    measured anything; the in-process stack reads the same from the fresh PyBullet world)."""
+    from da3c_opt.bullet.world import ObjectState
+
+    x0, y0 = world.object_start
+    st = ObjectState(
+        position=np.array([float(x0), float(y0), world.object_center_height]),
+        yaw=0.0,
+        rotation=np.eye(3),
+        velocity=np.zeros(3),
+        omega=np.zeros(3),
+    )
+
+    class _Start:
+        @staticmethod
+        def object_state() -> ObjectState:
+            return st
+
+    return _Start()
+
+
+class MeasuredArm:
+    """A robot's joint interface inside its own node: the :class:`PyBulletRobot` methods the
+    stack's loop calls, reading the measured joint state the plant sent (:meth:`measure`) and
+    keeping the command the stack gives (:attr:`command`) for the node to publish.
+
+    Args:
+        spec: the robot's :class:`~da3c_opt.experiments.e5_config.RobotSpec` (base pose).
+        n: its number of joints.
+    """
+
+    def __init__(self, spec: Any, n: int) -> None:
+        from da3c_opt.bullet.robot import _yaw_rotation
+
+        self.n = n
+        self.base_position = as_vector(spec.base_position, "base_position", 3)
+        self.base_yaw = float(spec.base_yaw)
+        self.base_rotation = _yaw_rotation(self.base_yaw)
+        z = np.zeros(n)
+        self._js: tuple[FloatArray, FloatArray, FloatArray] = (z, z, z)
+        #: ("torque", τ, None) or ("position", q_cmd, q̇_cmd) of the last step, or None
+        self.command: tuple[str, FloatArray, FloatArray | None] | None = None
+
+    def to_base(self, x_world: Any) -> FloatArray:
+        from da3c_opt.bullet.robot import PyBulletRobot
+
+        return PyBulletRobot.to_base(self, x_world)  # type: ignore[arg-type]
+
+    def measure(self, q: FloatArray, dq: FloatArray, tau: FloatArray) -> None:
+        """The joint state of this slot (each (n,))."""
+        self._js = (q, dq, tau)
+
+    def reset(self, q: Any, dq: Any = None) -> None:
+        """The start configuration (the plant places the arm there)."""
+        self._js = (np.array(q, dtype=float), np.zeros(self.n), np.zeros(self.n))
+
+    def read_state(self) -> tuple[FloatArray, FloatArray, FloatArray]:
+        return self._js
+
+    def state(self) -> Any:
+        from da3c_opt.bullet.robot import JointState
+
+        q, dq, tau = self._js
+        return JointState(q=q, dq=dq, tau=tau)
+
+    def _apply_torques(self, tau: FloatArray) -> None:
+        self.command = ("torque", np.array(tau, dtype=float), None)
+
+    def _position_control(self, qv: FloatArray, dqv: FloatArray, *_: Any) -> None:
+        self.command = ("position", np.array(qv, dtype=float), np.array(dqv, dtype=float))
+
+
+class EndpointBus:
+    """The stack's bus in a robot node: ``publish`` sends the deficiency message on the
+    transport, ``deliver`` returns the peers' messages received since the last call (of peers
+    that are alive), as :class:`~da3c_opt.control.bus.DeficiencyMessage`."""
+
+    def __init__(self, labels: list[str], index: int) -> None:
+        self.labels, self.index = labels, index
+        self.ep: Endpoint | None = None
+        self.sent = False
+
+    def publish(self, msg: Any) -> None:
+        assert self.ep is not None
+        self.ep.send("deficiency", [msg.t, *msg.wrench.tolist(), *msg.deficiency.tolist()])
+        self.sent = True
+
+    def deliver(self, t: float, receiver: str) -> tuple[Any, ...]:
+        from da3c_opt.control import DeficiencyMessage
+
+        assert self.ep is not None
+        inbox, now, K = self.ep.inbox, time.monotonic(), len(self.labels)
+        return tuple(
+            DeficiencyMessage(
+                sender=self.labels[m.sender], t=m.t, deficiency=m.values[4:6], wrench=m.values[1:4]
+            )
+            for m in inbox.take_deficiency()
+            if 0 <= m.sender < K and m.sender != self.index and inbox.alive(m.sender, now)
+        )
+
+
+class RobotE5Role:
+    """Robot ``index``'s controller node (module docstring).
+
+    ``rejoin`` is refused upstream (``da3c team e5`` has no restart: a released arm does not
+    re-grasp); the controller always starts from the scenario's initial state.
+    """
+
+    def __init__(self, cfg: E5Config, index: int) -> None:
+        from da3c_opt.bullet.stack import RobotStack
+        from da3c_opt.experiments.e5 import nominal_reference, reference_inputs
+        from da3c_opt.robots import load
+
+        self.cfg, self.j = cfg, index
+        self.dt = cfg.world.dt
+        self.N = int(round(cfg.duration / self.dt))
+        spec = cfg.robots[index]
+        n = load(spec.robot).n
+        codec_e5.check_joints(n, spec.label)
+        self.arm = MeasuredArm(spec, n)
+        labels = [s.label for s in cfg.robots]
+        self.bus = EndpointBus(labels, index)
+        self.stack = RobotStack(
+            spec, cfg, initial_object(cfg.world), self.bus, len(labels), arm=self.arm
+        )
+        self.stack.attach_log(self.N)
+        t = np.arange(self.N) * self.dt
+        _, self.F_refs = reference_inputs(
+            nominal_reference(cfg), t, cfg.circle_radius, cfg.circle_period
+        )
+
+    def listen(self, ep: Endpoint) -> None:
+        """Subscribe: this robot's joints (the plant's other robots' are dropped unread),
+        every deficiency and heartbeat."""
+        self.bus.ep = ep
+        j = self.j
+
+        def joints(k: str, data: bytes) -> None:
+            if codec_e5.joints_index(data) in (j, -1):
+                ep.inbox.receive(k, data)
+
+        ep.transport.subscribe(f"da3c/{TEAM}/plant/{codec_e5.JOINTS}", joints)
+        ep.listen("*", "deficiency")
+        ep.listen("*", "heartbeat")
+
+    def compute(self, k: int, js: codec_e5.JointsMsg, k_state: int) -> list[float]:
+        """Step k of the stack on the measured state ``js`` (of the plant's slot k_state): the
+        command payload to publish (:func:`codec_e5.command_values`)."""
+        from da3c_opt.bullet.world import ObjectFloats
+
+        st, t = self.stack, k * self.dt
+        self.arm.measure(js.q, js.dq, js.tau)
+        st.F_meas = js.F_meas
+        obj = ObjectFloats(js.position, js.rotation, js.velocity, js.omega)  # type: ignore[arg-type]
+        xdot_o = np.array((js.velocity[0], js.velocity[1], js.omega[2]))
+        self.bus.sent = False
+        st.step(k, t, obj, xdot_o, self.F_refs[k])
+        st.finish(t)
+        assert self.arm.command is not None
+        mode, a, b = self.arm.command
+        flags = codec_e5.ON | (codec_e5.SENT if self.bus.sent else 0)
+        flags |= codec_e5.POSITION if mode == "position" else 0
+        log = {name: st._log[name][k] for name, _ in codec_e5.LOG_FIELDS}
+        return codec_e5.command_values(t, k_state, flags, a, b, log)
+
+    def step(self, ep: Endpoint, k: int) -> None:
+        m = ep.inbox.get(codec_e5.JOINTS, codec.PLANT_ID)
+        if m is None or k >= self.N:  # nothing measured yet: no command (the plant holds)
+            return
+        js = codec_e5.parse_joints(m.values)
+        k_state = int(round(js.t / self.dt))
+        ep.send(codec_e5.COMMAND, self.compute(k, js, k_state))
+
+    def arrays(self) -> dict[str, Any]:
+        return {}
+
+    def close(self) -> None:
+        pass
+
+
+class PlantE5Role:
+    """The physics node (module docstring): the PyBullet world, the arms (the in-process stacks'
+    bodies, couplings and hold), logs in the layout of :class:`E5Result`."""
+
+    def __init__(self, cfg: E5Config) -> None:
+        from da3c_opt.bullet.stack import RobotStack
+        from da3c_opt.bullet.world import PyBulletWorld
+
+        self.cfg = cfg
+        self.dt = cfg.world.dt
+        self.N = int(round(cfg.duration / self.dt))
+        self.world = PyBulletWorld(cfg.world)
+        try:
+            K = len(cfg.robots)
+            self.members = [RobotStack(s, cfg, self.world, None, K) for s in cfg.robots]
+        except BaseException:
+            self.world.close()
+            raise
+        self.world.robots = [m.pb for m in self.members]
+        for m in self.members:
+            codec_e5.check_joints(m.model.n, m.spec.label)
+            m.attach_log(self.N)
+        self.pos = np.zeros((self.N, 3))
+        self.vel = np.zeros((self.N, 3))
+        self.heard = [False] * K
+        self.lost = [False] * K
+        self.ages: list[int] = []
+        self.events: list[dict[str, Any]] = []
+
+    def listen(self, ep: Endpoint) -> None:
+        ep.listen("*", codec_e5.COMMAND)
+        ep.listen("*", "heartbeat")
+
+    def step(self, ep: Endpoint, k: int) -> None:
+        if k >= self.N:
+            return
+        w, t = self.world, k * self.dt
+        obj = w.object_floats()
+        for j, m in enumerate(self.members):
+            js = m.pb.read_state()
+            ep.send(codec_e5.JOINTS, codec_e5.joints_values(t, j, m.F_meas, obj, js))
+        self.pos[k] = (obj.position[0], obj.position[1], obj.yaw)
+        self.vel[k] = (obj.velocity[0], obj.velocity[1], obj.omega[2])
+        now = time.monotonic()
+        rows = [self._actuate(ep, k, t, j, m, now) for j, m in enumerate(self.members)]
+        for m in self.members:
+            m.couple(k, obj)  # the log's active row is still 0: grasp point from obj
+        for m, row in zip(self.members, rows, strict=True):
+            if row is not None:
+                for name, sl in codec_e5.LOG_FIELDS:
+                    m._log[name][k] = row[sl]
+                m._log["active"][k] = 1.0
+        w._apply_viscous(obj.position, obj.velocity, obj.omega)
+        w.step()
+
+    def _actuate(
+        self, ep: Endpoint, k: int, t: float, j: int, m: Any, now: float
+    ) -> FloatArray | None:
+        """Apply robot j's latest command (its log row returned), or hold it: before its
+        first command at the start pose, after it is lost switched off (module docstring)."""
+        cmd = ep.inbox.get(codec_e5.COMMAND, j)
+        alive = cmd is not None and ep.inbox.alive(j, now)
+        if self.lost[j] or (self.heard[j] and not alive):
+            if not self.lost[j]:
+                self.lost[j] = True
+                self.events.append(
+                    {"t": t, "kind": "peer_lost", "node": m.spec.label, "by": "plant"}
+                )
+                m.q_d = m.pb.state().q
+                m.switch_off()
+            m.hold()
+            return None
+        if cmd is None or not alive:
+            if m.ct is not None:
+                m.hold()  # computed torque towards q_d = the start configuration
+            else:
+                m.pb._position_control(m.q0, np.zeros(m.model.n))
+            return None
+        self.heard[j] = True
+        k_state, flags, a, b = codec_e5.command_parts(cmd.values)
+        self.ages.append(k - k_state)
+        if flags & codec_e5.POSITION:
+            m.pb._position_control(a.copy(), b.copy())
+        else:
+            m.pb._apply_torques(a.copy())
+        return cmd.values
+
+    def arrays(self) -> dict[str, Any]:
+        out: dict[str, Any] = {
+            "position": self.pos,
+            "velocity": self.vel,
+            "events": np.array(json.dumps(self.events)),
+            "command_age_steps": np.array(self.ages, dtype=np.int64),
+        }
+        for m in self.members:
+            for name in ROBOT_FIELDS:
+                out[f"{m.spec.label}_{name}"] = m._log[name]
+        return out
+
+    def close(self) -> None:
+        self.world.close()
+
+
+def run_e5_node(cfg: Any, transport: Any, ready: Any, go: Any, stop: Any = None) -> Path:
+    """:func:`da3c_opt.runtime.child.run_node` for an E5 node (``cfg.experiment == "e5"``):
+    build the role, wait for the peers, run the slots, write the record."""
+    from da3c_opt.runtime.child import _announce_until_go
+    from da3c_opt.runtime.node import paced_loop, stats_record, wait_for_peers
+
+    e5 = e5_config(cfg.scenario, cfg.duration)
+    role: Any = PlantE5Role(e5) if cfg.index < 0 else RobotE5Role(e5, cfg.index)
+    try:
+        own = codec.PLANT_ID if cfg.index < 0 else cfg.index
+        ep = Endpoint(transport, TEAM, cfg.name, own)
+        role.listen(ep)
+        if not wait_for_peers(ep, cfg.peers, cfg.start_timeout):
+            raise Da3cError(
+                f"node {cfg.name}: peers not heard within {cfg.start_timeout:g} s "
+                f"(endpoint unreachable?)"
+            )
+        T0 = _announce_until_go(ep, ready, go)
+        ep.inbox.clear_latency()
+        dt, N = role.dt, role.N
+        t0 = time.monotonic() + (T0 - time.time())
+        k0 = max(0, int(np.ceil((time.monotonic() - t0) / dt)))
+        cpu0, wall0 = time.process_time(), time.monotonic()
+        paced_loop(ep, t0, dt, k0, N, lambda k: role.step(ep, k), stop)
+        rec = stats_record(ep, dt)
+        rec.update(pid=os.getpid(), k0=k0, cpu_s=time.process_time() - cpu0)
+        rec["wall_s"] = time.monotonic() - wall0
+        arrays: dict[str, Any] = {"record": np.array(json.dumps(rec)), **role.arrays()}
+        path = Path(cfg.out) / f"{cfg.name}-{cfg.incarnation}.npz"
+        np.savez(path, **arrays)
+        return path
+    finally:
+        role.close()
+
+
+__all__ = [
+    "ROBOT_FIELDS",
+    "TEAM",
+    "EndpointBus",
+    "MeasuredArm",
+    "PlantE5Role",
+    "RobotE5Role",
+    "e5_config",
+    "initial_object",
+    "run_e5_node",
+]

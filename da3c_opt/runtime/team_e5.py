@@ -1,0 +1,244 @@
+"""``da3c team e5``: the PyBullet team (E5) as one plant node and one node per robot
+(:mod:`da3c_opt.runtime.roles_e5`), gathered into the :class:`E5Result` of ``da3c demo`` and
+compared with the in-process run of the same configuration.
+
+The supervisor's machinery is the one of ``da3c team e2`` (:mod:`da3c_opt.runtime.supervisor`:
+processes or threads, kills, clean-up); only the nodes' role and the gathering differ.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import tempfile
+from pathlib import Path
+from types import SimpleNamespace
+from typing import Any
+
+import numpy as np
+
+from da3c_opt.errors import Da3cError, InvalidInputError
+from da3c_opt.experiments.e5_config import E5Config
+from da3c_opt.runtime.roles_e5 import ROBOT_FIELDS, e5_config
+
+
+def check_e5_spec(spec: Any, cfg: E5Config) -> None:
+    """What ``da3c team e5`` refuses beyond :func:`~da3c_opt.runtime.supervisor.check_spec`:
+    a restart (a released arm does not re-grasp: no rejoin is modelled) and more than one
+    kill (the in-process reference switches one robot off)."""
+    from da3c_opt.runtime.supervisor import check_spec
+
+    check_spec(spec, tuple(s.label for s in cfg.robots))
+    if spec.restarts:
+        raise InvalidInputError(
+            "--restart", "no restart for e5 (a released arm does not re-grasp)", spec.restarts
+        )
+    if len(spec.kills) > 1:
+        raise InvalidInputError("--kill", "at most one robot for e5", spec.kills)
+
+
+def _gather(out: str) -> tuple[dict[str, list[dict[str, Any]]], dict[str, Any]]:
+    """The nodes' records {name: [record per incarnation]} and the plant's arrays."""
+    records: dict[str, list[dict[str, Any]]] = {}
+    plant: dict[str, Any] = {}
+    for path in sorted(Path(out).glob("*.npz")):
+        name, inc = path.stem.rsplit("-", 1)
+        with np.load(path) as z:
+            rec = json.loads(str(z["record"]))
+            rec["incarnation"] = int(inc)
+            records.setdefault(name, []).append(rec)
+            if name == "plant":
+                plant = {f: z[f] for f in z.files if f != "record"}
+    if "plant" not in records:
+        raise Da3cError("node plant: no record")
+    return records, plant
+
+
+def e5_result(
+    cfg: E5Config, plant: dict[str, Any], records: dict[str, Any], events: list[Any]
+) -> Any:
+    """The plant's logs as the :class:`E5Result` of ``da3c demo`` (same fields, same metrics):
+    the modified reference is the mean of the active robots' copies, as in-process; messages
+    and bytes are the robots' deficiency sends; wall and CPU time are the plant's."""
+    from da3c_opt.experiments.e5 import _result, nominal_reference, reference_inputs
+
+    dt = cfg.world.dt
+    N = plant["position"].shape[0]
+    V_des, _ = reference_inputs(
+        nominal_reference(cfg), np.arange(N) * dt, cfg.circle_radius, cfg.circle_period
+    )
+    logs = {s.label: {f: plant[f"{s.label}_{f}"] for f in ROBOT_FIELDS} for s in cfg.robots}
+    on = np.stack([logs[s.label]["active"] > 0 for s in cfg.robots], axis=1)  # (N, K)
+    refs = np.stack([logs[s.label]["xdot_ref"] for s in cfg.robots], axis=1)  # (N, K, 3)
+    n_on = on.sum(axis=1)
+    vref = np.where(
+        n_on[:, None] > 0, (refs * on[..., None]).sum(axis=1) / np.maximum(n_on, 1)[:, None], V_des
+    )
+    violations = sum(
+        int(((logs[s.label]["torque_ratio"] > 1.0) & on[:, i]).sum())
+        for i, s in enumerate(cfg.robots)
+        if s.control == "torque"
+    )
+    sends = [
+        r.get("by_topic", {}).get("deficiency", [0, 0])
+        for n, rs in records.items()
+        if n != "plant"
+        for r in rs
+    ]
+    bus = SimpleNamespace(messages=sum(s[0] for s in sends), bytes=sum(s[1] for s in sends))
+    p = records["plant"][0]
+    notes = [f"t={e['t']:.3f} s: {e['kind']} {e['node']}" for e in events]
+    return _result(
+        cfg,
+        plant["position"],
+        plant["velocity"],
+        V_des,
+        vref,
+        logs,
+        bus,
+        (p["wall_s"], p["cpu_s"]),
+        violations,
+        notes,
+    )
+
+
+def run_team_e5(spec: Any) -> tuple[Any, dict[str, Any]]:
+    """Run ``spec`` (a :class:`~da3c_opt.runtime.supervisor.TeamSpec` whose scenario is ``e5``
+    or an E5 TOML): the :class:`E5Result` and the nodes' records, events and the plant's
+    command ages [steps] (``age``: plant slot − slot of the state the applied command answered)."""
+    from da3c_opt.runtime.supervisor import _run_processes, _run_threads, node_configs
+
+    cfg = e5_config(spec.scenario, spec.duration)
+    check_e5_spec(spec, cfg)
+    names = tuple(s.label for s in cfg.robots)
+    events: list[dict[str, Any]] = []
+    with tempfile.TemporaryDirectory(prefix="da3c_team_e5_") as out:
+        cfgs = [dataclasses.replace(c, experiment="e5") for c in node_configs(spec, names, out)]
+        if spec.transport == "zenoh":
+            _run_processes(spec, cfgs, events)
+        else:
+            _run_threads(spec, cfgs)
+        records, plant = _gather(out)
+    events.extend(json.loads(str(plant.pop("events"))))
+    events.sort(key=lambda e: e["t"])
+    ages = plant.pop("command_age_steps")
+    return e5_result(cfg, plant, records, events), {
+        "records": records,
+        "events": events,
+        "ages": ages,
+        "config": cfg,
+    }
+
+
+def summarise_e5(transport: str, result: Any, info: dict[str, Any], reference: Any) -> dict:
+    """The JSON of ``da3c team e5``: the e2 keys (``transport``, ``nodes``, ``latency_ms``,
+    ``latency_by_topic_ms``, ``events``), ``controllers`` with the ``da3c demo`` summary of the
+    run and of the in-process reference and their ``deviation_ratio`` (per axis: the runtime's
+    mean |ẋ − ẋ_des| over the in-process one's), and ``command_age_steps``."""
+    from da3c_opt.runtime.report import _node, _quantiles_ms
+
+    records, events = info["records"], info["events"]
+    by_topic: dict[str, list[float]] = {}
+    for recs in records.values():
+        for r in recs:
+            for topic, lat in r["latency"].items():
+                by_topic.setdefault(topic, []).extend(lat)
+    mine = result.summary()
+    controllers: dict[str, Any] = {"runtime": mine}
+    if reference is not None:
+        ref = reference.summary()
+        controllers["in_process"] = ref
+        controllers["deviation_ratio"] = [
+            float(a / b) if b > 0 else 0.0
+            for a, b in zip(mine["mean_abs_deviation"], ref["mean_abs_deviation"], strict=True)
+        ]
+    ages = np.asarray(info["ages"], dtype=float)
+    age = (
+        {
+            "p50": float(np.percentile(ages, 50)),
+            "p99": float(np.percentile(ages, 99)),
+            "max": float(ages.max()),
+        }
+        if ages.size
+        else {"p50": 0.0, "p99": 0.0, "max": 0.0}
+    )
+    killed = {e["node"]: [e["pid"]] for e in events if e["kind"] == "killed"}
+    return {
+        "transport": transport,
+        "nodes": {n: _node(recs, killed.get(n, [])) for n, recs in records.items()},
+        "latency_ms": _quantiles_ms([x for v in by_topic.values() for x in v]),
+        "latency_by_topic_ms": {t: _quantiles_ms(v) for t, v in sorted(by_topic.items())},
+        "command_age_steps": age,
+        "controllers": controllers,
+        "events": events,
+    }
+
+
+def run_cli(args: argparse.Namespace) -> int:
+    """``da3c team e5`` (options of :mod:`da3c_opt.cli.team_cmd`)."""
+    from da3c_opt.cli.experiment_io import print_json, print_table
+    from da3c_opt.runtime.supervisor import TeamSpec
+
+    spec = TeamSpec(
+        scenario=args.scenario or "e5",
+        duration=float(args.duration),
+        transport=args.transport,
+        host=args.host,
+        port=int(args.port),
+        kills=_parse(args.kill, "--kill"),
+        restarts=_parse(args.restart, "--restart"),
+        net_delay=float(args.net_delay),
+        net_jitter=float(args.net_jitter),
+        net_drop=float(args.net_drop),
+        start_timeout=float(args.start_timeout),
+    )
+    result, info = run_team_e5(spec)
+    reference = None
+    if not args.no_reference:
+        from da3c_opt.experiments.e5 import run_e5
+
+        cfg = info["config"]
+        shutdown = next(iter(spec.kills.items()), None)
+        reference = run_e5(dataclasses.replace(cfg, shutdown=shutdown))
+    out = summarise_e5(spec.transport, result, info, reference)
+    if args.json:
+        print_json(out)
+        return 0
+    rows = [
+        [
+            n,
+            v["pid"],
+            v["steps"],
+            v["deadline_misses"],
+            v["period_jitter_ms"],
+            v["messages_sent"],
+            v["cpu_share"],
+        ]
+        for n, v in out["nodes"].items()
+    ]
+    lat, age = out["latency_ms"], out["command_age_steps"]
+    print_table(
+        f"e5 over {spec.transport}, {spec.duration:g} s; latency p50 {lat['p50']:.3f} ms, "
+        f"p99 {lat['p99']:.3f} ms, max {lat['max']:.3f} ms; command age p50 {age['p50']:g}, "
+        f"max {age['max']:g} steps",
+        ["node", "pid", "steps", "misses", "jitter [ms]", "sent", "cpu"],
+        rows,
+    )
+    ctl = out["controllers"]
+    print(f"mean |dev from desired| (x, y) [m/s]: {ctl['runtime']['mean_abs_deviation']}")
+    if "in_process" in ctl:
+        print(f"  in-process: {ctl['in_process']['mean_abs_deviation']}")
+        print(f"  deviation ratio: {ctl['deviation_ratio']}")
+    for e in out["events"]:
+        print(f"  event t={e['t']:.3f} s {e['kind']} {e['node']}")
+    return 0
+
+
+def _parse(values: list[str] | None, option: str) -> dict[str, float]:
+    from da3c_opt.cli.team_cmd import parse_at
+
+    return parse_at(values, option)
+
+
+__all__ = ["check_e5_spec", "e5_result", "run_cli", "run_team_e5", "summarise_e5"]
