@@ -9,9 +9,15 @@ force, and the object's pose and twist), applies each robot's latest joint comma
 couplings and the viscous friction, and steps the physics once. A **robot** node is the robot's
 controller, the in-process :class:`~da3c_opt.bullet.stack.RobotStack` (capability, DA3C,
 computed torque or admittance, the null-space tracking IK) driven through a
-:class:`MeasuredArm`: it reads the latest joints message it has (never waits), steps the stack
-with it, exchanges deficiency messages with its peers, and publishes its joint command
-(torques, or position/velocity targets for the admittance robot) with its log row.
+:class:`MeasuredArm`. At each of its own 2 ms slots it looks at the latest joints message it has
+(never waits); if it is new, it steps the stack once with it, in the sample's time (step k_s,
+t = k_s dt, the reference input F_t*(t)), exchanges deficiency messages with its peers, and
+publishes its joint command (torques, or position/velocity targets for the admittance robot)
+with its log row. A slot without a new sample does nothing (the plant keeps applying the last
+command): the controller runs once per measured sample, as in-process, and never integrates its
+reference model and adaptive laws on a stale error (with the paper's γ_x = 6000 a late node
+stepping on one old sample winds its gains up within 0.2 s). A sample it never saw (the plant
+was faster, or the message was lost) is a step it does not take.
 
 A robot whose node is lost (no message for :data:`~da3c_opt.runtime.node.PEER_TIMEOUT`) is
 switched off by the plant exactly as ``da3c demo --shutdown`` does: its gripper opens (the
@@ -180,6 +186,7 @@ class RobotE5Role:
             spec, cfg, initial_object(cfg.world), self.bus, len(labels), arm=self.arm
         )
         self.stack.attach_log(self.N)
+        self.last_seq, self.last_k, self.stale, self.skipped = -1, -1, 0, 0
         t = np.arange(self.N) * self.dt
         _, self.F_refs = reference_inputs(
             nominal_reference(cfg), t, cfg.circle_radius, cfg.circle_period
@@ -220,12 +227,25 @@ class RobotE5Role:
         return codec_e5.command_values(t, k_state, flags, a, b, log)
 
     def step(self, ep: Endpoint, k: int) -> None:
+        """Slot k: one stack step on the newest measurement, if it is new (module docstring:
+        the controller runs once per measured sample, in the sample's time)."""
         m = ep.inbox.get(codec_e5.JOINTS, codec.PLANT_ID)
-        if m is None or k >= self.N:  # nothing measured yet: no command (the plant holds)
+        if m is None or m.seq == self.last_seq:  # nothing new measured: no step, no command
+            self.stale += 1
             return
+        self.last_seq = m.seq
         js = codec_e5.parse_joints(m.values)
         k_state = int(round(js.t / self.dt))
-        ep.send(codec_e5.COMMAND, self.compute(k, js, k_state))
+        if not 0 <= k_state < self.N or k_state <= self.last_k:
+            return
+        if self.last_k >= 0:
+            self.skipped += k_state - self.last_k - 1
+        self.last_k = k_state
+        ep.send(codec_e5.COMMAND, self.compute(k_state, js, k_state))
+
+    def counts(self) -> dict[str, int]:
+        """For the record: slots without a new sample, samples never seen."""
+        return {"stale_slots": self.stale, "skipped_samples": self.skipped}
 
     def arrays(self) -> dict[str, Any]:
         return {}
@@ -256,6 +276,8 @@ class PlantE5Role:
         for m in self.members:
             codec_e5.check_joints(m.model.n, m.spec.label)
             m.attach_log(self.N)
+        #: each robot's measured joint positions, one row per slot (what a dead arm does)
+        self.q = [np.zeros((self.N, m.model.n)) for m in self.members]
         self.pos = np.zeros((self.N, 3))
         self.vel = np.zeros((self.N, 3))
         self.heard = [False] * K
@@ -274,6 +296,7 @@ class PlantE5Role:
         obj = w.object_floats()
         for j, m in enumerate(self.members):
             js = m.pb.read_state()
+            self.q[j][k] = js[0]
             ep.send(codec_e5.JOINTS, codec_e5.joints_values(t, j, m.F_meas, obj, js))
         self.pos[k] = (obj.position[0], obj.position[1], obj.yaw)
         self.vel[k] = (obj.velocity[0], obj.velocity[1], obj.omega[2])
@@ -321,6 +344,9 @@ class PlantE5Role:
             m.pb._apply_torques(a.copy())
         return cmd.values
 
+    def counts(self) -> dict[str, int]:
+        return {}
+
     def arrays(self) -> dict[str, Any]:
         out: dict[str, Any] = {
             "position": self.pos,
@@ -328,13 +354,28 @@ class PlantE5Role:
             "events": np.array(json.dumps(self.events)),
             "command_age_steps": np.array(self.ages, dtype=np.int64),
         }
-        for m in self.members:
+        for m, q in zip(self.members, self.q, strict=True):
+            out[f"{m.spec.label}_q"] = q
             for name in ROBOT_FIELDS:
                 out[f"{m.spec.label}_{name}"] = m._log[name]
         return out
 
     def close(self) -> None:
         self.world.close()
+
+
+def linger(ep: Endpoint, t_end: float, most: float = 5.0) -> None:
+    """After a robot's last slot: heartbeat while the plant still runs (heard within
+    :data:`~da3c_opt.runtime.node.PEER_TIMEOUT`), at most ``most`` s, so that a plant behind
+    its clock does not take the robot for lost in its last slots (it applies the robot's last
+    command there)."""
+    from da3c_opt.runtime.node import HEARTBEAT_STEPS
+
+    end = time.monotonic() + most
+    pause = HEARTBEAT_STEPS * 0.002
+    while time.monotonic() < end and ep.inbox.alive(codec.PLANT_ID, time.monotonic()):
+        ep.send("heartbeat", [t_end, ep.stats.steps, ep.stats.deadline_misses])
+        time.sleep(pause)
 
 
 def run_e5_node(cfg: Any, transport: Any, ready: Any, go: Any, stop: Any = None) -> Path:
@@ -361,8 +402,10 @@ def run_e5_node(cfg: Any, transport: Any, ready: Any, go: Any, stop: Any = None)
         k0 = max(0, int(np.ceil((time.monotonic() - t0) / dt)))
         cpu0, wall0 = time.process_time(), time.monotonic()
         paced_loop(ep, t0, dt, k0, N, lambda k: role.step(ep, k), stop)
+        if cfg.index >= 0 and not (stop is not None and stop.is_set()):
+            linger(ep, N * dt)
         rec = stats_record(ep, dt)
-        rec.update(pid=os.getpid(), k0=k0, cpu_s=time.process_time() - cpu0)
+        rec.update(pid=os.getpid(), k0=k0, cpu_s=time.process_time() - cpu0, **role.counts())
         rec["wall_s"] = time.monotonic() - wall0
         arrays: dict[str, Any] = {"record": np.array(json.dumps(rec)), **role.arrays()}
         path = Path(cfg.out) / f"{cfg.name}-{cfg.incarnation}.npz"
@@ -381,5 +424,6 @@ __all__ = [
     "RobotE5Role",
     "e5_config",
     "initial_object",
+    "linger",
     "run_e5_node",
 ]

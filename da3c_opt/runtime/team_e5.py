@@ -106,7 +106,8 @@ def e5_result(
 def run_team_e5(spec: Any) -> tuple[Any, dict[str, Any]]:
     """Run ``spec`` (a :class:`~da3c_opt.runtime.supervisor.TeamSpec` whose scenario is ``e5``
     or an E5 TOML): the :class:`E5Result` and the nodes' records, events and the plant's
-    command ages [steps] (``age``: plant slot − slot of the state the applied command answered)."""
+    command ages [steps] (``ages``: plant slot − slot of the state the applied command
+    answered), each robot's measured joint positions per slot (``q``: {label: (N, n)})."""
     from da3c_opt.runtime.supervisor import _run_processes, _run_threads, node_configs
 
     cfg = e5_config(spec.scenario, spec.duration)
@@ -123,12 +124,26 @@ def run_team_e5(spec: Any) -> tuple[Any, dict[str, Any]]:
     events.extend(json.loads(str(plant.pop("events"))))
     events.sort(key=lambda e: e["t"])
     ages = plant.pop("command_age_steps")
+    joints = {s.label: plant.pop(f"{s.label}_q") for s in cfg.robots}
     return e5_result(cfg, plant, records, events), {
         "records": records,
         "events": events,
         "ages": ages,
+        "q": joints,
         "config": cfg,
     }
+
+
+def _node_e5(recs: list[dict[str, Any]], killed: list[int]) -> dict[str, Any]:
+    """The e2 numbers of a node, and for a robot its slots without a new sample and the
+    samples it never saw (:class:`~da3c_opt.runtime.roles_e5.RobotE5Role`)."""
+    from da3c_opt.runtime.report import _node
+
+    out = _node(recs, killed)
+    for key in ("stale_slots", "skipped_samples"):
+        if key in recs[0]:
+            out[key] = sum(int(r[key]) for r in recs)
+    return out
 
 
 def summarise_e5(transport: str, result: Any, info: dict[str, Any], reference: Any) -> dict:
@@ -136,7 +151,7 @@ def summarise_e5(transport: str, result: Any, info: dict[str, Any], reference: A
     ``latency_by_topic_ms``, ``events``), ``controllers`` with the ``da3c demo`` summary of the
     run and of the in-process reference and their ``deviation_ratio`` (per axis: the runtime's
     mean |ẋ − ẋ_des| over the in-process one's), and ``command_age_steps``."""
-    from da3c_opt.runtime.report import _node, _quantiles_ms
+    from da3c_opt.runtime.report import _quantiles_ms
 
     records, events = info["records"], info["events"]
     by_topic: dict[str, list[float]] = {}
@@ -166,7 +181,7 @@ def summarise_e5(transport: str, result: Any, info: dict[str, Any], reference: A
     killed = {e["node"]: [e["pid"]] for e in events if e["kind"] == "killed"}
     return {
         "transport": transport,
-        "nodes": {n: _node(recs, killed.get(n, [])) for n, recs in records.items()},
+        "nodes": {n: _node_e5(recs, killed.get(n, [])) for n, recs in records.items()},
         "latency_ms": _quantiles_ms([x for v in by_topic.values() for x in v]),
         "latency_by_topic_ms": {t: _quantiles_ms(v) for t, v in sorted(by_topic.items())},
         "command_age_steps": age,

@@ -1,0 +1,250 @@
+"""The PyBullet team as runtime nodes (da3c_opt.runtime.roles_e5): a robot node computes what the
+in-process stack computes, the joints/command layout, a local run, a kill, bad input."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+pytest.importorskip("pybullet")
+
+from da3c_opt.errors import InvalidInputError  # noqa: E402
+from da3c_opt.experiments.e5_config import E5Config  # noqa: E402
+from da3c_opt.runtime import codec, codec_e5  # noqa: E402
+from da3c_opt.runtime.supervisor import TeamSpec  # noqa: E402
+
+
+def _lockstep(cfg: E5Config, T: int):
+    """Run the in-process E5 loop for T steps and, at every step, a robot node's stack
+    (:class:`RobotE5Role`) on the same measured state, sent through the codec as the plant
+    sends it, with the deficiency messages the in-process bus delivered to that robot.
+    Yields (step, label, in-process command, node command) per robot and step."""
+    from da3c_opt.bullet.stack import RobotStack
+    from da3c_opt.bullet.world import PyBulletWorld
+    from da3c_opt.control.bus import CommunicationBus
+    from da3c_opt.experiments.e5 import nominal_reference, reference_inputs
+    from da3c_opt.runtime.roles_e5 import RobotE5Role
+
+    dt = cfg.world.dt
+    labels = [s.label for s in cfg.robots]
+    bus = CommunicationBus(0.0, 0.0, 0, receivers=labels, dt=dt)
+    _, F_refs = reference_inputs(
+        nominal_reference(cfg), np.arange(T) * dt, cfg.circle_radius, cfg.circle_period
+    )
+    with PyBulletWorld(cfg.world) as world:
+        members = [RobotStack(s, cfg, world, bus, len(labels)) for s in cfg.robots]
+        roles = [RobotE5Role(cfg, j) for j in range(len(labels))]
+        for m, r in zip(members, roles, strict=True):
+            m.attach_log(T)
+            # the node's stack starts where the plant's arm is (its own IK, its own start)
+            np.testing.assert_array_equal(r.stack.q0, m.pb.state().q)
+        sent: dict[str, list] = {lab: [] for lab in labels}
+        got: dict[str, tuple] = {}
+        for m in members:
+            deliver = m.bus.deliver
+
+            def capture(t, rec, deliver=deliver):
+                got[rec] = deliver(t, rec)
+                return got[rec]
+
+            m.bus = SimpleNamespace(publish=bus.publish, deliver=capture)
+            cmds: list = []
+            m.pb_cmds = cmds
+            ta, pc = m.pb._apply_torques, m.pb._position_control
+
+            def torque(tau, c=cmds, f=ta):
+                c.append(np.r_[tau, tau * 0])
+                f(tau)
+
+            def position(q, dq, *a, c=cmds, f=pc):
+                c.append(np.r_[q, dq])
+                f(q, dq, *a)
+
+            m.pb._apply_torques, m.pb._position_control = torque, position
+        for r in roles:
+            r.bus.publish = lambda msg, r=r: sent[r.stack.spec.label].append(msg)
+        for i in range(T):
+            t = i * dt
+            obj = world.object_floats()
+            xo = np.array((obj.velocity[0], obj.velocity[1], obj.omega[2]))
+            wire = []
+            for j, m in enumerate(members):
+                v = codec_e5.joints_values(t, j, m.F_meas, obj, m.pb.read_state())
+                msg = codec.decode(codec.encode(codec_e5.JOINTS, codec.PLANT_ID, i, 0, v))
+                wire.append(codec_e5.parse_joints(msg.values))
+            for m in members:
+                m.step(i, t, obj, xo, F_refs[i])
+            for m in members:
+                m.finish(t)
+            for j, (m, r) in enumerate(zip(members, roles, strict=True)):
+                r.bus.deliver = lambda t, rec, lab=m.spec.label: got[lab]
+                _, _, a, b = codec_e5.command_parts(np.array(r.compute(i, wire[j], i)))
+                yield i, m.spec.label, m.pb_cmds[-1], np.r_[a, b]
+            for m in members:
+                m.couple(i, obj)
+            world._apply_viscous(obj.position, obj.velocity, obj.omega)
+            world.step()
+
+
+def test_robot_node_step_equals_the_in_process_stack():
+    # 120 steps: the capability (every 10) and the null-space tracking (every 50) updates
+    # included; a tight δ so that the robots saturate and exchange deficiency messages
+    cfg = E5Config(duration=0.24)
+    n = 0
+    for _, _, ref, node in _lockstep(cfg, 120):
+        np.testing.assert_allclose(node, ref, rtol=0, atol=1e-9)
+        n += 1
+    assert n == 360
+
+
+def test_robot_node_steps_once_per_new_sample():
+    """A slot without a new joints message does nothing; an old sample is never stepped on."""
+    from da3c_opt.runtime.roles_e5 import RobotE5Role
+
+    role = RobotE5Role(E5Config(duration=0.1), 0)
+    stepped: list[int] = []
+    role.compute = lambda k, js, ks: stepped.append(k) or [0.0] * codec.PAYLOAD["command"]
+    latest: dict = {}
+    sent: list = []
+    ep = SimpleNamespace(
+        inbox=SimpleNamespace(get=lambda kind, sender: latest.get(kind)),
+        send=lambda topic, v: sent.append(topic),
+    )
+    q = np.zeros(7)
+
+    class Obj:
+        position, rotation = (0.0, 0.0, 0.45), (1.0, 0, 0, 0, 1.0, 0, 0, 0, 1.0)
+        velocity = omega = (0.0, 0.0, 0.0)
+
+    def publish(seq: int, slot: int) -> None:
+        v = codec_e5.joints_values(slot * 0.002, 0, np.zeros(3), Obj, (q, q, q))
+        latest[codec_e5.JOINTS] = codec.decode(codec.encode(codec_e5.JOINTS, 0, seq, 0, v))
+
+    role.step(ep, 0)  # nothing measured yet
+    publish(0, 0)
+    for k in range(3):  # one new sample, three slots
+        role.step(ep, k)
+    publish(1, 3)  # the plant was faster: samples 1 and 2 never arrived
+    role.step(ep, 3)
+    publish(2, 2)  # an older sample arriving late
+    role.step(ep, 4)
+    assert stepped == [0, 3] and sent == [codec_e5.COMMAND] * 2
+    assert role.counts() == {"stale_slots": 3, "skipped_samples": 2}
+
+
+def test_joints_and_command_layout():
+    q, dq, tau = np.arange(7.0), -np.arange(7.0), np.full(7, 0.5)
+
+    class Obj:
+        position, rotation = (1.0, 2.0, 3.0), tuple(range(9))
+        velocity, omega = (0.1, 0.2, 0.3), (0.4, 0.5, 0.6)
+
+    v = codec_e5.joints_values(0.25, 2, np.array([1.0, -1.0, 0.5]), Obj, (q, dq, tau))
+    data = codec.encode(codec_e5.JOINTS, codec.PLANT_ID, 3, 0, v)
+    assert len(data) == codec.HEADER.size + 8 * (24 + 3 * codec_e5.NMAX)
+    assert codec_e5.joints_index(data) == 2 and codec_e5.joints_index(data[:20]) == -1
+    js = codec_e5.parse_joints(codec.decode(data).values)
+    assert (js.t, js.index, js.position, js.omega) == (0.25, 2, Obj.position, Obj.omega)
+    assert js.rotation == tuple(float(x) for x in range(9))
+    for a, b in ((js.q, q), (js.dq, dq), (js.tau, tau), (js.F_meas, [1.0, -1.0, 0.5])):
+        np.testing.assert_array_equal(a, b)
+    log = {
+        name: 7.0 if isinstance(sl, int) else np.full(sl.stop - sl.start, 7.0)
+        for name, sl in codec_e5.LOG_FIELDS
+    }
+    c = codec_e5.command_values(0.5, 9, codec_e5.ON | codec_e5.POSITION, q, dq, log)
+    k, flags, a, b = codec_e5.command_parts(np.array(c))
+    assert (k, flags) == (9, codec_e5.ON | codec_e5.POSITION)
+    np.testing.assert_array_equal(a, q)
+    np.testing.assert_array_equal(b, dq)
+    np.testing.assert_array_equal(np.array(c)[codec_e5.LOG_FIELDS[-1][1]], 7.0)
+    # a kind of another layout under the same code, or a code in use, is refused
+    with pytest.raises(InvalidInputError, match="kind"):
+        codec.register_kind(codec_e5.JOINTS, 16, 5)
+    with pytest.raises(InvalidInputError, match="kind"):
+        codec.register_kind("other", 1, 5)
+
+
+def test_local_run_has_the_demo_format():
+    from da3c_opt.runtime.team_e5 import run_team_e5, summarise_e5
+
+    result, info = run_team_e5(TeamSpec("e5", 0.5, transport="local"))
+    N = 250
+    assert result.t.shape == (N,) and result.finite()
+    assert {n: len(r) for n, r in info["records"].items()} == dict.fromkeys("ABC", 1) | {"plant": 1}
+    for r in result.robots:
+        on = r.active > 0
+        k0 = int(np.argmax(on))
+        # on from its first command to the end; the first command came within 0.3 s
+        assert on[k0:].all() and result.t[k0] < 0.3, r.label
+        # while on, the robot's end effector pulls on the object through the coupling
+        assert np.abs(r.F_measured[k0 + 5 :]).max() > 0.0
+        assert (np.abs(r.F_desired) <= r.f_max + 1e-9).all()
+    # the modified reference is the mean of the active robots' copies
+    on = np.stack([r.active > 0 for r in result.robots], 1)
+    full = on.all(1)
+    mean = np.mean([r.xdot_ref for r in result.robots], axis=0)
+    np.testing.assert_allclose(result.xdot_ref[full], mean[full], atol=1e-12)
+    # a command never answers a state from the future
+    assert info["ages"].size > 0 and info["ages"].min() >= 0
+    out = summarise_e5("local", result, info, None)
+    assert out["controllers"]["runtime"].keys() >= {"robots", "mean_abs_error", "messages"}
+    sent = sum(
+        r[0]["by_topic"].get("deficiency", [0])[0]
+        for n, r in info["records"].items()
+        if n != "plant"
+    )
+    assert out["controllers"]["runtime"]["messages"] == sent
+
+
+@pytest.mark.slow
+def test_zenoh_kill_releases_and_holds_the_arm():
+    """The only test of a kill of an E5 node (processes over zenoh: ~10 s)."""
+    pytest.importorskip("zenoh")
+    from da3c_opt.runtime.node import PEER_TIMEOUT
+    from da3c_opt.runtime.team_e5 import run_team_e5
+
+    result, info = run_team_e5(TeamSpec("e5", 2.0, transport="zenoh", kills={"B": 1.0}))
+    kinds = {(e["kind"], e["node"]): e["t"] for e in info["events"]}
+    t_lost = kinds[("peer_lost", "B")]
+    # noticed within the heartbeat timeout (plus a few late plant slots on a loaded machine)
+    assert 1.0 < t_lost < 1.0 + PEER_TIMEOUT + 0.3
+    B = next(r for r in result.robots if r.label == "B")
+    after = result.t > t_lost
+    assert not B.active[after].any() and (B.F_measured[after] == 0.0).all()
+    # the arm holds the pose it had when the loss was noticed (it does not fall)
+    qB = info["q"]["B"]
+    k = int(np.argmax(after))
+    assert np.abs(qB[after] - qB[k]).max() < 0.02
+    # A and C carry on
+    for r in result.robots:
+        if r.label != "B":
+            assert r.active[result.t > 0.5].all()
+
+
+def _cli(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "da3c_opt", "team", "e5", "--duration", "0.5", *args],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+
+
+@pytest.mark.parametrize(
+    "args, words",
+    [
+        (["--transport", "carrier-pigeon"], "--transport"),
+        (["--kill", "C@0.2", "--restart", "C@0.4"], "--restart"),
+        (["--kill", "Z@0.2"], "--kill"),
+    ],
+)
+def test_bad_input_one_line(args, words):
+    r = _cli("--no-reference", *args)
+    assert r.returncode == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and words in lines[0], r.stderr
