@@ -101,18 +101,24 @@ def test_robot_node_step_equals_the_in_process_stack():
     assert n == 360
 
 
-def test_robot_node_steps_once_per_new_sample():
-    """A slot without a new joints message does nothing; an old sample is never stepped on."""
+def test_robot_node_steps_every_slot_once_on_the_newest_sample():
+    """A slot without a new joints message does nothing; a new sample k_s makes the stack step
+    through every slot up to k_s on it; an old sample is never stepped on."""
     from da3c_opt.runtime.roles_e5 import RobotE5Role
 
     role = RobotE5Role(E5Config(duration=0.1), 0)
-    stepped: list[int] = []
-    role.compute = lambda k, js, ks: stepped.append(k) or [0.0] * codec.PAYLOAD["command"]
+    stepped: list[tuple[int, float]] = []
+
+    def compute(i, js, k_s):
+        stepped.append((i, js.t))
+        return [float(i)] * codec.PAYLOAD["command"]
+
+    role.compute = compute
     latest: dict = {}
     sent: list = []
     ep = SimpleNamespace(
         inbox=SimpleNamespace(get=lambda kind, sender: latest.get(kind)),
-        send=lambda topic, v: sent.append(topic),
+        send=lambda topic, v: sent.append(v[0]),
     )
     q = np.zeros(7)
 
@@ -128,12 +134,13 @@ def test_robot_node_steps_once_per_new_sample():
     publish(0, 0)
     for k in range(3):  # one new sample, three slots
         role.step(ep, k)
-    publish(1, 3)  # the plant was faster: samples 1 and 2 never arrived
+    publish(1, 3)  # samples 1 and 2 never arrived: slots 1, 2, 3 on sample 3
     role.step(ep, 3)
     publish(2, 2)  # an older sample arriving late
     role.step(ep, 4)
-    assert stepped == [0, 3] and sent == [codec_e5.COMMAND] * 2
-    assert role.counts() == {"stale_slots": 3, "skipped_samples": 2}
+    assert stepped == [(0, 0.0), (1, 0.006), (2, 0.006), (3, 0.006)]
+    assert sent == [0.0, 3.0]  # one command per new sample: its last step's
+    assert role.counts() == {"stale_slots": 3, "held_steps": 2}
 
 
 def test_joints_and_command_layout():

@@ -10,14 +10,17 @@ couplings and the viscous friction, and steps the physics once. A **robot** node
 controller, the in-process :class:`~da3c_opt.bullet.stack.RobotStack` (capability, DA3C,
 computed torque or admittance, the null-space tracking IK) driven through a
 :class:`MeasuredArm`. At each of its own 2 ms slots it looks at the latest joints message it has
-(never waits); if it is new, it steps the stack once with it, in the sample's time (step k_s,
-t = k_s dt, the reference input F_t*(t)), exchanges deficiency messages with its peers, and
-publishes its joint command (torques, or position/velocity targets for the admittance robot)
-with its log row. A slot without a new sample does nothing (the plant keeps applying the last
-command): the controller runs once per measured sample, as in-process, and never integrates its
-reference model and adaptive laws on a stale error (with the paper's γ_x = 6000 a late node
-stepping on one old sample winds its gains up within 0.2 s). A sample it never saw (the plant
-was faster, or the message was lost) is a step it does not take.
+(never waits). If it is new (the plant's sample of slot k_s), the stack steps through every slot
+since its last step up to k_s (step i, t = i dt, the reference input F_t*(t)) on that newest
+sample, exchanging deficiency messages with its peers, and the node publishes the last step's
+joint command (torques, or position/velocity targets for the admittance robot) with its log
+row. A slot without a new sample does nothing (the plant keeps applying the last command). So
+the stack's integrators (reference model, adaptive laws, the desired joint trajectory) see
+every dt of the run once, always on the freshest measurement; when every sample arrives in time
+this is the in-process loop exactly. (Two rules that fail: stepping at every own slot on
+whatever sample is there winds the adaptive gains up on a stale error within 0.2 s with the
+paper's γ_x = 6000 when a node runs late; stepping once per sample loses the time of the
+samples never seen, and the desired joint trajectory falls behind the arm.)
 
 A robot whose node is lost (no message for :data:`~da3c_opt.runtime.node.PEER_TIMEOUT`) is
 switched off by the plant exactly as ``da3c demo --shutdown`` does: its gripper opens (the
@@ -186,7 +189,7 @@ class RobotE5Role:
             spec, cfg, initial_object(cfg.world), self.bus, len(labels), arm=self.arm
         )
         self.stack.attach_log(self.N)
-        self.last_seq, self.last_k, self.stale, self.skipped = -1, -1, 0, 0
+        self.last_seq, self.last_k, self.stale, self.held = -1, -1, 0, 0
         t = np.arange(self.N) * self.dt
         _, self.F_refs = reference_inputs(
             nominal_reference(cfg), t, cfg.circle_radius, cfg.circle_period
@@ -227,25 +230,28 @@ class RobotE5Role:
         return codec_e5.command_values(t, k_state, flags, a, b, log)
 
     def step(self, ep: Endpoint, k: int) -> None:
-        """Slot k: one stack step on the newest measurement, if it is new (module docstring:
-        the controller runs once per measured sample, in the sample's time)."""
+        """Slot k: if the newest measurement is new (sample k_s), the stack steps through the
+        slots since its last step up to k_s on it (module docstring) and the last command is
+        published."""
         m = ep.inbox.get(codec_e5.JOINTS, codec.PLANT_ID)
         if m is None or m.seq == self.last_seq:  # nothing new measured: no step, no command
             self.stale += 1
             return
         self.last_seq = m.seq
         js = codec_e5.parse_joints(m.values)
-        k_state = int(round(js.t / self.dt))
-        if not 0 <= k_state < self.N or k_state <= self.last_k:
+        k_s = min(int(round(js.t / self.dt)), self.N - 1)
+        if k_s <= self.last_k:  # an older sample arriving late
             return
-        if self.last_k >= 0:
-            self.skipped += k_state - self.last_k - 1
-        self.last_k = k_state
-        ep.send(codec_e5.COMMAND, self.compute(k_state, js, k_state))
+        first = max(self.last_k + 1, 0) if self.last_k >= 0 else k_s
+        self.held += k_s - first
+        for i in range(first, k_s + 1):
+            values = self.compute(i, js, k_s)
+        self.last_k = k_s
+        ep.send(codec_e5.COMMAND, values)
 
     def counts(self) -> dict[str, int]:
-        """For the record: slots without a new sample, samples never seen."""
-        return {"stale_slots": self.stale, "skipped_samples": self.skipped}
+        """For the record: slots without a new sample, stack steps on a held sample."""
+        return {"stale_slots": self.stale, "held_steps": self.held}
 
     def arrays(self) -> dict[str, Any]:
         return {}

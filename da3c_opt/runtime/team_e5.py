@@ -135,12 +135,12 @@ def run_team_e5(spec: Any) -> tuple[Any, dict[str, Any]]:
 
 
 def _node_e5(recs: list[dict[str, Any]], killed: list[int]) -> dict[str, Any]:
-    """The e2 numbers of a node, and for a robot its slots without a new sample and the
-    samples it never saw (:class:`~da3c_opt.runtime.roles_e5.RobotE5Role`)."""
+    """The e2 numbers of a node, and for a robot its slots without a new sample and its stack
+    steps on a held sample (:class:`~da3c_opt.runtime.roles_e5.RobotE5Role`)."""
     from da3c_opt.runtime.report import _node
 
     out = _node(recs, killed)
-    for key in ("stale_slots", "skipped_samples"):
+    for key in ("stale_slots", "held_steps"):
         if key in recs[0]:
             out[key] = sum(int(r[key]) for r in recs)
     return out
