@@ -53,10 +53,6 @@ def run(args: argparse.Namespace) -> int:
     from da3c_opt.runtime.report import reference_scenario, summarise
     from da3c_opt.runtime.supervisor import TeamSpec, run_team
 
-    if args.experiment == "e5":
-        from da3c_opt.runtime.team_e5 import run_cli
-
-        return run_cli(args)
     spec = TeamSpec(
         scenario=args.scenario or args.experiment,
         duration=float(args.duration),
@@ -70,6 +66,10 @@ def run(args: argparse.Namespace) -> int:
         net_drop=float(args.net_drop),
         start_timeout=float(args.start_timeout),
     )
+    if args.experiment == "e5":
+        from da3c_opt.runtime.team_e5 import run_cli
+
+        return run_cli(args, spec)
     run_, info = run_team(spec)
     reference = None
     if not args.no_reference:

@@ -131,7 +131,7 @@ def run_node(cfg: NodeConfig, transport: Any, ready: Any, go: Any, stop: Any = N
     if cfg.experiment == "e5":
         from da3c_opt.runtime.roles_e5 import run_e5_node
 
-        return run_e5_node(cfg, transport, ready, go, stop)
+        return run_e5_node(cfg, transport, lambda ep: _announce_until_go(ep, ready, go), stop)
     from da3c_opt.errors import Da3cError
     from da3c_opt.runtime import codec
     from da3c_opt.runtime.node import Endpoint, paced_loop, stats_record, wait_for_peers

@@ -384,10 +384,10 @@ def linger(ep: Endpoint, t_end: float, most: float = 5.0) -> None:
         time.sleep(pause)
 
 
-def run_e5_node(cfg: Any, transport: Any, ready: Any, go: Any, stop: Any = None) -> Path:
+def run_e5_node(cfg: Any, transport: Any, start: Any, stop: Any = None) -> Path:
     """:func:`da3c_opt.runtime.child.run_node` for an E5 node (``cfg.experiment == "e5"``):
-    build the role, wait for the peers, run the slots, write the record."""
-    from da3c_opt.runtime.child import _announce_until_go
+    build the role, wait for the peers, take the run's start T0 = ``start(endpoint)`` (the
+    child's ready/go handshake), run the slots, write the record."""
     from da3c_opt.runtime.node import paced_loop, stats_record, wait_for_peers
 
     e5 = e5_config(cfg.scenario, cfg.duration)
@@ -401,10 +401,12 @@ def run_e5_node(cfg: Any, transport: Any, ready: Any, go: Any, stop: Any = None)
                 f"node {cfg.name}: peers not heard within {cfg.start_timeout:g} s "
                 f"(endpoint unreachable?)"
             )
-        T0 = _announce_until_go(ep, ready, go)
+        T0 = start(ep)
         ep.inbox.clear_latency()
         dt, N = role.dt, role.N
-        t0 = time.monotonic() + (T0 - time.time())
+        # a robot's slots lie half a period after the plant's: the sample of plant slot k is
+        # there when robot slot k starts, and its command before plant slot k + 1
+        t0 = time.monotonic() + (T0 - time.time()) + (0.5 * dt if cfg.index >= 0 else 0.0)
         k0 = max(0, int(np.ceil((time.monotonic() - t0) / dt)))
         cpu0, wall0 = time.process_time(), time.monotonic()
         paced_loop(ep, t0, dt, k0, N, lambda k: role.step(ep, k), stop)

@@ -190,24 +190,11 @@ def summarise_e5(transport: str, result: Any, info: dict[str, Any], reference: A
     }
 
 
-def run_cli(args: argparse.Namespace) -> int:
-    """``da3c team e5`` (options of :mod:`da3c_opt.cli.team_cmd`)."""
+def run_cli(args: argparse.Namespace, spec: Any) -> int:
+    """``da3c team e5`` (options of :mod:`da3c_opt.cli.team_cmd`, ``spec`` the TeamSpec they
+    give; the default scenario is the built-in E5)."""
     from da3c_opt.cli.experiment_io import print_json, print_table
-    from da3c_opt.runtime.supervisor import TeamSpec
 
-    spec = TeamSpec(
-        scenario=args.scenario or "e5",
-        duration=float(args.duration),
-        transport=args.transport,
-        host=args.host,
-        port=int(args.port),
-        kills=_parse(args.kill, "--kill"),
-        restarts=_parse(args.restart, "--restart"),
-        net_delay=float(args.net_delay),
-        net_jitter=float(args.net_jitter),
-        net_drop=float(args.net_drop),
-        start_timeout=float(args.start_timeout),
-    )
     result, info = run_team_e5(spec)
     reference = None
     if not args.no_reference:
@@ -248,12 +235,6 @@ def run_cli(args: argparse.Namespace) -> int:
     for e in out["events"]:
         print(f"  event t={e['t']:.3f} s {e['kind']} {e['node']}")
     return 0
-
-
-def _parse(values: list[str] | None, option: str) -> dict[str, float]:
-    from da3c_opt.cli.team_cmd import parse_at
-
-    return parse_at(values, option)
 
 
 __all__ = ["check_e5_spec", "e5_result", "run_cli", "run_team_e5", "summarise_e5"]
