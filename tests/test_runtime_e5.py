@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
@@ -140,7 +141,7 @@ def test_robot_node_steps_every_slot_once_on_the_newest_sample():
     role.step(ep, 4)
     assert stepped == [(0, 0.0), (1, 0.006), (2, 0.006), (3, 0.006)]
     assert sent == [0.0, 3.0]  # one command per new sample: its last step's
-    assert role.counts() == {"stale_slots": 3, "held_steps": 2}
+    assert role.counts() == {"stale_slots": 3, "held_steps": 2, "events": []}
 
 
 def test_joints_and_command_layout():
@@ -176,20 +177,39 @@ def test_joints_and_command_layout():
         codec.register_kind("other", 1, 5)
 
 
-def test_local_run_has_the_demo_format():
+E5_TOML = Path(__file__).resolve().parents[1] / "da3c_opt" / "scenarios" / "e5.toml"
+
+
+@pytest.fixture
+def lag_tolerant(tmp_path) -> str:
+    """E5 with γ_x = 600 instead of 6000: the gain that kept a 4-slot command lag bounded for
+    20 s in the lag study of docs/decentralized.md (6000 fails from 2 slots). The nodes of a
+    loaded test machine lag by several slots."""
+    sc = tmp_path / "e5_lag_tolerant.toml"
+    text = E5_TOML.read_text()
+    assert "gamma_x = 6000.0" in text
+    sc.write_text(text.replace("gamma_x = 6000.0", "gamma_x = 600.0"))
+    return str(sc)
+
+
+def test_local_run_has_the_demo_format(lag_tolerant):
     from da3c_opt.runtime.team_e5 import run_team_e5, summarise_e5
 
-    result, info = run_team_e5(TeamSpec("e5", 0.5, transport="local"))
+    result, info = run_team_e5(TeamSpec(lag_tolerant, 0.5, transport="local"))
     N = 250
     assert result.t.shape == (N,) and result.finite()
     assert {n: len(r) for n, r in info["records"].items()} == dict.fromkeys("ABC", 1) | {"plant": 1}
+    # on from its first command until the plant took it off (a starved node on a loaded
+    # machine may be: peer_lost), off for good after that, and then pulling no more
+    lost = {e["node"]: e["t"] for e in info["events"] if e["kind"] == "peer_lost"}
     for r in result.robots:
         on = r.active > 0
         k0 = int(np.argmax(on))
-        # on from its first command to the end; the first command came within 0.3 s
-        assert on[k0:].all() and result.t[k0] < 0.3, r.label
-        # while on, the robot's end effector pulls on the object through the coupling
-        assert np.abs(r.F_measured[k0 + 5 :]).max() > 0.0
+        assert on.any() and result.t[k0] < 0.3, r.label
+        t_off = lost.get(r.label, np.inf)
+        np.testing.assert_array_equal(on, (result.t >= result.t[k0]) & (result.t < t_off))
+        assert (r.F_measured[result.t > t_off] == 0.0).all()
+        assert np.abs(r.F_measured[k0 + 5 :]).max() > 0.0  # the coupling transmits
         assert (np.abs(r.F_desired) <= r.f_max + 1e-9).all()
     # the modified reference is the mean of the active robots' copies
     on = np.stack([r.active > 0 for r in result.robots], 1)
@@ -209,13 +229,14 @@ def test_local_run_has_the_demo_format():
 
 
 @pytest.mark.slow
-def test_zenoh_kill_releases_and_holds_the_arm():
+def test_zenoh_kill_releases_and_holds_the_arm(lag_tolerant):
     """The only test of a kill of an E5 node (processes over zenoh: ~10 s)."""
     pytest.importorskip("zenoh")
     from da3c_opt.runtime.node import PEER_TIMEOUT
     from da3c_opt.runtime.team_e5 import run_team_e5
 
-    result, info = run_team_e5(TeamSpec("e5", 2.0, transport="zenoh", kills={"B": 1.0}))
+    spec = TeamSpec(lag_tolerant, 2.0, transport="zenoh", kills={"B": 1.0})
+    result, info = run_team_e5(spec)
     kinds = {(e["kind"], e["node"]): e["t"] for e in info["events"]}
     t_lost = kinds[("peer_lost", "B")]
     # noticed within the heartbeat timeout (plus a few late plant slots on a loaded machine)

@@ -22,8 +22,10 @@ whatever sample is there winds the adaptive gains up on a stale error within 0.2
 paper's γ_x = 6000 when a node runs late; stepping once per sample loses the time of the
 samples never seen, and the desired joint trajectory falls behind the arm.)
 
-A robot whose node is lost (no message for :data:`~da3c_opt.runtime.node.PEER_TIMEOUT`) is
-switched off by the plant exactly as ``da3c demo --shutdown`` does: its gripper opens (the
+A robot whose node is lost (no message for :data:`~da3c_opt.runtime.node.PEER_TIMEOUT`), or
+whose latest command answers a sample more than :data:`LOST_SLOTS` slots old (its controller
+faulted: a stack that raises, e.g. on diverging gains, records a ``fault`` event and commands no
+more), is switched off by the plant exactly as ``da3c demo --shutdown`` does: its gripper opens (the
 coupling is released) and its drive holds the pose it had when the loss was noticed (computed
 torque towards that pose for the arms, the position servo for the admittance robot). Before a
 robot's first command arrives the plant holds it at its start configuration, still grasping.
@@ -48,6 +50,9 @@ from da3c_opt.runtime.node import Endpoint
 
 #: the team chunk of the E5 keys
 TEAM = "e5"
+#: a robot whose latest command answers a sample older than this many plant slots is off
+#: (0.1 s at 500 Hz, the heartbeat timeout)
+LOST_SLOTS = 50
 #: the per-robot time series the plant logs (RobotLog fields), F_measured and active included
 ROBOT_FIELDS = tuple(n for n, _ in codec_e5.LOG_FIELDS) + ("F_measured", "active")
 
@@ -190,6 +195,8 @@ class RobotE5Role:
         )
         self.stack.attach_log(self.N)
         self.last_seq, self.last_k, self.stale, self.held = -1, -1, 0, 0
+        #: the controller's fault, if its stack raised (then it commands no more)
+        self.events: list[dict[str, Any]] = []
         t = np.arange(self.N) * self.dt
         _, self.F_refs = reference_inputs(
             nominal_reference(cfg), t, cfg.circle_radius, cfg.circle_period
@@ -245,13 +252,22 @@ class RobotE5Role:
         first = max(self.last_k + 1, 0) if self.last_k >= 0 else k_s
         self.held += k_s - first
         for i in range(first, k_s + 1):
-            values = self.compute(i, js, k_s)
+            try:
+                values = self.compute(i, js, k_s)
+            except Da3cError as exc:  # the controller faults: it commands no more
+                why = " ".join(str(exc).split())
+                self.events.append(
+                    {"t": i * self.dt, "kind": "fault", "node": self.stack.spec.label, "why": why}
+                )
+                self.last_k = self.N
+                return
         self.last_k = k_s
         ep.send(codec_e5.COMMAND, values)
 
-    def counts(self) -> dict[str, int]:
-        """For the record: slots without a new sample, stack steps on a held sample."""
-        return {"stale_slots": self.stale, "held_steps": self.held}
+    def counts(self) -> dict[str, Any]:
+        """For the record: slots without a new sample, stack steps on a held sample, the
+        fault event if any."""
+        return {"stale_slots": self.stale, "held_steps": self.held, "events": self.events}
 
     def arrays(self) -> dict[str, Any]:
         return {}
@@ -324,7 +340,9 @@ class PlantE5Role:
         """Apply robot j's latest command (its log row returned), or hold it: before its
         first command at the start pose, after it is lost switched off (module docstring)."""
         cmd = ep.inbox.get(codec_e5.COMMAND, j)
-        alive = cmd is not None and ep.inbox.alive(j, now)
+        # on: heard within the heartbeat timeout, and commanding: its command answers a sample
+        # at most LOST_SLOTS old (a node that heartbeats but no longer commands is off too)
+        alive = cmd is not None and ep.inbox.alive(j, now) and k - int(cmd.values[1]) <= LOST_SLOTS
         if self.lost[j] or (self.heard[j] and not alive):
             if not self.lost[j]:
                 self.lost[j] = True
@@ -350,7 +368,7 @@ class PlantE5Role:
             m.pb._apply_torques(a.copy())
         return cmd.values
 
-    def counts(self) -> dict[str, int]:
+    def counts(self) -> dict[str, Any]:
         return {}
 
     def arrays(self) -> dict[str, Any]:
@@ -424,6 +442,7 @@ def run_e5_node(cfg: Any, transport: Any, start: Any, stop: Any = None) -> Path:
 
 
 __all__ = [
+    "LOST_SLOTS",
     "ROBOT_FIELDS",
     "TEAM",
     "EndpointBus",

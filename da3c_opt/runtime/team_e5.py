@@ -122,6 +122,7 @@ def run_team_e5(spec: Any) -> tuple[Any, dict[str, Any]]:
             _run_threads(spec, cfgs)
         records, plant = _gather(out)
     events.extend(json.loads(str(plant.pop("events"))))
+    events.extend(e for n, recs in records.items() for r in recs for e in r.pop("events", []))
     events.sort(key=lambda e: e["t"])
     ages = plant.pop("command_age_steps")
     joints = {s.label: plant.pop(f"{s.label}_q") for s in cfg.robots}
