@@ -228,30 +228,50 @@ def test_local_run_has_the_demo_format(lag_tolerant):
     assert out["controllers"]["runtime"]["messages"] == sent
 
 
-@pytest.mark.slow
-def test_zenoh_kill_releases_and_holds_the_arm(lag_tolerant):
-    """The only test of a kill of an E5 node (processes over zenoh: ~10 s)."""
-    pytest.importorskip("zenoh")
-    from da3c_opt.runtime.node import PEER_TIMEOUT
-    from da3c_opt.runtime.team_e5 import run_team_e5
+def test_a_dead_robot_is_released_and_its_arm_holds(monkeypatch):
+    """The plant and the three robot nodes on one local hub, stepped in turn (no clocks: the
+    plant's slot-age rule alone finds the dead robot). B's node dies after slot 249: its last
+    command answers sample 249, so the plant takes B off at slot 249 + LOST_SLOTS + 1, releases
+    it and holds its arm; A and C carry on."""
+    from da3c_opt.runtime import node
+    from da3c_opt.runtime.node import Endpoint
+    from da3c_opt.runtime.roles_e5 import LOST_SLOTS, TEAM, PlantE5Role, RobotE5Role
+    from da3c_opt.runtime.transport import LocalHub, LocalTransport
 
-    spec = TeamSpec(lag_tolerant, 2.0, transport="zenoh", kills={"B": 1.0})
-    result, info = run_team_e5(spec)
-    kinds = {(e["kind"], e["node"]): e["t"] for e in info["events"]}
-    t_lost = kinds[("peer_lost", "B")]
-    # noticed within the heartbeat timeout (plus a few late plant slots on a loaded machine)
-    assert 1.0 < t_lost < 1.0 + PEER_TIMEOUT + 0.3
-    B = next(r for r in result.robots if r.label == "B")
-    after = result.t > t_lost
-    assert not B.active[after].any() and (B.F_measured[after] == 0.0).all()
-    # the arm holds the pose it had when the loss was noticed (it does not fall)
-    qB = info["q"]["B"]
-    k = int(np.argmax(after))
-    assert np.abs(qB[after] - qB[k]).max() < 0.02
-    # A and C carry on
-    for r in result.robots:
-        if r.label != "B":
-            assert r.active[result.t > 0.5].all()
+    monkeypatch.setattr(node, "PEER_TIMEOUT", 1e9)  # no wall-clock timeout in this test
+    cfg = E5Config(duration=0.8)
+    hub = LocalHub()
+    plant = PlantE5Role(cfg)
+    try:
+        ep_p = Endpoint(LocalTransport(hub), TEAM, "plant", codec.PLANT_ID)
+        plant.listen(ep_p)
+        robots = []
+        for j, s in enumerate(cfg.robots):
+            r = RobotE5Role(cfg, j)
+            ep = Endpoint(LocalTransport(hub), TEAM, s.label, j)
+            r.listen(ep)
+            robots.append((r, ep))
+        for k in range(plant.N):
+            plant.step(ep_p, k)
+            for j, (r, ep) in enumerate(robots):
+                if j != 1 or k < 250:
+                    r.step(ep, k)
+        q_B = plant.q[1].copy()
+        arrays = plant.arrays()
+    finally:
+        plant.close()
+    k_off = 249 + LOST_SLOTS + 1
+    assert plant.events == [{"t": k_off * 0.002, "kind": "peer_lost", "node": "B", "by": "plant"}]
+    on_B = arrays["B_active"] > 0
+    assert on_B[1:k_off].all() and not on_B[k_off:].any()  # slot 0: no command yet
+    assert (arrays["B_F_measured"][k_off + 1 :] == 0.0).all()  # released
+    assert np.abs(arrays["B_F_measured"][k_off - 20 : k_off]).max() > 0.1  # it was pulling
+    # B's arm holds the pose it had when it was taken off: the release excites the lightly
+    # damped hold (E5's k_v = 0.2) into a swing of 0.12 rad in these 0.2 s; without the hold
+    # the arm falls (0.75 rad in the same time)
+    assert np.abs(q_B[k_off:] - q_B[k_off]).max() < 0.25
+    for lab in "AC":
+        assert (arrays[f"{lab}_active"][1:] > 0).all()
 
 
 def _cli(*args: str) -> subprocess.CompletedProcess[str]:
