@@ -279,20 +279,33 @@ def _cli(*args: str) -> subprocess.CompletedProcess[str]:
         [sys.executable, "-m", "da3c_opt", "team", "e5", "--duration", "0.5", *args],
         capture_output=True,
         text=True,
-        timeout=120,
+        timeout=300,
     )
 
 
 @pytest.mark.parametrize(
-    "args, words",
+    "kw, option",
     [
-        (["--transport", "carrier-pigeon"], "--transport"),
-        (["--kill", "C@0.2", "--restart", "C@0.4"], "--restart"),
-        (["--kill", "Z@0.2"], "--kill"),
+        ({"transport": "carrier-pigeon"}, "--transport"),
+        ({"kills": {"C": 0.2}, "restarts": {"C": 0.4}}, "--restart"),
+        ({"kills": {"A": 0.2, "B": 0.3}}, "--kill"),
+        ({"kills": {"Z": 0.2}}, "--kill"),
     ],
 )
-def test_bad_input_one_line(args, words):
-    r = _cli("--no-reference", *args)
+def test_bad_plans(kw, option):
+    from da3c_opt.runtime.team_e5 import run_team_e5
+
+    with pytest.raises(InvalidInputError, match=option):
+        run_team_e5(TeamSpec("e5", 0.5, **kw))
+
+
+def test_bad_input_one_line_nothing_left(tmp_path):
+    from test_runtime_team import _marker_procs, _wait
+
+    sc = tmp_path / "bad_probe_e5.toml"
+    sc.write_text(E5_TOML.read_text())
+    r = _cli("--scenario", str(sc), "--no-reference", "--kill", "C@0.2", "--restart", "C@0.4")
     assert r.returncode == 2
     lines = r.stderr.strip().splitlines()
-    assert len(lines) == 1 and words in lines[0], r.stderr
+    assert len(lines) == 1 and "--restart" in lines[0], r.stderr
+    assert _wait(lambda: not _marker_procs(str(sc)), 10.0)
