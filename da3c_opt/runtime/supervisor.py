@@ -305,6 +305,24 @@ def _run_threads(spec: TeamSpec, cfgs: list[NodeConfig]) -> None:
         raise errors[0] if isinstance(errors[0], Da3cError) else Da3cError(str(errors[0]))
 
 
+def gather(out: str) -> tuple[dict[str, list[dict[str, Any]]], dict[str, Any]]:
+    """The records the nodes wrote to ``out``: {name: [record of each incarnation]} and the
+    plant's arrays (every array of its file but the record)."""
+    records: dict[str, list[dict[str, Any]]] = {}
+    plant: dict[str, Any] = {}
+    for path in sorted(Path(out).glob("*.npz")):
+        name, inc = path.stem.rsplit("-", 1)
+        with np.load(path) as z:
+            rec = json.loads(str(z["record"]))
+            rec["incarnation"] = int(inc)
+            records.setdefault(name, []).append(rec)
+            if name == "plant":
+                plant = {f: z[f] for f in z.files if f != "record"}
+    if "plant" not in records:
+        raise Da3cError("node plant: no record")
+    return records, plant
+
+
 def run_team(spec: TeamSpec) -> tuple[TeamRun, dict[str, Any]]:
     """Run ``spec``; the plant's :class:`TeamRun` and the nodes' records (``records``: {name:
     [record of each incarnation]}, ``events``)."""
@@ -323,19 +341,9 @@ def run_team(spec: TeamSpec) -> tuple[TeamRun, dict[str, Any]]:
             _run_processes(spec, cfgs, events)
         else:
             _run_threads(spec, cfgs)
-        records: dict[str, list[dict[str, Any]]] = {}
-        arrays: dict[str, Any] = {}
-        for path in sorted(Path(out).glob("*.npz")):
-            name, inc = path.stem.rsplit("-", 1)
-            with np.load(path) as z:
-                rec = json.loads(str(z["record"]))
-                rec["incarnation"] = int(inc)
-                records.setdefault(name, []).append(rec)
-                if name == "plant":
-                    arrays = {f: z[f] for f in LOGGED}
-                    events.extend(json.loads(str(z["events"])))
-    if "plant" not in records:
-        raise Da3cError("node plant: no record")
+        records, plant = gather(out)
+    arrays = {f: plant[f] for f in LOGGED}
+    events.extend(json.loads(str(plant["events"])))
     msgs = sum(
         r.get("by_topic", {}).get("deficiency", [0, 0])[0]
         for n in names
@@ -355,4 +363,12 @@ def run_team(spec: TeamSpec) -> tuple[TeamRun, dict[str, Any]]:
     return run, {"records": records, "events": events}
 
 
-__all__ = ["TRANSPORTS", "TeamSpec", "check_spec", "free_ports", "node_configs", "run_team"]
+__all__ = [
+    "TRANSPORTS",
+    "TeamSpec",
+    "check_spec",
+    "free_ports",
+    "gather",
+    "node_configs",
+    "run_team",
+]

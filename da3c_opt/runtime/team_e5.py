@@ -12,13 +12,12 @@ import argparse
 import dataclasses
 import json
 import tempfile
-from pathlib import Path
 from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
 
-from da3c_opt.errors import Da3cError, InvalidInputError
+from da3c_opt.errors import InvalidInputError
 from da3c_opt.experiments.e5_config import E5Config
 from da3c_opt.runtime.roles_e5 import ROBOT_FIELDS, e5_config
 
@@ -36,23 +35,6 @@ def check_e5_spec(spec: Any, cfg: E5Config) -> None:
         )
     if len(spec.kills) > 1:
         raise InvalidInputError("--kill", "at most one robot for e5", spec.kills)
-
-
-def _gather(out: str) -> tuple[dict[str, list[dict[str, Any]]], dict[str, Any]]:
-    """The nodes' records {name: [record per incarnation]} and the plant's arrays."""
-    records: dict[str, list[dict[str, Any]]] = {}
-    plant: dict[str, Any] = {}
-    for path in sorted(Path(out).glob("*.npz")):
-        name, inc = path.stem.rsplit("-", 1)
-        with np.load(path) as z:
-            rec = json.loads(str(z["record"]))
-            rec["incarnation"] = int(inc)
-            records.setdefault(name, []).append(rec)
-            if name == "plant":
-                plant = {f: z[f] for f in z.files if f != "record"}
-    if "plant" not in records:
-        raise Da3cError("node plant: no record")
-    return records, plant
 
 
 def e5_result(
@@ -108,7 +90,7 @@ def run_team_e5(spec: Any) -> tuple[Any, dict[str, Any]]:
     or an E5 TOML): the :class:`E5Result` and the nodes' records, events and the plant's
     command ages [steps] (``ages``: plant slot − slot of the state the applied command
     answered), each robot's measured joint positions per slot (``q``: {label: (N, n)})."""
-    from da3c_opt.runtime.supervisor import _run_processes, _run_threads, node_configs
+    from da3c_opt.runtime.supervisor import _run_processes, _run_threads, gather, node_configs
 
     cfg = e5_config(spec.scenario, spec.duration)
     check_e5_spec(spec, cfg)
@@ -120,7 +102,7 @@ def run_team_e5(spec: Any) -> tuple[Any, dict[str, Any]]:
             _run_processes(spec, cfgs, events)
         else:
             _run_threads(spec, cfgs)
-        records, plant = _gather(out)
+        records, plant = gather(out)
     events.extend(json.loads(str(plant.pop("events"))))
     events.extend(e for n, recs in records.items() for r in recs for e in r.pop("events", []))
     events.sort(key=lambda e: e["t"])
