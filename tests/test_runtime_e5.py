@@ -17,6 +17,7 @@ from da3c_opt.errors import InvalidInputError  # noqa: E402
 from da3c_opt.experiments.e5_config import E5Config  # noqa: E402
 from da3c_opt.runtime import codec, codec_e5  # noqa: E402
 from da3c_opt.runtime.supervisor import TeamSpec  # noqa: E402
+from da3c_opt.runtime.transport import TOPICS  # noqa: E402
 
 
 def _lockstep(cfg: E5Config, T: int):
@@ -154,7 +155,6 @@ def test_joints_and_command_layout():
     v = codec_e5.joints_values(0.25, 2, np.array([1.0, -1.0, 0.5]), Obj, (q, dq, tau))
     data = codec.encode(codec_e5.JOINTS, codec.PLANT_ID, 3, 0, v)
     assert len(data) == codec.HEADER.size + 8 * (24 + 3 * codec_e5.NMAX)
-    assert codec_e5.joints_index(data) == 2 and codec_e5.joints_index(data[:20]) == -1
     js = codec_e5.parse_joints(codec.decode(data).values)
     assert (js.t, js.index, js.position, js.omega) == (0.25, 2, Obj.position, Obj.omega)
     assert js.rotation == tuple(float(x) for x in range(9))
@@ -170,11 +170,9 @@ def test_joints_and_command_layout():
     np.testing.assert_array_equal(a, q)
     np.testing.assert_array_equal(b, dq)
     np.testing.assert_array_equal(np.array(c)[codec_e5.LOG_FIELDS[-1][1]], 7.0)
-    # a kind of another layout under the same code, or a code in use, is refused
-    with pytest.raises(InvalidInputError, match="kind"):
-        codec.register_kind(codec_e5.JOINTS, 16, 5)
-    with pytest.raises(InvalidInputError, match="kind"):
-        codec.register_kind("other", 1, 5)
+    # one codec for every team: codes unique, each kind on a topic of the transport
+    assert len(set(codec.KINDS.values())) == len(codec.KINDS) == len(codec.KIND_NAMES)
+    assert set(codec.TOPIC.values()) <= set(TOPICS) and codec.TOPIC.keys() == codec.KINDS.keys()
 
 
 E5_TOML = Path(__file__).resolve().parents[1] / "da3c_opt" / "scenarios" / "e5.toml"
@@ -252,9 +250,11 @@ def test_a_dead_robot_is_released_and_its_arm_holds(monkeypatch):
             r.listen(ep)
             robots.append((r, ep))
         for k in range(plant.N):
+            ep_p.inbox.poll()
             plant.step(ep_p, k)
             for j, (r, ep) in enumerate(robots):
                 if j != 1 or k < 250:
+                    ep.inbox.poll()
                     r.step(ep, k)
         q_B = plant.q[1].copy()
         arrays = plant.arrays()
@@ -290,6 +290,7 @@ def _cli(*args: str) -> subprocess.CompletedProcess[str]:
         ({"kills": {"C": 0.2}, "restarts": {"C": 0.4}}, "--restart"),
         ({"kills": {"A": 0.2, "B": 0.3}}, "--kill"),
         ({"kills": {"Z": 0.2}}, "--kill"),
+        ({"optimise": True}, "--optimise"),
     ],
 )
 def test_bad_plans(kw, option):

@@ -1,13 +1,30 @@
-"""``da3c team e2``: the team as one OS process per robot and one for the plant
+"""``da3c team e2|e3|e5``: the team as one OS process per robot and one for the plant
 (:mod:`da3c_opt.runtime`), compared with the in-process simulation of the same scenario."""
 
 from __future__ import annotations
 
 import argparse
 import re
-from typing import Any
+from collections.abc import Callable
+from typing import Any, NamedTuple
 
 from da3c_opt.errors import InvalidInputError
+
+
+class Experiment(NamedTuple):
+    """What ``da3c team NAME`` runs: its help, how the run goes (``run(args, spec)``, the exit
+    code) and the engine of the in-process reference run (numeric teams)."""
+
+    help: str
+    run: Callable[[argparse.Namespace, Any], int]
+    reference_engine: str = "python"
+
+
+def _run_e5(args: argparse.Namespace, spec: Any) -> int:
+    from da3c_opt.runtime.team_e5 import run_cli
+
+    return run_cli(args, spec)
+
 
 _AT = re.compile(r"^([^@]+)@([0-9]*\.?[0-9]+)$")
 
@@ -30,9 +47,16 @@ def register(sub: Any) -> None:
         "team", help="run a team with one process per robot over a transport (zenoh, local)"
     )
     p.add_argument(
-        "experiment", choices=("e2", "e5"), help="e2: the numeric team; e5: the PyBullet team"
+        "experiment",
+        choices=tuple(EXPERIMENTS),
+        help="; ".join(f"{k}: {v.help}" for k, v in EXPERIMENTS.items()),
     )
-    p.add_argument("--scenario", default=None, help="scenario TOML or built-in name (default e2)")
+    p.add_argument(
+        "--scenario", default=None, help="scenario TOML or built-in name (default: experiment)"
+    )
+    p.add_argument(
+        "--optimise", action="store_true", help="arms: null-space manipulability optimisation"
+    )
     p.add_argument("--transport", default="zenoh", help="zenoh (processes) or local (threads)")
     p.add_argument("--duration", type=float, default=10.0, help="run time [s] (default 10)")
     p.add_argument("--host", default="127.0.0.1", help="address the nodes listen on")
@@ -49,9 +73,7 @@ def register(sub: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from da3c_opt.cli.experiment_io import print_json, print_table
-    from da3c_opt.runtime.report import reference_scenario, summarise
-    from da3c_opt.runtime.supervisor import TeamSpec, run_team
+    from da3c_opt.runtime.supervisor import TeamSpec
 
     spec = TeamSpec(
         scenario=args.scenario or args.experiment,
@@ -65,11 +87,18 @@ def run(args: argparse.Namespace) -> int:
         net_jitter=float(args.net_jitter),
         net_drop=float(args.net_drop),
         start_timeout=float(args.start_timeout),
+        optimise=bool(args.optimise),
     )
-    if args.experiment == "e5":
-        from da3c_opt.runtime.team_e5 import run_cli
+    return EXPERIMENTS[args.experiment].run(args, spec)
 
-        return run_cli(args, spec)
+
+def _run_numeric(args: argparse.Namespace, spec: Any) -> int:
+    """A numeric team (E2, E3): the supervisor's run, the in-process reference, the JSON or
+    the table."""
+    from da3c_opt.cli.experiment_io import print_json, print_table
+    from da3c_opt.runtime.report import reference_scenario, summarise
+    from da3c_opt.runtime.supervisor import run_team
+
     run_, info = run_team(spec)
     reference = None
     if not args.no_reference:
@@ -77,7 +106,10 @@ def run(args: argparse.Namespace) -> int:
         from da3c_opt.team.scenario import load_scenario
 
         sc = reference_scenario(load_scenario(spec.scenario), spec.kills)
-        reference = simulate(sc, "aware", duration=spec.duration, engine="python")
+        engine = EXPERIMENTS[args.experiment].reference_engine
+        reference = simulate(
+            sc, "aware", optimise=spec.optimise, duration=spec.duration, engine=engine
+        )
     out = summarise(spec.transport, run_, info, reference)
     if args.json:
         print_json(out)
@@ -100,3 +132,13 @@ def run(args: argparse.Namespace) -> int:
     for e in out["events"]:
         print(f"  event t={e['t']:.3f} s {e['kind']} {e['node']}")
     return 0
+
+
+#: the experiments ``da3c team`` runs
+EXPERIMENTS = {
+    "e2": Experiment("the numeric team of E2 (fixed per-axis limits)", _run_numeric),
+    "e3": Experiment(
+        "the planar arms of E3 (each robot's node runs its own arm)", _run_numeric, "auto"
+    ),
+    "e5": Experiment("the PyBullet team of E5 (a physics node, one node per robot)", _run_e5),
+}

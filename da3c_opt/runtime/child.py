@@ -40,6 +40,7 @@ class NodeConfig:
         peers: the sender ids the node waits for before ``ready``.
         out: directory of the record; incarnation: 0, then 1, 2 ... after restarts.
         rejoin: a restarted robot (its controller is re-initialised).
+        optimise: arms only, the null-space manipulability optimisation on.
         net_delay, net_jitter [s], net_drop, seed: faults added to every send.
         start_timeout: [s] to hear the peers.
         experiment: ``team`` (the numeric team of the scenario) or ``e5`` (the PyBullet team,
@@ -57,6 +58,7 @@ class NodeConfig:
     peers: list[int] = field(default_factory=list)
     incarnation: int = 0
     rejoin: bool = False
+    optimise: bool = False
     net_delay: float = 0.0
     net_jitter: float = 0.0
     net_drop: float = 0.0
@@ -113,7 +115,7 @@ def _announce_until_go(ep: Any, ready: Any, go: Any, announce: float = 0.02) -> 
 
     def beat() -> None:
         while not done.wait(announce):
-            ep.send("heartbeat", [-1.0, 0.0, 0.0])
+            ep.send("heartbeat", (-1.0, 0.0, 0.0))
 
     th = threading.Thread(target=beat, name="announce", daemon=True)
     th.start()
@@ -127,14 +129,34 @@ def _announce_until_go(ep: Any, ready: Any, go: Any, announce: float = 0.02) -> 
 
 def run_node(cfg: NodeConfig, transport: Any, ready: Any, go: Any, stop: Any = None) -> Path:
     """Build the node, wait for the peers, call ``ready()``, take T0 from ``go()``, run the
-    slots and write the record; returns its path."""
-    if cfg.experiment == "e5":
-        from da3c_opt.runtime.roles_e5 import run_e5_node
+    slots and write the record; returns its path (the runner of ``cfg.experiment``,
+    :data:`NODE_RUNNERS`)."""
+    run = NODE_RUNNERS.get(cfg.experiment)
+    if run is None:
+        from da3c_opt.errors import InvalidInputError
 
-        return run_e5_node(cfg, transport, lambda ep: _announce_until_go(ep, ready, go), stop)
+        raise InvalidInputError("experiment", f"one of {tuple(NODE_RUNNERS)}", cfg.experiment)
+    return run(cfg, transport, lambda ep: _announce_until_go(ep, ready, go), stop)
+
+
+def _run_e5_node(cfg: NodeConfig, transport: Any, start: Any, stop: Any = None) -> Path:
+    from da3c_opt.runtime.roles_e5 import run_e5_node
+
+    return run_e5_node(cfg, transport, start, stop)
+
+
+def _run_team_node(cfg: NodeConfig, transport: Any, start: Any, stop: Any = None) -> Path:
+    """A node of a numeric team (E2, E3: :mod:`da3c_opt.runtime.roles`); ``start(endpoint)``
+    is the ready/go handshake that gives T0."""
     from da3c_opt.errors import Da3cError
     from da3c_opt.runtime import codec
-    from da3c_opt.runtime.node import Endpoint, paced_loop, stats_record, wait_for_peers
+    from da3c_opt.runtime.node import (
+        Endpoint,
+        fine_timer,
+        paced_loop,
+        stats_record,
+        wait_for_peers,
+    )
     from da3c_opt.runtime.roles import ControllerRole, PlantRole
     from da3c_opt.team.logs import LOGGED
     from da3c_opt.team.scenario import load_scenario
@@ -142,10 +164,10 @@ def run_node(cfg: NodeConfig, transport: Any, ready: Any, go: Any, stop: Any = N
     sc = load_scenario(cfg.scenario)
     role: Any
     if cfg.index < 0:
-        role = PlantRole(sc, cfg.duration)
+        role = PlantRole(sc, cfg.duration, cfg.optimise)
         own = codec.PLANT_ID
     else:
-        role = ControllerRole(sc, cfg.duration, cfg.index, cfg.rejoin)
+        role = ControllerRole(sc, cfg.duration, cfg.index, cfg.rejoin, cfg.optimise)
         own = cfg.index
     team = sc.name
     ep = Endpoint(transport, team, cfg.name, own)
@@ -153,6 +175,7 @@ def run_node(cfg: NodeConfig, transport: Any, ready: Any, go: Any, stop: Any = N
         ep.listen("*", "force")
     else:
         ep.listen("plant", "state")
+        ep.listen(cfg.name, "joints")  # teams with arms: the plant's snapshot for this robot
         ep.listen("*", "deficiency")
     ep.listen("*", "heartbeat")
     if not wait_for_peers(ep, cfg.peers, cfg.start_timeout):
@@ -160,11 +183,12 @@ def run_node(cfg: NodeConfig, transport: Any, ready: Any, go: Any, stop: Any = N
             f"node {cfg.name}: peers not heard within {cfg.start_timeout:g} s "
             f"(endpoint unreachable?)"
         )
-    T0 = _announce_until_go(ep, ready, go)
+    T0 = start(ep)
     ep.inbox.clear_latency()  # what the run measures starts with the run
     dt, N = role.setup.dt, role.setup.N
     t0 = time.monotonic() + (T0 - time.time())
     k0 = max(0, int(np.ceil((time.monotonic() - t0) / dt)))
+    fine_timer()
     cpu0, wall0 = time.process_time(), time.monotonic()
     paced_loop(ep, t0, dt, k0, N, lambda k: role.step(ep, k), stop)
     rec = stats_record(ep, dt)
@@ -174,9 +198,15 @@ def run_node(cfg: NodeConfig, transport: Any, ready: Any, go: Any, stop: Any = N
     if cfg.index < 0:
         arrays["events"] = np.array(json.dumps(role.events))
         arrays.update(zip(LOGGED, role.logs.arrays(), strict=True))
+        if role.q is not None:
+            arrays.update(q=role.q, tau=role.tau)
     path = Path(cfg.out) / f"{cfg.name}-{cfg.incarnation}.npz"
     np.savez(path, **arrays)
     return path
+
+
+#: the node of each ``NodeConfig.experiment``: runner(cfg, transport, start, stop) -> record
+NODE_RUNNERS = {"team": _run_team_node, "e5": _run_e5_node}
 
 
 def main(argv: list[str]) -> int:

@@ -4,7 +4,8 @@ Every message is a 20-byte header followed by a payload of fixed size per kind::
 
     magic  4s  b"DA3C"
     version B  SCHEMA_VERSION
-    kind    B  1 state, 2 force, 3 deficiency, 4 heartbeat
+    kind    B  1 state, 2 force, 3 deficiency, 4 heartbeat, 5 force_arm, 6 arm_state,
+               16 joint_state, 17 command (the PyBullet team, E5)
     sender  H  the sender's index in the team (0..K-1; the plant is PLANT_ID)
     seq     I  the sender's sequence number of this kind (wraps at 2**32)
     t_send  q  send time, time.time_ns() of the sender [ns] (wall clock: one clock per machine)
@@ -17,6 +18,14 @@ Payloads (float64 each; t is the run time of the sample [s]):
   F_max (2) [N], flags (bit 0: deficiency published, bit 1: robot on)  — 15
 - deficiency (robot → robots): t, K_fkᵀ ΔF_k (3), ΔF_k (2) (``eqn:modified reference model``)  — 6
 - heartbeat (every node): t, steps, deadline misses  — 3
+- force_arm (robot with an arm → plant, on the ``force`` topic): the 15 of force, then the
+  arm's joint-velocity command q̇ (ARM_JOINTS) [rad/s] and joint torques τ = bias + Jᵀ F_applied
+  (ARM_JOINTS) [N m]  — 23
+- arm_state (plant → one robot, on that robot's ``joints`` topic): the 7 of state, then the
+  robot's arm joints q (ARM_JOINTS) [rad], one snapshot of the same slot  — 11
+- joint_state (the PyBullet plant → one robot, on that robot's ``joints`` topic) and command
+  (robot → plant, on its ``command`` topic): E5's measured joint state and joint command, joint
+  vectors zero-padded to E5_JOINTS (:mod:`da3c_opt.runtime.codec_e5`)  — 24 + 3 E5_JOINTS, 41
 
 :func:`decode` never raises: bytes that are not a message of this schema come back as a
 :class:`Rejected` reason (``"short"``, ``"magic"``, ``"version"``, ``"kind"``, ``"length"``,
@@ -27,8 +36,7 @@ from __future__ import annotations
 
 import struct
 from dataclasses import dataclass
-
-import numpy as np
+from math import isfinite
 
 from da3c_opt._validate import FloatArray
 from da3c_opt.errors import InvalidInputError
@@ -38,27 +46,64 @@ SCHEMA_VERSION = 1
 #: sender id of the plant node
 PLANT_ID = 0xFFFF
 HEADER = struct.Struct("<4sBBHIq")
-KINDS = {"state": 1, "force": 2, "deficiency": 3, "heartbeat": 4}
+KINDS = {
+    "state": 1,
+    "force": 2,
+    "deficiency": 3,
+    "heartbeat": 4,
+    "force_arm": 5,
+    "arm_state": 6,
+    "joint_state": 16,
+    "command": 17,
+}
 KIND_NAMES = {v: k for k, v in KINDS.items()}
+#: joints of the arms of the force_arm and arm_state messages (the planar arms of E3)
+ARM_JOINTS = 4
+#: joints per robot of the joint_state and command messages (the E5 robots have 7, 7 and 9)
+E5_JOINTS = 12
 #: float64 values of each kind's payload
-PAYLOAD = {"state": 7, "force": 15, "deficiency": 6, "heartbeat": 3}
-_BODY = {k: struct.Struct(f"<{n}d") for k, n in PAYLOAD.items()}
+PAYLOAD = {
+    "state": 7,
+    "force": 15,
+    "deficiency": 6,
+    "heartbeat": 3,
+    "force_arm": 15 + 2 * ARM_JOINTS,
+    "arm_state": 7 + ARM_JOINTS,
+    "joint_state": 24 + 3 * E5_JOINTS,
+    "command": 4 + 2 * E5_JOINTS + 13,
+}
+#: the topic each kind is published on
+TOPIC = {
+    "state": "state",
+    "force": "force",
+    "deficiency": "deficiency",
+    "heartbeat": "heartbeat",
+    "force_arm": "force",
+    "arm_state": "joints",
+    "joint_state": "joints",
+    "command": "command",
+}
+#: the whole message of each kind (header and payload), precompiled
+_WHOLE = {k: struct.Struct(f"<4sBBHIq{n}d") for k, n in PAYLOAD.items()}
+#: by kind byte: (name, payload struct, message size)
+_BY_CODE = {KINDS[k]: (k, struct.Struct(f"<{n}d"), HEADER.size + 8 * n) for k, n in PAYLOAD.items()}
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class Message:
-    """A decoded message: kind name, sender index, sequence number, send time [ns], values."""
+    """A decoded message: kind name, sender index, sequence number, send time [ns], values
+    (finite floats, PAYLOAD[kind] of them)."""
 
     kind: str
     sender: int
     seq: int
     t_send_ns: int
-    values: FloatArray
+    values: tuple[float, ...]
 
     @property
     def t(self) -> float:
         """The run time of the sample [s] (first payload value)."""
-        return float(self.values[0])
+        return self.values[0]
 
 
 @dataclass(frozen=True)
@@ -68,34 +113,34 @@ class Rejected:
     reason: str
 
 
-def register_kind(name: str, code: int, n: int) -> None:
-    """Add a message kind: an experiment's extension of the layout (the same header and schema
-    version, a new ``kind`` code, a fixed payload of ``n`` float64). Registering the same kind
-    again is a no-op; a name or code already used otherwise raises InvalidInputError."""
-    if KINDS.get(name) == code and PAYLOAD.get(name) == n:
-        return
-    if name in KINDS or code in KIND_NAMES or not 0 < code < 256:
-        raise InvalidInputError("kind", "a new kind name and a free code in [1, 255]", (name, code))
-    if not 1 <= n <= 255:
-        raise InvalidInputError("n", "a payload of 1 to 255 float64", n)
-    KINDS[name], KIND_NAMES[code], PAYLOAD[name] = code, name, n
-    _BODY[name] = struct.Struct(f"<{n}d")
+class Encoder:
+    """The messages of one kind from one sender, with the layout precompiled (the nodes'
+    per-step path: the values are the node's own, so only their count is checked, by
+    ``struct``)."""
+
+    def __init__(self, kind: str, sender: int) -> None:
+        if kind not in KINDS:
+            raise InvalidInputError("kind", f"one of {tuple(KINDS)}", kind)
+        if isinstance(sender, bool) or not 0 <= int(sender) <= 0xFFFF:
+            raise InvalidInputError("sender", "an id in [0, 65535]", sender)
+        self.kind, self.n = kind, PAYLOAD[kind]
+        self._pack = _WHOLE[kind].pack
+        self._head = (MAGIC, SCHEMA_VERSION, KINDS[kind], int(sender))
+
+    def pack(self, seq: int, t_send_ns: int, values: tuple[float, ...] | list[float]) -> bytes:
+        """The bytes of one message with these PAYLOAD[kind] float ``values``."""
+        return self._pack(*self._head, seq & 0xFFFFFFFF, t_send_ns, *values)
 
 
 def encode(
     kind: str, sender: int, seq: int, t_send_ns: int, values: FloatArray | list[float]
 ) -> bytes:
     """The bytes of one message (module docstring); ``values`` has PAYLOAD[kind] floats."""
-    if kind not in KINDS:
-        raise InvalidInputError("kind", f"one of {tuple(KINDS)}", kind)
-    if not 0 <= int(sender) <= 0xFFFF:
-        raise InvalidInputError("sender", "an id in [0, 65535]", sender)
-    body = _BODY[kind]
+    enc = Encoder(kind, sender)
     v = [float(x) for x in values]
-    if len(v) != PAYLOAD[kind]:
-        raise InvalidInputError("values", f"{PAYLOAD[kind]} floats for {kind}", len(v))
-    head = HEADER.pack(MAGIC, SCHEMA_VERSION, KINDS[kind], sender, seq & 0xFFFFFFFF, t_send_ns)
-    return head + body.pack(*v)
+    if len(v) != enc.n:
+        raise InvalidInputError("values", f"{enc.n} floats for {kind}", len(v))
+    return enc.pack(seq, t_send_ns, v)
 
 
 def decode(data: bytes) -> Message | Rejected:
@@ -107,28 +152,31 @@ def decode(data: bytes) -> Message | Rejected:
         return Rejected("magic")
     if version != SCHEMA_VERSION:
         return Rejected("version")
-    name = KIND_NAMES.get(kind)
-    if name is None:
+    entry = _BY_CODE.get(kind)
+    if entry is None:
         return Rejected("kind")
-    body = _BODY[name]
-    if len(data) != HEADER.size + body.size:
+    name, body, size = entry
+    if len(data) != size:
         return Rejected("length")
-    values = np.array(body.unpack_from(data, HEADER.size))
-    if not np.isfinite(values).all():
+    values = body.unpack_from(data, HEADER.size)
+    if not all(map(isfinite, values)):
         return Rejected("nan")
-    return Message(name, int(sender), int(seq), int(t_ns), values)
+    return Message(name, sender, seq, t_ns, values)
 
 
 __all__ = [
+    "ARM_JOINTS",
+    "E5_JOINTS",
     "HEADER",
     "KINDS",
     "MAGIC",
     "PAYLOAD",
     "PLANT_ID",
     "SCHEMA_VERSION",
+    "TOPIC",
+    "Encoder",
     "Message",
     "Rejected",
     "decode",
     "encode",
-    "register_kind",
 ]

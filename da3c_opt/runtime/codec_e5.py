@@ -1,13 +1,13 @@
-"""The E5 kinds of the runtime's message layout (:mod:`da3c_opt.runtime.codec`): the PyBullet
-team's joint state (plant → robot) and joint command (robot → plant).
+"""The payloads of the E5 kinds of the runtime's message layout (:mod:`da3c_opt.runtime.codec`):
+the PyBullet team's joint state (plant → robot) and joint command (robot → plant).
 
-Same 20-byte header and schema version as every message; two more kind codes, each with a fixed
+Same 20-byte header and schema version as every message; two kind codes, each with a fixed
 payload of float64 (joint vectors zero-padded to :data:`NMAX` joints)::
 
-    joints  (16, plant → robots, key da3c/<team>/plant/joints)   24 + 3 NMAX = 60 floats
+    joint_state (16, plant → one robot, key da3c/<team>/<robot>/joints)   24 + 3 NMAX = 60 floats
         t, robot index j, n, F_meas (3) [N], object position (3) [m], rotation (9, row-major),
         velocity (3) [m/s], ω (3) [rad/s], q (NMAX) [rad | m], q̇ (NMAX), τ_applied (NMAX) [N·m]
-    command (17, robot → plant, key da3c/<team>/<robot>/command)  4 + 2 NMAX + 13 = 41 floats
+    command     (17, robot → plant, key da3c/<team>/<robot>/command)  4 + 2 NMAX + 13 = 41 floats
         t, slot of the joints message it answers, flags, n, a (NMAX), b (NMAX),
         F_desired (2), F_nominal (2), F_kmax (2), ΔF (2) [N], torque ratio, ẋ_o* (3),
         joint error
@@ -17,8 +17,8 @@ payload of float64 (joint vectors zero-padded to :data:`NMAX` joints)::
 The rest of the command is the robot's log row of that step (what ``da3c demo`` logs per
 robot), so the plant, which logs every step, holds the whole run.
 
-A node without these kinds (another build of the same schema) counts them as ``"kind"`` and
-drops them; the kinds of schema 1 are unchanged, so the schema version stays 1.
+The ``joints`` topic is the one of E3's ``arm_state``: the plant's snapshot for the key's
+robot; the kind tells the payload.
 """
 
 from __future__ import annotations
@@ -33,10 +33,8 @@ from da3c_opt.errors import InvalidInputError
 from da3c_opt.runtime import codec
 
 #: joints per robot the layout carries (the E5 robots have 7, 7 and 9)
-NMAX = 12
-JOINTS, COMMAND = "joints", "command"
-codec.register_kind(JOINTS, 16, 24 + 3 * NMAX)
-codec.register_kind(COMMAND, 17, 4 + 2 * NMAX + 13)
+NMAX = codec.E5_JOINTS
+JOINTS, COMMAND = "joint_state", "command"
 
 #: flags of the command
 SENT, ON, POSITION = 1, 2, 4
@@ -90,32 +88,23 @@ def joints_values(
     ]
 
 
-def parse_joints(v: FloatArray) -> JointsMsg:
-    """A joints payload (module docstring) back into its fields."""
+def parse_joints(v: tuple[float, ...]) -> JointsMsg:
+    """A joint_state payload (module docstring, the decoded message's values) back into its
+    fields."""
     n = int(v[2])
     b = 24
-    L = v.tolist()
     return JointsMsg(
-        t=L[0],
-        index=int(L[1]),
-        F_meas=v[3:6].copy(),
-        position=tuple(L[6:9]),
-        rotation=tuple(L[9:18]),
-        velocity=tuple(L[18:21]),
-        omega=tuple(L[21:24]),
-        q=v[b : b + n].copy(),
-        dq=v[b + NMAX : b + NMAX + n].copy(),
-        tau=v[b + 2 * NMAX : b + 2 * NMAX + n].copy(),
+        t=v[0],
+        index=int(v[1]),
+        F_meas=np.array(v[3:6]),
+        position=v[6:9],
+        rotation=v[9:18],
+        velocity=v[18:21],
+        omega=v[21:24],
+        q=np.array(v[b : b + n]),
+        dq=np.array(v[b + NMAX : b + NMAX + n]),
+        tau=np.array(v[b + 2 * NMAX : b + 2 * NMAX + n]),
     )
-
-
-def joints_index(data: bytes) -> int:
-    """The robot index of a joints message's bytes (-1 when it is too short to tell): the
-    robot nodes keep only their own without decoding the rest."""
-    off = codec.HEADER.size + 8
-    if len(data) < off + 8:
-        return -1
-    return int(np.frombuffer(data, "<f8", 1, off)[0])
 
 
 #: slices of the command payload after a, b
@@ -144,10 +133,10 @@ def command_values(
     return out
 
 
-def command_parts(v: FloatArray) -> tuple[int, int, FloatArray, FloatArray]:
-    """(slot answered, flags, a (n,), b (n,)) of a command payload."""
+def command_parts(v: tuple[float, ...]) -> tuple[int, int, FloatArray, FloatArray]:
+    """(slot answered, flags, a (n,), b (n,)) of a command payload (the decoded values)."""
     n = int(v[3])
-    return int(v[1]), int(v[2]), v[4 : 4 + n], v[4 + NMAX : 4 + NMAX + n]
+    return int(v[1]), int(v[2]), np.array(v[4 : 4 + n]), np.array(v[4 + NMAX : 4 + NMAX + n])
 
 
 __all__ = [
@@ -162,7 +151,6 @@ __all__ = [
     "check_joints",
     "command_parts",
     "command_values",
-    "joints_index",
     "joints_values",
     "parse_joints",
 ]

@@ -2,25 +2,25 @@
 physics) and one node per robot (its controller), see docs/decentralized.md.
 
 The split is the one of a real cell. The **plant** is the physics: the PyBullet world with the
-object, the arms and the spring-damper couplings; at each 2 ms slot it publishes, per robot, a
-``joints`` message (:mod:`da3c_opt.runtime.codec_e5`) with what that robot's sensors measure
-(its joint positions, velocities and applied torques, the force at its wrist = the coupling
-force, and the object's pose and twist), applies each robot's latest joint command, the
-couplings and the viscous friction, and steps the physics once. A **robot** node is the robot's
-controller, the in-process :class:`~da3c_opt.bullet.stack.RobotStack` (capability, DA3C,
-computed torque or admittance, the null-space tracking IK) driven through a
+object, the arms and the spring-damper couplings; at each 2 ms slot it publishes, on each
+robot's ``joints`` topic, a ``joint_state`` message (:mod:`da3c_opt.runtime.codec_e5`) with what
+that robot's sensors measure (its joint positions, velocities and applied torques, the force at
+its wrist = the coupling force, and the object's pose and twist), applies each robot's latest
+joint command, the couplings and the viscous friction, and steps the physics once. A **robot**
+node is the robot's controller, the in-process :class:`~da3c_opt.bullet.stack.RobotStack`
+(capability, DA3C, computed torque or admittance, the null-space tracking IK) driven through a
 :class:`MeasuredArm`. At each of its own 2 ms slots it looks at the latest joints message it has
 (never waits). If it is new (the plant's sample of slot k_s), the stack steps through every slot
 since its last step up to k_s (step i, t = i dt, the reference input F_t*(t)) on that newest
 sample, exchanging deficiency messages with its peers, and the node publishes the last step's
-joint command (torques, or position/velocity targets for the admittance robot) with its log
-row. A slot without a new sample does nothing (the plant keeps applying the last command). So
-the stack's integrators (reference model, adaptive laws, the desired joint trajectory) see
-every dt of the run once, always on the freshest measurement; when every sample arrives in time
-this is the in-process loop exactly. (Two rules that fail: stepping at every own slot on
-whatever sample is there winds the adaptive gains up on a stale error within 0.2 s with the
-paper's γ_x = 6000 when a node runs late; stepping once per sample loses the time of the
-samples never seen, and the desired joint trajectory falls behind the arm.)
+joint command (torques, or position/velocity targets for the admittance robot) with its log row.
+A slot without a new sample does nothing (the plant keeps applying the last command). So the
+stack's integrators (reference model, adaptive laws, the desired joint trajectory) see every dt
+of the run once, always on the freshest measurement; when every sample arrives in time this is
+the in-process loop exactly. (Two rules that fail: stepping at every own slot on whatever sample
+is there winds the adaptive gains up on a stale error within 0.2 s with the paper's γ_x = 6000
+when a node runs late; stepping once per sample loses the time of the samples never seen, and
+the desired joint trajectory falls behind the arm.)
 
 A robot whose node is lost (no message for :data:`~da3c_opt.runtime.node.PEER_TIMEOUT`), or
 whose latest command answers a sample more than :data:`LOST_SLOTS` slots old (its controller
@@ -162,7 +162,10 @@ class EndpointBus:
         inbox, now, K = self.ep.inbox, time.monotonic(), len(self.labels)
         return tuple(
             DeficiencyMessage(
-                sender=self.labels[m.sender], t=m.t, deficiency=m.values[4:6], wrench=m.values[1:4]
+                sender=self.labels[m.sender],
+                t=m.t,
+                deficiency=np.array(m.values[4:6]),
+                wrench=np.array(m.values[1:4]),
             )
             for m in inbox.take_deficiency()
             if 0 <= m.sender < K and m.sender != self.index and inbox.alive(m.sender, now)
@@ -203,16 +206,10 @@ class RobotE5Role:
         )
 
     def listen(self, ep: Endpoint) -> None:
-        """Subscribe: this robot's joints (the plant's other robots' are dropped unread),
+        """Subscribe: this robot's joints (the plant publishes them on the robot's key),
         every deficiency and heartbeat."""
         self.bus.ep = ep
-        j = self.j
-
-        def joints(k: str, data: bytes) -> None:
-            if codec_e5.joints_index(data) in (j, -1):
-                ep.inbox.receive(k, data)
-
-        ep.transport.subscribe(f"da3c/{TEAM}/plant/{codec_e5.JOINTS}", joints)
+        ep.listen(ep.node, codec.TOPIC[codec_e5.JOINTS])
         ep.listen("*", "deficiency")
         ep.listen("*", "heartbeat")
 
@@ -308,7 +305,7 @@ class PlantE5Role:
         self.events: list[dict[str, Any]] = []
 
     def listen(self, ep: Endpoint) -> None:
-        ep.listen("*", codec_e5.COMMAND)
+        ep.listen("*", codec.TOPIC[codec_e5.COMMAND])
         ep.listen("*", "heartbeat")
 
     def step(self, ep: Endpoint, k: int) -> None:
@@ -319,7 +316,7 @@ class PlantE5Role:
         for j, m in enumerate(self.members):
             js = m.pb.read_state()
             self.q[j][k] = js[0]
-            ep.send(codec_e5.JOINTS, codec_e5.joints_values(t, j, m.F_meas, obj, js))
+            ep.send(codec_e5.JOINTS, codec_e5.joints_values(t, j, m.F_meas, obj, js), m.spec.label)
         self.pos[k] = (obj.position[0], obj.position[1], obj.yaw)
         self.vel[k] = (obj.velocity[0], obj.velocity[1], obj.omega[2])
         now = time.monotonic()
@@ -366,7 +363,7 @@ class PlantE5Role:
             m.pb._position_control(a.copy(), b.copy())
         else:
             m.pb._apply_torques(a.copy())
-        return cmd.values
+        return np.array(cmd.values)
 
     def counts(self) -> dict[str, Any]:
         return {}
@@ -397,8 +394,11 @@ def linger(ep: Endpoint, t_end: float, most: float = 5.0) -> None:
 
     end = time.monotonic() + most
     pause = HEARTBEAT_STEPS * 0.002
-    while time.monotonic() < end and ep.inbox.alive(codec.PLANT_ID, time.monotonic()):
-        ep.send("heartbeat", [t_end, ep.stats.steps, ep.stats.deadline_misses])
+    while True:
+        ep.inbox.poll()
+        if time.monotonic() >= end or not ep.inbox.alive(codec.PLANT_ID, time.monotonic()):
+            return
+        ep.send("heartbeat", (t_end, float(ep.stats.steps), float(ep.stats.deadline_misses)))
         time.sleep(pause)
 
 
@@ -406,7 +406,7 @@ def run_e5_node(cfg: Any, transport: Any, start: Any, stop: Any = None) -> Path:
     """:func:`da3c_opt.runtime.child.run_node` for an E5 node (``cfg.experiment == "e5"``):
     build the role, wait for the peers, take the run's start T0 = ``start(endpoint)`` (the
     child's ready/go handshake), run the slots, write the record."""
-    from da3c_opt.runtime.node import paced_loop, stats_record, wait_for_peers
+    from da3c_opt.runtime.node import fine_timer, paced_loop, stats_record, wait_for_peers
 
     e5 = e5_config(cfg.scenario, cfg.duration)
     role: Any = PlantE5Role(e5) if cfg.index < 0 else RobotE5Role(e5, cfg.index)
@@ -426,6 +426,7 @@ def run_e5_node(cfg: Any, transport: Any, start: Any, stop: Any = None) -> Path:
         # there when robot slot k starts, and its command before plant slot k + 1
         t0 = time.monotonic() + (T0 - time.time()) + (0.5 * dt if cfg.index >= 0 else 0.0)
         k0 = max(0, int(np.ceil((time.monotonic() - t0) / dt)))
+        fine_timer()
         cpu0, wall0 = time.process_time(), time.monotonic()
         paced_loop(ep, t0, dt, k0, N, lambda k: role.step(ep, k), stop)
         if cfg.index >= 0 and not (stop is not None and stop.is_set()):

@@ -24,8 +24,9 @@ from da3c_opt.runtime.roles_e5 import ROBOT_FIELDS, e5_config
 
 def check_e5_spec(spec: Any, cfg: E5Config) -> None:
     """What ``da3c team e5`` refuses beyond :func:`~da3c_opt.runtime.supervisor.check_spec`:
-    a restart (a released arm does not re-grasp: no rejoin is modelled) and more than one
-    kill (the in-process reference switches one robot off)."""
+    a restart (a released arm does not re-grasp: no rejoin is modelled), more than one
+    kill (the in-process reference switches one robot off) and ``--optimise`` (the E5 stack's
+    null-space tracking is always on)."""
     from da3c_opt.runtime.supervisor import check_spec
 
     check_spec(spec, tuple(s.label for s in cfg.robots))
@@ -35,6 +36,10 @@ def check_e5_spec(spec: Any, cfg: E5Config) -> None:
         )
     if len(spec.kills) > 1:
         raise InvalidInputError("--kill", "at most one robot for e5", spec.kills)
+    if spec.optimise:
+        raise InvalidInputError(
+            "--optimise", "no --optimise for e5 (its robots always track manipulability)", True
+        )
 
 
 def e5_result(

@@ -1,0 +1,159 @@
+"""A node's per-step path (da3c_opt.runtime.roles) against the controller stepped the validated
+way and against the in-process run: same outputs to 1e-12 on the messages that cross the local
+transport."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pytest
+
+from da3c_opt.control import DeficiencyMessage, Observation
+from da3c_opt.runtime import codec
+from da3c_opt.runtime.node import Endpoint
+from da3c_opt.runtime.roles import ControllerRole
+from da3c_opt.runtime.transport import LocalHub, LocalTransport
+from da3c_opt.team.loop import TeamHooks, run
+from da3c_opt.team.scenario import load_scenario
+from da3c_opt.team.setup import build_setup
+
+STEPS = 300
+
+
+def _inputs(k: int) -> tuple[list[float], list[float]]:
+    """The object velocity of step k [m/s, m/s, rad/s] and a peer's deficiency message
+    (K_fᵀ ΔF (3), ΔF (2)) that keep the controller saturated part of the time."""
+    t = 0.002 * k
+    xo = [0.3 * np.sin(3.0 * t), -0.2 * np.cos(2.0 * t), 0.05 * np.sin(t)]
+    dF = [0.3 * np.sin(5.0 * t), -0.2]
+    return xo, [dF[0], dF[1], 0.05 * dF[0], *dF]
+
+
+@pytest.mark.parametrize("scenario", ["e2"])
+def test_node_step_equals_the_validated_controller_step(scenario):
+    sc = load_scenario(scenario)
+    dur = STEPS * sc.dt
+    hub = LocalHub()
+    role = ControllerRole(sc, dur, 0)
+    ep = Endpoint(LocalTransport(hub), sc.name, "A", 0)
+    ep.listen("plant", "state")
+    ep.listen("*", "deficiency")
+    plant = Endpoint(LocalTransport(hub), sc.name, "plant", codec.PLANT_ID)
+    peer = Endpoint(LocalTransport(hub), sc.name, "B", 1)
+    probe = Endpoint(LocalTransport(hub), sc.name, "probe", 9)
+    probe.listen("A", "force")
+    # the reference: a controller of the same setup, stepped with validated observations
+    ref_setup = build_setup(sc, "aware", duration=dur)
+    ctrl = ref_setup.controllers[0]
+    saturated = 0
+    for k in range(STEPS):
+        t = k * sc.dt
+        xo, dmsg = _inputs(k)
+        plant.send("state", [t, 0.0, 0.0, 0.0, *xo])
+        sent = k % 3 == 0
+        if sent:
+            peer.send("deficiency", [t, *dmsg])
+        ep.inbox.poll()
+        role.step(ep, k)
+        msgs = (DeficiencyMessage("B", t, np.array(dmsg[3:]), np.array(dmsg[:3])),) if sent else ()
+        obs = Observation(
+            t=t,
+            xdot_o=np.array(xo),
+            F_ref=ref_setup.ref.F_ref[k],
+            F_max=ref_setup.F_lim0[0],
+            messages=msgs,
+        )
+        out = ctrl.step(obs, sc.dt)
+        probe.inbox.poll()
+        m = probe.inbox.get("force", 0)
+        assert m is not None and m.values[0] == t
+        v = np.array(m.values)
+        want = np.concatenate(
+            [out.F_nominal, out.F_bar, out.F_applied, out.deficiency, out.xdot_ref]
+        )
+        np.testing.assert_allclose(v[1:12], want, rtol=0, atol=1e-12)
+        assert int(v[14]) == (3 if out.message is not None else 2)
+        saturated += out.message is not None
+    np.testing.assert_allclose(role.ctrl.K_f, ctrl.K_f, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(role.ctrl.W_phi, ctrl.W_phi, rtol=0, atol=1e-12)
+    assert 0 < saturated < STEPS  # both branches of the saturation ran
+
+
+class _Outputs(TeamHooks):
+    """Every robot's control output of every step of an in-process run."""
+
+    def __init__(self) -> None:
+        self.outs: dict[tuple[int, int], Any] = {}
+
+    def after_robot(self, k, j, out, force_set):
+        self.outs[(k, j)] = out
+
+
+@pytest.mark.parametrize("scenario, optimise", [("e2", False), ("e3", False), ("e3", True)])
+def test_robot_node_replays_the_in_process_run(scenario, optimise):
+    """Robot A's node, given at each step the object state (and, with arms, its joints) of the
+    in-process run and the deficiency messages B and C sent there, sends the forces, limits
+    and torques of that run: the node runs the same controller and arm as ``da3c sim``."""
+    sc = load_scenario(scenario)
+    steps = 100
+    dur = (steps - 1) * sc.dt
+    hooks = _Outputs()
+    ref = run(build_setup(sc, "aware", duration=dur, optimise=optimise), [hooks])
+    hub = LocalHub()
+    role = ControllerRole(sc, dur, 0, optimise=optimise)
+    ep = Endpoint(LocalTransport(hub), sc.name, "A", 0)
+    for node, topic in (("plant", "state"), ("A", "joints"), ("*", "deficiency")):
+        ep.listen(node, topic)
+    plant = Endpoint(LocalTransport(hub), sc.name, "plant", codec.PLANT_ID)
+    peers = [Endpoint(LocalTransport(hub), sc.name, n, j) for j, n in enumerate("ABC")]
+    probe = Endpoint(LocalTransport(hub), sc.name, "probe", 9)
+    probe.listen("A", "force")
+    arms = sc.arms is not None
+    for k in range(steps):
+        t = k * sc.dt
+        snap = [t, *ref.pose[k], *ref.xdot[k]]
+        if arms:
+            plant.send("arm_state", [*snap, *ref.q[k, 0]], node="A")
+        else:
+            plant.send("state", snap)
+        for j in (1, 2):
+            o = hooks.outs[(k, j)]
+            if o.message is not None:
+                peers[j].send("deficiency", [t, *o.deficiency_wrench, *o.deficiency])
+        ep.inbox.poll()
+        role.step(ep, k)
+        probe.inbox.poll()
+        m = probe.inbox.get("force_arm" if arms else "force", 0)
+        assert m is not None and m.values[0] == t
+        v = np.array(m.values)
+        np.testing.assert_allclose(v[5:7], ref.F_applied[k, 0], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(v[9:12], ref.xdot_ref[k, 0], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(v[12:14], ref.F_max[k, 0], rtol=0, atol=1e-12)
+        if arms:
+            np.testing.assert_allclose(v[19:23], ref.tau[k, 0], rtol=0, atol=1e-12)
+    assert np.abs(ref.F_applied[:, 0]).max() > 0.0
+
+
+def test_own_arm_holds_its_command_between_snapshots():
+    """A snapshot already used gives the same sample (no new measurement); after missed
+    snapshots q̈ is q̇'s change over the time since the previous one."""
+    from da3c_opt.runtime.own_arm import OwnArm
+
+    sc = load_scenario("e3")
+    setup = build_setup(sc, "aware", duration=0.1)
+    dt = sc.dt
+    arm = OwnArm(setup, 0)
+    pose, xdot = setup.plant.pose.copy(), setup.xdot0.copy()
+    q = setup.arms.q[0].copy()
+    s0 = arm.at(None, 0.0, pose, xdot, dt)
+    arm.advance(dt)
+    q1 = q + s0.dq * dt
+    s1 = arm.at(q1, dt, pose + dt * xdot, xdot, dt)
+    arm.advance(dt)
+    assert arm.at(q1, dt, pose + dt * xdot, xdot, dt) is s1
+    arm.advance(dt)
+    np.testing.assert_allclose(s1.ddq, (s1.dq - s0.dq) / dt, rtol=1e-12, atol=1e-12)
+    q5 = q1 + 4 * dt * s1.dq
+    s5 = arm.at(q5, 5 * dt, pose + 5 * dt * xdot, xdot, dt)
+    np.testing.assert_allclose(s5.ddq, (s5.dq - s1.dq) / (4 * dt), rtol=1e-9, atol=1e-12)
