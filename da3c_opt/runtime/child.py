@@ -43,6 +43,8 @@ class NodeConfig:
         optimise: arms only, the null-space manipulability optimisation on.
         net_delay, net_jitter [s], net_drop, seed: faults added to every send.
         start_timeout: [s] to hear the peers.
+        experiment: ``team`` (the numeric team of the scenario) or ``e5`` (the PyBullet team,
+            :mod:`da3c_opt.runtime.roles_e5`).
     """
 
     name: str
@@ -62,6 +64,7 @@ class NodeConfig:
     net_drop: float = 0.0
     seed: int = 0
     start_timeout: float = 30.0
+    experiment: str = "team"
 
     def to_json(self) -> str:
         return json.dumps(asdict(self))
@@ -126,7 +129,25 @@ def _announce_until_go(ep: Any, ready: Any, go: Any, announce: float = 0.02) -> 
 
 def run_node(cfg: NodeConfig, transport: Any, ready: Any, go: Any, stop: Any = None) -> Path:
     """Build the node, wait for the peers, call ``ready()``, take T0 from ``go()``, run the
-    slots and write the record; returns its path."""
+    slots and write the record; returns its path (the runner of ``cfg.experiment``,
+    :data:`NODE_RUNNERS`)."""
+    run = NODE_RUNNERS.get(cfg.experiment)
+    if run is None:
+        from da3c_opt.errors import InvalidInputError
+
+        raise InvalidInputError("experiment", f"one of {tuple(NODE_RUNNERS)}", cfg.experiment)
+    return run(cfg, transport, lambda ep: _announce_until_go(ep, ready, go), stop)
+
+
+def _run_e5_node(cfg: NodeConfig, transport: Any, start: Any, stop: Any = None) -> Path:
+    from da3c_opt.runtime.roles_e5 import run_e5_node
+
+    return run_e5_node(cfg, transport, start, stop)
+
+
+def _run_team_node(cfg: NodeConfig, transport: Any, start: Any, stop: Any = None) -> Path:
+    """A node of a numeric team (E2, E3: :mod:`da3c_opt.runtime.roles`); ``start(endpoint)``
+    is the ready/go handshake that gives T0."""
     from da3c_opt.errors import Da3cError
     from da3c_opt.runtime import codec
     from da3c_opt.runtime.node import (
@@ -162,7 +183,7 @@ def run_node(cfg: NodeConfig, transport: Any, ready: Any, go: Any, stop: Any = N
             f"node {cfg.name}: peers not heard within {cfg.start_timeout:g} s "
             f"(endpoint unreachable?)"
         )
-    T0 = _announce_until_go(ep, ready, go)
+    T0 = start(ep)
     ep.inbox.clear_latency()  # what the run measures starts with the run
     dt, N = role.setup.dt, role.setup.N
     t0 = time.monotonic() + (T0 - time.time())
@@ -182,6 +203,10 @@ def run_node(cfg: NodeConfig, transport: Any, ready: Any, go: Any, stop: Any = N
     path = Path(cfg.out) / f"{cfg.name}-{cfg.incarnation}.npz"
     np.savez(path, **arrays)
     return path
+
+
+#: the node of each ``NodeConfig.experiment``: runner(cfg, transport, start, stop) -> record
+NODE_RUNNERS = {"team": _run_team_node, "e5": _run_e5_node}
 
 
 def main(argv: list[str]) -> int:

@@ -4,7 +4,8 @@ Every message is a 20-byte header followed by a payload of fixed size per kind::
 
     magic  4s  b"DA3C"
     version B  SCHEMA_VERSION
-    kind    B  1 state, 2 force, 3 deficiency, 4 heartbeat, 5 force_arm, 6 arm_state
+    kind    B  1 state, 2 force, 3 deficiency, 4 heartbeat, 5 force_arm, 6 arm_state,
+               16 joint_state, 17 command (the PyBullet team, E5)
     sender  H  the sender's index in the team (0..K-1; the plant is PLANT_ID)
     seq     I  the sender's sequence number of this kind (wraps at 2**32)
     t_send  q  send time, time.time_ns() of the sender [ns] (wall clock: one clock per machine)
@@ -22,6 +23,9 @@ Payloads (float64 each; t is the run time of the sample [s]):
   (ARM_JOINTS) [N m]  — 23
 - arm_state (plant → one robot, on that robot's ``joints`` topic): the 7 of state, then the
   robot's arm joints q (ARM_JOINTS) [rad], one snapshot of the same slot  — 11
+- joint_state (the PyBullet plant → one robot, on that robot's ``joints`` topic) and command
+  (robot → plant, on its ``command`` topic): E5's measured joint state and joint command, joint
+  vectors zero-padded to E5_JOINTS (:mod:`da3c_opt.runtime.codec_e5`)  — 24 + 3 E5_JOINTS, 41
 
 :func:`decode` never raises: bytes that are not a message of this schema come back as a
 :class:`Rejected` reason (``"short"``, ``"magic"``, ``"version"``, ``"kind"``, ``"length"``,
@@ -42,10 +46,21 @@ SCHEMA_VERSION = 1
 #: sender id of the plant node
 PLANT_ID = 0xFFFF
 HEADER = struct.Struct("<4sBBHIq")
-KINDS = {"state": 1, "force": 2, "deficiency": 3, "heartbeat": 4, "force_arm": 5, "arm_state": 6}
+KINDS = {
+    "state": 1,
+    "force": 2,
+    "deficiency": 3,
+    "heartbeat": 4,
+    "force_arm": 5,
+    "arm_state": 6,
+    "joint_state": 16,
+    "command": 17,
+}
 KIND_NAMES = {v: k for k, v in KINDS.items()}
 #: joints of the arms of the force_arm and arm_state messages (the planar arms of E3)
 ARM_JOINTS = 4
+#: joints per robot of the joint_state and command messages (the E5 robots have 7, 7 and 9)
+E5_JOINTS = 12
 #: float64 values of each kind's payload
 PAYLOAD = {
     "state": 7,
@@ -54,6 +69,8 @@ PAYLOAD = {
     "heartbeat": 3,
     "force_arm": 15 + 2 * ARM_JOINTS,
     "arm_state": 7 + ARM_JOINTS,
+    "joint_state": 24 + 3 * E5_JOINTS,
+    "command": 4 + 2 * E5_JOINTS + 13,
 }
 #: the topic each kind is published on
 TOPIC = {
@@ -63,6 +80,8 @@ TOPIC = {
     "heartbeat": "heartbeat",
     "force_arm": "force",
     "arm_state": "joints",
+    "joint_state": "joints",
+    "command": "command",
 }
 #: the whole message of each kind (header and payload), precompiled
 _WHOLE = {k: struct.Struct(f"<4sBBHIq{n}d") for k, n in PAYLOAD.items()}
@@ -147,6 +166,7 @@ def decode(data: bytes) -> Message | Rejected:
 
 __all__ = [
     "ARM_JOINTS",
+    "E5_JOINTS",
     "HEADER",
     "KINDS",
     "MAGIC",

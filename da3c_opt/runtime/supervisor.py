@@ -269,8 +269,9 @@ def _run_threads(spec: TeamSpec, cfgs: list[NodeConfig]) -> None:
 
     hub = LocalHub()
     transports = [make_transport(c, hub) for c in cfgs]
-    barrier = threading.Barrier(len(cfgs) + 1)
     start: list[float] = []
+    # T0 is taken when every node is built and has met its peers (building may take long)
+    barrier = threading.Barrier(len(cfgs) + 1, action=lambda: start.append(time.time() + 0.5))
     errors: list[BaseException] = []
     stop = threading.Event()
 
@@ -293,7 +294,6 @@ def _run_threads(spec: TeamSpec, cfgs: list[NodeConfig]) -> None:
     try:
         for th in threads:
             th.start()
-        start.append(time.time() + 0.5)
         with contextlib.suppress(threading.BrokenBarrierError):
             barrier.wait(timeout=spec.start_timeout + 30.0)
         for th in threads:
@@ -306,6 +306,24 @@ def _run_threads(spec: TeamSpec, cfgs: list[NodeConfig]) -> None:
                 tr.close()
     if errors:
         raise errors[0] if isinstance(errors[0], Da3cError) else Da3cError(str(errors[0]))
+
+
+def gather(out: str) -> tuple[dict[str, list[dict[str, Any]]], dict[str, Any]]:
+    """The records the nodes wrote to ``out``: {name: [record of each incarnation]} and the
+    plant's arrays (every array of its file but the record)."""
+    records: dict[str, list[dict[str, Any]]] = {}
+    plant: dict[str, Any] = {}
+    for path in sorted(Path(out).glob("*.npz")):
+        name, inc = path.stem.rsplit("-", 1)
+        with np.load(path) as z:
+            rec = json.loads(str(z["record"]))
+            rec["incarnation"] = int(inc)
+            records.setdefault(name, []).append(rec)
+            if name == "plant":
+                plant = {f: z[f] for f in z.files if f != "record"}
+    if "plant" not in records:
+        raise Da3cError("node plant: no record")
+    return records, plant
 
 
 def run_team(spec: TeamSpec) -> tuple[TeamRun, dict[str, Any]]:
@@ -326,21 +344,10 @@ def run_team(spec: TeamSpec) -> tuple[TeamRun, dict[str, Any]]:
             _run_processes(spec, cfgs, events)
         else:
             _run_threads(spec, cfgs)
-        records: dict[str, list[dict[str, Any]]] = {}
-        arrays: dict[str, Any] = {}
-        arm_logs: dict[str, Any] = {}
-        for path in sorted(Path(out).glob("*.npz")):
-            name, inc = path.stem.rsplit("-", 1)
-            with np.load(path) as z:
-                rec = json.loads(str(z["record"]))
-                rec["incarnation"] = int(inc)
-                records.setdefault(name, []).append(rec)
-                if name == "plant":
-                    arrays = {f: z[f] for f in LOGGED}
-                    arm_logs = {f: z[f] for f in ("q", "tau") if f in z}
-                    events.extend(json.loads(str(z["events"])))
-    if "plant" not in records:
-        raise Da3cError("node plant: no record")
+        records, plant = gather(out)
+    arrays = {f: plant[f] for f in LOGGED}
+    arm_logs = {f: plant[f] for f in ("q", "tau") if f in plant}
+    events.extend(json.loads(str(plant["events"])))
     msgs = sum(
         r.get("by_topic", {}).get("deficiency", [0, 0])[0]
         for n in names
@@ -362,4 +369,12 @@ def run_team(spec: TeamSpec) -> tuple[TeamRun, dict[str, Any]]:
     return run, {"records": records, "events": events}
 
 
-__all__ = ["TRANSPORTS", "TeamSpec", "check_spec", "free_ports", "node_configs", "run_team"]
+__all__ = [
+    "TRANSPORTS",
+    "TeamSpec",
+    "check_spec",
+    "free_ports",
+    "gather",
+    "node_configs",
+    "run_team",
+]

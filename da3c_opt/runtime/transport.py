@@ -3,12 +3,12 @@ transport and the fault injector (delay, jitter, drop) that wraps any transport.
 
 A transport moves opaque bytes (:mod:`da3c_opt.runtime.codec`) on keys::
 
-    da3c/<team>/<node>/<topic>      topic in state, force, deficiency, heartbeat, joints
+    da3c/<team>/<node>/<topic>      topic in state, force, deficiency, heartbeat, joints, command
 
 ``<node>`` is a robot name or ``plant`` (``joints``: the robot whose arm it is; the plant
-publishes it). Subscriptions take a key expression where ``*``
-matches one chunk (``da3c/e2/*/deficiency``); callbacks run on the transport's thread and must
-only store what they receive (the nodes put it in a lock-protected inbox).
+publishes it; ``command``: E5's joint command of a robot). Subscriptions take a key expression
+where ``*`` matches one chunk (``da3c/e2/*/deficiency``); callbacks run on the transport's
+thread and must only store what they receive (the nodes put it in a lock-protected inbox).
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ import numpy as np
 
 from da3c_opt.errors import InvalidInputError
 
-TOPICS = ("state", "force", "deficiency", "heartbeat", "joints")
+TOPICS = ("state", "force", "deficiency", "heartbeat", "joints", "command")
 Callback = Callable[[str, bytes], None]
 
 

@@ -1,0 +1,312 @@
+"""The PyBullet team as runtime nodes (da3c_opt.runtime.roles_e5): a robot node computes what the
+in-process stack computes, the joints/command layout, a local run, a kill, bad input."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+pytest.importorskip("pybullet")
+
+from da3c_opt.errors import InvalidInputError  # noqa: E402
+from da3c_opt.experiments.e5_config import E5Config  # noqa: E402
+from da3c_opt.runtime import codec, codec_e5  # noqa: E402
+from da3c_opt.runtime.supervisor import TeamSpec  # noqa: E402
+from da3c_opt.runtime.transport import TOPICS  # noqa: E402
+
+
+def _lockstep(cfg: E5Config, T: int):
+    """Run the in-process E5 loop for T steps and, at every step, a robot node's stack
+    (:class:`RobotE5Role`) on the same measured state, sent through the codec as the plant
+    sends it, with the deficiency messages the in-process bus delivered to that robot.
+    Yields (step, label, in-process command, node command) per robot and step."""
+    from da3c_opt.bullet.stack import RobotStack
+    from da3c_opt.bullet.world import PyBulletWorld
+    from da3c_opt.control.bus import CommunicationBus
+    from da3c_opt.experiments.e5 import nominal_reference, reference_inputs
+    from da3c_opt.runtime.roles_e5 import RobotE5Role
+
+    dt = cfg.world.dt
+    labels = [s.label for s in cfg.robots]
+    bus = CommunicationBus(0.0, 0.0, 0, receivers=labels, dt=dt)
+    _, F_refs = reference_inputs(
+        nominal_reference(cfg), np.arange(T) * dt, cfg.circle_radius, cfg.circle_period
+    )
+    with PyBulletWorld(cfg.world) as world:
+        members = [RobotStack(s, cfg, world, bus, len(labels)) for s in cfg.robots]
+        roles = [RobotE5Role(cfg, j) for j in range(len(labels))]
+        for m, r in zip(members, roles, strict=True):
+            m.attach_log(T)
+            # the node's stack starts where the plant's arm is (its own IK, its own start)
+            np.testing.assert_array_equal(r.stack.q0, m.pb.state().q)
+        sent: dict[str, list] = {lab: [] for lab in labels}
+        got: dict[str, tuple] = {}
+        for m in members:
+            deliver = m.bus.deliver
+
+            def capture(t, rec, deliver=deliver):
+                got[rec] = deliver(t, rec)
+                return got[rec]
+
+            m.bus = SimpleNamespace(publish=bus.publish, deliver=capture)
+            cmds: list = []
+            m.pb_cmds = cmds
+            ta, pc = m.pb._apply_torques, m.pb._position_control
+
+            def torque(tau, c=cmds, f=ta):
+                c.append(np.r_[tau, tau * 0])
+                f(tau)
+
+            def position(q, dq, *a, c=cmds, f=pc):
+                c.append(np.r_[q, dq])
+                f(q, dq, *a)
+
+            m.pb._apply_torques, m.pb._position_control = torque, position
+        for r in roles:
+            r.bus.publish = lambda msg, r=r: sent[r.stack.spec.label].append(msg)
+        for i in range(T):
+            t = i * dt
+            obj = world.object_floats()
+            xo = np.array((obj.velocity[0], obj.velocity[1], obj.omega[2]))
+            wire = []
+            for j, m in enumerate(members):
+                v = codec_e5.joints_values(t, j, m.F_meas, obj, m.pb.read_state())
+                msg = codec.decode(codec.encode(codec_e5.JOINTS, codec.PLANT_ID, i, 0, v))
+                wire.append(codec_e5.parse_joints(msg.values))
+            for m in members:
+                m.step(i, t, obj, xo, F_refs[i])
+            for m in members:
+                m.finish(t)
+            for j, (m, r) in enumerate(zip(members, roles, strict=True)):
+                r.bus.deliver = lambda t, rec, lab=m.spec.label: got[lab]
+                _, _, a, b = codec_e5.command_parts(np.array(r.compute(i, wire[j], i)))
+                yield i, m.spec.label, m.pb_cmds[-1], np.r_[a, b]
+            for m in members:
+                m.couple(i, obj)
+            world._apply_viscous(obj.position, obj.velocity, obj.omega)
+            world.step()
+
+
+def test_robot_node_step_equals_the_in_process_stack():
+    # 120 steps: the capability (every 10) and the null-space tracking (every 50) updates
+    # included; a tight δ so that the robots saturate and exchange deficiency messages
+    cfg = E5Config(duration=0.24)
+    n = 0
+    for _, _, ref, node in _lockstep(cfg, 120):
+        np.testing.assert_allclose(node, ref, rtol=0, atol=1e-9)
+        n += 1
+    assert n == 360
+
+
+def test_robot_node_steps_every_slot_once_on_the_newest_sample():
+    """A slot without a new joints message does nothing; a new sample k_s makes the stack step
+    through every slot up to k_s on it; an old sample is never stepped on."""
+    from da3c_opt.runtime.roles_e5 import RobotE5Role
+
+    role = RobotE5Role(E5Config(duration=0.1), 0)
+    stepped: list[tuple[int, float]] = []
+
+    def compute(i, js, k_s):
+        stepped.append((i, js.t))
+        return [float(i)] * codec.PAYLOAD["command"]
+
+    role.compute = compute
+    latest: dict = {}
+    sent: list = []
+    ep = SimpleNamespace(
+        inbox=SimpleNamespace(get=lambda kind, sender: latest.get(kind)),
+        send=lambda topic, v: sent.append(v[0]),
+    )
+    q = np.zeros(7)
+
+    class Obj:
+        position, rotation = (0.0, 0.0, 0.45), (1.0, 0, 0, 0, 1.0, 0, 0, 0, 1.0)
+        velocity = omega = (0.0, 0.0, 0.0)
+
+    def publish(seq: int, slot: int) -> None:
+        v = codec_e5.joints_values(slot * 0.002, 0, np.zeros(3), Obj, (q, q, q))
+        latest[codec_e5.JOINTS] = codec.decode(codec.encode(codec_e5.JOINTS, 0, seq, 0, v))
+
+    role.step(ep, 0)  # nothing measured yet
+    publish(0, 0)
+    for k in range(3):  # one new sample, three slots
+        role.step(ep, k)
+    publish(1, 3)  # samples 1 and 2 never arrived: slots 1, 2, 3 on sample 3
+    role.step(ep, 3)
+    publish(2, 2)  # an older sample arriving late
+    role.step(ep, 4)
+    assert stepped == [(0, 0.0), (1, 0.006), (2, 0.006), (3, 0.006)]
+    assert sent == [0.0, 3.0]  # one command per new sample: its last step's
+    assert role.counts() == {"stale_slots": 3, "held_steps": 2, "events": []}
+
+
+def test_joints_and_command_layout():
+    q, dq, tau = np.arange(7.0), -np.arange(7.0), np.full(7, 0.5)
+
+    class Obj:
+        position, rotation = (1.0, 2.0, 3.0), tuple(range(9))
+        velocity, omega = (0.1, 0.2, 0.3), (0.4, 0.5, 0.6)
+
+    v = codec_e5.joints_values(0.25, 2, np.array([1.0, -1.0, 0.5]), Obj, (q, dq, tau))
+    data = codec.encode(codec_e5.JOINTS, codec.PLANT_ID, 3, 0, v)
+    assert len(data) == codec.HEADER.size + 8 * (24 + 3 * codec_e5.NMAX)
+    js = codec_e5.parse_joints(codec.decode(data).values)
+    assert (js.t, js.index, js.position, js.omega) == (0.25, 2, Obj.position, Obj.omega)
+    assert js.rotation == tuple(float(x) for x in range(9))
+    for a, b in ((js.q, q), (js.dq, dq), (js.tau, tau), (js.F_meas, [1.0, -1.0, 0.5])):
+        np.testing.assert_array_equal(a, b)
+    log = {
+        name: 7.0 if isinstance(sl, int) else np.full(sl.stop - sl.start, 7.0)
+        for name, sl in codec_e5.LOG_FIELDS
+    }
+    c = codec_e5.command_values(0.5, 9, codec_e5.ON | codec_e5.POSITION, q, dq, log)
+    k, flags, a, b = codec_e5.command_parts(np.array(c))
+    assert (k, flags) == (9, codec_e5.ON | codec_e5.POSITION)
+    np.testing.assert_array_equal(a, q)
+    np.testing.assert_array_equal(b, dq)
+    np.testing.assert_array_equal(np.array(c)[codec_e5.LOG_FIELDS[-1][1]], 7.0)
+    # one codec for every team: codes unique, each kind on a topic of the transport
+    assert len(set(codec.KINDS.values())) == len(codec.KINDS) == len(codec.KIND_NAMES)
+    assert set(codec.TOPIC.values()) <= set(TOPICS) and codec.TOPIC.keys() == codec.KINDS.keys()
+
+
+E5_TOML = Path(__file__).resolve().parents[1] / "da3c_opt" / "scenarios" / "e5.toml"
+
+
+@pytest.fixture
+def lag_tolerant(tmp_path) -> str:
+    """E5 with γ_x = 600 instead of 6000: the gain that kept a 4-slot command lag bounded for
+    20 s in the lag study of docs/decentralized.md (6000 fails from 2 slots). The nodes of a
+    loaded test machine lag by several slots."""
+    sc = tmp_path / "e5_lag_tolerant.toml"
+    text = E5_TOML.read_text()
+    assert "gamma_x = 6000.0" in text
+    sc.write_text(text.replace("gamma_x = 6000.0", "gamma_x = 600.0"))
+    return str(sc)
+
+
+def test_local_run_has_the_demo_format(lag_tolerant):
+    from da3c_opt.runtime.team_e5 import run_team_e5, summarise_e5
+
+    result, info = run_team_e5(TeamSpec(lag_tolerant, 0.5, transport="local"))
+    N = 250
+    assert result.t.shape == (N,) and result.finite()
+    assert {n: len(r) for n, r in info["records"].items()} == dict.fromkeys("ABC", 1) | {"plant": 1}
+    # on from its first command until the plant took it off (a starved node on a loaded
+    # machine may be: peer_lost), off for good after that, and then pulling no more
+    lost = {e["node"]: e["t"] for e in info["events"] if e["kind"] == "peer_lost"}
+    for r in result.robots:
+        on = r.active > 0
+        k0 = int(np.argmax(on))
+        assert on.any() and result.t[k0] < 0.3, r.label
+        t_off = lost.get(r.label, np.inf)
+        np.testing.assert_array_equal(on, (result.t >= result.t[k0]) & (result.t < t_off))
+        assert (r.F_measured[result.t > t_off] == 0.0).all()
+        assert np.abs(r.F_measured[k0 + 5 :]).max() > 0.0  # the coupling transmits
+        assert (np.abs(r.F_desired) <= r.f_max + 1e-9).all()
+    # the modified reference is the mean of the active robots' copies
+    on = np.stack([r.active > 0 for r in result.robots], 1)
+    full = on.all(1)
+    mean = np.mean([r.xdot_ref for r in result.robots], axis=0)
+    np.testing.assert_allclose(result.xdot_ref[full], mean[full], atol=1e-12)
+    # a command never answers a state from the future
+    assert info["ages"].size > 0 and info["ages"].min() >= 0
+    out = summarise_e5("local", result, info, None)
+    assert out["controllers"]["runtime"].keys() >= {"robots", "mean_abs_error", "messages"}
+    sent = sum(
+        r[0]["by_topic"].get("deficiency", [0])[0]
+        for n, r in info["records"].items()
+        if n != "plant"
+    )
+    assert out["controllers"]["runtime"]["messages"] == sent
+
+
+def test_a_dead_robot_is_released_and_its_arm_holds(monkeypatch):
+    """The plant and the three robot nodes on one local hub, stepped in turn (no clocks: the
+    plant's slot-age rule alone finds the dead robot). B's node dies after slot 249: its last
+    command answers sample 249, so the plant takes B off at slot 249 + LOST_SLOTS + 1, releases
+    it and holds its arm; A and C carry on."""
+    from da3c_opt.runtime import node
+    from da3c_opt.runtime.node import Endpoint
+    from da3c_opt.runtime.roles_e5 import LOST_SLOTS, TEAM, PlantE5Role, RobotE5Role
+    from da3c_opt.runtime.transport import LocalHub, LocalTransport
+
+    monkeypatch.setattr(node, "PEER_TIMEOUT", 1e9)  # no wall-clock timeout in this test
+    cfg = E5Config(duration=0.8)
+    hub = LocalHub()
+    plant = PlantE5Role(cfg)
+    try:
+        ep_p = Endpoint(LocalTransport(hub), TEAM, "plant", codec.PLANT_ID)
+        plant.listen(ep_p)
+        robots = []
+        for j, s in enumerate(cfg.robots):
+            r = RobotE5Role(cfg, j)
+            ep = Endpoint(LocalTransport(hub), TEAM, s.label, j)
+            r.listen(ep)
+            robots.append((r, ep))
+        for k in range(plant.N):
+            ep_p.inbox.poll()
+            plant.step(ep_p, k)
+            for j, (r, ep) in enumerate(robots):
+                if j != 1 or k < 250:
+                    ep.inbox.poll()
+                    r.step(ep, k)
+        q_B = plant.q[1].copy()
+        arrays = plant.arrays()
+    finally:
+        plant.close()
+    k_off = 249 + LOST_SLOTS + 1
+    assert plant.events == [{"t": k_off * 0.002, "kind": "peer_lost", "node": "B", "by": "plant"}]
+    on_B = arrays["B_active"] > 0
+    assert on_B[1:k_off].all() and not on_B[k_off:].any()  # slot 0: no command yet
+    assert (arrays["B_F_measured"][k_off + 1 :] == 0.0).all()  # released
+    assert np.abs(arrays["B_F_measured"][k_off - 20 : k_off]).max() > 0.1  # it was pulling
+    # B's arm holds the pose it had when it was taken off: the release excites the lightly
+    # damped hold (E5's k_v = 0.2) into a swing of 0.12 rad in these 0.2 s; without the hold
+    # the arm falls (0.75 rad in the same time)
+    assert np.abs(q_B[k_off:] - q_B[k_off]).max() < 0.25
+    for lab in "AC":
+        assert (arrays[f"{lab}_active"][1:] > 0).all()
+
+
+def _cli(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "da3c_opt", "team", "e5", "--duration", "0.5", *args],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+
+
+@pytest.mark.parametrize(
+    "kw, option",
+    [
+        ({"transport": "carrier-pigeon"}, "--transport"),
+        ({"kills": {"C": 0.2}, "restarts": {"C": 0.4}}, "--restart"),
+        ({"kills": {"A": 0.2, "B": 0.3}}, "--kill"),
+        ({"kills": {"Z": 0.2}}, "--kill"),
+        ({"optimise": True}, "--optimise"),
+    ],
+)
+def test_bad_plans(kw, option):
+    from da3c_opt.runtime.team_e5 import run_team_e5
+
+    with pytest.raises(InvalidInputError, match=option):
+        run_team_e5(TeamSpec("e5", 0.5, **kw))
+
+
+def test_bad_input_one_line_nothing_left(tmp_path):
+    from test_runtime_team import _marker_procs, _wait
+
+    sc = tmp_path / "bad_probe_e5.toml"
+    sc.write_text(E5_TOML.read_text())
+    r = _cli("--scenario", str(sc), "--no-reference", "--kill", "C@0.2", "--restart", "C@0.4")
+    assert r.returncode == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "--restart" in lines[0], r.stderr
+    assert _wait(lambda: not _marker_procs(str(sc)), 10.0)
