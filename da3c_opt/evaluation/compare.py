@@ -18,18 +18,28 @@ run's schedule.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from functools import partial
 from typing import Any
 
 from da3c_opt.evaluation.metrics import controller_metrics, optimality_ratio
 from da3c_opt.evaluation.oracle import oracle_for_run
+from da3c_opt.evaluation.oracle_polytope import PolytopeLimits
 
 CONTROLLERS = ("aware", "agnostic")
 
 
 def oracle_metrics(
-    sc: Any, run: Any, t_from: float | None = None, t_to: float | None = None
+    sc: Any,
+    run: Any,
+    t_from: float | None = None,
+    t_to: float | None = None,
+    limits: PolytopeLimits | None = None,
 ) -> dict[str, Any]:
-    """Metrics of the oracle for ``run``'s limits and samples (both objectives, see module)."""
+    """Metrics of the oracle for ``run``'s samples (both objectives, see module): on the run's
+    logged box limits, or with ``limits`` on polytope force sets
+    (:mod:`da3c_opt.evaluation.oracle_polytope`)."""
+    if limits is not None:
+        return polytope_oracle_metrics(sc, run, limits, t_from, t_to)
     o_abs = oracle_for_run(sc, run, "abs", t_from=t_from, t_to=t_to)
     o_rms = oracle_for_run(sc, run, "rms", t_from=t_from, t_to=t_to)
     m = controller_metrics(o_abs)
@@ -40,21 +50,125 @@ def oracle_metrics(
         "gap_tol": [o_abs.gap_tol, o_rms.gap_tol],
         "wall_time": [o_abs.solve_time, o_rms.solve_time],
         "free_start": t_from is not None or t_to is not None,
+        "force_sets": "the run's logged boxes",
     }
     return m
 
 
-def _scored(sc: Any, run: Any, windows: Sequence[tuple[float, float]] | None) -> dict[str, Any]:
-    """Controller metrics with their optimality ratios (whole run, or per window)."""
+def polytope_oracle_metrics(
+    sc: Any,
+    run: Any,
+    limits: PolytopeLimits,
+    t_from: float | None = None,
+    t_to: float | None = None,
+) -> dict[str, Any]:
+    """The oracle's metrics on polytope force sets for ``run``'s samples and start.
+
+    ``mean_abs`` / ``rms`` of each axis come from the solve that bounds that axis alone
+    (weights (1, 0), (0, 1)) unless the sets are boxes (then one solve bounds both); the other
+    metrics from the |·| solve of both axes. Arms: whole run only, sequential convexification
+    (``solver.iterations``, ``solver.torque_excess`` of each solve: ≤ ``limits.tol`` means its
+    forces are feasible on its own path).
+    """
+    import numpy as np
+
+    from da3c_opt.errors import InvalidInputError
+    from da3c_opt.evaluation.oracle_polytope import (
+        arm_oracle,
+        arm_polytopes,
+        desired_pose,
+        fixed_polytopes,
+        separable,
+        solve_oracle_polytope,
+    )
+
+    t = np.asarray(run.t)
+    windowed = t_from is not None or t_to is not None
+    sel = np.flatnonzero((t >= (t_from or 0.0) - 1e-12) & (t < (t_to or np.inf) - 1e-12))
+    if sel.size < 2:
+        raise InvalidInputError("t_from", "a window of at least two samples", t_from)
+    a, b = int(sel[0]), int(sel[-1]) + 1
+    d = np.asarray(run.xdot_des)[a:b]
+    v0 = None if windowed else np.asarray(run.xdot[0])
+    info: dict[str, list[Any]] = {"iterations": [], "torque_excess": []}
+    if limits.kind == "arms":
+        if windowed or sc.arms is None:
+            raise InvalidInputError("limits", "arm polygons on a whole run of an arm scenario")
+        assert v0 is not None
+        first = arm_polytopes(sc, desired_pose(sc, d, np.zeros(3)), d, limits.optimise)
+        sep = False
+
+        def solve(obj: str, w: tuple[float, float]) -> Any:
+            res, _, hist = arm_oracle(sc, d, v0, limits, obj, w, polygons=first)
+            info["iterations"].append(len(hist))
+            info["torque_excess"].append(hist[-1])
+            return res
+    else:
+        A, bb = fixed_polytopes(sc, b - a, a, limits.force_sets)
+        sep = separable(A)
+
+        def solve(obj: str, w: tuple[float, float]) -> Any:
+            return solve_oracle_polytope(sc, d, A, bb, v0, obj, w, k0=a)
+
+    both = (1.0, 1.0)
+    per_axis = [both] if sep else [(1.0, 0.0), (0.0, 1.0)]
+    traj = solve("abs", both)
+    solves = {("abs", both): traj}
+    for obj in ("abs", "rms"):
+        for w in per_axis:
+            if (obj, w) not in solves:
+                solves[(obj, w)] = solve(obj, w)
+    m = controller_metrics(traj)
+    dev = m["deviation_from_desired"]
+    for obj, key in (("abs", "mean_abs"), ("rms", "rms")):
+        for ax in range(2):
+            w = both if sep else per_axis[ax]
+            dev[key][ax] = controller_metrics(solves[(obj, w)])["deviation_from_desired"][key][ax]
+    vals = list(solves.values())
+    m["solver"] = {
+        "status": [o.status for o in vals],
+        "objective": [o.value for o in vals],
+        "gap_tol": [o.gap_tol for o in vals],
+        "wall_time": [o.solve_time for o in vals],
+        "solves": [f"{obj} {w[0]:g},{w[1]:g}" for obj, w in solves],
+        "free_start": windowed,
+        "force_sets": "arm polygons" if limits.kind == "arms" else "fixed polygons",
+        "separable": sep,
+        **(info if limits.kind == "arms" else {}),
+    }
+    return m
+
+
+def oracle_limits(sc: Any, saturation: str, variant: str | None) -> PolytopeLimits | None:
+    """The oracle's force sets for a run: ``None`` (its logged boxes) under box saturation,
+    else the fixed polygons or, with arms, the polygons of the arm variant (``"with"``: the
+    null-space optimisation on)."""
+    if saturation != "polytope":
+        return None
+    if sc.arms is not None:
+        return PolytopeLimits("arms", optimise=variant == "with")
+    return PolytopeLimits("fixed")
+
+
+def _scored(
+    sc: Any,
+    run: Any,
+    windows: Sequence[tuple[float, float]] | None,
+    oracle: Any = None,
+) -> dict[str, Any]:
+    """Controller metrics with their optimality ratios (whole run, or per window); ``oracle``:
+    ``oracle(run, t_from, t_to)`` → oracle metrics (default: on the run's logged boxes)."""
+    if oracle is None:
+        oracle = partial(oracle_metrics, sc)
     if windows is None:
         m = controller_metrics(run)
-        o = oracle_metrics(sc, run)
+        o = oracle(run, None, None)
         m["optimality_ratio"] = optimality_ratio(m, o)
         return {"metrics": m, "oracle": o}
     phases, oracles = [], []
     for a, b in windows:
         m = controller_metrics(run, a, b)
-        o = oracle_metrics(sc, run, a, b)
+        o = oracle(run, a, b)
         m["optimality_ratio"] = optimality_ratio(m, o)
         m["window"] = [a, b]
         o["window"] = [a, b]
@@ -67,6 +181,7 @@ def compare_runs(
     sc: Any,
     runs: dict[str, Any],
     windows: Sequence[tuple[float, float]] | None = None,
+    saturation: str = "box",
 ) -> dict[str, Any]:
     """The ``controllers`` table of already simulated runs.
 
@@ -75,19 +190,38 @@ def compare_runs(
         runs: ``{"aware": run, "agnostic": run}`` or, for arm scenarios,
             ``{"aware": {"with": run, "without": run}, "agnostic": {...}}``.
         windows: E4-style phases [(t_from, t_to)] [s], or ``None`` for the whole run.
+        saturation: the runs' saturation. ``"box"``: each run is compared with the oracle on
+            its own logged limits. ``"polytope"``: with the oracle on the polytope force sets
+            (:func:`oracle_limits`), which does not depend on the run: solved once per arm
+            variant and shared by the controllers.
     """
+    cache: dict[Any, dict[str, Any]] = {}
+
+    def oracle_for(variant: str | None) -> Any:
+        limits = oracle_limits(sc, saturation, variant)
+        if limits is None:
+            return None
+
+        def oracle(run: Any, t_from: float | None, t_to: float | None) -> dict[str, Any]:
+            key = (variant, len(run.t), t_from, t_to)
+            if key not in cache:
+                cache[key] = oracle_metrics(sc, run, t_from, t_to, limits)
+            return cache[key]
+
+        return oracle
+
     out: dict[str, Any] = {}
     oracle: dict[str, Any] = {}
     for ctrl, r in runs.items():
         if isinstance(r, dict):
             out[ctrl] = {}
             for variant, run in r.items():
-                s = _scored(sc, run, windows)
+                s = _scored(sc, run, windows, oracle_for(variant))
                 out[ctrl][variant] = s["metrics"]
                 if ctrl == "aware":
                     oracle[variant] = s["oracle"]
         else:
-            s = _scored(sc, r, windows)
+            s = _scored(sc, r, windows, oracle_for(None))
             out[ctrl] = s["metrics"]
             if ctrl == "aware":
                 oracle = s["oracle"]
@@ -134,7 +268,7 @@ def evaluate(
         "preset": preset,
         "duration": float(scp.duration if duration is None else duration),
         "saturation": saturation or scp.controller.saturation,
-        "controllers": compare_runs(scp, runs, windows),
+        "controllers": compare_runs(scp, runs, windows, saturation or scp.controller.saturation),
     }
 
 
@@ -157,19 +291,26 @@ def experiment_table(
     """The ``controllers`` table of ``da3c sim e2|e3|e4``: the runs the experiment made plus the
     baseline runs it lacks (E3: the agnostic controller on the same arms; E4: the agnostic run),
     made with the same scenario, duration and options (``run_fn(sc, duration, aware=False,
-    **kw)``); E4 is scored per phase."""
+    **kw)``); E4 is scored per phase.
+
+    ``oracle_is_bound``: the oracle is an exact lower bound on the runs (box limits, or fixed
+    polygons); with arms under polytope saturation it is the sequential convexification of
+    :mod:`~da3c_opt.evaluation.oracle_polytope` (not certified: ``False``). The oracle's
+    ``solver.force_sets`` says which sets it used."""
+    sat = kw.get("saturation") or sc.controller.saturation
     if name == "e2":
-        out = compare_runs(sc, runs)
+        out = compare_runs(sc, runs, saturation=sat)
     elif name == "e3":
         agnostic = run_fn(sc, duration, aware=False, **kw)
-        out = compare_runs(sc, {"aware": runs, "agnostic": agnostic})
+        out = compare_runs(sc, {"aware": runs, "agnostic": agnostic}, saturation=sat)
     else:
         agnostic = run_fn(sc, duration, aware=False, **kw)
-        out = compare_runs(sc, {"aware": runs, "agnostic": agnostic}, phase_windows(runs))
+        out = compare_runs(
+            sc, {"aware": runs, "agnostic": agnostic}, phase_windows(runs), saturation=sat
+        )
         for ctrl, r in (("aware", runs), ("agnostic", agnostic)):
             out[ctrl]["recovery_time"] = clean_recovery(r)
-    # the oracle bounds runs whose forces stay in the per-axis boxes (module oracle: not polytopes)
-    out["oracle_is_bound"] = (kw.get("saturation") or sc.controller.saturation) == "box"
+    out["oracle_is_bound"] = not (sat == "polytope" and sc.arms is not None)
     return out
 
 

@@ -76,6 +76,9 @@ class OracleResult:
         xdot: (N, 3) true object velocity re-simulated under ``forces``; pose: (N, 3).
         t: (N,) [s]; xdot_des: (N, 3); F_max: (N, K, 2) the limits used.
         solve_time: [s] wall clock of the solver (machine-dependent).
+        solver: the CVXPY solver that solved it.
+        tau, tau_max: arms only — the joint torques the forces need along the oracle's own
+            path and their limits (``torque_ratio_max`` of the metrics), else ``None``.
     """
 
     objective: str
@@ -90,6 +93,10 @@ class OracleResult:
     xdot_des: FloatArray
     F_max: FloatArray
     solve_time: float
+    solver: str = "CLARABEL"
+    #: arms only: (N, K, n) [N m] τ = bias + Jᵀ F along the oracle's own path, (K, n) τmax
+    tau: FloatArray | None = None
+    tau_max: FloatArray | None = None
 
     # the fields controller_metrics reads, so the oracle is scored like any controller
     @property
@@ -193,39 +200,83 @@ def solve_oracle(
     """
     import cvxpy as cp
 
-    if objective not in OBJECTIVES:
-        raise InvalidInputError("objective", f"one of {OBJECTIVES}", objective)
     d_full = as_array(xdot_des, "xdot_des", ndim=2, shape=(None, 3))
     N = d_full.shape[0]
     L = as_array(F_max, "F_max", ndim=3, shape=(N, None, 2))
     if np.any(L < 0.0):
         raise InvalidInputError("F_max", "non-negative limits")
-    v0 = None if xdot0 is None else as_array(xdot0, "xdot0", ndim=1, shape=(3,))
     K = L.shape[1]
     g = np.asarray(sc.team.grasp_points, dtype=float)
     if g.shape != (K, 2):
         raise InvalidInputError("F_max", f"{g.shape[0]} robots (the scenario's), got {K}")
+
+    def forces_program(_: int) -> tuple[Any, list[Any], Any]:
+        if hold_orientation:
+            fx, fy = cp.Variable((N - 1, K)), cp.Variable((N - 1, K))
+            tot: Any = cp.hstack(
+                [cp.sum(fx, axis=1, keepdims=True), cp.sum(fy, axis=1, keepdims=True)]
+            )
+            cons = [
+                cp.abs(fx) <= L[:-1, :, 0],
+                cp.abs(fy) <= L[:-1, :, 1],
+                fy @ g[:, 0] - fx @ g[:, 1] == 0.0,
+                fx @ g[:, 0] + fy @ g[:, 1] == 0.0,
+            ]
+            return tot, cons, lambda: np.stack([np.asarray(fx.value), np.asarray(fy.value)], -1)
+        u = cp.Variable((N - 1, 2))
+        tot = np.maximum(L[:-1].sum(axis=1), 1e-300)
+        share = L[:-1] / tot[:, None, :]  # proportional sharing keeps every robot in its box
+        return u, [cp.abs(u) <= L[:-1].sum(axis=1)], lambda: share * np.asarray(u.value)[:, None]
+
+    def project(F: FloatArray) -> FloatArray:
+        return np.clip(F, -L, L)  # the solver's bounds hold to its tolerance
+
+    return solve_program(
+        sc, d_full, xdot0, forces_program, project, objective, solver, k0, L, hold_orientation
+    )
+
+
+def solve_program(
+    sc: Any,
+    d_full: FloatArray,
+    xdot0: FloatArray | None,
+    forces_program: Any,
+    project: Any,
+    objective: str,
+    solver: str,
+    k0: int,
+    F_max: FloatArray,
+    hold_orientation: bool,
+    weights: tuple[float, float] = (1.0, 1.0),
+) -> OracleResult:
+    """The oracle's programme on any convex per-step force set: the one implementation of the
+    dynamics, the objective, the solve, the re-simulation check and the result.
+
+    ``forces_program(N)`` returns ``(u, constraints, forces)``: the total force expression
+    (N − 1, 2) [N], the force-set constraints and a callable giving the per-robot forces
+    (N − 1, K, 2) after the solve; ``project`` maps those onto the force sets (the solver's
+    constraints hold to its tolerance). ``weights`` (2,) weigh the axes x, y in the objective
+    (``(1, 0)``: the bound on x alone). ``F_max`` (N, K, 2) [N] is stored for the metrics.
+    """
+    import cvxpy as cp
+
+    if objective not in OBJECTIVES:
+        raise InvalidInputError("objective", f"one of {OBJECTIVES}", objective)
+    N = d_full.shape[0]
+    v0 = None if xdot0 is None else as_array(xdot0, "xdot0", ndim=1, shape=(3,))
+    w = np.asarray(weights, dtype=float)
+    if w.shape != (2,) or np.any(w < 0.0) or not np.any(w > 0.0):
+        raise InvalidInputError("weights", "two non-negative axis weights, not both 0", weights)
     phi, gam = translational_maps(sc, N, k0)
     d = d_full[:, :2]
     v = cp.Variable((N, 2))
-    cons = [] if v0 is None else [v[0] == v0[:2]]
-    if hold_orientation:
-        fx, fy = cp.Variable((N - 1, K)), cp.Variable((N - 1, K))
-        u: Any = cp.hstack([cp.sum(fx, axis=1, keepdims=True), cp.sum(fy, axis=1, keepdims=True)])
-        cons += [
-            cp.abs(fx) <= L[:-1, :, 0],
-            cp.abs(fy) <= L[:-1, :, 1],
-            fy @ g[:, 0] - fx @ g[:, 1] == 0.0,
-            fx @ g[:, 0] + fy @ g[:, 1] == 0.0,
-        ]
-    else:
-        u = cp.Variable((N - 1, 2))
-        cons.append(cp.abs(u) <= L[:-1].sum(axis=1))
+    u, cons, forces_of = forces_program(N)
+    cons = list(cons) + ([] if v0 is None else [v[0] == v0[:2]])
     cons.append(v[1:] == cp.multiply(phi[:, None], v[:-1]) + cp.multiply(gam[:, None], u))
     # velocity unit inside the solver: mm/s, or a tenth of the largest desired speed if larger,
     # so the objective is neither tiny (against the absolute tolerance) nor huge (conditioning)
     scale = max(_SCALE, 0.1 * float(np.max(np.abs(d))))
-    e = (v - d) / scale
+    e = cp.multiply((v - d) / scale, np.tile(w if objective == "abs" else np.sqrt(w), (N, 1)))
     cost = cp.sum(cp.abs(e)) if objective == "abs" else cp.sum_squares(e)
     prob = cp.Problem(cp.Minimize(cost), cons)
     t0 = time.perf_counter()
@@ -241,21 +292,15 @@ def solve_oracle(
             solver=solver,
             status=prob.status,
         )
+    K = F_max.shape[1]
     forces = np.zeros((N, K, 2))
-    if hold_orientation:
-        forces[:-1, :, 0] = np.asarray(fx.value)
-        forces[:-1, :, 1] = np.asarray(fy.value)
-    else:
-        tot = np.maximum(L[:-1].sum(axis=1), 1e-300)
-        share = L[:-1] / tot[:, None, :]
-        forces[:-1] = share * np.asarray(u.value)[:, None, :]
-    # the solver's bounds hold to its tolerance: project onto the boxes before re-simulating
-    forces = np.clip(forces, -L, L)
+    forces[:-1] = np.asarray(forces_of())
+    forces = project(forces)
     start = np.zeros(3)
     start[:2] = np.asarray(v.value)[0] if v0 is None else v0[:2]
     if v0 is not None:
         start[2] = v0[2]
-    xdot, pose = _resimulate(sc, forces, start, k0)
+    xdot, pose = resimulate(sc, forces, start, k0)
     err = float(np.max(np.abs(xdot[:, :2] - np.asarray(v.value))))
     # the solver meets its equality constraints to ~1e-8 (relative); over tens of thousands of
     # steps of a slow plant (viscous friction: time constant 100 s) that adds up to ~1e-6
@@ -274,12 +319,13 @@ def solve_oracle(
         pose=pose,
         t=(k0 + np.arange(N)) * sc.dt,
         xdot_des=d_full,
-        F_max=L,
+        F_max=F_max,
         solve_time=dt_solve,
+        solver=solver,
     )
 
 
-def _resimulate(
+def resimulate(
     sc: Any, forces: FloatArray, xdot0: FloatArray, k0: int = 0
 ) -> tuple[FloatArray, FloatArray]:
     """True-plant velocity and pose (N, 3) under the forces (N, K, 2) from step k0, events as
