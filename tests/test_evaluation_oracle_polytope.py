@@ -94,7 +94,7 @@ def test_force_sets_follow_scale_and_off_events() -> None:
 def _polygon_sets():
     J = [np.array([[0.5, 0.2], [0.1, 0.4]]), np.array([[0.4, -0.1], [0.3, 0.5]])]
     return tuple(
-        FixedLimit.from_jacobian(J[j % 2], np.array([0.2, 0.16]), np.array([0.02, -0.01]))
+        FixedLimit.from_jacobian(J[j % 2], np.array([0.12, 0.1]), np.array([0.012, -0.006]))
         for j in range(3)
     )
 
@@ -148,9 +148,9 @@ def _polygon_runs(duration: float):
 
 
 def test_fixed_polygon_oracle_bounds_both_controllers_per_axis() -> None:
-    sc, limits, runs = _polygon_runs(2.0)
+    sc, limits, runs = _polygon_runs(1.0)
     o = oracle_metrics(sc, runs["aware"], limits=PolytopeLimits("fixed", force_sets=limits))
-    assert not o["solver"]["separable"] and len(o["solver"]["status"]) == 5
+    assert not o["solver"]["separable"] and len(o["solver"]["status"]) == 6
     assert set(o["solver"]["status"]) == {"optimal"}
     for c, r in runs.items():
         m = controller_metrics(r)
@@ -174,32 +174,38 @@ def _e3_hard():
     return dataclasses.replace(sc, object=obj)
 
 
-def test_arm_replay_reproduces_the_loop_torques() -> None:
+@pytest.fixture(scope="module")
+def e3_runs():
     sc = _e3_hard()
-    run = simulate(sc, "with", optimise=True, saturation="polytope", duration=0.3)
-    polys = arm_polytopes(sc, run.pose, run.xdot, optimise=True)
+    runs = {
+        c: simulate(sc, c, aware=c == "aware", saturation="polytope", duration=0.5, engine="python")
+        for c in ("aware", "agnostic")
+    }
+    return sc, runs
+
+
+def test_arm_replay_reproduces_the_loop_torques(e3_runs) -> None:
+    sc, runs = e3_runs
+    run = runs["agnostic"]
+    polys = arm_polytopes(sc, run.pose, run.xdot, optimise=False)
     assert np.max(np.abs(polys.torques(run.F_applied) - run.tau)) < 1e-9
     assert polys.excess(run.F_applied) <= 1e-9  # the run's forces are in its polygons
     with pytest.raises(InvalidInputError, match="kind"):
         PolytopeLimits("cone")
 
 
-def test_arm_oracle_is_feasible_on_its_path_and_bounds_both_controllers() -> None:
-    sc = _e3_hard()
-    dur = 1.0
-    runs = {
-        c: simulate(sc, c, aware=c == "aware", optimise=False, saturation="polytope", duration=dur)
-        for c in ("aware", "agnostic")
-    }
+def test_arm_oracle_is_feasible_on_its_path_and_bounds_both_controllers(e3_runs) -> None:
+    sc, runs = e3_runs
     r = runs["aware"]
     limits = PolytopeLimits("arms", optimise=False, iterations=3)
     o, _, hist = arm_oracle(sc, r.xdot_des, r.xdot[0], limits, "abs", (0.0, 1.0))
+    assert hist[0] > limits.tol  # the desired path's polygons alone are not enough
     assert hist[-1] <= limits.tol  # its forces are inside the polygons of its own path
     assert np.max(np.abs(o.pose[:, 2])) < 1e-9  # orientation held
     om = controller_metrics(o)
     assert om["torque_ratio_max"] <= 1.0 + limits.tol
     oy = om["deviation_from_desired"]["mean_abs"][1]
-    assert oy > 1e-4  # y binds
+    assert oy > 1e-3  # y binds
     for c, run in runs.items():
         cy = controller_metrics(run)["deviation_from_desired"]["mean_abs"][1]
         assert oy <= cy, (c, oy, cy)

@@ -21,7 +21,7 @@ from collections.abc import Sequence
 from functools import partial
 from typing import Any
 
-from da3c_opt.evaluation.metrics import controller_metrics, optimality_ratio
+from da3c_opt.evaluation.metrics import ORACLE_FLOOR, controller_metrics, optimality_ratio
 from da3c_opt.evaluation.oracle import oracle_for_run
 from da3c_opt.evaluation.oracle_polytope import PolytopeLimits
 
@@ -65,10 +65,15 @@ def polytope_oracle_metrics(
     """The oracle's metrics on polytope force sets for ``run``'s samples and start.
 
     ``mean_abs`` / ``rms`` of each axis come from the solve that bounds that axis alone
-    (weights (1, 0), (0, 1)) unless the sets are boxes (then one solve bounds both); the other
-    metrics from the |·| solve of both axes. Arms: whole run only, sequential convexification
-    (``solver.iterations``, ``solver.torque_excess`` of each solve: ≤ ``limits.tol`` means its
-    forces are feasible on its own path).
+    (weights (1, 0), (0, 1)) unless the sets are boxes (then the solve of both axes bounds each)
+    or the solve of both axes tracks that axis exactly (below ``ORACLE_FLOOR``: a feasible point
+    at ~0); the other metrics from the |·| solve of both axes.
+
+    Arms: whole run only, sequential convexification (``solver.iterations``,
+    ``solver.torque_excess`` of each solve: ≤ ``limits.tol`` means its forces are feasible on
+    its own path). ``solver.exact``: every solve feasible on its own path and every axis
+    tracked exactly — then zero is the optimum, achieved (a certified bound); else the bound is
+    not certified (the problem is not convex).
     """
     import numpy as np
 
@@ -111,19 +116,20 @@ def polytope_oracle_metrics(
             return solve_oracle_polytope(sc, d, A, bb, v0, obj, w, k0=a)
 
     both = (1.0, 1.0)
-    per_axis = [both] if sep else [(1.0, 0.0), (0.0, 1.0)]
-    traj = solve("abs", both)
-    solves = {("abs", both): traj}
-    for obj in ("abs", "rms"):
-        for w in per_axis:
-            if (obj, w) not in solves:
-                solves[(obj, w)] = solve(obj, w)
-    m = controller_metrics(traj)
+    alone = ((1.0, 0.0), (0.0, 1.0))
+    solves = {(obj, both): solve(obj, both) for obj in ("abs", "rms")}
+    m = controller_metrics(solves[("abs", both)])
     dev = m["deviation_from_desired"]
     for obj, key in (("abs", "mean_abs"), ("rms", "rms")):
+        joint = controller_metrics(solves[(obj, both)])["deviation_from_desired"][key]
         for ax in range(2):
-            w = both if sep else per_axis[ax]
-            dev[key][ax] = controller_metrics(solves[(obj, w)])["deviation_from_desired"][key][ax]
+            # the joint solve bounds each axis when the sets are boxes; an axis it tracks
+            # exactly (a feasible point at ~0) needs no solve of its own
+            if sep or joint[ax] < ORACLE_FLOOR:
+                dev[key][ax] = joint[ax]
+                continue
+            o = solves[(obj, alone[ax])] = solve(obj, alone[ax])
+            dev[key][ax] = controller_metrics(o)["deviation_from_desired"][key][ax]
     vals = list(solves.values())
     m["solver"] = {
         "status": [o.status for o in vals],
@@ -134,6 +140,11 @@ def polytope_oracle_metrics(
         "free_start": windowed,
         "force_sets": "arm polygons" if limits.kind == "arms" else "fixed polygons",
         "separable": sep,
+        "exact": limits.kind == "fixed"
+        or (
+            max(info["torque_excess"]) <= limits.tol
+            and max(max(dev["mean_abs"]), max(dev["rms"])) < ORACLE_FLOOR
+        ),
         **(info if limits.kind == "arms" else {}),
     }
     return m
@@ -293,9 +304,10 @@ def experiment_table(
     made with the same scenario, duration and options (``run_fn(sc, duration, aware=False,
     **kw)``); E4 is scored per phase.
 
-    ``oracle_is_bound``: the oracle is an exact lower bound on the runs (box limits, or fixed
-    polygons); with arms under polytope saturation it is the sequential convexification of
-    :mod:`~da3c_opt.evaluation.oracle_polytope` (not certified: ``False``). The oracle's
+    ``oracle_is_bound``: the oracle is an exact lower bound on the runs (box limits, fixed
+    polygons, or the arms' polygons where it tracks exactly with feasible forces:
+    ``solver.exact``); ``False`` for the arms' polygons otherwise (sequential convexification
+    of :mod:`~da3c_opt.evaluation.oracle_polytope`, not certified). The oracle's
     ``solver.force_sets`` says which sets it used."""
     sat = kw.get("saturation") or sc.controller.saturation
     if name == "e2":
@@ -310,7 +322,9 @@ def experiment_table(
         )
         for ctrl, r in (("aware", runs), ("agnostic", agnostic)):
             out[ctrl]["recovery_time"] = clean_recovery(r)
-    out["oracle_is_bound"] = not (sat == "polytope" and sc.arms is not None)
+    o = out["oracle"]
+    exact = [o[v]["solver"].get("exact", True) for v in o] if sc.arms is not None else [True]
+    out["oracle_is_bound"] = all(exact)
     return out
 
 

@@ -186,12 +186,14 @@ def arm_polytopes(sc: Any, pose: FloatArray, xdot: FloatArray, optimise: bool) -
     events, ev_i = list(sc.events), 0
     for k in range(N):
         ev_i = apply_due_events(events, ev_i, k * dt, plant, sc.team.names, scale, on)
-        try:
-            samples = arms.sample(P[k], V[k], dt)
-        except InfeasibleError as exc:
-            raise InfeasibleError(f"oracle arms at t = {k * dt:.3f} s", str(exc)) from None
+        samples = arms.sample(P[k], V[k], dt, capability=False)
         row = []
         for j, s in enumerate(samples):
+            if np.any(np.abs(s.bias) >= s.tau_max):
+                raise InfeasibleError(
+                    f"oracle arms at t = {k * dt:.3f} s",
+                    f"arm {j}'s bias exceeds its torque limits (no force is feasible)",
+                )
             J[k, j], bias[k, j] = s.J, s.bias
             row.append(torque_force_set(s.J, s.tau_max, s.bias, scale[j]) if on[j] else _OFF)
         scales[k] = np.where(on, scale, 0.0)

@@ -130,8 +130,11 @@ class PlanarArmTeam:
             )
         return q
 
-    def sample(self, pose: FloatArray, xdot: FloatArray, dt: float) -> list[ArmSample]:
-        """Arm motions and capabilities at the current object state (does not move the arms)."""
+    def sample(
+        self, pose: FloatArray, xdot: FloatArray, dt: float, capability: bool = True
+    ) -> list[ArmSample]:
+        """Arm motions and capabilities at the current object state (does not move the arms).
+        ``capability=False`` skips F_kmax (zeros; for callers that use the polygon only)."""
         p, v = self._targets(pose, xdot)
         out = []
         for k, robot in enumerate(self.robots):
@@ -161,7 +164,7 @@ class PlanarArmTeam:
                     ddq=ddq,
                     bias=bias,
                     J=J,
-                    F_kmax=self._capability(J, robot.tau_max, bias),
+                    F_kmax=self._capability(J, robot.tau_max, bias) if capability else np.zeros(2),
                     ee_error=ee_err,
                     tau_max=robot.tau_max,
                 )
