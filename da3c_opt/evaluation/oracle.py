@@ -37,10 +37,11 @@ is given, whose errors are in units of max(1 mm/s, max|ẋ_des|/10) and summed o
 is reported as ``gap_tol``; the
 certified bound is ``value − gap_tol``.
 
-Not covered: polytope force sets (``saturation = "polytope"``: the forces of a polytope run may
-leave the box, so the box oracle is no bound for it), and arms whose limits depend on the
-trajectory — for those the oracle takes the per-step limits *logged in the run it is compared
-with* (``limits_from_run``), i.e. it answers "the best with this run's limit schedule".
+Box limits only: the forces of a polytope run may leave the box, so this oracle is no bound for
+it — :mod:`da3c_opt.evaluation.oracle_polytope` solves the same programme
+(:func:`solve_program`) on polygons. For arms under box saturation, whose limits depend on the
+trajectory, the oracle takes the per-step limits *logged in the run it is compared with*
+(``limits_from_run``), i.e. it answers "the best with this run's limit schedule".
 """
 
 from __future__ import annotations
