@@ -69,7 +69,7 @@ def test_constant_polygon_saturates_on_the_facet_closed_form() -> None:
 
 def test_box_polygons_equal_the_box_oracle_and_are_separable() -> None:
     """E2's default "polytope" is each robot's box: the polytope programme (per-robot forces,
-    facet constraints) and the box one (total force per axis) agree, with the events."""
+    facet constraints; and its decoupled interval form) and the box one agree."""
     sc = dataclasses.replace(_e2(events=False), duration=1.0)
     run = simulate(sc, "aware", saturation="polytope", duration=1.0, engine="python")
     N = run.t.size
@@ -77,8 +77,12 @@ def test_box_polygons_equal_the_box_oracle_and_are_separable() -> None:
     assert separable(A) and A.shape == (N, 3, 4, 2)
     for obj in ("abs", "rms"):
         box = solve_oracle(sc, run.xdot_des, run.F_max, run.xdot[0], obj)
-        poly = solve_oracle_polytope(sc, run.xdot_des, A, b, run.xdot[0], obj)
-        assert poly.value == pytest.approx(box.value, rel=1e-6, abs=1e-12)
+        for decouple in (True, False):
+            poly = solve_oracle_polytope(
+                sc, run.xdot_des, A, b, run.xdot[0], obj, decouple=decouple
+            )
+            assert poly.value == pytest.approx(box.value, rel=1e-6, abs=1e-12)
+            assert np.all(np.abs(poly.forces) <= run.F_max)
     assert not separable(np.broadcast_to(_A, (2, 3, 5, 2)))
 
 
@@ -89,6 +93,18 @@ def test_force_sets_follow_scale_and_off_events() -> None:
     F = np.array(sc.team.F_max)
     assert np.allclose(b[0, :, :2], F) and np.allclose(b[1, 1, :2], F[1] / 3)
     assert np.all(b[1, 2] == 0.0) and np.allclose(b[1, 0, :2], F[0])
+    # an offset interval (not symmetric about 0) is shared within each robot's bounds
+    A2 = np.broadcast_to(np.vstack([np.eye(2), -np.eye(2)]), (40, 3, 4, 2))
+    b2 = np.broadcast_to([0.8, 0.5, 0.2, 0.6], (40, 3, 4))
+    d = np.zeros((40, 3))
+    d[:, 0] = np.linspace(0.0, 0.1, 40)
+    d[:, 1] = -0.1
+    fast = solve_oracle_polytope(_e2(), d, A2, b2, np.zeros(3), "rms")
+    slow = solve_oracle_polytope(_e2(), d, A2, b2, np.zeros(3), "rms", decouple=False)
+    assert fast.value == pytest.approx(slow.value, rel=1e-6)
+    assert np.all(fast.forces[..., 0] <= 0.8 + 1e-12) and np.all(
+        fast.forces[..., 1] >= -0.6 - 1e-12
+    )
 
 
 def _polygon_sets():

@@ -208,6 +208,17 @@ def separable(A: FloatArray) -> bool:
     return bool(np.all(np.count_nonzero(A, axis=-1) <= 1))
 
 
+def _intervals(A: FloatArray, b: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """(lo, hi) (N, K, 2) [N] of axis-aligned sets {A f <= b} (every row one nonzero entry)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = np.where(A != 0.0, b[..., None] / A, np.nan)  # (N, K, p, 2) the rows' bounds
+    hi = np.nanmin(np.where(A > 0.0, r, np.nan), axis=2, initial=np.inf)
+    lo = np.nanmax(np.where(A < 0.0, r, np.nan), axis=2, initial=-np.inf)
+    if not (np.all(np.isfinite(hi)) and np.all(np.isfinite(lo))):
+        raise InvalidInputError("A", "force sets bounded along both axes")
+    return lo, hi
+
+
 def _reach_box(A: FloatArray, b: FloatArray) -> FloatArray:
     """(N, K, 2) [N] the per-axis reach max |f_a| over each polygon (its vertices: the pairwise
     intersections of facet lines inside it), the F_max the metrics compare the forces with."""
@@ -237,6 +248,7 @@ def solve_oracle_polytope(
     hold_orientation: bool = False,
     solver: str = "CLARABEL",
     k0: int = 0,
+    decouple: bool = True,
 ) -> OracleResult:
     """The oracle (module docstring) with per-step, per-robot polygons.
 
@@ -250,9 +262,13 @@ def solve_oracle_polytope(
         hold_orientation: zero moment about the object's centre (Σ r_j × f_j = 0 at θ0 = 0),
             so θ stays 0 from ω0 = 0.
         solver: a CVXPY solver name.
+        decouple: axis-aligned sets (boxes) without ``hold_orientation`` are solved on the
+            total force per axis, as the box oracle (an exact reformulation, ~50× faster on
+            E2); ``False``: per-robot forces and facets always.
 
     Raises:
-        InvalidInputError: shapes, b < 0. SolverError, InfeasibleError: as :func:`solve_oracle`.
+        InvalidInputError: shapes, b < 0, an axis-aligned set unbounded along an axis.
+        SolverError, InfeasibleError: as :func:`solve_oracle`.
     """
     import cvxpy as cp
 
@@ -267,6 +283,20 @@ def solve_oracle_polytope(
     if g.shape != (K, 2):
         raise InvalidInputError("A", f"{g.shape[0]} robots (the scenario's), got {K}")
     Ac, bc = Am[:-1], bm[:-1]
+
+    def intervals(_: int) -> tuple[Any, list[Any], Any]:
+        # axis-aligned sets: each robot's set is an interval per axis [lo, hi] ∋ 0, their sum is
+        # [Σ lo, Σ hi], and f_j = lo_j + (hi_j − lo_j) s with one s ∈ [0, 1] per step and axis
+        # keeps every robot in its interval (the box oracle's programme, with offsets)
+        lo, hi = _intervals(Ac, bc)
+        u = cp.Variable((N - 1, 2))
+        L, H = lo.sum(axis=1), hi.sum(axis=1)
+
+        def forces() -> FloatArray:
+            s = (np.asarray(u.value) - L) / np.maximum(H - L, 1e-300)
+            return lo + (hi - lo) * np.clip(s, 0.0, 1.0)[:, None, :]
+
+        return u, [u >= L, u <= H], forces
 
     def forces_program(_: int) -> tuple[Any, list[Any], Any]:
         fx, fy = cp.Variable((N - 1, K)), cp.Variable((N - 1, K))
@@ -287,11 +317,12 @@ def solve_oracle_polytope(
         ratio = np.where(Af > bm, bm / np.where(Af > 0.0, Af, 1.0), 1.0).min(axis=-1)
         return F * np.clip(ratio, 0.0, 1.0)[..., None]
 
+    fast = decouple and not hold_orientation and separable(Am)
     return solve_program(
         sc,
         d_full,
         xdot0,
-        forces_program,
+        intervals if fast else forces_program,
         project,
         objective,
         solver,
