@@ -225,3 +225,23 @@ def test_arm_oracle_is_feasible_on_its_path_and_bounds_both_controllers(e3_runs)
     for c, run in runs.items():
         cy = controller_metrics(run)["deviation_from_desired"]["mean_abs"][1]
         assert oy <= cy, (c, oy, cy)
+
+
+def test_e3_polytope_table_one_oracle_per_variant_and_ratios(e3_runs) -> None:
+    from da3c_opt.evaluation.compare import compare_runs
+
+    sc, runs = e3_runs
+    table = compare_runs(
+        sc,
+        {"aware": {"without": runs["aware"]}, "agnostic": {"without": runs["agnostic"]}},
+        saturation="polytope",
+    )
+    o = table["oracle"]["without"]
+    info = o["solver"]
+    assert info["force_sets"] == "arm polygons" and not info["exact"]  # y binds: not certified
+    assert max(info["torque_excess"]) <= 1e-3 and len(info["iterations"]) == len(info["status"])
+    # the joint |·| solve tracks x exactly (no solve of its own); y needs its own solves
+    assert {"abs 0,1", "rms 0,1"} <= set(info["solves"]) and "abs 1,0" not in info["solves"]
+    for c in ("aware", "agnostic"):
+        r = table[c]["without"]["optimality_ratio"]
+        assert r["mean_abs"][0] is None and r["mean_abs"][1] >= 1.0 and r["rms"][1] >= 1.0
