@@ -10,9 +10,12 @@ state a controller enters it in).
 
 The oracle's ``deviation_from_desired.mean_abs`` comes from the |·| solve and ``rms`` from the
 squared solve (each is the bound on its own metric); its other metrics are those of the |·|
-solve. With arms the limits depend on the trajectory: each controller run is compared with the
-oracle on *its own* logged limit schedule, and ``controllers.oracle`` is the one on the aware
-run's schedule.
+solve. Box saturation with arms: the limits depend on the trajectory, so each controller run is
+compared with the oracle on *its own* logged limit schedule, and ``controllers.oracle`` is the
+one on the aware run's schedule. Polytope saturation: the oracle on the force polygons
+(:mod:`~da3c_opt.evaluation.oracle_polytope`; per-axis solves where the polygons couple the
+axes; with arms the polygons along the oracle's own path), one per arm variant, shared by the
+controllers.
 """
 
 from __future__ import annotations
