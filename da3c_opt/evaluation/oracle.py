@@ -272,12 +272,14 @@ def solve_program(
     d = d_full[:, :2]
     v = cp.Variable((N, 2))
     u, cons, forces_of = forces_program(N)
-    cons = list(cons) + ([] if v0 is None else [v[0] == v0[:2]])
+    cons = ([] if v0 is None else [v[0] == v0[:2]]) + list(cons)
     cons.append(v[1:] == cp.multiply(phi[:, None], v[:-1]) + cp.multiply(gam[:, None], u))
     # velocity unit inside the solver: mm/s, or a tenth of the largest desired speed if larger,
     # so the objective is neither tiny (against the absolute tolerance) nor huge (conditioning)
     scale = max(_SCALE, 0.1 * float(np.max(np.abs(d))))
-    e = cp.multiply((v - d) / scale, np.tile(w if objective == "abs" else np.sqrt(w), (N, 1)))
+    e = (v - d) / scale
+    if np.any(w != 1.0):  # (equal weights: the very problem of the box oracle, unweighted)
+        e = cp.multiply(e, np.tile(w if objective == "abs" else np.sqrt(w), (N, 1)))
     cost = cp.sum(cp.abs(e)) if objective == "abs" else cp.sum_squares(e)
     prob = cp.Problem(cp.Minimize(cost), cons)
     t0 = time.perf_counter()
