@@ -115,3 +115,38 @@ def test_unknown_fault_and_bad_times() -> None:
         fault_spec("mass_jump", -1.0)
     with pytest.raises(InvalidInputError, match="duration"):
         run_faults(["none"], t_fault=2.0, duration=1.0)
+
+
+#: the faults that are scenario events: on the generated engine with the box saturation
+EVENT_FAULTS = ("none", "robot_off", "capability_drop", "mass_jump", "friction_drop")
+
+
+def test_event_faults_on_the_generated_engine_equal_the_loop(box_results, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    """``engine="auto"``: the event faults run on the generated engine (counted), a bus fault
+    and the polytope saturation on the loop; every number of the fault table equals the team
+    loop's (``box_results``) to 1e-9."""
+    import dataclasses
+
+    import da3c_opt.reliability.perturbed as perturbed
+
+    calls: list[str] = []
+    real = perturbed.run_generated_case
+
+    def counting(case, setup, engine):  # type: ignore[no-untyped-def]
+        calls.append(case.saturation)
+        return real(case, setup, engine)
+
+    monkeypatch.setattr(perturbed, "run_generated_case", counting)
+    names = (*EVENT_FAULTS, "messages_dropped")
+    auto = run_faults(names, t_fault=T_FAULT, duration=DURATION, engine="auto")
+    assert calls == ["box"] * len(EVENT_FAULTS)
+    for r in auto:
+        ref = box_results[r.name]
+        for f in dataclasses.fields(r):
+            a, b = getattr(r, f.name), getattr(ref, f.name)
+            if isinstance(a, float):
+                assert a == pytest.approx(b, rel=1e-9, abs=1e-12), (r.name, f.name)
+            else:
+                assert a == b, (r.name, f.name)
+    (poly,) = run_faults(["none"], 0.2, 0.4, saturations=("polytope",), engine="auto")
+    assert calls == ["box"] * len(EVENT_FAULTS) and poly.bounded

@@ -1,4 +1,5 @@
-"""``da3c reliability safety|faults``: the safety campaign over random teams and the fault table.
+"""``da3c reliability safety|faults|summary``: the safety campaign over random teams, the fault
+table, and the tables of campaigns joined from their result directories.
 
 Both run on the sweep machinery (:func:`da3c_opt.sweep.run_sweep`, targets of
 :mod:`da3c_opt.sweep.target_reliability`): a process pool (``--workers``), a progress bar on
@@ -12,7 +13,15 @@ already in the table are skipped). ``--json`` prints exactly one JSON object on 
        "adaptation", "delays", "drops", "by_delay": {...}, "stopped": [...], ...}
 
     da3c reliability faults [--faults a,b] [--saturations box,polytope] [--t-fault 10]
-        [--duration 30] [--adaptation NAME] [--json]
+        [--duration 30] [--adaptation NAME] [--engine auto|python] [--json]
+
+    da3c reliability summary DIR [DIR ...] [--json] [--teams FILE.csv]
+    → Markdown tables (or one JSON object {"campaigns": [...]}) of the campaigns in the
+      directories: blocks of seeds joined, each law over the seeds every law finished
+      (:func:`da3c_opt.reliability.campaigns.join_campaigns`).
+
+A safety directory grows: the same command with a larger ``--scenarios`` keeps the teams
+already run (scenario i keeps its seed) and runs the new ones.
 """
 
 from __future__ import annotations
@@ -23,8 +32,6 @@ import json
 import math
 from pathlib import Path
 from typing import Any
-
-import numpy as np
 
 from da3c_opt.errors import InvalidInputError
 
@@ -42,11 +49,6 @@ def register(sub: Any) -> None:
     s.add_argument("--delays", default="0,0.05", help="bus delays to draw from [s]")
     s.add_argument("--drops", default="0,0.2,0.5", help="drop probabilities to draw from")
     s.add_argument("--seed0", type=int, default=0, help="seed of the first team")
-    s.add_argument(
-        "--engine",
-        default="auto",
-        help="team engine: auto (generated code where it gives the same run), python",
-    )
     _common(s)
     s.set_defaults(func=run_safety)
     f = kinds.add_parser("faults", help="faults on E3's arm team")
@@ -56,16 +58,28 @@ def register(sub: Any) -> None:
     f.add_argument("--duration", type=float, default=30.0, help="run length [s]")
     _common(f)
     f.set_defaults(func=run_faults)
+    m = kinds.add_parser("summary", help="join safety result directories into the tables")
+    m.add_argument("directories", nargs="+", help="output directories of 'reliability safety'")
+    m.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    m.add_argument("--teams", default=None, help="also write the per-team table (CSV) here")
+    m.set_defaults(func=run_summary)
     p.set_defaults(func=lambda args: _missing_kind())
 
 
 def _missing_kind() -> int:
-    raise InvalidInputError("KIND", "'safety' or 'faults' (da3c reliability KIND --help)")
+    raise InvalidInputError(
+        "KIND", "'safety', 'faults' or 'summary' (da3c reliability KIND --help)"
+    )
 
 
 def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--adaptation", default="paper", help="paper, projection, sigma, e_mod, ...")
     p.add_argument("--exchange", default="paper", help="paper, discard, compensate")
+    p.add_argument(
+        "--engine",
+        default="auto",
+        help="team engine: auto (generated code where it gives the same run), python",
+    )
     p.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
     p.add_argument("--out", default=None, help="output directory (default da3c_out/reliability)")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
@@ -80,6 +94,8 @@ def _check_names(args: argparse.Namespace) -> None:
         raise InvalidInputError("--adaptation", f"one of {list(ADAPTATIONS)}", args.adaptation)
     if args.exchange not in EXCHANGES:
         raise InvalidInputError("--exchange", f"one of {list(EXCHANGES)}", args.exchange)
+    if args.engine not in ("auto", "python"):
+        raise InvalidInputError("--engine", "'auto' or 'python'", args.engine)
 
 
 def _positive(value: float, name: str) -> float:
@@ -108,48 +124,14 @@ def _metric(row: Any, name: str) -> float:
     return math.nan if v is None else float(v)
 
 
-def _quantiles(values: list[float]) -> dict[str, float | None]:
-    if not values:
-        return {"p50": None, "p99": None, "max": None}
-    a = np.asarray(values)
-    return {
-        "p50": float(np.percentile(a, 50)),
-        "p99": float(np.percentile(a, 99)),
-        "max": float(a.max()),
-    }
-
-
 def summarise_safety(rows: list[Any]) -> dict[str, Any]:
-    """Counts and the error distribution of completed runs, overall and per delay."""
-    ok = [r for r in rows if r.status == "ok"]
+    """Counts and the error distribution of completed runs, overall and per group
+    (:func:`da3c_opt.reliability.campaigns.campaign_tables`), and the failed runs."""
+    from da3c_opt.reliability.campaigns import campaign_tables, teams_of_rows
 
-    def block(sel: list[Any]) -> dict[str, Any]:
-        done = [r for r in sel if _metric(r, "diverged") == 0 and _metric(r, "violating") == 0]
-        return {
-            "scenarios": len(sel),
-            "diverged": sum(_metric(r, "diverged") > 0 for r in sel),
-            "violating_runs": sum(_metric(r, "violating") > 0 for r in sel),
-            "error": _quantiles([_metric(r, "error") for r in done]),
-        }
-
-    out = block(ok)
-    delays = sorted({_metric(r, "delay") for r in ok})
-    out["by_delay"] = {f"{d:g}": block([r for r in ok if _metric(r, "delay") == d]) for d in delays}
-    out["stopped"] = [
-        {
-            "scenario": int(r.param("scenario")),
-            "delay": _metric(r, "delay"),
-            "drop": _metric(r, "drop"),
-            "t_stop": _metric(r, "t_stop"),
-        }
-        for r in ok
-        if _metric(r, "diverged") > 0 or _metric(r, "violating") > 0
-    ]
-    out["failed_runs"] = [
-        {"scenario": r.param("scenario"), "error": r.cells.get("error", "")}
-        for r in rows
-        if r.status != "ok"
-    ]
+    teams, failed = teams_of_rows(rows)
+    out = campaign_tables(teams)
+    out["failed_runs"] = failed
     return out
 
 
@@ -162,8 +144,6 @@ def run_safety(args: argparse.Namespace) -> int:
     if args.seed0 < 0:
         raise InvalidInputError("--seed0", "a non-negative seed", args.seed0)
     duration = _positive(args.duration, "--duration")
-    if args.engine not in ("auto", "python"):
-        raise InvalidInputError("--engine", "'auto' or 'python'", args.engine)
     delays = parse_list(args.delays, "--delays")
     drops = parse_list(args.drops, "--drops", upper=1.0)
     base = {
@@ -224,7 +204,7 @@ def run_faults(args: argparse.Namespace) -> int:
     if duration <= t_fault:
         raise InvalidInputError("--duration", f"a run longer than --t-fault {t_fault}", duration)
     base = {"t_fault": t_fault, "duration": duration, "adaptation": args.adaptation}
-    base["exchange"] = args.exchange
+    base.update(exchange=args.exchange, engine=args.engine)
     spec = {
         "name": "reliability_faults",
         "target": "reliability_fault",
@@ -268,4 +248,18 @@ def run_faults(args: argparse.Namespace) -> int:
             f"after {e['error_after']:.4f} peak {e['peak_error']:.4f} m/s, "
             f"bounded {'yes' if e['bounded'] else 'NO'}"
         )
+    return 0
+
+
+def run_summary(args: argparse.Namespace) -> int:
+    from da3c_opt.reliability.campaigns import join_campaigns, markdown, teams_csv
+    from da3c_opt.sweep.outdir import write_atomic
+
+    campaigns = join_campaigns(args.directories)
+    if args.teams:
+        write_atomic(Path(args.teams), teams_csv(args.directories).encode())
+    if args.json:
+        print(json.dumps({"campaigns": campaigns}))
+    else:
+        print(markdown(campaigns), end="")
     return 0

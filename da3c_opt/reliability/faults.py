@@ -158,6 +158,7 @@ def run_fault(
     saturation: str = "box",
     base: Scenario | str = "e3",
     reference_error: float | None = None,
+    engine: str = "python",
 ) -> FaultResult:
     """Run one fault (:data:`FAULTS`) on ``base`` (default E3's arms; without the null-space
     optimisation) and measure it (:class:`FaultResult`).
@@ -169,6 +170,9 @@ def run_fault(
         base: the team (scenario or built-in name).
         reference_error: for ``"grasp_offset"``, the fault-free run's error after t_fault
             (its ``error_before``); computed when None.
+        engine: ``"python"`` (the team loop) or ``"auto"``: the generated-code engine where it
+            gives the same run (:func:`~da3c_opt.reliability.simulate_perturbed`: the faults
+            that are scenario events, with the box saturation), else the team loop.
     """
     from da3c_opt.team.metrics import moving_mean
 
@@ -179,7 +183,7 @@ def run_fault(
     case0 = fault_case(sc0, fault_spec("none", t_fault), saturation)
     spec = fault_spec(name, t_fault, case0.scenario.n_robots)
     case = fault_case(sc0, spec, saturation)
-    pr = simulate_perturbed(case, spec.perturbation, duration=dur)
+    pr = simulate_perturbed(case, spec.perturbation, duration=dur, engine=engine)
     rep = check_safety(pr)
     run = pr.run
     en = _err_norm(run)
@@ -189,7 +193,7 @@ def run_fault(
     late = t >= t[-1] - 0.25 * (t[-1] - t[0]) - 1e-12
     if name == "grasp_offset":
         if reference_error is None:
-            ref_res = run_fault("none", t_fault, dur, saturation, base)
+            ref_res = run_fault("none", t_fault, dur, saturation, base, engine=engine)
             reference_error = ref_res.error_after
         e_before = float(reference_error)
     else:
@@ -231,14 +235,16 @@ def run_faults(
     saturations: Sequence[str] = ("box",),
     base: Scenario | str = "e3",
     on_result: Callable[[FaultResult], None] | None = None,
+    engine: str = "python",
 ) -> tuple[FaultResult, ...]:
-    """Every fault (default all of :data:`FAULTS`) with every saturation mode."""
+    """Every fault (default all of :data:`FAULTS`) with every saturation mode (``engine``: as
+    :func:`run_fault`)."""
     todo = list(FAULTS) if names is None else list(names)
     out = []
     for sat in saturations:
         ref_err = None
         for nm in todo:
-            res = run_fault(nm, t_fault, duration, sat, base, reference_error=ref_err)
+            res = run_fault(nm, t_fault, duration, sat, base, ref_err, engine)
             if nm == "none":
                 ref_err = res.error_after
             out.append(res)

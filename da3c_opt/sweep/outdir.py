@@ -11,7 +11,8 @@ record that keeps one experiment per directory.
   normalised spec (:func:`normalised_spec`: target, seed, samples, parameters, base, metrics,
   imports; the name and description do not change results) and the spec itself. A resume with
   another spec is refused naming the changed fields; only raising ``samples`` of a spec without
-  grid parameters is accepted (it adds runs, the old ones stay the first ones).
+  grid parameters, or appending values to the outermost grid parameter, is accepted (it adds
+  runs, the old ones stay the first ones with the same seeds).
   :func:`fresh_run_dir` gives the directory of a separate run (``--new``).
 """
 
@@ -208,6 +209,24 @@ def _read_record(out: Path) -> dict[str, Any] | None:
     return spec
 
 
+def _grows(old: dict[str, Any], new: dict[str, Any], changed: list[str]) -> bool:
+    """``new`` only adds runs after ``old``'s, which keep their indices (hence their seeds and
+    run ids): more ``samples`` of a spec without grid parameters, or more values appended to
+    the outermost grid parameter (the one varying slowest)."""
+    if changed == ["samples"]:
+        no_grid = not any(p["kind"] == "grid" for p in new["parameters"].values())
+        return no_grid and new["samples"] >= old["samples"]
+    if len(changed) != 1 or not changed[0].startswith("parameters."):
+        return False
+    name = changed[0].removeprefix("parameters.")
+    grid = [n for n in new["parameter_order"] if new["parameters"][n]["kind"] == "grid"]
+    a, b = old["parameters"].get(name), new["parameters"][name]
+    if not grid or grid[0] != name or a is None or a["kind"] != "grid":
+        return False
+    same_rest = all(a[k] == b[k] for k in a if k != "values")
+    return same_rest and b["values"][: len(a["values"])] == a["values"]
+
+
 def check_spec_record(out: Path, spec: Any, table: Path) -> None:
     """Refuse to resume in ``out`` a sweep whose spec differs from the one recorded there.
 
@@ -228,12 +247,7 @@ def check_spec_record(out: Path, spec: Any, table: Path) -> None:
     changed = _changed(old, new)
     if not changed:
         return
-    grows = (
-        changed == ["samples"]
-        and not any(p["kind"] == "grid" for p in new["parameters"].values())
-        and new["samples"] >= old["samples"]
-    )
-    if grows:
+    if _grows(old, new, changed):
         return
     raise ScenarioError(
         "out",

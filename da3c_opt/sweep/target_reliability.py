@@ -5,7 +5,8 @@ from ``scenario`` (its seed; the bus delay and drop are drawn from the lists ``d
 ``drops``, comma-separated, so the same seed gives the same team, delay and drop for every
 adaptation law). A run a controller stops (diverged gains) is a *result* (``diverged = 1``),
 not a failed run. ``reliability_fault``: :func:`da3c_opt.reliability.run_fault` on E3's arm
-team. Both take ``adaptation`` and ``exchange`` (``docs/robust-adaptation.md``).
+team. Both take ``adaptation`` and ``exchange`` (``docs/robust-adaptation.md``), and ``engine``
+(``auto``: the generated-code engine where it gives the same run).
 """
 
 from __future__ import annotations
@@ -110,6 +111,7 @@ def run_fault_target(config: dict[str, Any], seed: int) -> dict[str, float]:
         float(config["duration"]),
         config["saturation"],
         base,
+        engine=str(config["engine"]),
     )
     return {
         "bounded": float(res.bounded),
@@ -122,6 +124,14 @@ def run_fault_target(config: dict[str, Any], seed: int) -> dict[str, float]:
         "max_torque_ratio": res.max_torque_ratio,
         "messages_after": float(res.messages_after),
     }
+
+
+#: the ``engine`` parameter of both targets
+_ENGINE = Param(
+    str,
+    choices=("python", "auto", "generated", "casadi"),
+    doc="team engine (auto: generated code where it gives the same run)",
+)
 
 
 def _common() -> dict[str, Param]:
@@ -149,11 +159,7 @@ def _register() -> None:
             },
             parameters={
                 "scenario": Param(int, low=0, doc="seed of the random team"),
-                "engine": Param(
-                    str,
-                    choices=("python", "auto", "generated", "casadi"),
-                    doc="team engine (auto: generated code where it gives the same run)",
-                ),
+                "engine": _ENGINE,
                 "duration": Param(float, low=0.0, low_open=True, unit="s", doc="simulated time"),
                 "delays": Param(str, doc="bus delays to draw from [s], comma-separated"),
                 "drops": Param(str, doc="drop probabilities to draw from, comma-separated"),
@@ -177,6 +183,7 @@ def _register() -> None:
                 "duration": 30.0,
                 "adaptation": "paper",
                 "exchange": "paper",
+                "engine": "python",
             },
             parameters={
                 "fault": Param(str, choices=tuple(FAULTS), doc="the fault"),
@@ -184,6 +191,7 @@ def _register() -> None:
                 "t_fault": Param(float, low=0.0, low_open=True, unit="s", doc="fault time"),
                 "duration": Param(float, low=0.0, low_open=True, unit="s", doc="run length"),
                 **_common(),
+                "engine": _ENGINE,
             },
             metrics=FAULT_METRICS,
             run=run_fault_target,
