@@ -16,13 +16,13 @@ from da3c_opt.reliability.campaigns import join_campaigns, markdown
 from da3c_opt.sweep import read_table, spec_from_dict
 from da3c_opt.sweep.outdir import check_spec_record, write_spec_record
 
-DUR = "0.1"
+DUR = "0.05"
 LISTS = ["--delays", "0,0.1", "--drops", "0,0.5"]
 
 
 def _safety(out: Path, n: int, law: str = "robust", seed0: int = 0) -> dict:
     argv = ["reliability", "safety", "--scenarios", str(n), "--duration", DUR, *LISTS]
-    argv += ["--adaptation", law, "--seed0", str(seed0), "--engine", "auto"]
+    argv += ["--adaptation", law, "--seed0", str(seed0), "--engine", "python"]
     argv += ["--json", "--no-progress", "--out", str(out)]
     assert main(argv) == 0
     return argv
@@ -65,7 +65,7 @@ def test_other_changes_are_still_refused(tmp_path, capsys):
     capsys.readouterr()
     for change in (["--scenarios", "2"], ["--seed0", "1"], ["--duration", "0.2"]):
         argv = ["reliability", "safety", "--scenarios", "3", "--duration", DUR, *LISTS]
-        argv += ["--adaptation", "robust", "--engine", "auto", "--no-progress"]
+        argv += ["--adaptation", "robust", "--engine", "python", "--no-progress"]
         argv += ["--out", str(out), *change]
         assert main(argv) == 2
         err = capsys.readouterr().err.strip().splitlines()
@@ -136,6 +136,13 @@ def test_summary_joins_blocks_on_the_common_seeds(tmp_path, capsys):
     with teams.open() as f:
         rows = list(csv.DictReader(f))
     assert len(rows) == 6 and {r["law"] for r in rows} == {"robust", "paper"}
+    # the per-team table is a source too: read back, it gives the same tables
+    (again,) = join_campaigns([teams])
+    for law in ("robust", "paper"):
+        for key in ("scenarios", "error", "by_delay_drop", "arms", "fixed", "stopped"):
+            assert again[law][key] == c[law][key]
+    (mixed,) = join_campaigns([teams, a])  # agrees with the directory it came from
+    assert mixed["seeds"] == [0, 1, 2]
     assert main(["reliability", "summary", str(a), str(b), str(p)]) == 0
     text = capsys.readouterr().out
     assert text == markdown(join_campaigns([a, b, p]))

@@ -59,7 +59,11 @@ def register(sub: Any) -> None:
     _common(f)
     f.set_defaults(func=run_faults)
     m = kinds.add_parser("summary", help="join safety result directories into the tables")
-    m.add_argument("directories", nargs="+", help="output directories of 'reliability safety'")
+    m.add_argument(
+        "directories",
+        nargs="+",
+        help="output directories of 'reliability safety', or per-team tables (.csv) of --teams",
+    )
     m.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     m.add_argument("--teams", default=None, help="also write the per-team table (CSV) here")
     m.set_defaults(func=run_summary)

@@ -3,8 +3,9 @@
 A campaign is one set of random teams (duration, delay and drop lists) run with one or more
 adaptation laws, often in several result directories (blocks of seeds, or a directory grown
 with a larger ``--scenarios``). :func:`join_campaigns` reads the directories (each one's spec
-record ``sweep.json`` and table ``results.csv``), groups them by campaign and law, joins the
-blocks seed by seed (an overlap must agree), and keeps the seeds every law of the campaign
+record ``sweep.json`` and table ``results.csv``) or per-team tables written by
+:func:`teams_csv` (the joined teams of earlier campaigns), groups them by campaign and law,
+joins the blocks seed by seed (an overlap must agree), and keeps the seeds every law of the campaign
 finished, so the laws are compared on the same teams. :func:`block` counts the diverged and
 violating runs and gives the error distribution of the others; :func:`campaign_tables` does
 it overall, per delay, per drop, per (delay, drop), for arm teams and fixed-polygon teams;
@@ -17,6 +18,8 @@ nor violated. Percentiles: linear interpolation (``numpy.percentile``).
 
 from __future__ import annotations
 
+import csv
+import io
 import json
 import math
 from collections.abc import Iterable, Sequence
@@ -221,12 +224,21 @@ def _join(dirs: Sequence[ResultDir]) -> dict[int, Team]:
     return {s: t for s, (t, _) in seen.items()}
 
 
+def read_sources(path: str | Path) -> list[ResultDir]:
+    """A result directory (:func:`read_result_dir`), or a per-team table written by
+    :func:`teams_csv` (a ``.csv`` file; one :class:`ResultDir` per campaign and law)."""
+    p = Path(path)
+    if p.suffix == ".csv" and not p.is_dir():
+        return read_teams_csv(p)
+    return [read_result_dir(p)]
+
+
 def _grouped(paths: Sequence[str | Path]) -> list[tuple[tuple[float, str, str], Any]]:
-    """[(campaign key, {law: (directories, {seed: Team})})], sorted by key."""
+    """[(campaign key, {law: (sources, {seed: Team})})], sorted by key."""
     if not paths:
         raise InvalidInputError("directory", "at least one result directory", list(paths))
     groups: dict[tuple[float, str, str], dict[str, list[ResultDir]]] = {}
-    for d in (read_result_dir(p) for p in paths):
+    for d in (d for p in paths for d in read_sources(p)):
         groups.setdefault(d.campaign, {}).setdefault(d.law, []).append(d)
     return [
         (key, {law: (ds, _join(ds)) for law, ds in sorted(laws.items())})
@@ -267,17 +279,47 @@ def join_campaigns(paths: Sequence[str | Path]) -> list[dict[str, Any]]:
     return out
 
 
+#: the leading columns of :func:`teams_csv`, then :data:`TEAM_FIELDS`
+CSV_KEYS = ("duration", "delays", "drops", "seed", "law")
+
+
 def teams_csv(paths: Sequence[str | Path]) -> str:
-    """One line per (campaign, common seed, law): ``duration, seed, law`` and
-    :data:`TEAM_FIELDS` (exact floats)."""
-    lines = ["duration,seed,law," + ",".join(TEAM_FIELDS)]
+    """One line per (campaign, common seed, law) of the sources ``paths`` (directories or
+    such tables): :data:`CSV_KEYS` and :data:`TEAM_FIELDS` (exact floats). It can be read
+    back as a source (:func:`read_teams_csv`)."""
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow([*CSV_KEYS, *TEAM_FIELDS])
     for key, laws in _grouped(paths):
-        common = _common(laws)
-        for s in common:
+        for s in _common(laws):
             for law, (_, teams) in laws.items():
-                vals = ",".join(repr(teams[s][n]) for n in TEAM_FIELDS)
-                lines.append(f"{key[0]:g},{s},{law},{vals}")
-    return "\n".join(lines) + "\n"
+                vals = [repr(teams[s][n]) for n in TEAM_FIELDS]
+                w.writerow([f"{key[0]:g}", key[1], key[2], s, law, *vals])
+    return buf.getvalue()
+
+
+def read_teams_csv(path: str | Path) -> list[ResultDir]:
+    """The campaigns and laws of a table written by :func:`teams_csv`.
+
+    Raises:
+        InvalidInputError: on ``directory``: unreadable, other columns, or a bad value.
+    """
+    p = Path(path)
+    out: dict[tuple[float, str, str, str], list[Team]] = {}
+    try:
+        with p.open(newline="", encoding="utf-8") as f:
+            reader = csv.DictReader(f)
+            if tuple(reader.fieldnames or ()) != (*CSV_KEYS, *TEAM_FIELDS):
+                raise ValueError(f"columns {', '.join((*CSV_KEYS, *TEAM_FIELDS))}")
+            for line in reader:
+                key = (float(line["duration"]), line["delays"], line["drops"], line["law"])
+                vals = {n: float(line[n]) for n in TEAM_FIELDS}
+                out.setdefault(key, []).append(Team(int(line["seed"]), vals))
+    except (OSError, ValueError, TypeError, UnicodeDecodeError) as exc:
+        raise InvalidInputError(
+            "directory", f"a result directory or a per-team table ({exc})", str(p)
+        ) from None
+    return [ResultDir(p, k[0], k[1], k[2], k[3], tuple(t), ()) for k, t in out.items()]
 
 
 # --------------------------------------------------------------------------- markdown
@@ -364,6 +406,7 @@ def markdown(campaigns: Sequence[dict[str, Any]]) -> str:
 
 
 __all__ = [
+    "CSV_KEYS",
     "TEAM_FIELDS",
     "ResultDir",
     "Team",
@@ -373,6 +416,8 @@ __all__ = [
     "markdown",
     "p99_ratios",
     "read_result_dir",
+    "read_sources",
+    "read_teams_csv",
     "teams_csv",
     "teams_of_rows",
 ]
