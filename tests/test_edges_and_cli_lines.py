@@ -79,7 +79,7 @@ def _cli(args, **kw):
     return proc.returncode, proc.stderr
 
 
-def _one_line(rc, err, *words):
+def assert_one_line(rc, err, *words):
     assert rc != 0, err
     assert err.count("\n") == 1 and err.endswith("\n"), err
     assert "Traceback" not in err
@@ -90,9 +90,10 @@ def _one_line(rc, err, *words):
 def test_output_path_that_is_a_file_or_unwritable(tmp_path):
     f = tmp_path / "afile"
     f.write_text("x")
-    _one_line(*_cli(["polytope", str(PLANAR), "--plot", str(f / "x.png")]), "afile")
-    _one_line(*_cli(["sim", "e1", "--out", str(f)]), "afile")
-    _one_line(*_cli(["sweep", "capability_planar", "--out", str(f), "--no-progress"]), "afile")
+    assert_one_line(*_cli(["polytope", str(PLANAR), "--plot", str(f / "x.png")]), "afile")
+    assert_one_line(*_cli(["sim", "e1", "--out", str(f)]), "afile")
+    sweep = ["sweep", "capability_planar", "--out", str(f), "--no-progress"]
+    assert_one_line(*_cli(sweep), "afile")
 
 
 def _small_files() -> None:  # in the child: files may not grow beyond 2 kB (as a full disk)
@@ -108,20 +109,20 @@ def test_full_disk(tmp_path):
     rc, err = _cli(
         ["polytope", str(PLANAR), "--plot", str(tmp_path / "x.png")], preexec_fn=_small_files
     )
-    _one_line(rc, err, "File too large")
+    assert_one_line(rc, err, "File too large")
     spec = tmp_path / "s.toml"
     spec.write_text('target = "capability"\nsamples = 60\n')
     rc, err = _cli(
         ["sweep", str(spec), "--out", str(tmp_path / "o"), "--no-progress", "--workers", "1"],
         preexec_fn=_small_files,
     )
-    _one_line(rc, err)
+    assert_one_line(rc, err)
 
 
 def test_read_only_file_system_or_permission_denied(tmp_path):
     ro = Path("/proc/self")  # read-only for everyone, root included
-    _one_line(*_cli(["polytope", str(PLANAR), "--plot", str(ro / "x.png")]), "x.png")
-    _one_line(*_cli(["sim", "e1", "--out", str(ro / "out")]), "out")
+    assert_one_line(*_cli(["polytope", str(PLANAR), "--plot", str(ro / "x.png")]), "x.png")
+    assert_one_line(*_cli(["sim", "e1", "--out", str(ro / "out")]), "out")
 
 
 def test_deep_toml_huge_integers_and_overflowing_bounds(tmp_path):
@@ -129,12 +130,12 @@ def test_deep_toml_huge_integers_and_overflowing_bounds(tmp_path):
     deep.write_text("a = " + "[" * 5000 + "]" * 5000 + "\n")
     for cmd in (["sweep", str(deep)], ["capability", str(deep)]):
         rc, err = _cli(cmd)
-        _one_line(rc, err)
+        assert_one_line(rc, err)
         assert rc == 2, err  # a typed error, not an internal one
     big = tmp_path / "big.toml"
     big.write_text(f'target = "capability"\nseed = {"9" * 400}\nsamples = 1\n')
     rc, err = _cli(["sweep", str(big), "--dry-run"])
-    _one_line(rc, err, "seed", "huge integer")
+    assert_one_line(rc, err, "seed", "huge integer")
     for low, high in (("-1e308", "1e308"), (f"-{'9' * 400}", "1.0")):
         ov = tmp_path / "ov.toml"
         ov.write_text(
@@ -142,14 +143,14 @@ def test_deep_toml_huge_integers_and_overflowing_bounds(tmp_path):
             f'dist = "uniform"\nlow = {low}\nhigh = {high}\n'
         )
         rc, err = _cli(["sweep", str(ov), "--dry-run"])
-        _one_line(rc, err, "parameters.tau_scale")
+        assert_one_line(rc, err, "parameters.tau_scale")
         assert rc == 2
     norm = tmp_path / "norm.toml"
     norm.write_text(
         'target = "capability"\nsamples = 2\n[parameters.tau_scale]\n'
         'dist = "normal"\nmean = 1e308\nstd = 1e307\nlow = 0.5\nhigh = 1.5\n'
     )
-    _one_line(*_cli(["sweep", str(norm), "--dry-run"]), "parameters.tau_scale")
+    assert_one_line(*_cli(["sweep", str(norm), "--dry-run"]), "parameters.tau_scale")
 
 
 def test_deep_toml_through_the_python_api_is_a_scenario_error(tmp_path):
@@ -229,10 +230,10 @@ def test_control_characters_in_user_strings_never_reach_the_terminal(tmp_path):
         PLANAR.read_text().replace('robot = "planar4_a"', 'robot = "x\\u001b]0;pwn\\u0007\\nFAKE"')
     )
     rc, err = _cli(["capability", str(prob)])
-    _one_line(rc, err, "\\x1b]0;pwn\\x07\\nFAKE")
+    assert_one_line(rc, err, "\\x1b]0;pwn\\x07\\nFAKE")
     assert "\x1b" not in err and "\x07" not in err
     rc, err = _cli(["sim", "e1\nfake", "--json"])
-    _one_line(rc, err, "e1\\nfake")
+    assert_one_line(rc, err, "e1\\nfake")
 
 
 def test_sigterm_and_broken_pipe_are_quiet(tmp_path):

@@ -148,7 +148,7 @@ def _same_json(new: Any, old: Any, where: str) -> None:
         assert new == old and type(new) is type(old), f"{where}: {new!r} != {old!r}"
 
 
-def _compare(new_root: Path, old_root: Path) -> None:
+def assert_same_outputs(new_root: Path, old_root: Path) -> None:
     old_files = _files(old_root)
     assert old_files, f"nothing recorded in {old_root}"
     for rel in old_files:
@@ -178,4 +178,4 @@ def test_outputs_match_recording(name: str, tmp_path: Path) -> None:
         for p in target.rglob("*.png"):
             p.unlink()
         pytest.skip("recorded")
-    _compare(tmp_path, target)
+    assert_same_outputs(tmp_path, target)
