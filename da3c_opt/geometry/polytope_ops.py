@@ -24,6 +24,7 @@ from dataclasses import dataclass
 from typing import Any, NamedTuple
 
 import numpy as np
+import numpy.typing as npt
 
 from da3c_opt._validate import FloatArray, as_array, as_direction, as_vector
 from da3c_opt.errors import InfeasibleError, InvalidInputError, SolverError, UnboundedError
@@ -143,7 +144,7 @@ def _qhull(Y: FloatArray) -> _Hull:
     ) from None
 
 
-def _facets(Y: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+def _facets(Y: FloatArray) -> tuple[npt.NDArray[np.intp], FloatArray, FloatArray]:
     """(vertex indices, A, b) of the full-dimensional hull of Y (k, r), r >= 1."""
     r = Y.shape[1]
     if r == 1:
