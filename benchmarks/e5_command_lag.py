@@ -1,75 +1,46 @@
-"""How much command lag the E5 loop tolerates: the in-process E5 (``run_e5``'s loop, same
-stacks, same world) with every robot's joint command applied ``lag`` steps after the state it
-was computed from (none before), deterministic, no transport.
+"""How much command lag the E5 loop tolerates, with and without the robot nodes' lag
+compensation: :func:`da3c_opt.runtime.lag_e5.simulate` (deterministic, no transport; its
+docstring defines the modes).
 
-    python benchmarks/e5_command_lag.py LAG SECONDS [GAMMA_X]
+    python benchmarks/e5_command_lag.py LAG SECONDS [GAMMA_X] [MODE] [HERR]
 
-prints the mean |ẋ − ẋ_des| (x, y) [m/s], or the time and error of the first failure. The
-study of docs/decentralized.md (decentralized runtime, E5) is this script for LAG in 0, 1, 2, 4
-and γ_x in 6000 (E5), 1500, 600, 20 s each.
+prints the mean |ẋ − ẋ_des| (x, y) [m/s] over the run, or the time and error of the first
+failure, the number of capability updates whose bias exceeded τmax, and the CPU time. The
+study of docs/decentralized.md (E5 section) is this script for LAG in 0, 1, 2, 4, modes none
+and predict, 20 s, and the sensitivity rows it lists.
 """
 
 from __future__ import annotations
 
 import sys
-from collections import deque
-from dataclasses import replace
-from typing import Any
-
-import numpy as np
+import time
 
 
-def run(lag: int, seconds: float, gamma_x: float = 6000.0) -> str:
-    from da3c_opt.bullet.stack import RobotStack
-    from da3c_opt.bullet.world import PyBulletWorld
-    from da3c_opt.control.bus import CommunicationBus
-    from da3c_opt.errors import Da3cError
-    from da3c_opt.experiments.e5 import E5Config, nominal_reference, reference_inputs
+def run(
+    lag: int, seconds: float, gamma_x: float = 6000.0, mode: str = "none", herr: int = 0
+) -> str:
+    """One line for :func:`simulate`."""
+    from da3c_opt.runtime.lag_e5 import simulate
 
-    cfg = replace(E5Config(), duration=seconds, gamma_x=gamma_x)
-    dt = cfg.world.dt
-    T = int(round(seconds / dt))
-    labels = [s.label for s in cfg.robots]
-    bus = CommunicationBus(0.0, 0.0, 0, receivers=labels, dt=dt)
-    V, F_refs = reference_inputs(
-        nominal_reference(cfg), np.arange(T) * dt, cfg.circle_radius, cfg.circle_period
-    )
-    vel = np.zeros((T, 3))
-    with PyBulletWorld(cfg.world) as world:
-        members = [RobotStack(s, cfg, world, bus, len(labels)) for s in cfg.robots]
-        queues: list[deque[Any]] = []
-        real = []
-        for m in members:
-            m.attach_log(T)
-            q: deque[Any] = deque()
-            queues.append(q)
-            real.append((m.pb._apply_torques, m.pb._position_control))
-            m.pb._apply_torques = lambda tau, q=q: q.append((tau.copy(), None))
-            m.pb._position_control = lambda a, b, *_, q=q: q.append((a.copy(), b.copy()))
-        try:
-            for i in range(T):
-                t = i * dt
-                obj = world.object_floats()
-                xo = np.array((obj.velocity[0], obj.velocity[1], obj.omega[2]))
-                vel[i] = xo
-                for m in members:
-                    m.step(i, t, obj, xo, F_refs[i])
-                for m in members:
-                    m.finish(t)
-                for q, (torque, position) in zip(queues, real, strict=True):
-                    if len(q) > lag:
-                        a, b = q.popleft()
-                        torque(a) if b is None else position(a, b)
-                for m in members:
-                    m.couple(i, obj)
-                world._apply_viscous(obj.position, obj.velocity, obj.omega)
-                world.step()
-        except Da3cError as exc:
-            return f"lag {lag} gamma_x {gamma_x:g}: fails at t = {i * dt:.3f} s ({exc})"
-    dev = np.abs(vel[:, :2] - V[:, :2]).mean(axis=0)
-    return f"lag {lag} gamma_x {gamma_x:g}: mean |dev| (x, y) = {dev[0]:.4f}, {dev[1]:.4f} m/s"
+    cpu = time.process_time()
+    r = simulate(lag, seconds, gamma_x, mode, herr)
+    cpu = time.process_time() - cpu
+    head = f"lag {lag} gamma_x {gamma_x:g} mode {mode} herr {herr}:"
+    tail = f" (bias > tau_max at {r['collapsed']} capability updates; CPU {cpu:.1f} s)"
+    if r["failed_at"] is not None:
+        return f"{head} fails at t = {r['failed_at']:.3f} s ({r['error']}){tail}"
+    dx, dy = r["mean_abs_deviation"]
+    return f"{head} mean |dev| (x, y) = {dx:.4f}, {dy:.4f} m/s{tail}"
 
 
 if __name__ == "__main__":
     a = sys.argv[1:]
-    print(run(int(a[0]), float(a[1]), float(a[2]) if len(a) > 2 else 6000.0))
+    print(
+        run(
+            int(a[0]),
+            float(a[1]),
+            float(a[2]) if len(a) > 2 else 6000.0,
+            a[3] if len(a) > 3 else "none",
+            int(a[4]) if len(a) > 4 else 0,
+        )
+    )

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+import time
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -108,7 +109,7 @@ def test_robot_node_steps_every_slot_once_on_the_newest_sample():
     through every slot up to k_s on it; an old sample is never stepped on."""
     from da3c_opt.runtime.roles_e5 import RobotE5Role
 
-    role = RobotE5Role(E5Config(duration=0.1), 0)
+    role = RobotE5Role(E5Config(duration=0.1), 0, predict=False)
     stepped: list[tuple[int, float]] = []
 
     def compute(i, js, k_s):
@@ -142,7 +143,59 @@ def test_robot_node_steps_every_slot_once_on_the_newest_sample():
     role.step(ep, 4)
     assert stepped == [(0, 0.0), (1, 0.006), (2, 0.006), (3, 0.006)]
     assert sent == [0.0, 3.0]  # one command per new sample: its last step's
-    assert role.counts() == {"stale_slots": 3, "held_steps": 2, "events": []}
+    assert role.counts() == {"stale_slots": 3, "held_steps": 2, "ahead_samples": 0, "events": []}
+
+
+def test_a_predicting_node_steps_up_to_the_slot_its_command_acts_at():
+    """With the lag compensation, a new sample k_s at own slot k makes the stack step through
+    the slots up to k_a = k_s + command_age(message) (default 1), each slot i > k_s on the sample
+    predicted from k_s to i; the command is computed for k_a (its t) and says it answers k_s;
+    a sample whose k_a the stack has passed steps nothing."""
+    from da3c_opt.runtime.roles_e5 import RobotE5Role, command_age
+
+    role = RobotE5Role(E5Config(duration=0.1), 0)
+    asked: list[tuple[int, int]] = []
+    role.predictor = SimpleNamespace(
+        predict=lambda js, k_s, i: asked.append((k_s, i)) or js, record=lambda k, tau: None
+    )
+    stepped: list[int] = []
+
+    def compute(i, js, k_s):
+        stepped.append(i)
+        return [i * 0.002, float(k_s)] + [0.0] * (codec.PAYLOAD["command"] - 2)
+
+    role.compute = compute
+    latest: dict = {}
+    sent: list = []
+    ep = SimpleNamespace(
+        inbox=SimpleNamespace(get=lambda kind, sender: latest.get(kind)),
+        send=lambda topic, v: sent.append((round(v[0] / 0.002), v[1])),
+    )
+    late = SimpleNamespace(t_send_ns=int((time.time() - 0.0071) * 1e9))
+    assert command_age(late, 0.002) == 4  # 7.1 ms after the send: 3 slots passed, + 1
+    assert command_age(SimpleNamespace(t_send_ns=time.time_ns() + 10**6), 0.002) == 1
+    q = np.zeros(7)
+
+    class Obj:
+        position, rotation = (0.0, 0.0, 0.45), (1.0, 0, 0, 0, 1.0, 0, 0, 0, 1.0)
+        velocity = omega = (0.0, 0.0, 0.0)
+
+    def publish(seq: int, slot: int) -> None:
+        v = codec_e5.joints_values(slot * 0.002, 0, np.zeros(3), Obj, (q, q, q))
+        latest[codec_e5.JOINTS] = codec.decode(codec.encode(codec_e5.JOINTS, 0, seq, 0, v))
+
+    publish(0, 0)
+    role.step(ep, 0)  # on time: slots 0 and 1
+    publish(1, 1)
+    role.command_age = lambda m: 3  # the node is late: its command acts at 4
+    role.step(ep, 3)
+    publish(2, 2)
+    role.command_age = lambda m: 1  # a slot already passed
+    role.step(ep, 4)
+    assert stepped == [0, 1, 2, 3, 4]
+    assert asked == [(0, 0), (0, 1), (1, 2), (1, 3), (1, 4)]
+    assert sent == [(1, 0.0), (4, 1.0)]
+    assert role.counts()["ahead_samples"] == 1
 
 
 def test_joints_and_command_layout():
@@ -190,24 +243,32 @@ def lag_tolerant(tmp_path) -> str:
     return str(sc)
 
 
-def test_local_run_has_the_demo_format(lag_tolerant):
-    from da3c_opt.runtime.team_e5 import run_team_e5, summarise_e5
+def _check_run(result, info, transport: str, N: int) -> None:
+    """What every run of ``da3c team e5`` must satisfy, whatever the load: the demo format,
+    finite and bounded logs, each robot on from its first command until the plant takes it
+    off (a starved node on a loaded machine may be: peer_lost, fault) and off for good after
+    that (or, if none of its commands arrived in time, never on and never taken off), forces
+    within the limits, the modified reference the mean of the active copies, commands never
+    answering a future sample, no malformed message, the message count."""
+    from da3c_opt.runtime.team_e5 import summarise_e5
 
-    result, info = run_team_e5(TeamSpec(lag_tolerant, 0.5, transport="local"))
-    N = 250
     assert result.t.shape == (N,) and result.finite()
     assert {n: len(r) for n, r in info["records"].items()} == dict.fromkeys("ABC", 1) | {"plant": 1}
-    # on from its first command until the plant took it off (a starved node on a loaded
-    # machine may be: peer_lost), off for good after that, and then pulling no more
+    assert np.abs(result.velocity).max() < 1.0  # bounded (the task moves at 0.05 m/s)
     lost = {e["node"]: e["t"] for e in info["events"] if e["kind"] == "peer_lost"}
+    assert {e["kind"] for e in info["events"]} <= {"peer_lost", "fault"}, info["events"]
     for r in result.robots:
         on = r.active > 0
+        if not on.any():  # no command of it arrived in time (a starved node): held, not lost
+            assert r.label not in lost, r.label
+            assert (r.F_desired == 0.0).all() and (r.xdot_ref == 0.0).all(), r.label
+            continue
         k0 = int(np.argmax(on))
-        assert on.any() and result.t[k0] < 0.3, r.label
         t_off = lost.get(r.label, np.inf)
         np.testing.assert_array_equal(on, (result.t >= result.t[k0]) & (result.t < t_off))
         assert (r.F_measured[result.t > t_off] == 0.0).all()
-        assert np.abs(r.F_measured[k0 + 5 :]).max() > 0.0  # the coupling transmits
+        if t_off > result.t[k0] + 0.05:
+            assert np.abs(r.F_measured[k0 + 5 :]).max() > 0.0  # the coupling transmits
         assert (np.abs(r.F_desired) <= r.f_max + 1e-9).all()
     # the modified reference is the mean of the active robots' copies
     on = np.stack([r.active > 0 for r in result.robots], 1)
@@ -216,14 +277,36 @@ def test_local_run_has_the_demo_format(lag_tolerant):
     np.testing.assert_allclose(result.xdot_ref[full], mean[full], atol=1e-12)
     # a command never answers a state from the future
     assert info["ages"].size > 0 and info["ages"].min() >= 0
-    out = summarise_e5("local", result, info, None)
+    out = summarise_e5(transport, result, info, None)
     assert out["controllers"]["runtime"].keys() >= {"robots", "mean_abs_error", "messages"}
+    assert out["command_age_steps"]["count"] == info["ages"].size
+    for name, node in out["nodes"].items():
+        assert not any(node["rejected"].values()), (name, node["rejected"])
     sent = sum(
         r[0]["by_topic"].get("deficiency", [0])[0]
         for n, r in info["records"].items()
         if n != "plant"
     )
     assert out["controllers"]["runtime"]["messages"] == sent
+
+
+def test_local_run_has_the_demo_format(lag_tolerant):
+    from da3c_opt.runtime.team_e5 import run_team_e5
+
+    result, info = run_team_e5(TeamSpec(lag_tolerant, 0.5, transport="local"))
+    _check_run(result, info, "local", 250)
+
+
+def test_zenoh_short_run_on_loopback():
+    """Four processes on 127.0.0.1 (multicast scouting off), the built-in E5 (paper gains) for
+    2 s: the run is complete, bounded and consistent (:func:`_check_run`); no timing asserted."""
+    pytest.importorskip("zenoh")
+    from da3c_opt.runtime.team_e5 import run_team_e5
+
+    result, info = run_team_e5(TeamSpec("e5", 2.0, transport="zenoh", host="127.0.0.1"))
+    _check_run(result, info, "zenoh", 1000)
+    pids = {info["records"][n][0]["pid"] for n in ("plant", "A", "B", "C")}
+    assert len(pids) == 4  # one process per node
 
 
 def test_a_dead_robot_is_released_and_its_arm_holds(monkeypatch):

@@ -205,6 +205,8 @@ class RobotStack:
         self._at_d = (self._data_d, self._data_d.oMf[self._fid])
         self._data_cap = mdl.createData()
         self._F_kmax: FloatArray | None = None
+        #: capability updates whose bias H q̈_d + C q̇ + G exceeded τmax (no force box left)
+        self.bias_beyond_limits = 0
         self._dq_null = np.zeros(n)
         self._dq_null_target = np.zeros(n)
         self._out: Any = None  # this step's ControlOutput, between step() and finish()
@@ -257,8 +259,17 @@ class RobotStack:
 
     # ---------------------------------------------------------------- per step
     def capability(self, q: FloatArray, dq: FloatArray, J_b: FloatArray) -> FloatArray:
-        """Per-axis world (x, y) limit F_kmax: ``max_box`` of the world (x, y) rows with the
-        dynamics bias H q̈_d + C q̇ + G, capped at f_max."""
+        """Per-axis world (x, y) limit F_kmax [N]: ``max_box`` of the world (x, y) rows with
+        the dynamics bias H q̈_d + C q̇ + G, capped at f_max, floored at the controller's
+        smallest limit (1 + 1e-6) δ.
+
+        When the bias alone exceeds τmax (an arm behind its desired motion), no force box
+        around 0 is left: the robot's capability is 0 and it cannot help along any direction.
+        The DA3C controller saturates from F_max − δ on and needs F_max > δ, so a capability
+        at or below the margin δ is passed as (1 + 1e-6) δ: the robot then applies at most δ
+        (above what it can do by at most δ), and the rest of its nominal force is its
+        deficiency, which the teammates take over (Sec. IV). ``bias_beyond_limits`` counts
+        these updates."""
         J_w = self.R @ J_b
         try:
             if self.validated:
@@ -270,8 +281,10 @@ class RobotStack:
                     J_w[:2], self._tau_lo, self._tau_hi, bias, self._box_w
                 ).half_widths
         except Da3cError:  # bias beyond the limits: no capability left (never NaN)
-            hw = np.full(2, 1e-6)
-        return np.asarray(np.minimum(hw, self.spec.f_max))
+            self.bias_beyond_limits += 1
+            hw = np.zeros(2)
+        floor = (1.0 + 1e-6) * self.spec.delta  # the controller's smallest limit [N]
+        return np.asarray(np.maximum(np.minimum(hw, self.spec.f_max), floor))
 
     def step(self, i: int, t: float, obj: Any, xdot_o: FloatArray, F_ref: FloatArray) -> float:
         """First phase of step i at time t [s]: capability (every ``capability_every`` steps),

@@ -10,16 +10,21 @@ import numpy as np
 from da3c_opt.team.logs import TeamRun
 
 
-def _quantiles_ms(samples: list[float]) -> dict[str, float]:
-    """p50, p99 and max [ms] of latencies [s] (zeros without samples)."""
-    if not samples:
+def quantiles(samples: Any, scale: float = 1.0) -> dict[str, float]:
+    """p50, p99, max of ``samples`` × ``scale`` and their count (zeros without samples)."""
+    a = np.asarray(samples, dtype=float).ravel() * scale
+    if not a.size:
         return {"p50": 0.0, "p99": 0.0, "max": 0.0, "count": 0}
-    a = np.asarray(samples) * 1e3
     p50, p99 = np.percentile(a, [50, 99])
     return {"p50": float(p50), "p99": float(p99), "max": float(a.max()), "count": int(a.size)}
 
 
-def _node(recs: list[dict[str, Any]], killed: list[int]) -> dict[str, Any]:
+def quantiles_ms(samples: Any) -> dict[str, float]:
+    """:func:`quantiles` [ms] of latencies [s]."""
+    return quantiles(samples, 1e3)
+
+
+def node_summary(recs: list[dict[str, Any]], killed: list[int]) -> dict[str, Any]:
     """One node's numbers over the incarnations that ended normally (a restarted robot:
     summed); ``pids`` lists every incarnation, the ``killed`` ones (no record) included."""
     steps = sum(r["steps"] for r in recs)
@@ -105,17 +110,17 @@ def summarise(
     return {
         "transport": transport,
         "nodes": {
-            name: _node(
+            name: node_summary(
                 recs,
                 [e["pid"] for e in info["events"] if e["kind"] == "killed" and e["node"] == name],
             )
             for name, recs in records.items()
         },
-        "latency_ms": _quantiles_ms(everything),
-        "latency_by_topic_ms": {t: _quantiles_ms(v) for t, v in sorted(by_topic.items())},
+        "latency_ms": quantiles_ms(everything),
+        "latency_by_topic_ms": {t: quantiles_ms(v) for t, v in sorted(by_topic.items())},
         "controllers": controllers,
         "events": info["events"],
     }
 
 
-__all__ = ["phases", "reference_scenario", "summarise"]
+__all__ = ["node_summary", "phases", "quantiles", "quantiles_ms", "reference_scenario", "summarise"]

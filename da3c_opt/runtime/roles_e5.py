@@ -47,6 +47,7 @@ from da3c_opt.errors import Da3cError
 from da3c_opt.experiments.e5_config import E5Config
 from da3c_opt.runtime import codec, codec_e5
 from da3c_opt.runtime.node import Endpoint
+from da3c_opt.runtime.predict_e5 import ArmPredictor, KinematicPredictor
 
 #: the team chunk of the E5 keys
 TEAM = "e5"
@@ -179,7 +180,7 @@ class RobotE5Role:
     re-grasp); the controller always starts from the scenario's initial state.
     """
 
-    def __init__(self, cfg: E5Config, index: int) -> None:
+    def __init__(self, cfg: E5Config, index: int, predict: bool = True) -> None:
         from da3c_opt.bullet.stack import RobotStack
         from da3c_opt.experiments.e5 import nominal_reference, reference_inputs
         from da3c_opt.robots import load
@@ -198,6 +199,26 @@ class RobotE5Role:
         )
         self.stack.attach_log(self.N)
         self.last_seq, self.last_k, self.stale, self.held = -1, -1, 0, 0
+        #: lag compensation (:mod:`da3c_opt.runtime.predict_e5`); None: step on the raw sample
+        self.predictor: Any = None
+        if predict:
+            self.predictor = (
+                ArmPredictor(
+                    self.stack.model,
+                    self.arm.base_position,
+                    self.arm.base_rotation,
+                    self.stack.grasp,
+                    cfg.stiffness,
+                    cfg.damping,
+                    self.dt,
+                )
+                if spec.control == "torque"
+                else KinematicPredictor(self.dt)
+            )
+        self.last_ks, self.ahead = -1, 0
+        #: the slots after its sample that a command computed now will act at, from the joints
+        #: message (the run sets :func:`command_age`; default 1: on time)
+        self.command_age: Any = lambda m: 1
         #: the controller's fault, if its stack raised (then it commands no more)
         self.events: list[dict[str, Any]] = []
         t = np.arange(self.N) * self.dt
@@ -215,7 +236,14 @@ class RobotE5Role:
 
     def compute(self, k: int, js: codec_e5.JointsMsg, k_state: int) -> list[float]:
         """Step k of the stack on the measured state ``js`` (of the plant's slot k_state): the
-        command payload to publish (:func:`codec_e5.command_values`)."""
+        command payload to publish (:func:`codec_e5.command_values`). :meth:`begin` then
+        :meth:`end`."""
+        self.begin(k, js)
+        return self.end(k, k_state)
+
+    def begin(self, k: int, js: codec_e5.JointsMsg) -> None:
+        """The stack's first phase of step k (capability, DA3C output and its deficiency
+        message, motion command) on the joints sample ``js``."""
         from da3c_opt.bullet.world import ObjectFloats
 
         st, t = self.stack, k * self.dt
@@ -225,18 +253,33 @@ class RobotE5Role:
         xdot_o = np.array((js.velocity[0], js.velocity[1], js.omega[2]))
         self.bus.sent = False
         st.step(k, t, obj, xdot_o, self.F_refs[k])
+
+    def end(self, k: int, k_state: int) -> list[float]:
+        """The stack's second phase of step k (the peers' messages); the command payload."""
+        st, t = self.stack, k * self.dt
         st.finish(t)
         assert self.arm.command is not None
         mode, a, b = self.arm.command
+        if self.predictor is not None and mode == "torque":
+            self.predictor.record(k, a)
         flags = codec_e5.ON | (codec_e5.SENT if self.bus.sent else 0)
         flags |= codec_e5.POSITION if mode == "position" else 0
         log = {name: st._log[name][k] for name, _ in codec_e5.LOG_FIELDS}
         return codec_e5.command_values(t, k_state, flags, a, b, log)
 
+    def sample_for(self, i: int, js: codec_e5.JointsMsg, k_s: int) -> codec_e5.JointsMsg:
+        """The sample step i runs on: ``js`` (of slot k_s) for i ≤ k_s, else ``js`` predicted
+        (i − k_s) dt ahead (without a predictor: ``js``)."""
+        if self.predictor is None:
+            return js
+        return self.predictor.predict(js, k_s, i)
+
     def step(self, ep: Endpoint, k: int) -> None:
         """Slot k: if the newest measurement is new (sample k_s), the stack steps through the
-        slots since its last step up to k_s on it (module docstring) and the last command is
-        published."""
+        slots since its last step up to the slot k_a = k_s + ``command_age(m)`` its command
+        will act at (capped at the run's end), on that sample predicted to each slot (module
+        docstring; without a predictor: up to k_s, on the sample), and the last command is
+        published. A sample whose k_a the stack has already passed steps nothing (``ahead``)."""
         m = ep.inbox.get(codec_e5.JOINTS, codec.PLANT_ID)
         if m is None or m.seq == self.last_seq:  # nothing new measured: no step, no command
             self.stale += 1
@@ -244,13 +287,18 @@ class RobotE5Role:
         self.last_seq = m.seq
         js = codec_e5.parse_joints(m.values)
         k_s = min(int(round(js.t / self.dt)), self.N - 1)
-        if k_s <= self.last_k:  # an older sample arriving late
+        if k_s <= self.last_ks:  # an older sample arriving late
+            return
+        self.last_ks = k_s
+        k_a = k_s if self.predictor is None else min(k_s + self.command_age(m), self.N - 1)
+        if k_a <= self.last_k:
+            self.ahead += 1
             return
         first = max(self.last_k + 1, 0) if self.last_k >= 0 else k_s
-        self.held += k_s - first
-        for i in range(first, k_s + 1):
+        self.held += max(0, min(k_s, k_a) - first)
+        for i in range(first, k_a + 1):
             try:
-                values = self.compute(i, js, k_s)
+                values = self.compute(i, self.sample_for(i, js, k_s), k_s)
             except Da3cError as exc:  # the controller faults: it commands no more
                 why = " ".join(str(exc).split())
                 self.events.append(
@@ -258,13 +306,18 @@ class RobotE5Role:
                 )
                 self.last_k = self.N
                 return
-        self.last_k = k_s
+        self.last_k = k_a
         ep.send(codec_e5.COMMAND, values)
 
     def counts(self) -> dict[str, Any]:
         """For the record: slots without a new sample, stack steps on a held sample, the
         fault event if any."""
-        return {"stale_slots": self.stale, "held_steps": self.held, "events": self.events}
+        return {
+            "stale_slots": self.stale,
+            "held_steps": self.held,
+            "ahead_samples": self.ahead,
+            "events": self.events,
+        }
 
     def arrays(self) -> dict[str, Any]:
         return {}
@@ -302,6 +355,8 @@ class PlantE5Role:
         self.heard = [False] * K
         self.lost = [False] * K
         self.ages: list[int] = []
+        #: plant slot − the slot the applied command was computed for (0: it acts when aimed)
+        self.aims: list[int] = []
         self.events: list[dict[str, Any]] = []
 
     def listen(self, ep: Endpoint) -> None:
@@ -359,6 +414,7 @@ class PlantE5Role:
         self.heard[j] = True
         k_state, flags, a, b = codec_e5.command_parts(cmd.values)
         self.ages.append(k - k_state)
+        self.aims.append(k - int(round(cmd.values[0] / self.dt)))
         if flags & codec_e5.POSITION:
             m.pb._position_control(a.copy(), b.copy())
         else:
@@ -374,6 +430,7 @@ class PlantE5Role:
             "velocity": self.vel,
             "events": np.array(json.dumps(self.events)),
             "command_age_steps": np.array(self.ages, dtype=np.int64),
+            "command_aim_error_steps": np.array(self.aims, dtype=np.int64),
         }
         for m, q in zip(self.members, self.q, strict=True):
             out[f"{m.spec.label}_q"] = q
@@ -383,6 +440,14 @@ class PlantE5Role:
 
     def close(self) -> None:
         self.world.close()
+
+
+def command_age(m: Any, dt: float) -> int:
+    """The age [slots] a command computed now from the joints message ``m`` will have when it
+    acts: 1 (the plant's next slot, timing model) plus the slots elapsed since the plant sent
+    ``m`` (its header's send time; one clock per machine). A late node predicts further; a
+    plant that runs late sends late and catches up, so its lateness is not counted."""
+    return 1 + int(max(0.0, time.time() - m.t_send_ns * 1e-9) // dt)
 
 
 def linger(ep: Endpoint, t_end: float, most: float = 5.0) -> None:
@@ -426,6 +491,8 @@ def run_e5_node(cfg: Any, transport: Any, start: Any, stop: Any = None) -> Path:
         # there when robot slot k starts, and its command before plant slot k + 1
         t0 = time.monotonic() + (T0 - time.time()) + (0.5 * dt if cfg.index >= 0 else 0.0)
         k0 = max(0, int(np.ceil((time.monotonic() - t0) / dt)))
+        if cfg.index >= 0:
+            role.command_age = lambda m: command_age(m, dt)
         fine_timer()
         cpu0, wall0 = time.process_time(), time.monotonic()
         paced_loop(ep, t0, dt, k0, N, lambda k: role.step(ep, k), stop)
@@ -446,6 +513,7 @@ __all__ = [
     "LOST_SLOTS",
     "ROBOT_FIELDS",
     "TEAM",
+    "command_age",
     "EndpointBus",
     "MeasuredArm",
     "PlantE5Role",

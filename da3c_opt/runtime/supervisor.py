@@ -229,7 +229,7 @@ def _restart(
     events.append({"t": time.time() - T0, "kind": "rejoined", "node": name, "pid": new.proc.pid})
 
 
-def _run_processes(spec: TeamSpec, cfgs: list[NodeConfig], events: list[dict[str, Any]]) -> None:
+def run_processes(spec: TeamSpec, cfgs: list[NodeConfig], events: list[dict[str, Any]]) -> None:
     """Start, supervise (kills, restarts) and wait for the node processes."""
     children = [_Child(c) for c in cfgs]
     by_name = {c.cfg.name: c for c in children}
@@ -262,7 +262,7 @@ def _run_processes(spec: TeamSpec, cfgs: list[NodeConfig], events: list[dict[str
             c.kill()
 
 
-def _run_threads(spec: TeamSpec, cfgs: list[NodeConfig]) -> None:
+def run_threads(spec: TeamSpec, cfgs: list[NodeConfig]) -> None:
     """The ``local`` transport: every node a thread of this process on one in-process hub."""
     from da3c_opt.runtime.child import make_transport, run_node
     from da3c_opt.runtime.transport import LocalHub
@@ -341,9 +341,9 @@ def run_team(spec: TeamSpec) -> tuple[TeamRun, dict[str, Any]]:
     with tempfile.TemporaryDirectory(prefix="da3c_team_") as out:
         cfgs = node_configs(spec, names, out)
         if spec.transport == "zenoh":
-            _run_processes(spec, cfgs, events)
+            run_processes(spec, cfgs, events)
         else:
-            _run_threads(spec, cfgs)
+            run_threads(spec, cfgs)
         records, plant = gather(out)
     arrays = {f: plant[f] for f in LOGGED}
     arm_logs = {f: plant[f] for f in ("q", "tau") if f in plant}
@@ -376,5 +376,7 @@ __all__ = [
     "free_ports",
     "gather",
     "node_configs",
+    "run_processes",
     "run_team",
+    "run_threads",
 ]

@@ -94,8 +94,10 @@ def run_team_e5(spec: Any) -> tuple[Any, dict[str, Any]]:
     """Run ``spec`` (a :class:`~da3c_opt.runtime.supervisor.TeamSpec` whose scenario is ``e5``
     or an E5 TOML): the :class:`E5Result` and the nodes' records, events and the plant's
     command ages [steps] (``ages``: plant slot − slot of the state the applied command
-    answered), each robot's measured joint positions per slot (``q``: {label: (N, n)})."""
-    from da3c_opt.runtime.supervisor import _run_processes, _run_threads, gather, node_configs
+    answered; ``aims``: plant slot − slot the command was computed for, 0 when the node's
+    horizon was right), each robot's measured joint positions per slot (``q``: {label: (N,
+    n)})."""
+    from da3c_opt.runtime.supervisor import gather, node_configs, run_processes, run_threads
 
     cfg = e5_config(spec.scenario, spec.duration)
     check_e5_spec(spec, cfg)
@@ -104,19 +106,21 @@ def run_team_e5(spec: Any) -> tuple[Any, dict[str, Any]]:
     with tempfile.TemporaryDirectory(prefix="da3c_team_e5_") as out:
         cfgs = [dataclasses.replace(c, experiment="e5") for c in node_configs(spec, names, out)]
         if spec.transport == "zenoh":
-            _run_processes(spec, cfgs, events)
+            run_processes(spec, cfgs, events)
         else:
-            _run_threads(spec, cfgs)
+            run_threads(spec, cfgs)
         records, plant = gather(out)
     events.extend(json.loads(str(plant.pop("events"))))
     events.extend(e for n, recs in records.items() for r in recs for e in r.pop("events", []))
     events.sort(key=lambda e: e["t"])
     ages = plant.pop("command_age_steps")
+    aims = plant.pop("command_aim_error_steps")
     joints = {s.label: plant.pop(f"{s.label}_q") for s in cfg.robots}
     return e5_result(cfg, plant, records, events), {
         "records": records,
         "events": events,
         "ages": ages,
+        "aims": aims,
         "q": joints,
         "config": cfg,
     }
@@ -125,10 +129,10 @@ def run_team_e5(spec: Any) -> tuple[Any, dict[str, Any]]:
 def _node_e5(recs: list[dict[str, Any]], killed: list[int]) -> dict[str, Any]:
     """The e2 numbers of a node, and for a robot its slots without a new sample and its stack
     steps on a held sample (:class:`~da3c_opt.runtime.roles_e5.RobotE5Role`)."""
-    from da3c_opt.runtime.report import _node
+    from da3c_opt.runtime.report import node_summary
 
-    out = _node(recs, killed)
-    for key in ("stale_slots", "held_steps"):
+    out = node_summary(recs, killed)
+    for key in ("stale_slots", "held_steps", "ahead_samples"):
         if key in recs[0]:
             out[key] = sum(int(r[key]) for r in recs)
     return out
@@ -138,8 +142,9 @@ def summarise_e5(transport: str, result: Any, info: dict[str, Any], reference: A
     """The JSON of ``da3c team e5``: the e2 keys (``transport``, ``nodes``, ``latency_ms``,
     ``latency_by_topic_ms``, ``events``), ``controllers`` with the ``da3c demo`` summary of the
     run and of the in-process reference and their ``deviation_ratio`` (per axis: the runtime's
-    mean |ẋ − ẋ_des| over the in-process one's), and ``command_age_steps``."""
-    from da3c_opt.runtime.report import _quantiles_ms
+    mean |ẋ − ẋ_des| over the in-process one's), ``command_age_steps`` and
+    ``command_aim_error_steps`` (p50, p99, max, count)."""
+    from da3c_opt.runtime.report import quantiles, quantiles_ms
 
     records, events = info["records"], info["events"]
     by_topic: dict[str, list[float]] = {}
@@ -156,23 +161,14 @@ def summarise_e5(transport: str, result: Any, info: dict[str, Any], reference: A
             float(a / b) if b > 0 else 0.0
             for a, b in zip(mine["mean_abs_deviation"], ref["mean_abs_deviation"], strict=True)
         ]
-    ages = np.asarray(info["ages"], dtype=float)
-    age = (
-        {
-            "p50": float(np.percentile(ages, 50)),
-            "p99": float(np.percentile(ages, 99)),
-            "max": float(ages.max()),
-        }
-        if ages.size
-        else {"p50": 0.0, "p99": 0.0, "max": 0.0}
-    )
     killed = {e["node"]: [e["pid"]] for e in events if e["kind"] == "killed"}
     return {
         "transport": transport,
         "nodes": {n: _node_e5(recs, killed.get(n, [])) for n, recs in records.items()},
-        "latency_ms": _quantiles_ms([x for v in by_topic.values() for x in v]),
-        "latency_by_topic_ms": {t: _quantiles_ms(v) for t, v in sorted(by_topic.items())},
-        "command_age_steps": age,
+        "latency_ms": quantiles_ms([x for v in by_topic.values() for x in v]),
+        "latency_by_topic_ms": {t: quantiles_ms(v) for t, v in sorted(by_topic.items())},
+        "command_age_steps": quantiles(info["ages"]),
+        "command_aim_error_steps": quantiles(info["aims"]),
         "controllers": controllers,
         "events": events,
     }
