@@ -11,16 +11,17 @@ node is the robot's controller, the in-process :class:`~da3c_opt.bullet.stack.Ro
 (capability, DA3C, computed torque or admittance, the null-space tracking IK) driven through a
 :class:`MeasuredArm`. At each of its own 2 ms slots it looks at the latest joints message it has
 (never waits). If it is new (the plant's sample of slot k_s), the stack steps through every slot
-since its last step up to k_s (step i, t = i dt, the reference input F_t*(t)) on that newest
-sample, exchanging deficiency messages with its peers, and the node publishes the last step's
-joint command (torques, or position/velocity targets for the admittance robot) with its log row.
-A slot without a new sample does nothing (the plant keeps applying the last command). So the
-stack's integrators (reference model, adaptive laws, the desired joint trajectory) see every dt
-of the run once, always on the freshest measurement; when every sample arrives in time this is
-the in-process loop exactly. (Two rules that fail: stepping at every own slot on whatever sample
-is there winds the adaptive gains up on a stale error within 0.2 s with the paper's γ_x = 6000
-when a node runs late; stepping once per sample loses the time of the samples never seen, and
-the desired joint trajectory falls behind the arm.)
+since its last step up to k_a = k_s + A, the slot its command will act at (A from the message's
+send stamp, :func:`command_age`; step i, t = i dt, the reference input F_t*(t)), each slot
+i > k_s on the sample predicted to i (:mod:`da3c_opt.runtime.predict_e5`), exchanging deficiency
+messages with its peers, and the node publishes the last step's joint command (torques, or
+position/velocity targets for the admittance robot) with its log row. A slot without a new
+sample does nothing (the plant keeps applying the last command). So the stack's integrators
+(reference model, adaptive laws, the desired joint trajectory) see every dt of the run once.
+``predict=False``: up to k_s, on the sample itself. (Two rules that fail: stepping at every own
+slot on whatever sample is there winds the adaptive gains up on a stale error within 0.2 s with
+the paper's γ_x = 6000 when a node runs late; stepping once per sample loses the time of the
+samples never seen, and the desired joint trajectory falls behind the arm.)
 
 A robot whose node is lost (no message for :data:`~da3c_opt.runtime.node.PEER_TIMEOUT`), or
 whose latest command answers a sample more than :data:`LOST_SLOTS` slots old (its controller
