@@ -370,7 +370,7 @@ def _cli(*args: str) -> subprocess.CompletedProcess[str]:
     "kw, option",
     [
         ({"transport": "carrier-pigeon"}, "--transport"),
-        ({"kills": {"C": 0.2}, "restarts": {"C": 0.4}}, "--restart"),
+        ({"kills": {"C": 0.2}, "restarts": {"C": 0.1}}, "--restart"),
         ({"kills": {"A": 0.2, "B": 0.3}}, "--kill"),
         ({"kills": {"Z": 0.2}}, "--kill"),
         ({"optimise": True}, "--optimise"),
@@ -388,8 +388,85 @@ def test_bad_input_one_line_nothing_left(tmp_path):
 
     sc = tmp_path / "bad_probe_e5.toml"
     sc.write_text(E5_TOML.read_text())
-    r = _cli("--scenario", str(sc), "--no-reference", "--kill", "C@0.2", "--restart", "C@0.4")
+    r = _cli("--scenario", str(sc), "--no-reference", "--kill", "C@0.2", "--restart", "C@0.1")
     assert r.returncode == 2
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and "--restart" in lines[0], r.stderr
     assert _wait(lambda: not _marker_procs(str(sc)), 10.0)
+
+
+def _restart_lockstep(monkeypatch, k_back: int, T: float):
+    """The plant and three robot nodes on one local hub, stepped in turn: B's node dies after
+    slot 249 (0.5 s; taken off at slot 300), a restarted B node (``rejoin``, a new endpoint
+    with B's id) steps from slot ``k_back`` on. Returns (plant events, plant arrays, new B role)."""
+    from da3c_opt.runtime import node
+    from da3c_opt.runtime.node import Endpoint
+    from da3c_opt.runtime.roles_e5 import TEAM, PlantE5Role, RobotE5Role
+    from da3c_opt.runtime.transport import LocalHub, LocalTransport
+
+    monkeypatch.setattr(node, "PEER_TIMEOUT", 1e9)  # no wall-clock timeout in this test
+    cfg = E5Config(duration=T)
+    hub = LocalHub()
+    plant = PlantE5Role(cfg)
+    try:
+        ep_p = Endpoint(LocalTransport(hub), TEAM, "plant", codec.PLANT_ID)
+        plant.listen(ep_p)
+        robots = []
+        for j, s in enumerate(cfg.robots):
+            r = RobotE5Role(cfg, j)
+            ep = Endpoint(LocalTransport(hub), TEAM, s.label, j)
+            r.listen(ep)
+            robots.append([r, ep])
+        for k in range(plant.N):
+            if k == k_back:
+                r = RobotE5Role(cfg, 1, rejoin=True)
+                ep = Endpoint(LocalTransport(hub), TEAM, "B", 1)
+                r.listen(ep)
+                robots[1] = [r, ep]
+            ep_p.inbox.poll()
+            plant.step(ep_p, k)
+            for j, (r, ep) in enumerate(robots):
+                if j != 1 or k < 250 or k >= k_back:
+                    ep.inbox.poll()
+                    r.step(ep, k)
+        return plant.events, plant.arrays(), robots[1][0], cfg
+    finally:
+        plant.close()
+
+
+def test_a_restarted_robot_regrasps_within_the_tolerance(monkeypatch):
+    """B restarted 5 slots after it was taken off: its gripper is within f_max / K = 2 mm of its
+    grasp point, so the plant re-attaches the coupling; B is on again and pulls, its new stack
+    started from the measured arm (initial gains)."""
+    from da3c_opt.runtime.team_e5 import check_regrasp
+
+    events, arrays, role, cfg = _restart_lockstep(monkeypatch, 305, 0.8)
+    kinds = [(e["kind"], e["node"]) for e in events]
+    assert kinds == [("peer_lost", "B"), ("peer_rejoined", "B")], events
+    back = events[1]
+    assert back["gap_m"] < cfg.robots[1].f_max / cfg.stiffness
+    k_back = round(back["t"] / 0.002)
+    on = arrays["B_active"] > 0
+    assert not on[301:k_back].any() and on[k_back:].all()
+    assert np.abs(arrays["B_F_measured"][k_back + 10 :]).max() > 0.1  # it pulls again
+    # its stack started where the arm was (without re-initialising: 0.07 rad, towards q0)
+    assert arrays["B_joint_error"][k_back] < 1e-3
+    assert np.isfinite(arrays["B_F_desired"]).all()
+    spec = TeamSpec("e5", 0.8, kills={"B": 0.5}, restarts={"B": 0.6})
+    check_regrasp(spec, cfg, events)  # no error
+
+
+def test_a_restarted_robot_too_far_from_its_grasp_is_refused(monkeypatch):
+    """B restarted 0.3 s after it was taken off: the object has moved on (~15 mm), the plant
+    refuses the re-grasp once, B stays released, and the run is refused naming --restart."""
+    from da3c_opt.runtime.team_e5 import check_regrasp
+
+    events, arrays, _, cfg = _restart_lockstep(monkeypatch, 450, 1.0)
+    kinds = [(e["kind"], e["node"]) for e in events]
+    assert kinds == [("peer_lost", "B"), ("regrasp_refused", "B")], events
+    assert events[1]["gap_m"] > 2 * cfg.robots[1].f_max / cfg.stiffness
+    assert not (arrays["B_active"][301:] > 0).any()
+    assert (arrays["B_F_measured"][302:] == 0.0).all()
+    spec = TeamSpec("e5", 1.0, kills={"B": 0.5}, restarts={"B": 0.9})
+    with pytest.raises(InvalidInputError, match="--restart.*mm"):
+        check_regrasp(spec, cfg, events)

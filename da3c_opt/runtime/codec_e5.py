@@ -12,7 +12,8 @@ payload of float64 (joint vectors zero-padded to :data:`NMAX` joints)::
         F_desired (2), F_nominal (2), F_kmax (2), ΔF (2) [N], torque ratio, ẋ_o* (3),
         joint error
 
-``flags``: bit 0 a deficiency message was published, bit 1 the robot is on, bit 2 position mode.
+``flags``: bit 0 a deficiency message was published, bit 1 the robot is on, bit 2 position mode,
+bit 3 the robot's node was restarted (it asks to re-grasp).
 ``a``, ``b``: τ (torque mode; b unused) or q_cmd, q̇_cmd (position mode, the admittance robot).
 The rest of the command is the robot's log row of that step (what ``da3c demo`` logs per
 robot), so the plant, which logs every step, holds the whole run.
@@ -37,7 +38,7 @@ NMAX = codec.E5_JOINTS
 JOINTS, COMMAND = "joint_state", "command"
 
 #: flags of the command
-SENT, ON, POSITION = 1, 2, 4
+SENT, ON, POSITION, REJOINED = 1, 2, 4, 8
 
 
 @dataclass(frozen=True)
@@ -146,6 +147,7 @@ __all__ = [
     "NMAX",
     "ON",
     "POSITION",
+    "REJOINED",
     "SENT",
     "JointsMsg",
     "check_joints",

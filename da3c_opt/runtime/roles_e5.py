@@ -177,11 +177,15 @@ class EndpointBus:
 class RobotE5Role:
     """Robot ``index``'s controller node (module docstring).
 
-    ``rejoin`` is refused upstream (``da3c team e5`` has no restart: a released arm does not
-    re-grasp); the controller always starts from the scenario's initial state.
+    ``rejoin``: a restarted node (``--restart``): at its first sample the stack is
+    re-initialised where the arm is (:meth:`reinitialise`) and its commands carry the
+    ``REJOINED`` flag, which asks the plant to re-grasp; else the controller starts from the
+    scenario's initial state.
     """
 
-    def __init__(self, cfg: E5Config, index: int, predict: bool = True) -> None:
+    def __init__(
+        self, cfg: E5Config, index: int, predict: bool = True, rejoin: bool = False
+    ) -> None:
         from da3c_opt.bullet.stack import RobotStack
         from da3c_opt.experiments.e5 import nominal_reference, reference_inputs
         from da3c_opt.robots import load
@@ -217,6 +221,7 @@ class RobotE5Role:
                 else KinematicPredictor(self.dt)
             )
         self.last_ks, self.ahead = -1, 0
+        self.rejoin = bool(rejoin)
         #: the slots after its sample that a command computed now will act at, from the joints
         #: message (the run sets :func:`command_age`; default 1: on time)
         self.command_age: Any = lambda m: 1
@@ -265,8 +270,24 @@ class RobotE5Role:
             self.predictor.record(k, a)
         flags = codec_e5.ON | (codec_e5.SENT if self.bus.sent else 0)
         flags |= codec_e5.POSITION if mode == "position" else 0
+        flags |= codec_e5.REJOINED if self.rejoin else 0
         log = {name: st._log[name][k] for name, _ in codec_e5.LOG_FIELDS}
         return codec_e5.command_values(t, k_state, flags, a, b, log)
+
+    def reinitialise(self, js: codec_e5.JointsMsg) -> None:
+        """A restarted node at its first sample ``js``: the stack starts where the arm is (the
+        desired joint trajectory at the measured q, at rest; the admittance robot's command
+        there), the DA3C controller from its initial gains with its reference state at the
+        measured object velocity; nothing is restored from the lost incarnation."""
+        from da3c_opt.control.admittance import AdmittanceController
+
+        st, n = self.stack, self.stack.model.n
+        st.q_d, st.dq_d, st.ddq_d = js.q.copy(), np.zeros(n), np.zeros(n)
+        st._dq_null, st._dq_null_target = np.zeros(n), np.zeros(n)
+        st._F_kmax = None
+        if st.adm is not None:
+            st.adm = AdmittanceController(st.model, st.adm.gains, self.dt, js.q)
+        st.ctl.reset(xdot0=np.array((js.velocity[0], js.velocity[1], js.omega[2])))
 
     def sample_for(self, i: int, js: codec_e5.JointsMsg, k_s: int) -> codec_e5.JointsMsg:
         """The sample step i runs on: ``js`` (of slot k_s) for i ≤ k_s, else ``js`` predicted
@@ -295,6 +316,8 @@ class RobotE5Role:
         if k_a <= self.last_k:
             self.ahead += 1
             return
+        if self.last_k < 0 and self.rejoin:
+            self.reinitialise(js)
         first = max(self.last_k + 1, 0) if self.last_k >= 0 else k_s
         self.held += max(0, min(k_s, k_a) - first)
         for i in range(first, k_a + 1):
@@ -355,6 +378,7 @@ class PlantE5Role:
         self.vel = np.zeros((self.N, 3))
         self.heard = [False] * K
         self.lost = [False] * K
+        self.refused = [False] * K
         self.ages: list[int] = []
         #: plant slot − the slot the applied command was computed for (0: it acts when aimed)
         self.aims: list[int] = []
@@ -376,7 +400,7 @@ class PlantE5Role:
         self.pos[k] = (obj.position[0], obj.position[1], obj.yaw)
         self.vel[k] = (obj.velocity[0], obj.velocity[1], obj.omega[2])
         now = time.monotonic()
-        rows = [self._actuate(ep, k, t, j, m, now) for j, m in enumerate(self.members)]
+        rows = [self._actuate(ep, k, t, j, m, now, obj) for j, m in enumerate(self.members)]
         for m in self.members:
             m.couple(k, obj)  # the log's active row is still 0: grasp point from obj
         for m, row in zip(self.members, rows, strict=True):
@@ -388,14 +412,17 @@ class PlantE5Role:
         w.step()
 
     def _actuate(
-        self, ep: Endpoint, k: int, t: float, j: int, m: Any, now: float
+        self, ep: Endpoint, k: int, t: float, j: int, m: Any, now: float, obj: Any
     ) -> FloatArray | None:
         """Apply robot j's latest command (its log row returned), or hold it: before its
-        first command at the start pose, after it is lost switched off (module docstring)."""
+        first command at the start pose, after it is lost switched off (module docstring),
+        until a restarted node re-grasps (:meth:`_regrasp`)."""
         cmd = ep.inbox.get(codec_e5.COMMAND, j)
         # on: heard within the heartbeat timeout, and commanding: its command answers a sample
         # at most LOST_SLOTS old (a node that heartbeats but no longer commands is off too)
         alive = cmd is not None and ep.inbox.alive(j, now) and k - int(cmd.values[1]) <= LOST_SLOTS
+        if self.lost[j] and alive and int(cmd.values[2]) & codec_e5.REJOINED:  # type: ignore[union-attr]
+            self._regrasp(t, j, m, obj)
         if self.lost[j] or (self.heard[j] and not alive):
             if not self.lost[j]:
                 self.lost[j] = True
@@ -422,6 +449,25 @@ class PlantE5Role:
             m.pb._apply_torques(a.copy())
         return np.array(cmd.values)
 
+    def _regrasp(self, t: float, j: int, m: Any, obj: Any) -> None:
+        """A restarted robot j asks to re-grasp: its gripper closes again (the coupling is
+        re-attached at the arm's held pose) if its end effector is within
+        :func:`regrasp_tolerance` of its grasp point on the object, else the plant refuses,
+        once (event ``regrasp_refused`` with the gap; the arm keeps holding)."""
+        if self.refused[j]:
+            return
+        p_ee = np.array(m.pb.ee_point_velocity()[:3])
+        gap = float(np.linalg.norm(p_ee - np.array(obj.grasp_point(m._g)[0])))
+        ev = {"t": t, "node": m.spec.label, "by": "plant", "gap_m": gap}
+        if gap > regrasp_tolerance(self.cfg, m.spec):
+            self.refused[j] = True
+            self.events.append({**ev, "kind": "regrasp_refused"})
+            return
+        self.lost[j] = False
+        m.active = True
+        m.coupling.enabled = True
+        self.events.append({**ev, "kind": "peer_rejoined"})
+
     def counts(self) -> dict[str, Any]:
         return {}
 
@@ -441,6 +487,13 @@ class PlantE5Role:
 
     def close(self) -> None:
         self.world.close()
+
+
+def regrasp_tolerance(cfg: E5Config, spec: Any) -> float:
+    """The largest gap [m] between a released end effector and its grasp point at which the
+    gripper may close again: f_max / K, so that the coupling's spring (stiffness K) starts
+    with at most the robot's force limit (2 mm for E5: 10 N at 5000 N/m)."""
+    return float(spec.f_max) / float(cfg.stiffness)
 
 
 def command_age(m: Any, dt: float) -> int:
@@ -475,7 +528,7 @@ def run_e5_node(cfg: Any, transport: Any, start: Any, stop: Any = None) -> Path:
     from da3c_opt.runtime.node import fine_timer, paced_loop, stats_record, wait_for_peers
 
     e5 = e5_config(cfg.scenario, cfg.duration)
-    role: Any = PlantE5Role(e5) if cfg.index < 0 else RobotE5Role(e5, cfg.index)
+    role: Any = PlantE5Role(e5) if cfg.index < 0 else RobotE5Role(e5, cfg.index, rejoin=cfg.rejoin)
     try:
         own = codec.PLANT_ID if cfg.index < 0 else cfg.index
         ep = Endpoint(transport, TEAM, cfg.name, own)
@@ -522,5 +575,6 @@ __all__ = [
     "e5_config",
     "initial_object",
     "linger",
+    "regrasp_tolerance",
     "run_e5_node",
 ]

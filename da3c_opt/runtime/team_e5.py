@@ -24,22 +24,38 @@ from da3c_opt.runtime.roles_e5 import ROBOT_FIELDS, e5_config
 
 def check_e5_spec(spec: Any, cfg: E5Config) -> None:
     """What ``da3c team e5`` refuses beyond :func:`~da3c_opt.runtime.supervisor.check_spec`:
-    a restart (a released arm does not re-grasp: no rejoin is modelled), more than one
-    kill (the in-process reference switches one robot off) and ``--optimise`` (the E5 stack's
-    null-space tracking is always on)."""
+    more than one kill (the in-process reference switches one robot off) and ``--optimise``
+    (the E5 stack's null-space tracking is always on). A restart is the killed robot's (checked
+    there); whether it can re-grasp is decided when it is back (:func:`check_regrasp`)."""
     from da3c_opt.runtime.supervisor import check_spec
 
     check_spec(spec, tuple(s.label for s in cfg.robots))
-    if spec.restarts:
-        raise InvalidInputError(
-            "--restart", "no restart for e5 (a released arm does not re-grasp)", spec.restarts
-        )
     if len(spec.kills) > 1:
         raise InvalidInputError("--kill", "at most one robot for e5", spec.kills)
     if spec.optimise:
         raise InvalidInputError(
             "--optimise", "no --optimise for e5 (its robots always track manipulability)", True
         )
+
+
+def check_regrasp(spec: Any, cfg: E5Config, events: list[dict[str, Any]]) -> None:
+    """Refuse a run whose restarted robot could not re-grasp (InvalidInputError naming
+    ``--restart``: the gap and the tolerance). A restart that did not come back before the
+    run ended is in the events (``rejoin_failed``, or no ``peer_rejoined``), as for e2."""
+    from da3c_opt.runtime.roles_e5 import regrasp_tolerance
+
+    for name, t in spec.restarts.items():
+        mine = [e for e in events if e.get("node") == name]
+        refused = next((e for e in mine if e["kind"] == "regrasp_refused"), None)
+        if refused is not None:
+            tol = regrasp_tolerance(cfg, next(s for s in cfg.robots if s.label == name))
+            raise InvalidInputError(
+                "--restart",
+                f"a restart while {name}'s gripper is within {tol * 1e3:.1f} mm of its grasp "
+                f"point (f_max / stiffness); at t = {refused['t']:.3f} s it was "
+                f"{refused['gap_m'] * 1e3:.1f} mm away: the released object moved on",
+                f"{name}@{t:g}",
+            )
 
 
 def e5_result(
@@ -113,6 +129,7 @@ def run_team_e5(spec: Any) -> tuple[Any, dict[str, Any]]:
     events.extend(json.loads(str(plant.pop("events"))))
     events.extend(e for n, recs in records.items() for r in recs for e in r.pop("events", []))
     events.sort(key=lambda e: e["t"])
+    check_regrasp(spec, cfg, events)
     ages = plant.pop("command_age_steps")
     aims = plant.pop("command_aim_error_steps")
     joints = {s.label: plant.pop(f"{s.label}_q") for s in cfg.robots}
@@ -221,4 +238,4 @@ def run_cli(args: argparse.Namespace, spec: Any) -> int:
     return 0
 
 
-__all__ = ["check_e5_spec", "e5_result", "run_cli", "run_team_e5", "summarise_e5"]
+__all__ = ["check_e5_spec", "check_regrasp", "e5_result", "run_cli", "run_team_e5", "summarise_e5"]
