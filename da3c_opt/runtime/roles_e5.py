@@ -11,16 +11,17 @@ node is the robot's controller, the in-process :class:`~da3c_opt.bullet.stack.Ro
 (capability, DA3C, computed torque or admittance, the null-space tracking IK) driven through a
 :class:`MeasuredArm`. At each of its own 2 ms slots it looks at the latest joints message it has
 (never waits). If it is new (the plant's sample of slot k_s), the stack steps through every slot
-since its last step up to k_s (step i, t = i dt, the reference input F_t*(t)) on that newest
-sample, exchanging deficiency messages with its peers, and the node publishes the last step's
-joint command (torques, or position/velocity targets for the admittance robot) with its log row.
-A slot without a new sample does nothing (the plant keeps applying the last command). So the
-stack's integrators (reference model, adaptive laws, the desired joint trajectory) see every dt
-of the run once, always on the freshest measurement; when every sample arrives in time this is
-the in-process loop exactly. (Two rules that fail: stepping at every own slot on whatever sample
-is there winds the adaptive gains up on a stale error within 0.2 s with the paper's γ_x = 6000
-when a node runs late; stepping once per sample loses the time of the samples never seen, and
-the desired joint trajectory falls behind the arm.)
+since its last step up to k_a = k_s + A, the slot its command will act at (A from the message's
+send stamp, :func:`command_age`; step i, t = i dt, the reference input F_t*(t)), each slot
+i > k_s on the sample predicted to i (:mod:`da3c_opt.runtime.predict_e5`), exchanging deficiency
+messages with its peers, and the node publishes the last step's joint command (torques, or
+position/velocity targets for the admittance robot) with its log row. A slot without a new
+sample does nothing (the plant keeps applying the last command). So the stack's integrators
+(reference model, adaptive laws, the desired joint trajectory) see every dt of the run once.
+``predict=False``: up to k_s, on the sample itself. (Two rules that fail: stepping at every own
+slot on whatever sample is there winds the adaptive gains up on a stale error within 0.2 s with
+the paper's γ_x = 6000 when a node runs late; stepping once per sample loses the time of the
+samples never seen, and the desired joint trajectory falls behind the arm.)
 
 A robot whose node is lost (no message for :data:`~da3c_opt.runtime.node.PEER_TIMEOUT`), or
 whose latest command answers a sample more than :data:`LOST_SLOTS` slots old (its controller
@@ -47,6 +48,7 @@ from da3c_opt.errors import Da3cError
 from da3c_opt.experiments.e5_config import E5Config
 from da3c_opt.runtime import codec, codec_e5
 from da3c_opt.runtime.node import Endpoint
+from da3c_opt.runtime.predict_e5 import ArmPredictor, KinematicPredictor
 
 #: the team chunk of the E5 keys
 TEAM = "e5"
@@ -175,11 +177,15 @@ class EndpointBus:
 class RobotE5Role:
     """Robot ``index``'s controller node (module docstring).
 
-    ``rejoin`` is refused upstream (``da3c team e5`` has no restart: a released arm does not
-    re-grasp); the controller always starts from the scenario's initial state.
+    ``rejoin``: a restarted node (``--restart``): at its first sample the stack is
+    re-initialised where the arm is (:meth:`reinitialise`) and its commands carry the
+    ``REJOINED`` flag, which asks the plant to re-grasp; else the controller starts from the
+    scenario's initial state.
     """
 
-    def __init__(self, cfg: E5Config, index: int) -> None:
+    def __init__(
+        self, cfg: E5Config, index: int, predict: bool = True, rejoin: bool = False
+    ) -> None:
         from da3c_opt.bullet.stack import RobotStack
         from da3c_opt.experiments.e5 import nominal_reference, reference_inputs
         from da3c_opt.robots import load
@@ -198,6 +204,27 @@ class RobotE5Role:
         )
         self.stack.attach_log(self.N)
         self.last_seq, self.last_k, self.stale, self.held = -1, -1, 0, 0
+        #: lag compensation (:mod:`da3c_opt.runtime.predict_e5`); None: step on the raw sample
+        self.predictor: Any = None
+        if predict:
+            self.predictor = (
+                ArmPredictor(
+                    self.stack.model,
+                    self.arm.base_position,
+                    self.arm.base_rotation,
+                    self.stack.grasp,
+                    cfg.stiffness,
+                    cfg.damping,
+                    self.dt,
+                )
+                if spec.control == "torque"
+                else KinematicPredictor(self.dt)
+            )
+        self.last_ks, self.ahead = -1, 0
+        self.rejoin = bool(rejoin)
+        #: the slots after its sample that a command computed now will act at, from the joints
+        #: message (the run sets :func:`command_age`; default 1: on time)
+        self.command_age: Any = lambda m: 1
         #: the controller's fault, if its stack raised (then it commands no more)
         self.events: list[dict[str, Any]] = []
         t = np.arange(self.N) * self.dt
@@ -215,7 +242,14 @@ class RobotE5Role:
 
     def compute(self, k: int, js: codec_e5.JointsMsg, k_state: int) -> list[float]:
         """Step k of the stack on the measured state ``js`` (of the plant's slot k_state): the
-        command payload to publish (:func:`codec_e5.command_values`)."""
+        command payload to publish (:func:`codec_e5.command_values`). :meth:`begin` then
+        :meth:`end`."""
+        self.begin(k, js)
+        return self.end(k, k_state)
+
+    def begin(self, k: int, js: codec_e5.JointsMsg) -> None:
+        """The stack's first phase of step k (capability, DA3C output and its deficiency
+        message, motion command) on the joints sample ``js``."""
         from da3c_opt.bullet.world import ObjectFloats
 
         st, t = self.stack, k * self.dt
@@ -225,18 +259,49 @@ class RobotE5Role:
         xdot_o = np.array((js.velocity[0], js.velocity[1], js.omega[2]))
         self.bus.sent = False
         st.step(k, t, obj, xdot_o, self.F_refs[k])
+
+    def end(self, k: int, k_state: int) -> list[float]:
+        """The stack's second phase of step k (the peers' messages); the command payload."""
+        st, t = self.stack, k * self.dt
         st.finish(t)
         assert self.arm.command is not None
         mode, a, b = self.arm.command
+        if self.predictor is not None and mode == "torque":
+            self.predictor.record(k, a)
         flags = codec_e5.ON | (codec_e5.SENT if self.bus.sent else 0)
         flags |= codec_e5.POSITION if mode == "position" else 0
+        flags |= codec_e5.REJOINED if self.rejoin else 0
         log = {name: st._log[name][k] for name, _ in codec_e5.LOG_FIELDS}
         return codec_e5.command_values(t, k_state, flags, a, b, log)
 
+    def reinitialise(self, js: codec_e5.JointsMsg) -> None:
+        """A restarted node at its first sample ``js``: the stack starts where the arm is (the
+        desired joint trajectory at the measured q, at rest; the admittance robot's command
+        there), the DA3C controller from its initial gains with its reference state at the
+        measured object velocity; nothing is restored from the lost incarnation."""
+        from da3c_opt.control.admittance import AdmittanceController
+
+        st, n = self.stack, self.stack.model.n
+        st.q_d, st.dq_d, st.ddq_d = js.q.copy(), np.zeros(n), np.zeros(n)
+        st._dq_null, st._dq_null_target = np.zeros(n), np.zeros(n)
+        st._F_kmax = None
+        if st.adm is not None:
+            st.adm = AdmittanceController(st.model, st.adm.gains, self.dt, js.q)
+        st.ctl.reset(xdot0=np.array((js.velocity[0], js.velocity[1], js.omega[2])))
+
+    def sample_for(self, i: int, js: codec_e5.JointsMsg, k_s: int) -> codec_e5.JointsMsg:
+        """The sample step i runs on: ``js`` (of slot k_s) for i ≤ k_s, else ``js`` predicted
+        (i − k_s) dt ahead (without a predictor: ``js``)."""
+        if self.predictor is None:
+            return js
+        return self.predictor.predict(js, k_s, i)
+
     def step(self, ep: Endpoint, k: int) -> None:
         """Slot k: if the newest measurement is new (sample k_s), the stack steps through the
-        slots since its last step up to k_s on it (module docstring) and the last command is
-        published."""
+        slots since its last step up to the slot k_a = k_s + ``command_age(m)`` its command
+        will act at (capped at the run's end), on that sample predicted to each slot (module
+        docstring; without a predictor: up to k_s, on the sample), and the last command is
+        published. A sample whose k_a the stack has already passed steps nothing (``ahead``)."""
         m = ep.inbox.get(codec_e5.JOINTS, codec.PLANT_ID)
         if m is None or m.seq == self.last_seq:  # nothing new measured: no step, no command
             self.stale += 1
@@ -244,13 +309,20 @@ class RobotE5Role:
         self.last_seq = m.seq
         js = codec_e5.parse_joints(m.values)
         k_s = min(int(round(js.t / self.dt)), self.N - 1)
-        if k_s <= self.last_k:  # an older sample arriving late
+        if k_s <= self.last_ks:  # an older sample arriving late
             return
+        self.last_ks = k_s
+        k_a = k_s if self.predictor is None else min(k_s + self.command_age(m), self.N - 1)
+        if k_a <= self.last_k:
+            self.ahead += 1
+            return
+        if self.last_k < 0 and self.rejoin:
+            self.reinitialise(js)
         first = max(self.last_k + 1, 0) if self.last_k >= 0 else k_s
-        self.held += k_s - first
-        for i in range(first, k_s + 1):
+        self.held += max(0, min(k_s, k_a) - first)
+        for i in range(first, k_a + 1):
             try:
-                values = self.compute(i, js, k_s)
+                values = self.compute(i, self.sample_for(i, js, k_s), k_s)
             except Da3cError as exc:  # the controller faults: it commands no more
                 why = " ".join(str(exc).split())
                 self.events.append(
@@ -258,13 +330,18 @@ class RobotE5Role:
                 )
                 self.last_k = self.N
                 return
-        self.last_k = k_s
+        self.last_k = k_a
         ep.send(codec_e5.COMMAND, values)
 
     def counts(self) -> dict[str, Any]:
         """For the record: slots without a new sample, stack steps on a held sample, the
         fault event if any."""
-        return {"stale_slots": self.stale, "held_steps": self.held, "events": self.events}
+        return {
+            "stale_slots": self.stale,
+            "held_steps": self.held,
+            "ahead_samples": self.ahead,
+            "events": self.events,
+        }
 
     def arrays(self) -> dict[str, Any]:
         return {}
@@ -301,7 +378,10 @@ class PlantE5Role:
         self.vel = np.zeros((self.N, 3))
         self.heard = [False] * K
         self.lost = [False] * K
+        self.refused = [False] * K
         self.ages: list[int] = []
+        #: plant slot − the slot the applied command was computed for (0: it acts when aimed)
+        self.aims: list[int] = []
         self.events: list[dict[str, Any]] = []
 
     def listen(self, ep: Endpoint) -> None:
@@ -320,7 +400,7 @@ class PlantE5Role:
         self.pos[k] = (obj.position[0], obj.position[1], obj.yaw)
         self.vel[k] = (obj.velocity[0], obj.velocity[1], obj.omega[2])
         now = time.monotonic()
-        rows = [self._actuate(ep, k, t, j, m, now) for j, m in enumerate(self.members)]
+        rows = [self._actuate(ep, k, t, j, m, now, obj) for j, m in enumerate(self.members)]
         for m in self.members:
             m.couple(k, obj)  # the log's active row is still 0: grasp point from obj
         for m, row in zip(self.members, rows, strict=True):
@@ -332,14 +412,17 @@ class PlantE5Role:
         w.step()
 
     def _actuate(
-        self, ep: Endpoint, k: int, t: float, j: int, m: Any, now: float
+        self, ep: Endpoint, k: int, t: float, j: int, m: Any, now: float, obj: Any
     ) -> FloatArray | None:
         """Apply robot j's latest command (its log row returned), or hold it: before its
-        first command at the start pose, after it is lost switched off (module docstring)."""
+        first command at the start pose, after it is lost switched off (module docstring),
+        until a restarted node re-grasps (:meth:`_regrasp`)."""
         cmd = ep.inbox.get(codec_e5.COMMAND, j)
         # on: heard within the heartbeat timeout, and commanding: its command answers a sample
         # at most LOST_SLOTS old (a node that heartbeats but no longer commands is off too)
         alive = cmd is not None and ep.inbox.alive(j, now) and k - int(cmd.values[1]) <= LOST_SLOTS
+        if self.lost[j] and alive and int(cmd.values[2]) & codec_e5.REJOINED:  # type: ignore[union-attr]
+            self._regrasp(t, j, m, obj)
         if self.lost[j] or (self.heard[j] and not alive):
             if not self.lost[j]:
                 self.lost[j] = True
@@ -359,11 +442,31 @@ class PlantE5Role:
         self.heard[j] = True
         k_state, flags, a, b = codec_e5.command_parts(cmd.values)
         self.ages.append(k - k_state)
+        self.aims.append(k - int(round(cmd.values[0] / self.dt)))
         if flags & codec_e5.POSITION:
             m.pb._position_control(a.copy(), b.copy())
         else:
             m.pb._apply_torques(a.copy())
         return np.array(cmd.values)
+
+    def _regrasp(self, t: float, j: int, m: Any, obj: Any) -> None:
+        """A restarted robot j asks to re-grasp: its gripper closes again (the coupling is
+        re-attached at the arm's held pose) if its end effector is within
+        :func:`regrasp_tolerance` of its grasp point on the object, else the plant refuses,
+        once (event ``regrasp_refused`` with the gap; the arm keeps holding)."""
+        if self.refused[j]:
+            return
+        p_ee = np.array(m.pb.ee_point_velocity()[:3])
+        gap = float(np.linalg.norm(p_ee - np.array(obj.grasp_point(m._g)[0])))
+        ev = {"t": t, "node": m.spec.label, "by": "plant", "gap_m": gap}
+        if gap > regrasp_tolerance(self.cfg, m.spec):
+            self.refused[j] = True
+            self.events.append({**ev, "kind": "regrasp_refused"})
+            return
+        self.lost[j] = False
+        m.active = True
+        m.coupling.enabled = True
+        self.events.append({**ev, "kind": "peer_rejoined"})
 
     def counts(self) -> dict[str, Any]:
         return {}
@@ -374,6 +477,7 @@ class PlantE5Role:
             "velocity": self.vel,
             "events": np.array(json.dumps(self.events)),
             "command_age_steps": np.array(self.ages, dtype=np.int64),
+            "command_aim_error_steps": np.array(self.aims, dtype=np.int64),
         }
         for m, q in zip(self.members, self.q, strict=True):
             out[f"{m.spec.label}_q"] = q
@@ -383,6 +487,21 @@ class PlantE5Role:
 
     def close(self) -> None:
         self.world.close()
+
+
+def regrasp_tolerance(cfg: E5Config, spec: Any) -> float:
+    """The largest gap [m] between a released end effector and its grasp point at which the
+    gripper may close again: f_max / K, so that the coupling's spring (stiffness K) starts
+    with at most the robot's force limit (2 mm for E5: 10 N at 5000 N/m)."""
+    return float(spec.f_max) / float(cfg.stiffness)
+
+
+def command_age(m: Any, dt: float) -> int:
+    """The age [slots] a command computed now from the joints message ``m`` will have when it
+    acts: 1 (the plant's next slot, timing model) plus the slots elapsed since the plant sent
+    ``m`` (its header's send time; one clock per machine). A late node predicts further; a
+    plant that runs late sends late and catches up, so its lateness is not counted."""
+    return 1 + int(max(0.0, time.time() - m.t_send_ns * 1e-9) // dt)
 
 
 def linger(ep: Endpoint, t_end: float, most: float = 5.0) -> None:
@@ -409,7 +528,7 @@ def run_e5_node(cfg: Any, transport: Any, start: Any, stop: Any = None) -> Path:
     from da3c_opt.runtime.node import fine_timer, paced_loop, stats_record, wait_for_peers
 
     e5 = e5_config(cfg.scenario, cfg.duration)
-    role: Any = PlantE5Role(e5) if cfg.index < 0 else RobotE5Role(e5, cfg.index)
+    role: Any = PlantE5Role(e5) if cfg.index < 0 else RobotE5Role(e5, cfg.index, rejoin=cfg.rejoin)
     try:
         own = codec.PLANT_ID if cfg.index < 0 else cfg.index
         ep = Endpoint(transport, TEAM, cfg.name, own)
@@ -426,6 +545,8 @@ def run_e5_node(cfg: Any, transport: Any, start: Any, stop: Any = None) -> Path:
         # there when robot slot k starts, and its command before plant slot k + 1
         t0 = time.monotonic() + (T0 - time.time()) + (0.5 * dt if cfg.index >= 0 else 0.0)
         k0 = max(0, int(np.ceil((time.monotonic() - t0) / dt)))
+        if cfg.index >= 0:
+            role.command_age = lambda m: command_age(m, dt)
         fine_timer()
         cpu0, wall0 = time.process_time(), time.monotonic()
         paced_loop(ep, t0, dt, k0, N, lambda k: role.step(ep, k), stop)
@@ -446,6 +567,7 @@ __all__ = [
     "LOST_SLOTS",
     "ROBOT_FIELDS",
     "TEAM",
+    "command_age",
     "EndpointBus",
     "MeasuredArm",
     "PlantE5Role",
@@ -453,5 +575,6 @@ __all__ = [
     "e5_config",
     "initial_object",
     "linger",
+    "regrasp_tolerance",
     "run_e5_node",
 ]

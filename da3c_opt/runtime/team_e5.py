@@ -24,22 +24,38 @@ from da3c_opt.runtime.roles_e5 import ROBOT_FIELDS, e5_config
 
 def check_e5_spec(spec: Any, cfg: E5Config) -> None:
     """What ``da3c team e5`` refuses beyond :func:`~da3c_opt.runtime.supervisor.check_spec`:
-    a restart (a released arm does not re-grasp: no rejoin is modelled), more than one
-    kill (the in-process reference switches one robot off) and ``--optimise`` (the E5 stack's
-    null-space tracking is always on)."""
+    more than one kill (the in-process reference switches one robot off) and ``--optimise``
+    (the E5 stack's null-space tracking is always on). A restart is the killed robot's (checked
+    there); whether it can re-grasp is decided when it is back (:func:`check_regrasp`)."""
     from da3c_opt.runtime.supervisor import check_spec
 
     check_spec(spec, tuple(s.label for s in cfg.robots))
-    if spec.restarts:
-        raise InvalidInputError(
-            "--restart", "no restart for e5 (a released arm does not re-grasp)", spec.restarts
-        )
     if len(spec.kills) > 1:
         raise InvalidInputError("--kill", "at most one robot for e5", spec.kills)
     if spec.optimise:
         raise InvalidInputError(
             "--optimise", "no --optimise for e5 (its robots always track manipulability)", True
         )
+
+
+def check_regrasp(spec: Any, cfg: E5Config, events: list[dict[str, Any]]) -> None:
+    """Refuse a run whose restarted robot could not re-grasp (InvalidInputError naming
+    ``--restart``: the gap and the tolerance). A restart that did not come back before the
+    run ended is in the events (``rejoin_failed``, or no ``peer_rejoined``), as for e2."""
+    from da3c_opt.runtime.roles_e5 import regrasp_tolerance
+
+    for name, t in spec.restarts.items():
+        mine = [e for e in events if e.get("node") == name]
+        refused = next((e for e in mine if e["kind"] == "regrasp_refused"), None)
+        if refused is not None:
+            tol = regrasp_tolerance(cfg, next(s for s in cfg.robots if s.label == name))
+            raise InvalidInputError(
+                "--restart",
+                f"a restart while {name}'s gripper is within {tol * 1e3:.1f} mm of its grasp "
+                f"point (f_max / stiffness); at t = {refused['t']:.3f} s it was "
+                f"{refused['gap_m'] * 1e3:.1f} mm away: the released object moved on",
+                f"{name}@{t:g}",
+            )
 
 
 def e5_result(
@@ -94,8 +110,10 @@ def run_team_e5(spec: Any) -> tuple[Any, dict[str, Any]]:
     """Run ``spec`` (a :class:`~da3c_opt.runtime.supervisor.TeamSpec` whose scenario is ``e5``
     or an E5 TOML): the :class:`E5Result` and the nodes' records, events and the plant's
     command ages [steps] (``ages``: plant slot − slot of the state the applied command
-    answered), each robot's measured joint positions per slot (``q``: {label: (N, n)})."""
-    from da3c_opt.runtime.supervisor import _run_processes, _run_threads, gather, node_configs
+    answered; ``aims``: plant slot − slot the command was computed for, 0 when the node's
+    horizon was right), each robot's measured joint positions per slot (``q``: {label: (N,
+    n)})."""
+    from da3c_opt.runtime.supervisor import gather, node_configs, run_processes, run_threads
 
     cfg = e5_config(spec.scenario, spec.duration)
     check_e5_spec(spec, cfg)
@@ -104,19 +122,22 @@ def run_team_e5(spec: Any) -> tuple[Any, dict[str, Any]]:
     with tempfile.TemporaryDirectory(prefix="da3c_team_e5_") as out:
         cfgs = [dataclasses.replace(c, experiment="e5") for c in node_configs(spec, names, out)]
         if spec.transport == "zenoh":
-            _run_processes(spec, cfgs, events)
+            run_processes(spec, cfgs, events)
         else:
-            _run_threads(spec, cfgs)
+            run_threads(spec, cfgs)
         records, plant = gather(out)
     events.extend(json.loads(str(plant.pop("events"))))
     events.extend(e for n, recs in records.items() for r in recs for e in r.pop("events", []))
     events.sort(key=lambda e: e["t"])
+    check_regrasp(spec, cfg, events)
     ages = plant.pop("command_age_steps")
+    aims = plant.pop("command_aim_error_steps")
     joints = {s.label: plant.pop(f"{s.label}_q") for s in cfg.robots}
     return e5_result(cfg, plant, records, events), {
         "records": records,
         "events": events,
         "ages": ages,
+        "aims": aims,
         "q": joints,
         "config": cfg,
     }
@@ -125,10 +146,10 @@ def run_team_e5(spec: Any) -> tuple[Any, dict[str, Any]]:
 def _node_e5(recs: list[dict[str, Any]], killed: list[int]) -> dict[str, Any]:
     """The e2 numbers of a node, and for a robot its slots without a new sample and its stack
     steps on a held sample (:class:`~da3c_opt.runtime.roles_e5.RobotE5Role`)."""
-    from da3c_opt.runtime.report import _node
+    from da3c_opt.runtime.report import node_summary
 
-    out = _node(recs, killed)
-    for key in ("stale_slots", "held_steps"):
+    out = node_summary(recs, killed)
+    for key in ("stale_slots", "held_steps", "ahead_samples"):
         if key in recs[0]:
             out[key] = sum(int(r[key]) for r in recs)
     return out
@@ -138,8 +159,9 @@ def summarise_e5(transport: str, result: Any, info: dict[str, Any], reference: A
     """The JSON of ``da3c team e5``: the e2 keys (``transport``, ``nodes``, ``latency_ms``,
     ``latency_by_topic_ms``, ``events``), ``controllers`` with the ``da3c demo`` summary of the
     run and of the in-process reference and their ``deviation_ratio`` (per axis: the runtime's
-    mean |ẋ − ẋ_des| over the in-process one's), and ``command_age_steps``."""
-    from da3c_opt.runtime.report import _quantiles_ms
+    mean |ẋ − ẋ_des| over the in-process one's), ``command_age_steps`` and
+    ``command_aim_error_steps`` (p50, p99, max, count)."""
+    from da3c_opt.runtime.report import quantiles, quantiles_ms
 
     records, events = info["records"], info["events"]
     by_topic: dict[str, list[float]] = {}
@@ -156,23 +178,14 @@ def summarise_e5(transport: str, result: Any, info: dict[str, Any], reference: A
             float(a / b) if b > 0 else 0.0
             for a, b in zip(mine["mean_abs_deviation"], ref["mean_abs_deviation"], strict=True)
         ]
-    ages = np.asarray(info["ages"], dtype=float)
-    age = (
-        {
-            "p50": float(np.percentile(ages, 50)),
-            "p99": float(np.percentile(ages, 99)),
-            "max": float(ages.max()),
-        }
-        if ages.size
-        else {"p50": 0.0, "p99": 0.0, "max": 0.0}
-    )
     killed = {e["node"]: [e["pid"]] for e in events if e["kind"] == "killed"}
     return {
         "transport": transport,
         "nodes": {n: _node_e5(recs, killed.get(n, [])) for n, recs in records.items()},
-        "latency_ms": _quantiles_ms([x for v in by_topic.values() for x in v]),
-        "latency_by_topic_ms": {t: _quantiles_ms(v) for t, v in sorted(by_topic.items())},
-        "command_age_steps": age,
+        "latency_ms": quantiles_ms([x for v in by_topic.values() for x in v]),
+        "latency_by_topic_ms": {t: quantiles_ms(v) for t, v in sorted(by_topic.items())},
+        "command_age_steps": quantiles(info["ages"]),
+        "command_aim_error_steps": quantiles(info["aims"]),
         "controllers": controllers,
         "events": events,
     }
@@ -225,4 +238,4 @@ def run_cli(args: argparse.Namespace, spec: Any) -> int:
     return 0
 
 
-__all__ = ["check_e5_spec", "e5_result", "run_cli", "run_team_e5", "summarise_e5"]
+__all__ = ["check_e5_spec", "check_regrasp", "e5_result", "run_cli", "run_team_e5", "summarise_e5"]
