@@ -65,3 +65,26 @@ def test_delayed_bus_keeps_the_python_controllers():
     for a, b in zip(gen.robots, py.robots, strict=True):
         assert np.allclose(a.F_measured, b.F_measured, rtol=1e-9, atol=1e-9)
         assert np.allclose(a.F_desired, b.F_desired, rtol=1e-9, atol=1e-9)
+
+
+def test_team_step_without_plant():
+    """``TeamStepLayout(plant=False)`` (E5's compiled controllers): the same outputs and robot
+    states as the step with the plant, and the object's pose and velocity carried unchanged."""
+    import casadi as ca
+
+    from da3c_opt.symbolic.team_step import TeamStepLayout, build_step
+
+    rng = np.random.default_rng(3)
+    kw = {"n_robots": 3, "n_centres": 0, "rbf_input": (0, 1, 2), "rbf_bias": True}
+    for aware in (True, False):
+        with_plant = build_step(TeamStepLayout(aware=aware, **kw))
+        lay = TeamStepLayout(aware=aware, plant=False, **kw)
+        without = build_step(lay)
+        x = rng.standard_normal(lay.step_state)
+        u = rng.standard_normal(lay.n_input)
+        p = np.abs(rng.standard_normal(lay.n_param)) + 0.1
+        xa, ya = (np.asarray(v).ravel() for v in with_plant(ca.DM(x), ca.DM(u), ca.DM(p)))
+        xb, yb = (np.asarray(v).ravel() for v in without(ca.DM(x), ca.DM(u), ca.DM(p)))
+        assert np.array_equal(ya, yb) and np.array_equal(xa[6:], xb[6:])
+        assert np.array_equal(xb[:6], x[:6])
+        assert not np.allclose(xa[:6], x[:6])  # the plant moved the object

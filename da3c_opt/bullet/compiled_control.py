@@ -5,7 +5,8 @@ features, semi-implicit gain update, control law, µ-modification or clipping, d
 broadcast term, then each robot's modified reference advanced with the terms the bus delivers,
 lossless or lossy) is the same controller as :class:`~da3c_opt.control.AdaptiveController`
 with box saturation; here it runs with E5's inputs: the measured object velocity (written into
-the state's ẋ_o before each call; the engine's own planar plant step is computed and unused),
+the state's ẋ_o before each call; the step is built without the engine's planar plant,
+``TeamStepLayout(plant=False)``),
 F_t*, and each robot's capability F_kmax and F_kmax − δ (parameters, rewritten when the
 capability is). A switched-off robot is ``on = 0`` (state kept, nothing published).
 
@@ -22,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from da3c_opt._validate import FloatArray
-from da3c_opt.control.guards import check_force
+from da3c_opt.control.guards import ABSURD_FORCE_SQ, FORCE_FACTOR, check_force
 
 
 def reason(cfg: Any) -> str | None:
@@ -73,6 +74,7 @@ class CompiledControllers:
             aware=aware,
             adaptation=adaptation_layout(c0.config, c0.n_features, late_messages=False),
             bus_lossy=aware and bus.drop_probability > 0.0,
+            plant=False,
         )
         f: Any = build_step(lay)
         if compiled:
@@ -92,7 +94,7 @@ class CompiledControllers:
             buf.set_res(j, a.data)
         self._buf = buf
         self.p[0] = dt
-        self.p[1:5] = 1.0  # the engine's plant (unused): any positive parameters
+        self.p[1:5] = 1.0  # the plant's parameters (no plant in this step): any positive
         for k, c in enumerate(ctls):
             ss = lay.state_slices(k)
             g = c.gains
@@ -110,6 +112,11 @@ class CompiledControllers:
         self.names = [m.spec.label for m in members]
         self._deltas = [(c.config.delta, c.config.delta_fraction) for c in ctls]
         self._limits: list[Any] = [None] * K
+        self._bound = [0.0] * K  # FORCE_FACTOR × max(F_kmax) per robot [N]
+        self._on_at = [ps["on"].start for ps in self._ps]
+        self._on: list[bool | None] = [None] * K  # the on flags written into p
+        self.Rc = np.zeros_like(self.R)  # this step's outputs, copied (the stacks' ``_out``)
+        self._outs = [_Output(self.Rc[k]) for k in range(K)]
         z2, z3 = np.zeros(2), np.zeros(3)
         self._size = [len(DeficiencyMessage(nm, 0.0, z2, z3).encode()) for nm in self.names]
 
@@ -121,15 +128,19 @@ class CompiledControllers:
             delta, fraction = self._deltas[k]
             limit_params(self._ps[k], self.p, F_kmax, delta, True, self.layout.aware, fraction)
             self._limits[k] = F_kmax
+            self._bound[k] = FORCE_FACTOR * float(np.max(F_kmax))  # NaN kept
 
     def step(self, members: list[Any], on: list[bool], i: int, xdot_o: Any, F_ref: Any) -> None:
         """Step i of every robot's controller (``on``: robot k active); each active stack's
-        ``_out`` is set to its output (the reference at t_i, F, F_applied, ΔF)."""
+        ``_out`` is set to its output (the reference at t_i, F, F_applied, ΔF: views of
+        :attr:`Rc`, rewritten every step)."""
         from da3c_opt.team.generated_adaptation import step_inputs
 
         x, p = self.x, self.p
         for k, m in enumerate(members):
-            p[self._ps[k]["on"]] = 1.0 if on[k] else 0.0
+            if on[k] != self._on[k]:
+                p[self._on_at[k]] = 1.0 if on[k] else 0.0
+                self._on[k] = on[k]
             if on[k]:
                 self._set_limits(k, m._F_kmax)
         x[3:6] = xdot_o
@@ -139,16 +150,24 @@ class CompiledControllers:
             self._links.fill(self._flags, 1)
             U[0, 3 : 3 + self._flags.shape[1]] = self._flags[0]
         self._trigger()
-        R = self.R.copy()  # this step's outputs (the stacks' ``_out`` are views of it)
-        rows = R.tolist()
+        Rc = self.Rc
+        np.copyto(Rc, self.R)
+        rows = Rc.tolist()
         for k, m in enumerate(members):
             if not on[k]:
                 continue
-            F, t = R[k, 3:5], i * self.dt  # the controller's guards, in its order
-            check_force(self.names[k], t, F, None)
-            check_force(self.names[k], t, F, m._F_kmax)
-            m._out = _Output(R[k])
-            if rows[k][11] != 0.0:
+            row = rows[k]
+            F0, F1 = row[3], row[4]
+            # the controller's guards (check_force without, then with the limits) in floats;
+            # called only to raise their error
+            if not (
+                F0 * F0 + F1 * F1 < ABSURD_FORCE_SQ and max(abs(F0), abs(F1)) <= self._bound[k]
+            ):
+                F, t = Rc[k, 3:5], i * self.dt
+                check_force(self.names[k], t, F, None)
+                check_force(self.names[k], t, F, m._F_kmax)
+            m._out = self._outs[k]
+            if row[11] != 0.0:
                 self.bus.messages += 1
                 self.bus.bytes += self._size[k]
         x[:] = self.x_next

@@ -5,10 +5,14 @@
 torque around the RNEA; the admittance robot's admittance and IK) by one call of the generated
 C of :func:`da3c_opt.symbolic.e5_step.compiled_motion_function`, through a CasADi
 ``FunctionBuffer`` bound once to two NumPy vectors (no argument conversion per call). Each
-robot still reads its joints with one ``getJointStates``, runs its capability
-(:meth:`RobotStack.sense`) and its DA3C controller (:meth:`RobotStack.control`, or all of them
-in one call: :mod:`da3c_opt.bullet.compiled_control`) and sends its command with one
-``setJointMotorControlArray``.
+robot still reads its joints with one ``getJointStates`` and sends its command with one
+``setJointMotorControlArray``. With Python controllers each robot runs its capability
+(:meth:`RobotStack.sense`) and its DA3C controller (:meth:`RobotStack.control`); with the
+compiled ones (:mod:`da3c_opt.bullet.compiled_control`) the joint reads go straight into the
+input vector, the team's capability F_kmax is one compiled call every ``capability_every``
+steps (:mod:`da3c_opt.symbolic.e5_capability`, the twin of :meth:`RobotStack.capability`) and
+the controllers one more. :meth:`CompiledMotion.couple` applies every robot's coupling force
+in one pass (:meth:`RobotStack.couple`'s operations).
 
 The robots' carried state (arms: q_d, q̇_d, q̈_d, q̇_N; admittance: v_a, x_cmd, q_cmd) lives in
 the input vector: the stacks' attributes are views into it (what the capability, the null-space
@@ -24,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from da3c_opt._validate import FloatArray
+from da3c_opt.bullet.world import point_kinematics
 
 #: values of ``run_e5(engine=...)``: everything in Python; the motion laws compiled; the
 #: controllers and the motion laws compiled; ``generated`` where it covers the configuration
@@ -53,6 +58,53 @@ def _motion_spec(m: Any) -> Any:
         gains=gains,
         dt=float(m.dt),
     )
+
+
+def _capability_spec(m: Any) -> Any:
+    """The :class:`~da3c_opt.symbolic.e5_capability.RobotCapability` of a stack."""
+    from da3c_opt.symbolic.e5_capability import RobotCapability
+    from da3c_opt.symbolic.e5_step import as_floats
+
+    lo, hi = as_floats(m._tau_lo), as_floats(m._tau_hi)
+    return RobotCapability(m.spec.robot, float(m._c), float(m._s), lo, hi, float(m.spec.f_max))
+
+
+class CompiledCapability:
+    """The team's per-axis capability F_kmax (:meth:`RobotStack.capability` of every robot) as
+    one compiled call through a buffer bound to :attr:`u` (per robot q, q̇, q̈_d) and :attr:`y`
+    (per robot F_kmax (2) [N]); :attr:`slices` [k] = robot k's (q, q̇, q̈_d) slices of u.
+
+    Args:
+        members: the team's stacks, in order; compiled: generated C (default) or interpreted.
+    """
+
+    def __init__(self, members: list[Any], compiled: bool = True) -> None:
+        from da3c_opt.symbolic.e5_capability import (
+            capability_function,
+            compiled_capability_function,
+        )
+
+        team = tuple(_capability_spec(m) for m in members)
+        f, ns = compiled_capability_function(team) if compiled else capability_function(team)
+        self.u = np.zeros(3 * sum(ns))
+        self.y = np.zeros(2 * len(ns))
+        self._f = f
+        self._buf, self.trigger = f.buffer()
+        self._buf.set_arg(0, self.u.data)
+        self._buf.set_res(0, self.y.data)
+        self.slices: list[tuple[slice, slice, slice]] = []
+        o = 0
+        for n in ns:
+            self.slices.append(
+                (slice(o, o + n), slice(o + n, o + 2 * n), slice(o + 2 * n, o + 3 * n))
+            )
+            o += 3 * n
+        self.every = int(members[0].cfg.capability_every)
+
+    def limits(self) -> FloatArray:
+        """(K, 2) F_kmax of the last call [N] (a fresh array: the controllers' limits are
+        rewritten when their array changes)."""
+        return self.y.reshape(-1, 2).copy()
 
 
 class CompiledMotion:
@@ -106,25 +158,67 @@ class CompiledMotion:
         self._ratios: Any = None
         self._limits: Any = None
         self._on: Any = None
+        self._stepped = [False] * len(members)  # robot k was stepped in this step
+        self.capability = CompiledCapability(members, compiled) if controllers else None
 
     def _fill(self, k: int, m: Any, i: int, q: FloatArray, dq: FloatArray, tau: Any) -> None:
-        """Robot k's inputs of this step (after :meth:`RobotStack.control`)."""
-        u, blk, out = self.u, self.layout.inputs[k], m._out
+        """Robot k's inputs of this step after :meth:`RobotStack.control` (Python controllers)."""
+        u, blk = self.u, self.layout.inputs[k]
         u[blk["q"]] = q
+        if m.ct is not None:
+            u[blk["dq"]] = dq
+            u[blk["p_g"]] = m._p_g
+            u[blk["r_g"]] = m._r_g
+        else:
+            u[blk["tau_applied"]] = tau
+            u[blk["v_g"]] = m._v_g
+        self._fill_control(k, m, i)
+
+    def _fill_control(self, k: int, m: Any, i: int) -> None:
+        """Robot k's inputs that follow its controller's output ``m._out`` of step i."""
+        u, blk, out = self.u, self.layout.inputs[k], m._out
         u[blk["F"]] = out.F_applied
         if m.ct is not None:
             cfg = m.cfg
             if cfg.manipulability_gain > 0 and i % cfg.manipulability_every == 0:
                 # the tracking law's null-space term does not depend on the task velocity
                 u[blk["dq_null_target"]] = m._null_velocity(np.zeros(3))
-            u[blk["dq"]] = dq
-            u[blk["p_g"]] = m._p_g
             u[blk["xdot_ref"]] = out.xdot_ref
-            u[blk["r_g"]] = m._r_g
         else:
-            u[blk["tau_applied"]] = tau
             u[blk["F_meas"]] = m.F_meas
-            u[blk["v_g"]] = m._v_g
+
+    def _sense(self, active: list[Any], i: int, obj: Any) -> None:
+        """:meth:`RobotStack.sense` of the active robots with compiled controllers: joints read
+        into the input vector, the grasp point kept (for :meth:`couple`) and written, and the
+        capability of every robot in one compiled call every ``capability_every`` steps."""
+        u, cap = self.u, self.capability
+        assert cap is not None
+        update = i % cap.every == 0 or any(m._F_kmax is None for m in active)
+        pos, rot, vel, om = obj
+        for m in active:
+            k = self._index[id(m)]
+            blk = self.layout.inputs[k]
+            q, dq, tau = m.pb.joint_tuples()
+            u[blk["q"]] = q
+            m._p_g, m._v_g, (rx, ry, _) = point_kinematics(pos, rot, vel, om, m._g)
+            m._r_g = (rx, ry)
+            if m.ct is not None:
+                u[blk["dq"]] = dq
+                u[blk["p_g"]] = m._p_g
+                u[blk["r_g"]] = m._r_g
+            else:
+                u[blk["tau_applied"]] = tau
+                u[blk["v_g"]] = m._v_g
+            if update:
+                sq, sdq, sdd = cap.slices[k]
+                cap.u[sq] = q
+                cap.u[sdq] = dq
+                cap.u[sdd] = m.ddq_d
+        if update:
+            cap.trigger()
+            F = cap.limits()
+            for m in active:
+                m._F_kmax = F[self._index[id(m)]]
 
     def step(self, active: list[Any], i: int, t: float, obj: Any, xdot_o: Any, F_ref: Any) -> None:
         """Step i at t [s] of the active robots: their controllers (compiled, given
@@ -134,21 +228,23 @@ class CompiledMotion:
         lay = self.layout
         index = self._index
         ctl = self.controllers
+        ks = [index[id(m)] for m in active]
         if ctl is None:
-            sensed = [m.control(i, t, obj, xdot_o, F_ref, False)[:3] for m in active]
+            for k, m in zip(ks, active, strict=True):
+                q, dq, tau = m.control(i, t, obj, xdot_o, F_ref, False)[:3]
+                self._fill(k, m, i, q, dq, tau)
         else:
-            sensed = [m.sense(i, obj, False)[:3] for m in active]
-            on = [m.active for m in self.members]
-            ctl.step(self.members, on, i, xdot_o, F_ref)
-        ks = []
-        for m, (q, dq, tau) in zip(active, sensed, strict=True):
-            k = index[id(m)]
-            self._fill(k, m, i, q, dq, tau)
-            ks.append(k)
+            self._sense(active, i, obj)
+            ctl.step(self.members, [m.active for m in self.members], i, xdot_o, F_ref)
+            for k, m in zip(ks, active, strict=True):
+                self._fill_control(k, m, i)
         self._trigger()
         y = self.y
         ratios = y[self._ratio_index].tolist()  # (ratio, joint error, 2 probes) per robot
         self.ratios: dict[int, float] = {}
+        stepped = self._stepped
+        for j in range(len(stepped)):
+            stepped[j] = False
         for k, m in zip(ks, active, strict=True):
             blk = lay.outputs[k]
             ratio, je, p_tau, p_diff = ratios[4 * k : 4 * k + 4]
@@ -165,8 +261,25 @@ class CompiledMotion:
             if ctl is None:
                 m.log_row(i, m._out, ratio, je)
             self.ratios[id(m)] = ratio
+            stepped[k] = True
         if ctl is not None:
             self._keep_rows(i, ks, ratios)
+
+    def couple(self, i: int, obj: Any) -> None:
+        """:meth:`RobotStack.couple` of every robot in one pass (step i, object state ``obj``,
+        an :class:`~da3c_opt.bullet.world.ObjectFloats`): the coupling force applied on the
+        object and the end effector, kept as the measured force and logged; the grasp point
+        of this step's :meth:`step` (recomputed for a robot it did not step)."""
+        for k, m in enumerate(self.members):
+            cp = m.coupling
+            if not cp.enabled:  # a switched-off robot lets go; its log row stays zero
+                m.F_meas = np.zeros(3)
+                continue
+            if not self._stepped[k]:
+                m._p_g, m._v_g, _ = m._grasp_kinematics(obj)
+            row = m._L_Fm[i]
+            row[:] = cp._apply_at(m._p_g, m._v_g)
+            m.F_meas = row
 
     def _keep_rows(self, i: int, ks: list[int], ratios: list[float]) -> None:
         """Keep step i's log rows (the controllers' outputs, the limits, the ratios)."""

@@ -100,6 +100,10 @@ class SpringDamperCoupling:
         plain floats, without the :class:`CouplingForce` record (a simulator's 500 Hz loop)."""
         if not self.enabled:
             return np.zeros(3)
+        return np.array(self._apply_at(grasp_position, grasp_velocity))
+
+    def _apply_at(self, grasp_position: Any, grasp_velocity: Any) -> list[float]:
+        """The kernel of :meth:`apply_at` for an enabled coupling: F as 3 floats [N]."""
         xe, ye, ze, vxe, vye, vze = self.robot.ee_point_velocity()
         xg, yg, zg = grasp_position
         vxg, vyg, vzg = grasp_velocity
@@ -109,24 +113,18 @@ class SpringDamperCoupling:
             k * (ye - yg) + c * (vye - vyg),
             k * (ze - zg) + c * (vze - vzg),
         ]
-        p = self.world.pybullet
-        p.applyExternalForce(
-            self.world.object_id,
-            -1,
-            forceObj=F,
-            posObj=[xg, yg, zg],
-            flags=p.WORLD_FRAME,
-            physicsClientId=self.world.client,
-        )
+        p, cl = self.world.pybullet, self.world.client
+        # positional: (body, link, forceObj, posObj, flags, client)
+        p.applyExternalForce(self.world.object_id, -1, F, [xg, yg, zg], p.WORLD_FRAME, cl)
         p.applyExternalForce(
             self.robot.body,
             self.robot.ee_link,
-            forceObj=[-F[0], -F[1], -F[2]],
-            posObj=[xe, ye, ze],
-            flags=p.WORLD_FRAME,
-            physicsClientId=self.world.client,
+            [-F[0], -F[1], -F[2]],
+            [xe, ye, ze],
+            p.WORLD_FRAME,
+            cl,
         )
-        return np.array(F)
+        return F
 
     def apply(self, obj: ObjectState) -> CouplingForce:
         """Compute the coupling force and apply it (F on the object, −F on the robot) for the

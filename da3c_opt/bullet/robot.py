@@ -211,6 +211,13 @@ class PyBulletRobot:
         a = np.array((q, dq, tau), dtype=float)
         return a[0], a[1], a[2]  # contiguous rows of one fresh (3, n) array
 
+    def joint_tuples(self) -> tuple[tuple[float, ...], tuple[float, ...], tuple[float, ...]]:
+        """(q, q̇, τ_applied) as n-tuples of floats: :meth:`read_state` without the arrays
+        (one ``getJointStates`` call; for a loop that copies them into its own vector)."""
+        st = self._p.getJointStates(self.body, self.joint_indices, self.client)
+        q, dq, _reaction, tau = zip(*st, strict=True)
+        return q, dq, tau
+
     def ee_point_velocity(self) -> tuple[float, float, float, float, float, float]:
         """World position and velocity of the end-effector point as six floats
         (x, y, z [m], vx, vy, vz [m/s]): :meth:`ee_world` without arrays, one ``getLinkState``
@@ -232,13 +239,8 @@ class PyBulletRobot:
 
     def _ee_link_state(self) -> Any:
         """``getLinkState`` of the end-effector link with velocity and forward kinematics."""
-        return self._p.getLinkState(
-            self.body,
-            self.ee_link,
-            computeLinkVelocity=1,
-            computeForwardKinematics=1,
-            physicsClientId=self.client,
-        )
+        # positional: (body, link, computeLinkVelocity, computeForwardKinematics, client)
+        return self._p.getLinkState(self.body, self.ee_link, 1, 1, self.client)
 
     def ee_world(self) -> tuple[FloatArray, FloatArray]:
         """World position (3,) [m] and velocity (3,) [m/s] of the end-effector point."""

@@ -253,8 +253,11 @@ def run_e5(
             )
             violations += n_viol
             vref[i] = _mean_reference(refs) if refs else V_des[i]
-            for m in members:
-                m.couple(i, obj)
+            if stepper is not None:
+                stepper.couple(i, obj)  # every robot's coupling in one pass
+            else:
+                for m in members:
+                    m.couple(i, obj)
             if validated:
                 world.apply_viscous_friction(obj)
             else:

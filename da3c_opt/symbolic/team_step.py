@@ -119,6 +119,9 @@ class TeamStepLayout:
     arm_polytope: bool = False
     #: position feedback into the reference input (:mod:`da3c_opt.symbolic.path_feedback_step`)
     path_feedback: bool = False
+    #: step 3, the planar plant; False: x_next keeps x's pose and ẋ_o (a caller that measures
+    #: the object and writes ẋ_o before each step, E5's compiled controllers)
+    plant: bool = True
 
     def __post_init__(self) -> None:
         from da3c_opt.symbolic.bus_step import USES
@@ -443,9 +446,9 @@ def build_step(layout: TeamStepLayout) -> ca.Function:
     fsx, fsy = _sum(fx), _sum(fy)
     a1 = _sum([gx[k] * fy[k] for k in range(K)]) - _sum([gy[k] * fx[k] for k in range(K)])
     a2 = _sum([gx[k] * fx[k] for k in range(K)]) + _sum([gy[k] * fy[k] for k in range(K)])
-    xn: list[Any] = planar_rk4_step(
-        [x[i] for i in range(6)], (fsx, fsy, a1, a2), (inv_m, inv_i, mu_l, mu_r), dt, ca.cos, ca.sin
-    )
+    xn: list[Any] = [x[i] for i in range(6)]
+    if layout.plant:
+        xn = planar_rk4_step(xn, (fsx, fsy, a1, a2), (inv_m, inv_i, mu_l, mu_r), dt, ca.cos, ca.sin)
     for r in robots:
         on = r["on"]
         new = [
