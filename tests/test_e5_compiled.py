@@ -88,3 +88,21 @@ def test_team_step_without_plant():
         assert np.array_equal(ya, yb) and np.array_equal(xa[6:], xb[6:])
         assert np.array_equal(xb[:6], x[:6])
         assert not np.allclose(xa[:6], x[:6])  # the plant moved the object
+
+
+def test_compiled_controllers_refuse_a_diverged_force_like_python():
+    """With adaptation gains far too high the controllers diverge within a few steps: the
+    compiled controllers' guard (floats first, ``check_force`` to raise) stops the run at the
+    same step with the same error as the Python controllers."""
+    from dataclasses import replace
+
+    from da3c_opt.errors import DivergenceError
+
+    cfg = replace(E5Config(duration=0.05), gamma_x=1e6, gamma_r=1e6)
+    messages = []
+    for engine in ("python", "generated"):
+        with pytest.raises(DivergenceError) as err:
+            run_e5(cfg, engine=engine)
+        messages.append(str(err.value))
+    assert messages[0] == messages[1]
+    assert "t = 0.004 s" in messages[0]
