@@ -116,6 +116,7 @@ class CompiledControllers:
         self._on_at = [ps["on"].start for ps in self._ps]
         self._on: list[bool | None] = [None] * K  # the on flags written into p
         self.Rc = np.zeros_like(self.R)  # this step's outputs, copied (the stacks' ``_out``)
+        self.rows: list[list[float]] = []  # :attr:`Rc` as floats
         self._outs = [_Output(self.Rc[k]) for k in range(K)]
         z2, z3 = np.zeros(2), np.zeros(3)
         self._size = [len(DeficiencyMessage(nm, 0.0, z2, z3).encode()) for nm in self.names]
@@ -141,7 +142,7 @@ class CompiledControllers:
             if on[k] != self._on[k]:
                 p[self._on_at[k]] = 1.0 if on[k] else 0.0
                 self._on[k] = on[k]
-            if on[k]:
+            if on[k] and self._limits[k] is not m._F_kmax:
                 self._set_limits(k, m._F_kmax)
         x[3:6] = xdot_o
         U = self.u.reshape(1, -1)
@@ -152,7 +153,7 @@ class CompiledControllers:
         self._trigger()
         Rc = self.Rc
         np.copyto(Rc, self.R)
-        rows = Rc.tolist()
+        self.rows = rows = Rc.tolist()  # the same outputs as floats
         for k, m in enumerate(members):
             if not on[k]:
                 continue

@@ -69,6 +69,16 @@ def _capability_spec(m: Any) -> Any:
     return RobotCapability(m.spec.robot, float(m._c), float(m._s), lo, hi, float(m.spec.f_max))
 
 
+def _span(blocks: dict[str, slice], first: str, last: str) -> slice:
+    """The slice from block ``first`` to block ``last`` of a robot's input blocks (checked to
+    hold exactly the blocks between them, in the layout's order)."""
+    names = list(blocks)
+    inner = names[names.index(first) : names.index(last) + 1]
+    for a, b in zip(inner, inner[1:], strict=False):
+        assert blocks[a].stop == blocks[b].start, (a, b)
+    return slice(blocks[first].start, blocks[last].stop)
+
+
 class CompiledCapability:
     """The team's per-axis capability F_kmax (:meth:`RobotStack.capability` of every robot) as
     one compiled call through a buffer bound to :attr:`u` (per robot q, q̇, q̈_d) and :attr:`y`
@@ -150,6 +160,15 @@ class CompiledMotion:
                     u[blk[name]] = getattr(m.adm, name)
                     setattr(m.adm, name, u[blk[name]])
         self._pairs = list(zip(lay.state_in, lay.state_out, strict=True))
+        # per robot: (q, q̇ or τ_applied), (F ... grasp point), q̇_N* slices of the input vector
+        self._head: list[slice] = []
+        self._tail: list[slice] = []
+        self._null: list[slice | None] = []
+        for m, blk in zip(members, lay.inputs, strict=True):
+            names = ("dq", "r_g") if m.ct is not None else ("tau_applied", "v_g")
+            self._head.append(_span(blk, "q", names[0]))
+            self._tail.append(_span(blk, "F", names[1]))
+            self._null.append(blk.get("dq_null_target"))
         # (ratio, joint error, probe τ, probe q) of every robot, in team order
         self._ratio_index = np.array(
             [o[nm].start + j for o in lay.outputs for nm, j in self._RATIO_FIELDS]
@@ -159,56 +178,45 @@ class CompiledMotion:
         self._limits: Any = None
         self._on: Any = None
         self._stepped = [False] * len(members)  # robot k was stepped in this step
+        self._lim_now = np.zeros((len(members), 2))  # F_kmax of the active robots [N]
         self.capability = CompiledCapability(members, compiled) if controllers else None
 
     def _fill(self, k: int, m: Any, i: int, q: FloatArray, dq: FloatArray, tau: Any) -> None:
         """Robot k's inputs of this step after :meth:`RobotStack.control` (Python controllers)."""
-        u, blk = self.u, self.layout.inputs[k]
-        u[blk["q"]] = q
-        if m.ct is not None:
-            u[blk["dq"]] = dq
-            u[blk["p_g"]] = m._p_g
-            u[blk["r_g"]] = m._r_g
-        else:
-            u[blk["tau_applied"]] = tau
-            u[blk["v_g"]] = m._v_g
-        self._fill_control(k, m, i)
+        second = dq if m.ct is not None else tau
+        self.u[self._head[k]] = (*q.tolist(), *second.tolist())
+        out = m._out
+        self._fill_control(k, m, i, out.F_applied.tolist(), out.xdot_ref.tolist())
 
-    def _fill_control(self, k: int, m: Any, i: int) -> None:
-        """Robot k's inputs that follow its controller's output ``m._out`` of step i."""
-        u, blk, out = self.u, self.layout.inputs[k], m._out
-        u[blk["F"]] = out.F_applied
+    def _fill_control(self, k: int, m: Any, i: int, F: Any, xdot_ref: Any) -> None:
+        """Robot k's inputs that follow its controller's output of step i (F_applied (2) [N],
+        the reference ẋ_o* (3), as floats) and the grasp point (one slice: the layout's
+        blocks F, p_g, ẋ_o*, r_g of an arm, F, F_meas, v_g of the admittance robot)."""
+        u = self.u
         if m.ct is not None:
             cfg = m.cfg
             if cfg.manipulability_gain > 0 and i % cfg.manipulability_every == 0:
                 # the tracking law's null-space term does not depend on the task velocity
-                u[blk["dq_null_target"]] = m._null_velocity(np.zeros(3))
-            u[blk["xdot_ref"]] = out.xdot_ref
+                u[self._null[k]] = m._null_velocity(np.zeros(3))
+            u[self._tail[k]] = (*F, *m._p_g, *xdot_ref, *m._r_g)
         else:
-            u[blk["F_meas"]] = m.F_meas
+            u[self._tail[k]] = (*F, *m.F_meas.tolist(), *m._v_g)
 
     def _sense(self, active: list[Any], i: int, obj: Any) -> None:
         """:meth:`RobotStack.sense` of the active robots with compiled controllers: joints read
-        into the input vector, the grasp point kept (for :meth:`couple`) and written, and the
-        capability of every robot in one compiled call every ``capability_every`` steps."""
+        into the input vector, the grasp point kept (for :meth:`couple` and
+        :meth:`_fill_control`), and the capability of every robot in one compiled call every
+        ``capability_every`` steps."""
         u, cap = self.u, self.capability
         assert cap is not None
         update = i % cap.every == 0 or any(m._F_kmax is None for m in active)
         pos, rot, vel, om = obj
         for m in active:
             k = self._index[id(m)]
-            blk = self.layout.inputs[k]
             q, dq, tau = m.pb.joint_tuples()
-            u[blk["q"]] = q
+            u[self._head[k]] = q + dq if m.ct is not None else q + tau
             m._p_g, m._v_g, (rx, ry, _) = point_kinematics(pos, rot, vel, om, m._g)
             m._r_g = (rx, ry)
-            if m.ct is not None:
-                u[blk["dq"]] = dq
-                u[blk["p_g"]] = m._p_g
-                u[blk["r_g"]] = m._r_g
-            else:
-                u[blk["tau_applied"]] = tau
-                u[blk["v_g"]] = m._v_g
             if update:
                 sq, sdq, sdd = cap.slices[k]
                 cap.u[sq] = q
@@ -218,7 +226,9 @@ class CompiledMotion:
             cap.trigger()
             F = cap.limits()
             for m in active:
-                m._F_kmax = F[self._index[id(m)]]
+                k = self._index[id(m)]
+                m._F_kmax = F[k]
+                self._lim_now[k] = F[k]
 
     def step(self, active: list[Any], i: int, t: float, obj: Any, xdot_o: Any, F_ref: Any) -> None:
         """Step i at t [s] of the active robots: their controllers (compiled, given
@@ -236,8 +246,10 @@ class CompiledMotion:
         else:
             self._sense(active, i, obj)
             ctl.step(self.members, [m.active for m in self.members], i, xdot_o, F_ref)
+            rows = ctl.rows
             for k, m in zip(ks, active, strict=True):
-                self._fill_control(k, m, i)
+                row = rows[k]
+                self._fill_control(k, m, i, row[7:9], row[0:3])
         self._trigger()
         y = self.y
         ratios = y[self._ratio_index].tolist()  # (ratio, joint error, 2 probes) per robot
@@ -263,7 +275,7 @@ class CompiledMotion:
             self.ratios[id(m)] = ratio
             stepped[k] = True
         if ctl is not None:
-            self._keep_rows(i, ks, ratios)
+            self._keep_rows(i, ratios)
 
     def couple(self, i: int, obj: Any) -> None:
         """:meth:`RobotStack.couple` of every robot in one pass (step i, object state ``obj``,
@@ -281,7 +293,7 @@ class CompiledMotion:
             row[:] = cp._apply_at(m._p_g, m._v_g)
             m.F_meas = row
 
-    def _keep_rows(self, i: int, ks: list[int], ratios: list[float]) -> None:
+    def _keep_rows(self, i: int, ratios: list[float]) -> None:
         """Keep step i's log rows (the controllers' outputs, the limits, the ratios)."""
         if self._rows is None or self._rows.shape[0] <= i:
             T = self.members[0]._L_on.shape[0]
@@ -291,11 +303,9 @@ class CompiledMotion:
             self._limits = np.zeros((T, K, 2))
             self._on = np.zeros((T, K), dtype=bool)
         self._rows[i] = self.controllers.R
-        r = self._ratios[i]
-        for k in ks:
-            r[k] = ratios[4 * k : 4 * k + 4]
-            self._limits[i, k] = self.members[k]._F_kmax
-            self._on[i, k] = True
+        self._ratios[i].flat = ratios  # (off robots' rows are masked out by _on)
+        self._limits[i] = self._lim_now
+        self._on[i] = self._stepped
 
     def flush_logs(self) -> None:
         """Write the kept rows into the stacks' logs (:meth:`RobotStack.log_row`'s fields; the
