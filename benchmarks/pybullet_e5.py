@@ -15,11 +15,12 @@ Five loops on the built-in scenario, interleaved round by round (the same load f
   robots, unactuated, move under gravity): the floor of any E5 loop in PyBullet;
 * ``engine+coupling``: the same, plus every robot's spring-damper coupling read and applied
   each step (``SpringDamperCoupling.apply_at``, as the loop does);
-* ``engine+coupling+io``: the same, plus every robot's own calls into PyBullet and pinocchio
-  of a step (joint read, the Jacobians, one RNEA, the torque or position command) without the
-  control arithmetic between them: what is left when the controllers, the motion laws and the
-  logs cost nothing (the floor of a compiled control stack that still calls PyBullet and
-  pinocchio from Python).
+* ``engine+coupling+io``: the same, plus every robot's own PyBullet calls of a step in the
+  loop ``da3c demo`` runs (one ``getJointStates``, one ``setJointMotorControlArray``) without
+  the control between them (the arms held by their gravity torque at the start pose, the
+  admittance robot at its start pose): what is left when the controllers, the capability, the
+  motion laws and the logs cost nothing (the floor of any loop that reads and commands every
+  robot from Python).
 
 Real-time factor = simulated time / time of the loop (wall clock and the process's CPU time);
 the median over the rounds is reported. Timings on a shared machine are noisy: the load
@@ -35,8 +36,6 @@ import statistics
 import time
 from dataclasses import replace
 from typing import Any
-
-import numpy as np
 
 from da3c_opt.bullet.world import point_kinematics
 from da3c_opt.experiments.e5 import E5Config, run_e5
@@ -55,6 +54,8 @@ def engine_loop(cfg: E5Config, coupling: bool, io: bool = False) -> tuple[float,
     with PyBulletWorld(cfg.world) as world:
         members = [RobotStack(s, cfg, world, bus, len(cfg.robots)) for s in cfg.robots]
         couplings = [(m.coupling, m._g) for m in members] if coupling else []
+        for m in members:  # the arms' holding torque (io), computed once
+            m._hold = m.model.gravity_torque(m.q0)
         t0, c0 = time.perf_counter(), time.process_time()
         for _ in range(steps):
             obj = world.object_floats()
@@ -73,16 +74,12 @@ def engine_loop(cfg: E5Config, coupling: bool, io: bool = False) -> tuple[float,
 
 
 def _robot_io(m: Any) -> None:
-    """One robot's PyBullet and pinocchio calls of an E5 step, without the control arithmetic:
-    joint read, J at q (and J, x at q_d for an arm), one RNEA and the torque command (an arm:
-    the RNEA at zero acceleration, which holds it), or the position command (the admittance
-    robot: its start pose)."""
-    q, dq, _ = m.pb.read_state()
-    J = m._kin(m._at_q, q)[0]
+    """One robot's own PyBullet calls of an E5 step with the compiled engine, without the
+    control arithmetic: the joint read and the command (an arm: its gravity torque at the start
+    pose, ``m._hold``; the admittance robot: its start pose)."""
+    m.pb.joint_tuples()
     if m.ct is not None:
-        m._kin(m._at_d, m.q_d)
-        tau = m._rnea(m._mdl, m._data_cap, q, dq, m.ddq_d) + J.T @ np.zeros(3)
-        m.pb._apply_torques(tau)
+        m.pb._apply_torques(m._hold)
     else:
         m.pb._position_control(m.q0, m.dq_d)
 
@@ -147,7 +144,14 @@ def main(argv: list[str] | None = None) -> int:
     )
     for k in LOOPS:
         r = res[k]
-        print(f"{k:16s} wall {r['wall_rtf']:6.2f}x   CPU {r['cpu_rtf']:6.2f}x real time")
+        print(f"{k:18s} wall {r['wall_rtf']:6.2f}x   CPU {r['cpu_rtf']:6.2f}x real time")
+    fast = res["fast"]["cpu_rtf"]
+    ceilings = ", ".join(
+        f"{k} {res[k]['cpu_rtf']:.1f}x ({fast / res[k]['cpu_rtf']:.0%})"
+        for k in ("engine", "engine+coupling", "engine+coupling+io")
+    )
+    print(f"the loop (CPU) {fast:.2f}x real time against the ceilings {ceilings}")
+    print(f"load at end {res['load_average_end']}")
     return 0
 
 

@@ -500,7 +500,7 @@ def section_pybullet(quick: bool) -> tuple[dict[str, Any], list[Row]]:
     limits = (
         ("world only", "engine"),
         ("world + couplings", "engine+coupling"),
-        ("world + couplings + robots' PyBullet/pinocchio calls", "engine+coupling+io"),
+        ("world + couplings + robots' joint reads and commands", "engine+coupling+io"),
     )
     load = f"median of {rounds}; load {res['load_average_start'][0]:.2f}"
     rows: list[Row] = []

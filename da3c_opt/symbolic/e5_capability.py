@@ -48,14 +48,11 @@ class RobotCapability:
 
 def _robot_capability(rc: RobotCapability, q: Any, dq: Any, ddq: Any) -> list[Any]:
     """[F_kmax,x, F_kmax,y] of one robot (module docstring)."""
-    from da3c_opt.robots import load
-    from da3c_opt.symbolic.dynamics import bias_function
-    from da3c_opt.symbolic.kinematics import build_chain
+    from da3c_opt.symbolic.e5_step import robot_symbols
 
-    model = load(rc.robot)
-    chain = build_chain(model.urdf_text, model.ee_frame)
+    chain, bias = robot_symbols(rc.robot)
     J = ca.Function("jacobian_xyz", [chain.q], [chain.jacobian[:3, :]])(q)
-    b = bias_function(model)(q, dq, ddq)
+    b = bias(q, dq, ddq)
     c, s = rc.yaw_c, rc.yaw_s
     t: Any = ca.inf
     infeasible: Any = ca.SX(0.0)

@@ -232,6 +232,20 @@ def _admittance(rm: RobotMotion, u: dict[str, Any], chain: Any) -> list[Any]:
 
 
 @cache
+def robot_symbols(robot: str) -> tuple[Any, Any]:
+    """(symbolic chain, bias function ``(q, q̇, q̈) -> H q̈ + C q̇ + G``) of built-in robot
+    ``robot`` (:func:`~da3c_opt.symbolic.kinematics.build_chain`,
+    :func:`~da3c_opt.symbolic.dynamics.bias_function`), built once per process (the symbolic
+    RNEA takes about 0.3 s) and shared by the motion and capability functions."""
+    from da3c_opt.robots import load
+    from da3c_opt.symbolic.dynamics import bias_function
+    from da3c_opt.symbolic.kinematics import build_chain
+
+    model = load(robot)
+    return build_chain(model.urdf_text, model.ee_frame), bias_function(model)
+
+
+@cache
 def motion_function(team: tuple[RobotMotion, ...]) -> tuple[Any, MotionLayout]:
     """(CasADi function ``u (n_in) -> y (n_out)``, its :class:`MotionLayout`) of the team's
     motion laws (module docstring), interpreted; :func:`compiled_motion_function` compiles it.
@@ -239,19 +253,14 @@ def motion_function(team: tuple[RobotMotion, ...]) -> tuple[Any, MotionLayout]:
     Raises:
         InvalidInputError: an unknown control mode.
     """
-    from da3c_opt.robots import load
-    from da3c_opt.symbolic.dynamics import bias_function
-    from da3c_opt.symbolic.kinematics import build_chain
-
     lay = layout(team)
     u = ca.SX.sym("u", lay.n_in)
     outs: list[Any] = []
     for k, rm in enumerate(team):
-        model = load(rm.robot)
-        chain = build_chain(model.urdf_text, model.ee_frame)
+        chain, bias = robot_symbols(rm.robot)
         blocks = {nm: u[sl] for nm, sl in lay.inputs[k].items()}
         if rm.control == "torque":
-            outs += _arm(rm, blocks, chain, bias_function(model))
+            outs += _arm(rm, blocks, chain, bias)
         elif rm.control == "admittance":
             outs += _admittance(rm, blocks, chain)
         else:
@@ -284,4 +293,5 @@ __all__ = [
     "compiled_motion_function",
     "layout",
     "motion_function",
+    "robot_symbols",
 ]
