@@ -59,7 +59,7 @@ class CompiledControllers:
         from da3c_opt.control.bus import DeficiencyMessage
         from da3c_opt.symbolic.team_step import ROBOT_OUT, TeamStepLayout, build_step
         from da3c_opt.team.generated import _robot_params
-        from da3c_opt.team.generated_adaptation import adaptation_layout, law_state
+        from da3c_opt.team.generated_adaptation import adaptation_layout, law_state, step_inputs
         from da3c_opt.team.generated_bus import LinkInputs
 
         ctls = [m.ctl for m in members]
@@ -117,6 +117,8 @@ class CompiledControllers:
         self._on: list[bool | None] = [None] * K  # the on flags written into p
         self.Rc = np.zeros_like(self.R)  # this step's outputs, copied (the stacks' ``_out``)
         self.rows: list[list[float]] = []  # :attr:`Rc` as floats
+        self._U = self.u.reshape(1, -1)  # the per-step inputs as the engine's (1, n) block
+        self._step_inputs = step_inputs
         self._outs = [_Output(self.Rc[k]) for k in range(K)]
         z2, z3 = np.zeros(2), np.zeros(3)
         self._size = [len(DeficiencyMessage(nm, 0.0, z2, z3).encode()) for nm in self.names]
@@ -135,8 +137,6 @@ class CompiledControllers:
         """Step i of every robot's controller (``on``: robot k active); each active stack's
         ``_out`` is set to its output (the reference at t_i, F, F_applied, ΔF: views of
         :attr:`Rc`, rewritten every step)."""
-        from da3c_opt.team.generated_adaptation import step_inputs
-
         x, p = self.x, self.p
         for k, m in enumerate(members):
             if on[k] != self._on[k]:
@@ -145,8 +145,8 @@ class CompiledControllers:
             if on[k] and self._limits[k] is not m._F_kmax:
                 self._set_limits(k, m._F_kmax)
         x[3:6] = xdot_o
-        U = self.u.reshape(1, -1)
-        step_inputs(self.layout.adaptation, U, F_ref.reshape(1, 3), i, self.dt)
+        U = self._U
+        self._step_inputs(self.layout.adaptation, U, F_ref.reshape(1, 3), i, self.dt)
         if self._links is not None:
             self._links.fill(self._flags, 1)
             U[0, 3 : 3 + self._flags.shape[1]] = self._flags[0]
