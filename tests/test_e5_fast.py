@@ -74,6 +74,22 @@ def test_fast_path_equals_validated_path(case, engine):
     assert min(np.max(np.abs(rb.F_measured)) for rb in fast.robots) > 0.1
 
 
+def test_generated_engine_follows_a_binding_capability():
+    """With the force cap raised to 1e4 N, F_kmax is set by the joints' torque limits and the
+    dynamics bias and changes at every capability update (in the other configurations it sits
+    at its 10 N cap): the generated engine's compiled team capability, recomputed every
+    ``capability_every`` steps, logs the validated path's F_kmax and forces within 1e-9."""
+    base = E5Config(duration=0.5)
+    robots = tuple(replace(s, f_max=1e4) for s in base.robots)
+    cfg = replace(base, robots=robots, manipulability_every=10, capability_every=4)
+    fast, slow = run_e5(cfg, engine="generated"), run_e5(cfg, validated=True)
+    a, b = _log_arrays(fast), _log_arrays(slow)
+    for key in a:
+        assert np.allclose(a[key], b[key], rtol=TOL, atol=TOL), key
+    for rb in fast.robots:  # the limit moves between updates and stays below the cap
+        assert np.all(rb.F_kmax < 1e4) and np.ptp(rb.F_kmax[:, 0]) > 1.0
+
+
 def test_float_rewrites_keep_numpys_answers():
     """The loop's float rewrites give NumPy's answer, NaN included: the computed-torque ratio
     max |τ_i| / τmax_i and the divergence guard's maxima (random and non-finite inputs)."""
