@@ -311,7 +311,7 @@ def test_paper_law_diverges_on_a_delayed_bus_and_projection_stays_in_its_box():
     [
         ({"adaptation": "magic"}, "adaptation"),
         ({"adaptation": 3}, "adaptation"),
-        ({"exchange": "predict"}, "exchange"),
+        ({"exchange": "oracle"}, "exchange"),
         ({"exchange": MessagePolicy}, "exchange"),
         ({"leakage": 0.1, "adaptation": "robust"}, "leakage"),
     ],

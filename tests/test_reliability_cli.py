@@ -61,7 +61,7 @@ def test_scenario_adaptation_keys_build_the_law():
             "controller.projection_bounds.K_x",
         ),
         ({"adaptation": "sigma", "sigma": -0.1}, "controller.sigma"),
-        ({"exchange": "predict"}, "controller.exchange"),
+        ({"exchange": "oracle"}, "controller.exchange"),
         ({"max_message_age": 0.0}, "controller.max_message_age"),
         ({"max_message_age": "1"}, "controller.max_message_age"),
     ],

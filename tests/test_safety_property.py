@@ -173,6 +173,8 @@ def test_campaign_summary_counts() -> None:
     errs = sorted(0.5 * sum(o.report.mean_abs_error) for o in outs if o.report is not None)
     assert summ.error_max == pytest.approx(errs[-1])
     assert summ.error_p50 == pytest.approx(errs[1])
+    assert summ.error_p90 == pytest.approx(errs[1] + 0.8 * (errs[2] - errs[1]))
+    assert summ.error_mean == pytest.approx(sum(errs) / 3)
     row = outs[0].row()
     assert row["status"] == outs[0].status and "max_force_ratio" in row
 

@@ -209,7 +209,7 @@ class AdaptiveController:
         policy: MessagePolicy = config.exchange
         self._late = LateMessages(policy, self._A, self._B) if policy.mode != "paper" else None
         self._xref = np.zeros(d) if xdot0 is None else as_vector(xdot0, "xdot0", d).copy()
-        #: ``hold`` exchange: predicted effect of the messages in flight (d,), or None
+        #: ``hold``/``predict`` exchange: predicted effect of the messages in flight (d,), or None
         self._pred: FloatArray | None = None
         self._steps = 0
         self._pending: _Pending | None = None
@@ -288,7 +288,7 @@ class AdaptiveController:
 
     @property
     def xdot_ref(self) -> FloatArray:
-        """(d,) this robot's copy of the reference state ẋ_o* (with the ``hold`` exchange:
+        """(d,) this robot's copy of the reference state ẋ_o* (with ``hold`` or ``predict``:
         the received part plus the prediction of the messages in flight)."""
         return self._xref.copy() if self._pred is None else self._xref + self._pred
 
@@ -508,7 +508,7 @@ class AdaptiveController:
         self._xref = self._xref + dt * (self._A @ self._xref + self._B @ u)
         if late is not None:
             self._xref = self._xref + late
-        if self._late is not None and self._late.policy.mode == "hold":
+        if self._late is not None and self._late.predicts:
             self._pred = self._late.prediction(t, dt)
         self._steps += 1
 

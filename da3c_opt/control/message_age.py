@@ -33,11 +33,23 @@ it had arrived on time*: its on-time effect on the state n steps later is
     dt/2 at arrival): on a zero-delay bus, lossy or not, ``hold`` is ``compensate``, which
     is the ``paper`` policy to rounding. Dropped steps are not filled: a receiver cannot
     tell a dropped message from a sender that stopped saturating for a step.
+``predict``
+    ``hold`` with a ramp: each sender's wrench is extrapolated linearly from its time-stamped
+    messages, w(s) = w + (s − t_pub) r for the steps s in (t_pub, t] still in flight. The rate
+    r (d,) [N/s] is the slope between the sender's last message and its oldest one published
+    at most ``rate_window`` seconds earlier (0 with a single message in the window), then
+    clipped per component to |r_i| a <= ``rate_clip`` |w_i|, a = t − t_pub the message's
+    age: the extrapolation moves no component by more than ``rate_clip`` times its last
+    value over the time in flight (the sender's force limits are private, so the clip is
+    relative to what it sent). The prediction's effect on the state is H(n) w + H₁(n) r with
+    H₁(n) = Σ_{i=1..n} (E + dt A*)^{n−i} (i dt) dt B* (:meth:`LateMessages.ramp`). On a
+    zero-delay bus it predicts nothing, like ``hold``.
 """
 
 from __future__ import annotations
 
 import math
+from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -47,7 +59,9 @@ from da3c_opt._validate import FloatArray
 from da3c_opt.control.bus import DeficiencyMessage
 from da3c_opt.errors import InvalidInputError
 
-EXCHANGES = ("paper", "discard", "compensate", "hold")
+EXCHANGES = ("paper", "discard", "compensate", "hold", "predict")
+#: exchanges that predict the messages in flight
+PREDICTING = ("hold", "predict")
 
 
 @dataclass(frozen=True)
@@ -61,12 +75,18 @@ class MessagePolicy:
         hold: ``hold``: how long after a sender's last arrival its wrench is predicted [s]
             (> 0).
         hold_decay: ``hold``: time constant of the prediction's decay [s] (> 0; inf: held).
+        rate_window: ``predict``: the rate is the slope over the sender's messages of this
+            last span [s] (> 0, finite).
+        rate_clip: ``predict``: bound on |rate| · age relative to |w| per component [-]
+            (> 0, may be inf: no clip).
     """
 
     mode: str = "paper"
     max_age: float = math.inf
     hold: float = 0.02
     hold_decay: float = math.inf
+    rate_window: float = 0.01
+    rate_clip: float = 1.0
 
     def __post_init__(self) -> None:
         if self.mode not in EXCHANGES:
@@ -80,6 +100,13 @@ class MessagePolicy:
             bad = isinstance(v, bool) or not isinstance(v, (int, float))
             if bad or math.isnan(v) or v <= 0 or (key == "hold" and math.isinf(v)):
                 raise InvalidInputError(f"message_{key}", "a positive time [s]", v)
+            object.__setattr__(self, key, float(v))
+        for key, finite in (("rate_window", True), ("rate_clip", False)):
+            v = getattr(self, key)
+            bad = isinstance(v, bool) or not isinstance(v, (int, float))
+            if bad or math.isnan(v) or v <= 0 or (finite and math.isinf(v)):
+                what = "a positive finite time [s]" if finite else "a positive factor (may be inf)"
+                raise InvalidInputError(f"message_{key}", what, v)
             object.__setattr__(self, key, float(v))
 
 
@@ -108,12 +135,21 @@ class LateMessages:
         self._B = np.asarray(B, dtype=float)
         self._powers: dict[tuple[int, float], FloatArray] = {}
         self._held: dict[tuple[int, float], FloatArray] = {}
+        self._ramp: dict[tuple[int, float], FloatArray] = {}
         #: ``hold``: each sender's last message (t_pub [s], w (d,), arrival t [s])
         self._last: dict[str, tuple[float, FloatArray, float]] = {}
+        #: ``predict``: each sender's messages (t_pub [s], w (d,)) of the last rate_window
+        self._history: dict[str, deque[tuple[float, FloatArray]]] = {}
+
+    @property
+    def predicts(self) -> bool:
+        """True when the policy predicts the messages in flight (``hold``, ``predict``)."""
+        return self.policy.mode in PREDICTING
 
     def reset(self) -> None:
-        """Forget the senders' last messages (``hold``)."""
+        """Forget the senders' last messages (``hold``, ``predict``)."""
         self._last.clear()
+        self._history.clear()
 
     def propagator(self, n: int, dt: float) -> FloatArray:
         """(E + dt A*)ⁿ B* (d, d), cached per (n, dt)."""
@@ -144,17 +180,60 @@ class LateMessages:
             self._held[key] = H
         return H
 
+    def ramp(self, n: int, dt: float) -> FloatArray:
+        """H₁(n) = Σ_{i=1..n} (E + dt A*)^{n−i} (i dt) dt B* (d, d) [s]: the effect on the
+        state of a wrench growing at a unit rate over the n steps after its publication;
+        cached per (n, dt)."""
+        key = (n, dt)
+        H = self._ramp.get(key)
+        if H is None:
+            step = np.eye(self._A.shape[0]) + dt * self._A
+            H = np.zeros_like(self._B)
+            for i in range(1, n + 1):
+                H = step @ H + (i * dt * dt) * self._B
+            if len(self._ramp) > 4096:
+                self._ramp.clear()
+            self._ramp[key] = H
+        return H
+
+    def rate(self, sender: str, age: float) -> FloatArray | None:
+        """``predict``: the clipped rate r (d,) [N/s] of ``sender``'s wrench for a last
+        message of age ``age`` [s] (module docstring), or None without two messages."""
+        hist = self._history.get(sender)
+        if hist is None or len(hist) < 2:
+            return None
+        (t0, w0), (t1, w1) = hist[0], hist[-1]
+        r = (w1 - w0) / (t1 - t0)
+        c = self.policy.rate_clip
+        if math.isinf(c):
+            return r
+        lim = (c / age) * np.abs(w1)
+        return np.clip(r, -lim, lim)
+
+    def _record(self, sender: str, t_pub: float, w: FloatArray) -> None:
+        """``predict``: add a message to the sender's history of the last rate_window."""
+        hist = self._history.setdefault(sender, deque())
+        if hist and t_pub <= hist[-1][0]:
+            return
+        hist.append((t_pub, w))
+        while t_pub - hist[0][0] > self.policy.rate_window + 1e-9:
+            hist.popleft()
+
     def prediction(self, t: float, dt: float) -> FloatArray | None:
-        """``hold``: the predicted effect on the state after the step at t [s] of every
-        sender's messages still in flight (module docstring), or None."""
+        """``hold`` / ``predict``: the predicted effect on the state after the step at t [s]
+        of every sender's messages still in flight (module docstring), or None."""
         out: FloatArray | None = None
-        for t_pub, w, t_arr in self._last.values():
+        ramp = self.policy.mode == "predict"
+        for sender, (t_pub, w, t_arr) in self._last.items():
             if t - t_arr > self.policy.hold + 1e-9 or t_arr - t_pub < 0.5 * dt:
                 continue
             n = int(round((t - t_pub) / dt))
             if n <= 0:
                 continue
             inc = self.held(n, dt) @ w
+            r = self.rate(sender, t - t_pub) if ramp else None
+            if r is not None:
+                inc = inc + self.ramp(n, dt) @ r
             out = inc if out is None else out + inc
         return out
 
@@ -166,7 +245,7 @@ class LateMessages:
     ) -> tuple[FloatArray | None, FloatArray | None]:
         """(Σ w entering the current step's input, state increment of late messages) from
         (t_pub [s], w (d,), sender) triples received at t [s] with period dt [s]; None where
-        empty. ``hold`` also records each sender's last message."""
+        empty. ``hold`` and ``predict`` also record each sender's last message(s)."""
         mode = self.policy.mode
         now: FloatArray | None = None
         late: FloatArray | None = None
@@ -174,16 +253,18 @@ class LateMessages:
             age = t - t_pub
             if mode != "paper" and age > self.policy.max_age + 1e-9:
                 continue
-            n = int(round(age / dt)) if mode in ("compensate", "hold") else 0
+            n = int(round(age / dt)) if mode in ("compensate", *PREDICTING) else 0
             if n <= 0:
                 now = w if now is None else now + w
             else:
                 inc = dt * (self.propagator(n, dt) @ w)
                 late = inc if late is None else late + inc
-            if mode == "hold":
+            if mode in PREDICTING:
                 prev = self._last.get(sender)
                 if prev is None or t_pub >= prev[0]:
                     self._last[sender] = (t_pub, w, t)
+                if mode == "predict":
+                    self._record(sender, t_pub, w)
         return now, late
 
 
@@ -225,4 +306,4 @@ def receive(
     return (u if now is None else u + now), inc, oldest
 
 
-__all__ = ["EXCHANGES", "LateMessages", "MessagePolicy", "as_policy", "receive"]
+__all__ = ["EXCHANGES", "PREDICTING", "LateMessages", "MessagePolicy", "as_policy", "receive"]

@@ -74,28 +74,43 @@ def teams_of_rows(rows: Iterable[Any]) -> tuple[list[Team], list[dict[str, Any]]
     return teams, failed
 
 
-def _quantiles(values: Sequence[float]) -> dict[str, float | None]:
+def error_quantiles(values: Sequence[float], detail: bool = False) -> dict[str, float | None]:
+    """{p50, p99, max} of ``values`` [m/s] (``None`` each when empty); with ``detail`` also
+    p90 and the mean. Percentiles: linear interpolation (``numpy.percentile``)."""
+    keys = ("p50", "p99", "max") + (("p90", "mean") if detail else ())
     if not values:
-        return {"p50": None, "p99": None, "max": None}
+        return dict.fromkeys(keys)
     a = np.asarray(values, dtype=float)
-    return {
+    out: dict[str, float | None] = {
         "p50": float(np.percentile(a, 50)),
         "p99": float(np.percentile(a, 99)),
         "max": float(a.max()),
     }
+    if detail:
+        out["p90"] = float(np.percentile(a, 90))
+        out["mean"] = float(a.mean())
+    return out
 
 
-def block(teams: Sequence[Team]) -> dict[str, Any]:
+def completed(team: Team) -> bool:
+    """The team neither diverged nor violated (its error enters the distribution)."""
+    return team["diverged"] == 0 and team["violating"] == 0
+
+
+def block(teams: Sequence[Team], detail: bool = False) -> dict[str, Any]:
     """Counts and the error distribution of ``teams``: ``scenarios``, ``diverged``,
-    ``violating_runs``, ``error`` {p50, p99, max} [m/s] over the teams that neither diverged
-    nor violated, and the largest force ratio."""
-    done = [t for t in teams if t["diverged"] == 0 and t["violating"] == 0]
+    ``violating_runs``, ``completed``, ``error`` {p50, p99, max} [m/s] (with ``detail`` also
+    p90 and mean, :func:`error_quantiles`) over the teams that neither diverged nor violated,
+    and the largest force ratio. The one summary of a campaign: the in-process outcomes of
+    :func:`da3c_opt.reliability.summarise_campaign` come here too."""
+    done = [t for t in teams if completed(t)]
     ratios = [t["max_force_ratio"] for t in teams if math.isfinite(t["max_force_ratio"])]
     return {
         "scenarios": len(teams),
         "diverged": sum(t["diverged"] > 0 for t in teams),
         "violating_runs": sum(t["violating"] > 0 for t in teams),
-        "error": _quantiles([t["error"] for t in done]),
+        "completed": len(done),
+        "error": error_quantiles([t["error"] for t in done], detail),
         "max_force_ratio": max(ratios) if ratios else None,
     }
 

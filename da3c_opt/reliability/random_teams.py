@@ -275,6 +275,29 @@ class ScenarioOutcome:
         out["cpu_time"] = self.cpu_time
         return out
 
+    def metrics(self, duration: float) -> dict[str, float]:
+        """The campaign's per-team values (``campaigns.TEAM_FIELDS``) of a run of ``duration``
+        [s]: ``diverged`` 1 when an error stopped it (or no report), ``violating`` 1 on a
+        violation, ``error`` (mean |e_x| + mean |e_y|)/2 [m/s] (0 when not finite), the bus
+        drawn, ``arms``, the force / torque ratios, ``messages`` and ``t_stop`` [s] (the
+        duration when it ran to the end)."""
+        rep = self.report
+        stopped = self.params.get("t_stop") is not None or rep is None
+        finite = rep is not None and rep.finite
+        error = 0.5 * (rep.mean_abs_error[0] + rep.mean_abs_error[1]) if finite and rep else 0.0
+        return {
+            "diverged": float(self.status.startswith("error") or stopped),
+            "violating": float(self.status == "violation"),
+            "error": float(error),
+            "delay": float(self.params["delay"]),
+            "drop": float(self.params["drop"]),
+            "arms": float(bool(self.params["arms"])),
+            "max_force_ratio": float(rep.max_force_ratio) if finite and rep else 0.0,
+            "max_torque_ratio": float(rep.max_torque_ratio or 0.0) if finite and rep else 0.0,
+            "messages": float(rep.messages) if rep else 0.0,
+            "t_stop": float(self.params.get("t_stop") or duration),
+        }
+
 
 def run_random_scenario(
     seed: int,
@@ -339,27 +362,33 @@ class CampaignSummary:
 
 
 def summarise_campaign(outcomes: Sequence[ScenarioOutcome]) -> CampaignSummary:
-    """:class:`CampaignSummary` of a list of outcomes."""
+    """:class:`CampaignSummary` of a list of outcomes: the counts and the error distribution
+    are :func:`da3c_opt.reliability.campaigns.block` of the outcomes' per-team values
+    (:meth:`ScenarioOutcome.metrics`), so in-process outcomes and joined result tables are
+    summarised by one implementation. ``n_error`` counts the stopped runs that are not
+    violations (a violation is counted once, in ``n_violation``)."""
+    from da3c_opt.reliability.campaigns import Team, block
+
     if not outcomes:
         raise InvalidInputError("outcomes", "at least one scenario outcome", outcomes)
+    teams = [Team(i, o.metrics(math.nan)) for i, o in enumerate(outcomes)]
+    b = block(teams, detail=True)
+    err = {k: (math.inf if v is None else v) for k, v in b["error"].items()}
     reps = [o.report for o in outcomes if o.report is not None]
-    done = [o.report for o in outcomes if o.report is not None and o.status == "ok"]
-    errs = np.array([0.5 * (r.mean_abs_error[0] + r.mean_abs_error[1]) for r in done])
-    if errs.size == 0:
-        errs = np.array([math.inf])
     torques = [r.max_torque_ratio for r in reps if r.max_torque_ratio is not None]
+    n_violation = int(b["violating_runs"])
     return CampaignSummary(
-        n_scenarios=len(outcomes),
-        n_ok=sum(o.status == "ok" for o in outcomes),
-        n_violation=sum(o.status == "violation" for o in outcomes),
-        n_error=sum(o.status.startswith("error") for o in outcomes),
+        n_scenarios=int(b["scenarios"]),
+        n_ok=int(b["completed"]),
+        n_violation=n_violation,
+        n_error=int(b["scenarios"]) - int(b["completed"]) - n_violation,
         violating_samples=sum(r.violations for r in reps),
         max_force_ratio=max((r.max_force_ratio for r in reps), default=0.0),
         max_torque_ratio=max(torques, default=0.0),
-        error_mean=float(errs.mean()),
-        error_p50=float(np.percentile(errs, 50)),
-        error_p90=float(np.percentile(errs, 90)),
-        error_p99=float(np.percentile(errs, 99)),
-        error_max=float(errs.max()),
+        error_mean=float(err["mean"]),
+        error_p50=float(err["p50"]),
+        error_p90=float(err["p90"]),
+        error_p99=float(err["p99"]),
+        error_max=float(err["max"]),
         cpu_time=float(sum(o.cpu_time for o in outcomes)),
     )

@@ -80,22 +80,7 @@ def run_safety(config: dict[str, Any], seed: int) -> dict[str, float]:
         exchange=str(config["exchange"]),
         engine=str(config["engine"]),
     )
-    rep = out.report
-    stopped = out.params.get("t_stop") is not None or rep is None
-    finite = rep is not None and rep.finite
-    error = 0.5 * (rep.mean_abs_error[0] + rep.mean_abs_error[1]) if finite and rep else 0.0
-    return {
-        "diverged": float(out.status.startswith("error") or stopped),
-        "violating": float(out.status == "violation"),
-        "error": float(error),
-        "delay": float(out.params["delay"]),
-        "drop": float(out.params["drop"]),
-        "arms": float(bool(out.params["arms"])),
-        "max_force_ratio": float(rep.max_force_ratio) if finite and rep else 0.0,
-        "max_torque_ratio": float(rep.max_torque_ratio or 0.0) if finite and rep else 0.0,
-        "messages": float(rep.messages) if rep else 0.0,
-        "t_stop": float(out.params.get("t_stop") or config["duration"]),
-    }
+    return out.metrics(float(config["duration"]))
 
 
 def run_fault_target(config: dict[str, Any], seed: int) -> dict[str, float]:

@@ -58,6 +58,8 @@ def adaptive_config(
             max_age=c.max_message_age,
             hold=c.message_hold,
             hold_decay=c.message_hold_decay,
+            rate_window=c.message_rate_window,
+            rate_clip=c.message_rate_clip,
         ),
     )
 

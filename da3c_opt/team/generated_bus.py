@@ -26,7 +26,7 @@ import numpy as np
 
 from da3c_opt._validate import FloatArray
 from da3c_opt.control.bus import TIME_TOL
-from da3c_opt.control.message_age import LateMessages
+from da3c_opt.control.message_age import PREDICTING, LateMessages
 from da3c_opt.team.scenario import BusSpec, Scenario
 
 
@@ -85,8 +85,8 @@ def bus_fields(
     if lag is None:
         return None, f"a bus delay ({b.delay} s) within rounding of a step boundary"
     c = sc.controller
-    if c.exchange == "hold":
-        return None, "the 'hold' message exchange (Python engine only)"
+    if c.exchange in PREDICTING:
+        return None, f"the {c.exchange!r} message exchange (Python engine only)"
     use, n = message_use(c.exchange, c.max_message_age, lag, sc.dt, N)
     if use is None:
         return None, "message ages at the max_message_age boundary"

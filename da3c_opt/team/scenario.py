@@ -159,6 +159,9 @@ class ControllerSpec:
     #: ``hold`` exchange: prediction window after the last arrival [s], decay time [s]
     message_hold: float = 0.02
     message_hold_decay: float = float("inf")
+    #: ``predict`` exchange: rate window [s], rate clip [-] (``control.message_age``)
+    message_rate_window: float = 0.01
+    message_rate_clip: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -316,7 +319,7 @@ def _controller(t: Any) -> ControllerSpec:
     p = "controller"
     keys = {"gamma_x", "gamma_r", "gamma_n", "gamma_phi", "gamma_f", "Q", "mu", "saturation"}
     keys |= {"rbf_centres", "rbf_width", "adaptation", "exchange", "max_message_age"}
-    keys |= {"message_hold", "message_hold_decay"}
+    keys |= {"message_hold", "message_hold_decay", "message_rate_window", "message_rate_clip"}
     keys |= {"sigma", "nu", "kappa", "leak_window", "projection_bounds"}
     t = _check_keys(t, keys, p)
     centres = None
@@ -372,6 +375,18 @@ def _adaptation(t: Mapping[str, Any]) -> dict[str, Any]:
         ok = not isinstance(v, bool) and isinstance(v, (int, float)) and v > 0
         if not ok or (key == "message_hold" and v == float("inf")):
             raise _err(f"{p}.{key}", "a positive time [s]", v)
+        hold[key] = float(v)
+    for key, default in (("message_rate_window", 0.01), ("message_rate_clip", 1.0)):
+        v = _take(t, key, p, default)
+        ok = not isinstance(v, bool) and isinstance(v, (int, float)) and v > 0
+        if not ok or (key == "message_rate_window" and v == float("inf")):
+            raise _err(
+                f"{p}.{key}",
+                "a positive finite time [s]"
+                if "window" in key
+                else "a positive factor (inf: no clip)",
+                v,
+            )
         hold[key] = float(v)
     return {
         "adaptation": name,
