@@ -12,7 +12,7 @@ import pytest
 from da3c_opt.control import DeficiencyMessage, Observation
 from da3c_opt.runtime import codec
 from da3c_opt.runtime.node import Endpoint
-from da3c_opt.runtime.roles import ControllerRole
+from da3c_opt.runtime.roles import ControllerRole, force_values
 from da3c_opt.runtime.transport import LocalHub, LocalTransport
 from da3c_opt.team.loop import TeamHooks, run
 from da3c_opt.team.scenario import load_scenario
@@ -43,6 +43,7 @@ def test_node_step_equals_the_validated_controller_step(scenario):
     peer = Endpoint(LocalTransport(hub), sc.name, "B", 1)
     probe = Endpoint(LocalTransport(hub), sc.name, "probe", 9)
     probe.listen("A", "force")
+    probe.listen("A", "deficiency")  # saturated: the force merged with the deficiency
     # the reference: a controller of the same setup, stepped with validated observations
     ref_setup = build_setup(sc, "aware", duration=dur)
     ctrl = ref_setup.controllers[0]
@@ -103,24 +104,29 @@ def test_robot_node_replays_the_in_process_run(scenario, optimise):
     hub = LocalHub()
     role = ControllerRole(sc, dur, 0, optimise=optimise)
     ep = Endpoint(LocalTransport(hub), sc.name, "A", 0)
-    for node, topic in (("plant", "state"), ("A", "joints"), ("*", "deficiency")):
+    for node, topic in (("plant", "state"), ("*", "deficiency")):
         ep.listen(node, topic)
     plant = Endpoint(LocalTransport(hub), sc.name, "plant", codec.PLANT_ID)
     peers = [Endpoint(LocalTransport(hub), sc.name, n, j) for j, n in enumerate("ABC")]
     probe = Endpoint(LocalTransport(hub), sc.name, "probe", 9)
     probe.listen("A", "force")
+    probe.listen("A", "deficiency")
     arms = sc.arms is not None
     for k in range(steps):
         t = k * sc.dt
         snap = [t, *ref.pose[k], *ref.xdot[k]]
         if arms:
-            plant.send("arm_state", [*snap, *ref.q[k, 0]], node="A")
+            plant.send("arm_states", [*snap, *ref.q[k].ravel()])  # every arm's q: A reads its own
         else:
             plant.send("state", snap)
         for j in (1, 2):
             o = hooks.outs[(k, j)]
-            if o.message is not None:
-                peers[j].send("deficiency", [t, *o.deficiency_wrench, *o.deficiency])
+            if o.message is not None:  # the peers' merged step messages, as their nodes send
+                v = force_values(t, o, ref.F_max[k, j].tolist(), 3.0)
+                if arms:
+                    v += [0.0] * (2 * codec.ARM_JOINTS)
+                kind = "force_arm_deficiency" if arms else "force_deficiency"
+                peers[j].send(kind, [*v, *o.deficiency_wrench])
         ep.inbox.poll()
         role.step(ep, k)
         probe.inbox.poll()

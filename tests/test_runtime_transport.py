@@ -51,7 +51,7 @@ def _good() -> bytes:
         (lambda b: b[:10], "short"),
         (lambda b: b"XXXX" + b[4:], "magic"),
         (lambda b: b[:4] + bytes([2]) + b[5:], "version"),
-        (lambda b: b[:5] + bytes([9]) + b[6:], "kind"),
+        (lambda b: b[:5] + bytes([12]) + b[6:], "kind"),
         (lambda b: b + b"\x00", "length"),
         (lambda b: b[:-8], "length"),
         (lambda b: b[:-8] + struct.pack("<d", float("nan")), "nan"),
@@ -60,6 +60,58 @@ def _good() -> bytes:
 def test_malformed_is_rejected_with_reason(mutate, reason):
     r = codec.decode(mutate(_good()))
     assert isinstance(r, codec.Rejected) and r.reason == reason
+
+
+@pytest.mark.parametrize("robots", [1, 3, codec.MAX_ROBOTS])
+def test_arm_states_length_tells_the_robots(robots):
+    n = codec.payload_size("arm_states", robots)
+    assert n == 7 + codec.ARM_JOINTS * robots
+    vals = np.arange(n, dtype=float)
+    data = codec.encode("arm_states", codec.PLANT_ID, 3, 4, vals)
+    assert len(data) == 20 + 8 * n
+    m = codec.decode(data)
+    assert isinstance(m, codec.Message) and m.kind == "arm_states"
+    assert m.values == tuple(vals)
+    # a length between two robot counts, or one robot too many, is not a message
+    for bad in (data[:-8], data + struct.pack("<d", 1.0)):
+        r = codec.decode(bad)
+        assert isinstance(r, codec.Rejected) and r.reason == "length"
+    with pytest.raises(InvalidInputError, match="values"):
+        codec.encode("arm_states", 0, 0, 0, [0.0] * (n + 1))
+    with pytest.raises(InvalidInputError, match="values"):
+        codec.encode("arm_states", 0, 0, 0, [0.0] * codec.payload_size("arm_states", 65))
+
+
+@pytest.mark.parametrize("kind", list(codec.MERGED))
+def test_merged_message_is_a_force_at_the_plant_and_a_deficiency_at_a_robot(kind):
+    """A saturated robot's one message: the plant reads its force (latency filed as force),
+    a robot its deficiency (filed as deficiency), with the fields of the separate kinds."""
+    force_kind, o = codec.MERGED[kind]
+    n = codec.PAYLOAD[kind]
+    vals = [0.01 * i for i in range(n)]
+    hub = LocalHub()
+    plant = Endpoint(LocalTransport(hub), "e2", "plant", codec.PLANT_ID)
+    robot = Endpoint(LocalTransport(hub), "e2", "B", 1)
+    sender = Endpoint(LocalTransport(hub), "e2", "A", 0)
+    for ep in (plant, robot):
+        ep.listen("*", "deficiency")
+    sender.send(kind, vals)
+    plant.inbox.poll()
+    robot.inbox.poll()
+    m = plant.inbox.get(force_kind, 0)
+    assert m is not None and m.values[: codec.PAYLOAD[force_kind]] == tuple(vals[:o])
+    assert plant.inbox.take_deficiency() == [] and set(plant.stats.latency) == {force_kind}
+    (d,) = robot.inbox.take_deficiency()
+    t, wrench, dF = codec.deficiency_parts(d)
+    assert (t, wrench, dF) == (vals[0], tuple(vals[o : o + 3]), tuple(vals[7:9]))
+    assert set(robot.stats.latency) == {"deficiency"}
+    assert sender.stats.by_topic == {"deficiency": [1, 20 + 8 * n]}
+
+
+def test_deficiency_parts_of_the_plain_kind():
+    m = codec.decode(codec.encode("deficiency", 2, 0, 0, [1.0, 2.0, 3.0, 4.0, 5.0, 6.0]))
+    assert isinstance(m, codec.Message)
+    assert codec.deficiency_parts(m) == (1.0, (2.0, 3.0, 4.0), (5.0, 6.0))
 
 
 @settings(max_examples=200, deadline=None)
@@ -157,6 +209,12 @@ def _free_port() -> int:
         return int(s.getsockname()[1])
 
 
+def _wait_for(pred, timeout: float) -> None:
+    end = time.monotonic() + timeout
+    while not pred() and time.monotonic() < end:
+        time.sleep(0.01)
+
+
 def test_zenoh_loopback_pub_sub():
     pytest.importorskip("zenoh")
     from da3c_opt.runtime.zenoh_transport import ZenohTransport
@@ -169,11 +227,17 @@ def test_zenoh_loopback_pub_sub():
         got: list[tuple[str, bytes]] = []
         a.subscribe("da3c/e2/*/state", lambda k, d: got.append((k, d)))
         data = codec.encode("state", codec.PLANT_ID, 0, time.time_ns(), [1.0] * 7)
+        own = codec.encode("state", 3, 0, time.time_ns(), [2.0] * 7)
         end = time.monotonic() + 30.0
         while not got and time.monotonic() < end:  # until the sessions have met
+            a.put("da3c/e2/A/state", own)  # its own publications never come back
             b.put("da3c/e2/plant/state", data)
             time.sleep(0.05)
-        assert got and got[0] == ("da3c/e2/plant/state", data)
+        a.put("da3c/e2/A/state", own)
+        b.put("da3c/e2/plant/state", data)
+        _wait_for(lambda: len(got) >= 2, 30.0)
+        assert got[0] == ("da3c/e2/plant/state", data)
+        assert all(d == data for _, d in got), "a session received its own message"
         assert stats.rejected == {}
     finally:
         a.close()

@@ -172,11 +172,10 @@ def _run_team_node(cfg: NodeConfig, transport: Any, start: Any, stop: Any = None
     team = sc.name
     ep = Endpoint(transport, team, cfg.name, own)
     if cfg.index < 0:
-        ep.listen("*", "force")
+        ep.listen("*", "force")  # unsaturated robots' forces; saturated: on deficiency
     else:
-        ep.listen("plant", "state")
-        ep.listen(cfg.name, "joints")  # teams with arms: the plant's snapshot for this robot
-        ep.listen("*", "deficiency")
+        ep.listen("plant", "state")  # the state, or with arms the snapshot of every arm
+    ep.listen("*", "deficiency")
     ep.listen("*", "heartbeat")
     if not wait_for_peers(ep, cfg.peers, cfg.start_timeout):
         raise Da3cError(
@@ -189,10 +188,12 @@ def _run_team_node(cfg: NodeConfig, transport: Any, start: Any, stop: Any = None
     t0 = time.monotonic() + (T0 - time.time())
     k0 = max(0, int(np.ceil((time.monotonic() - t0) / dt)))
     fine_timer()
-    cpu0, wall0 = time.process_time(), time.monotonic()
+    cpu0, loop0, wall0 = time.process_time(), time.thread_time(), time.monotonic()
     paced_loop(ep, t0, dt, k0, N, lambda k: role.step(ep, k), stop)
     rec = stats_record(ep, dt)
+    # the process's CPU (the transport's threads included) and the loop thread's alone [s]
     rec.update(pid=os.getpid(), k0=k0, cpu_s=time.process_time() - cpu0)
+    rec["cpu_loop_s"] = time.thread_time() - loop0
     rec["wall_s"] = time.monotonic() - wall0
     arrays: dict[str, Any] = {"record": np.array(json.dumps(rec))}
     if cfg.index < 0:

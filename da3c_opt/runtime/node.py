@@ -73,41 +73,61 @@ class NodeStats:
 class Inbox:
     """The latest message of each (kind, sender), the queued deficiency messages, and when each
     sender was last heard. The transport's callback (:meth:`receive`, any thread) only queues
-    the bytes; :meth:`poll`, on the node's thread, decodes, counts and stores them."""
+    the bytes with their arrival time; :meth:`poll`, on the node's thread, decodes, counts and
+    stores them.
+
+    A merged message (:data:`~da3c_opt.runtime.codec.MERGED`: a saturated robot's force and
+    deficiency in one publication) is stored as the latest of its force kind, and, at a robot
+    (``own_id`` not the plant), queued as a deficiency message. Its latency is filed under the
+    part the node reads: ``force`` (``force_arm``) at the plant, ``deficiency`` at a robot, so
+    the per-kind latencies keep their meaning."""
 
     def __init__(self, stats: NodeStats, own_id: int) -> None:
         self.stats, self.own_id = stats, own_id
-        self._queue: deque[tuple[int, float, bytes]] = deque()
+        self._queue: deque[tuple[int, bytes]] = deque()
         self.latest: dict[tuple[str, int], codec.Message] = {}
         self.deficiency: list[codec.Message] = []
         self.heard: dict[int, float] = {}
+        part = 0 if own_id == codec.PLANT_ID else 1
+        #: merged kind -> (kind stored as, kind its latency is filed under, queued)
+        self._merged = {
+            k: (force, (force, "deficiency")[part], part == 1)
+            for k, (force, _) in codec.MERGED.items()
+        }
 
     def receive(self, k: str, data: bytes) -> None:
-        """Transport callback: queue ``data`` with its arrival times (never raises)."""
-        self._queue.append((time.time_ns(), time.monotonic(), data))
+        """Transport callback: queue ``data`` with its arrival time (never raises)."""
+        self._queue.append((time.time_ns(), data))
 
     def poll(self) -> None:
         """Decode what arrived since the last poll: rejected bytes counted by reason, the
-        node's own messages ignored, the others stored with their latency."""
+        node's own messages ignored, the others stored with their latency; a sender is heard
+        at the time of the poll."""
         q, st, own = self._queue, self.stats, self.own_id
-        latest, heard = self.latest, self.heard
+        latest, heard, merged = self.latest, self.heard, self._merged
+        if not q:
+            return
+        mono = time.monotonic()
         while q:
-            now_ns, mono, data = q.popleft()
+            now_ns, data = q.popleft()
             m = codec.decode(data)
             if isinstance(m, codec.Rejected):
                 st.rejected[m.reason] = st.rejected.get(m.reason, 0) + 1
                 continue
             if m.sender == own:
                 continue
-            lat = st.latency.get(m.kind)
+            kind, filed, queued = m.kind, m.kind, m.kind == "deficiency"
+            if kind in merged:
+                kind, filed, queued = merged[kind]
+            lat = st.latency.get(filed)
             if lat is None:
-                lat = st.latency[m.kind] = []
+                lat = st.latency[filed] = []
             lat.append((now_ns - m.t_send_ns) * 1e-9)
             heard[m.sender] = mono
-            if m.kind == "deficiency":
+            if queued:
                 self.deficiency.append(m)
-            else:
-                latest[(m.kind, m.sender)] = m
+            if kind != "deficiency":
+                latest[(kind, m.sender)] = m
 
     def clear_latency(self) -> None:
         self.poll()

@@ -5,8 +5,9 @@ object's state (pose, ẋ_o). Split as on hardware:
 
 - the **plant** holds the joints (the arm's physics: the gripper stays on the grasp point) and
   integrates q ← q + q̇ dt under the latest joint-velocity command of each robot (zero-order
-  hold, as the forces); it publishes to each robot one snapshot of the same slot, object state
-  and that robot's q (``arm_state`` on ``da3c/<team>/<robot>/joints``: the arm's encoders);
+  hold, as the forces); it publishes one snapshot of the same slot, object state and every
+  arm's q (``arm_states`` on ``da3c/<team>/plant/state``: the arms' encoders, one publication
+  per step), of which each robot reads its own arm's;
 - each **robot** computes from its snapshot, with the code of ``da3c sim``
   (:meth:`~da3c_opt.team.arms.PlanarArmTeam.sample` of that one arm), its joint-velocity
   command (the grasp point's velocity through J⁺, plus the null-space term of
@@ -17,10 +18,17 @@ object's state (pose, ẋ_o). Split as on hardware:
 A robot the plant does not hear has its arm moved by the plant with the same law (and its
 torque logged as the bias alone), as ``da3c sim`` keeps a switched-off robot's arm on the
 object; a restarted robot reads its joints from the plant like any other step.
+
+Per-step cost. A robot's F_kmax is the closed form of the generated engine
+(:func:`da3c_opt.symbolic.arm_capability.capability_function`, evaluated by CasADi, ≈ 30 µs)
+instead of the capability functions' validating path (≈ 230 µs), equal to it to rounding
+(``tests/test_runtime_own_arm.py``); where the closed form says infeasible (the bias beyond
+τmax, an unbounded box) the Python path runs and raises its own error.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 import numpy as np
@@ -28,6 +36,7 @@ import numpy as np
 from da3c_opt._validate import FloatArray
 from da3c_opt.errors import InvalidInputError
 from da3c_opt.runtime.codec import ARM_JOINTS
+from da3c_opt.symbolic.arm_capability import capability_function
 from da3c_opt.team.setup import TeamSetup
 
 
@@ -46,6 +55,8 @@ class OwnArm:
             raise InvalidInputError("arms.models", f"arms of {ARM_JOINTS} joints", n)
         self.arms, self.j = arms, j
         self.sample: Any = setup.samples[j]
+        self._capability = capability_function(n, arms.spec.capability_aspect)
+        self._tau_max = arms.robots[j].tau_max
         self._t: float | None = None
         self._first = True
         self._fresh = True
@@ -70,8 +81,19 @@ class OwnArm:
             self.arms.q[self.j] = q
         since = None if self._t is None else max(dt, t - self._t)
         self._t = t
-        self.sample = self.arms.sample(pose, xdot, dt, only=self.j, since=since)[0]
+        s = self.arms.sample(pose, xdot, dt, only=self.j, capability=False, since=since)[0]
+        self.sample = dataclasses.replace(s, F_kmax=self.f_kmax(s.J, s.bias))
         return self.sample
+
+    def f_kmax(self, J: FloatArray, bias: FloatArray) -> FloatArray:
+        """(2,) [N] the arm's per-axis limit F_kmax at task Jacobian J (2, n) and bias (n,)
+        (Appendix A; module docstring: per-step cost)."""
+        v = np.concatenate([J.ravel(order="F"), bias, self._tau_max])
+        out = self._capability(v).full().ravel()
+        if out[2] != 1.0:  # infeasible: the validating path raises its own error
+            F: FloatArray = self.arms._capability(J, self._tau_max, bias)
+            return F
+        return out[:2]
 
     def torque(self, F_applied: FloatArray) -> FloatArray:
         """(n,) [N m] τ = bias + Jᵀ F_applied of the current sample."""
@@ -101,9 +123,9 @@ class PlantArms:
         self.tau = np.array([s.bias for s in setup.samples])
         self.t = np.zeros(len(setup.samples))  # [s] of each arm's latest q̇
 
-    def snapshot(self, j: int, t: float, pose: FloatArray, xdot: FloatArray) -> list[float]:
-        """The ``arm_state`` payload of robot j at slot time t [s]."""
-        return [t, *pose.tolist(), *xdot.tolist(), *self.arms.q[j].tolist()]
+    def snapshot(self, t: float, pose: FloatArray, xdot: FloatArray) -> list[float]:
+        """The ``arm_states`` payload at slot time t [s]: object pose, ẋ_o, every arm's q."""
+        return [t, *pose.tolist(), *xdot.tolist(), *(x for q in self.arms.q for x in q.tolist())]
 
     def command(self, j: int, values: Any) -> None:
         """Robot j's q̇ and τ from its ``force_arm`` payload."""

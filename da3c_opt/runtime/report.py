@@ -35,6 +35,8 @@ def _node(recs: list[dict[str, Any]], killed: list[int]) -> dict[str, Any]:
         "messages_sent": sum(r["messages_sent"] for r in recs),
         "bytes_sent": sum(r["bytes_sent"] for r in recs),
         "cpu_share": float(sum(r["cpu_s"] for r in recs) / wall) if wall > 0 else 0.0,
+        # process CPU time per step [µs] (the transport's threads included)
+        "cpu_us_per_step": float(sum(r["cpu_s"] for r in recs) / steps * 1e6) if steps else 0.0,
         "rejected": {
             k: sum(r["rejected"].get(k, 0) for r in recs)
             for k in sorted({k for r in recs for k in r["rejected"]})

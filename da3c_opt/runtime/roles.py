@@ -58,10 +58,11 @@ class PlantRole:
     """The true object: publishes the state of each slot, integrates under the latest forces of
     the robots that are on, logs the step in the format of ``da3c sim`` (:class:`TeamLogs`).
 
-    With arms (:mod:`da3c_opt.runtime.own_arm`) it also holds the arms' joints: it sends each
-    robot its snapshot instead of the state, integrates the joints under the robots' commands
-    and logs q and the τ the robots report. A dead robot's arm is moved without the null-space
-    optimisation (that is its controller's choice), so the plant's setup never optimises."""
+    With arms (:mod:`da3c_opt.runtime.own_arm`) it also holds the arms' joints: it sends one
+    snapshot of the object and every arm's joints instead of the state (``arm_states``),
+    integrates the joints under the robots' commands and logs q and the τ the robots report.
+    A dead robot's arm is moved without the null-space optimisation (that is its controller's
+    choice), so the plant's setup never optimises."""
 
     def __init__(self, sc: Scenario, duration: float, optimise: bool = False) -> None:
         self.setup = s = runtime_setup(sc, duration)
@@ -97,8 +98,7 @@ class PlantRole:
         if arms is None:
             ep.send("state", [t, *plant.pose.tolist(), *plant.xdot.tolist()])
             return
-        for j, name in enumerate(self.setup.names):
-            ep.send("arm_state", arms.snapshot(j, t, plant.pose, plant.xdot), node=name)
+        ep.send("arm_states", arms.snapshot(t, plant.pose, plant.xdot))
 
     def step(self, ep: Endpoint, k: int) -> None:
         s, arms = self.setup, self.arms
@@ -183,11 +183,14 @@ class ControllerRole:
         if self.arm is None:
             m = ep.inbox.get("state", codec.PLANT_ID)
         else:
-            m = ep.inbox.get("arm_state", codec.PLANT_ID)
+            m = ep.inbox.get("arm_states", codec.PLANT_ID)
         if m is None:
             return 0.0, self.setup.plant.pose, self.setup.xdot0, None
         v = m.values
-        q = None if self.arm is None else np.array(v[7:])
+        q = None
+        if self.arm is not None:
+            o = 7 + codec.ARM_JOINTS * self.j
+            q = np.array(v[o : o + codec.ARM_JOINTS])
         return v[0], np.array(v[1:4]), np.array(v[4:7]), q
 
     def _events_due(self, t: float) -> None:
@@ -202,16 +205,19 @@ class ControllerRole:
         from da3c_opt.control import DeficiencyMessage
 
         names, j = self.setup.names, self.j
-        return tuple(
-            DeficiencyMessage(
-                sender=names[m.sender],
-                t=m.values[0],
-                deficiency=np.array(m.values[4:6]),
-                wrench=np.array(m.values[1:4]),
-            )
-            for m in ep.inbox.take_deficiency()
-            if m.sender < len(names) and m.sender != j
-        )
+        out = []
+        for m in ep.inbox.take_deficiency():
+            if m.sender < len(names) and m.sender != j:
+                t, wrench, dF = codec.deficiency_parts(m)
+                out.append(
+                    DeficiencyMessage(
+                        sender=names[m.sender],
+                        t=t,
+                        deficiency=np.array(dF),
+                        wrench=np.array(wrench),
+                    )
+                )
+        return tuple(out)
 
     def step(self, ep: Endpoint, k: int) -> None:
         from da3c_opt.control import Observation
@@ -232,21 +238,32 @@ class ControllerRole:
             return
         obs = Observation._trusted(t=t, xdot_o=xo, F_ref=s.ref.F_ref[k], F_max=F_max)
         out = self.ctrl.compute(obs, dt)
-        if out.message is not None:
-            ep.send("deficiency", [t, *out.deficiency_wrench.tolist(), *out.deficiency.tolist()])
+        saturated = out.message is not None
+        wrench = out.deficiency_wrench.tolist() if saturated else None
+        values = force_values(t, out, F_max.tolist(), 3.0 if saturated else 2.0)
+        self._send_force(ep, values, out.F_applied, wrench)
         self.ctrl.advance(out, self._received(ep), dt)
-        flags = 3.0 if out.message is not None else 2.0
-        self._send_force(ep, force_values(t, out, F_max.tolist(), flags), out.F_applied)
 
-    def _send_force(self, ep: Endpoint, values: list[float], F_applied: FloatArray) -> None:
-        """The force message; with an arm, its q̇ and τ appended and the arm advanced."""
+    def _send_force(
+        self,
+        ep: Endpoint,
+        values: list[float],
+        F_applied: FloatArray,
+        wrench: list[float] | None = None,
+    ) -> None:
+        """The step's one message: the force (with an arm, its q̇ and τ appended and the arm
+        advanced); saturated (``wrench``: K_fkᵀ ΔF_k (3)), the merged kind on the deficiency
+        topic, which the plant and the other robots read."""
         arm = self.arm
-        if arm is None:
-            ep.send("force", values)
-            return
-        tau = arm.torque(F_applied)
-        ep.send("force_arm", [*values, *arm.sample.dq.tolist(), *tau.tolist()])
-        arm.advance(self.setup.dt)
+        if arm is not None:
+            tau = arm.torque(F_applied)
+            values = [*values, *arm.sample.dq.tolist(), *tau.tolist()]
+            arm.advance(self.setup.dt)
+        kind = "force" if arm is None else "force_arm"
+        if wrench is None:
+            ep.send(kind, values)
+        else:
+            ep.send(f"{kind}_deficiency", [*values, *wrench])
 
 
 def force_values(t: float, out: Any, F_max: list[float], flags: float) -> list[float]:

@@ -4,6 +4,15 @@ Defaults keep everything on the machine: the node listens on ``tcp/127.0.0.1:<po
 connects to the endpoints it is given, and multicast scouting is off (no discovery traffic
 leaves loopback). Across machines, pass each node's own ``listen`` endpoint on its interface
 and the others' as ``connect``.
+
+Per-message cost. Publications go to other sessions only and subscriptions take samples of
+other sessions only (``Locality.REMOTE``): a node never receives its own messages back (the
+inbox would drop them, after zenoh had paid for the delivery). The subscriber's callback runs
+on zenoh's receiving thread and only hands the payload's bytes on (the inbox stamps and
+queues them). Callbacks rather than zenoh's channel handlers: a channel is drained by the
+node at its next step, so the arrival time, which the latency figures need, would be lost
+(measured on loopback, a FIFO channel cost 10-25 µs less CPU per message at the receiver;
+``docs/decentralized.md``).
 """
 
 from __future__ import annotations
@@ -56,20 +65,25 @@ class ZenohTransport:
         for k, v in LOW_LATENCY.items():
             conf.insert_json5(k, v)
         self._session = zenoh.open(conf)
+        self._remote = zenoh.Locality.REMOTE
         self._pubs: dict[str, Any] = {}
         self._subs: list[Any] = []
 
     def put(self, key: str, data: bytes) -> None:
         pub = self._pubs.get(key)
         if pub is None:
-            pub = self._pubs[key] = self._session.declare_publisher(key)
+            pub = self._pubs[key] = self._session.declare_publisher(
+                key, allowed_destination=self._remote
+            )
         pub.put(data)
 
     def subscribe(self, expr: str, callback: Callback) -> None:
         def handler(sample: Any) -> None:
             callback(str(sample.key_expr), sample.payload.to_bytes())
 
-        self._subs.append(self._session.declare_subscriber(expr, handler))
+        self._subs.append(
+            self._session.declare_subscriber(expr, handler, allowed_origin=self._remote)
+        )
 
     def close(self) -> None:
         for s in self._subs:

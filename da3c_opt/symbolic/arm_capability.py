@@ -25,6 +25,7 @@ capability raises :class:`~da3c_opt.errors.InfeasibleError`) and F_kmax finite.
 
 from __future__ import annotations
 
+from functools import cache
 from typing import Any
 
 import casadi as ca
@@ -82,4 +83,16 @@ def box_limits(J: Any, tau_max: list[Any], bias: list[Any], aspect: str) -> tupl
     return [ts * w[0], ts * w[1]], ok
 
 
-__all__ = ["ASPECTS", "WEIGHT_FLOOR", "axis_reach", "box_limits"]
+@cache
+def capability_function(n: int, aspect: str) -> Any:
+    """:func:`box_limits` of an n-joint planar arm as a CasADi function (the SX virtual machine,
+    no C compiler): ``v -> (F_kmax (2) [N], feasible)``, v = (J (2, n) column-major [m/rad],
+    bias (n), τmax (n) [N m]), a 3-vector out."""
+    J = ca.SX.sym("J", 2, n)
+    bias, tau_max = ca.SX.sym("bias", n), ca.SX.sym("tau_max", n)
+    F, ok = box_limits(J, [tau_max[i] for i in range(n)], [bias[i] for i in range(n)], aspect)
+    v = ca.vertcat(ca.vec(J), bias, tau_max)
+    return ca.Function(f"da3c_arm_capability_{n}_{aspect}", [v], [ca.vertcat(*F, ok)])
+
+
+__all__ = ["ASPECTS", "WEIGHT_FLOOR", "axis_reach", "box_limits", "capability_function"]
