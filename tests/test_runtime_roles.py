@@ -91,35 +91,39 @@ class _Outputs(TeamHooks):
         self.outs[(k, j)] = out
 
 
-@pytest.mark.parametrize("scenario, optimise", [("e2", False), ("e3", False), ("e3", True)])
-def test_robot_node_replays_the_in_process_run(scenario, optimise):
-    """Robot A's node, given at each step the object state (and, with arms, its joints) of the
-    in-process run and the deficiency messages B and C sent there, sends the forces, limits
-    and torques of that run: the node runs the same controller and arm as ``da3c sim``."""
+@pytest.mark.parametrize(
+    "scenario, optimise, r", [("e2", False, 0), ("e3", False, 0), ("e3", True, 0), ("e3", False, 2)]
+)
+def test_robot_node_replays_the_in_process_run(scenario, optimise, r):
+    """Robot r's node, given at each step the object state (and, with arms, every arm's joints)
+    of the in-process run and the deficiency messages the others sent there, sends the forces,
+    limits and torques of that run: the node runs the same controller and arm as ``da3c sim``
+    (and reads its own arm's joints from the plant's snapshot)."""
     sc = load_scenario(scenario)
     steps = 100
     dur = (steps - 1) * sc.dt
     hooks = _Outputs()
     ref = run(build_setup(sc, "aware", duration=dur, optimise=optimise), [hooks])
     hub = LocalHub()
-    role = ControllerRole(sc, dur, 0, optimise=optimise)
-    ep = Endpoint(LocalTransport(hub), sc.name, "A", 0)
+    name = "ABC"[r]
+    role = ControllerRole(sc, dur, r, optimise=optimise)
+    ep = Endpoint(LocalTransport(hub), sc.name, name, r)
     for node, topic in (("plant", "state"), ("*", "deficiency")):
         ep.listen(node, topic)
     plant = Endpoint(LocalTransport(hub), sc.name, "plant", codec.PLANT_ID)
     peers = [Endpoint(LocalTransport(hub), sc.name, n, j) for j, n in enumerate("ABC")]
     probe = Endpoint(LocalTransport(hub), sc.name, "probe", 9)
-    probe.listen("A", "force")
-    probe.listen("A", "deficiency")
+    probe.listen(name, "force")
+    probe.listen(name, "deficiency")
     arms = sc.arms is not None
     for k in range(steps):
         t = k * sc.dt
         snap = [t, *ref.pose[k], *ref.xdot[k]]
         if arms:
-            plant.send("arm_states", [*snap, *ref.q[k].ravel()])  # every arm's q: A reads its own
+            plant.send("arm_states", [*snap, *ref.q[k].ravel()])  # every arm's q
         else:
             plant.send("state", snap)
-        for j in (1, 2):
+        for j in {0, 1, 2} - {r}:
             o = hooks.outs[(k, j)]
             if o.message is not None:  # the peers' merged step messages, as their nodes send
                 v = force_values(t, o, ref.F_max[k, j].tolist(), 3.0)
@@ -130,15 +134,15 @@ def test_robot_node_replays_the_in_process_run(scenario, optimise):
         ep.inbox.poll()
         role.step(ep, k)
         probe.inbox.poll()
-        m = probe.inbox.get("force_arm" if arms else "force", 0)
+        m = probe.inbox.get("force_arm" if arms else "force", r)
         assert m is not None and m.values[0] == t
         v = np.array(m.values)
-        np.testing.assert_allclose(v[5:7], ref.F_applied[k, 0], rtol=0, atol=1e-12)
-        np.testing.assert_allclose(v[9:12], ref.xdot_ref[k, 0], rtol=0, atol=1e-12)
-        np.testing.assert_allclose(v[12:14], ref.F_max[k, 0], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(v[5:7], ref.F_applied[k, r], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(v[9:12], ref.xdot_ref[k, r], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(v[12:14], ref.F_max[k, r], rtol=0, atol=1e-12)
         if arms:
-            np.testing.assert_allclose(v[19:23], ref.tau[k, 0], rtol=0, atol=1e-12)
-    assert np.abs(ref.F_applied[:, 0]).max() > 0.0
+            np.testing.assert_allclose(v[19:23], ref.tau[k, r], rtol=0, atol=1e-12)
+    assert np.abs(ref.F_applied[:, r]).max() > 0.0
 
 
 def test_own_arm_holds_its_command_between_snapshots():

@@ -85,6 +85,32 @@ def test_zenoh_kill_and_rejoin():
     assert len(lat) > 0 and min(lat) > -0.01  # one clock on one machine
 
 
+def test_zenoh_e3_short_run_on_loopback():
+    """E3's arms over zenoh (one process per node, 127.0.0.1, multicast scouting off): the
+    plant applies what it logs, every logged torque is within the arm's limits and every force
+    within the limit its robot computed, each robot's force reached the plant, and no message
+    was rejected. Correctness only: on a loaded machine the nodes run late (no timing here)."""
+    pytest.importorskip("zenoh")
+    run, info = run_team(TeamSpec("e3", 1.0, transport="zenoh"))
+    sc = load_scenario("e3")
+    plant = PlanarObjectPlant(sc.object, sc.team.grasp_points, xdot0=run.xdot[0])
+    for k in range(len(run.t)):
+        np.testing.assert_allclose(plant.pose, run.pose[k], rtol=0, atol=1e-12)
+        plant.step(run.F_applied[k], run.dt)
+    assert run.q is not None and run.tau is not None and run.tau_max is not None
+    assert (np.abs(run.tau) <= run.tau_max[None] + 1e-9).all()
+    assert (np.abs(run.F_applied) <= run.F_max + 1e-12).all()
+    assert run.active.any(axis=0).all()  # each robot was on (its force reached the plant)
+    assert _grip_drift(sc, run) < 1e-2  # [m]: each gripper on its grasp point (local: 0.5 mm)
+    for name in ("plant", "A", "B", "C"):
+        (rec,) = info["records"][name]
+        assert rec["steps"] == len(run.t) and rec["rejected"] == {}
+    # the robots read the plant's one snapshot of every arm, the plant the robots' forces
+    assert set(info["records"]["plant"][0]["latency"]) <= {"force_arm", "heartbeat"}
+    for name in "ABC":
+        assert "arm_states" in info["records"][name][0]["latency"]
+
+
 def _marker_procs(marker: str) -> list[int]:
     out = []
     for d in Path("/proc").iterdir():
@@ -263,12 +289,26 @@ def test_net_drop_reaches_the_nodes():
     _replay_plant(run)
 
 
+def _grip_drift(sc, run) -> float:
+    """[m] the largest distance of a gripper (the logged q) from its grasp point on the
+    logged object."""
+    from da3c_opt.team.arms import PlanarArmTeam
+
+    arms = PlanarArmTeam(sc.arms, sc.team.grasp_points, run.pose[0], optimise=False)
+    drift = 0.0
+    for k in range(len(run.t)):
+        x, y, th = run.pose[k]
+        rot = np.array([[np.cos(th), -np.sin(th)], [np.sin(th), np.cos(th)]])
+        for j in range(len(sc.team.names)):
+            grasp = np.array([x, y]) + rot @ sc.team.grasp_points[j]
+            drift = max(drift, float(np.linalg.norm(arms.ee_world(j, run.q[k, j]) - grasp)))
+    return drift
+
+
 def test_local_e3_arms_follow_the_object():
     """E3 on the local transport: the plant applies what it logs, every arm's gripper stays on
     its grasp point of the integrated object, and every logged torque is within the arm's
     limits (the robots' forces stay inside the capability they computed)."""
-    from da3c_opt.team.arms import PlanarArmTeam
-
     run, info = run_team(TeamSpec("e3", 0.5, transport="local"))
     sc = load_scenario("e3")
     plant = PlanarObjectPlant(sc.object, sc.team.grasp_points, xdot0=run.xdot[0])
@@ -276,15 +316,8 @@ def test_local_e3_arms_follow_the_object():
         np.testing.assert_allclose(plant.pose, run.pose[k], rtol=0, atol=1e-12)
         plant.step(run.F_applied[k], run.dt)
     assert _on_from_start(run.active, run.t, 0.4)
-    arms = PlanarArmTeam(sc.arms, sc.team.grasp_points, run.pose[0], optimise=False)
-    drift = 0.0
-    for k in range(len(run.t)):
-        x, y, th = run.pose[k]
-        rot = np.array([[np.cos(th), -np.sin(th)], [np.sin(th), np.cos(th)]])
-        for j in range(3):
-            grasp = np.array([x, y]) + rot @ sc.team.grasp_points[j]
-            drift = max(drift, float(np.linalg.norm(arms.ee_world(j, run.q[k, j]) - grasp)))
-    assert drift < 2e-3  # [m] (0.5 mm measured: the joints follow a command one slot old)
+    # [m] (0.5 mm measured: the joints follow a command one slot old)
+    assert _grip_drift(sc, run) < 2e-3
     assert (np.abs(run.tau) <= run.tau_max[None] + 1e-9).all()
     assert (np.abs(run.F_applied) <= run.F_max + 1e-12).all()
     for name in ("plant", "A", "B", "C"):
