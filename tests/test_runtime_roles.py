@@ -4,6 +4,7 @@ transport."""
 
 from __future__ import annotations
 
+import time
 from typing import Any
 
 import numpy as np
@@ -167,3 +168,31 @@ def test_own_arm_holds_its_command_between_snapshots():
     q5 = q1 + 4 * dt * s1.dq
     s5 = arm.at(q5, 5 * dt, pose + 5 * dt * xdot, xdot, dt)
     np.testing.assert_allclose(s5.ddq, (s5.dq - s1.dq) / (4 * dt), rtol=1e-9, atol=1e-12)
+
+
+def test_a_faulted_controller_records_it_and_stops():
+    """An arm whose capability has no solution (InfeasibleError): the step records a fault
+    event, sends nothing and returns False; the paced loop then ends without counting it."""
+    from da3c_opt.errors import InfeasibleError
+    from da3c_opt.runtime.node import paced_loop
+
+    sc = load_scenario("e3")
+    role = ControllerRole(sc, 0.1, 1)
+    hub = LocalHub()
+    ep = Endpoint(LocalTransport(hub), sc.name, "B", 1)
+    assert role.step(ep, 0) is True and ep.stats.sent == 1
+
+    def infeasible(*args, **kwargs):
+        raise InfeasibleError("bias", "the bias already exceeds the torque limits")
+
+    role.arm.at = infeasible  # type: ignore[method-assign]
+    steps: list[int] = []
+
+    def step(k: int) -> bool:
+        steps.append(k)
+        return role.step(ep, k)
+
+    paced_loop(ep, time.monotonic(), sc.dt, 1, 20, step)
+    assert steps == [1] and ep.stats.steps == 0 and ep.stats.sent == 1
+    (ev,) = role.events
+    assert ev["kind"] == "fault" and ev["node"] == "B" and "InfeasibleError" in ev["why"]

@@ -102,9 +102,17 @@ def test_zenoh_e3_short_run_on_loopback():
     assert (np.abs(run.F_applied) <= run.F_max + 1e-12).all()
     assert run.active.any(axis=0).all()  # each robot was on (its force reached the plant)
     assert _grip_drift(sc, run) < 1e-2  # [m]: each gripper on its grasp point (local: 0.5 mm)
+    # a robot starved of CPU may fault (its arm's bias beyond τmax): it stops, the plant
+    # takes it off; every other node runs every slot
+    faulted = {e["node"] for e in info["events"] if e["kind"] == "fault"}
     for name in ("plant", "A", "B", "C"):
         (rec,) = info["records"][name]
-        assert rec["steps"] == len(run.t) and rec["rejected"] == {}
+        assert rec["rejected"] == {}
+        assert rec["steps"] == len(run.t) or name in faulted
+    for e in info["events"]:
+        if e["kind"] == "fault":
+            j = "ABC".index(e["node"])
+            assert not run.active[run.t > e["t"] + 0.2, j].any()  # off 0.1 s after its last
     # the robots read the plant's one snapshot of every arm, the plant the robots' forces
     assert set(info["records"]["plant"][0]["latency"]) <= {"force_arm", "heartbeat"}
     for name in "ABC":

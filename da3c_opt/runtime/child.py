@@ -195,6 +195,7 @@ def _run_team_node(cfg: NodeConfig, transport: Any, start: Any, stop: Any = None
     rec.update(pid=os.getpid(), k0=k0, cpu_s=time.process_time() - cpu0)
     rec["cpu_loop_s"] = time.thread_time() - loop0
     rec["wall_s"] = time.monotonic() - wall0
+    rec["events"] = getattr(role, "events", []) if cfg.index >= 0 else []
     arrays: dict[str, Any] = {"record": np.array(json.dumps(rec))}
     if cfg.index < 0:
         arrays["events"] = np.array(json.dumps(role.events))

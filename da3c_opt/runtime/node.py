@@ -202,12 +202,13 @@ def paced_loop(
     dt: float,
     k0: int,
     N: int,
-    step: Callable[[int], None],
+    step: Callable[[int], Any],
     stop: threading.Event | None = None,
 ) -> None:
     """Run ``step(k)`` for k = k0 .. N-1 at monotonic time t0 + k dt (module docstring: timing
     model), polling the inbox before each step and publishing a heartbeat when the node sent
-    nothing for :data:`HEARTBEAT_STEPS` steps; ``stop`` ends it early."""
+    nothing for :data:`HEARTBEAT_STEPS` steps; ``stop`` ends it early, and so does a step that
+    returns False (a faulted controller: that step is not counted, nothing more is sent)."""
     st = ep.stats
     poll = ep.inbox.poll
     periods = st.periods
@@ -224,7 +225,8 @@ def paced_loop(
             periods.append(now - last_start)
         last_start = now
         poll()
-        step(k)
+        if step(k) is False:
+            return
         if st.sent == last_sent:
             quiet += 1
             if quiet >= HEARTBEAT_STEPS:

@@ -152,6 +152,12 @@ class ControllerRole:
 
     ``rejoin``: a restarted robot; its controller is re-initialised at its first slot (initial
     gains, reference state = the latest measured object velocity), not restored.
+
+    A controller that faults is a robot that dies: when its arm's capability has no solution
+    (the bias beyond τmax, on a robot so late that its arm's motion jerks) or its gains diverge,
+    :meth:`step` records a ``fault`` event (:attr:`events`) and returns False, and the node
+    ends its loop and publishes nothing more; the plant and the other robots see it go silent
+    and take it off, as after a kill (the in-process simulator stops the run there instead).
     """
 
     def __init__(
@@ -176,6 +182,7 @@ class ControllerRole:
         self.on = np.ones(K, dtype=bool)
         self.F_max = self.setup.F_lim0[index].copy()
         self._events = self.setup.scenario.events
+        self.events: list[dict[str, Any]] = []
 
     def _state(self, ep: Endpoint) -> tuple[float, FloatArray, FloatArray, FloatArray | None]:
         """The time [s], object pose and velocity (3,) each of the latest snapshot (the
@@ -219,7 +226,20 @@ class ControllerRole:
                 )
         return tuple(out)
 
-    def step(self, ep: Endpoint, k: int) -> None:
+    def step(self, ep: Endpoint, k: int) -> bool:
+        """Slot k (class docstring); False: the controller faulted, the node stops."""
+        from da3c_opt.errors import DivergenceError, InfeasibleError, UnboundedError
+
+        try:
+            self._step(ep, k)
+        except (InfeasibleError, UnboundedError, DivergenceError) as exc:
+            why = f"{type(exc).__name__}: {' '.join(str(exc).split())}"
+            name = self.setup.names[self.j]
+            self.events.append({"t": k * self.setup.dt, "kind": "fault", "node": name, "why": why})
+            return False
+        return True
+
+    def _step(self, ep: Endpoint, k: int) -> None:
         from da3c_opt.control import Observation
 
         s, j, arm = self.setup, self.j, self.arm

@@ -348,6 +348,7 @@ def run_team(spec: TeamSpec) -> tuple[TeamRun, dict[str, Any]]:
     arrays = {f: plant[f] for f in LOGGED}
     arm_logs = {f: plant[f] for f in ("q", "tau") if f in plant}
     events.extend(json.loads(str(plant["events"])))
+    events.extend(e for recs in records.values() for r in recs for e in r.pop("events", []))
     msgs = sum(
         r.get("by_topic", {}).get("deficiency", [0, 0])[0]
         for n in names
