@@ -177,7 +177,10 @@ def _run_team_node(cfg: NodeConfig, transport: Any, start: Any, stop: Any = None
         ep.listen("plant", "state")  # the state, or with arms the snapshot of every arm
     ep.listen("*", "deficiency")
     ep.listen("*", "heartbeat")
-    if not wait_for_peers(ep, cfg.peers, cfg.start_timeout):
+    # a restarted robot waits for the plant only: running robots publish to the other robots
+    # only when saturated (and send no heartbeat), so it may not hear them for a long time
+    peers = [codec.PLANT_ID] if cfg.rejoin else cfg.peers
+    if not wait_for_peers(ep, peers, cfg.start_timeout):
         raise Da3cError(
             f"node {cfg.name}: peers not heard within {cfg.start_timeout:g} s "
             f"(endpoint unreachable?)"

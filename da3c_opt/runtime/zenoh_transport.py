@@ -10,9 +10,9 @@ other sessions only (``Locality.REMOTE``): a node never receives its own message
 inbox would drop them, after zenoh had paid for the delivery). The subscriber's callback runs
 on zenoh's receiving thread and only hands the payload's bytes on (the inbox stamps and
 queues them). Callbacks rather than zenoh's channel handlers: a channel is drained by the
-node at its next step, so the arrival time, which the latency figures need, would be lost
-(measured on loopback, a FIFO channel cost 10-25 µs less CPU per message at the receiver;
-``docs/decentralized.md``).
+node at its next step, so the arrival time, which the latency figures need, would be lost,
+and it saved little (``benchmarks/zenoh_messages.py``: 0-27 µs of CPU per step of a 500 Hz
+subscriber of 1-3 messages per step, of 105-175 µs; ``docs/decentralized.md``).
 """
 
 from __future__ import annotations
