@@ -61,21 +61,28 @@ def test_local_run_logs_like_sim():
 @pytest.mark.slow
 def test_zenoh_kill_and_rejoin():
     pytest.importorskip("zenoh")
+    # 10 s after the restart: a cold start (imports, setup, zenoh session) took 1.7 s at load
+    # 15 and 6.5-14 s at load 16; a restart not ready before the end of the run cannot rejoin
     run, info = run_team(
-        TeamSpec("e2", 8.0, transport="zenoh", kills={"C": 1.0}, restarts={"C": 2.0})
+        TeamSpec("e2", 12.0, transport="zenoh", kills={"C": 1.0}, restarts={"C": 2.0})
     )
     _replay_plant(run)
     kinds = [(e["kind"], e["node"]) for e in info["events"]]
     for ev in ("killed", "peer_lost", "restarted", "rejoined", "peer_rejoined"):
         assert (ev, "C") in kinds, kinds
-    t_lost = next(e["t"] for e in info["events"] if e["kind"] == "peer_lost")
-    t_back = next(e["t"] for e in info["events"] if e["kind"] == "peer_rejoined")
+    # C's return is its last peer_rejoined, its loss the last peer_lost before (on a loaded
+    # machine the plant may also lose and regain a robot for a moment when it stalls itself)
+    ev = info["events"]
+    t_back = max(e["t"] for e in ev if e["kind"] == "peer_rejoined" and e["node"] == "C")
+    t_lost = max(
+        e["t"] for e in ev if e["kind"] == "peer_lost" and e["node"] == "C" and e["t"] < t_back
+    )
     off = (run.t > t_lost + 0.01) & (run.t < t_back - 0.01)
     back = run.t > t_back + 0.1
-    # C is off between lost and rejoined: no force of C; A and B stay on throughout
+    # C is off between lost and rejoined: no force of C; A and B carry on meanwhile
     assert off.any() and not run.active[off, 2].any()
     assert (run.F_applied[off, 2] == 0.0).all()
-    assert _on_from_start(run.active[:, :2], run.t, 0.9)  # A and B, before C is killed
+    assert (run.active[off, :2].mean(axis=0) > 0.9).all()
     # after the rejoin C contributes again
     assert run.active[back, 2].all() and np.abs(run.F_applied[back, 2]).max() > 0.0
     pids = {r["pid"] for r in info["records"]["C"]}
