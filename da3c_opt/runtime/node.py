@@ -10,16 +10,17 @@ every dt). A node never waits for a peer: it uses the latest message it has of e
 - the plant publishes the state (pose, ẋ_o) of slot k, then integrates [t_k, t_k+1] under the
   latest force of every robot it considers on (RK4, zero-order hold) and logs the step;
 - a controller at slot k reads the latest state, computes its output
-  (:meth:`AdaptiveController.compute`), publishes its deficiency message when saturated, advances
-  with the deficiency messages received since its last step, and publishes its force.
+  (:meth:`AdaptiveController.compute`), publishes its one message of the step (its force; when
+  saturated, the force merged with its deficiency message, :data:`~da3c_opt.runtime.codec.MERGED`),
+  and advances with the deficiency messages received since its last step.
 
 Liveness. A node that published nothing for :data:`HEARTBEAT_STEPS` steps publishes a
-heartbeat (in a run the plant's state and every controller's force go out at each step, so the
-heartbeat is folded into them and is only sent while waiting for the peers); a peer with no
+heartbeat (in a run the plant's state and every controller's message go out at each step, so
+the heartbeat is folded into them and is only sent while waiting for the peers); a peer with no
 message of any kind for :data:`PEER_TIMEOUT` seconds is *off*: the plant applies no force of it
 (and logs it inactive) and the controllers drop its messages until it is heard again.
 
-Per-step cost. The transport's callback only queues the bytes with their arrival times; the
+Per-step cost. The transport's callback only queues the bytes with their arrival time; the
 node's own thread decodes them at the start of its step (:meth:`Inbox.poll`), so no lock is
 taken and the callback holds the interpreter for a few hundred nanoseconds. Messages are
 packed with a precompiled layout (:class:`~da3c_opt.runtime.codec.Encoder`).
