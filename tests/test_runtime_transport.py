@@ -82,6 +82,20 @@ def test_arm_states_length_tells_the_robots(robots):
         codec.encode("arm_states", 0, 0, 0, [0.0] * codec.payload_size("arm_states", 65))
 
 
+def test_arm_states_of_another_team_size_are_rejected():
+    hub = LocalHub()
+    robot = Endpoint(LocalTransport(hub), "e3", "A", 0)
+    robot.inbox.sizes["arm_states"] = codec.payload_size("arm_states", 3)
+    robot.listen("plant", "state")
+    plant = Endpoint(LocalTransport(hub), "e3", "plant", codec.PLANT_ID)
+    plant.send("arm_states", [0.0] * codec.payload_size("arm_states", 2))
+    plant.send("arm_states", [1.0] * codec.payload_size("arm_states", 3))
+    robot.inbox.poll()
+    m = robot.inbox.get("arm_states", codec.PLANT_ID)
+    assert m is not None and m.values[0] == 1.0 and len(m.values) == 19
+    assert robot.stats.rejected == {"length": 1}
+
+
 @pytest.mark.parametrize("kind", list(codec.MERGED))
 def test_merged_message_is_a_force_at_the_plant_and_a_deficiency_at_a_robot(kind):
     """A saturated robot's one message: the plant reads its force (latency filed as force),

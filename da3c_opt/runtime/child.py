@@ -171,6 +171,7 @@ def _run_team_node(cfg: NodeConfig, transport: Any, start: Any, stop: Any = None
         own = cfg.index
     team = sc.name
     ep = Endpoint(transport, team, cfg.name, own)
+    ep.inbox.sizes["arm_states"] = codec.payload_size("arm_states", sc.n_robots)
     if cfg.index < 0:
         ep.listen("*", "force")  # unsaturated robots' forces; saturated: on deficiency
     else:

@@ -89,6 +89,9 @@ class Inbox:
         self.latest: dict[tuple[str, int], codec.Message] = {}
         self.deficiency: list[codec.Message] = []
         self.heard: dict[int, float] = {}
+        #: payload sizes the node's team implies for variable kinds (arm_states: of its K
+        #: robots); a message of another size is rejected as ``length``
+        self.sizes: dict[str, int] = {}
         part = 0 if own_id == codec.PLANT_ID else 1
         #: merged kind -> (kind stored as, kind its latency is filed under, queued)
         self._merged = {
@@ -116,6 +119,10 @@ class Inbox:
                 st.rejected[m.reason] = st.rejected.get(m.reason, 0) + 1
                 continue
             if m.sender == own:
+                continue
+            size = self.sizes.get(m.kind)
+            if size is not None and len(m.values) != size:
+                st.rejected["length"] = st.rejected.get("length", 0) + 1
                 continue
             kind, filed, queued = m.kind, m.kind, m.kind == "deficiency"
             if kind in merged:
