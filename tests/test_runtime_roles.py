@@ -4,6 +4,7 @@ transport."""
 
 from __future__ import annotations
 
+import time
 from typing import Any
 
 import numpy as np
@@ -12,7 +13,7 @@ import pytest
 from da3c_opt.control import DeficiencyMessage, Observation
 from da3c_opt.runtime import codec
 from da3c_opt.runtime.node import Endpoint
-from da3c_opt.runtime.roles import ControllerRole
+from da3c_opt.runtime.roles import ControllerRole, force_values
 from da3c_opt.runtime.transport import LocalHub, LocalTransport
 from da3c_opt.team.loop import TeamHooks, run
 from da3c_opt.team.scenario import load_scenario
@@ -43,6 +44,7 @@ def test_node_step_equals_the_validated_controller_step(scenario):
     peer = Endpoint(LocalTransport(hub), sc.name, "B", 1)
     probe = Endpoint(LocalTransport(hub), sc.name, "probe", 9)
     probe.listen("A", "force")
+    probe.listen("A", "deficiency")  # saturated: the force merged with the deficiency
     # the reference: a controller of the same setup, stepped with validated observations
     ref_setup = build_setup(sc, "aware", duration=dur)
     ctrl = ref_setup.controllers[0]
@@ -90,49 +92,58 @@ class _Outputs(TeamHooks):
         self.outs[(k, j)] = out
 
 
-@pytest.mark.parametrize("scenario, optimise", [("e2", False), ("e3", False), ("e3", True)])
-def test_robot_node_replays_the_in_process_run(scenario, optimise):
-    """Robot A's node, given at each step the object state (and, with arms, its joints) of the
-    in-process run and the deficiency messages B and C sent there, sends the forces, limits
-    and torques of that run: the node runs the same controller and arm as ``da3c sim``."""
+@pytest.mark.parametrize(
+    "scenario, optimise, r", [("e2", False, 0), ("e3", False, 0), ("e3", True, 0), ("e3", False, 2)]
+)
+def test_robot_node_replays_the_in_process_run(scenario, optimise, r):
+    """Robot r's node, given at each step the object state (and, with arms, every arm's joints)
+    of the in-process run and the deficiency messages the others sent there, sends the forces,
+    limits and torques of that run: the node runs the same controller and arm as ``da3c sim``
+    (and reads its own arm's joints from the plant's snapshot)."""
     sc = load_scenario(scenario)
     steps = 100
     dur = (steps - 1) * sc.dt
     hooks = _Outputs()
     ref = run(build_setup(sc, "aware", duration=dur, optimise=optimise), [hooks])
     hub = LocalHub()
-    role = ControllerRole(sc, dur, 0, optimise=optimise)
-    ep = Endpoint(LocalTransport(hub), sc.name, "A", 0)
-    for node, topic in (("plant", "state"), ("A", "joints"), ("*", "deficiency")):
+    name = "ABC"[r]
+    role = ControllerRole(sc, dur, r, optimise=optimise)
+    ep = Endpoint(LocalTransport(hub), sc.name, name, r)
+    for node, topic in (("plant", "state"), ("*", "deficiency")):
         ep.listen(node, topic)
     plant = Endpoint(LocalTransport(hub), sc.name, "plant", codec.PLANT_ID)
     peers = [Endpoint(LocalTransport(hub), sc.name, n, j) for j, n in enumerate("ABC")]
     probe = Endpoint(LocalTransport(hub), sc.name, "probe", 9)
-    probe.listen("A", "force")
+    probe.listen(name, "force")
+    probe.listen(name, "deficiency")
     arms = sc.arms is not None
     for k in range(steps):
         t = k * sc.dt
         snap = [t, *ref.pose[k], *ref.xdot[k]]
         if arms:
-            plant.send("arm_state", [*snap, *ref.q[k, 0]], node="A")
+            plant.send("arm_states", [*snap, *ref.q[k].ravel()])  # every arm's q
         else:
             plant.send("state", snap)
-        for j in (1, 2):
+        for j in {0, 1, 2} - {r}:
             o = hooks.outs[(k, j)]
-            if o.message is not None:
-                peers[j].send("deficiency", [t, *o.deficiency_wrench, *o.deficiency])
+            if o.message is not None:  # the peers' merged step messages, as their nodes send
+                v = force_values(t, o, ref.F_max[k, j].tolist(), 3.0)
+                if arms:
+                    v += [0.0] * (2 * codec.ARM_JOINTS)
+                kind = "force_arm_deficiency" if arms else "force_deficiency"
+                peers[j].send(kind, [*v, *o.deficiency_wrench])
         ep.inbox.poll()
         role.step(ep, k)
         probe.inbox.poll()
-        m = probe.inbox.get("force_arm" if arms else "force", 0)
+        m = probe.inbox.get("force_arm" if arms else "force", r)
         assert m is not None and m.values[0] == t
         v = np.array(m.values)
-        np.testing.assert_allclose(v[5:7], ref.F_applied[k, 0], rtol=0, atol=1e-12)
-        np.testing.assert_allclose(v[9:12], ref.xdot_ref[k, 0], rtol=0, atol=1e-12)
-        np.testing.assert_allclose(v[12:14], ref.F_max[k, 0], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(v[5:7], ref.F_applied[k, r], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(v[9:12], ref.xdot_ref[k, r], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(v[12:14], ref.F_max[k, r], rtol=0, atol=1e-12)
         if arms:
-            np.testing.assert_allclose(v[19:23], ref.tau[k, 0], rtol=0, atol=1e-12)
-    assert np.abs(ref.F_applied[:, 0]).max() > 0.0
+            np.testing.assert_allclose(v[19:23], ref.tau[k, r], rtol=0, atol=1e-12)
+    assert np.abs(ref.F_applied[:, r]).max() > 0.0
 
 
 def test_own_arm_holds_its_command_between_snapshots():
@@ -157,3 +168,31 @@ def test_own_arm_holds_its_command_between_snapshots():
     q5 = q1 + 4 * dt * s1.dq
     s5 = arm.at(q5, 5 * dt, pose + 5 * dt * xdot, xdot, dt)
     np.testing.assert_allclose(s5.ddq, (s5.dq - s1.dq) / (4 * dt), rtol=1e-9, atol=1e-12)
+
+
+def test_a_faulted_controller_records_it_and_stops():
+    """An arm whose capability has no solution (InfeasibleError): the step records a fault
+    event, sends nothing and returns False; the paced loop then ends without counting it."""
+    from da3c_opt.errors import InfeasibleError
+    from da3c_opt.runtime.node import paced_loop
+
+    sc = load_scenario("e3")
+    role = ControllerRole(sc, 0.1, 1)
+    hub = LocalHub()
+    ep = Endpoint(LocalTransport(hub), sc.name, "B", 1)
+    assert role.step(ep, 0) is True and ep.stats.sent == 1
+
+    def infeasible(*args, **kwargs):
+        raise InfeasibleError("bias", "the bias already exceeds the torque limits")
+
+    role.arm.at = infeasible  # type: ignore[method-assign]
+    steps: list[int] = []
+
+    def step(k: int) -> bool:
+        steps.append(k)
+        return role.step(ep, k)
+
+    paced_loop(ep, time.monotonic(), sc.dt, 1, 20, step)
+    assert steps == [1] and ep.stats.steps == 0 and ep.stats.sent == 1
+    (ev,) = role.events
+    assert ev["kind"] == "fault" and ev["node"] == "B" and "InfeasibleError" in ev["why"]

@@ -61,21 +61,28 @@ def test_local_run_logs_like_sim():
 @pytest.mark.slow
 def test_zenoh_kill_and_rejoin():
     pytest.importorskip("zenoh")
+    # 10 s after the restart: a cold start (imports, setup, zenoh session) took 1.7 s at load
+    # 15 and 6.5-14 s at load 16; a restart not ready before the end of the run cannot rejoin
     run, info = run_team(
-        TeamSpec("e2", 8.0, transport="zenoh", kills={"C": 1.0}, restarts={"C": 2.0})
+        TeamSpec("e2", 12.0, transport="zenoh", kills={"C": 1.0}, restarts={"C": 2.0})
     )
     _replay_plant(run)
     kinds = [(e["kind"], e["node"]) for e in info["events"]]
     for ev in ("killed", "peer_lost", "restarted", "rejoined", "peer_rejoined"):
         assert (ev, "C") in kinds, kinds
-    t_lost = next(e["t"] for e in info["events"] if e["kind"] == "peer_lost")
-    t_back = next(e["t"] for e in info["events"] if e["kind"] == "peer_rejoined")
+    # C's return is its last peer_rejoined, its loss the last peer_lost before (on a loaded
+    # machine the plant may also lose and regain a robot for a moment when it stalls itself)
+    ev = info["events"]
+    t_back = max(e["t"] for e in ev if e["kind"] == "peer_rejoined" and e["node"] == "C")
+    t_lost = max(
+        e["t"] for e in ev if e["kind"] == "peer_lost" and e["node"] == "C" and e["t"] < t_back
+    )
     off = (run.t > t_lost + 0.01) & (run.t < t_back - 0.01)
     back = run.t > t_back + 0.1
-    # C is off between lost and rejoined: no force of C; A and B stay on throughout
+    # C is off between lost and rejoined: no force of C; A and B carry on meanwhile
     assert off.any() and not run.active[off, 2].any()
     assert (run.F_applied[off, 2] == 0.0).all()
-    assert _on_from_start(run.active[:, :2], run.t, 0.9)  # A and B, before C is killed
+    assert (run.active[off, :2].mean(axis=0) > 0.9).all()
     # after the rejoin C contributes again
     assert run.active[back, 2].all() and np.abs(run.F_applied[back, 2]).max() > 0.0
     pids = {r["pid"] for r in info["records"]["C"]}
@@ -83,6 +90,40 @@ def test_zenoh_kill_and_rejoin():
     assert killed not in pids and len(pids) == 1  # the record is the new process's
     lat = [x for r in info["records"]["plant"] for x in r["latency"]["force"]]
     assert len(lat) > 0 and min(lat) > -0.01  # one clock on one machine
+
+
+def test_zenoh_e3_short_run_on_loopback():
+    """E3's arms over zenoh (one process per node, 127.0.0.1, multicast scouting off): the
+    plant applies what it logs, every logged torque is within the arm's limits and every force
+    within the limit its robot computed, each robot's force reached the plant, and no message
+    was rejected. Correctness only: on a loaded machine the nodes run late (no timing here)."""
+    pytest.importorskip("zenoh")
+    run, info = run_team(TeamSpec("e3", 1.0, transport="zenoh"))
+    sc = load_scenario("e3")
+    plant = PlanarObjectPlant(sc.object, sc.team.grasp_points, xdot0=run.xdot[0])
+    for k in range(len(run.t)):
+        np.testing.assert_allclose(plant.pose, run.pose[k], rtol=0, atol=1e-12)
+        plant.step(run.F_applied[k], run.dt)
+    assert run.q is not None and run.tau is not None and run.tau_max is not None
+    assert (np.abs(run.tau) <= run.tau_max[None] + 1e-9).all()
+    assert (np.abs(run.F_applied) <= run.F_max + 1e-12).all()
+    assert run.active.any(axis=0).all()  # each robot was on (its force reached the plant)
+    assert _grip_drift(sc, run) < 1e-2  # [m]: each gripper on its grasp point (local: 0.5 mm)
+    # a robot starved of CPU may fault (its arm's bias beyond τmax): it stops, the plant
+    # takes it off; every other node runs every slot
+    faulted = {e["node"] for e in info["events"] if e["kind"] == "fault"}
+    for name in ("plant", "A", "B", "C"):
+        (rec,) = info["records"][name]
+        assert rec["rejected"] == {}
+        assert rec["steps"] == len(run.t) or name in faulted
+    for e in info["events"]:
+        if e["kind"] == "fault":
+            j = "ABC".index(e["node"])
+            assert not run.active[run.t > e["t"] + 0.2, j].any()  # off 0.1 s after its last
+    # the robots read the plant's one snapshot of every arm, the plant the robots' forces
+    assert set(info["records"]["plant"][0]["latency"]) <= {"force_arm", "heartbeat"}
+    for name in "ABC":
+        assert "arm_states" in info["records"][name][0]["latency"]
 
 
 def _marker_procs(marker: str) -> list[int]:
@@ -263,12 +304,26 @@ def test_net_drop_reaches_the_nodes():
     _replay_plant(run)
 
 
+def _grip_drift(sc, run) -> float:
+    """[m] the largest distance of a gripper (the logged q) from its grasp point on the
+    logged object."""
+    from da3c_opt.team.arms import PlanarArmTeam
+
+    arms = PlanarArmTeam(sc.arms, sc.team.grasp_points, run.pose[0], optimise=False)
+    drift = 0.0
+    for k in range(len(run.t)):
+        x, y, th = run.pose[k]
+        rot = np.array([[np.cos(th), -np.sin(th)], [np.sin(th), np.cos(th)]])
+        for j in range(len(sc.team.names)):
+            grasp = np.array([x, y]) + rot @ sc.team.grasp_points[j]
+            drift = max(drift, float(np.linalg.norm(arms.ee_world(j, run.q[k, j]) - grasp)))
+    return drift
+
+
 def test_local_e3_arms_follow_the_object():
     """E3 on the local transport: the plant applies what it logs, every arm's gripper stays on
     its grasp point of the integrated object, and every logged torque is within the arm's
     limits (the robots' forces stay inside the capability they computed)."""
-    from da3c_opt.team.arms import PlanarArmTeam
-
     run, info = run_team(TeamSpec("e3", 0.5, transport="local"))
     sc = load_scenario("e3")
     plant = PlanarObjectPlant(sc.object, sc.team.grasp_points, xdot0=run.xdot[0])
@@ -276,15 +331,8 @@ def test_local_e3_arms_follow_the_object():
         np.testing.assert_allclose(plant.pose, run.pose[k], rtol=0, atol=1e-12)
         plant.step(run.F_applied[k], run.dt)
     assert _on_from_start(run.active, run.t, 0.4)
-    arms = PlanarArmTeam(sc.arms, sc.team.grasp_points, run.pose[0], optimise=False)
-    drift = 0.0
-    for k in range(len(run.t)):
-        x, y, th = run.pose[k]
-        rot = np.array([[np.cos(th), -np.sin(th)], [np.sin(th), np.cos(th)]])
-        for j in range(3):
-            grasp = np.array([x, y]) + rot @ sc.team.grasp_points[j]
-            drift = max(drift, float(np.linalg.norm(arms.ee_world(j, run.q[k, j]) - grasp)))
-    assert drift < 2e-3  # [m] (0.5 mm measured: the joints follow a command one slot old)
+    # [m] (0.5 mm measured: the joints follow a command one slot old)
+    assert _grip_drift(sc, run) < 2e-3
     assert (np.abs(run.tau) <= run.tau_max[None] + 1e-9).all()
     assert (np.abs(run.F_applied) <= run.F_max + 1e-12).all()
     for name in ("plant", "A", "B", "C"):

@@ -10,16 +10,17 @@ every dt). A node never waits for a peer: it uses the latest message it has of e
 - the plant publishes the state (pose, ẋ_o) of slot k, then integrates [t_k, t_k+1] under the
   latest force of every robot it considers on (RK4, zero-order hold) and logs the step;
 - a controller at slot k reads the latest state, computes its output
-  (:meth:`AdaptiveController.compute`), publishes its deficiency message when saturated, advances
-  with the deficiency messages received since its last step, and publishes its force.
+  (:meth:`AdaptiveController.compute`), publishes its one message of the step (its force; when
+  saturated, the force merged with its deficiency message, :data:`~da3c_opt.runtime.codec.MERGED`),
+  and advances with the deficiency messages received since its last step.
 
 Liveness. A node that published nothing for :data:`HEARTBEAT_STEPS` steps publishes a
-heartbeat (in a run the plant's state and every controller's force go out at each step, so the
-heartbeat is folded into them and is only sent while waiting for the peers); a peer with no
+heartbeat (in a run the plant's state and every controller's message go out at each step, so
+the heartbeat is folded into them and is only sent while waiting for the peers); a peer with no
 message of any kind for :data:`PEER_TIMEOUT` seconds is *off*: the plant applies no force of it
 (and logs it inactive) and the controllers drop its messages until it is heard again.
 
-Per-step cost. The transport's callback only queues the bytes with their arrival times; the
+Per-step cost. The transport's callback only queues the bytes with their arrival time; the
 node's own thread decodes them at the start of its step (:meth:`Inbox.poll`), so no lock is
 taken and the callback holds the interpreter for a few hundred nanoseconds. Messages are
 packed with a precompiled layout (:class:`~da3c_opt.runtime.codec.Encoder`).
@@ -73,41 +74,68 @@ class NodeStats:
 class Inbox:
     """The latest message of each (kind, sender), the queued deficiency messages, and when each
     sender was last heard. The transport's callback (:meth:`receive`, any thread) only queues
-    the bytes; :meth:`poll`, on the node's thread, decodes, counts and stores them."""
+    the bytes with their arrival time; :meth:`poll`, on the node's thread, decodes, counts and
+    stores them.
+
+    A merged message (:data:`~da3c_opt.runtime.codec.MERGED`: a saturated robot's force and
+    deficiency in one publication) is stored as the latest of its force kind, and, at a robot
+    (``own_id`` not the plant), queued as a deficiency message. Its latency is filed under the
+    part the node reads: ``force`` (``force_arm``) at the plant, ``deficiency`` at a robot, so
+    the per-kind latencies keep their meaning."""
 
     def __init__(self, stats: NodeStats, own_id: int) -> None:
         self.stats, self.own_id = stats, own_id
-        self._queue: deque[tuple[int, float, bytes]] = deque()
+        self._queue: deque[tuple[int, bytes]] = deque()
         self.latest: dict[tuple[str, int], codec.Message] = {}
         self.deficiency: list[codec.Message] = []
         self.heard: dict[int, float] = {}
+        #: payload sizes the node's team implies for variable kinds (arm_states: of its K
+        #: robots); a message of another size is rejected as ``length``
+        self.sizes: dict[str, int] = {}
+        part = 0 if own_id == codec.PLANT_ID else 1
+        #: merged kind -> (kind stored as, kind its latency is filed under, queued)
+        self._merged = {
+            k: (force, (force, "deficiency")[part], part == 1)
+            for k, (force, _) in codec.MERGED.items()
+        }
 
     def receive(self, k: str, data: bytes) -> None:
-        """Transport callback: queue ``data`` with its arrival times (never raises)."""
-        self._queue.append((time.time_ns(), time.monotonic(), data))
+        """Transport callback: queue ``data`` with its arrival time (never raises)."""
+        self._queue.append((time.time_ns(), data))
 
     def poll(self) -> None:
         """Decode what arrived since the last poll: rejected bytes counted by reason, the
-        node's own messages ignored, the others stored with their latency."""
+        node's own messages ignored, the others stored with their latency; a sender is heard
+        at the time of the poll."""
         q, st, own = self._queue, self.stats, self.own_id
-        latest, heard = self.latest, self.heard
+        latest, heard, merged = self.latest, self.heard, self._merged
+        if not q:
+            return
+        mono = time.monotonic()
         while q:
-            now_ns, mono, data = q.popleft()
+            now_ns, data = q.popleft()
             m = codec.decode(data)
             if isinstance(m, codec.Rejected):
                 st.rejected[m.reason] = st.rejected.get(m.reason, 0) + 1
                 continue
             if m.sender == own:
                 continue
-            lat = st.latency.get(m.kind)
+            size = self.sizes.get(m.kind)
+            if size is not None and len(m.values) != size:
+                st.rejected["length"] = st.rejected.get("length", 0) + 1
+                continue
+            kind, filed, queued = m.kind, m.kind, m.kind == "deficiency"
+            if kind in merged:
+                kind, filed, queued = merged[kind]
+            lat = st.latency.get(filed)
             if lat is None:
-                lat = st.latency[m.kind] = []
+                lat = st.latency[filed] = []
             lat.append((now_ns - m.t_send_ns) * 1e-9)
             heard[m.sender] = mono
-            if m.kind == "deficiency":
+            if queued:
                 self.deficiency.append(m)
-            else:
-                latest[(m.kind, m.sender)] = m
+            if kind != "deficiency":
+                latest[(kind, m.sender)] = m
 
     def clear_latency(self) -> None:
         self.poll()
@@ -182,12 +210,13 @@ def paced_loop(
     dt: float,
     k0: int,
     N: int,
-    step: Callable[[int], None],
+    step: Callable[[int], Any],
     stop: threading.Event | None = None,
 ) -> None:
     """Run ``step(k)`` for k = k0 .. N-1 at monotonic time t0 + k dt (module docstring: timing
     model), polling the inbox before each step and publishing a heartbeat when the node sent
-    nothing for :data:`HEARTBEAT_STEPS` steps; ``stop`` ends it early."""
+    nothing for :data:`HEARTBEAT_STEPS` steps; ``stop`` ends it early, and so does a step that
+    returns False (a faulted controller: that step is not counted, nothing more is sent)."""
     st = ep.stats
     poll = ep.inbox.poll
     periods = st.periods
@@ -204,7 +233,8 @@ def paced_loop(
             periods.append(now - last_start)
         last_start = now
         poll()
-        step(k)
+        if step(k) is False:
+            return
         if st.sent == last_sent:
             quiet += 1
             if quiet >= HEARTBEAT_STEPS:
