@@ -18,8 +18,9 @@ bit 3 the robot's node was restarted (it asks to re-grasp).
 The rest of the command is the robot's log row of that step (what ``da3c demo`` logs per
 robot), so the plant, which logs every step, holds the whole run.
 
-The ``joints`` topic is the one of E3's ``arm_state``: the plant's snapshot for the key's
-robot; the kind tells the payload.
+The ``joints`` topic carries the plant's snapshot for the key's robot alone (E3's plant sends
+one ``arm_states`` snapshot of the whole team on ``plant/state`` instead); the kind tells the
+payload.
 """
 
 from __future__ import annotations
