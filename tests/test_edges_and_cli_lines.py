@@ -79,6 +79,18 @@ def _cli(args, **kw):
     return proc.returncode, proc.stderr
 
 
+def _in_process(args, capfd):
+    """``main(args)`` in this process, stderr captured at fd level: for input errors raised
+    before any work starts, where a subprocess adds only the interpreter's start-up (the
+    file-system, signal and rlimit tests above and below keep a real process)."""
+    capfd.readouterr()
+    try:
+        rc = main(args)
+    except SystemExit as exc:  # argparse
+        rc = exc.code
+    return rc, capfd.readouterr().err
+
+
 def assert_one_line(rc, err, *words):
     assert rc != 0, err
     assert err.count("\n") == 1 and err.endswith("\n"), err
@@ -91,7 +103,8 @@ def test_output_path_that_is_a_file_or_unwritable(tmp_path):
     f = tmp_path / "afile"
     f.write_text("x")
     assert_one_line(*_cli(["polytope", str(PLANAR), "--plot", str(f / "x.png")]), "afile")
-    assert_one_line(*_cli(["sim", "e1", "--out", str(f)]), "afile")
+    # a short motion: the output directory is written after the run, whatever its length
+    assert_one_line(*_cli(["sim", "e1", "--duration", "0.1", "--out", str(f)]), "afile")
     sweep = ["sweep", "capability_planar", "--out", str(f), "--no-progress"]
     assert_one_line(*_cli(sweep), "afile")
 
@@ -122,19 +135,19 @@ def test_full_disk(tmp_path):
 def test_read_only_file_system_or_permission_denied(tmp_path):
     ro = Path("/proc/self")  # read-only for everyone, root included
     assert_one_line(*_cli(["polytope", str(PLANAR), "--plot", str(ro / "x.png")]), "x.png")
-    assert_one_line(*_cli(["sim", "e1", "--out", str(ro / "out")]), "out")
+    assert_one_line(*_cli(["sim", "e1", "--duration", "0.1", "--out", str(ro / "out")]), "out")
 
 
-def test_deep_toml_huge_integers_and_overflowing_bounds(tmp_path):
+def test_deep_toml_huge_integers_and_overflowing_bounds(tmp_path, capfd):
     deep = tmp_path / "deep.toml"
     deep.write_text("a = " + "[" * 5000 + "]" * 5000 + "\n")
     for cmd in (["sweep", str(deep)], ["capability", str(deep)]):
-        rc, err = _cli(cmd)
+        rc, err = _in_process(cmd, capfd)
         assert_one_line(rc, err)
         assert rc == 2, err  # a typed error, not an internal one
     big = tmp_path / "big.toml"
     big.write_text(f'target = "capability"\nseed = {"9" * 400}\nsamples = 1\n')
-    rc, err = _cli(["sweep", str(big), "--dry-run"])
+    rc, err = _in_process(["sweep", str(big), "--dry-run"], capfd)
     assert_one_line(rc, err, "seed", "huge integer")
     for low, high in (("-1e308", "1e308"), (f"-{'9' * 400}", "1.0")):
         ov = tmp_path / "ov.toml"
@@ -142,7 +155,7 @@ def test_deep_toml_huge_integers_and_overflowing_bounds(tmp_path):
             'target = "capability"\nsamples = 2\n[parameters.tau_scale]\n'
             f'dist = "uniform"\nlow = {low}\nhigh = {high}\n'
         )
-        rc, err = _cli(["sweep", str(ov), "--dry-run"])
+        rc, err = _in_process(["sweep", str(ov), "--dry-run"], capfd)
         assert_one_line(rc, err, "parameters.tau_scale")
         assert rc == 2
     norm = tmp_path / "norm.toml"
@@ -150,7 +163,7 @@ def test_deep_toml_huge_integers_and_overflowing_bounds(tmp_path):
         'target = "capability"\nsamples = 2\n[parameters.tau_scale]\n'
         'dist = "normal"\nmean = 1e308\nstd = 1e307\nlow = 0.5\nhigh = 1.5\n'
     )
-    assert_one_line(*_cli(["sweep", str(norm), "--dry-run"]), "parameters.tau_scale")
+    assert_one_line(*_in_process(["sweep", str(norm), "--dry-run"], capfd), "parameters.tau_scale")
 
 
 def test_deep_toml_through_the_python_api_is_a_scenario_error(tmp_path):
@@ -224,15 +237,15 @@ def test_control_characters_are_escaped(text, shown):
     assert escape_control(text) == shown
 
 
-def test_control_characters_in_user_strings_never_reach_the_terminal(tmp_path):
+def test_control_characters_in_user_strings_never_reach_the_terminal(tmp_path, capfd):
     prob = tmp_path / "p.toml"
     prob.write_text(
         PLANAR.read_text().replace('robot = "planar4_a"', 'robot = "x\\u001b]0;pwn\\u0007\\nFAKE"')
     )
-    rc, err = _cli(["capability", str(prob)])
+    rc, err = _in_process(["capability", str(prob)], capfd)
     assert_one_line(rc, err, "\\x1b]0;pwn\\x07\\nFAKE")
     assert "\x1b" not in err and "\x07" not in err
-    rc, err = _cli(["sim", "e1\nfake", "--json"])
+    rc, err = _in_process(["sim", "e1\nfake", "--json"], capfd)
     assert_one_line(rc, err, "e1\\nfake")
 
 

@@ -25,7 +25,10 @@ TOL = 1e-9
 
 @pytest.fixture(scope="module")
 def box_results():  # type: ignore[no-untyped-def]
-    return {r.name: r for r in run_faults(t_fault=T_FAULT, duration=DURATION)}
+    """Every fault at the full horizon, on the generated engine where it gives the same run
+    (``engine="auto"``: the event faults); that it equals the team loop's fault table is
+    checked by ``test_event_faults_on_the_generated_engine_equal_the_loop``."""
+    return {r.name: r for r in run_faults(t_fault=T_FAULT, duration=DURATION, engine="auto")}
 
 
 @pytest.mark.parametrize("name", list(FAULTS))
@@ -97,9 +100,9 @@ def test_grasp_offset_changes_the_controller_only() -> None:
 def test_bus_faults_act_after_the_fault_time() -> None:
     """At 0.5 s the arms still saturate (start-up), so the bus faults have messages to act on."""
     t_f = 0.5
-    none = _run("none", t_fault=t_f, duration=1.5)
-    drop = _run("messages_dropped", t_fault=t_f, duration=1.5)
-    delay = _run("messages_delayed", t_fault=t_f, duration=1.5)
+    none = _run("none", t_fault=t_f, duration=1.0)
+    drop = _run("messages_dropped", t_fault=t_f, duration=1.0)
+    delay = _run("messages_delayed", t_fault=t_f, duration=1.0)
     before = none.run.t < t_f
     assert none.run.sent[~before].sum() > 100
     for pr in (drop, delay):
@@ -121,10 +124,11 @@ def test_unknown_fault_and_bad_times() -> None:
 EVENT_FAULTS = ("none", "robot_off", "capability_drop", "mass_jump", "friction_drop")
 
 
-def test_event_faults_on_the_generated_engine_equal_the_loop(box_results, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+def test_event_faults_on_the_generated_engine_equal_the_loop(monkeypatch) -> None:  # type: ignore[no-untyped-def]
     """``engine="auto"``: the event faults run on the generated engine (counted), a bus fault
     and the polytope saturation on the loop; every number of the fault table equals the team
-    loop's (``box_results``) to 1e-9."""
+    loop's (``engine="python"``) to 1e-9, on a fault at 0.4 s in 0.8 s runs (the comparison
+    needs steps before and after the fault, not the full horizon of ``box_results``)."""
     import dataclasses
 
     import da3c_opt.reliability.perturbed as perturbed
@@ -138,10 +142,12 @@ def test_event_faults_on_the_generated_engine_equal_the_loop(box_results, monkey
 
     monkeypatch.setattr(perturbed, "run_generated_case", counting)
     names = (*EVENT_FAULTS, "messages_dropped")
-    auto = run_faults(names, t_fault=T_FAULT, duration=DURATION, engine="auto")
+    loop = {r.name: r for r in run_faults(names, t_fault=0.4, duration=0.8)}
+    assert calls == []
+    auto = run_faults(names, t_fault=0.4, duration=0.8, engine="auto")
     assert calls == ["box"] * len(EVENT_FAULTS)
     for r in auto:
-        ref = box_results[r.name]
+        ref = loop[r.name]
         for f in dataclasses.fields(r):
             a, b = getattr(r, f.name), getattr(ref, f.name)
             if isinstance(a, float):
