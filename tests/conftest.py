@@ -19,17 +19,26 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 #: test modules that take the longest (measured), started first so that the parallel workers
 #: (pytest-xdist, ``--dist loadfile``) do not end on one long module; the rest keep their order
 SLOW_FIRST = (
-    "test_sweep_ray.py",
+    "test_reliability_cli.py",
     "test_faults.py",
+    "test_control_adaptive.py",
+    "test_recorded_outputs.py",
     "test_sweep_run.py",
     "test_team_capability.py",
-    "test_sweep_hardening.py",
-    "test_edges_and_cli_lines.py",
-    "test_control_adaptive.py",
-    "test_e3.py",
-    "test_safety_property.py",
     "test_capability_backends.py",
-    "test_recorded_outputs.py",
+    "test_edges_and_cli_lines.py",
+    "test_e5_fast.py",
+    "test_safety_property.py",
+    "test_evaluation_compare.py",
+    "test_e3.py",
+    "test_sweep_ray.py",
+    "test_reliability_campaigns.py",
+    "test_generated_polytope.py",
+    "test_generated_laws.py",
+    "test_manipulability_jacobian.py",
+    "test_generated_bus.py",
+    "test_e1.py",
+    "test_sweep_hardening.py",
 )
 
 

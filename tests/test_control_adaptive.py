@@ -164,7 +164,7 @@ def lyapunov_run(integration: str, sabotage: bool = False, steps: int = 2000, dt
 
 @pytest.mark.parametrize("integration, sign", [("explicit", 1.0), ("semi_implicit", -1.0)])
 def test_lyapunov_function_non_increasing_unsaturated(integration, sign):
-    V, first, e_term, k_term = lyapunov_run(integration)
+    V, first, e_term, k_term = lyapunov_run(integration, steps=800)  # an identity per step
     dV = np.diff(V)
     second = e_term + sign * k_term
     # the adaptive laws make V̇ = −eᵀ Q e exactly: the increment is −dt eᵀQe + Euler's dt² terms

@@ -33,11 +33,13 @@ def check_geometry(F: np.ndarray, c_f: float, dim: int) -> None:
     np.testing.assert_allclose(np.sqrt(w[-1]), 1.0, atol=1e-12)
     np.testing.assert_allclose(np.sqrt(w[:-1]), c_f, atol=1e-12)
     d = F[: min(dim, 3)] / np.linalg.norm(F[: min(dim, 3)])
-    if c_f < 1.0:
-        assert abs(V[: d.size, -1] @ d) == pytest.approx(1.0, abs=1e-10)
-    # the ellipsoid's surface point along F is at distance 1 (c_eᵀ M⁻¹ c_e = 1)
     full = np.zeros(dim)
     full[: d.size] = d
+    # the axis along F has semi-axis 1: M d = d, well posed for every c_f
+    np.testing.assert_allclose(e.matrix @ full, full, atol=1e-12)
+    if c_f < 1.0 - 1e-6:  # eigh's top eigenvector is defined to ~eps / (1 - c_f²) only
+        assert abs(V[: d.size, -1] @ d) == pytest.approx(1.0, abs=1e-10)
+    # the ellipsoid's surface point along F is at distance 1 (c_eᵀ M⁻¹ c_e = 1)
     assert full @ np.linalg.solve(e.matrix, full) == pytest.approx(1.0, rel=1e-10)
 
 
