@@ -20,9 +20,12 @@ both durations:
 
 Each generated figure also gives its parts (``parts``, from :data:`da3c_opt.symbolic.step_cache.
 TIMES`): ``key_s`` (the cache key: hashing the package's files), ``graph_s`` (building the
-expression graph), ``source_s`` (generating the C), ``compile_s`` (gcc), ``load_s`` (verifying
-and loading the library); the rest of ``wall_s`` is the run. ``import_s`` is the process's
-import of the package, before the timed call (not in ``wall_s``). ``cpu_s``: the CPU time of
+expression graph and generating its C), ``compile_s`` (gcc), ``load_s`` (verifying and loading
+the library); the rest of ``wall_s`` is the run. ``import_s`` is the process's import of the
+package, before the timed call (not in ``wall_s``); ``lazy_import_s`` / ``lazy_import_cpu_s``
+the wall / CPU time, inside the timed call, of the modules imported on first use (for E3 the
+arm models and pinocchio, ~0.2 s of CPU), and ``cpu_real_time_factor_without_imports`` the CPU
+figure without them. ``cpu_s``: the CPU time of
 the process and its children (gcc) over the same call, and ``cpu_real_time_factor`` the
 simulated time per CPU second, which depends less on the other jobs of a shared machine than
 the wall-clock figure. The load average is printed before and after.
@@ -71,6 +74,19 @@ if preset:
 bus = BusSpec(delay=float(delay), drop=float(drop), seed=1)
 walls, cpus, parts = [], [], {}
 import_s = time.perf_counter() - t_start
+import builtins
+_import, _depth, lazy = builtins.__import__, [0], [0.0, 0.0]
+def timed_import(*a, **k):  # the modules the call imports on first use: their wall and CPU time
+    if _depth[0]:
+        return _import(*a, **k)
+    _depth[0], t, c = 1, time.perf_counter(), cpu()
+    try:
+        return _import(*a, **k)
+    finally:
+        _depth[0] = 0
+        lazy[0] += time.perf_counter() - t
+        lazy[1] += cpu() - c
+builtins.__import__ = timed_import
 for _ in range(1 if engine == "python" else 2):  # the second call: nothing left to build
     t0, c0 = time.perf_counter(), cpu()
     run = simulate(sc, "v", optimise=opt == "1", duration=float(dur), engine=engine,
@@ -79,9 +95,10 @@ for _ in range(1 if engine == "python" else 2):  # the second call: nothing left
     cpus.append(cpu() - c0)
     if not parts:
         parts = dict(step_cache.TIMES)
+        lazy_s, lazy_cpu_s = lazy
 print(json.dumps({"wall_s": walls[0], "hot_wall_s": walls[-1], "messages": run.messages,
-                  "cpu_s": cpus[0], "hot_cpu_s": cpus[-1],
-                  "import_s": import_s, "parts": parts}))
+                  "cpu_s": cpus[0], "hot_cpu_s": cpus[-1], "import_s": import_s,
+                  "lazy_import_s": lazy_s, "lazy_import_cpu_s": lazy_cpu_s, "parts": parts}))
 """
 
 
@@ -96,6 +113,8 @@ def _one(case: tuple[Any, ...], duration: float, engine: str, cache: str) -> dic
     r["real_time_factor"] = duration / r["wall_s"]
     r["hot_real_time_factor"] = duration / r["hot_wall_s"]
     r["cpu_real_time_factor"] = duration / r["cpu_s"]  # simulated s per CPU s (gcc's included)
+    # the same without the modules imported on first use inside the call (pinocchio for E3)
+    r["cpu_real_time_factor_without_imports"] = duration / (r["cpu_s"] - r["lazy_import_cpu_s"])
     return r
 
 
@@ -125,8 +144,8 @@ def _parts(r: dict[str, Any]) -> str:
     parts = r.get("parts") or {}
     if not parts:
         return ""
-    names = (("key_s", "key"), ("graph_s", "graph"), ("source_s", "C source"))
-    names += (("compile_s", "gcc"), ("load_s", "load"))
+    names = (("key_s", "key"), ("graph_s", "graph and C source"), ("compile_s", "gcc"))
+    names += (("load_s", "load"),)
     got = [(label, parts[k]) for k, label in names if k in parts]
     rest = r["wall_s"] - sum(v for _, v in got)
     text = ", ".join(f"{label} {v:.3f} s" for label, v in [*got, ("run", rest)])
@@ -143,7 +162,9 @@ def format_text(result: dict[str, Any]) -> str:
                 f" simulated: {r['real_time_factor']:7.1f}x real time; again in the same"
                 f" process {r['hot_wall_s']:6.2f} s: {r['hot_real_time_factor']:7.1f}x"
                 f" ({r['messages']} messages); CPU {r['cpu_s']:.2f} s:"
-                f" {r['cpu_real_time_factor']:.1f}x{_parts(r)}"
+                f" {r['cpu_real_time_factor']:.1f}x, without the {r['lazy_import_cpu_s']:.3f} s"
+                f" of imports on first use {r['cpu_real_time_factor_without_imports']:.1f}x"
+                f"{_parts(r)}"
             )
     lines.append("load average after: {:.2f} {:.2f} {:.2f}".format(*result["load_after"]))
     return "\n".join(lines)

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from test_codegen_trust import _plant  # a library whose constructor writes a marker
 
-from da3c_opt.symbolic import codegen, step_cache, team_step
+from da3c_opt.symbolic import chunk_driver, codegen, step_cache, team_step
 from da3c_opt.symbolic.team_step import TeamStepLayout
 
 pytestmark = pytest.mark.skipif(codegen.find_compiler() is None, reason="no C compiler")
@@ -67,14 +67,15 @@ def cache(built: dict[str, Any], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 
 @pytest.fixture
 def builds(monkeypatch: pytest.MonkeyPatch) -> list[int]:
+    """The chunk lengths of the graphs built (the compiled chunk's C source)."""
     calls: list[int] = []
-    real = team_step.build_chunk
+    real = chunk_driver.chunk_source
 
-    def counted(layout: TeamStepLayout, n: int) -> ca.Function:
+    def counted(layout: TeamStepLayout, n: int) -> tuple[str, str]:
         calls.append(n)
         return real(layout, n)
 
-    monkeypatch.setattr(team_step, "build_chunk", counted)
+    monkeypatch.setattr(chunk_driver, "chunk_source", counted)
     return calls
 
 

@@ -1,11 +1,12 @@
 """Warm start of the generated team engine: a compiled chunk found by its layout, unbuilt.
 
-:func:`compiled_chunk` returns the compiled chunk function (:func:`da3c_opt.symbolic.
-team_step.build_chunk`) of a :class:`~da3c_opt.symbolic.team_step.TeamStepLayout` and a chunk
-length. The plain compile cache (:mod:`da3c_opt.symbolic.codegen`) is keyed by the generated C
-source, so a new process has to build the CasADi expression graph and generate the source
-(0.1–0.6 s) only to find the library it already has. Here a second key, computed without the
-graph, names a copy of that library:
+:func:`compiled_chunk` returns the compiled chunk function (the C of :mod:`da3c_opt.symbolic.
+chunk_driver`, which computes :func:`da3c_opt.symbolic.team_step.build_chunk`) of a
+:class:`~da3c_opt.symbolic.team_step.TeamStepLayout` and a chunk length. The plain compile
+cache (:mod:`da3c_opt.symbolic.codegen`) is keyed by the generated C source, so a new process
+would have to build the CasADi expression graph and generate the source (0.1–1.2 s) only to
+find the library it already has. Here a second key, computed without the graph, names a copy
+of that library:
 
     key = SHA-256 of (the layout's fields, the chunk length, every file of the installed
     ``da3c_opt`` package, the CasADi version, the compiler and its flags)
@@ -26,8 +27,8 @@ hashed through that open file. Anything else (no entry, another key, other bytes
 manifest, a link) is a miss: the library is built and verified by the plain cache and the entry
 written again; the refused bytes are never loaded.
 
-The per-part times of the last call (:data:`TIMES`: graph build, C source, compile, load) are
-kept for the benchmarks.
+The per-part times of the last call (:data:`TIMES`: key, graph build and C source, compile,
+load) are kept for the benchmarks.
 """
 
 from __future__ import annotations
@@ -36,6 +37,7 @@ import dataclasses
 import functools
 import hashlib
 import json
+import os
 import re
 import shutil
 import time
@@ -47,7 +49,7 @@ import casadi as ca
 from da3c_opt.symbolic import codegen
 
 #: entry format version (part of the key and of every manifest)
-ENTRY_VERSION = 1
+ENTRY_VERSION = 2
 #: per-part wall times [s] of the last :func:`compiled_chunk` call and whether it was a hit
 TIMES: dict[str, Any] = {}
 _NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]{0,200}")
@@ -56,18 +58,22 @@ _PACKAGE = Path(__file__).resolve().parents[1]
 
 @functools.cache
 def package_fingerprint() -> str:
-    """SHA-256 of every file of the ``da3c_opt`` package (relative path and bytes, sorted;
-    byte-code caches excluded), once per process."""
+    """SHA-256 of every file of the ``da3c_opt`` package (relative path and bytes, sorted by
+    path; byte-code caches excluded), once per process."""
+    root = str(_PACKAGE)
+    files = []
+    for d, dirs, names in os.walk(root):
+        dirs[:] = [x for x in dirs if x != "__pycache__"]
+        for nm in names:
+            if not nm.endswith((".pyc", ".pyo")):
+                path = os.path.join(d, nm)
+                files.append((os.path.relpath(path, root).replace(os.sep, "/"), path))
     h = hashlib.sha256()
-    files = sorted(
-        p
-        for p in _PACKAGE.rglob("*")
-        if p.is_file() and "__pycache__" not in p.parts and p.suffix not in (".pyc", ".pyo")
-    )
-    for p in files:
-        rel = p.relative_to(_PACKAGE).as_posix().encode()
-        data = p.read_bytes()
-        h.update(b"%d:%s%d:" % (len(rel), rel, len(data)))
+    for rel, path in sorted(files):
+        with open(path, "rb") as f:
+            data = f.read()
+        r = rel.encode()
+        h.update(b"%d:%s%d:" % (len(r), r, len(data)))
         h.update(data)
     return h.hexdigest()
 
@@ -165,6 +171,7 @@ def compiled_chunk(layout: Any, n: int) -> Any:
     Raises:
         CodegenError: compiling or loading failed, or the cache directory is refused.
     """
+    from da3c_opt.symbolic.chunk_driver import chunk_source
     from da3c_opt.symbolic.team_step import build_chunk
 
     TIMES.clear()
@@ -178,18 +185,17 @@ def compiled_chunk(layout: Any, n: int) -> Any:
         TIMES.update(hit=True, load_s=time.perf_counter() - t1)
         return f
     t1 = time.perf_counter()
-    f = build_chunk(layout, n)
-    t2 = time.perf_counter()
-    TIMES.update(hit=False, graph_s=t2 - t1)
-    if key is None:
+    if key is None:  # no compiler: the interpreted chunk (the plain cache warns once)
+        f = build_chunk(layout, n)
+        TIMES.update(hit=False, graph_s=time.perf_counter() - t1)
         return codegen.compile_function(f)
-    source = codegen.generate_source([f], f.name())
+    source, name = chunk_source(layout, n)  # builds the inner step's graph and its C
     t3 = time.perf_counter()
-    built = codegen.compile_source(source, f.name())
+    built = codegen.compile_source(source, name)
     t4 = time.perf_counter()
-    ext = codegen.load_library(built, source, f.name())
-    TIMES.update(source_s=t3 - t2, compile_s=t4 - t3, load_s=time.perf_counter() - t4)
-    _store(key, built, f.name(), source)
+    ext = codegen.load_library(built, source, name)
+    TIMES.update(hit=False, graph_s=t3 - t1, compile_s=t4 - t3, load_s=time.perf_counter() - t4)
+    _store(key, built, name, source)
     return ext
 
 

@@ -480,27 +480,59 @@ def _sum(values: list[Any]) -> Any:
     return acc
 
 
+def chunk_name(layout: TeamStepLayout, n: int) -> str:
+    """The name of the chunk function of ``layout`` with ``n`` steps (a C identifier)."""
+    name = f"da3c_team_chunk_{layout.n_robots}_{layout.n_features}_{int(layout.aware)}_{n}"
+    if layout.n_facets:
+        name += f"_p{layout.n_facets}"
+    if bus_active(layout):
+        name += f"_bus{layout.bus_lag}{'l' if layout.bus_lossy else ''}_{layout.bus_use}"
+    if layout.arm_models:
+        name += "_arms" + ("_poly" if layout.arm_polytope else "")
+    if layout.path_feedback:
+        name += "_pf"
+    return name + layout.adaptation.tag
+
+
+def build_inner(layout: TeamStepLayout, name: str = "da3c_team_inner") -> ca.Function:
+    """``name(xs, u, p) -> (xs_next, y)``: one step of the chunk on the step function's state
+    (:attr:`TeamStepLayout.step_state`: the bus's delay line seen as the one slot delivered in
+    the step, which ``xs_next`` holds the step's fresh messages in): with the arms' null-space
+    optimisation, its refresh on steps with s mod P = 0 (a ``Switch``), then
+    :func:`build_step`."""
+    step = build_step(layout)
+    xs = ca.MX.sym("xs", layout.step_state)
+    u = ca.MX.sym("u", layout.n_input)
+    p = ca.MX.sym("p", layout.n_param)
+    xr = xs
+    if layout.arm_optimise:  # the arms' null-space term, on steps with s mod P = 0 only
+        s_at = arm_state_slices(layout, 0)["s"].start  # before the delay line: same index
+        xr = refresh_function(layout)(ca.fmod(xs[s_at], layout.arm_period), xs, p)
+    x_next, y = step(xr, u, p)
+    f = ca.Function(name, [xs, u, p], [x_next, y], ["xs", "u", "p"], ["xs_next", "y"])
+    # without the Switch, one SX function: the same operations, no copies between the two
+    return f if layout.arm_optimise else f.expand()
+
+
 def build_chunk(layout: TeamStepLayout, n: int) -> ca.Function:
-    """``team_chunk(x0, U, p, n_used) -> (x_n, Y)``: ``n`` steps of :func:`build_step` in one
+    """``team_chunk(x0, U, p, n_used) -> (x_n, Y)``: ``n`` steps of :func:`build_inner` in one
     call, U (n_input, n) the per-step inputs, Y (ny, n) the per-step outputs; steps i >= n_used
     leave the state unchanged (their outputs are to be ignored).
 
-    The steps are a CasADi ``mapaccum`` of the step function gated by a per-step flag
-    (i < n_used): the generated C holds the step once and calls it in nested groups of ten,
-    so its size and compile time are about those of one step (an unrolled chunk of 100 steps
-    compiled 2× slower), at the same speed per step.
+    This is the interpreted form (and the specification) of the chunk: a CasADi ``mapaccum``
+    of the inner step gated by a per-step flag (i < n_used), the delay line moved as a block
+    around it (:func:`~da3c_opt.symbolic.bus_step.line_view`, ``line_advance``). The compiled
+    form (:mod:`da3c_opt.symbolic.chunk_driver`) runs the same inner step in a C loop of
+    n_used iterations with the line as a ring buffer, with the same outputs.
     """
     if isinstance(n, bool) or not isinstance(n, int) or n < 1:
         raise InvalidInputError("n", "a positive number of steps per chunk", n)
-    step = build_step(layout)
+    inner = build_inner(layout)
     x = ca.MX.sym("x", layout.n_state)
     u = ca.MX.sym("u", layout.n_input + 1)
     p1 = ca.MX.sym("p", layout.n_param)
     xs = line_view(layout, x, layout.line_offset)  # the step sees one slot of the bus line
-    if layout.arm_optimise:  # the arms' null-space term, on steps with s mod P = 0 only
-        s_at = arm_state_slices(layout, 0)["s"].start
-        xs = refresh_function(layout)(ca.fmod(x[s_at], layout.arm_period), xs, p1)
-    x_next, y1 = step(xs, u[: layout.n_input], p1)
+    x_next, y1 = inner(xs, u[: layout.n_input], p1)
     x_next = line_advance(layout, x, x_next, layout.line_offset)  # the line moves as a block
     gated = ca.Function(
         "da3c_team_gated_step",
@@ -514,17 +546,8 @@ def build_chunk(layout: TeamStepLayout, n: int) -> ca.Function:
     n_used = ca.MX.sym("n_used")
     active = ca.DM(list(range(n))).T < n_used  # (1, n): step i runs iff i < n_used
     X, Y = steps(x0, ca.vertcat(U, active), ca.repmat(p, 1, n))
-    name = f"da3c_team_chunk_{layout.n_robots}_{layout.n_features}_{int(layout.aware)}_{n}"
-    if layout.n_facets:
-        name += f"_p{layout.n_facets}"
-    if bus_active(layout):
-        name += f"_bus{layout.bus_lag}{'l' if layout.bus_lossy else ''}_{layout.bus_use}"
-    if layout.arm_models:
-        name += "_arms" + ("_poly" if layout.arm_polytope else "")
-    if layout.path_feedback:
-        name += "_pf"
     return ca.Function(
-        name + layout.adaptation.tag,
+        chunk_name(layout, n),
         [x0, U, p, n_used],
         [X[:, n - 1], Y],
         ["x0", "U", "p", "n_used"],
@@ -532,4 +555,4 @@ def build_chunk(layout: TeamStepLayout, n: int) -> ca.Function:
     )
 
 
-__all__ = ["ROBOT_OUT", "TeamStepLayout", "build_chunk", "build_step"]
+__all__ = ["ROBOT_OUT", "TeamStepLayout", "build_chunk", "build_inner", "build_step", "chunk_name"]

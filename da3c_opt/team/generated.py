@@ -19,10 +19,11 @@ Python path.
 The controllers are built exactly as the Python path builds them
 (:func:`da3c_opt.team.controllers.make_controller`) and their initial gains, reference state and
 constants (P B̂_k, P B*, A*, B*, Γ, RBF centres) are read from them, so both engines start from
-the same numbers. A chunk of ``chunk`` steps (default 100 = 0.2 s at 500 Hz) is one call of a
+the same numbers. A chunk of ``chunk`` steps (default 1000 = 2 s at 500 Hz) is one call of a
 compiled CasADi function through ``Function.buffer()`` (no per-call conversions): the Python
-overhead is paid once per chunk. Chunks end at event steps (the chunk's remaining steps leave
-the state unchanged and are discarded).
+overhead is paid once per chunk, and the parameters are written again only after an event.
+Chunks end at event steps (the chunk's remaining steps leave the state unchanged and are
+discarded; the compiled chunk does not run them: :mod:`da3c_opt.symbolic.chunk_driver`).
 
 Engines: ``"generated"`` compiles the chunk to C (:func:`da3c_opt.symbolic.codegen.
 compile_function`, which falls back to the interpreted function with a warning when there is
@@ -55,7 +56,7 @@ from da3c_opt.team.setup import TeamSetup, build_setup
 #: the engines of :func:`da3c_opt.team.loop.simulate`
 ENGINES = ("python", "generated", "casadi", "auto")
 #: default steps per call of the chunk function
-DEFAULT_CHUNK = 100
+DEFAULT_CHUNK = 1000
 
 _CHUNKS: dict[tuple[Any, int, bool], Any] = {}
 
@@ -318,14 +319,15 @@ def _check_forces(
 ) -> None:
     """The controller's plausibility guard (:func:`da3c_opt.control.guards.check_force`) on one
     chunk: R (n, K, ROBOT_OUT) outputs, F_lim (K, 2) limits [N] (or (n, K, 2): per step), first
-    step k, step dt [s]."""
-    FF = R[:, :, 12]
-    for j in range(len(names)):
-        ok = (FF[:, j] < ABSURD_FORCE_SQ) & (
-            np.max(np.abs(R[:, j, 3:5]), axis=1) <= FORCE_FACTOR * np.max(F_lim[..., j, :], axis=-1)
-        )
-        if on[j] and not ok.all():
-            i = int(np.argmin(ok))
+    step k, step dt [s]; every robot at once, the first failing robot's first failing step
+    raised (as the Python path checks robot by robot)."""
+    bound = FORCE_FACTOR * F_lim.max(axis=-1)  # (K,) or (n, K)
+    ok = (R[:, :, 12] < ABSURD_FORCE_SQ) & (np.abs(R[:, :, 3:5]).max(axis=2) <= bound)
+    if ok.all():
+        return
+    for j in np.flatnonzero(~ok.all(axis=0)).tolist():
+        if on[j]:
+            i = int(np.argmin(ok[:, j]))
             check_force(
                 names[j], (k + i) * dt, R[i, j, 3:5], F_lim[i, j] if F_lim.ndim == 3 else F_lim[j]
             )
@@ -343,14 +345,13 @@ def _store_chunk(
     logs.F_applied[sl] = R[:, :, 7:9]
     logs.deficiency[sl] = R[:, :, 9:11]
     logs.sent[sl] = R[:, :, 11] != 0.0
-    for j in range(R.shape[1]):
-        if on[j]:
-            last_ref[j] = R[-1, j, 0:3]
-        else:  # as the Python path: nothing computed, the last reference kept
-            logs.xdot_ref[sl, j] = last_ref[j]
-            logs.F_nominal[sl, j] = logs.F_bar[sl, j] = 0.0
-            logs.F_applied[sl, j] = logs.deficiency[sl, j] = 0.0
-            logs.sent[sl, j] = False
+    last_ref[on] = R[-1, on, 0:3]
+    if not on.all():  # as the Python path: nothing computed, the last reference kept
+        off = ~on
+        logs.xdot_ref[sl, off] = last_ref[off]
+        logs.F_nominal[sl, off] = logs.F_bar[sl, off] = 0.0
+        logs.F_applied[sl, off] = logs.deficiency[sl, off] = 0.0
+        logs.sent[sl, off] = False
 
 
 def run_generated(
@@ -403,15 +404,18 @@ def run_generated(
             total=N, desc=f"{sc.name} {setup.variant}", unit="step", leave=False, mininterval=0.5
         )
     pslices = [layout.param_slices(j) for j in range(K)]
-    k = 0
+    k, ev_seen = 0, -1
     while k < N:
         ev_i = apply_due_events(events, ev_i, k * setup.dt, setup.plant, names, scale, on)
-        F_lim = setup.F_lim0 * scale[:, None]
-        _chunk_params(setup, pslices, p_in, F_lim, on)
-        if layout.n_facets:
-            fill_polytope_params(setup, pslices, p_in, F_lim, scale, on)
-        if arm_logs is not None:
-            arm_logs.chunk_params(p_in, scale)
+        if ev_i != ev_seen:  # the parameters change only with the events
+            ev_seen = ev_i
+            F_lim0 = F_lim = setup.F_lim0 * scale[:, None]
+            _chunk_params(setup, pslices, p_in, F_lim, on)
+            if layout.n_facets:
+                fill_polytope_params(setup, pslices, p_in, F_lim, scale, on)
+            if arm_logs is not None:
+                arm_logs.chunk_params(p_in, scale)
+        F_lim = F_lim0
         n = _chunk_length(setup, k, chunk, ev_i)
         step_inputs(layout.adaptation, U, setup.ref.F_ref[k : k + n], k, setup.dt)
         if links is not None:
