@@ -6,8 +6,8 @@ delay line shifted as a block around it. Generated as C, that form spends most o
 moving the state rather than computing: each step copies the whole state several times (the
 ``mapaccum`` levels keep every intermediate state, the gate selects between two full copies)
 and, with a delayed bus, shifts the L − 1 other slots of the line (callgrind, one 100-step chunk:
-E2 box 1.2 M instructions of which 35 % copies and gating; E2 on a 50-step delay line 4.2 M, of
-which 75 %).
+E2 box 1.1 M instructions of which 35 % copies and gating; E2 on a 50-step delay line 4.2 M, of
+which about 70 %).
 
 :func:`chunk_source` emits the same function (same name, inputs, outputs and external C
 interface, so :func:`casadi.external` loads it as it loaded the ``mapaccum`` one) as the
