@@ -34,24 +34,27 @@ def _ratio_numpy(g: FloatArray, lo: FloatArray, hi: FloatArray, b: FloatArray) -
 
 
 def _ratio(g: list[float], lo: list[float], hi: list[float], b: list[float]) -> tuple[float, int]:
-    """Smallest upper bound on α over the joints and its joint (first on ties)."""
+    """Smallest upper bound on α over the joints and its joint (first on ties); joints with
+    g_i = 0 bound nothing. The four lists have the same length."""
     best = math.inf
-    j = 0
-    for i, (gi, li, hi_i, bi) in enumerate(zip(g, lo, hi, b, strict=True)):
+    j = i = 0
+    for gi, li, hi_i, bi in zip(g, lo, hi, b):  # noqa: B905 (same length by construction)
         if gi > 0.0:
             r = (hi_i - bi) / gi
+            if r < best:
+                best = r
+                j = i
         elif gi < 0.0:
             r = (li - bi) / gi
-        else:
-            continue
-        if r < best:
-            best = r
-            j = i
+            if r < best:
+                best = r
+                j = i
+        i += 1
     return best, j
 
 
 def _ratio_sided(p: DirectionalProblem, sign: float) -> tuple[float, int]:
-    if p.n > _PY_LOOP_MAX_N:
+    if len(p.g_list) > _PY_LOOP_MAX_N:
         return _ratio_numpy(sign * p.g, p.lo, p.hi, p.bias)
     g = p.g_list if sign > 0 else [-x for x in p.g_list]
     return _ratio(g, p.lo_list, p.hi_list, p.bias_list)
@@ -78,9 +81,7 @@ def closed_form_result(p: DirectionalProblem, two_sided: bool) -> CapabilityResu
     t0 = time.perf_counter()
     alpha, j = solve_closed_form(p, two_sided)
     dt = time.perf_counter() - t0
-    return CapabilityResult.fast(
-        np.multiply(p.d_list, alpha), abs(alpha), j, "closed_form", None, dt
-    )
+    return CapabilityResult.fast(p.d * alpha, abs(alpha), j, "closed_form", None, dt)
 
 
 def max_force_closed_form(

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+from operator import lt
 from typing import Any
 
 import numpy as np
@@ -83,19 +85,84 @@ class DirectionalProblem:
         return int(self.J.shape[1])
 
 
+#: float64, the dtype of the arrays the fast path of :func:`directional_problem` takes
+_F64 = np.dtype(np.float64)
+
+
+def _fast_problem(
+    J: Any, tau_max: Any, direction: Any, bias: Any, tau_min: Any
+) -> DirectionalProblem | None:
+    """The problem for float64 ndarray inputs that pass every check of the general path, in
+    fewer operations; ``None`` when any input is of another kind or any check could fail, so
+    that every error (and every unusual input) is left to the general path.
+
+    Same values as the general path: the same ``tolist``, ``math.hypot`` normalisation,
+    ``np.vdot`` scale and ``np.dot`` gains.
+    """
+    if tau_min is not None or type(J) is not np.ndarray or J.ndim != 2 or J.dtype != _F64:
+        return None
+    m, n = J.shape
+    if not (
+        1 <= m <= 6
+        and n
+        and type(tau_max) is np.ndarray
+        and tau_max.shape == (n,)
+        and tau_max.dtype == _F64
+        and type(direction) is np.ndarray
+        and direction.shape == (m,)
+        and direction.dtype == _F64
+    ):
+        return None
+    if bias is None:
+        b = [0.0] * n
+    elif type(bias) is np.ndarray and bias.shape == (n,) and bias.dtype == _F64:
+        b = bias.tolist()
+    else:
+        return None
+    hi = tau_max.tolist()
+    dl = direction.tolist()
+    sq = float(np.vdot(J, J))
+    sh = sum(hi)
+    norm = math.hypot(*dl)  # finite only when every entry is
+    # finite J; finite limits whose span Σ(hi − lo) = 2 Σ hi does not overflow; a finite
+    # non-zero direction; |bias| < tau_max on every joint (so the limits are positive and the
+    # bias is finite, with a finite sum); a bias at a limit is left to the general path
+    if not (
+        math.isfinite(sq)
+        and math.isfinite(sh + sh)
+        and 1e-12 < norm < math.inf
+        and all(map(lt, map(abs, b), hi))
+    ):
+        return None
+    d = [x / norm for x in dl]
+    da = np.array(d)
+    g = np.dot(da, J)  # Jᵀ d, (n,)
+    gl = g.tolist()
+    # max |g| >= ‖g‖₂ / √n: clearly above the zero-gain threshold, else the general path decides
+    if math.hypot(*gl) <= 3.0 * ZERO_GAIN_RTOL * math.sqrt(n * sq):
+        return None
+    p = DirectionalProblem(J, g, d, [-h for h in hi], hi, b, gl)
+    p._arr["d"] = da
+    return p
+
+
 def directional_problem(
     J: Any, tau_max: Any, direction: Any, bias: Any = None, tau_min: Any = None
 ) -> DirectionalProblem:
     """Validate the inputs of a directional-capability problem.
 
     Small vectors are checked as Python floats (a few list operations instead of numpy
-    reductions); the checks and messages are those of :mod:`da3c_opt._validate`.
+    reductions); the checks and messages are those of :mod:`da3c_opt._validate`. Float64
+    ndarray inputs that pass every check take a shorter path with the same values.
 
     Raises:
         InvalidInputError: shapes, NaN/inf, out-of-range or non-positive limits, a zero direction.
         InfeasibleError: the bias already exceeds the torque limits.
         UnboundedError: Jᵀ d = 0 — the force along d costs no torque.
     """
+    fast = _fast_problem(J, tau_max, direction, bias, tau_min)
+    if fast is not None:
+        return fast
     Jm, scale = jacobian_and_scale(J)
     m, n = Jm.shape
     d = unit_floats(direction, "direction", m)

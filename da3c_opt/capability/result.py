@@ -46,15 +46,14 @@ class CapabilityResult:
         """An optimal result built without the frozen dataclass's per-field ``__setattr__``
         (≈ 1 µs of a ≈ 10 µs closed-form call); the same object as the constructor's."""
         out = object.__new__(cls)
-        out.__dict__.update(
-            force=force,
-            magnitude=magnitude,
-            limiting_joint=limiting_joint,
-            status="optimal",
-            backend=backend,
-            solver=solver,
-            solve_time=solve_time,
-        )
+        d = out.__dict__
+        d["force"] = force
+        d["magnitude"] = magnitude
+        d["limiting_joint"] = limiting_joint
+        d["status"] = "optimal"
+        d["backend"] = backend
+        d["solver"] = solver
+        d["solve_time"] = solve_time
         return out
 
     def to_dict(self) -> dict[str, object]:

@@ -128,11 +128,20 @@ class _ActiveSets:
     free: np.ndarray  # (C, n − m) the other joints
     patterns: np.ndarray  # (m, 2^m) 0 = lower, 1 = upper bound
     bound_index: np.ndarray  # (C, m, 2^m) into [lower bounds (n), upper bounds (n)]
+    full_index: np.ndarray  # (C, 2^m, n) the same for every joint (free joints: lower bound)
     free_lo: np.ndarray  # (C, n − m, 1) index of the free joints' lower bounds in the same
     free_hi: np.ndarray  # and of their upper bounds
     widen: np.ndarray  # (2n,) −1 at lower, +1 at upper bounds (the feasibility tolerance)
     shift1: np.ndarray  # (C, m) combos cyclically shifted by 1 and 2 (3×3 adjugate, m = 3)
     shift2: np.ndarray
+    free_shift1: np.ndarray  # (C, n − m) the same for the free joints (n − m = 3)
+    free_shift2: np.ndarray
+
+
+def _shifts(idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The columns of ``idx`` cyclically shifted by 1 and by 2."""
+    roll = np.roll(np.arange(idx.shape[1]), -1)
+    return idx[:, roll], idx[:, roll[roll]]
 
 
 @cache
@@ -142,45 +151,118 @@ def _active_sets(n: int, m: int) -> _ActiveSets:
         [[i for i in range(n) if i not in c] for c in combos.tolist()], dtype=np.intp
     ).reshape(combos.shape[0], n - m)
     patterns = np.array(list(product((0.0, 1.0), repeat=m))).reshape(-1, m).T.copy()
-    roll = np.roll(np.arange(m), -1)
     bound_index = combos[:, :, None] + n * patterns.astype(np.intp)[None]
+    full_index = np.broadcast_to(np.arange(n), (combos.shape[0], patterns.shape[1], n)).copy()
+    rows = np.arange(combos.shape[0])[:, None]
+    for s in range(m):
+        full_index[rows, :, combos[:, s : s + 1]] = bound_index[:, s : s + 1, :]
     widen = np.concatenate((-np.ones(n), np.ones(n)))
     return _ActiveSets(
         combos,
         free,
         patterns,
         bound_index,
+        full_index,
         free[:, :, None],
         free[:, :, None] + n,
         widen,
-        combos[:, roll],
-        combos[:, roll[roll]],
+        *_shifts(combos),
+        *_shifts(free),
     )
 
 
-def _inverses(JT: FloatArray, sets: _ActiveSets) -> tuple[FloatArray, np.ndarray | None]:
-    """(M⁻¹ (C, m, m) with singular M replaced by I, mask (C,) of the regular M = Jᵀ[combo],
-    ``None`` when all are regular).
+def _block_inverses(
+    X: FloatArray, idx: np.ndarray, thresh: FloatArray, shift1: np.ndarray, shift2: np.ndarray
+) -> tuple[FloatArray, np.ndarray]:
+    """(B⁻¹ (C, k, k), mask (C,) of det(B)² > thresh) of the blocks B_c = X[idx[c]] (k rows of
+    X (n, k) each); where the mask is false the inverse is of no use (the identity's).
 
-    A choice is regular when its Hadamard ratio |det M| / prod(row norms), a scale-invariant
-    measure in [0, 1] of the rows' linear independence, exceeds 1e-10.
+    k = 1 and k = 3 in closed form (1 / x; the adjugate by cross products: column j of B⁻¹ is
+    r_{j+1} × r_{j+2} / det, with ``shift1``, ``shift2`` = ``idx`` cyclically shifted by 1, 2),
+    LAPACK otherwise.
     """
-    m = JT.shape[1]
-    M = JT[sets.combos]  # (C, m, m): rows of Jᵀ of the chosen joints
-    sq = np.einsum("cij,cij->ci", M, M).prod(axis=1)  # prod of squared row norms
-    if m == 3:  # adjugate by cross products: column k of M⁻¹ = r_{k+1} × r_{k+2} / det
-        Ja, Jb = JT[:, [1, 2, 0]], JT[:, [2, 0, 1]]
-        i1, i2 = sets.shift1, sets.shift2
-        cof = Ja[i1] * Jb[i2] - Jb[i1] * Ja[i2]  # (C, 3, 3), row k = r_{k+1} × r_{k+2}
-        det = np.einsum("ij,ij->i", M[:, 0], cof[:, 0])
-        ok = det * det > 1e-20 * sq
-        if ok.all():
-            return cof.transpose(0, 2, 1) / det[:, None, None], None
+    k = X.shape[1]
+    if k == 1:
+        det = X[idx[:, 0], 0]
+        ok = det * det > thresh
+        return (1.0 / np.where(ok, det, 1.0))[:, None, None], ok
+    if k == 3:
+        Xa, Xb = X[:, [1, 2, 0]], X[:, [2, 0, 1]]
+        cof = (
+            Xa[shift1] * Xb[shift2] - Xb[shift1] * Xa[shift2]
+        )  # (C, 3, 3), row j = r_{j+1} × r_{j+2}
+        det = np.einsum("ij,ij->i", X[idx[:, 0]], cof[:, 0])
+        ok = det * det > thresh
         return cof.transpose(0, 2, 1) / np.where(ok, det, 1.0)[:, None, None], ok
-    ok = np.linalg.det(M) ** 2 > 1e-20 * sq
+    B = X[idx]
+    det = np.linalg.det(B)
+    ok = det * det > thresh
     if ok.all():
-        return np.linalg.inv(M), None  # inv + matmul beats a batched solve here
-    return np.linalg.inv(np.where(ok[:, None, None], M, np.eye(m))), ok
+        return np.linalg.inv(B), ok  # inv + matmul beats a batched solve here
+    return np.linalg.inv(np.where(ok[:, None, None], B, np.eye(k))), ok
+
+
+def _direct_candidates(
+    JT: FloatArray, bounds: FloatArray, wide: FloatArray, sets: _ActiveSets
+) -> FloatArray:
+    """Feasible active-set solutions (K, m), (combo, pattern) order, by inverting every m × m
+    block M = Jᵀ[S] (the form for n − m >= m).
+
+    A block is regular when its Hadamard ratio |det M| / ∏ (row norms), a scale-invariant measure
+    in [0, 1] of the rows' linear independence, exceeds 1e-10. F = M⁻¹ (bound_S − b_S) for every
+    bound pattern; the free joints' torques Jᵀ[free] F are tested against their limits ``wide``.
+    """
+    n, m = JT.shape
+    rn = np.einsum("ij,ij->i", JT, JT)  # squared row norms of Jᵀ
+    big = float(rn.max())
+    if not 1e-40 < big < 1e40:  # ∏ of m squared norms would over/underflow: solve for J / σ
+        scale = float(np.abs(JT).max())  # > 0: rank(J) = m
+        return _direct_candidates(JT * (1.0 / scale), bounds, wide, sets) * (1.0 / scale)
+    sq = rn[sets.combos].prod(axis=1)  # ∏ squared row norms of M
+    Minv, ok = _block_inverses(JT, sets.combos, 1e-20 * sq, sets.shift1, sets.shift2)
+    FF = Minv @ bounds[sets.bound_index]  # (C, m, P): the candidate forces
+    if n > m:
+        tau = JT[sets.free] @ FF  # (C, n − m, P): τ_free − bias of the free joints
+        feas = ((tau >= wide[sets.free_lo]) & (tau <= wide[sets.free_hi])).all(axis=1)
+        c, p = np.nonzero(feas & ok[:, None])
+    else:  # square J: every pattern of the one choice is a vertex
+        c, p = np.nonzero(np.broadcast_to(ok[:, None], FF.shape[::2]))
+    return FF[c, :, p]
+
+
+def _null_space_candidates(
+    J: FloatArray, bounds: FloatArray, wide: FloatArray, sets: _ActiveSets
+) -> FloatArray:
+    """The same candidates as :func:`_direct_candidates` through the null space of J (the form
+    for 2 <= k = n − m < m: k × k blocks instead of m × m).
+
+    With J = U Σ Vᵀ and N = V[:, m:] (n, k) an orthonormal basis of null(J), every torque
+    t = Jᵀ F satisfies Nᵀ t = 0. Joints S at their bounds fix t_S, so the free joints carry
+    t_F = −N_F⁻ᵀ N_Sᵀ t_S (linear in the bound pattern: one product for all patterns); only the
+    feasible candidates get F = (Jᵀ)⁺ t = U Σ⁻¹ V[:, :m]ᵀ t. The regularity test is the
+    Hadamard ratio of :func:`_direct_candidates`: |det Jᵀ[S]| = ∏σ · |det N_F| (complementary
+    minors of the orthogonal basis [V[:, :m], N]), computed on J / σ_max (scale-free).
+    """
+    m, n = J.shape
+    k = n - m
+    U, s, Vt = np.linalg.svd(J)
+    N = Vt[m:].T
+    JTs = J.T * (1.0 / s[0])
+    sq = np.einsum("ij,ij->i", JTs, JTs)[sets.combos].prod(axis=1)  # ∏_S ‖row of Jᵀ‖² / σ₀^2m
+    ps2 = float(np.prod(s * (1.0 / s[0]))) ** 2  # ∏σ² / σ₀^2m
+    thresh = np.where(sq > 0.0, (1e-20 / ps2) * sq, np.inf)  # a zero row is singular
+    Ninv, ok = _block_inverses(N, sets.free, thresh, sets.free_shift1, sets.free_shift2)
+    W = -np.einsum("cji,csj->cis", Ninv, N[sets.combos])  # (C, k, m): t_F = W t_S
+    rlo = bounds[:n]
+    C, P = sets.combos.shape[0], sets.patterns.shape[1]
+    base = np.einsum("cis,cs->ci", W, rlo[sets.combos])  # t_F at the all-lower pattern
+    slope = W * (bounds[n:] - rlo)[sets.combos][:, None, :]
+    tF = (slope.reshape(C * k, m) @ sets.patterns).reshape(C, k, P) + base[:, :, None]
+    feas = ((tF >= wide[sets.free_lo]) & (tF <= wide[sets.free_hi])).all(axis=1)
+    c, p = np.nonzero(feas & ok[:, None])
+    T = bounds[sets.full_index[c, p]]  # (K, n): t_S at the bounds ...
+    T[np.arange(c.size)[:, None], sets.free[c]] = tF[c, :, p]  # ... and t_F
+    return T @ ((U * (1.0 / s)) @ Vt[:m]).T
 
 
 def _close_pairs(pts: FloatArray, tol: float) -> tuple[np.ndarray, np.ndarray] | None:
@@ -232,26 +314,18 @@ def enumerate_vertices(
 
     For each choice S of m joints with linearly independent rows of Jᵀ and each bound pattern,
     F = (J_Sᵀ)⁻¹ (bound_S − b_S) puts the joints of S exactly at their bounds, so only the
-    n − m free joints are tested: τ_free = J_freeᵀ F + b_free within their limits. Assumes
+    n − m free joints are tested: τ_free = J_freeᵀ F + b_free within their limits (widened by
+    1e-8 max |limit|). Rows are in (choice, pattern) order, duplicates removed. Assumes
     validated inputs, rank(J) = m and a non-empty polytope.
     """
     m, n = J.shape
     sets = _active_sets(n, m)
-    JT = J.T  # (n, m)
-    Minv, ok = _inverses(JT, sets)
-    combos, free = sets.combos, sets.free
-    # B[c, :, p] = bound pattern p of combo c: lo − bias where the pattern is 0, hi − bias at 1
-    bounds = np.concatenate((lo, hi)) - np.concatenate((bias, bias))  # (2n,)
-    FF = Minv @ bounds[sets.bound_index]  # (C, m, P): the candidate forces
-    if n > m:
-        # bound − bias widened by a tolerance relative to max |limit| (lo < hi)
-        wide = bounds + (1e-8 * max(float(hi.max()), -float(lo.min()))) * sets.widen
-        tau = JT[free] @ FF  # (C, n − m, P): τ_free − bias of the free joints
-        feas = ((tau >= wide[sets.free_lo]) & (tau <= wide[sets.free_hi])).all(axis=1)
-    else:  # square J: every pattern of the one choice is a vertex
-        feas = np.ones((combos.shape[0], sets.patterns.shape[1]), dtype=bool)
-    c, p = np.nonzero(feas if ok is None else feas & ok[:, None])
-    V = FF[c, :, p]  # (k, m), in (combo, pattern) order
+    bounds = np.concatenate((lo - bias, hi - bias))  # (2n,) bound − bias: lower, then upper
+    wide = bounds + (1e-8 * max(float(hi.max()), -float(lo.min()))) * sets.widen
+    if 1 < n - m < m:  # measured: for n − m = 1 the m × m inverses cost less than the SVD
+        V = _null_space_candidates(J, bounds, wide, sets)
+    else:
+        V = _direct_candidates(J.T, bounds, wide, sets)
     # relative to the polytope's size (a huge J gives vertices of size 1e-6 that are distinct)
     return dedupe_rows(V, 1e-7 * float(np.abs(V).max())) if V.size else V
 
@@ -312,7 +386,10 @@ def _clearly_full_rank(J: FloatArray, norm: float) -> bool:
     fails (or over/underflows) the SVD decides.
     """
     m = J.shape[0]
-    return m <= J.shape[1] and float(np.linalg.det(J @ J.T)) > 1e-12 * norm ** (2 * m)
+    lim = 10.0 ** (150.0 / m)  # ‖J‖_F^(2m) and det G within 1e±300
+    if m > J.shape[1] or not 1.0 / lim < norm < lim:
+        return False
+    return float(np.linalg.det(J @ J.T)) > 1e-12 * norm ** (2 * m)
 
 
 def _rank_deficient(J: FloatArray) -> bool:
