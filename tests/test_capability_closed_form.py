@@ -151,3 +151,30 @@ def test_bad_inputs(rng):
         max_force_along_batch(np.stack([J, J]), tau, np.zeros(3))
     with pytest.raises(InfeasibleError):
         max_force_along_batch(np.stack([J, J]), tau, [1, 0, 0], bias=np.stack([bias, 2 * tau]))
+
+
+def test_fast_problem_equals_general_path():
+    """The float64 fast path of directional_problem gives the general path's problem exactly, and
+    accepts nothing the general path refuses (bias at a limit, zero gains, NaN: general path)."""
+    from da3c_opt.capability import problem as pr
+
+    rng = np.random.default_rng(5)
+    accepted = 0
+    for _ in range(400):
+        m, n = int(rng.integers(1, 7)), int(rng.integers(1, 9))
+        J = rng.normal(size=(m, n)) * 10.0 ** rng.integers(-8, 8)
+        tau = rng.uniform(0.1, 3.0, n)
+        b = rng.uniform(-1.1, 1.1, n) * tau
+        d = rng.normal(size=m)
+        fast = pr._fast_problem(J, tau, d, b, None)
+        try:
+            ref = pr.directional_problem(J, tau.tolist(), d.tolist(), b.tolist())
+        except Exception:
+            assert fast is None
+            continue
+        if fast is None:
+            continue
+        accepted += 1
+        for a in ("d_list", "g_list", "lo_list", "hi_list", "bias_list"):
+            assert getattr(fast, a) == getattr(ref, a)
+    assert accepted > 50

@@ -242,3 +242,15 @@ def test_dedupe_rows_equals_pairwise(seed, k, m, grid):
     P = np.vstack([P, P[idx] + rng.uniform(-0.5e-7, 0.5e-7, size=(len(idx), m))])
     P = P[rng.permutation(len(P))]
     np.testing.assert_array_equal(dedupe_rows(P, 1e-7), _naive_dedupe(P, 1e-7))
+
+
+@pytest.mark.parametrize("m, n", [(3, 7), (6, 7), (6, 9)])
+@pytest.mark.parametrize("c", [1e-300, 1e-60, 1e60, 1e300])
+def test_vertices_of_extreme_scaled_jacobians(m, n, c):
+    """Vertices of c·J are those of J divided by c, for scales whose products of m squared
+    row norms over/underflow (both enumeration forms, the rank test too)."""
+    rng = np.random.default_rng(7 + m + n)
+    J, tau, bias = random_problem(rng, m, n)
+    V = force_polytope(J, tau, bias).vertices
+    Vc = force_polytope(c * J, tau, bias).vertices
+    assert same_point_sets(Vc * c, V, 1e-9 * np.abs(V).max())
