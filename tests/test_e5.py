@@ -129,7 +129,7 @@ def test_builtin_scenario_file_mirrors_the_defaults():
                     ) if not isinstance(getattr(ra, g.name), str) else None
                     if isinstance(getattr(ra, g.name), str):
                         assert getattr(ra, g.name) == getattr(rb, g.name)
-        elif f.name == "world":
+        elif f.name in ("world", "adaptation"):
             assert a == b
         else:
             np.testing.assert_allclose(a, b) if a is not None else None

@@ -51,7 +51,8 @@ def solve_position_ik(
 
 
 def _da3c_controller(spec: RobotSpec, cfg: E5Config, grasp: FloatArray, n_team: int) -> Any:
-    """The robot's DA3C controller: nominal object, gains, δ and box saturation of ``cfg``."""
+    """The robot's DA3C controller: nominal object, gains, adaptation law, δ and box
+    saturation of ``cfg``."""
     from da3c_opt.control.adaptive import AdaptiveConfig, AdaptiveController
     from da3c_opt.control.object_model import ObjectParams
 
@@ -72,6 +73,7 @@ def _da3c_controller(spec: RobotSpec, cfg: E5Config, grasp: FloatArray, n_team: 
         delta=np.full(2, spec.delta),
         saturation="box",
         aware=cfg.aware,
+        adaptation=cfg.adaptation,
     )
     # the grasp point relative to the object's centre, world frame (the object starts
     # unrotated and the reference keeps ω_z = 0)

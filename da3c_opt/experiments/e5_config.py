@@ -94,6 +94,11 @@ class E5Config:
         gamma_x, gamma_r, gamma_n, gamma_phi, gamma_f, Q, mu: adaptive controller parameters.
         aware: ability-aware DA3C (default) or, ``False``, the ability-agnostic baseline (the
             same controller without the deficiency exchange and the modified reference).
+        adaptation: every robot's adaptation law, a name of
+            :data:`~da3c_opt.control.adaptation.ADAPTATIONS` or an
+            :class:`~da3c_opt.control.adaptation.AdaptationLaw` (stored as the law; default
+            ``"paper"``: ``eqn:adaptive_law``). The study of the laws under command lag is in
+            ``docs/decentralized.md`` (E5 section).
         kp, kv: computed-torque gains of the arms [1/s²], [1/s] (7 each).
         ik_gain: gain pulling the arms' desired joint trajectory onto the grasp point [1/s].
         manipulability_gain: null-space ellipsoid-tracking gain [1/s] (0: plain damped IK).
@@ -125,6 +130,7 @@ class E5Config:
     Q: float = 100.0
     mu: float = 1.0
     aware: bool = True
+    adaptation: Any = "paper"
     kp: tuple[float, ...] = (16.0, 16.0, 16.0, 12.0, 12.0, 12.0, 12.0)
     kv: tuple[float, ...] = (0.2, 0.2, 0.2, 0.1, 0.1, 0.1, 0.1)
     ik_gain: float = 10.0
@@ -176,6 +182,11 @@ class E5Config:
             raise InvalidInputError("bus_drop", "a probability in [0, 1)", self.bus_drop)
         if not isinstance(self.aware, bool):
             raise InvalidInputError("aware", "true or false", self.aware)
+        from da3c_opt.control.adaptation import ADAPTATIONS, AdaptationLaw, as_adaptation
+
+        if not isinstance(self.adaptation, AdaptationLaw) and self.adaptation not in ADAPTATIONS:
+            raise UnknownNameError("adaptation", str(self.adaptation), ADAPTATIONS)
+        object.__setattr__(self, "adaptation", as_adaptation(self.adaptation))
         if self.shutdown is not None:
             lab, ts = self.shutdown
             if lab not in labels:
@@ -212,6 +223,7 @@ _SECTIONS: dict[str, dict[str, str]] = {
         "Q": "Q",
         "mu": "mu",
         "aware": "aware",
+        "adaptation": "adaptation",
     },
     "arms": {
         "kp": "kp",

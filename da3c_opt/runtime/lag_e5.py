@@ -15,6 +15,9 @@ was computed from. Modes:
   the node's horizon estimate [slots] (0: the measured age is right).
 - ``shift``: ablation of ``predict``: the same time shift on the raw sample (no prediction).
 
+``adaptation``: every robot's adaptation law (:attr:`E5Config.adaptation
+<da3c_opt.experiments.e5_config.E5Config>`; default the paper's).
+
 ``benchmarks/e5_command_lag.py`` prints it; ``tests/test_runtime_e5_lag.py`` checks it.
 """
 
@@ -27,6 +30,8 @@ from typing import Any
 
 import numpy as np
 
+from da3c_opt._validate import FloatArray
+from da3c_opt.control.adaptation import BLOCKS
 from da3c_opt.errors import InvalidInputError
 
 MODES = ("none", "predict", "shift")
@@ -47,13 +52,20 @@ class _Bus:
 
 
 def simulate(
-    lag: int, seconds: float, gamma_x: float = 6000.0, mode: str = "none", herr: int = 0
+    lag: int,
+    seconds: float,
+    gamma_x: float = 6000.0,
+    mode: str = "none",
+    herr: int = 0,
+    adaptation: Any = "paper",
 ) -> dict[str, Any]:
-    """One run of ``seconds`` [s] (module docstring), E5 with ``gamma_x``:
+    """One run of ``seconds`` [s] (module docstring), E5 with ``gamma_x`` and ``adaptation``:
 
     {"failed_at": t [s] or None, "error": str, "mean_abs_deviation": [x, y] [m/s] or None,
     "xdot", "xdot_des": (T, 3) object and desired velocity, "collapsed": capability updates
-    with the bias beyond τmax, "logs": {label: the node's stack log (RobotLog fields)}}."""
+    with the bias beyond τmax, "logs": {label: the node's stack log (RobotLog fields)},
+    "max_gains": {block: the largest |entry| of K_x, K_r, K_n, W_φ, K_f over the team,
+    sampled every 10 slots}}."""
     from da3c_opt.bullet.stack import RobotStack
     from da3c_opt.bullet.world import PyBulletWorld
     from da3c_opt.control.bus import CommunicationBus
@@ -66,7 +78,7 @@ def simulate(
         raise InvalidInputError("mode", f"one of {MODES}", mode)
     if lag < 0 or lag + herr < 0:
         raise InvalidInputError("lag", "lag >= 0 and lag + herr >= 0 [slots]", (lag, herr))
-    cfg = replace(E5Config(), duration=seconds, gamma_x=gamma_x)
+    cfg = replace(E5Config(), duration=seconds, gamma_x=gamma_x, adaptation=adaptation)
     dt = cfg.world.dt
     T = int(round(seconds / dt))
     labels = [s.label for s in cfg.robots]
@@ -77,6 +89,7 @@ def simulate(
     vel = np.zeros((T, 3))
     lead = 0 if mode == "none" else max(0, lag + herr)
     out: dict[str, Any] = {"failed_at": None, "error": "", "mean_abs_deviation": None}
+    peak = np.zeros(5)
     with PyBulletWorld(cfg.world) as world:
         plant = [RobotStack(s, cfg, world, None, len(labels)) for s in cfg.robots]
         roles = [RobotE5Role(cfg, j, predict=mode == "predict") for j in range(len(labels))]
@@ -105,6 +118,8 @@ def simulate(
                         r.begin(k, r.sample_for(k, js, i))
                     values = [r.end(k, i) for r in roles]
                 last = max(last, k_a)
+                if i % 10 == 0:
+                    peak = np.maximum(peak, _peak_gains(roles))
                 for q, v in zip(queues, values, strict=True):
                     q.append(v)
                 for q, m in zip(queues, plant, strict=True):
@@ -128,7 +143,17 @@ def simulate(
         xdot_des=V,
         collapsed=sum(r.stack.bias_beyond_limits for r in roles),
         logs={r.stack.spec.label: r.stack._log for r in roles},
+        max_gains=dict(zip(BLOCKS, peak.tolist(), strict=True)),
     )
+    return out
+
+
+def _peak_gains(roles: list[Any]) -> FloatArray:
+    """(5,) the largest |entry| of each gain block (:data:`BLOCKS`) over the roles' controllers."""
+    out = np.zeros(5)
+    for r in roles:
+        g = r.stack.ctl.gains.as_tuple()
+        out = np.maximum(out, [float(np.abs(K).max()) if K.size else 0.0 for K in g])
     return out
 
 
