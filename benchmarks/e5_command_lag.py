@@ -35,19 +35,24 @@ LAWS = (
 
 
 def parse_law(text: str) -> Any:
-    """The :class:`~da3c_opt.control.adaptation.AdaptationLaw` of a LAW string."""
-    from da3c_opt.control.adaptation import AdaptationLaw
+    """The :class:`~da3c_opt.control.adaptation.AdaptationLaw` of a LAW string: its name,
+    then ``sigma``, ``nu``, ``kappa``, ``leak_window`` (a number or ``none``) and ``K_x``
+    (the projection box's K_x bound, the other blocks' defaults)."""
+    from da3c_opt.control.adaptation import AdaptationLaw, GainBounds
     from da3c_opt.errors import InvalidInputError
 
     name, _, rest = text.partition(":")
     changes: dict[str, Any] = {}
     for item in filter(None, rest.split(",")):
         key, eq, value = item.partition("=")
-        if not eq or key not in ("sigma", "nu", "kappa", "leak_window"):
+        if not eq or key not in ("sigma", "nu", "kappa", "leak_window", "K_x"):
             raise InvalidInputError(
-                "LAW", "name:key=value with key sigma, nu, kappa or leak_window", text
+                "LAW", "name:key=value, key sigma|nu|kappa|leak_window|K_x", text
             )
-        changes[key] = None if value.lower() == "none" else float(value)
+        if key == "K_x":
+            changes["bounds"] = GainBounds(K_x=float(value))
+        else:
+            changes[key] = None if value.lower() == "none" else float(value)
     return AdaptationLaw.named(name, **changes)
 
 

@@ -69,3 +69,23 @@ def test_compiled_controllers_follow_the_law():
     assert np.allclose(gen.velocity, ref.velocity, rtol=1e-9, atol=1e-9)
     assert gen.messages == ref.messages
     assert gap > 1e-4, gap
+
+
+def test_projection_survives_command_lag_where_the_paper_law_fails():
+    """The lag harness (every command 4 slots late, the paper's γ_x = 6000), 4.5 s: the
+    paper's law fails (robot A's gains diverge at 3.78 s, |K_x| beyond 70 N·s/m); with the
+    projection the run ends, its gains within the box (K_x on it) and its logs finite."""
+    from da3c_opt.runtime.lag_e5 import simulate
+
+    paper = simulate(4, 4.5, mode="none")
+    assert paper["failed_at"] is not None and 3.0 < paper["failed_at"] < 4.5
+    box = GainBounds()
+    proj = simulate(4, 4.5, mode="none", adaptation="projection")
+    assert proj["failed_at"] is None, proj["error"]
+    for key, peak in proj["max_gains"].items():
+        assert peak <= getattr(box, key) + 1e-12, (key, peak)
+    assert paper["max_gains"]["K_x"] > 2.0 * box.K_x  # the paper's gains leave the box
+    assert proj["max_gains"]["K_x"] > 0.99 * box.K_x  # and the projection holds them on it
+    for log in proj["logs"].values():
+        assert all(np.all(np.isfinite(v)) for v in log.values())
+    assert np.all(np.isfinite(proj["mean_abs_deviation"]))
