@@ -233,13 +233,14 @@ E5_TOML = Path(__file__).resolve().parents[1] / "da3c_opt" / "scenarios" / "e5.t
 
 @pytest.fixture
 def lag_tolerant(tmp_path) -> str:
-    """E5 with γ_x = 600 instead of 6000: the gain that kept a 4-slot command lag bounded for
-    20 s in the lag study of docs/decentralized.md (6000 fails from 2 slots). The nodes of a
-    loaded test machine lag by several slots."""
+    """E5 with the ``robust`` adaptation law (gain box, leak after late messages) instead of
+    the paper's: with the paper's law a 2-slot command lag diverges, while the box keeps the
+    gains bounded at 4 slots (the lag table of docs/decentralized.md). The nodes of a loaded
+    test machine lag by several slots."""
     sc = tmp_path / "e5_lag_tolerant.toml"
     text = E5_TOML.read_text()
-    assert "gamma_x = 6000.0" in text
-    sc.write_text(text.replace("gamma_x = 6000.0", "gamma_x = 600.0"))
+    assert "\n[controller]" in text and "adaptation" not in text
+    sc.write_text(text.replace("\n[controller]", '\n[controller]\nadaptation = "robust"', 1))
     return str(sc)
 
 
@@ -297,13 +298,14 @@ def test_local_run_has_the_demo_format(lag_tolerant):
     _check_run(result, info, "local", 250)
 
 
-def test_zenoh_short_run_on_loopback():
-    """Four processes on 127.0.0.1 (multicast scouting off), the built-in E5 (paper gains) for
-    2 s: the run is complete, bounded and consistent (:func:`_check_run`); no timing asserted."""
+def test_zenoh_short_run_on_loopback(lag_tolerant):
+    """Four processes on 127.0.0.1 (multicast scouting off), E5 with the robust law for 2 s:
+    the run is complete, bounded and consistent (:func:`_check_run`); no timing asserted."""
     pytest.importorskip("zenoh")
     from da3c_opt.runtime.team_e5 import run_team_e5
 
-    result, info = run_team_e5(TeamSpec("e5", 2.0, transport="zenoh", host="127.0.0.1"))
+    spec = TeamSpec(lag_tolerant, 2.0, transport="zenoh", host="127.0.0.1")
+    result, info = run_team_e5(spec)
     _check_run(result, info, "zenoh", 1000)
     pids = {info["records"][n][0]["pid"] for n in ("plant", "A", "B", "C")}
     assert len(pids) == 4  # one process per node

@@ -521,6 +521,15 @@ def linger(ep: Endpoint, t_end: float, most: float = 5.0) -> None:
         time.sleep(pause)
 
 
+#: whether robot nodes step their stack on the predicted sample up to the slot their command
+#: acts at. Off: each late slot costs one more stack step, so on a 2-core machine a node that
+#: runs late predicts further, runs later still and ends 5-10 slots behind (E5 5 s over zenoh,
+#: paper law, load 1.6: deadline misses 7-96 %, command age p50 9 slots, all robots faulted at
+#: 0.3 s; without it: misses 7-9 %, age p50 2 slots, no fault). The predictor is kept for the
+#: deterministic lag study (:mod:`da3c_opt.runtime.lag_e5`), where it costs no time.
+NODES_PREDICT = False
+
+
 def run_e5_node(cfg: Any, transport: Any, start: Any, stop: Any = None) -> Path:
     """:func:`da3c_opt.runtime.child.run_node` for an E5 node (``cfg.experiment == "e5"``):
     build the role, wait for the peers, take the run's start T0 = ``start(endpoint)`` (the
@@ -528,7 +537,11 @@ def run_e5_node(cfg: Any, transport: Any, start: Any, stop: Any = None) -> Path:
     from da3c_opt.runtime.node import fine_timer, paced_loop, stats_record, wait_for_peers
 
     e5 = e5_config(cfg.scenario, cfg.duration)
-    role: Any = PlantE5Role(e5) if cfg.index < 0 else RobotE5Role(e5, cfg.index, rejoin=cfg.rejoin)
+    role: Any = (
+        PlantE5Role(e5)
+        if cfg.index < 0
+        else RobotE5Role(e5, cfg.index, predict=NODES_PREDICT, rejoin=cfg.rejoin)
+    )
     try:
         own = codec.PLANT_ID if cfg.index < 0 else cfg.index
         ep = Endpoint(transport, TEAM, cfg.name, own)
