@@ -1,7 +1,7 @@
 """Benchmark: one full null-space tracking step (velocity law and QP) on iiwa14 and panda, and the
 QP solvers side by side on the same tracking QPs.
 
-    /work/venv/bin/python benchmarks/tracking.py [--quick] [--json]
+    python benchmarks/tracking.py [--quick] [--json]
 
 (also a section of ``benchmarks/manipulability.py``)
 
