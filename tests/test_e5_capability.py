@@ -2,7 +2,8 @@
 :class:`~da3c_opt.bullet.compiled_step.CompiledCapability`) against the stack's own
 :meth:`~da3c_opt.bullet.stack.RobotStack.capability` (pinocchio's Jacobian and RNEA, then
 ``max_box``) on random states of the three E5 robots: where the cap f_max binds, where a joint's
-torque limit binds (f_max raised), and where the bias exceeds the limits (the 1e-6 fallback).
+torque limit binds (f_max raised), and where the bias exceeds the limits (no capability left:
+the floor (1 + 1e-6) δ).
 
 In the E5 runs F_kmax sits at its 10 N cap, so ``tests/test_e5_fast.py`` alone would not see a
 wrong limit; this test does."""
@@ -49,12 +50,13 @@ def test_team_capability_equals_the_stacks(f_max, compiled):
                 cap.u[sq], cap.u[sdq], cap.u[sdd] = q, dq, m.ddq_d
                 ref = m.capability(q, dq, m._kin(m._at_q, q)[0])
                 expected.append(ref)
-                kinds["none" if ref[0] == 1e-6 else "cap" if ref[0] == f_max else "joint"] += 1
+                floor = (1 + 1e-6) * m.spec.delta
+                kinds["none" if ref[0] == floor else "cap" if ref[0] == f_max else "joint"] += 1
             cap.trigger()
             got = cap.limits()
             assert got.shape == (len(members), 2)
             assert np.allclose(got, np.array(expected), rtol=1e-9, atol=1e-12)
     # every branch was exercised: the cap (f_max = 10 N) or a joint's limit (f_max = 1e4 N),
-    # and the fallback
+    # and the floor
     assert kinds["none"] > 10
     assert kinds["cap" if f_max == 10.0 else "joint"] > 10

@@ -66,7 +66,10 @@ def _capability_spec(m: Any) -> Any:
     from da3c_opt.symbolic.e5_step import as_floats
 
     lo, hi = as_floats(m._tau_lo), as_floats(m._tau_hi)
-    return RobotCapability(m.spec.robot, float(m._c), float(m._s), lo, hi, float(m.spec.f_max))
+    spec = m.spec
+    return RobotCapability(
+        spec.robot, float(m._c), float(m._s), lo, hi, float(spec.f_max), float(spec.delta)
+    )
 
 
 def _span(blocks: dict[str, slice], first: str, last: str) -> slice:

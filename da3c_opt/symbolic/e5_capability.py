@@ -8,8 +8,9 @@ R = [[c, −s, 0], [s, c, 0], [0, 0, 1]] and torque limits lo < hi (``torque_bou
     b = H(q) q̈_d + C(q, q̇) q̇ + G(q)       (dynamics.bias_function, symbolic RNEA)
     a_i = |J_w,0i| + |J_w,1i|,  s_i = min(hi_i − b_i, b_i − lo_i)     (``_max_box``, cube aspect)
     t = min_i s_i / a_i over the joints with a_i > 1e-300 s_i
-    F_kmax = min(t, f_max) on both axes; min(1e-6, f_max) when some s_i < 0 (the bias beyond
-    the limits) or no a_i counts (J = 0): where ``max_box`` raises and the stack falls back.
+    F_kmax = max(min(t, f_max), (1 + 1e-6) δ) on both axes, with t = 0 when some s_i < 0 (the
+    bias beyond the limits) or no a_i counts (J = 0): where ``max_box`` raises and the stack
+    has no capability left; the floor at the controller's smallest limit is the stack's.
 
 Layout: one input vector, per robot (q (n), q̇ (n), q̈_d (n)) in team order; one output vector,
 per robot F_kmax (2) [N].
@@ -23,8 +24,10 @@ from typing import Any
 
 import casadi as ca
 
-#: the capability a robot keeps when ``max_box`` fails (the stack's fallback) [N]
-NO_CAPABILITY = 1e-6
+#: the capability a robot has when ``max_box`` fails (before the stack's floor) [N]
+NO_CAPABILITY = 0.0
+#: the floor's factor on δ: the controller needs F_max > δ (``RobotStack.capability``)
+FLOOR_FACTOR = 1.0 + 1e-6
 
 
 @dataclass(frozen=True)
@@ -36,6 +39,7 @@ class RobotCapability:
         yaw_c, yaw_s: cos, sin of the base yaw.
         tau_lo, tau_hi: (n,) torque limits [N m].
         f_max: the force cap [N].
+        delta: the controller's deficiency margin δ [N] (the floor is (1 + 1e-6) δ).
     """
 
     robot: str
@@ -44,6 +48,7 @@ class RobotCapability:
     tau_lo: tuple[float, ...]
     tau_hi: tuple[float, ...]
     f_max: float
+    delta: float
 
 
 def _robot_capability(rc: RobotCapability, q: Any, dq: Any, ddq: Any) -> list[Any]:
@@ -64,7 +69,7 @@ def _robot_capability(rc: RobotCapability, q: Any, dq: Any, ddq: Any) -> list[An
         t = ca.fmin(t, ca.if_else(a_i > 1e-300 * slack, slack / a_i, ca.inf))
     failed = ca.logic_or(infeasible, t == ca.inf)
     hw = ca.if_else(failed, NO_CAPABILITY, t)
-    f = ca.fmin(hw, rc.f_max)
+    f = ca.fmax(ca.fmin(hw, rc.f_max), FLOOR_FACTOR * rc.delta)
     return [f, f]
 
 
