@@ -316,37 +316,12 @@ def test_a_dead_robot_is_released_and_its_arm_holds(monkeypatch):
     plant's slot-age rule alone finds the dead robot). B's node dies after slot 249: its last
     command answers sample 249, so the plant takes B off at slot 249 + LOST_SLOTS + 1, releases
     it and holds its arm; A and C carry on."""
-    from da3c_opt.runtime import node
-    from da3c_opt.runtime.node import Endpoint
-    from da3c_opt.runtime.roles_e5 import LOST_SLOTS, TEAM, PlantE5Role, RobotE5Role
-    from da3c_opt.runtime.transport import LocalHub, LocalTransport
+    from da3c_opt.runtime.roles_e5 import LOST_SLOTS
 
-    monkeypatch.setattr(node, "PEER_TIMEOUT", 1e9)  # no wall-clock timeout in this test
-    cfg = E5Config(duration=0.8)
-    hub = LocalHub()
-    plant = PlantE5Role(cfg)
-    try:
-        ep_p = Endpoint(LocalTransport(hub), TEAM, "plant", codec.PLANT_ID)
-        plant.listen(ep_p)
-        robots = []
-        for j, s in enumerate(cfg.robots):
-            r = RobotE5Role(cfg, j)
-            ep = Endpoint(LocalTransport(hub), TEAM, s.label, j)
-            r.listen(ep)
-            robots.append((r, ep))
-        for k in range(plant.N):
-            ep_p.inbox.poll()
-            plant.step(ep_p, k)
-            for j, (r, ep) in enumerate(robots):
-                if j != 1 or k < 250:
-                    ep.inbox.poll()
-                    r.step(ep, k)
-        q_B = plant.q[1].copy()
-        arrays = plant.arrays()
-    finally:
-        plant.close()
+    events, arrays, _, _, q = _lockstep(monkeypatch, None, 0.8)
+    q_B = q[1]
     k_off = 249 + LOST_SLOTS + 1
-    assert plant.events == [{"t": k_off * 0.002, "kind": "peer_lost", "node": "B", "by": "plant"}]
+    assert events == [{"t": k_off * 0.002, "kind": "peer_lost", "node": "B", "by": "plant"}]
     on_B = arrays["B_active"] > 0
     assert on_B[1:k_off].all() and not on_B[k_off:].any()  # slot 0: no command yet
     assert (arrays["B_F_measured"][k_off + 1 :] == 0.0).all()  # released
@@ -397,10 +372,12 @@ def test_bad_input_one_line_nothing_left(tmp_path):
     assert _wait(lambda: not _marker_procs(str(sc)), 10.0)
 
 
-def _restart_lockstep(monkeypatch, k_back: int, T: float):
-    """The plant and three robot nodes on one local hub, stepped in turn: B's node dies after
-    slot 249 (0.5 s; taken off at slot 300), a restarted B node (``rejoin``, a new endpoint
-    with B's id) steps from slot ``k_back`` on. Returns (plant events, plant arrays, new B role)."""
+def _lockstep(monkeypatch, k_back: int | None, T: float):
+    """The plant and three robot nodes on one local hub, stepped in turn (no clocks: the
+    plant's slot-age rule alone finds a dead robot): B's node dies after slot 249 (0.5 s; taken
+    off at slot 300); if ``k_back`` is given, a restarted B node (``rejoin``, a new endpoint
+    with B's id) steps from slot ``k_back`` on. Returns (plant events, plant arrays, the new B
+    role or None, the configuration, the plant's joint positions per robot)."""
     from da3c_opt.runtime import node
     from da3c_opt.runtime.node import Endpoint
     from da3c_opt.runtime.roles_e5 import TEAM, PlantE5Role, RobotE5Role
@@ -410,6 +387,7 @@ def _restart_lockstep(monkeypatch, k_back: int, T: float):
     cfg = E5Config(duration=T)
     hub = LocalHub()
     plant = PlantE5Role(cfg)
+    new_B = None
     try:
         ep_p = Endpoint(LocalTransport(hub), TEAM, "plant", codec.PLANT_ID)
         plant.listen(ep_p)
@@ -421,17 +399,18 @@ def _restart_lockstep(monkeypatch, k_back: int, T: float):
             robots.append([r, ep])
         for k in range(plant.N):
             if k == k_back:
-                r = RobotE5Role(cfg, 1, rejoin=True)
+                new_B = RobotE5Role(cfg, 1, rejoin=True)
                 ep = Endpoint(LocalTransport(hub), TEAM, "B", 1)
-                r.listen(ep)
-                robots[1] = [r, ep]
+                new_B.listen(ep)
+                robots[1] = [new_B, ep]
             ep_p.inbox.poll()
             plant.step(ep_p, k)
             for j, (r, ep) in enumerate(robots):
-                if j != 1 or k < 250 or k >= k_back:
+                if j != 1 or k < 250 or (k_back is not None and k >= k_back):
                     ep.inbox.poll()
                     r.step(ep, k)
-        return plant.events, plant.arrays(), robots[1][0], cfg
+        q = [np.array(qj, copy=True) for qj in plant.q]
+        return plant.events, plant.arrays(), new_B, cfg, q
     finally:
         plant.close()
 
@@ -442,7 +421,7 @@ def test_a_restarted_robot_regrasps_within_the_tolerance(monkeypatch):
     started from the measured arm (initial gains)."""
     from da3c_opt.runtime.team_e5 import check_regrasp
 
-    events, arrays, role, cfg = _restart_lockstep(monkeypatch, 305, 0.8)
+    events, arrays, role, cfg, _ = _lockstep(monkeypatch, 305, 0.8)
     kinds = [(e["kind"], e["node"]) for e in events]
     assert kinds == [("peer_lost", "B"), ("peer_rejoined", "B")], events
     back = events[1]
@@ -463,7 +442,7 @@ def test_a_restarted_robot_too_far_from_its_grasp_is_refused(monkeypatch):
     refuses the re-grasp once, B stays released, and the run is refused naming --restart."""
     from da3c_opt.runtime.team_e5 import check_regrasp
 
-    events, arrays, _, cfg = _restart_lockstep(monkeypatch, 450, 1.0)
+    events, arrays, _, cfg, _ = _lockstep(monkeypatch, 450, 1.0)
     kinds = [(e["kind"], e["node"]) for e in events]
     assert kinds == [("peer_lost", "B"), ("regrasp_refused", "B")], events
     assert events[1]["gap_m"] > 2 * cfg.robots[1].f_max / cfg.stiffness
