@@ -322,7 +322,7 @@ def test_a_dead_robot_is_released_and_its_arm_holds(monkeypatch):
     it and holds its arm; A and C carry on."""
     from da3c_opt.runtime.roles_e5 import LOST_SLOTS
 
-    events, arrays, _, _, q = _lockstep(monkeypatch, None, 0.8)
+    events, arrays, _, _, q = _hub_lockstep(monkeypatch, None, 0.8)
     q_B = q[1]
     k_off = 249 + LOST_SLOTS + 1
     assert events == [{"t": k_off * 0.002, "kind": "peer_lost", "node": "B", "by": "plant"}]
@@ -376,7 +376,7 @@ def test_bad_input_one_line_nothing_left(tmp_path):
     assert _wait(lambda: not _marker_procs(str(sc)), 10.0)
 
 
-def _lockstep(monkeypatch, k_back: int | None, T: float):
+def _hub_lockstep(monkeypatch, k_back: int | None, T: float):
     """The plant and three robot nodes on one local hub, stepped in turn (no clocks: the
     plant's slot-age rule alone finds a dead robot): B's node dies after slot 249 (0.5 s; taken
     off at slot 300); if ``k_back`` is given, a restarted B node (``rejoin``, a new endpoint
@@ -425,7 +425,7 @@ def test_a_restarted_robot_regrasps_within_the_tolerance(monkeypatch):
     started from the measured arm (initial gains)."""
     from da3c_opt.runtime.team_e5 import check_regrasp
 
-    events, arrays, role, cfg, _ = _lockstep(monkeypatch, 305, 0.8)
+    events, arrays, role, cfg, _ = _hub_lockstep(monkeypatch, 305, 0.8)
     kinds = [(e["kind"], e["node"]) for e in events]
     assert kinds == [("peer_lost", "B"), ("peer_rejoined", "B")], events
     back = events[1]
@@ -446,7 +446,7 @@ def test_a_restarted_robot_too_far_from_its_grasp_is_refused(monkeypatch):
     refuses the re-grasp once, B stays released, and the run is refused naming --restart."""
     from da3c_opt.runtime.team_e5 import check_regrasp
 
-    events, arrays, _, cfg, _ = _lockstep(monkeypatch, 450, 1.0)
+    events, arrays, _, cfg, _ = _hub_lockstep(monkeypatch, 450, 1.0)
     kinds = [(e["kind"], e["node"]) for e in events]
     assert kinds == [("peer_lost", "B"), ("regrasp_refused", "B")], events
     assert events[1]["gap_m"] > 2 * cfg.robots[1].f_max / cfg.stiffness
