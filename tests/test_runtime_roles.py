@@ -31,12 +31,20 @@ def _inputs(k: int) -> tuple[list[float], list[float]]:
     return xo, [dF[0], dF[1], 0.05 * dF[0], *dF]
 
 
-@pytest.mark.parametrize("scenario", ["e2"])
-def test_node_step_equals_the_validated_controller_step(scenario):
-    sc = load_scenario(scenario)
+def _gains(role: ControllerRole) -> tuple[np.ndarray, np.ndarray]:
+    """(K_f, W_φ) of the node's controller, of whichever step it runs."""
+    if role.fast is None:
+        return role.ctrl.K_f, role.ctrl.W_phi
+    return role.fast.K_f, role.fast.theta[9:]
+
+
+@pytest.mark.parametrize("engine", ["python", "auto"])
+def test_node_step_equals_the_validated_controller_step(engine):
+    sc = load_scenario("e2")
     dur = STEPS * sc.dt
     hub = LocalHub()
-    role = ControllerRole(sc, dur, 0)
+    role = ControllerRole(sc, dur, 0, engine=engine)
+    assert (role.fast is None) == (engine == "python")
     ep = Endpoint(LocalTransport(hub), sc.name, "A", 0)
     ep.listen("plant", "state")
     ep.listen("*", "deficiency")
@@ -77,8 +85,9 @@ def test_node_step_equals_the_validated_controller_step(scenario):
         np.testing.assert_allclose(v[1:12], want, rtol=0, atol=1e-12)
         assert int(v[14]) == (3 if out.message is not None else 2)
         saturated += out.message is not None
-    np.testing.assert_allclose(role.ctrl.K_f, ctrl.K_f, rtol=0, atol=1e-12)
-    np.testing.assert_allclose(role.ctrl.W_phi, ctrl.W_phi, rtol=0, atol=1e-12)
+    K_f, W_phi = _gains(role)
+    np.testing.assert_allclose(K_f, ctrl.K_f, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(W_phi, ctrl.W_phi, rtol=0, atol=1e-12)
     assert 0 < saturated < STEPS  # both branches of the saturation ran
 
 
@@ -93,9 +102,17 @@ class _Outputs(TeamHooks):
 
 
 @pytest.mark.parametrize(
-    "scenario, optimise, r", [("e2", False, 0), ("e3", False, 0), ("e3", True, 0), ("e3", False, 2)]
+    "scenario, optimise, r, engine",
+    [
+        ("e2", False, 0, "auto"),
+        ("e2", False, 0, "python"),
+        ("e3", False, 0, "auto"),
+        ("e3", True, 0, "auto"),
+        ("e3", False, 2, "auto"),
+        ("e3", False, 2, "python"),
+    ],
 )
-def test_robot_node_replays_the_in_process_run(scenario, optimise, r):
+def test_robot_node_replays_the_in_process_run(scenario, optimise, r, engine):
     """Robot r's node, given at each step the object state (and, with arms, every arm's joints)
     of the in-process run and the deficiency messages the others sent there, sends the forces,
     limits and torques of that run: the node runs the same controller and arm as ``da3c sim``
@@ -107,7 +124,7 @@ def test_robot_node_replays_the_in_process_run(scenario, optimise, r):
     ref = run(build_setup(sc, "aware", duration=dur, optimise=optimise), [hooks])
     hub = LocalHub()
     name = "ABC"[r]
-    role = ControllerRole(sc, dur, r, optimise=optimise)
+    role = ControllerRole(sc, dur, r, optimise=optimise, engine=engine)
     ep = Endpoint(LocalTransport(hub), sc.name, name, r)
     for node, topic in (("plant", "state"), ("*", "deficiency")):
         ep.listen(node, topic)

@@ -266,3 +266,36 @@ def test_zenoh_refuses_bad_endpoints():
         ZenohTransport(listen=["http://127.0.0.1:80"])
     with pytest.raises(InvalidInputError, match="connect"):
         ZenohTransport(listen=[f"tcp/127.0.0.1:{_free_port()}"], connect=["tcp/x:99999"])
+
+
+def test_quiet_gc_freezes_and_counts_what_the_loop_left():
+    """In a node's own process (the main thread): the collector is off during the loop, the
+    setup's objects frozen, and the cycles the loop left are counted at the end; in a thread
+    sharing the interpreter nothing changes."""
+    import gc
+
+    from da3c_opt.runtime.node import quiet_gc
+
+    assert gc.isenabled()
+    stats = NodeStats()
+    with quiet_gc(stats):
+        assert not gc.isenabled() and gc.get_freeze_count() > 0
+        for _ in range(10):  # ten cycles of two lists each, unreachable at once
+            a: list = []
+            b = [a]
+            a.append(b)
+        del a, b
+    assert gc.isenabled() and gc.get_freeze_count() == 0
+    assert stats.gc_collected is not None and stats.gc_collected >= 20
+    seen: list = []
+
+    def in_thread() -> None:
+        s = NodeStats()
+        with quiet_gc(s):
+            seen.append(gc.isenabled())
+        seen.append(s.gc_collected)
+
+    t = threading.Thread(target=in_thread)
+    t.start()
+    t.join()
+    assert seen == [True, None]

@@ -67,6 +67,11 @@ def register(sub: Any) -> None:
     p.add_argument("--net-jitter", type=float, default=0.0, help="added U(0, J) delay [s]")
     p.add_argument("--net-drop", type=float, default=0.0, help="drop probability per message")
     p.add_argument("--start-timeout", type=float, default=60.0, help="[s] for nodes to meet")
+    p.add_argument(
+        "--engine",
+        default="auto",
+        help="robots' controller step: auto (compiled where it covers the controller) or python",
+    )
     p.add_argument("--no-reference", action="store_true", help="skip the in-process run")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.set_defaults(func=run)
@@ -88,6 +93,7 @@ def run(args: argparse.Namespace) -> int:
         net_drop=float(args.net_drop),
         start_timeout=float(args.start_timeout),
         optimise=bool(args.optimise),
+        engine=args.engine,
     )
     return EXPERIMENTS[args.experiment].run(args, spec)
 

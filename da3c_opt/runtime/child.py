@@ -45,6 +45,7 @@ class NodeConfig:
         start_timeout: [s] to hear the peers.
         experiment: ``team`` (the numeric team of the scenario) or ``e5`` (the PyBullet team,
             :mod:`da3c_opt.runtime.roles_e5`).
+        engine: a robot's controller step, ``auto`` or ``python`` (``TeamSpec.engine``).
     """
 
     name: str
@@ -65,6 +66,7 @@ class NodeConfig:
     seed: int = 0
     start_timeout: float = 30.0
     experiment: str = "team"
+    engine: str = "auto"
 
     def to_json(self) -> str:
         return json.dumps(asdict(self))
@@ -154,6 +156,7 @@ def _run_team_node(cfg: NodeConfig, transport: Any, start: Any, stop: Any = None
         Endpoint,
         fine_timer,
         paced_loop,
+        quiet_gc,
         stats_record,
         wait_for_peers,
     )
@@ -167,7 +170,7 @@ def _run_team_node(cfg: NodeConfig, transport: Any, start: Any, stop: Any = None
         role = PlantRole(sc, cfg.duration, cfg.optimise)
         own = codec.PLANT_ID
     else:
-        role = ControllerRole(sc, cfg.duration, cfg.index, cfg.rejoin, cfg.optimise)
+        role = ControllerRole(sc, cfg.duration, cfg.index, cfg.rejoin, cfg.optimise, cfg.engine)
         own = cfg.index
     team = sc.name
     ep = Endpoint(transport, team, cfg.name, own)
@@ -193,12 +196,14 @@ def _run_team_node(cfg: NodeConfig, transport: Any, start: Any, stop: Any = None
     k0 = max(0, int(np.ceil((time.monotonic() - t0) / dt)))
     fine_timer()
     cpu0, loop0, wall0 = time.process_time(), time.thread_time(), time.monotonic()
-    paced_loop(ep, t0, dt, k0, N, lambda k: role.step(ep, k), stop)
+    with quiet_gc(ep.stats):
+        paced_loop(ep, t0, dt, k0, N, lambda k: role.step(ep, k), stop)
     rec = stats_record(ep, dt)
     # the process's CPU (the transport's threads included) and the loop thread's alone [s]
     rec.update(pid=os.getpid(), k0=k0, cpu_s=time.process_time() - cpu0)
     rec["cpu_loop_s"] = time.thread_time() - loop0
     rec["wall_s"] = time.monotonic() - wall0
+    rec["engine"] = getattr(role, "engine", "plant")
     rec["events"] = getattr(role, "events", []) if cfg.index >= 0 else []
     arrays: dict[str, Any] = {"record": np.array(json.dumps(rec))}
     if cfg.index < 0:

@@ -30,10 +30,11 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import gc
 import threading
 import time
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -53,17 +54,21 @@ PR_SET_TIMERSLACK = 29
 @dataclass
 class NodeStats:
     """What a node measures: steps, deadline misses, start-to-start periods [s], messages sent,
-    messages and bytes by topic, rejected messages by reason, and the latency [s] of every
-    message received, by kind."""
+    messages and bytes by topic, rejected messages by reason, the latency [s] of every
+    message received, by kind, the slots whose step ended late (``late``), and the objects
+    the garbage collector found unreachable after a loop run by :func:`quiet_gc` (None: not
+    run so)."""
 
     steps: int = 0
     deadline_misses: int = 0
+    late: list[int] = field(default_factory=list)
     periods: list[float] = field(default_factory=list)
     sent: int = 0
     bytes_sent: int = 0
     by_topic: dict[str, list[int]] = field(default_factory=dict)
     rejected: dict[str, int] = field(default_factory=dict)
     latency: dict[str, list[float]] = field(default_factory=dict)
+    gc_collected: int | None = None
 
     def jitter_ms(self, dt: float) -> float:
         """Standard deviation of the loop period about dt [ms] (0 with fewer than 2 periods)."""
@@ -204,6 +209,34 @@ def fine_timer() -> None:
         ctypes.CDLL(None, use_errno=True).prctl(PR_SET_TIMERSLACK, 1000, 0, 0, 0)
 
 
+@contextlib.contextmanager
+def quiet_gc(stats: NodeStats) -> Iterator[None]:
+    """No cyclic garbage collection during a node's loop, in a node that is its own process
+    (the main thread; elsewhere, threads sharing one interpreter, nothing changes).
+
+    What the setup built (the scenario, CasADi, NumPy, the transport: hundreds of thousands of
+    objects) is collected once and frozen (``gc.freeze``), and the collector is off while the
+    loop runs: a full collection would otherwise stop the loop for tens of milliseconds, tens of
+    deadline misses in a row. The loop's per-step objects are freed by reference counting; at
+    the end one collection counts what it would have reclaimed (``stats.gc_collected``, in the
+    node's record), so a loop that leaks cycles shows.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    was = gc.isenabled()
+    gc.collect()
+    gc.freeze()
+    gc.disable()
+    try:
+        yield
+    finally:
+        gc.unfreeze()
+        stats.gc_collected = gc.collect()
+        if was:
+            gc.enable()
+
+
 def paced_loop(
     ep: Endpoint,
     t0: float,
@@ -246,6 +279,7 @@ def paced_loop(
         st.steps += 1
         if monotonic() > slot + dt:
             st.deadline_misses += 1
+            st.late.append(k)
         if stop is not None and stop.is_set():
             return
 
@@ -270,11 +304,13 @@ def stats_record(ep: Endpoint, dt: float) -> dict[str, Any]:
     return {
         "steps": st.steps,
         "deadline_misses": st.deadline_misses,
+        "late_slots": list(st.late),
         "period_jitter_ms": st.jitter_ms(dt),
         "messages_sent": st.sent,
         "bytes_sent": st.bytes_sent,
         "by_topic": {k: list(v) for k, v in st.by_topic.items()},
         "rejected": dict(st.rejected),
+        "gc_collected": st.gc_collected,
         "latency": {k: list(v) for k, v in st.latency.items()},
     }
 
@@ -287,6 +323,7 @@ __all__ = [
     "NodeStats",
     "fine_timer",
     "paced_loop",
+    "quiet_gc",
     "stats_record",
     "wait_for_peers",
 ]

@@ -153,6 +153,11 @@ class ControllerRole:
     ``rejoin``: a restarted robot; its controller is re-initialised at its first slot (initial
     gains, reference state = the latest measured object velocity), not restored.
 
+    ``engine``: ``auto`` runs the same step compiled (:class:`~da3c_opt.runtime.compiled_robot.
+    CompiledRobot`, ≈ 20× less CPU per step) where it covers the controller, else the Python
+    step; :attr:`engine` says which ran, with the reason when it is the Python one; ``python``:
+    always the Python step.
+
     A controller that faults is a robot that dies: when its arm's capability has no solution
     (the bias beyond τmax, on a robot so late that its arm's motion jerks) or its gains diverge,
     :meth:`step` records a ``fault`` event (:attr:`events`) and returns False, and the node
@@ -167,12 +172,20 @@ class ControllerRole:
         index: int,
         rejoin: bool = False,
         optimise: bool = False,
+        engine: str = "auto",
     ) -> None:
+        from da3c_opt.runtime.compiled_robot import CompiledRobot, reason
+
         self.setup = runtime_setup(sc, duration, optimise)
         if not 0 <= index < sc.n_robots:
             raise InvalidInputError("index", f"a robot index in [0, {sc.n_robots})", index)
+        if engine not in ("auto", "python"):
+            raise InvalidInputError("engine", "'auto' or 'python'", engine)
         self.j = index
         self.ctrl = self.setup.controllers[index]
+        why = "asked" if engine == "python" else reason(self.ctrl, sc.controller.saturation)
+        self.fast = None if why is not None else CompiledRobot(self.ctrl, self.setup.dt)
+        self.engine = "compiled" if why is None else f"python ({why})"
         self.arm = None if self.setup.arms is None else OwnArm(self.setup, index)
         self.rejoin = rejoin
         self.first = True
@@ -248,13 +261,19 @@ class ControllerRole:
             self._events_due(t)
         t_snap, pose, xo, q = self._state(ep)
         if self.first and self.rejoin:
-            self.ctrl.reset(xdot0=xo)
+            if self.fast is not None:
+                self.fast.reset(xo)
+            else:
+                self.ctrl.reset(xdot0=xo)
         self.first = False
         F_max = self.F_max
         if arm is not None:
             F_max = arm.at(q, t_snap, pose, xo, dt).F_kmax * self.scale[j]
         if not self.on[j]:
             self._send_force(ep, [t] + [0.0] * 14, np.zeros(2))
+            return
+        if self.fast is not None:
+            self._fast_step(ep, k, t, xo, F_max.tolist())
             return
         obs = Observation._trusted(t=t, xdot_o=xo, F_ref=s.ref.F_ref[k], F_max=F_max)
         out = self.ctrl.compute(obs, dt)
@@ -263,6 +282,24 @@ class ControllerRole:
         values = force_values(t, out, F_max.tolist(), 3.0 if saturated else 2.0)
         self._send_force(ep, values, out.F_applied, wrench)
         self.ctrl.advance(out, self._received(ep), dt)
+
+    def _fast_step(
+        self, ep: Endpoint, k: int, t: float, xo: FloatArray, F_max: list[float]
+    ) -> None:
+        """Slot k on the compiled step: the received terms summed in message order, as
+        :func:`~da3c_opt.control.message_age.receive` adds them under the ``paper`` use."""
+        assert self.fast is not None
+        n, j = len(self.setup.names), self.j
+        rx, age = [0.0, 0.0, 0.0], 0.0
+        for m in ep.inbox.take_deficiency():
+            if m.sender < n and m.sender != j:
+                t_m, w, _ = codec.deficiency_parts(m)
+                rx = [rx[0] + w[0], rx[1] + w[1], rx[2] + w[2]]
+                age = max(age, t - t_m)
+        row = self.fast.step(k, xo, self.setup.ref.F_ref[k], F_max, rx, age)
+        saturated = row[11] != 0.0
+        values = [t, *row[3:11], *row[0:3], *F_max, 3.0 if saturated else 2.0]
+        self._send_force(ep, values, np.array(row[7:9]), row[13:16] if saturated else None)
 
     def _send_force(
         self,

@@ -534,7 +534,13 @@ def run_e5_node(cfg: Any, transport: Any, start: Any, stop: Any = None) -> Path:
     """:func:`da3c_opt.runtime.child.run_node` for an E5 node (``cfg.experiment == "e5"``):
     build the role, wait for the peers, take the run's start T0 = ``start(endpoint)`` (the
     child's ready/go handshake), run the slots, write the record."""
-    from da3c_opt.runtime.node import fine_timer, paced_loop, stats_record, wait_for_peers
+    from da3c_opt.runtime.node import (
+        fine_timer,
+        paced_loop,
+        quiet_gc,
+        stats_record,
+        wait_for_peers,
+    )
 
     e5 = e5_config(cfg.scenario, cfg.duration)
     role: Any = (
@@ -562,7 +568,8 @@ def run_e5_node(cfg: Any, transport: Any, start: Any, stop: Any = None) -> Path:
             role.command_age = lambda m: command_age(m, dt)
         fine_timer()
         cpu0, wall0 = time.process_time(), time.monotonic()
-        paced_loop(ep, t0, dt, k0, N, lambda k: role.step(ep, k), stop)
+        with quiet_gc(ep.stats):
+            paced_loop(ep, t0, dt, k0, N, lambda k: role.step(ep, k), stop)
         if cfg.index >= 0 and not (stop is not None and stop.is_set()):
             linger(ep, N * dt)
         rec = stats_record(ep, dt)

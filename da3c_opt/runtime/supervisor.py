@@ -32,6 +32,8 @@ from da3c_opt.runtime.codec import PLANT_ID
 from da3c_opt.team.logs import LOGGED, TeamRun
 
 TRANSPORTS = ("zenoh", "local")
+#: the robot nodes' controller steps (``TeamSpec.engine``)
+NODE_ENGINES = ("auto", "python")
 
 
 @dataclass(frozen=True)
@@ -45,6 +47,9 @@ class TeamSpec:
         net_delay, net_jitter [s], net_drop: faults added to every send.
         start_timeout: [s] for every node to hear its peers.
         optimise: arms only, the null-space manipulability optimisation on.
+        engine: the robot nodes' controller step, ``auto`` (compiled where
+            :func:`~da3c_opt.runtime.compiled_robot.reason` allows, else the Python step) or
+            ``python`` (:class:`~da3c_opt.runtime.roles.ControllerRole`).
     """
 
     scenario: str
@@ -59,12 +64,15 @@ class TeamSpec:
     net_drop: float = 0.0
     start_timeout: float = 60.0
     optimise: bool = False
+    engine: str = "auto"
 
 
 def check_spec(spec: TeamSpec, names: tuple[str, ...]) -> None:
     """Refuse what cannot run (InvalidInputError naming the option)."""
     if spec.transport not in TRANSPORTS:
         raise InvalidInputError("--transport", f"one of {TRANSPORTS}", spec.transport)
+    if spec.engine not in NODE_ENGINES:
+        raise InvalidInputError("--engine", f"one of {NODE_ENGINES}", spec.engine)
     if len(set(names)) != len(names):
         raise InvalidInputError("team.names", "distinct robot names", list(names))
     if not (np.isfinite(spec.duration) and spec.duration > 0):
@@ -131,6 +139,7 @@ def node_configs(spec: TeamSpec, names: tuple[str, ...], out: str) -> list[NodeC
                 net_drop=spec.net_drop,
                 start_timeout=spec.start_timeout,
                 optimise=spec.optimise,
+                engine=spec.engine,
             )
         )
     return cfgs
@@ -371,6 +380,7 @@ def run_team(spec: TeamSpec) -> tuple[TeamRun, dict[str, Any]]:
 
 
 __all__ = [
+    "NODE_ENGINES",
     "TRANSPORTS",
     "TeamSpec",
     "check_spec",

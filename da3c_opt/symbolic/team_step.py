@@ -122,6 +122,12 @@ class TeamStepLayout:
     #: step 3, the planar plant; False: x_next keeps x's pose and ẋ_o (a caller that measures
     #: the object and writes ẋ_o before each step, E5's compiled controllers)
     plant: bool = True
+    #: the other robots' deficiency terms come from outside the step (a runtime node, whose
+    #: team is on the network): per robot, the sum Σ K_fjᵀ ΔF_j (3) of the messages delivered
+    #: in the step and their largest age [s] (1) are per-step inputs, the sum added to its
+    #: reference input as the ``paper`` use adds each message; the step's robots exchange
+    #: nothing among themselves, and y ends with each robot's own term K_f⁺ᵀ ΔF (3)
+    received: bool = False
 
     def __post_init__(self) -> None:
         from da3c_opt.symbolic.bus_step import USES
@@ -146,6 +152,10 @@ class TeamStepLayout:
         check_arm_layout(self)
         if self.arm_polytope and not self.arm_models:
             raise InvalidInputError("arm_polytope", "arms (arm_models) with their polytopes")
+        if self.received and (self.bus_lag or self.bus_lossy or self.bus_use != "paper"):
+            raise InvalidInputError(
+                "received", "a step without its own bus (bus_lag 0, lossless, paper use)", True
+            )
 
     @property
     def n_features(self) -> int:
@@ -195,11 +205,22 @@ class TeamStepLayout:
         from da3c_opt.symbolic.path_feedback_step import path_feedback_input_size
 
         n_pf = path_feedback_input_size(self)  # after the keep flags, before t
-        return D + bus_input_size(self) + n_pf + (1 if self.adaptation.timed else 0)
+        n_rx = self.n_robots * (D + 1) if self.received else 0  # after those, before t
+        return D + bus_input_size(self) + n_pf + n_rx + (1 if self.adaptation.timed else 0)
+
+    @property
+    def received_offset(self) -> int:
+        """Where the received terms start in u (``received``): robot k's sum at
+        ``received_offset + 4 k``, its age after it."""
+        from da3c_opt.symbolic.bus_step import bus_input_size
+        from da3c_opt.symbolic.path_feedback_step import path_feedback_input_size
+
+        return D + bus_input_size(self) + path_feedback_input_size(self)
 
     @property
     def n_out(self) -> int:
-        return 6 + self.n_robots * ROBOT_OUT + arm_sizes(self)[2]
+        own = self.n_robots * D if self.received else 0
+        return 6 + self.n_robots * ROBOT_OUT + arm_sizes(self)[2] + own
 
     def robot_param_sizes(self) -> dict[str, int]:
         q = len(self.rbf_input)
@@ -400,6 +421,11 @@ def build_step(layout: TeamStepLayout) -> ca.Function:
         n_x = layout.line_offset
         offsets = (n_x, D, 5 + K * layout.robot_params + n_arm_p)
         ages = delivered_ages(layout, x, p, n_x)  # known before the gain update (line state)
+    rx: list[list[Any]] = []
+    if layout.received:  # per robot: Σ of the delivered terms (3), their largest age [s]
+        ro = layout.received_offset
+        rx = [[u[ro + (D + 1) * k + i] for i in range(D)] for k in range(K)]
+        ages = [u[ro + (D + 1) * k + D] for k in range(K)]
     t = u[layout.n_input - 1] if layout.adaptation.timed else None
     arms = arm_terms(layout, x, p) if layout.arm_models else None
     robots = [
@@ -417,6 +443,8 @@ def build_step(layout: TeamStepLayout) -> ca.Function:
         uk = list(F_ref)  # F_t* − N_cg with N_cg = 0
         if bus is not None:
             uk = bus.u[k]
+        elif layout.aware and layout.received:
+            uk = [uk[i] + r["own"][i] + rx[k][i] for i in range(D)]
         elif layout.aware:
             uk = [uk[i] + r["own"][i] for i in range(D)]
             for j, other in enumerate(robots):  # the bus delivers in publication (robot) order
@@ -466,6 +494,8 @@ def build_step(layout: TeamStepLayout) -> ca.Function:
         xn += arm_next_state(layout, arms, x, p)
     if bus is not None:
         xn += bus.line_next
+    if layout.received:
+        y += [v for r in robots for v in r["own"]]
     return ca.Function(
         "da3c_team_step",
         [x, u, p],
