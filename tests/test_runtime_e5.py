@@ -293,18 +293,22 @@ def _check_run(result, info, transport: str, N: int, bounded: bool = True) -> No
 
 
 def test_local_run_has_the_demo_format(lag_tolerant):
+    """The four nodes as threads of this process for 0.5 s: the run is complete and consistent
+    (:func:`_check_run`). Not its boundedness: the threads share one interpreter, and with the
+    suite's other worker busy they fall tens of slots behind (all robots taken off at 0.3 s,
+    the object at 2.3 m/s in one CI run); the lockstep tests below run the same nodes without
+    clocks and check that the object stays slow."""
     from da3c_opt.runtime.team_e5 import run_team_e5
 
     result, info = run_team_e5(TeamSpec(lag_tolerant, 0.5, transport="local"))
-    _check_run(result, info, "local", 250)
+    _check_run(result, info, "local", 250, bounded=False)
 
 
 def test_zenoh_short_run_on_loopback(lag_tolerant):
     """Four processes on 127.0.0.1 (multicast scouting off), E5 with the robust law for 2 s:
     the run is complete and consistent (:func:`_check_run`); no timing asserted. Boundedness
-    is not asserted: when the machine is busy (the test suite's other worker), late nodes leave
-    the plant applying their last torques for up to 0.1 s before it takes them off, and the
-    object has been seen at 40 m/s (docs/decentralized.md, E5 over zenoh)."""
+    is not asserted: when the machine is busy (the test suite's other worker) the nodes run
+    late and the object has been seen at 40 m/s (docs/decentralized.md, E5 over zenoh)."""
     pytest.importorskip("zenoh")
     from da3c_opt.runtime.team_e5 import run_team_e5
 
@@ -326,6 +330,8 @@ def test_a_dead_robot_is_released_and_its_arm_holds(monkeypatch):
     q_B = q[1]
     k_off = 249 + LOST_SLOTS + 1
     assert events == [{"t": k_off * 0.002, "kind": "peer_lost", "node": "B", "by": "plant"}]
+    # the nodes on time: the object moves at the task's pace (0.05 m/s), before and after
+    assert np.abs(arrays["velocity"]).max() < 0.1  # 0.06 here; 0.13 with 1.5x the torques
     on_B = arrays["B_active"] > 0
     assert on_B[1:k_off].all() and not on_B[k_off:].any()  # slot 0: no command yet
     assert (arrays["B_F_measured"][k_off + 1 :] == 0.0).all()  # released

@@ -46,7 +46,17 @@ def node_summary(recs: list[dict[str, Any]], killed: list[int]) -> dict[str, Any
             k: sum(r["rejected"].get(k, 0) for r in recs)
             for k in sorted({k for r in recs for k in r["rejected"]})
         },
+        # the controller step that ran (robots of a numeric team: compiled, or python (why))
+        "engine": recs[-1].get("engine"),
+        # cyclic garbage the loops left (node.quiet_gc; None where the collector stayed on)
+        "gc_collected": _total(r.get("gc_collected") for r in recs),
     }
+
+
+def _total(values: Any) -> int | None:
+    """Σ of the values that are not None (None if all are)."""
+    vals = [v for v in values if v is not None]
+    return sum(vals) if vals else None
 
 
 def phases(run: TeamRun, events: list[dict[str, Any]]) -> list[dict[str, Any]]:
