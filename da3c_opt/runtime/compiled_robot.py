@@ -100,6 +100,9 @@ class CompiledRobot:
         _robot_params(lay, ctrl, 0, self.p, np.zeros(2))
         self.p[self._ps["on"]] = 1.0
         self._rx = lay.received_offset
+        self._fmax, self._fdelta = self._ps["F_max"].start, self._ps["F_delta"].start
+        delta = cfg.delta
+        self._delta = None if delta is None else (float(delta[0]), float(delta[1]))
         self._timed = lay.adaptation.timed
         self._limits: list[float] | None = None
         self._bound = 0.0
@@ -119,14 +122,28 @@ class CompiledRobot:
         law_state(self.layout.adaptation, ss, self.x)
 
     def _set_limits(self, F_max: list[float]) -> None:
-        """F_max and F_max − δ into p, checked as the controller checks them."""
-        from da3c_opt.team.generated import limit_params
-
+        """F_max and F_max − δ into p, checked as the controller checks them (in floats; a
+        limit the check refuses goes through :func:`~da3c_opt.team.generated.limit_params`,
+        which raises its error)."""
         cfg = self.ctrl.config
-        lim = np.array(F_max)
-        limit_params(self._ps, self.p, lim, cfg.delta, True, cfg.aware, cfg.delta_fraction)
+        f0, f1 = F_max
+        d0, d1 = (
+            self._delta
+            if self._delta is not None
+            else (cfg.delta_fraction * f0, cfg.delta_fraction * f1)
+        )
+        if not (min(f0, f1) > 0.0 and (not cfg.aware or (d0 < f0 and d1 < f1))):
+            from da3c_opt.team.generated import limit_params
+
+            lim = np.array(F_max)
+            limit_params(self._ps, self.p, lim, cfg.delta, True, cfg.aware, cfg.delta_fraction)
+        p = self.p
+        p[self._fmax] = f0
+        p[self._fmax + 1] = f1
+        p[self._fdelta] = f0 - d0
+        p[self._fdelta + 1] = f1 - d1
         self._limits = F_max
-        self._bound = FORCE_FACTOR * max(F_max)
+        self._bound = FORCE_FACTOR * max(f0, f1)
 
     def step(
         self,

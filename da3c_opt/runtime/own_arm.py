@@ -57,6 +57,15 @@ class OwnArm:
         self.sample: Any = setup.samples[j]
         self._capability = capability_function(n, arms.spec.capability_aspect)
         self._tau_max = arms.robots[j].tau_max
+        # the closed form called through preallocated buffers: input [vec(J) (column-major),
+        # bias, τmax], output [F_kmax (2), feasible]
+        self._cap_in = np.zeros(self._capability.nnz_in(0))
+        self._cap_in[3 * n :] = self._tau_max
+        self._cap_out = np.zeros(self._capability.nnz_out(0))
+        buf, self._cap_eval = self._capability.buffer()
+        buf.set_arg(0, self._cap_in.data)
+        buf.set_res(0, self._cap_out.data)
+        self._cap_buf = buf
         self._t: float | None = None
         self._first = True
         self._fresh = True
@@ -88,12 +97,15 @@ class OwnArm:
     def f_kmax(self, J: FloatArray, bias: FloatArray) -> FloatArray:
         """(2,) [N] the arm's per-axis limit F_kmax at task Jacobian J (2, n) and bias (n,)
         (Appendix A; module docstring: per-step cost)."""
-        v = np.concatenate([J.ravel(order="F"), bias, self._tau_max])
-        out = self._capability(v).full().ravel()
+        v, n = self._cap_in, bias.shape[0]
+        v[: 2 * n] = J.ravel(order="F")
+        v[2 * n : 3 * n] = bias
+        self._cap_eval()
+        out = self._cap_out
         if out[2] != 1.0:  # infeasible: the validating path raises its own error
             F: FloatArray = self.arms._capability(J, self._tau_max, bias)
             return F
-        return out[:2]
+        return out[:2].copy()
 
     def torque(self, F_applied: FloatArray) -> FloatArray:
         """(n,) [N m] τ = bias + Jᵀ F_applied of the current sample."""
