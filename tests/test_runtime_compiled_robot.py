@@ -87,6 +87,25 @@ def test_compiled_nodes_run_the_team_of_the_python_nodes(scenario, law):
         assert np.ptp(py.logs.F_max[:, 0, 0]) > 1e-3
 
 
+def test_compiled_nodes_follow_the_scenario_events():
+    """A force-limit scale on A at 0.3 s (its limits rewritten in the compiled step), a mass
+    jump at 0.6 s, C switched off at 0.9 s: the same logs with either engine."""
+    from da3c_opt.team.scenario import EventSpec
+
+    events = (
+        EventSpec(0.3, "force_scale", 0.5, "A"),
+        EventSpec(0.6, "mass", 30.0),
+        EventSpec(0.9, "robot_off", 0.0, "C"),
+    )
+    sc = replace(load_scenario("e2"), events=events)
+    py, _ = _team(sc, 1.5, "python")
+    fast, _ = _team(sc, 1.5, "auto")
+    _assert_same_logs(py, fast)
+    k = int(0.5 / sc.dt)
+    np.testing.assert_allclose(fast.logs.F_max[k, 0], 0.5 * fast.logs.F_max[0, 0])
+    assert not fast.logs.active[int(1.2 / sc.dt), 2]
+
+
 def test_the_comparison_sees_received_terms_that_are_lost(monkeypatch):
     """The equality above is not by construction: a compiled step that drops the other
     robots' terms (the received sum entered as zero) gives other logs."""
