@@ -82,3 +82,52 @@ def test_samples_of_a_run_carry_the_closed_form():
         np.testing.assert_allclose(s.F_kmax, want, rtol=1e-9, atol=1e-12)
         arm.advance(dt)
         q = q + s.dq * dt
+
+
+def test_compiled_sample_equals_the_python_sample():
+    """The compiled sample (one call of generated C) against PlanarArmTeam.sample with the
+    closed-form F_kmax, field by field, with the null-space optimisation on (its schedule
+    refreshed every period, ramped in), snapshots missed (q̈ over the time since the previous
+    one) and slots without a new snapshot (the same sample). The joints move as the plant moves
+    them: q ← q + q̇ dt at every slot under the latest command."""
+    sc = load_scenario("e3")
+    dt = sc.dt
+    arms = [
+        OwnArm(build_setup(sc, "aware", duration=1.0, optimise=True), 1, compiled=c)
+        for c in (False, True)
+    ]
+    assert arms[0]._fast is None and arms[1]._fast is not None
+    setup = build_setup(sc, "aware", duration=1.0)
+    pose, xdot = setup.plant.pose.copy(), setup.xdot0.copy()
+    q = setup.arms.q[1].copy()
+    delivered = {0, 1, 2, 5, 6, 7, 12, *range(13, 60), 64, 65}
+    snap = (0.0, q.copy())
+    ddq = 0.0
+    for k in range(66):
+        if k in delivered:
+            snap = (k * dt, q.copy())
+        t, q_s = snap
+        samples = [a.at(q_s, t, pose + t * xdot, xdot, dt) for a in arms]
+        for name in ("q", "dq", "ddq", "bias", "J", "F_kmax", "ee_error"):
+            np.testing.assert_allclose(
+                getattr(samples[1], name), getattr(samples[0], name), rtol=1e-9, atol=1e-10
+            )
+        ddq = max(ddq, float(np.abs(samples[0].ddq).max()))
+        for a in arms:
+            a.advance(dt)
+        q = q + samples[0].dq * dt
+    assert ddq > 0.0
+
+
+def test_compiled_sample_raises_where_the_python_path_does():
+    """τmax 1e-5 of the model's (8e-6 N m): the bias (up to 3e-4 N m) exceeds it, both samples
+    raise the validating path's InfeasibleError."""
+    sc = load_scenario("e3")
+    for compiled in (False, True):
+        setup = build_setup(sc, "aware", duration=0.1)
+        robot = setup.arms.robots[0]
+        robot.tau_max = robot.tau_max * 1e-5
+        arm = OwnArm(setup, 0, compiled=compiled)
+        q = setup.arms.q[0].copy()
+        with pytest.raises(InfeasibleError):
+            arm.at(q, sc.dt, setup.plant.pose, setup.xdot0, sc.dt)

@@ -19,9 +19,15 @@ A robot the plant does not hear has its arm moved by the plant with the same law
 torque logged as the bias alone), as ``da3c sim`` keeps a switched-off robot's arm on the
 object; a restarted robot reads its joints from the plant like any other step.
 
-Per-step cost. A robot's F_kmax is the closed form of the generated engine
-(:func:`da3c_opt.symbolic.arm_capability.capability_function`, evaluated by CasADi, ≈ 30 µs)
-instead of the capability functions' validating path (≈ 230 µs), equal to it to rounding
+Per-step cost. With ``compiled`` (the robot nodes' default) a robot's sample is one call of
+generated C: the arm's motion as the generated team engine computes it
+(:func:`da3c_opt.symbolic.arm_step.arm_motion`: kinematics, J⁺ command, the null-space term
+given by :meth:`~da3c_opt.team.arms.PlanarArmTeam.null_space_term`, q̈ over the time since the
+previous snapshot, the bias by RNEA) and F_kmax's closed form
+(:func:`da3c_opt.symbolic.arm_capability.box_limits`). Otherwise the sample is
+:meth:`~da3c_opt.team.arms.PlanarArmTeam.sample`'s and F_kmax the same closed form called alone
+(:func:`~da3c_opt.symbolic.arm_capability.capability_function`) instead of the capability
+functions' validating path (≈ 230 µs). Both are equal to the validating path to rounding
 (``tests/test_runtime_own_arm.py``); where the closed form says infeasible (the bias beyond
 τmax, an unbounded box) the Python path runs and raises its own error.
 """
@@ -46,7 +52,7 @@ class OwnArm:
     :func:`~da3c_opt.team.setup.build_setup` took at the initial state, as ``da3c sim`` does
     (sampling it again would start the null-space schedule one evaluation later)."""
 
-    def __init__(self, setup: TeamSetup, j: int) -> None:
+    def __init__(self, setup: TeamSetup, j: int, compiled: bool = False) -> None:
         arms = setup.arms
         if arms is None or setup.samples is None:
             raise InvalidInputError("scenario", "a team with arms", setup.scenario.name)
@@ -66,6 +72,7 @@ class OwnArm:
         buf.set_arg(0, self._cap_in.data)
         buf.set_res(0, self._cap_out.data)
         self._cap_buf = buf
+        self._fast = _CompiledSample(arms, j) if compiled else None
         self._t: float | None = None
         self._first = True
         self._fresh = True
@@ -90,6 +97,9 @@ class OwnArm:
             self.arms.q[self.j] = q
         since = None if self._t is None else max(dt, t - self._t)
         self._t = t
+        if self._fast is not None:
+            self.sample = self._fast.sample(pose, xdot, dt, since)
+            return self.sample
         s = self.arms.sample(pose, xdot, dt, only=self.j, capability=False, since=since)[0]
         self.sample = dataclasses.replace(s, F_kmax=self.f_kmax(s.J, s.bias))
         return self.sample
@@ -122,6 +132,88 @@ class OwnArm:
         q = self.arms.q[self.j]
         self.arms.advance([self.sample], dt, only=self.j)
         self.arms.q[self.j] = q
+
+
+class _CompiledSample:
+    """Arm j's :class:`~da3c_opt.team.arms.ArmSample` with F_kmax in one call of generated C
+    (module docstring: per-step cost). Input [q, q̇_prev, pose, ẋ_o, z, first, since, grasp,
+    base, K_p, λ, τmax], output [q̇, q̈, bias, vec(J) (column-major), ee_error, F_kmax,
+    feasible]."""
+
+    def __init__(self, arms: Any, j: int) -> None:
+        import casadi as ca
+
+        from da3c_opt.symbolic.arm_capability import box_limits
+        from da3c_opt.symbolic.arm_step import arm_motion
+        from da3c_opt.symbolic.codegen import compile_function
+
+        model, n = arms.spec.models[j], arms.robots[j].n
+        v = ca.SX.sym("v", 4 * n + 14)
+        q, prev, obj, z = (
+            v[0:n],
+            v[n : 2 * n],
+            [v[2 * n + i] for i in range(6)],
+            v[2 * n + 6 : 3 * n + 6],
+        )
+        o = 3 * n + 6
+        first, since, grasp, base = v[o], v[o + 1], v[o + 2 : o + 4], v[o + 4 : o + 6]
+        gains, tau = (v[o + 6], v[o + 7]), v[o + 8 : o + 8 + n]
+        m = arm_motion(model, q, prev, obj, grasp, base, gains, z, first > 0.5, since)
+        bias = m["bias"]
+        F, ok = box_limits(
+            m["J"],
+            [tau[i] for i in range(n)],
+            [bias[i] for i in range(n)],
+            arms.spec.capability_aspect,
+        )
+        out = ca.vertcat(m["dq"], m["ddq"], bias, ca.vec(m["J"]), *m["ee_err"], *F, ok)
+        f = compile_function(
+            ca.Function(f"da3c_own_arm_{model}_{arms.spec.capability_aspect}", [v], [out])
+        )
+        self._in, self._out = np.zeros(4 * n + 14), np.zeros(5 * n + 5)
+        buf, self._eval = f.buffer()
+        buf.set_arg(0, self._in.data)
+        buf.set_res(0, self._out.data)
+        self._buf, self._f = buf, f
+        self._in[o + 2 : o + 4] = arms.grasp[j]
+        self._in[o + 4 : o + 6] = arms.bases[j]
+        self._in[o + 6], self._in[o + 7] = arms.spec.position_gain, arms.spec.damping
+        self._in[o + 8 :] = arms.robots[j].tau_max
+        self.arms, self.j, self.n, self._o = arms, j, n, o
+
+    def sample(self, pose: FloatArray, xdot: FloatArray, dt: float, since: float | None) -> Any:
+        """The sample at object ``pose``, ``xdot`` (3,) with the arm's current q (the plant's)."""
+        from da3c_opt.team.arms import ArmSample
+
+        arms, j, n, o, v = self.arms, self.j, self.n, self._o, self._in
+        q = arms.q[j]
+        z = arms.null_space_term(j, q, dt)
+        prev = arms.dq_prev[j]
+        v[0:n] = q
+        v[n : 2 * n] = 0.0 if prev is None else prev
+        v[2 * n : 2 * n + 3] = pose
+        v[2 * n + 3 : 2 * n + 6] = xdot
+        v[2 * n + 6 : o] = 0.0 if z is None else z
+        v[o] = 1.0 if prev is None else 0.0
+        v[o + 1] = since or dt
+        self._eval()
+        out = self._out.copy()
+        J = out[3 * n : 5 * n].reshape(n, 2).T
+        bias = out[2 * n : 3 * n]
+        tau_max = arms.robots[j].tau_max
+        F = out[5 * n + 2 : 5 * n + 4]
+        if out[5 * n + 4] != 1.0:  # infeasible: the validating path raises its own error
+            F = arms._capability(J, tau_max, bias)
+        return ArmSample(
+            q=q.copy(),
+            dq=out[0:n],
+            ddq=out[n : 2 * n],
+            bias=bias,
+            J=J,
+            F_kmax=F,
+            ee_error=out[5 * n : 5 * n + 2],
+            tau_max=tau_max,
+        )
 
 
 class PlantArms:

@@ -186,7 +186,11 @@ class ControllerRole:
         why = "asked" if engine == "python" else reason(self.ctrl, sc.controller.saturation)
         self.fast = None if why is not None else CompiledRobot(self.ctrl, self.setup.dt)
         self.engine = "compiled" if why is None else f"python ({why})"
-        self.arm = None if self.setup.arms is None else OwnArm(self.setup, index)
+        self.arm = (
+            None
+            if self.setup.arms is None
+            else OwnArm(self.setup, index, compiled=engine == "auto")
+        )
         self.rejoin = rejoin
         self.first = True
         self.ev_i = 0

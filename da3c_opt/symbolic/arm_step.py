@@ -146,22 +146,32 @@ def arm_out_slices(layout: Any, k: int, robot_out: int) -> dict[str, slice]:
     }
 
 
-def _arm(layout: Any, k: int, x: Any, p: Any) -> dict[str, Any]:
-    """Arm k's sample at step s (module docstring)."""
-    n, kin, rnea, _ = arm_functions(layout.arm_models[k])
-    ss, ps = arm_state_slices(layout, k), arm_param_slices(layout, k)
-    dt = p[0]
-    s = x[ss["s"]][0]
-    q = x[ss["q"]]
+def arm_motion(
+    model: str,
+    q: Any,
+    dq_prev: Any,
+    obj: list[Any],
+    grasp: Any,
+    base: Any,
+    gains: tuple[Any, Any],
+    z: Any,
+    first: Any,
+    since: Any,
+) -> dict[str, Any]:
+    """The motion part of :meth:`~da3c_opt.team.arms.PlanarArmTeam.sample` for one arm of
+    built-in ``model`` (CasADi SX): from q, q̇_prev (n), the object state ``obj`` (pose (3),
+    ẋ_o (3)), the grasp point (object frame) and the base (2) [m], ``gains`` (K_p [1/s],
+    λ [m]), the null-space term ``z`` (n) or None, ``first`` (q̈ = 0 where true) and
+    ``since`` [s] (q̈ = (q̇ − q̇_prev) / since): ``J``, ``ee_err``, ``dq``, ``ddq``, ``bias``."""
+    n, kin, rnea, _ = arm_functions(model)
     pos, J = kin(q)
     # _targets: r = R(θ) g, p = pose + r, v = ẋ + ω × r  (g the grasp point, object frame)
-    g = p[_grasp_slice(layout, k)]
-    c, sn = ca.cos(x[2]), ca.sin(x[2])
+    g = grasp
+    c, sn = ca.cos(obj[2]), ca.sin(obj[2])
     r = [c * g[0] - sn * g[1], sn * g[0] + c * g[1]]
-    pt = [x[0] + r[0], x[1] + r[1]]
-    vt = [x[3] + x[5] * (-r[1]), x[4] + x[5] * r[0]]
-    base = p[ps["base"]]
-    Kp, lam = p[ps["K_p"]][0], p[ps["damping"]][0]
+    pt = [obj[0] + r[0], obj[1] + r[1]]
+    vt = [obj[3] + obj[5] * (-r[1]), obj[4] + obj[5] * r[0]]
+    Kp, lam = gains
     # sample: ee_err = p − (base + x_ee(q)),  xt = v + K_p ee_err
     ee_err = [pt[i] - (base[i] + pos[i]) for i in range(2)]
     xt = ca.vertcat(*[vt[i] + Kp * ee_err[i] for i in range(2)])
@@ -173,6 +183,22 @@ def _arm(layout: Any, k: int, x: Any, p: Any) -> dict[str, Any]:
     Gi = ca.vertcat(ca.horzcat(g11 / det, -g01 / det), ca.horzcat(-g01 / det, g00 / det))
     Jp = J.T @ Gi
     dq = Jp @ xt
+    if z is not None:
+        dq = dq + z - Jp @ (J @ z)  # re-projected on the current null space
+    # ddq = 0 at the first sample (no previous q̇), else (q̇ − q̇_prev) / since
+    ddq = ca.if_else(first, ca.SX.zeros(n), (dq - dq_prev) / since)
+    bias = rnea(q, dq, ddq)
+    return {"J": J, "ee_err": ee_err, "dq": dq, "ddq": ddq, "bias": bias}
+
+
+def _arm(layout: Any, k: int, x: Any, p: Any) -> dict[str, Any]:
+    """Arm k's sample at step s (module docstring)."""
+    n = arm_joints(layout)
+    ss, ps = arm_state_slices(layout, k), arm_param_slices(layout, k)
+    dt = p[0]
+    s = x[ss["s"]][0]
+    q = x[ss["q"]]
+    z = None
     if layout.arm_optimise:
         P = float(layout.arm_period)
         zf, zt = x[ss["z_from"]], x[ss["z_to"]]
@@ -180,10 +206,21 @@ def _arm(layout: Any, k: int, x: Any, p: Any) -> dict[str, Any]:
         # ramp = min(1, steps dt / RAMP); z = ramp (z_from + (i + 1)/P (z_to − z_from))
         ramp = ca.fmin(1.0, s * dt / p[ps["ramp"]][0])
         z = ramp * (zf + (i + 1.0) / P * (zt - zf))
-        dq = dq + z - Jp @ (J @ z)  # re-projected on the current null space
-    # ddq = 0 at the first sample (no previous q̇), else (q̇ − q̇_prev) / dt
-    ddq = ca.if_else(s == 0, ca.SX.zeros(n), (dq - x[ss["dq_prev"]]) / dt)
-    bias = rnea(q, dq, ddq)
+    gains = (p[ps["K_p"]][0], p[ps["damping"]][0])
+    obj = [x[i] for i in range(6)]
+    m = arm_motion(
+        layout.arm_models[k],
+        q,
+        x[ss["dq_prev"]],
+        obj,
+        p[_grasp_slice(layout, k)],
+        p[ps["base"]],
+        gains,
+        z,
+        s == 0,
+        dt,
+    )
+    J, dq, bias = m["J"], m["dq"], m["bias"]
     tau = p[ps["tau_max"]]
     F_kmax, ok = box_limits(
         J, [tau[i] for i in range(n)], [bias[i] for i in range(n)], layout.arm_aspect
@@ -259,6 +296,7 @@ def refresh_function(layout: Any) -> Any:
 __all__ = [
     "ARM_GLOBALS",
     "arm_functions",
+    "arm_motion",
     "arm_joints",
     "arm_next_state",
     "arm_out_slices",

@@ -153,15 +153,8 @@ class PlanarArmTeam:
             xt = v[k] + self.spec.position_gain * ee_err
             Jp = damped_pinv(J, self.spec.damping)
             dq = Jp @ xt
-            if self.optimise and self.spec.manipulability_gain > 0.0:
-                P = self.spec.null_space_period
-                i = self._steps % P
-                if i == 0:
-                    # the null-space term of eqn:null_space_geometry_tracking (zero task velocity)
-                    self._z_from[k] = self._z_to[k]
-                    self._z_to[k] = self._null_space(robot, q, np.zeros(2))
-                ramp = min(1.0, self._steps * dt / self.RAMP)  # soft start of the optimisation
-                z = ramp * (self._z_from[k] + (i + 1) / P * (self._z_to[k] - self._z_from[k]))
+            z = self.null_space_term(k, q, dt)
+            if z is not None:
                 dq = dq + z - Jp @ (J @ z)  # re-projected on the current null space
             prev = self.dq_prev[k]
             ddq = np.zeros_like(dq) if prev is None else (dq - prev) / (since or dt)
@@ -179,6 +172,23 @@ class PlanarArmTeam:
                 )
             )
         return out
+
+    def null_space_term(self, k: int, q: FloatArray, dt: float) -> FloatArray | None:
+        """Arm k's null-space velocity (n,) [rad/s] of this sample with optimisation (None
+        without): the term of ``eqn:null_space_geometry_tracking`` (zero task velocity),
+        recomputed every ``null_space_period`` samples and blended linearly between two
+        evaluations, ramped in over :data:`RAMP` (dt [s], the step). Part of :meth:`sample`
+        (it advances the schedule's state on the samples that refresh it)."""
+        if not (self.optimise and self.spec.manipulability_gain > 0.0):
+            return None
+        P = self.spec.null_space_period
+        i = self._steps % P
+        if i == 0:
+            self._z_from[k] = self._z_to[k]
+            self._z_to[k] = self._null_space(self.robots[k], q, np.zeros(2))
+        ramp = min(1.0, self._steps * dt / self.RAMP)  # soft start of the optimisation
+        z: FloatArray = ramp * (self._z_from[k] + (i + 1) / P * (self._z_to[k] - self._z_from[k]))
+        return z
 
     def advance(self, samples: list[ArmSample], dt: float, only: int | None = None) -> None:
         """Integrate q ← q + q̇ dt for every arm (explicit Euler); ``only``: ``samples`` is
