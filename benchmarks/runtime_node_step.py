@@ -5,10 +5,10 @@ own arm included).
 
     python benchmarks/runtime_node_step.py [SECONDS]
 
-prints, per team (E2, E3), the process CPU per step of the plant and of a robot node (mean of
-its robots) with ``engine="python"`` and ``engine="auto"`` (compiled where it covers the
-controller: ``nodes.NAME.engine`` of ``da3c team``), and the ratio. CPU time: meaningful on a
-loaded machine (report the load with it).
+prints, per team (E2, E3 without and with the null-space optimisation), the process CPU per
+step of the plant and of a robot node (mean of its robots) with ``engine="python"`` and
+``engine="auto"`` (compiled where it covers the controller: ``nodes.NAME.engine`` of ``da3c
+team``), and the ratio. CPU time: meaningful on a loaded machine (report the load with it).
 """
 
 from __future__ import annotations
@@ -18,9 +18,11 @@ import sys
 import time
 
 
-def node_cpu(scenario: str, seconds: float, engine: str) -> tuple[float, float, str]:
-    """(plant, robot) CPU per step [µs] of ``seconds`` of ``scenario``'s team, and the engine a
-    robot node ran."""
+def node_cpu(
+    scenario: str, seconds: float, engine: str, optimise: bool = False
+) -> tuple[float, float, str]:
+    """(plant, robot) CPU per step [µs] of ``seconds`` of ``scenario``'s team (arms:
+    ``optimise``, the null-space optimisation), and the engine a robot node ran."""
     from da3c_opt.runtime import codec
     from da3c_opt.runtime.node import Endpoint
     from da3c_opt.runtime.roles import ControllerRole, PlantRole
@@ -35,7 +37,7 @@ def node_cpu(scenario: str, seconds: float, engine: str) -> tuple[float, float, 
     ep_p.listen("*", "deficiency")
     robots = []
     for j, name in enumerate(sc.team.names):
-        role = ControllerRole(sc, seconds, j, engine=engine)
+        role = ControllerRole(sc, seconds, j, optimise=optimise, engine=engine)
         ep = Endpoint(LocalTransport(hub), sc.name, name, j)
         ep.listen("plant", "state")
         ep.listen("*", "deficiency")
@@ -58,11 +60,12 @@ def node_cpu(scenario: str, seconds: float, engine: str) -> tuple[float, float, 
 def main(argv: list[str]) -> int:
     seconds = float(argv[0]) if argv else 3.0
     print(f"load average {os.getloadavg()[0]:.1f}; {seconds:g} s per team and engine")
-    for scenario in ("e2", "e3"):
-        rows = {e: node_cpu(scenario, seconds, e) for e in ("python", "auto")}
+    for scenario, optimise in (("e2", False), ("e3", False), ("e3", True)):
+        rows = {e: node_cpu(scenario, seconds, e, optimise) for e in ("python", "auto")}
         (pp, rp, _), (pa, ra, ea) = rows["python"], rows["auto"]
+        label = scenario + (" --optimise" if optimise else "")
         print(
-            f"{scenario}: robot node {rp:6.0f} us/step (python) {ra:6.0f} us/step ({ea}), "
+            f"{label}: robot node {rp:6.0f} us/step (python) {ra:6.0f} us/step ({ea}), "
             f"ratio {rp / ra:.1f}x; plant {pp:.0f} / {pa:.0f} us/step"
         )
     print(f"load average {os.getloadavg()[0]:.1f}")

@@ -180,6 +180,31 @@ class _CompiledSample:
         self._in[o + 6], self._in[o + 7] = arms.spec.position_gain, arms.spec.damping
         self._in[o + 8 :] = arms.robots[j].tau_max
         self.arms, self.j, self.n, self._o = arms, j, n, o
+        self._ns = None
+        if arms.optimise:  # the null-space term's twin (symbolic.arm_nullspace), compiled
+            from da3c_opt.symbolic.arm_step import arm_functions
+
+            ns = compile_function(arm_functions(model)[3])
+            self._ns_in = [np.zeros(n), arms.robots[j].tau_max.copy(), np.zeros(1), np.zeros(1)]
+            self._ns_in[2][0], self._ns_in[3][0] = arms.spec.damping, arms.spec.manipulability_gain
+            self._ns_out = [np.zeros(n), np.zeros(1)]
+            nbuf, self._ns_eval = ns.buffer()
+            for i, a in enumerate(self._ns_in):
+                nbuf.set_arg(i, a.data)
+            for i, a in enumerate(self._ns_out):
+                nbuf.set_res(i, a.data)
+            self._ns_buf, self._ns = nbuf, ns
+
+    def _null_space(self, q: FloatArray) -> FloatArray:
+        """The null-space term at q (n,) [rad/s], compiled; where its twin says it is not
+        finite, the Python path's (which raises its own error)."""
+        self._ns_in[0][:] = q
+        self._ns_eval()
+        z = self._ns_out[0]
+        if self._ns_out[1][0] != 1.0 or not np.isfinite(z).all():
+            arms = self.arms
+            return arms._null_space(arms.robots[self.j], q, np.zeros(2))
+        return z.copy()
 
     def sample(self, pose: FloatArray, xdot: FloatArray, dt: float, since: float | None) -> Any:
         """The sample at object ``pose``, ``xdot`` (3,) with the arm's current q (the plant's)."""
@@ -187,7 +212,7 @@ class _CompiledSample:
 
         arms, j, n, o, v = self.arms, self.j, self.n, self._o, self._in
         q = arms.q[j]
-        z = arms.null_space_term(j, q, dt)
+        z = arms.null_space_term(j, q, dt, None if self._ns is None else self._null_space)
         prev = arms.dq_prev[j]
         v[0:n] = q
         v[n : 2 * n] = 0.0 if prev is None else prev

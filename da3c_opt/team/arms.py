@@ -40,6 +40,7 @@ feasible: τ = bias + Jᵀ F stays within ±τ_max, which the simulator logs and
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -173,19 +174,29 @@ class PlanarArmTeam:
             )
         return out
 
-    def null_space_term(self, k: int, q: FloatArray, dt: float) -> FloatArray | None:
+    def null_space_term(
+        self,
+        k: int,
+        q: FloatArray,
+        dt: float,
+        evaluate: Callable[[FloatArray], FloatArray] | None = None,
+    ) -> FloatArray | None:
         """Arm k's null-space velocity (n,) [rad/s] of this sample with optimisation (None
         without): the term of ``eqn:null_space_geometry_tracking`` (zero task velocity),
         recomputed every ``null_space_period`` samples and blended linearly between two
         evaluations, ramped in over :data:`RAMP` (dt [s], the step). Part of :meth:`sample`
-        (it advances the schedule's state on the samples that refresh it)."""
+        (it advances the schedule's state on the samples that refresh it). ``evaluate``: q ->
+        the term at q, in place of :meth:`_null_space` (a compiled twin)."""
         if not (self.optimise and self.spec.manipulability_gain > 0.0):
             return None
         P = self.spec.null_space_period
         i = self._steps % P
         if i == 0:
             self._z_from[k] = self._z_to[k]
-            self._z_to[k] = self._null_space(self.robots[k], q, np.zeros(2))
+            if evaluate is None:
+                self._z_to[k] = self._null_space(self.robots[k], q, np.zeros(2))
+            else:
+                self._z_to[k] = evaluate(q)
         ramp = min(1.0, self._steps * dt / self.RAMP)  # soft start of the optimisation
         z: FloatArray = ramp * (self._z_from[k] + (i + 1) / P * (self._z_to[k] - self._z_from[k]))
         return z
