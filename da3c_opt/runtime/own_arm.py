@@ -22,7 +22,8 @@ object; a restarted robot reads its joints from the plant like any other step.
 Per-step cost. With ``compiled`` (the robot nodes' default) a robot's sample is one call of
 generated C: the arm's motion as the generated team engine computes it
 (:func:`da3c_opt.symbolic.arm_step.arm_motion`: kinematics, J⁺ command, the null-space term
-given by :meth:`~da3c_opt.team.arms.PlanarArmTeam.null_space_term`, q̈ over the time since the
+on the schedule of :meth:`~da3c_opt.team.arms.PlanarArmTeam.null_space_term`, evaluated by the
+engine's compiled twin (:mod:`da3c_opt.symbolic.arm_nullspace`), q̈ over the time since the
 previous snapshot, the bias by RNEA) and F_kmax's closed form
 (:func:`da3c_opt.symbolic.arm_capability.box_limits`). Otherwise the sample is
 :meth:`~da3c_opt.team.arms.PlanarArmTeam.sample`'s and F_kmax the same closed form called alone
