@@ -131,3 +131,24 @@ def test_compiled_sample_raises_where_the_python_path_does():
         q = setup.arms.q[0].copy()
         with pytest.raises(InfeasibleError):
             arm.at(q, sc.dt, setup.plant.pose, setup.xdot0, sc.dt)
+
+
+def test_plant_moves_a_dead_robots_arm_alike_with_either_sample():
+    """PlantArms.follow (a robot the plant does not hear): the compiled sample gives the
+    Python sample's q̇ and bias, with slots missed between two follows."""
+    from da3c_opt.runtime.own_arm import PlantArms
+
+    sc = load_scenario("e3")
+    dt = sc.dt
+    setups = [build_setup(sc, "aware", duration=0.5) for _ in range(2)]
+    plants = [PlantArms(s, compiled=c) for s, c in zip(setups, (False, True), strict=True)]
+    pose, xdot = setups[0].plant.pose.copy(), setups[0].xdot0.copy()
+    for k in (1, 2, 3, 7, 8, 9, 10):
+        t = k * dt
+        for p in plants:
+            p.follow(2, t, pose + t * xdot, xdot, dt)
+        np.testing.assert_allclose(plants[1].dq[2], plants[0].dq[2], rtol=1e-9, atol=1e-10)
+        np.testing.assert_allclose(plants[1].tau[2], plants[0].tau[2], rtol=1e-9, atol=1e-10)
+        for p in plants:
+            p.advance(dt)
+    assert np.abs(plants[0].tau[2]).max() > 0.0

@@ -167,7 +167,7 @@ def _run_team_node(cfg: NodeConfig, transport: Any, start: Any, stop: Any = None
     sc = load_scenario(cfg.scenario)
     role: Any
     if cfg.index < 0:
-        role = PlantRole(sc, cfg.duration, cfg.optimise)
+        role = PlantRole(sc, cfg.duration, cfg.optimise, cfg.engine)
         own = codec.PLANT_ID
     else:
         role = ControllerRole(sc, cfg.duration, cfg.index, cfg.rejoin, cfg.optimise, cfg.engine)

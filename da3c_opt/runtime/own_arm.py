@@ -207,8 +207,16 @@ class _CompiledSample:
             return arms._null_space(arms.robots[self.j], q, np.zeros(2))
         return z.copy()
 
-    def sample(self, pose: FloatArray, xdot: FloatArray, dt: float, since: float | None) -> Any:
-        """The sample at object ``pose``, ``xdot`` (3,) with the arm's current q (the plant's)."""
+    def sample(
+        self,
+        pose: FloatArray,
+        xdot: FloatArray,
+        dt: float,
+        since: float | None,
+        capability: bool = True,
+    ) -> Any:
+        """The sample at object ``pose``, ``xdot`` (3,) with the arm's current q (the plant's);
+        ``capability=False``: F_kmax left zero and never raises (as ``PlanarArmTeam.sample``)."""
         from da3c_opt.team.arms import ArmSample
 
         arms, j, n, o, v = self.arms, self.j, self.n, self._o, self._in
@@ -227,8 +235,8 @@ class _CompiledSample:
         J = out[3 * n : 5 * n].reshape(n, 2).T
         bias = out[2 * n : 3 * n]
         tau_max = arms.robots[j].tau_max
-        F = out[5 * n + 2 : 5 * n + 4]
-        if out[5 * n + 4] != 1.0:  # infeasible: the validating path raises its own error
+        F = out[5 * n + 2 : 5 * n + 4] if capability else np.zeros(2)
+        if capability and out[5 * n + 4] != 1.0:  # infeasible: the validating path raises
             F = arms._capability(J, tau_max, bias)
         return ArmSample(
             q=q.copy(),
@@ -245,10 +253,12 @@ class _CompiledSample:
 class PlantArms:
     """The joints of every arm in the plant node (module docstring)."""
 
-    def __init__(self, setup: TeamSetup) -> None:
+    def __init__(self, setup: TeamSetup, compiled: bool = False) -> None:
         arms = setup.arms
         assert arms is not None and setup.samples is not None
         self.arms = arms
+        #: per arm, its sample compiled (``compiled``; :class:`OwnArm`'s), for :meth:`follow`
+        self._fast = [_CompiledSample(arms, j) for j in range(len(arms.q))] if compiled else None
         self.dq = np.array([s.dq for s in setup.samples])
         self.tau = np.array([s.bias for s in setup.samples])
         self.t = np.zeros(len(setup.samples))  # [s] of each arm's latest q̇
@@ -269,7 +279,10 @@ class PlantArms:
         command at the first such slot."""
         since = max(dt, t - self.t[j])
         self.t[j] = t
-        s = self.arms.sample(pose, xdot, dt, only=j, capability=False, since=since)[0]
+        if self._fast is not None:
+            s = self._fast[j].sample(pose, xdot, dt, since, capability=False)
+        else:
+            s = self.arms.sample(pose, xdot, dt, only=j, capability=False, since=since)[0]
         self.dq[j], self.tau[j] = s.dq, s.bias
 
     def advance(self, dt: float) -> None:

@@ -64,7 +64,9 @@ class PlantRole:
     A dead robot's arm is moved without the null-space optimisation (that is its controller's
     choice), so the plant's setup never optimises."""
 
-    def __init__(self, sc: Scenario, duration: float, optimise: bool = False) -> None:
+    def __init__(
+        self, sc: Scenario, duration: float, optimise: bool = False, engine: str = "auto"
+    ) -> None:
         self.setup = s = runtime_setup(sc, duration)
         K = sc.n_robots
         self.logs = TeamLogs.allocate(s.N, K)
@@ -76,7 +78,8 @@ class PlantRole:
         self.last_ref = np.tile(s.xdot0, (K, 1))
         self.last_F_max = s.F_lim0.copy()
         self.events: list[dict[str, Any]] = []
-        self.arms = None if s.arms is None else PlantArms(s)
+        # a dead robot's arm: its sample compiled as the robots' (``engine="auto"``)
+        self.arms = None if s.arms is None else PlantArms(s, compiled=engine == "auto")
         self.kind = "force" if self.arms is None else "force_arm"
         self.q = self.tau = None
         if self.arms is not None:
