@@ -157,9 +157,10 @@ class ControllerRole:
     gains, reference state = the latest measured object velocity), not restored.
 
     ``engine``: ``auto`` runs the same step compiled (:class:`~da3c_opt.runtime.compiled_robot.
-    CompiledRobot`, ≈ 20× less CPU per step) where it covers the controller, else the Python
-    step; :attr:`engine` says which ran, with the reason when it is the Python one; ``python``:
-    always the Python step.
+    CompiledRobot`; a node's whole step 3.6–4.7× less CPU, ``benchmarks/runtime_node_step.py``)
+    where it covers the controller, else the Python step, and with an arm its sample compiled
+    (:mod:`da3c_opt.runtime.own_arm`); :attr:`engine` says which controller step ran, with the
+    reason when it is the Python one; ``python``: always the Python steps.
 
     A controller that faults is a robot that dies: when its arm's capability has no solution
     (the bias beyond τmax, on a robot so late that its arm's motion jerks) or its gains diverge,
