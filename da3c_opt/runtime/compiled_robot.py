@@ -60,7 +60,7 @@ class CompiledRobot:
 
     def __init__(self, ctrl: Any, dt: float, compiled: bool = True) -> None:
         from da3c_opt.symbolic.team_step import TeamStepLayout, build_step
-        from da3c_opt.team.generated import _robot_params
+        from da3c_opt.team.generated import _Evaluator, _robot_params
         from da3c_opt.team.generated_adaptation import adaptation_layout
 
         cfg = ctrl.config
@@ -81,17 +81,10 @@ class CompiledRobot:
             from da3c_opt.symbolic.codegen import compile_function
 
             f = compile_function(f)
-        self.x = np.zeros(lay.n_state)
-        self.u = np.zeros(lay.n_input)
-        self.p = np.zeros(lay.n_param)
-        self.x_next = np.zeros(lay.n_state)
-        self.y = np.zeros(lay.n_out)
-        buf, self._trigger = f.buffer()
-        for j, a in enumerate((self.x, self.u, self.p)):
-            buf.set_arg(j, a.data)
-        for j, a in enumerate((self.x_next, self.y)):
-            buf.set_res(j, a.data)
-        self._buf, self._f = buf, f
+        self._ev = ev = _Evaluator.of(f)  # x, u, p in; x_next, y out (preallocated)
+        self.x, self.u, self.p = ev.ins
+        self.x_next, self.y = ev.outs
+        self._trigger = ev.trigger
         self.ctrl, self.dt, self.name = ctrl, dt, ctrl.name
         self.p[0] = dt
         self.p[1:5] = 1.0  # the plant's parameters (no plant in this step): any positive

@@ -44,6 +44,7 @@ from da3c_opt._validate import FloatArray
 from da3c_opt.errors import InvalidInputError
 from da3c_opt.runtime.codec import ARM_JOINTS
 from da3c_opt.symbolic.arm_capability import capability_function
+from da3c_opt.team.generated import _Evaluator
 from da3c_opt.team.setup import TeamSetup
 
 
@@ -66,13 +67,10 @@ class OwnArm:
         self._tau_max = arms.robots[j].tau_max
         # the closed form called through preallocated buffers: input [vec(J) (column-major),
         # bias, τmax], output [F_kmax (2), feasible]
-        self._cap_in = np.zeros(self._capability.nnz_in(0))
+        self._cap = _Evaluator.of(self._capability)
+        (self._cap_in,), (self._cap_out,) = self._cap.ins, self._cap.outs
         self._cap_in[3 * n :] = self._tau_max
-        self._cap_out = np.zeros(self._capability.nnz_out(0))
-        buf, self._cap_eval = self._capability.buffer()
-        buf.set_arg(0, self._cap_in.data)
-        buf.set_res(0, self._cap_out.data)
-        self._cap_buf = buf
+        self._cap_eval = self._cap.trigger
         self._fast = _CompiledSample(arms, j) if compiled else None
         self._t: float | None = None
         self._first = True
@@ -171,11 +169,9 @@ class _CompiledSample:
         f = compile_function(
             ca.Function(f"da3c_own_arm_{model}_{arms.spec.capability_aspect}", [v], [out])
         )
-        self._in, self._out = np.zeros(4 * n + 14), np.zeros(5 * n + 5)
-        buf, self._eval = f.buffer()
-        buf.set_arg(0, self._in.data)
-        buf.set_res(0, self._out.data)
-        self._buf, self._f = buf, f
+        self._ev = _Evaluator.of(f)
+        (self._in,), (self._out,) = self._ev.ins, self._ev.outs
+        self._eval = self._ev.trigger
         self._in[o + 2 : o + 4] = arms.grasp[j]
         self._in[o + 4 : o + 6] = arms.bases[j]
         self._in[o + 6], self._in[o + 7] = arms.spec.position_gain, arms.spec.damping
@@ -185,16 +181,12 @@ class _CompiledSample:
         if arms.optimise:  # the null-space term's twin (symbolic.arm_nullspace), compiled
             from da3c_opt.symbolic.arm_step import arm_functions
 
-            ns = compile_function(arm_functions(model)[3])
-            self._ns_in = [np.zeros(n), arms.robots[j].tau_max.copy(), np.zeros(1), np.zeros(1)]
+            # (q, τmax, λ, K_M) -> (q̇_N, ok)
+            self._ns = _Evaluator.of(compile_function(arm_functions(model)[3]))
+            self._ns_in, self._ns_out = self._ns.ins, self._ns.outs
+            self._ns_in[1][:] = arms.robots[j].tau_max
             self._ns_in[2][0], self._ns_in[3][0] = arms.spec.damping, arms.spec.manipulability_gain
-            self._ns_out = [np.zeros(n), np.zeros(1)]
-            nbuf, self._ns_eval = ns.buffer()
-            for i, a in enumerate(self._ns_in):
-                nbuf.set_arg(i, a.data)
-            for i, a in enumerate(self._ns_out):
-                nbuf.set_res(i, a.data)
-            self._ns_buf, self._ns = nbuf, ns
+            self._ns_eval = self._ns.trigger
 
     def _null_space(self, q: FloatArray) -> FloatArray:
         """The null-space term at q (n,) [rad/s], compiled; where its twin says it is not
