@@ -104,6 +104,25 @@ def test_robot_node_step_equals_the_in_process_stack():
     assert n == 360
 
 
+class _AtRest:
+    """An object at rest, as a joints message carries it (pose, rotation, twist)."""
+
+    position, rotation = (0.0, 0.0, 0.45), (1.0, 0, 0, 0, 1.0, 0, 0, 0, 1.0)
+    velocity = omega = (0.0, 0.0, 0.0)
+
+
+def _joints_publisher(latest: dict):
+    """publish(seq, slot): robot 0's joints message (q = q̇ = τ = 0, the object at rest) of
+    plant slot ``slot``, decoded into ``latest`` as the node's inbox would hold it."""
+    q = np.zeros(7)
+
+    def publish(seq: int, slot: int) -> None:
+        v = codec_e5.joints_values(slot * 0.002, 0, np.zeros(3), _AtRest, (q, q, q))
+        latest[codec_e5.JOINTS] = codec.decode(codec.encode(codec_e5.JOINTS, 0, seq, 0, v))
+
+    return publish
+
+
 def test_robot_node_steps_every_slot_once_on_the_newest_sample():
     """A slot without a new joints message does nothing; a new sample k_s makes the stack step
     through every slot up to k_s on it; an old sample is never stepped on."""
@@ -123,15 +142,7 @@ def test_robot_node_steps_every_slot_once_on_the_newest_sample():
         inbox=SimpleNamespace(get=lambda kind, sender: latest.get(kind)),
         send=lambda topic, v: sent.append(v[0]),
     )
-    q = np.zeros(7)
-
-    class Obj:
-        position, rotation = (0.0, 0.0, 0.45), (1.0, 0, 0, 0, 1.0, 0, 0, 0, 1.0)
-        velocity = omega = (0.0, 0.0, 0.0)
-
-    def publish(seq: int, slot: int) -> None:
-        v = codec_e5.joints_values(slot * 0.002, 0, np.zeros(3), Obj, (q, q, q))
-        latest[codec_e5.JOINTS] = codec.decode(codec.encode(codec_e5.JOINTS, 0, seq, 0, v))
+    publish = _joints_publisher(latest)
 
     role.step(ep, 0)  # nothing measured yet
     publish(0, 0)
@@ -174,15 +185,7 @@ def test_a_predicting_node_steps_up_to_the_slot_its_command_acts_at():
     late = SimpleNamespace(t_send_ns=int((time.time() - 0.0071) * 1e9))
     assert command_age(late, 0.002) == 4  # 7.1 ms after the send: 3 slots passed, + 1
     assert command_age(SimpleNamespace(t_send_ns=time.time_ns() + 10**6), 0.002) == 1
-    q = np.zeros(7)
-
-    class Obj:
-        position, rotation = (0.0, 0.0, 0.45), (1.0, 0, 0, 0, 1.0, 0, 0, 0, 1.0)
-        velocity = omega = (0.0, 0.0, 0.0)
-
-    def publish(seq: int, slot: int) -> None:
-        v = codec_e5.joints_values(slot * 0.002, 0, np.zeros(3), Obj, (q, q, q))
-        latest[codec_e5.JOINTS] = codec.decode(codec.encode(codec_e5.JOINTS, 0, seq, 0, v))
+    publish = _joints_publisher(latest)
 
     publish(0, 0)
     role.step(ep, 0)  # on time: slots 0 and 1
