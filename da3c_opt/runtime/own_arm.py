@@ -44,6 +44,7 @@ from da3c_opt._validate import FloatArray
 from da3c_opt.errors import InvalidInputError
 from da3c_opt.runtime.codec import ARM_JOINTS
 from da3c_opt.symbolic.arm_capability import capability_function
+from da3c_opt.team.arms import ArmSample
 from da3c_opt.team.generated import _Evaluator
 from da3c_opt.team.setup import TeamSetup
 
@@ -209,8 +210,6 @@ class _CompiledSample:
     ) -> Any:
         """The sample at object ``pose``, ``xdot`` (3,) with the arm's current q (the plant's);
         ``capability=False``: F_kmax left zero and never raises (as ``PlanarArmTeam.sample``)."""
-        from da3c_opt.team.arms import ArmSample
-
         arms, j, n, o, v = self.arms, self.j, self.n, self._o, self._in
         q = arms.q[j]
         z = arms.null_space_term(j, q, dt, None if self._ns is None else self._null_space)
