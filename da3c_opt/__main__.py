@@ -1,5 +1,5 @@
 """``python -m da3c_opt``: the ``da3c`` command."""
 
-from da3c_opt.cli import main
+from da3c_opt.cli import entry
 
-raise SystemExit(main())
+entry()

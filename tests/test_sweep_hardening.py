@@ -222,7 +222,14 @@ def test_killing_the_driver_leaves_no_worker(tmp_path, sig):
         assert len(workers) >= 3, proc.stderr.read().decode() if proc.stderr else ""
         time.sleep(1.0)  # the workers are now inside their 60 s runs
         os.kill(proc.pid, sig)
-        proc.wait(timeout=30)
+        try:
+            proc.wait(timeout=30)
+        except subprocess.TimeoutExpired:  # where does it hang? the da3c process dumps its stacks
+            os.kill(proc.pid, signal.SIGUSR1)
+            time.sleep(1.0)
+            os.killpg(proc.pid, signal.SIGKILL)
+            _, err = proc.communicate()
+            pytest.fail(f"the driver outlived {sig.name} by 30 s; its stacks:\n{err.decode()}")
         deadline = time.monotonic() + 10
         while time.monotonic() < deadline and any(_alive(p) for p in workers):
             time.sleep(0.1)

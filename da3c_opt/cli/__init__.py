@@ -14,7 +14,12 @@ traceback; control characters of user strings echoed in the line are escaped
 - any other exception (a bug): ``internal error: Type: message``, exit 1 (``DA3C_DEBUG=1`` shows
   the traceback instead);
 - SIGINT: ``interrupted``, exit 130; SIGTERM: ``terminated``, exit 143 (both unwind, so sweep
-  workers and a local Ray instance are stopped).
+  workers and a local Ray instance are stopped). The process then exits at once
+  (:func:`entry`): it does not wait for threads a library left running (a process pool's
+  manager thread joined at interpreter exit could otherwise keep an interrupted command alive).
+
+``kill -USR1 PID`` on a running ``da3c`` process writes every thread's Python stack to the
+process's original stderr (:mod:`faulthandler`), to see where a command hangs.
 
 Python warnings raised while the command runs (e.g. numpy RuntimeWarnings) are held back: on
 success each is printed as one ``da3c: warning:`` line, on failure they are dropped so that the
@@ -217,5 +222,42 @@ def main(argv: Sequence[str] | None = None) -> int:
     return code
 
 
+#: exit codes of an interrupted command (SIGINT, SIGTERM)
+INTERRUPTED_CODES = (130, 143)
+
+
+def _stack_dumps_on_sigusr1() -> None:
+    """``SIGUSR1`` writes every thread's stack to a duplicate of the original stderr (the
+    command may hold fd 2 in a temporary file while it runs)."""
+    import faulthandler
+
+    if not hasattr(signal, "SIGUSR1"):  # pragma: no cover - not on Windows
+        return
+    with contextlib.suppress(OSError, ValueError, AttributeError, RuntimeError):
+        out = os.fdopen(os.dup(2), "w", closefd=True)
+        faulthandler.register(signal.SIGUSR1, file=out, all_threads=True)
+        _KEPT.append(out)  # faulthandler keeps only the descriptor: keep the file open
+
+
+_KEPT: list[Any] = []
+
+
+def entry() -> NoReturn:
+    """The ``da3c`` process: :func:`main`, then exit with its code.
+
+    An interrupted command (exit 130 or 143) has already unwound (its ``finally`` blocks closed
+    files and stopped workers); the process then ends with :func:`os._exit` after flushing
+    stdout and stderr, so a non-daemon thread that a library leaves behind cannot keep it alive.
+    """
+    _stack_dumps_on_sigusr1()
+    code = main()
+    if code in INTERRUPTED_CODES:
+        for stream in (sys.stdout, sys.stderr):
+            with contextlib.suppress(OSError, ValueError):
+                stream.flush()
+        os._exit(code)
+    sys.exit(code)
+
+
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    entry()
