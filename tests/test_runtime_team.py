@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import shutil
 import signal
@@ -337,3 +338,38 @@ def test_local_e3_arms_follow_the_object():
     assert (np.abs(run.F_applied) <= run.F_max + 1e-12).all()
     for name in ("plant", "A", "B", "C"):
         assert info["records"][name][0]["rejected"] == {}
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc, tgkill")
+def test_local_team_stops_on_a_sigint_taken_by_a_node_thread():
+    # the local transport runs the nodes as threads of the supervisor; a SIGINT the kernel
+    # hands to one of them must still stop the run (the main thread looks at its signals)
+    from conftest import tgkill
+
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "da3c_opt", "team", "e2", "--transport", "local"]
+        + ["--duration", "120", "--no-reference"],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        start_new_session=True,
+    )
+    try:
+        deadline = time.monotonic() + 120
+        threads: list[int] = []
+        while time.monotonic() < deadline and proc.poll() is None and len(threads) < 4:
+            with contextlib.suppress(OSError):  # the main thread's others (nodes among them)
+                threads = [int(t) for t in os.listdir(f"/proc/{proc.pid}/task")]
+                threads = [t for t in threads if t != proc.pid]
+            time.sleep(0.2)
+        assert len(threads) >= 4, proc.stderr.read().decode() if proc.stderr else ""
+        time.sleep(4.0)  # the node loops run
+        tgkill(proc.pid, threads[0], signal.SIGINT)
+        rc = proc.wait(timeout=30)
+        err = proc.stderr.read().decode() if proc.stderr else ""
+        assert rc == 130 and err.strip().endswith("da3c: interrupted"), err
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+        if proc.stderr:
+            proc.stderr.close()

@@ -23,6 +23,8 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 from test_sweep_targets_helper import start_slow_sweep  # noqa: E402  (registers slow_echo)
 
+from conftest import tgkill  # noqa: E402
+
 ECHO = {
     "target": "slow_echo",
     "seed": 3,
@@ -251,3 +253,30 @@ def _cmd_ok(pid: int) -> bool:
         return b"python" in Path(f"/proc/{pid}/cmdline").read_bytes()
     except OSError:
         return False
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc, tgkill")
+def test_sigint_taken_by_another_thread_of_the_driver_still_stops_it(tmp_path):
+    # the kernel hands a process-directed signal to any thread that does not block it; when a
+    # helper thread takes SIGINT, only the main thread's next wake-up raises KeyboardInterrupt
+    proc = start_slow_sweep(tmp_path, stderr=subprocess.PIPE)
+    try:
+        deadline = time.monotonic() + 120
+        helpers: list[int] = []
+        while time.monotonic() < deadline and proc.poll() is None:
+            workers = {p for p in _children(proc.pid) if _alive(p)}
+            helpers = [int(t) for t in os.listdir(f"/proc/{proc.pid}/task") if int(t) != proc.pid]
+            if len(workers) >= 3 and all(_cmd_ok(p) for p in workers) and helpers:
+                break
+            time.sleep(0.2)
+        assert helpers, "the driver has no helper thread"
+        time.sleep(1.0)
+        tgkill(proc.pid, helpers[0], signal.SIGINT)
+        rc = proc.wait(timeout=30)
+        assert rc == 130, proc.stderr.read().decode() if proc.stderr else rc
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+        if proc.stderr:
+            proc.stderr.close()

@@ -227,19 +227,14 @@ INTERRUPTED_CODES = (130, 143)
 
 
 def _stack_dumps_on_sigusr1() -> None:
-    """``SIGUSR1`` writes every thread's stack to a duplicate of the original stderr (the
-    command may hold fd 2 in a temporary file while it runs)."""
+    """``SIGUSR1`` writes every thread's stack to a duplicate of the original stderr's
+    descriptor (the command may hold fd 2 in a temporary file while it runs)."""
     import faulthandler
 
     if not hasattr(signal, "SIGUSR1"):  # pragma: no cover - not on Windows
         return
-    with contextlib.suppress(OSError, ValueError, AttributeError, RuntimeError):
-        out = os.fdopen(os.dup(2), "w", closefd=True)
-        faulthandler.register(signal.SIGUSR1, file=out, all_threads=True)
-        _KEPT.append(out)  # faulthandler keeps only the descriptor: keep the file open
-
-
-_KEPT: list[Any] = []
+    with contextlib.suppress(OSError, ValueError, RuntimeError):
+        faulthandler.register(signal.SIGUSR1, file=os.dup(2), all_threads=True)
 
 
 def entry() -> NoReturn:

@@ -306,7 +306,8 @@ def run_threads(spec: TeamSpec, cfgs: list[NodeConfig]) -> None:
         with contextlib.suppress(threading.BrokenBarrierError):
             barrier.wait(timeout=spec.start_timeout + 30.0)
         for th in threads:
-            th.join()
+            while th.is_alive():  # with a timeout: a SIGINT taken by another thread is seen
+                th.join(0.25)
     finally:
         stop.set()
         barrier.abort()

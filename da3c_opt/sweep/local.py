@@ -41,6 +41,10 @@ from da3c_opt.sweep.execute import (
 
 #: tasks in flight per worker
 IN_FLIGHT_PER_WORKER = 2
+#: the driver's longest wait [s] between two looks at its signals: a SIGINT the kernel hands to
+#: another thread (the pool's manager or feeder thread) only sets a flag that the main thread
+#: reads when it wakes, and a wait without a timeout would not wake until a run finished
+SIGNAL_POLL_S = 0.25
 
 
 def default_workers() -> int:
@@ -109,6 +113,8 @@ def _isolate(ctx: Any, suspects: list[RunTask], on_record: Callable[[RunRecord],
     try:
         for task in suspects:
             fut = pool.submit(execute_run, task)
+            while not fut.done():
+                wait([fut], SIGNAL_POLL_S)
             try:
                 record = _result(fut, task)
             except BrokenProcessPool:
@@ -156,7 +162,7 @@ def run_local(
                 if broken:
                     suspects = _suspects(in_flight, on_record)
                     break
-                done, _ = wait(list(in_flight), return_when=FIRST_COMPLETED)
+                done, _ = wait(list(in_flight), SIGNAL_POLL_S, return_when=FIRST_COMPLETED)
                 try:
                     for fut in done:
                         record = _result(fut, in_flight[fut])
@@ -173,4 +179,4 @@ def run_local(
             _isolate(ctx, suspects, on_record)
 
 
-__all__ = ["IN_FLIGHT_PER_WORKER", "check_workers", "default_workers", "run_local"]
+__all__ = ["IN_FLIGHT_PER_WORKER", "SIGNAL_POLL_S", "check_workers", "default_workers", "run_local"]
