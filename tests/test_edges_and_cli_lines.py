@@ -265,16 +265,13 @@ def test_sigterm_and_broken_pipe_are_quiet(tmp_path):
     assert "Traceback" not in err and err.count("\n") <= 1, err
 
 
-# a ``da3c`` process whose one command ("hang") leaves a non-daemon thread running forever and
-# then either is interrupted (argv "interrupt") or waits for a signal (argv "wait")
+# a ``da3c`` process whose one command ("hang") starts a second thread and waits for a signal
 _HANGING_COMMAND = """
 import argparse, sys, threading, time
 import da3c_opt.cli as cli
 
 def func(args):
-    threading.Thread(target=threading.Event().wait, name="left-behind").start()
-    if args.mode == "interrupt":
-        raise KeyboardInterrupt
+    threading.Thread(target=threading.Event().wait, daemon=True).start()
     print("ready", flush=True)
     time.sleep(60)
 
@@ -282,43 +279,28 @@ def build_parser():
     parser = argparse.ArgumentParser(prog="da3c")
     sub = parser.add_subparsers(dest="command")
     hang = sub.add_parser("hang")
-    hang.add_argument("mode")
     hang.set_defaults(func=func)
     return parser
 
 cli.build_parser = build_parser
-sys.argv = ["da3c", "hang", sys.argv[1]]
+sys.argv = ["da3c", "hang"]
 cli.entry()
 """
 
 
-def _hanging(mode: str) -> subprocess.Popen[bytes]:
+def _hanging() -> subprocess.Popen[bytes]:
     return subprocess.Popen(
-        [sys.executable, "-c", _HANGING_COMMAND, mode],
+        [sys.executable, "-c", _HANGING_COMMAND],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         start_new_session=True,
     )
 
 
-def test_an_interrupted_command_exits_though_a_thread_is_left_running():
-    # an interpreter exit would join the left-behind thread forever (a process pool's manager
-    # thread can be one); the process entry exits with the command's code instead
-    proc = _hanging("interrupt")
-    try:
-        _, err = proc.communicate(timeout=60)
-    finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, 9)
-            proc.wait()
-    assert proc.returncode == 130
-    assert err.decode().strip() == "da3c: interrupted"
-
-
 def test_sigusr1_dumps_the_stacks_and_sigterm_still_ends_the_command():
     import signal
 
-    proc = _hanging("wait")
+    proc = _hanging()
     try:
         assert proc.stdout is not None and proc.stdout.readline() == b"ready\n"
         os.kill(proc.pid, signal.SIGUSR1)  # stacks to the original stderr, the command goes on

@@ -14,9 +14,7 @@ traceback; control characters of user strings echoed in the line are escaped
 - any other exception (a bug): ``internal error: Type: message``, exit 1 (``DA3C_DEBUG=1`` shows
   the traceback instead);
 - SIGINT: ``interrupted``, exit 130; SIGTERM: ``terminated``, exit 143 (both unwind, so sweep
-  workers and a local Ray instance are stopped). The process then exits at once
-  (:func:`entry`): it does not wait for threads a library left running (a process pool's
-  manager thread joined at interpreter exit could otherwise keep an interrupted command alive).
+  workers and a local Ray instance are stopped).
 
 ``kill -USR1 PID`` on a running ``da3c`` process writes every thread's Python stack to the
 process's original stderr (:mod:`faulthandler`), to see where a command hangs.
@@ -222,10 +220,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     return code
 
 
-#: exit codes of an interrupted command (SIGINT, SIGTERM)
-INTERRUPTED_CODES = (130, 143)
-
-
 def _stack_dumps_on_sigusr1() -> None:
     """``SIGUSR1`` writes every thread's stack to a duplicate of the original stderr's
     descriptor (the command may hold fd 2 in a temporary file while it runs)."""
@@ -238,20 +232,9 @@ def _stack_dumps_on_sigusr1() -> None:
 
 
 def entry() -> NoReturn:
-    """The ``da3c`` process: :func:`main`, then exit with its code.
-
-    An interrupted command (exit 130 or 143) has already unwound (its ``finally`` blocks closed
-    files and stopped workers); the process then ends with :func:`os._exit` after flushing
-    stdout and stderr, so a non-daemon thread that a library leaves behind cannot keep it alive.
-    """
+    """The ``da3c`` process: stack dumps on ``SIGUSR1``, then :func:`main` and its exit code."""
     _stack_dumps_on_sigusr1()
-    code = main()
-    if code in INTERRUPTED_CODES:
-        for stream in (sys.stdout, sys.stderr):
-            with contextlib.suppress(OSError, ValueError):
-                stream.flush()
-        os._exit(code)
-    sys.exit(code)
+    sys.exit(main())
 
 
 if __name__ == "__main__":  # pragma: no cover
