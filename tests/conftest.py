@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import sys
 
 import numpy as np
 import pytest
@@ -97,3 +98,14 @@ def tgkill(pid: int, tid: int, sig: int) -> None:
         pytest.skip(f"tgkill's syscall number on {platform.machine()} not known here")
     if ctypes.CDLL(None, use_errno=True).syscall(number, pid, tid, sig) != 0:
         raise OSError(ctypes.get_errno(), "tgkill")
+
+
+#: argv prefix that runs a command with SIGINT at its default action, as a shell runs a
+#: foreground job: a suite started in the background (``pytest &``) ignores SIGINT, and its
+#: children would inherit that (Python then keeps SIGINT ignored: no KeyboardInterrupt)
+SIGINT_DEFAULT = [
+    sys.executable,
+    "-c",
+    "import os, signal, sys; signal.signal(signal.SIGINT, signal.SIG_DFL); "
+    "os.execv(sys.argv[1], sys.argv[1:])",
+]

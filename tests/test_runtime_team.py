@@ -344,10 +344,10 @@ def test_local_e3_arms_follow_the_object():
 def test_local_team_stops_on_a_sigint_taken_by_a_node_thread():
     # the local transport runs the nodes as threads of the supervisor; a SIGINT the kernel
     # hands to one of them must still stop the run (the main thread looks at its signals)
-    from conftest import tgkill
+    from conftest import SIGINT_DEFAULT, tgkill
 
     proc = subprocess.Popen(
-        [sys.executable, "-m", "da3c_opt", "team", "e2", "--transport", "local"]
+        [*SIGINT_DEFAULT, sys.executable, "-m", "da3c_opt", "team", "e2", "--transport", "local"]
         + ["--duration", "120", "--no-reference"],
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,

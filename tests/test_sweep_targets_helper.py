@@ -61,7 +61,10 @@ def start_slow_sweep(tmp_path: Any, *options: str, stderr: Any = None) -> Any:
         "[base]\ndelay = 60.0\n"
     )
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([here, os.environ.get("PYTHONPATH", "")]))
-    cmd = [sys.executable, "-m", "da3c_opt", "sweep", str(spec), "--workers", "2", *options]
+    from conftest import SIGINT_DEFAULT  # the tests send SIGINT: start it as a foreground job
+
+    cmd = [*SIGINT_DEFAULT, sys.executable, "-m", "da3c_opt", "sweep", str(spec), "--workers", "2"]
+    cmd += list(options)
     cmd += ["--allow-imports", "--out", str(Path(tmp_path) / "o"), "--no-plot", "--no-progress"]
     return subprocess.Popen(
         cmd,
