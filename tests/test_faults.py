@@ -58,7 +58,7 @@ def _run(  # type: ignore[no-untyped-def]
     """One fault run on the E3 arms (the Python loop: arms and hooks), computed once per module."""
     spec = fault_spec(name, t_fault)
     return simulate_perturbed(
-        fault_case("e3", spec, saturation), spec.perturbation, duration=duration
+        fault_case("e3", spec, saturation), spec.perturbation, duration=duration, engine="python"
     )
 
 
@@ -117,7 +117,7 @@ def test_unknown_fault_and_bad_times() -> None:
     with pytest.raises(InvalidInputError, match="t_fault"):
         fault_spec("mass_jump", -1.0)
     with pytest.raises(InvalidInputError, match="duration"):
-        run_faults(["none"], t_fault=2.0, duration=1.0)
+        run_faults(["none"], t_fault=2.0, duration=1.0, engine="python")
 
 
 #: the faults that are scenario events: on the generated engine with the box saturation
@@ -142,7 +142,7 @@ def test_event_faults_on_the_generated_engine_equal_the_loop(monkeypatch) -> Non
 
     monkeypatch.setattr(perturbed, "run_generated_case", counting)
     names = (*EVENT_FAULTS, "messages_dropped")
-    loop = {r.name: r for r in run_faults(names, t_fault=0.4, duration=0.8)}
+    loop = {r.name: r for r in run_faults(names, t_fault=0.4, duration=0.8, engine="python")}
     assert calls == []
     auto = run_faults(names, t_fault=0.4, duration=0.8, engine="auto")
     assert calls == ["box"] * len(EVENT_FAULTS)

@@ -221,7 +221,7 @@ def test_reliability_scenario_same_on_both_engines(seed, duration):
 
     kw = {"delays": (0.0, 0.05, 0.1), "drops": (0.0, 0.5)}
     assert generated_reason(random_case(seed, duration, **kw), Perturbation(), None) is None
-    a = run_random_scenario(seed, duration, **kw)
+    a = run_random_scenario(seed, duration, engine="python", **kw)
     b = run_random_scenario(seed, duration, engine="casadi", **kw)
     assert a.status == b.status and a.params == b.params
     ra, rb = a.report, b.report
@@ -236,7 +236,7 @@ def test_reliability_scenario_same_on_both_engines(seed, duration):
         from da3c_opt.reliability import simulate_perturbed
 
         case = random_case(seed, duration, **kw)
-        pa = simulate_perturbed(case, truncate=True)
+        pa = simulate_perturbed(case, truncate=True, engine="python")
         pb = simulate_perturbed(case, truncate=True, engine="casadi")
         np.testing.assert_allclose(pb.poly_ratio, pa.poly_ratio, rtol=1e-9, atol=1e-12)
         assert pa.virtual_tau_ratio is not None and pb.virtual_tau_ratio is not None

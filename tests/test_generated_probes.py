@@ -21,7 +21,7 @@ def test_arm_team_probes_equal_the_loops():
     p = case.params
     assert p["arms"] and p["saturation"] == "box" and p["delay"] == 0.05 and p["drop"] == 0.5
     assert generated_reason(case, Perturbation(), None) is None
-    pa = simulate_perturbed(case, truncate=True)
+    pa = simulate_perturbed(case, truncate=True, engine="python")
     pb = simulate_perturbed(case, truncate=True, engine="generated")
     assert pa.gains_finite and pb.gains_finite
     assert pa.poly_ratio.max() < 0.999 * check_safety(pa).max_box_ratio  # not the box
@@ -48,7 +48,7 @@ def test_events_run_on_the_generated_engine_with_the_loops_probes(seed):
     case = _with_events(random_case(seed, 0.4, **KW), events)
     assert not case.params["arms"] and case.params["delay"] > 0
     assert generated_reason(case, Perturbation(), None) is None
-    pa = simulate_perturbed(case, truncate=True)
+    pa = simulate_perturbed(case, truncate=True, engine="python")
     pb = simulate_perturbed(case, truncate=True, engine="casadi")
     assert not np.asarray(pa.run.active)[-1, 0] and pa.poly_ratio[-1, 0] == 0.0
     assert pa.virtual_tau_ratio is not None and pb.virtual_tau_ratio is not None
@@ -65,7 +65,7 @@ def test_arm_events_probes_equal_the_loops():
 
     case = _with_events(random_case(26, 0.3, **KW), (EventSpec(0.1, "force_scale", 0.4, "B"),))
     assert generated_reason(case, Perturbation(), None) is None
-    pa = simulate_perturbed(case, truncate=True)
+    pa = simulate_perturbed(case, truncate=True, engine="python")
     pb = simulate_perturbed(case, truncate=True, engine="generated")
     np.testing.assert_allclose(pb.poly_ratio, pa.poly_ratio, rtol=1e-9, atol=1e-12)
     assert pa.poly_ratio[-1, 1] > 1.5 * pa.poly_ratio[40, 1]  # the drop shows in the ratio

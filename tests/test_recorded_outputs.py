@@ -111,14 +111,14 @@ def _run_reliability(out: Path) -> None:
     )
     arrays: dict[str, np.ndarray] = {}
     for tag, p in (("plain", None), ("perturbed", pert)):
-        pr = simulate_perturbed(case, p) if p is not None else simulate_perturbed(case)
+        pr = simulate_perturbed(case, p, engine="python")
         arrays.update(_team_run_arrays(pr.run, f"{tag}_"))
         arrays[f"{tag}_poly_ratio"] = pr.poly_ratio
         arrays[f"{tag}_xdot_measured"] = pr.xdot_measured
         if pr.virtual_tau_ratio is not None:
             arrays[f"{tag}_virtual_tau_ratio"] = pr.virtual_tau_ratio
     case_fixed = random_case(4, duration=0.4, arms=False, delays=(0.004,))
-    pr = simulate_perturbed(case_fixed)
+    pr = simulate_perturbed(case_fixed, engine="python")
     arrays.update(_team_run_arrays(pr.run, "fixed_"))
     arrays["fixed_poly_ratio"] = pr.poly_ratio
     if pr.virtual_tau_ratio is not None:
@@ -126,7 +126,7 @@ def _run_reliability(out: Path) -> None:
     np.savez(out / "reliability.npz", **arrays)
     faults = [
         {k: v for k, v in vars(r).items() if k not in ("cpu_time",)}
-        for r in run_faults(t_fault=0.2, duration=0.5)
+        for r in run_faults(t_fault=0.2, duration=0.5, engine="python")
     ]
     (out / "faults.json").write_text(json.dumps(faults, default=str, sort_keys=True))
 

@@ -58,7 +58,7 @@ def test_loop_reproduces_team_simulate() -> None:
     for name, sat in (("e2", "box"), ("e3", "polytope")):
         sc = load_scenario(name)
         ref = simulate(sc, "x", saturation=sat, duration=0.6, engine="python")
-        pr = simulate_perturbed(TeamCase(sc, sat), duration=0.6)
+        pr = simulate_perturbed(TeamCase(sc, sat), duration=0.6, engine="python")
         np.testing.assert_array_equal(ref.F_applied, pr.run.F_applied)
         np.testing.assert_array_equal(ref.xdot, pr.run.xdot)
         np.testing.assert_array_equal(ref.xdot_ref, pr.run.xdot_ref)
@@ -71,7 +71,7 @@ def test_loop_reproduces_team_simulate() -> None:
 @given(seed=st.integers(0, 2**31 - 1))
 def test_random_team_stays_within_limits(seed: int, arms: bool) -> None:
     case = random_case(seed, duration=1.0, arms=arms, delays=(0.0,))
-    pr = simulate_perturbed(case)
+    pr = simulate_perturbed(case, engine="python")
     rep = check_safety(pr)
     assert rep.finite, "a state, force or gain became non-finite"
     assert rep.violations == 0 and rep.max_force_ratio <= 1 + TOL
@@ -89,7 +89,7 @@ def test_property_is_not_vacuous() -> None:
     bound = 0
     for seed in range(3):
         case = random_case(seed, duration=0.6, arms=False, delays=(0.0,))
-        pr = simulate_perturbed(case)
+        pr = simulate_perturbed(case, engine="python")
         rep = check_safety(pr)
         bound += rep.max_force_ratio > 1 - 1e-9
         bad_run = dataclasses.replace(pr.run, F_applied=1.01 * pr.run.F_applied)
@@ -108,7 +108,7 @@ def test_property_is_not_vacuous() -> None:
 def test_arm_torques_checked() -> None:
     """An arm team: a torque beyond τmax in the logs is a violation."""
     case = random_case(1, duration=0.4, arms=True, delays=(0.0,))
-    pr = simulate_perturbed(case)
+    pr = simulate_perturbed(case, engine="python")
     assert check_safety(pr).ok
     tau = pr.run.tau.copy()
     tau[5, 0, 0] = 1.5 * pr.run.tau_max[0, 0]
@@ -151,7 +151,7 @@ def test_measurement_noise_reaches_controllers_only() -> None:
     sc = load_scenario("e2")
     std = (0.01, 0.02, 0.0)
     pr = simulate_perturbed(
-        TeamCase(sc), Perturbation(noise_std=std, noise_from=0.2, seed=4), duration=2.0
+        TeamCase(sc), Perturbation(noise_std=std, noise_from=0.2, seed=4), 2.0, engine="python"
     )
     noise = pr.xdot_measured - pr.run.xdot
     t = pr.run.t
@@ -166,7 +166,7 @@ def test_measurement_noise_reaches_controllers_only() -> None:
 
 
 def test_campaign_summary_counts() -> None:
-    outs = [run_random_scenario(s, duration=0.3, delays=(0.0,)) for s in range(3)]
+    outs = [run_random_scenario(s, 0.3, delays=(0.0,), engine="python") for s in range(3)]
     summ = summarise_campaign(outs)
     assert summ.n_scenarios == 3 and summ.n_ok + summ.n_violation + summ.n_error == 3
     assert summ.n_violation == 0 and summ.violating_samples == 0
@@ -186,12 +186,12 @@ def test_diverging_run_stops_loudly_within_limits() -> None:
     case = random_case(10, duration=1.0)
     assert case.params["delay"] == 0.05
     with pytest.raises(Da3cError, match="diverged"):
-        simulate_perturbed(case)
-    pr = simulate_perturbed(case, truncate=True)
+        simulate_perturbed(case, engine="python")
+    pr = simulate_perturbed(case, truncate=True, engine="python")
     assert "diverged" in pr.error and 0 < pr.run.t[-1] < 1.0
     rep = check_safety(pr)
     assert rep.ok and _independent_violations(case, pr) == 0
-    out = run_random_scenario(10, duration=1.0)
+    out = run_random_scenario(10, duration=1.0, engine="python")
     assert out.status.startswith("error") and out.params["t_stop"] == pr.run.t[-1]
-    summ = summarise_campaign([out, run_random_scenario(0, duration=0.3)])
+    summ = summarise_campaign([out, run_random_scenario(0, duration=0.3, engine="python")])
     assert summ.n_error == 1 and summ.n_ok == 1 and np.isfinite(summ.error_max)

@@ -158,7 +158,7 @@ def run_fault(
     saturation: str = "box",
     base: Scenario | str = "e3",
     reference_error: float | None = None,
-    engine: str = "python",
+    engine: str = "auto",
 ) -> FaultResult:
     """Run one fault (:data:`FAULTS`) on ``base`` (default E3's arms; without the null-space
     optimisation) and measure it (:class:`FaultResult`).
@@ -170,9 +170,9 @@ def run_fault(
         base: the team (scenario or built-in name).
         reference_error: for ``"grasp_offset"``, the fault-free run's error after t_fault
             (its ``error_before``); computed when None.
-        engine: ``"python"`` (the team loop) or ``"auto"``: the generated-code engine where it
-            gives the same run (:func:`~da3c_opt.reliability.simulate_perturbed`: the faults
-            that are scenario events, with the box saturation), else the team loop.
+        engine: ``"auto"`` (default): the generated-code engine where it gives the same run
+            (:func:`~da3c_opt.reliability.simulate_perturbed`: the faults that are scenario
+            events, with the box saturation), else the team loop; ``"python"``: the team loop.
     """
     from da3c_opt.team.metrics import moving_mean
 
@@ -235,7 +235,7 @@ def run_faults(
     saturations: Sequence[str] = ("box",),
     base: Scenario | str = "e3",
     on_result: Callable[[FaultResult], None] | None = None,
-    engine: str = "python",
+    engine: str = "auto",
 ) -> tuple[FaultResult, ...]:
     """Every fault (default all of :data:`FAULTS`) with every saturation mode (``engine``: as
     :func:`run_fault`)."""

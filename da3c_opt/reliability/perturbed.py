@@ -245,7 +245,7 @@ def simulate_perturbed(
     duration: float | None = None,
     optimise: bool = False,
     truncate: bool = False,
-    engine: str = "python",
+    engine: str = "auto",
 ) -> PerturbedRun:
     """Simulate ``case``: the team loop :func:`da3c_opt.team.loop.run` with the hooks
     :class:`BusChange`, :class:`MeasurementNoise` and :class:`SafetyProbes` (module docstring).
@@ -258,9 +258,10 @@ def simulate_perturbed(
         truncate: when a controller raises a :class:`~da3c_opt.errors.Da3cError` (e.g. its
             gains diverged) after the first step, return the logs of the steps done before it
             with ``error`` set, instead of raising.
-        engine: ``"python"`` (the team loop) or ``"auto"`` / ``"generated"`` / ``"casadi"``:
-            the generated-code engine where it gives the same run
-            (:mod:`da3c_opt.reliability.generated_run`), else the team loop.
+        engine: ``"auto"`` (default) / ``"generated"`` / ``"casadi"``: the generated-code
+            engine where it gives the same run
+            (:mod:`da3c_opt.reliability.generated_run`), else the team loop; ``"python"``:
+            the team loop.
 
     Raises:
         InvalidInputError: a perturbation that does not fit the team.

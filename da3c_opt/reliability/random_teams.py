@@ -306,7 +306,7 @@ def run_random_scenario(
     drops: Sequence[float] = (0.0, 0.2, 0.5),
     adaptation: str = "paper",
     exchange: str = "paper",
-    engine: str = "python",
+    engine: str = "auto",
 ) -> ScenarioOutcome:
     """Draw :func:`random_case` (seed, same arguments), simulate it (``engine``: as
     :func:`~da3c_opt.reliability.simulate_perturbed`) and check the safety property."""
