@@ -233,6 +233,9 @@ def _cli(*args: str) -> subprocess.CompletedProcess[str]:
         (["--kill", "C4"], "--kill"),
         (["--host", "192.0.2.1"], "--host"),
         (["--start-timeout", "0.001"], "peers not heard"),
+        (["--rt-priority", "-1"], "--rt-priority"),
+        (["--rt-priority", "100"], "--rt-priority"),
+        (["--rt-priority", "5", "--transport", "local"], "--rt-priority"),
     ],
 )
 def test_bad_input_one_line_nothing_left(tmp_path, args, words):
@@ -373,3 +376,45 @@ def test_local_team_stops_on_a_sigint_taken_by_a_node_thread():
             proc.wait()
         if proc.stderr:
             proc.stderr.close()
+
+
+def test_rt_priority_not_permitted_is_one_error_before_any_node(monkeypatch):
+    from da3c_opt.runtime import supervisor
+
+    def refuse(*args):  # what an unprivileged user gets
+        raise PermissionError(1, "Operation not permitted")
+
+    monkeypatch.setattr(os, "sched_setscheduler", refuse)
+    monkeypatch.setattr(supervisor, "_Child", None)  # no node may start
+    with pytest.raises(InvalidInputError, match="not permitted") as exc:
+        run_team(TeamSpec("e2", 1.0, transport="zenoh", rt_priority=3))
+    assert exc.value.argument == "--rt-priority"
+
+
+def _may_use_fifo() -> bool:
+    import threading
+
+    ok: list[bool] = []
+
+    def probe() -> None:  # in a thread of its own: the policy is per thread
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))
+            ok.append(True)
+        except (AttributeError, OSError):
+            ok.append(False)
+
+    th = threading.Thread(target=probe)
+    th.start()
+    th.join()
+    return ok[0]
+
+
+def test_rt_priority_puts_every_node_under_sched_fifo():
+    pytest.importorskip("zenoh")
+    if not _may_use_fifo():
+        pytest.skip("SCHED_FIFO not permitted to this user")
+    _, info = run_team(TeamSpec("e2", 0.5, transport="zenoh", rt_priority=1))
+    for name in ("plant", "A", "B", "C"):
+        assert [r["scheduler"] for r in info["records"][name]] == ["fifo 1"], name
+    _, info = run_team(TeamSpec("e2", 0.5, transport="zenoh"))
+    assert {r["scheduler"] for rs in info["records"].values() for r in rs} == {"other"}

@@ -72,6 +72,12 @@ def register(sub: Any) -> None:
         default="auto",
         help="robots' controller step: auto (compiled where it covers the controller) or python",
     )
+    p.add_argument(
+        "--rt-priority",
+        type=int,
+        default=0,
+        help="run every node under SCHED_FIFO at this priority (1-99; needs the privilege)",
+    )
     p.add_argument("--no-reference", action="store_true", help="skip the in-process run")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.set_defaults(func=run)
@@ -94,6 +100,7 @@ def run(args: argparse.Namespace) -> int:
         start_timeout=float(args.start_timeout),
         optimise=bool(args.optimise),
         engine=args.engine,
+        rt_priority=args.rt_priority,
     )
     return EXPERIMENTS[args.experiment].run(args, spec)
 

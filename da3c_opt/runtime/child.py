@@ -46,6 +46,8 @@ class NodeConfig:
         experiment: ``team`` (the numeric team of the scenario) or ``e5`` (the PyBullet team,
             :mod:`da3c_opt.runtime.roles_e5`).
         engine: a robot's controller step, ``auto`` or ``python`` (``TeamSpec.engine``).
+        rt_priority: the node process's ``SCHED_FIFO`` priority (1-99), 0: default scheduling
+            (:func:`~da3c_opt.runtime.node.realtime`).
     """
 
     name: str
@@ -67,6 +69,7 @@ class NodeConfig:
     start_timeout: float = 30.0
     experiment: str = "team"
     engine: str = "auto"
+    rt_priority: int = 0
 
     def to_json(self) -> str:
         return json.dumps(asdict(self))
@@ -225,7 +228,10 @@ def main(argv: list[str]) -> int:
     die_with_parent()
     transport = None
     try:
+        from da3c_opt.runtime.node import realtime
+
         cfg = NodeConfig(**json.loads(argv[0]))
+        realtime(cfg.rt_priority)  # before the transport starts its threads: they inherit it
         transport = make_transport(cfg)
 
         def ready() -> None:

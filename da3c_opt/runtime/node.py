@@ -31,6 +31,7 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import gc
+import os
 import threading
 import time
 from collections import deque
@@ -209,6 +210,44 @@ def fine_timer() -> None:
         ctypes.CDLL(None, use_errno=True).prctl(PR_SET_TIMERSLACK, 1000, 0, 0, 0)
 
 
+def realtime(priority: int) -> None:
+    """Run this thread, and the threads it starts afterwards (the transport's), under the
+    ``SCHED_FIFO`` policy at ``priority`` (1-99, Linux); 0 leaves the default scheduling.
+
+    A node's loop then preempts every normally scheduled process of the machine when its slot
+    comes. Needs the privilege (root, ``CAP_SYS_NICE`` or an ``RLIMIT_RTPRIO`` of at least
+    ``priority``: ``ulimit -r``).
+
+    Raises:
+        InvalidInputError: ``--rt-priority`` not permitted here.
+    """
+    if priority <= 0:
+        return
+    from da3c_opt.errors import InvalidInputError
+
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except (AttributeError, OSError) as exc:
+        raise InvalidInputError(
+            "--rt-priority",
+            f"a real-time priority this user may set ({exc}; needs root, CAP_SYS_NICE or "
+            "ulimit -r)",
+            priority,
+        ) from None
+
+
+def scheduler() -> str:
+    """This thread's scheduling policy, e.g. ``"fifo 10"`` or ``"other"`` (for the record)."""
+    try:
+        policy = os.sched_getscheduler(0)
+        prio = os.sched_getparam(0).sched_priority
+    except (AttributeError, OSError):  # pragma: no cover - not Linux
+        return "unknown"
+    names = {getattr(os, f"SCHED_{n.upper()}", None): n for n in ("other", "fifo", "rr", "batch")}
+    name = names.get(policy, str(policy))
+    return f"{name} {prio}" if prio else name
+
+
 @contextlib.contextmanager
 def quiet_gc(stats: NodeStats) -> Iterator[None]:
     """No cyclic garbage collection during a node's loop, in a node that is its own process
@@ -311,6 +350,7 @@ def stats_record(ep: Endpoint, dt: float) -> dict[str, Any]:
         "by_topic": {k: list(v) for k, v in st.by_topic.items()},
         "rejected": dict(st.rejected),
         "gc_collected": st.gc_collected,
+        "scheduler": scheduler(),
         "latency": {k: list(v) for k, v in st.latency.items()},
     }
 
@@ -324,6 +364,8 @@ __all__ = [
     "fine_timer",
     "paced_loop",
     "quiet_gc",
+    "realtime",
+    "scheduler",
     "stats_record",
     "wait_for_peers",
 ]

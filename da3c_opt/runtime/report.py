@@ -50,6 +50,8 @@ def node_summary(recs: list[dict[str, Any]], killed: list[int]) -> dict[str, Any
         "engine": recs[-1].get("engine"),
         # cyclic garbage the loops left (node.quiet_gc; None where the collector stayed on)
         "gc_collected": _total(r.get("gc_collected") for r in recs),
+        # the loop thread's scheduling policy (``--rt-priority``: "fifo N")
+        "scheduler": recs[-1].get("scheduler"),
     }
 
 

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import os
 import queue
 import signal
 import socket
@@ -50,6 +51,8 @@ class TeamSpec:
         engine: the robot nodes' controller step, ``auto`` (compiled where
             :func:`~da3c_opt.runtime.compiled_robot.reason` allows, else the Python step) or
             ``python`` (:class:`~da3c_opt.runtime.roles.ControllerRole`).
+        rt_priority: every node process under ``SCHED_FIFO`` at this priority (1-99; zenoh
+            transport; :func:`~da3c_opt.runtime.node.realtime`), 0: default scheduling.
     """
 
     scenario: str
@@ -65,6 +68,36 @@ class TeamSpec:
     start_timeout: float = 60.0
     optimise: bool = False
     engine: str = "auto"
+    rt_priority: int = 0
+
+
+def check_rt_priority(priority: Any, transport: str) -> int:
+    """A ``SCHED_FIFO`` priority this user may set (0: none), checked in a throwaway thread
+    (the policy is per thread) before any node starts; InvalidInputError naming
+    ``--rt-priority`` otherwise."""
+    top = os.sched_get_priority_max(os.SCHED_FIFO) if hasattr(os, "SCHED_FIFO") else 0
+    if isinstance(priority, bool) or not isinstance(priority, int) or not 0 <= priority <= top:
+        raise InvalidInputError("--rt-priority", f"an integer in [0, {top}]", priority)
+    if priority == 0:
+        return 0
+    if transport != "zenoh":
+        raise InvalidInputError("--rt-priority", "--transport zenoh (node processes)", transport)
+    from da3c_opt.runtime.node import realtime
+
+    errors: list[InvalidInputError] = []
+
+    def probe() -> None:
+        try:
+            realtime(priority)
+        except InvalidInputError as exc:
+            errors.append(exc)
+
+    th = threading.Thread(target=probe, name="rt-probe")
+    th.start()
+    th.join()
+    if errors:
+        raise errors[0]
+    return priority
 
 
 def check_spec(spec: TeamSpec, names: tuple[str, ...]) -> None:
@@ -90,6 +123,7 @@ def check_spec(spec: TeamSpec, names: tuple[str, ...]) -> None:
         raise InvalidInputError("--kill", "--transport zenoh (processes to kill)", spec.transport)
     if not 0 <= spec.port <= 65535 - len(names):
         raise InvalidInputError("--port", "a port in [0, 65535]", spec.port)
+    check_rt_priority(spec.rt_priority, spec.transport)
 
 
 def free_ports(host: str, n: int) -> list[int]:
@@ -140,6 +174,7 @@ def node_configs(spec: TeamSpec, names: tuple[str, ...], out: str) -> list[NodeC
                 start_timeout=spec.start_timeout,
                 optimise=spec.optimise,
                 engine=spec.engine,
+                rt_priority=spec.rt_priority,
             )
         )
     return cfgs
@@ -384,6 +419,7 @@ __all__ = [
     "NODE_ENGINES",
     "TRANSPORTS",
     "TeamSpec",
+    "check_rt_priority",
     "check_spec",
     "free_ports",
     "gather",
