@@ -418,3 +418,28 @@ def test_rt_priority_puts_every_node_under_sched_fifo():
         assert [r["scheduler"] for r in info["records"][name]] == ["fifo 1"], name
     _, info = run_team(TeamSpec("e2", 0.5, transport="zenoh"))
     assert {r["scheduler"] for rs in info["records"].values() for r in rs} == {"other"}
+
+
+def test_an_interrupted_local_run_waits_for_its_node_threads(monkeypatch):
+    """Ctrl-C during a ``--transport local`` run: the nodes stop, write their records and end
+    before the run's directory is removed (else the removal races their writes: "Directory not
+    empty"). The records are made slow to write so that a supervisor that does not wait shows."""
+    import _thread
+    import threading
+
+    real = np.savez
+
+    def slow_savez(*args, **kwargs):
+        time.sleep(1.0)
+        real(*args, **kwargs)
+
+    monkeypatch.setattr(np, "savez", slow_savez)
+    timer = threading.Timer(5.0, _thread.interrupt_main)  # KeyboardInterrupt in this thread
+    timer.start()
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            run_team(TeamSpec("e2", 60.0, transport="local"))
+    finally:
+        timer.cancel()
+    nodes = [t for t in threading.enumerate() if t.name.endswith("(body)") and t.is_alive()]
+    assert not nodes, f"{len(nodes)} node threads outlived the interrupted run"

@@ -46,8 +46,8 @@ class NodeConfig:
         experiment: ``team`` (the numeric team of the scenario) or ``e5`` (the PyBullet team,
             :mod:`da3c_opt.runtime.roles_e5`).
         engine: a robot's controller step, ``auto`` or ``python`` (``TeamSpec.engine``).
-        rt_priority: the node process's ``SCHED_FIFO`` priority (1-99), 0: default scheduling
-            (:func:`~da3c_opt.runtime.node.realtime`).
+        rt_priority: the ``SCHED_FIFO`` priority (1-99) of the node process's threads during
+            its loop, 0: default scheduling (:func:`~da3c_opt.runtime.node.realtime`).
     """
 
     name: str
@@ -160,6 +160,7 @@ def _run_team_node(cfg: NodeConfig, transport: Any, start: Any, stop: Any = None
         fine_timer,
         paced_loop,
         quiet_gc,
+        realtime,
         stats_record,
         wait_for_peers,
     )
@@ -198,6 +199,7 @@ def _run_team_node(cfg: NodeConfig, transport: Any, start: Any, stop: Any = None
     t0 = time.monotonic() + (T0 - time.time())
     k0 = max(0, int(np.ceil((time.monotonic() - t0) / dt)))
     fine_timer()
+    realtime(cfg.rt_priority)
     cpu0, loop0, wall0 = time.process_time(), time.thread_time(), time.monotonic()
     with quiet_gc(ep.stats):
         paced_loop(ep, t0, dt, k0, N, lambda k: role.step(ep, k), stop)
@@ -228,10 +230,7 @@ def main(argv: list[str]) -> int:
     die_with_parent()
     transport = None
     try:
-        from da3c_opt.runtime.node import realtime
-
         cfg = NodeConfig(**json.loads(argv[0]))
-        realtime(cfg.rt_priority)  # before the transport starts its threads: they inherit it
         transport = make_transport(cfg)
 
         def ready() -> None:

@@ -210,9 +210,11 @@ def fine_timer() -> None:
         ctypes.CDLL(None, use_errno=True).prctl(PR_SET_TIMERSLACK, 1000, 0, 0, 0)
 
 
-def realtime(priority: int) -> None:
-    """Run this thread, and the threads it starts afterwards (the transport's), under the
-    ``SCHED_FIFO`` policy at ``priority`` (1-99, Linux); 0 leaves the default scheduling.
+def realtime(priority: int, whole_process: bool = True) -> None:
+    """Put this process's threads (the loop's and the transport's), or with ``whole_process``
+    False only the calling thread, under the ``SCHED_FIFO`` policy at ``priority`` (1-99,
+    Linux); 0 leaves the default scheduling. The nodes call it just before their loop, so their
+    setup (imports, compiling) runs at the default policy.
 
     A node's loop then preempts every normally scheduled process of the machine when its slot
     comes. Needs the privilege (root, ``CAP_SYS_NICE`` or an ``RLIMIT_RTPRIO`` of at least
@@ -226,7 +228,13 @@ def realtime(priority: int) -> None:
     from da3c_opt.errors import InvalidInputError
 
     try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        param = os.sched_param(priority)
+        tids = [0]
+        if whole_process and os.path.isdir("/proc/self/task"):
+            tids = [int(t) for t in os.listdir("/proc/self/task")]
+        for tid in tids:
+            with contextlib.suppress(ProcessLookupError):  # a thread that ended meanwhile
+                os.sched_setscheduler(tid, os.SCHED_FIFO, param)
     except (AttributeError, OSError) as exc:
         raise InvalidInputError(
             "--rt-priority",

@@ -538,6 +538,7 @@ def run_e5_node(cfg: Any, transport: Any, start: Any, stop: Any = None) -> Path:
         fine_timer,
         paced_loop,
         quiet_gc,
+        realtime,
         stats_record,
         wait_for_peers,
     )
@@ -567,6 +568,7 @@ def run_e5_node(cfg: Any, transport: Any, start: Any, stop: Any = None) -> Path:
         if cfg.index >= 0:
             role.command_age = lambda m: command_age(m, dt)
         fine_timer()
+        realtime(cfg.rt_priority)
         cpu0, wall0 = time.process_time(), time.monotonic()
         with quiet_gc(ep.stats):
             paced_loop(ep, t0, dt, k0, N, lambda k: role.step(ep, k), stop)

@@ -33,6 +33,8 @@ from da3c_opt.runtime.codec import PLANT_ID
 from da3c_opt.team.logs import LOGGED, TeamRun
 
 TRANSPORTS = ("zenoh", "local")
+#: [s] a stopped run waits at most this long for its node threads (``--transport local``)
+STOP_GRACE_S = 10.0
 #: the robot nodes' controller steps (``TeamSpec.engine``)
 NODE_ENGINES = ("auto", "python")
 
@@ -88,7 +90,7 @@ def check_rt_priority(priority: Any, transport: str) -> int:
 
     def probe() -> None:
         try:
-            realtime(priority)
+            realtime(priority, whole_process=False)
         except InvalidInputError as exc:
             errors.append(exc)
 
@@ -346,6 +348,12 @@ def run_threads(spec: TeamSpec, cfgs: list[NodeConfig]) -> None:
     finally:
         stop.set()
         barrier.abort()
+        # the nodes end their loops at the stop and write their records into the run's
+        # directory: wait for them (bounded), or an interrupted run would remove the directory
+        # while they write into it
+        end = time.monotonic() + STOP_GRACE_S
+        for th in threads:
+            th.join(max(0.0, end - time.monotonic()))
         for tr in transports:
             with contextlib.suppress(Exception):
                 tr.close()
