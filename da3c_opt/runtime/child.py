@@ -157,10 +157,9 @@ def _run_team_node(cfg: NodeConfig, transport: Any, start: Any, stop: Any = None
     from da3c_opt.runtime import codec
     from da3c_opt.runtime.node import (
         Endpoint,
-        fine_timer,
         paced_loop,
+        prepare_loop,
         quiet_gc,
-        realtime,
         stats_record,
         wait_for_peers,
     )
@@ -198,8 +197,7 @@ def _run_team_node(cfg: NodeConfig, transport: Any, start: Any, stop: Any = None
     dt, N = role.setup.dt, role.setup.N
     t0 = time.monotonic() + (T0 - time.time())
     k0 = max(0, int(np.ceil((time.monotonic() - t0) / dt)))
-    fine_timer()
-    realtime(cfg.rt_priority)
+    prepare_loop(cfg.rt_priority)
     cpu0, loop0, wall0 = time.process_time(), time.thread_time(), time.monotonic()
     with quiet_gc(ep.stats):
         paced_loop(ep, t0, dt, k0, N, lambda k: role.step(ep, k), stop)

@@ -244,6 +244,13 @@ def realtime(priority: int, whole_process: bool = True) -> None:
         ) from None
 
 
+def prepare_loop(rt_priority: int) -> None:
+    """What a node does just before its loop: :func:`fine_timer`, then :func:`realtime` at
+    ``rt_priority`` (0: the default policy)."""
+    fine_timer()
+    realtime(rt_priority)
+
+
 def scheduler() -> str:
     """This thread's scheduling policy, e.g. ``"fifo 10"`` or ``"other"`` (for the record)."""
     try:
@@ -371,6 +378,7 @@ __all__ = [
     "NodeStats",
     "fine_timer",
     "paced_loop",
+    "prepare_loop",
     "quiet_gc",
     "realtime",
     "scheduler",

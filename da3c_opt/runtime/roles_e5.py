@@ -535,10 +535,9 @@ def run_e5_node(cfg: Any, transport: Any, start: Any, stop: Any = None) -> Path:
     build the role, wait for the peers, take the run's start T0 = ``start(endpoint)`` (the
     child's ready/go handshake), run the slots, write the record."""
     from da3c_opt.runtime.node import (
-        fine_timer,
         paced_loop,
+        prepare_loop,
         quiet_gc,
-        realtime,
         stats_record,
         wait_for_peers,
     )
@@ -567,8 +566,7 @@ def run_e5_node(cfg: Any, transport: Any, start: Any, stop: Any = None) -> Path:
         k0 = max(0, int(np.ceil((time.monotonic() - t0) / dt)))
         if cfg.index >= 0:
             role.command_age = lambda m: command_age(m, dt)
-        fine_timer()
-        realtime(cfg.rt_priority)
+        prepare_loop(cfg.rt_priority)
         cpu0, wall0 = time.process_time(), time.monotonic()
         with quiet_gc(ep.stats):
             paced_loop(ep, t0, dt, k0, N, lambda k: role.step(ep, k), stop)
