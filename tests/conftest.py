@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
+import signal
 import sys
+from collections.abc import Iterator
+from typing import Any
 
 import numpy as np
 import pytest
@@ -109,3 +113,17 @@ SIGINT_DEFAULT = [
     "import os, signal, sys; signal.signal(signal.SIGINT, signal.SIG_DFL); "
     "os.execv(sys.argv[1], sys.argv[1:])",
 ]
+
+
+@contextlib.contextmanager
+def ended(proc: Any) -> Iterator[Any]:
+    """Yield the ``subprocess.Popen`` ``proc`` (started with ``start_new_session=True``); after
+    the block, kill its process group if it still runs and close its stderr pipe."""
+    try:
+        yield proc
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+        if proc.stderr:
+            proc.stderr.close()

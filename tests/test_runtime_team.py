@@ -347,7 +347,7 @@ def test_local_e3_arms_follow_the_object():
 def test_local_team_stops_on_a_sigint_taken_by_a_node_thread():
     # the local transport runs the nodes as threads of the supervisor; a SIGINT the kernel
     # hands to one of them must still stop the run (the main thread looks at its signals)
-    from conftest import SIGINT_DEFAULT, tgkill
+    from conftest import SIGINT_DEFAULT, ended, tgkill
 
     proc = subprocess.Popen(
         [*SIGINT_DEFAULT, sys.executable, "-m", "da3c_opt", "team", "e2", "--transport", "local"]
@@ -356,7 +356,7 @@ def test_local_team_stops_on_a_sigint_taken_by_a_node_thread():
         stderr=subprocess.PIPE,
         start_new_session=True,
     )
-    try:
+    with ended(proc):
         deadline = time.monotonic() + 120
         threads: list[int] = []
         while time.monotonic() < deadline and proc.poll() is None and len(threads) < 4:
@@ -370,12 +370,6 @@ def test_local_team_stops_on_a_sigint_taken_by_a_node_thread():
         rc = proc.wait(timeout=30)
         err = proc.stderr.read().decode() if proc.stderr else ""
         assert rc == 130 and err.strip().endswith("da3c: interrupted"), err
-    finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
-        if proc.stderr:
-            proc.stderr.close()
 
 
 def test_rt_priority_not_permitted_is_one_error_before_any_node(monkeypatch):

@@ -23,7 +23,7 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 from test_sweep_targets_helper import start_slow_sweep  # noqa: E402  (registers slow_echo)
 
-from conftest import tgkill  # noqa: E402
+from conftest import ended, tgkill  # noqa: E402
 
 ECHO = {
     "target": "slow_echo",
@@ -212,7 +212,7 @@ def _alive(pid: int) -> bool:
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT, signal.SIGKILL])
 def test_killing_the_driver_leaves_no_worker(tmp_path, sig):
     proc = start_slow_sweep(tmp_path, stderr=subprocess.PIPE)
-    try:
+    with ended(proc):
         deadline = time.monotonic() + 120
         workers: set[int] = set()
         while time.monotonic() < deadline and proc.poll() is None:
@@ -240,12 +240,6 @@ def test_killing_the_driver_leaves_no_worker(tmp_path, sig):
         if sig != signal.SIGKILL:
             err = proc.stderr.read().decode() if proc.stderr else ""
             assert "Traceback" not in err and err.count("\n") <= 1, err
-    finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
-        if proc.stderr:
-            proc.stderr.close()
 
 
 def _cmd_ok(pid: int) -> bool:
@@ -260,7 +254,7 @@ def test_sigint_taken_by_another_thread_of_the_driver_still_stops_it(tmp_path):
     # the kernel hands a process-directed signal to any thread that does not block it; when a
     # helper thread takes SIGINT, only the main thread's next wake-up raises KeyboardInterrupt
     proc = start_slow_sweep(tmp_path, stderr=subprocess.PIPE)
-    try:
+    with ended(proc):
         deadline = time.monotonic() + 120
         helpers: list[int] = []
         while time.monotonic() < deadline and proc.poll() is None:
@@ -274,9 +268,3 @@ def test_sigint_taken_by_another_thread_of_the_driver_still_stops_it(tmp_path):
         tgkill(proc.pid, helpers[0], signal.SIGINT)
         rc = proc.wait(timeout=30)
         assert rc == 130, proc.stderr.read().decode() if proc.stderr else rc
-    finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
-        if proc.stderr:
-            proc.stderr.close()
