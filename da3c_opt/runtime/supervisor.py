@@ -53,8 +53,9 @@ class TeamSpec:
         engine: the robot nodes' controller step, ``auto`` (compiled where
             :func:`~da3c_opt.runtime.compiled_robot.reason` allows, else the Python step) or
             ``python`` (:class:`~da3c_opt.runtime.roles.ControllerRole`).
-        rt_priority: every node process under ``SCHED_FIFO`` at this priority (1-99; zenoh
-            transport; :func:`~da3c_opt.runtime.node.realtime`), 0: default scheduling.
+        rt_priority: every thread of every node process under ``SCHED_FIFO`` at this
+            priority during the node's loop (1-99; zenoh transport;
+            :func:`~da3c_opt.runtime.node.realtime`), 0: default scheduling.
     """
 
     scenario: str
