@@ -300,18 +300,15 @@ def _hanging() -> subprocess.Popen[bytes]:
 def test_sigusr1_dumps_the_stacks_and_sigterm_still_ends_the_command():
     import signal
 
-    proc = _hanging()
-    try:
+    from conftest import ended
+
+    with ended(_hanging()) as proc:
         assert proc.stdout is not None and proc.stdout.readline() == b"ready\n"
         os.kill(proc.pid, signal.SIGUSR1)  # stacks to the original stderr, the command goes on
         time.sleep(0.5)
         assert proc.poll() is None
         os.kill(proc.pid, signal.SIGTERM)
         _, err = proc.communicate(timeout=60)
-    finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, 9)
-            proc.wait()
     text = err.decode()
     assert proc.returncode == 143 and text.rstrip().endswith("da3c: terminated"), text
     assert "Thread" in text and "in func" in text and "in wait" in text, text  # both threads
